@@ -124,65 +124,114 @@ def test_an_impossible_regrasp_aborts_safely(impossible: RunResult) -> None:
 
 
 @pytest.fixture(scope="module")
-def gait(tmp_path_factory: pytest.TempPathFactory) -> RunResult:
-    """Turning the cylinder with the partition bound on: fingers are replaced as they run out
-    (the gait later stalls — docs/scenarios.md — but each replacement must be sound)."""
-    cfg = yaml.safe_load((CONFIGS / "hold.yaml").read_text())
-    cfg["name"] = "gait"
-    cfg["task"] = {"robustness": [0.0, 0.0, 0.1, 0.1, 0.1, 0.0]}
-    for c, u in zip(cfg["contacts"], (80, 130, 80, -100), strict=True):
-        c["start"]["u_deg"] = u
-    cfg["actuation"] = turning(partitionable=True)
-    return run_config(cfg, tmp_path_factory.mktemp("gait"), "gait")
+def rotate(tmp_path_factory: pytest.TempPathFactory) -> RunResult:
+    exp = experiment.load(CONFIGS / "rotate.yaml", progress=False)
+    out = tmp_path_factory.mktemp("rotate")
+    return experiment.run(exp, out, experiment.RunOptions(hardware="none", figure=False))
 
 
-def test_each_finger_replacement_is_held_by_a_sound_subset(gait: RunResult) -> None:
+def test_rotate_turns_the_object_half_a_turn_by_finger_gaiting(rotate: RunResult) -> None:
+    s = rotate.summary
+    assert (s["status"], rotate.exit_code) == ("completed", 0)
+    assert s["reason"] == "rotated the object by 180.0°"
+    act = s["actuation"]
+    assert act["angle_deg"] == pytest.approx(180.0)
+    reps = act["replacements"]
+    assert len(reps) >= 4
+    assert {r["finger"] for r in reps} == {"index", "middle", "ring", "thumb"}  # thumb too
+    log = read_run(rotate.mcap)
+    assert log.complete
+    commands = log.values("actuation")
+    assert commands[-1]["angle_deg"] == pytest.approx(180.0)
+    angles = [c["angle_deg"] for c in commands]
+    assert angles == sorted(angles)  # the object only ever turns one way
+    st = story(log)
+    assert (st["status"], st["reason"]) == (s["status"], s["reason"])
+
+
+def test_rotate_switches_attention_with_cause_and_latency(rotate: RunResult) -> None:
+    s = rotate.summary
+    switches = s["attention_switches"]
+    interrupts = [sw for sw in switches if (sw["from"], sw["to"]) == ("actuation", "conditioning")]
+    assert len(interrupts) >= 4
+    assert all(sw["cause"] and 0 <= sw["latency_s"] < 0.5 for sw in switches)
+    for a, b in itertools.pairwise(switches):
+        if (a["from"], a["to"]) == ("actuation", "conditioning"):
+            assert a["cause"].startswith("envelope violated: ")
+            assert (b["from"], b["to"]) == ("conditioning", "actuation")
+            assert b["cause"].startswith("reconditioned: ")
+    for rep in s["actuation"]["replacements"]:  # each answers the violation that interrupted
+        assert any(rep["cause"].split("(")[-1].rstrip(")") in sw["cause"] for sw in interrupts)
+        assert rep["index_after"] >= 1.5e-4  # placed inside the envelope
+    # No actuation command while Conditioning held the attention.
+    log = read_run(rotate.mcap)
+    windows, start = [], 0
+    for m in log.topic("/attention"):
+        if (m.data["from"], m.data["to"]) == ("actuation", "conditioning"):
+            start = m.log_time_ns
+        if (m.data["from"], m.data["to"]) == ("conditioning", "actuation"):
+            windows.append((start, m.log_time_ns))
+    assert len(windows) == len(interrupts)
+    stamps = [m.log_time_ns for m in log.topic("/bb/actuation")]
+    for t0, t1 in windows:
+        assert not [t for t in stamps if t0 < t < t1]
+
+
+def test_rotate_forces_stay_in_their_cones_and_held_subsets_pass(rotate: RunResult) -> None:
+    from mansoc.domain.equilibrium import scaled_wrench
     from mansoc.domain.grasp import GraspObject
     from mansoc.domain.objects import Cylinder
     from mansoc.domain.task import Task
+    from mansoc.society.agents.actuation import gravity_at
 
-    s = gait.summary
-    reps = s["actuation"]["replacements"]
-    assert len(reps) >= 2
-    log = read_run(gait.mcap)
-    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
-    task = Task(np.array([0.0, 0.0, 0.1, 0.1, 0.1, 0.0]), np.zeros(6))
-    contacts_msgs = log.topic("/bb/contacts")
-    for entry in [m for m in log.topic("/bb/regrasp") if m.data["value"]["phase"] == "lift"]:
-        r = entry.data["value"]
-        # The contacts as they were when the finger was lifted, restricted to the held subset.
-        state = [m for m in contacts_msgs if m.log_time_ns <= entry.log_time_ns][-1]
-        held = [c for c in state.data["value"]["contacts"] if c["name"] in r["held"]]
-        assert len(held) == 3
+    mu, mass, g0 = 1.0, 0.5, np.array([0.0, 9.81, 0.0])
+    obj = GraspObject.with_friction(Cylinder(0.0508), mu)
+    task = Task(np.array([0.0, 0.0, 0.2, 0.1, 0.1, 0.0]), np.zeros(6))
+    log = read_run(rotate.mcap)
+    commands = log.topic("/bb/actuation")
+
+    def weight_at(t_ns: int) -> np.ndarray:
+        angle = [m.data["value"]["angle_deg"] for m in commands if m.log_time_ns <= t_ns][-1]
+        return mass * gravity_at(g0, np.radians(angle))
+
+    # Every grip force of the whole grasp, at every control step.
+    eqs = log.topic("/bb/equilibrium")
+    assert len(eqs) == 180
+    for m in eqs:
+        eq = m.data["value"]
+        assert eq["feasible"]
+        forces = np.array([c["force"] for c in eq["contacts"]])
+        np.testing.assert_allclose(forces.sum(axis=0), -weight_at(m.log_time_ns), atol=1e-6)
+        for c in eq["contacts"]:
+            assert cone_violation(c["force"], c["normal"], mu) <= 1e-9
+            assert c["normal_force"] >= 0.5 - 1e-9
+    # While a finger is off, the held subset alone: recomputed from the logged contacts.
+    contacts = log.topic("/bb/contacts")
+    regrasps = log.topic("/bb/regrasp")
+    lifts = [m for m in regrasps if m.data["value"]["phase"] == "lift"]
+    assert len(lifts) == len(rotate.summary["actuation"]["replacements"])
+    for lift in lifts:
+        r = lift.data["value"]
+        place = next(
+            m
+            for m in regrasps
+            if m.data["value"]["phase"] == "place" and m.data["value"]["number"] == r["number"]
+        )
+        during = [m for m in contacts if m.log_time_ns <= place.log_time_ns]
+        before = [m for m in during if m.log_time_ns <= lift.log_time_ns][-1]
         assert r["contact"] not in r["held"]
+        assert len(r["held"]) == 3
+        held = [c for c in before.data["value"]["contacts"] if c["name"] in r["held"]]
+        for m in during:  # the held contacts do not move while the finger is off
+            if m.log_time_ns > lift.log_time_ns:
+                now = {c["name"]: (c["u"], c["v"]) for c in m.data["value"]["contacts"]}
+                assert all(now[c["name"]] == (c["u"], c["v"]) for c in held)
         cs = obj.contacts(np.array([c["u"] for c in held]), np.array([c["v"] for c in held]))
-        assert cs.evaluate(task).error <= 1e-9  # the held subset passes the robustness test
-        assert r["held_error"] <= 1e-9
-    violations = [sw["cause"] for sw in s["attention_switches"] if sw["to"] == "conditioning"]
-    for rep in reps:  # each replacement answers the violation that interrupted Actuation
-        assert any(rep["cause"] in v for v in violations)
-        assert rep["index_after"] >= 2.0e-4  # placed inside the envelope
-    # Attention: actuation → conditioning (the violation) → actuation (reconditioned) ...
-    switches = s["attention_switches"]
-    for a, b in itertools.pairwise(switches):
-        if a["to"] == "conditioning" and a["from"] == "actuation":
-            assert a["cause"].startswith("envelope violated: ")
-            assert b["from"] == "conditioning"
-            assert b["cause"].startswith("reconditioned: ") or b["to"] in (None, "halt")
-    assert all(sw["latency_s"] >= 0 and sw["cause"] for sw in switches)
-    # No actuation command while Conditioning held the attention.
-    atts = log.topic("/attention")
-    windows = []
-    for m in atts:
-        if m.data["to"] == "conditioning" and m.data["from"] == "actuation":
-            start = m.log_time_ns
-        if m.data["from"] == "conditioning" and m.data["to"] == "actuation":
-            windows.append((start, m.log_time_ns))
-    assert windows
-    for t0, t1 in windows:
-        assert not [m for m in log.topic("/bb/actuation") if t0 < m.log_time_ns < t1]
-    # Every logged grip force stays inside its friction cone.
-    for eq in log.values("equilibrium"):
-        if eq["feasible"]:
-            for c in eq["contacts"]:
-                assert cone_violation(c["force"], c["normal"], 0.5) <= 1e-9
+        assert cs.evaluate(task).error <= 1e-9  # the robustness test
+        weight = weight_at(lift.log_time_ns)
+        assert cs.equilibrium(scaled_wrench(weight, np.zeros(3), 0.0508), 0.5).feasible
+        forces = np.array([c["force"] for c in r["held_forces"]])
+        np.testing.assert_allclose(forces.sum(axis=0), -weight, atol=1e-6)
+        for c in r["held_forces"]:
+            assert cone_violation(c["force"], c["normal"], mu) <= 1e-9
+            assert c["normal_force"] >= 0.5 - 1e-9

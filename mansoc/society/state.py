@@ -181,6 +181,7 @@ class RegraspState(State):
     held: list[str]
     held_error: float
     held_max_intensity: float
+    held_forces: list[ContactForce] = []  # the held subset's grip while the finger is off
     from_uv: list[float]
     to_uv: list[float] | None
     index_before: float

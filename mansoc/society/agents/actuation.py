@@ -294,13 +294,14 @@ class ActuationAgent:
                     fingers: FingersState = self.bb.read("fingers")
                     self._command({f.name: f.joints for f in fingers.fingers if f.joints})
                     await self.displacement.ask((self.steps, math.radians(dphi)))
+                    # The grip for this step's state is worked out even if the step has just
+                    # left the envelope: every state the object passes through has its forces.
+                    await self.equilibrium.ask(self.steps)
                     await self.scheduler.checkpoint(self.name)
                     if self.track is not None and (
                         self.steps % self.track_every == 0 or self._done()
                     ):
                         await self.track()
-                        await self.scheduler.checkpoint(self.name)
-                    await self.equilibrium.ask(self.steps)
             except Preempted:
                 self.preemptions += 1
                 self._status("preempted")

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mansoc.domain.equilibrium import scaled_wrench
+from mansoc.domain.equilibrium import cone_violation, scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import FingerReach
@@ -30,12 +30,33 @@ from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import EnvelopeWatch
 from mansoc.society.ports import HandPort
 from mansoc.society.scheduler import Scheduler
-from mansoc.society.state import ActuationState, FingersState, FingerState, RegraspState
+from mansoc.society.state import (
+    ActuationState,
+    ContactForce,
+    FingersState,
+    FingerState,
+    RegraspState,
+)
 
 __all__ = ["RegraspAgent", "RegraspImpossible", "Replacement"]
 
 _SITE_STEP = math.radians(3.0)
 _CANDIDATES = 24  # feasible sites weighed per replacement, best conditioned first
+
+
+def _travel(within: list[bool], direction: int) -> list[int]:
+    """For each site of a cyclic grid, how many further sites in ``direction`` stay within."""
+    n = len(within)
+    out = [0] * n
+    if direction == 0 or all(within):
+        return out
+    start = next(k for k in range(n) if not within[k])
+    run = 0
+    for step in range(n):
+        k = (start - direction * step) % n
+        run = run + 1 if within[k] else 0
+        out[k] = max(run - 1, 0)
+    return out
 
 
 class RegraspImpossible(MansocError):
@@ -147,7 +168,12 @@ class RegraspAgent:
                 key=lambda name: by_name[name].index if name in by_name else 0.0,
             )
             cause = "; ".join(v.describe() for v in violators if v.finger == finger)
-            return await self._replace(finger, cause, fingers, by_name)
+            try:
+                return await self._replace(finger, cause, fingers, by_name)
+            except RegraspImpossible as exc:
+                if not str(exc).startswith("no subset"):
+                    raise
+                return await self._make_way(finger, cause, exc)
         if any(v.what.startswith("partition") for v in self.watch.violations):
             # Keep the set partitionable: move the finger that restores it, worst-placed first.
             blocked = {
@@ -172,6 +198,25 @@ class RegraspAgent:
         what = "; ".join(v.describe() for v in self.watch.violations) or "unknown"
         raise RegraspImpossible(f"the envelope was left with no finger to replace ({what})")
 
+    async def _make_way(self, finger: str, cause: str, stuck: RegraspImpossible) -> str:
+        """``finger`` cannot be lifted now: first move another finger to a site after which a
+        subset without ``finger`` holds, then replace ``finger``."""
+        contacts = self.bb.read("contacts")
+        i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
+        fingers: FingersState = self.bb.read("fingers")
+        by_name = {f.name: f for f in fingers.fingers}
+        others = [c.finger for c in contacts.contacts if c.finger and c.finger != finger]
+        for other in sorted(others, key=lambda n: by_name[n].index if n in by_name else 0.0):
+            try:
+                await self._replace(
+                    other, f"making way for {finger} ({cause})", fingers, by_name, frees=i
+                )
+            except RegraspImpossible:
+                continue
+            fingers = self.bb.read("fingers")
+            return await self._replace(finger, cause, fingers, {f.name: f for f in fingers.fingers})
+        raise stuck
+
     async def _replace(
         self,
         finger: str,
@@ -180,6 +225,7 @@ class RegraspAgent:
         by_name: dict[str, FingerState],
         *,
         min_replaceable: int = 0,
+        frees: int | None = None,
     ) -> str:
         m = self.models
         hand = m.hand
@@ -200,6 +246,17 @@ class RegraspAgent:
             key=lambda h: h.equilibrium.max_intensity,
         )
         held = tuple(contacts.contacts[j].name for j in hold.contacts)
+        mu = float(getattr(m.obj.contact_model, "friction", 0.0))
+        held_forces = [
+            ContactForce(
+                name=contacts.contacts[j].name,
+                force=[float(x) for x in hold.equilibrium.forces[n]],
+                normal=[float(x) for x in cs.frame.n[j]],
+                normal_force=float(hold.equilibrium.normal_forces[n]),
+                cone_margin=-cone_violation(hold.equilibrium.forces[n], cs.frame.n[j], mu),
+            )
+            for n, j in enumerate(hold.contacts)
+        ]
         number = len(self.replacements) + 1
         before = by_name[finger].index if finger in by_name else 0.0
         from_uv = (float(cs.u[i]), float(cs.v[i]))
@@ -214,6 +271,7 @@ class RegraspAgent:
                 held=list(held),
                 held_error=hold.error,
                 held_max_intensity=hold.equilibrium.max_intensity,
+                held_forces=held_forces,
                 from_uv=list(from_uv),
                 to_uv=None,
                 index_before=before,
@@ -224,7 +282,7 @@ class RegraspAgent:
         # there is a site to put it back.
         frame = frame_of(self.bb.read("hand_frame"))
         best = await self._best_site(
-            cs, i, finger, frame, external, min_replaceable=min_replaceable
+            cs, i, finger, frame, external, min_replaceable=min_replaceable, frees=frees
         )
         if best is None:
             raise RegraspImpossible(f"no site on the surface where {finger} can be placed again")
@@ -299,28 +357,40 @@ class RegraspAgent:
         external: np.ndarray,
         *,
         min_replaceable: int = 0,
+        frees: int | None = None,
     ) -> tuple[float, float, FingerReach, int] | None:
-        """The reachable site of best index where the whole set meets the task and holds."""
+        """The reachable site of best index where the whole set meets the task and holds
+        (and, with ``frees``, after which some subset without that contact holds)."""
         m = self.models
         hand = m.hand
         assert hand is not None
         v0 = float(cs.v[i])
-        candidates: list[tuple[float, float, float, FingerReach]] = []
-        for u in np.arange(-math.pi, math.pi, _SITE_STEP):
-            for v in (v0,):
-                f = m.obj.surface.frame(u, v)
-                target = f.p - m.clearance * f.n
-                r = hand.reach(finger, frame, target, m.obj.surface)
-                if r.reachable:
-                    w = float(hand.model.finger(finger).model.joint_limit_weight(r.joints))
-                    if w >= self.watch.config.min_joint_weight:
-                        candidates.append((r.index, u, v, r))
+        envelope = self.watch.config
+        grid = np.arange(-math.pi, math.pi, _SITE_STEP)
+        within: list[FingerReach | None] = []
+        for u in grid:
+            f = m.obj.surface.frame(u, v0)
+            r = hand.reach(finger, frame, f.p - m.clearance * f.n, m.obj.surface)
+            ok = (
+                r.reachable
+                and r.index >= envelope.min_index
+                and float(hand.model.finger(finger).model.joint_limit_weight(r.joints))
+                >= envelope.min_joint_weight
+            )
+            within.append(r if ok else None)
             await self.scheduler.checkpoint("conditioning")
-        candidates.sort(key=lambda c: -c[0])
-        best: tuple[int, float, float, float, FingerReach] | None = None
+        travel = _travel([r is not None for r in within], self._direction())
+        candidates = [
+            (travel[k], r.index, float(grid[k]), v0, r)
+            for k, r in enumerate(within)
+            if r is not None
+        ]
+        # Longest travel in the direction of motion first, then the best conditioned.
+        candidates.sort(key=lambda c: (-c[0], -c[1]))
+        best: tuple[int, int, float, float, float, FingerReach] | None = None
         feasible = 0
-        for index, u, v, r in candidates:
-            if index < self.watch.config.min_index or feasible >= _CANDIDATES:
+        for steps, index, u, v, r in candidates:
+            if feasible >= _CANDIDATES:
                 break
             u_all, v_all = cs.u.copy(), cs.v.copy()
             u_all[i], v_all[i] = u, v
@@ -333,8 +403,8 @@ class RegraspAgent:
             feasible += 1
             # Prepare for what comes next: prefer sites after which every contact can be
             # replaced in turn (some subset without it holds), then the best conditioned.
-            count = sum(
-                1
+            replaceable = [
+                j
                 for j in range(len(moved))
                 if holding_subsets(
                     moved,
@@ -345,10 +415,20 @@ class RegraspAgent:
                     without=[j],
                     sizes=(len(moved) - 1,),
                 )
-            )
-            if best is None or (count, index) > (best[0], best[1]):
-                best = (count, index, float(u), float(v), r)
+            ]
+            if frees is not None and frees not in replaceable:
+                continue
+            count = len(replaceable)
+            if best is None or (count, steps, index) > best[:3]:
+                best = (count, steps, index, u, v, r)
             await self.scheduler.checkpoint("conditioning")
         if best is None or best[0] < min_replaceable:
             return None
-        return best[2], best[3], best[4], best[0]
+        return best[3], best[4], best[5], best[0]
+
+    def _direction(self) -> int:
+        """+1 or −1: the way sites travel through a finger's workspace as the object turns."""
+        act: ActuationState | None = self.bb.read("actuation")
+        if act is None or act.motion != "rotate" or act.target_deg == 0:
+            return 0
+        return 1 if act.target_deg > 0 else -1

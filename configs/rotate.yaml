@@ -1,0 +1,34 @@
+# Rotate: turn the cylinder 180° about its axis with the four fingers (finger gaiting). The hand
+# is under the object (gravity along +y_O, toward the fingers), so the three fingers can carry the
+# weight while the thumb is off. Each finger follows its contact for about 60° of the turn, the
+# thumb for about 100°; when one leaves the conditioning envelope, Actuation is interrupted and
+# Conditioning lifts it — a subset of the other contacts that passes the robustness test holds
+# the object meanwhile — and places it again where it has the most travel left. When no subset
+# can hold without the finger (the thumb, with the fingers bunched), another finger is first
+# moved to make way. Rubber fingertip pads: μ = 1.
+name: rotate
+description: Rotate the cylinder 180 deg about its axis by finger gaiting
+object: {shape: cylinder, radius: 0.0508, friction: 1.0}
+# Robust along the axis and about the two axes across it; in the plane the weight is what counts
+# (the Equilibrium Prerogative checks it), and one-sided fingers cannot resist a pull.
+task: {robustness: [0, 0, 0.2, 0.1, 0.1, 0]}
+contacts:
+  - {name: c_index, finger: index, start: {u_deg: 85, v: 0.03}}
+  - {name: c_middle, finger: middle, start: {u_deg: 105, v: 0.0}}
+  - {name: c_ring, finger: ring, start: {u_deg: 125, v: -0.03}}
+  - {name: c_thumb, finger: thumb, start: {u_deg: -150, v: 0.0}}
+hand:
+  model: utah_mit
+  frame: {position: [-0.085, -0.135, 0.0], rpy_deg: [90, 0, 90]}
+  clearance: 0.003
+conditioning: {max_iterations: 500, tolerance: 1.0e-9}
+actuation:
+  motion: rotate
+  angle_deg: 180
+  step_deg: 1.0
+  mass: 0.5
+  gravity: [0.0, 9.81, 0.0]
+  min_grip: 0.5
+  max_regrasps: 40
+  envelope: {min_index: 1.5e-4, min_joint_weight: 0.05, max_error: 1.0e-6}
+hardware: none
