@@ -235,3 +235,27 @@ def test_rotate_forces_stay_in_their_cones_and_held_subsets_pass(rotate: RunResu
         for c in r["held_forces"]:
             assert cone_violation(c["force"], c["normal"], mu) <= 1e-9
             assert c["normal_force"] >= 0.5 - 1e-9
+
+
+def test_rotate_scene_shows_the_regrasp_sequence(rotate: RunResult) -> None:
+    """In Foxglove: grip forces each step, the lifted finger amber and labelled with who holds."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with rotate.mcap.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        scenes = [d for *_, d in reader.iter_decoded_messages(topics=["/scene"])]
+    by_id = [{e.id: e for e in s.entities} for s in scenes]
+    lifted = [s for s in by_id if "regrasp" in s and "lifted" in s["regrasp"].texts[0].text]
+    reps = rotate.summary["actuation"]["replacements"]
+    labels = {s["regrasp"].texts[0].text for s in lifted}
+    assert labels == {
+        f"regrasp {n}: {r['finger']} lifted, held by {', '.join(r['held'])}"
+        for n, r in enumerate(reps, start=1)
+    }
+    for s in lifted:
+        amber = [ln for ln in s["fingers"].lines if ln.color.g == pytest.approx(0.7)]
+        assert len(amber) == 1  # the lifted finger, and only it
+    grips = [s["grip_forces"] for s in by_id if "grip_forces" in s]
+    assert grips
+    assert all(len(g.arrows) == 4 for g in grips)

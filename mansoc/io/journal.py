@@ -191,7 +191,7 @@ class Journal:
         self.recorder.write_json(topic, f"mansoc.bb.{entry.key}", _entry_schema(entry.key), payload)
         self._latest[entry.key] = entry.value
         self._tell(topic, payload)
-        if entry.key in ("contacts", "fingers", "hand_frame"):
+        if entry.key in ("contacts", "fingers", "hand_frame", "equilibrium", "regrasp"):
             self.draw()
 
     def draw(self) -> None:
@@ -199,7 +199,14 @@ class Journal:
         contacts: ContactsState | None = self._latest.get("contacts")
         fingers: FingersState | None = self._latest.get("fingers")
         hand: HandFrameState | None = self._latest.get("hand_frame")
-        self.recorder.write_message("/scene", self.scene.update(t_ns, contacts, fingers), t_ns)
+        scene = self.scene.update(
+            t_ns,
+            contacts,
+            fingers,
+            self._latest.get("equilibrium"),
+            self._latest.get("regrasp"),
+        )
+        self.recorder.write_message("/scene", scene, t_ns)
         self.recorder.write_message("/tf", self.scene.transforms(t_ns, hand), t_ns)
 
     def agent(self, status: AgentStatus) -> None:

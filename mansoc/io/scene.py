@@ -4,6 +4,9 @@ Drawn in the object frame ``object``: the object, each contact as a sphere with 
 force as an arrow, its friction cone (apex at the contact, opening away from the surface, half
 angle atan μ), and each finger as a line strip through its joints; the palm is drawn in the
 ``hand`` frame, which ``/tf`` places relative to ``object`` (and ``object`` in ``world``).
+Under actuation, the Equilibrium Prerogative's grip forces are arrows scaled by their size
+(``grip_forces``), and during a finger replacement the lifted finger is drawn amber with a label
+naming it and the contacts that hold the object meanwhile (``regrasp``).
 """
 
 from __future__ import annotations
@@ -17,13 +20,20 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from mansoc.domain.objects import Cylinder, Sphere, Surface
-from mansoc.society.state import ContactsState, FingersState, HandFrameState
+from mansoc.society.state import (
+    ContactsState,
+    EquilibriumState,
+    FingersState,
+    HandFrameState,
+    RegraspState,
+)
 
 __all__ = ["SceneBuilder"]
 
 _INFINITE_DRAW_LENGTH = 0.3
 _CONE_HEIGHT = 0.02
 _ARROW_LENGTH = 0.03
+_FORCE_SCALE = 0.01  # m of arrow per newton of grip force
 
 
 def _v(p: ArrayLike) -> fm.Vector3:
@@ -99,9 +109,12 @@ class SceneBuilder:
         t_ns: int,
         contacts: ContactsState | None,
         fingers: FingersState | None,
+        equilibrium: EquilibriumState | None = None,
+        regrasp: RegraspState | None = None,
     ) -> fm.SceneUpdate:
         ts = self._timestamp(t_ns)
         entities = [self.object_entity(t_ns)]
+        lifting = regrasp.finger if regrasp is not None and regrasp.phase == "lift" else None
         if contacts is not None:
             spheres, arrows, cones = [], [], []
             for c in contacts.contacts:
@@ -149,6 +162,8 @@ class SceneBuilder:
                 if f.points is None:
                     continue
                 colour = _color(0.3, 0.3, 0.35) if f.reachable else _color(0.9, 0.1, 0.1)
+                if f.name == lifting:
+                    colour = _color(1.0, 0.7, 0.0)
                 lines.append(
                     fm.LinePrimitive(
                         type=fm.LinePrimitiveLineType.LineStrip,
@@ -165,6 +180,52 @@ class SceneBuilder:
             entities.append(
                 fm.SceneEntity(
                     timestamp=ts, frame_id="object", id="fingers", lines=lines, spheres=joints
+                )
+            )
+        if equilibrium is not None and equilibrium.feasible and contacts is not None:
+            at = {c.name: np.array(c.position) for c in contacts.contacts}
+            grips = []
+            for grip in equilibrium.contacts:
+                force = np.array(grip.force)
+                size = float(np.linalg.norm(force))
+                if grip.name not in at or size < 1e-9:
+                    continue
+                length = _FORCE_SCALE * size  # drawn ending at the contact, pushing on it
+                grips.append(
+                    fm.ArrowPrimitive(
+                        pose=_pose(at[grip.name] - length * force / size, _align((1, 0, 0), force)),
+                        shaft_length=0.8 * length,
+                        shaft_diameter=0.002,
+                        head_length=0.2 * length,
+                        head_diameter=0.005,
+                        color=_color(0.6, 0.2, 0.8),
+                    )
+                )
+            entities.append(
+                fm.SceneEntity(timestamp=ts, frame_id="object", id="grip_forces", arrows=grips)
+            )
+        if regrasp is not None:
+            text = (
+                f"regrasp {regrasp.number}: {regrasp.finger} lifted, held by "
+                f"{', '.join(regrasp.held)}"
+                if regrasp.phase == "lift"
+                else f"regrasp {regrasp.number}: {regrasp.finger} placed again"
+            )
+            entities.append(
+                fm.SceneEntity(
+                    timestamp=ts,
+                    frame_id="object",
+                    id="regrasp",
+                    texts=[
+                        fm.TextPrimitive(
+                            pose=_pose((0.0, 0.0, 0.12)),
+                            billboard=True,
+                            font_size=14.0,
+                            scale_invariant=True,
+                            color=_color(1.0, 0.7, 0.0),
+                            text=text,
+                        )
+                    ],
                 )
             )
         if self.palm_size is not None:
