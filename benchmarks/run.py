@@ -1,43 +1,38 @@
-"""`make bench`: timed comparisons, medians over repeats, printed as a table.
+"""`make bench`: every benchmark of issue 6 side by side with its baseline, medians and spreads.
 
-Workspace model (DESIGN.md §3.5, issue 2 targets): a cold build of one finger's model at the
-default 6.35 mm bin (target < 10 s) against a cached load (target < 100 ms); both run here, side
-by side, each in a fresh temporary cache directory so no earlier cache is involved. Task error:
-one evaluation of the four-contact system of fig10 against the same evaluation's SVD alone.
+Writes the table to the terminal and to ``benchmarks/RESULTS.md`` (machine, date, each figure).
+Workspace model (DESIGN.md §3.5): a cold build of one finger's model at the default 6.35 mm bin
+(target < 10 s) against a cached load (target < 100 ms), each in a fresh temporary cache
+directory. The other groups are documented in their modules: ``conditioning``, ``runtime``,
+``io_bench``.
 """
 
 from __future__ import annotations
 
+import datetime
+import os
+import platform
 import statistics
+import sys
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from mansoc.config import load_hand_model
-from mansoc.domain.contact import wrench_matrix
-from mansoc.domain.grasp import GraspObject
-from mansoc.domain.objects import Cylinder
-from mansoc.domain.task import Task
-from mansoc.domain.workspace_cache import load_or_build
-
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.common import Figure, ms, timed  # noqa: E402
+from benchmarks.conditioning import conditioning_speed, object_scaling  # noqa: E402
+from benchmarks.io_bench import bus_round_trip, recorder_cost  # noqa: E402
+from benchmarks.runtime import actuation_cycle, society_overhead  # noqa: E402
+from mansoc.config import load_hand_model  # noqa: E402
+from mansoc.domain.workspace_cache import load_or_build  # noqa: E402
 
 
-def timed(fn: Callable[[], object], repeats: int) -> list[float]:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
-
-
-def main() -> None:
+def workspace() -> list[Figure]:
     finger = load_hand_model(ROOT / "configs" / "hands" / "utah_mit.yaml").finger("index").model
     cold: list[float] = []
     warm: list[float] = []
@@ -49,39 +44,88 @@ def main() -> None:
             warm.extend(
                 timed(lambda d=Path(tmp): load_or_build(finger, cache_dir=d, progress=False), 10)
             )
+    return [
+        Figure(
+            "workspace",
+            "cold build (1 finger, 6.35 mm bins)",
+            ms(cold),
+            target="< 10 s",
+            met=statistics.median(cold) < 10,
+        ),
+        Figure(
+            "workspace",
+            "cached load",
+            ms(warm),
+            "cold build",
+            f"{statistics.median(warm) / statistics.median(cold):.4f}",
+            "< 100 ms",
+            statistics.median(warm) < 0.1,
+        ),
+    ]
 
-    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
-    cs = obj.contacts(np.radians([90, 90, 90, -90]), np.array([0.03, 0.0, -0.03, 0.0]))
-    task = Task.uniform(1.0)
-    w = cs.wrenches
-    evals = timed(lambda: obj.contacts(cs.u, cs.v).evaluate(task), 200)
-    svds = timed(lambda: np.linalg.svd(wrench_matrix(w), full_matrices=False), 200)
 
-    def ms(xs: list[float]) -> str:
-        return f"{1e3 * statistics.median(xs):.2f} ms (spread {1e3 * (max(xs) - min(xs)):.2f})"
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (
+        f"{platform.system()} {platform.release()}, {cpu}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}"
+    )
 
+
+def write_results(figures: list[Figure], path: Path, started: datetime.datetime) -> None:
+    lines = [
+        "# Benchmark results",
+        "",
+        f"- date: {started:%Y-%m-%d %H:%M} UTC",
+        f"- machine: {machine()}",
+        "- `make bench` (benchmarks/run.py); medians, spread = interquartile range; every ratio "
+        "is against a baseline measured in the same run.",
+        "",
+        "| group | measure | median | baseline | ratio | target | verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {f.group} | {f.measure} | {f.value} | {f.baseline} | {f.ratio} | {f.target} | "
+        f"{f.verdict} |"
+        for f in figures
+    ]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def main() -> None:
+    started = datetime.datetime.now(datetime.UTC)
+    figures: list[Figure] = []
+    console = Console()
+    for name, bench in (
+        ("workspace", workspace),
+        ("conditioning", lambda: conditioning_speed(ROOT)),
+        ("scaling", object_scaling),
+        ("runtime", society_overhead),
+        ("actuation", lambda: actuation_cycle(ROOT)),
+        ("bus", bus_round_trip),
+        ("logging", lambda: recorder_cost(ROOT)),
+    ):
+        with console.status(f"benchmark: {name}"):
+            figures += bench()
     table = Table(title="mansoc benchmarks (medians)")
-    for col in ("measure", "median", "baseline", "ratio", "target"):
+    for col in ("group", "measure", "median", "baseline", "ratio", "target", "verdict"):
         table.add_column(col)
-    table.add_row("workspace cold build (1 finger, 6.35 mm)", ms(cold), "-", "-", "< 10 s")
-    table.add_row(
-        "workspace cached load",
-        ms(warm),
-        "cold build",
-        f"{statistics.median(warm) / statistics.median(cold):.4f}",
-        "< 100 ms",
-    )
-    table.add_row(
-        "task error, 4 contacts (fig10 start)",
-        ms(evals),
-        "SVD of W alone",
-        f"{statistics.median(evals) / statistics.median(svds):.1f}x",
-        "-",
-    )
-    Console().print(table)
-    ok = statistics.median(cold) < 10 and statistics.median(warm) < 0.1
-    print("workspace targets:", "met" if ok else "NOT met")
+    for f in figures:
+        table.add_row(f.group, f.measure, f.value, f.baseline, f.ratio, f.target, f.verdict)
+    console.print(table)
+    out = ROOT / "benchmarks" / "RESULTS.md"
+    write_results(figures, out, started)
+    console.print(f"written {out.relative_to(ROOT)} in {time.perf_counter() - T0:.0f} s")
 
+
+T0 = time.perf_counter()
 
 if __name__ == "__main__":
     main()

@@ -75,6 +75,7 @@ __all__ = [
     "Experiment",
     "RunOptions",
     "RunResult",
+    "condition",
     "evaluate",
     "load",
     "run",
@@ -276,6 +277,36 @@ class _Outcome:
     execution: dict[str, Any] | None = None
     proxy_status: dict[str, dict[str, Any]] = field(default_factory=dict)
     hardware: dict[str, Any] | None = None
+
+
+def condition(exp: Experiment) -> tuple[ConditioningOutcome, ContactSystem]:
+    """Run the Conditioning agent alone to its outcome, nothing recorded (no journal, no bus).
+
+    For scripts and benchmarks; :func:`run` is the same society with its journal, hardware and
+    actuation.
+    """
+    models = exp.models
+    board = Blackboard()
+    for key, value_type in KEYS.items():
+        board.define(key, value_type)
+    scheduler = Scheduler()
+    obj = ObjectPrerogative(board, scheduler, models)
+    hand = HandPrerogative(board, scheduler, models) if exp.hand else None
+    finger = FingerPrerogative(board, scheduler, models) if exp.hand else None
+    cond = ConditioningAgent(board, scheduler, models, obj, hand, finger)
+    helpers: list[tuple[str, Coroutine[Any, Any, Any]]] = [("object", obj.serve())]
+    if hand is not None and finger is not None:
+        helpers += [("hand", hand.serve()), ("finger", finger.serve())]
+    out: list[ConditioningOutcome] = []
+
+    async def main() -> None:
+        scheduler.grant("conditioning", "conditioning alone")
+        out.append(await cond.run())
+
+    sup = asyncio.run(supervise(("conditioning", main()), helpers))
+    if sup.exception is not None:
+        raise sup.exception
+    return out[0], cond.object.cs
 
 
 async def _society(

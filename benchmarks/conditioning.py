@@ -1,0 +1,126 @@
+"""Conditioning speed against the paper and scipy.optimize, and the Object Prerogative's scaling.
+
+The Conditioning agent runs alone (:func:`mansoc.experiment.condition`: no journal, warm
+workspace cache). The scipy baselines minimise the same task error over the same free contact
+sites from the same start (the object's error alone: they know nothing of the fingers, which only
+makes their problem easier); "equal or better" is an error at or below the agent's final error or
+the conditioning tolerance, whichever is larger. Scaling: one reach-unlimited migration step for
+k contacts on the cylinder, and the fitted exponent of its cost in k.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize
+
+from benchmarks.common import Figure, ms, timed
+from mansoc import experiment
+from mansoc.domain.conditioning import migrate
+from mansoc.domain.grasp import GraspObject
+from mansoc.domain.objects import Cylinder
+from mansoc.domain.task import Task
+
+__all__ = ["conditioning_speed", "object_scaling"]
+
+PAPER_S = {"fig9_two_fingers_3d": 5.4, "fig10_four_fingers": 18.6}  # VAX 11/750 CPU time
+
+
+def _scipy_time_to(exp: experiment.Experiment, method: str, target: float) -> tuple[float, float]:
+    """Seconds until ``method`` first reaches ``target`` (inf if never) and its best error."""
+    cs0 = exp.contacts
+    free = np.array([not c.fixed for c in exp.config.contacts])
+    x0 = np.concatenate([cs0.u[free], cs0.v[free]])
+    n = int(free.sum())
+    best = [math.inf]
+    reached = [math.inf]
+    t0 = time.perf_counter()
+
+    def error(x: np.ndarray) -> float:
+        u, v = cs0.u.copy(), cs0.v.copy()
+        u[free], v[free] = x[:n], x[n:]
+        u, v = cs0.obj.surface.clamp(u, v)
+        e = cs0.moved(u, v).evaluate(exp.task).error
+        best[0] = min(best[0], e)
+        if e <= target and reached[0] == math.inf:
+            reached[0] = time.perf_counter() - t0
+        return e
+
+    opts = {"maxiter": 2000} if method == "Nelder-Mead" else {"maxiter": 500}
+    minimize(error, x0, method=method, options=opts)
+    return reached[0], best[0]
+
+
+def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
+    out: list[Figure] = []
+    for name, paper in PAPER_S.items():
+        exp = experiment.load(root / "configs" / f"{name}.yaml", progress=False)
+        experiment.condition(exp)  # warm-up (and the workspace cache)
+        final: list[float] = []
+
+        def once(e: experiment.Experiment = exp, store: list[float] = final) -> None:
+            _, cs = experiment.condition(e)
+            store.append(cs.evaluate(e.task).error)
+
+        times = timed(once, repeats)
+        med = statistics.median(times)
+        target = max(max(final), exp.config.conditioning.tolerance)
+        fig10 = name == "fig10_four_fingers"
+        out.append(
+            Figure(
+                "conditioning",
+                f"{name}: Conditioning agent to convergence (error {max(final):.2g})",
+                ms(times),
+                f"paper {paper} s (VAX 11/750)",
+                f"{paper / med:.0f}x faster",
+                "< 50 ms median" if fig10 else "-",
+                med < 0.05 if fig10 else None,
+            )
+        )
+        for method in ("L-BFGS-B", "Nelder-Mead"):
+            t, best = _scipy_time_to(exp, method, target)
+            reached = math.isfinite(t)
+            out.append(
+                Figure(
+                    "conditioning",
+                    f"{name}: scipy {method} to error <= {target:.2g}",
+                    f"{1e3 * t:.3g} ms" if reached else f"not reached (best {best:.3g})",
+                    "Conditioning agent",
+                    (f"agent {t / med:.1f}x faster" if t >= med else f"scipy {med / t:.0f}x faster")
+                    if reached
+                    else "agent only",
+                    ">= 3x slower than the agent",
+                    (t / med >= 3) if reached else True,
+                )
+            )
+    return out
+
+
+def object_scaling(repeats: int = 30) -> list[Figure]:
+    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+    task = Task.uniform(1.0)
+    rng = np.random.default_rng(7)
+    ks = [2, 4, 8, 16, 32]
+    meds = []
+    for k in ks:
+        cs = obj.contacts(rng.uniform(-math.pi, math.pi, k), rng.uniform(-0.05, 0.05, k))
+        free = [True] * k
+        times = timed(lambda c=cs, f=free: migrate(c, task, f, max_step=0.01), repeats)
+        meds.append(statistics.median(times))
+    slope = float(np.polyfit(np.log(ks), np.log(meds), 1)[0])
+    rows = ", ".join(f"{k}: {1e3 * t:.2f} ms" for k, t in zip(ks, meds, strict=True))
+    return [
+        Figure(
+            "scaling",
+            f"Object Prerogative iteration, k contacts ({rows})",
+            f"exponent {slope:.2f}",
+            "k = 2",
+            f"{meds[-1] / meds[0]:.1f}x for 16x the contacts",
+            "exponent <= 1",
+            slope <= 1.0,
+        )
+    ]

@@ -1,0 +1,127 @@
+"""The bus and the recorder.
+
+Bus: a ``status`` command to the real hand proxy process over zenoh on loopback (validation,
+execution, JSON both ways) against a raw zenoh ping-pong with an echo queryable in another
+process on the same loopback, in the same run; and the hand proxy's state-stream rate as a
+subscriber sees it. Recorder: sustained JSON messages per second into an MCAP file, and fig10 run
+with the journal (MCAP, scene) against the same conditioning with nothing recorded.
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+from benchmarks.common import Figure, ms, timed
+from mansoc import experiment
+from mansoc.io.bus import BusConfig, Keys, open_session, request_json
+from mansoc.io.hardware import spawn_proxies, stop_processes
+from mansoc.io.recorder import Recorder
+
+__all__ = ["bus_round_trip", "recorder_cost"]
+
+_ECHO = textwrap.dedent(
+    """
+    import sys, threading, zenoh
+    from mansoc.io.bus import BusConfig, open_session
+    s = open_session(BusConfig(connect=(sys.argv[1],)))
+    q = s.declare_queryable("bench/echo", lambda query: query.reply("bench/echo", b"{}"))
+    threading.Event().wait()
+    """
+)
+
+
+def _wait_for(session: object, key: str, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            request_json(session, key, {"op": "status"}, timeout=1.0)  # type: ignore[arg-type]
+            return
+        except Exception:
+            time.sleep(0.1)
+    raise RuntimeError(f"{key}: no reply within {timeout} s")
+
+
+def bus_round_trip(n: int = 500) -> list[Figure]:
+    config = BusConfig.loopback(prefix="bench")
+    endpoint = config.listen[0]
+    session = open_session(config)
+    keys = Keys("bench")
+    with tempfile.TemporaryDirectory() as tmp:
+        procs = spawn_proxies(endpoint, "bench", Path(tmp), devices=("hand",))
+        echo = subprocess.Popen(
+            [sys.executable, "-c", _ECHO, endpoint],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            _wait_for(session, keys.hw("hand", "cmd"))
+            _wait_for(session, "bench/echo")
+            cmd = keys.hw("hand", "cmd")
+            proxy: list[float] = []
+            raw: list[float] = []
+            for _ in range(n):  # interleaved, so both see the same machine
+                proxy += timed(lambda: request_json(session, cmd, {"op": "status"}), 1)
+                raw += timed(lambda: request_json(session, "bench/echo", {"op": "ping"}), 1)
+            states: list[float] = []
+            sub = session.declare_subscriber(
+                keys.hw("hand", "state"), lambda _s: states.append(time.perf_counter())
+            )
+            time.sleep(2.0)
+            sub.undeclare()
+        finally:
+            stop_processes([*procs, echo])
+            session.close()
+    ratio = statistics.median(proxy) / statistics.median(raw)
+    rate = (len(states) - 1) / (states[-1] - states[0]) if len(states) > 1 else 0.0
+    return [
+        Figure(
+            "bus",
+            "hand proxy status command, round trip (loopback, other process)",
+            ms(proxy),
+            f"raw zenoh ping-pong {ms(raw)}",
+            f"{ratio:.2f}x",
+            "<= 2x raw",
+            ratio <= 2.0,
+        ),
+        Figure("bus", "hand proxy state stream, as received", f"{rate:.0f} messages/s"),
+    ]
+
+
+def recorder_cost(root: Path, messages: int = 20000, repeats: int = 3) -> list[Figure]:
+    payload = {"t": 0.0, "value": {"x": [0.1] * 12, "name": "c_index"}}
+    schema = {"type": "object"}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        with Recorder(Path(tmp) / "bench.mcap") as rec:
+            for i in range(messages):
+                rec.write_json("/bench", "bench", schema, {**payload, "t": float(i)})
+        rate = messages / (time.perf_counter() - t0)
+        exp = experiment.load(root / "configs" / "fig10_four_fingers.yaml", progress=False)
+        experiment.condition(exp)  # warm
+        off = timed(lambda: experiment.condition(exp), repeats)
+        on: list[float] = []
+        for k in range(repeats):
+            r = experiment.run(
+                exp, Path(tmp) / f"on{k}", experiment.RunOptions(hardware="none", figure=False)
+            )
+            on.append(float(r.summary["conditioning_s"]))
+    slower = statistics.median(on) / statistics.median(off) - 1
+    return [
+        Figure("logging", "recorder, sustained JSON messages into MCAP", f"{rate:.0f} messages/s"),
+        Figure(
+            "logging",
+            "fig10 conditioning with the journal (MCAP + scene) on",
+            ms(on),
+            f"nothing recorded {ms(off)}",
+            f"{100 * slower:+.0f}%",
+            "<= +15%",
+            slower <= 0.15,
+        ),
+    ]
