@@ -157,12 +157,17 @@ def compliance_error(
     """
     forces = cs.obj.contact_model.forces(cs.frame)  # (k, m, 3)
     w = cs.wrenches.copy()
-    for i, cap in enumerate(finger_capacity):
-        if cap is None:
-            continue
-        jjt, weight, reach = cap
-        f = forces[i]
+    rows = [i for i, cap in enumerate(finger_capacity) if cap is not None]
+    if rows:
+        caps = [finger_capacity[i] for i in rows]
+        jjt = np.array([c[0] for c in caps if c is not None])
+        factor = np.array([c[1] / c[2] for c in caps if c is not None])
+        f = forces[rows]
         unit = f / np.linalg.norm(f, axis=-1, keepdims=True)
-        scale = weight * ellipsoid_radius(jjt, unit) / reach
-        w[i] = w[i] * scale[None, :]
+        # The velocity ellipsoid's radius along each column, all fingers at once.
+        lam, vec = np.linalg.eigh(jjt)
+        lam = np.maximum(lam, 1e-16)
+        proj = np.einsum("kmi,kij->kmj", unit, vec)
+        radius = 1.0 / np.sqrt(np.sum(proj**2 / lam[:, None, :], axis=-1))
+        w[rows] = w[rows] * (factor[:, None] * radius)[:, None, :]
     return evaluate_task(w, task).error

@@ -202,6 +202,31 @@ class FingerModel:
         return tip, jac
 
     # -- inverse kinematics -------------------------------------------------------------------
+    def refine_many(
+        self, targets: ArrayLike, seeds: ArrayLike, *, steps: int = 8, tol: float = 1e-7
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`refine` for ``N`` targets ``(N, 3)`` from seeds ``(N, 4)`` at once.
+
+        Returns the joints ``(N, 4)`` and residuals ``(N,)``; a row stops once within ``tol``,
+        exactly as the one-target version does.
+        """
+        goal = np.asarray(targets, dtype=float).reshape(-1, 3)
+        theta = self.clip(np.asarray(seeds, dtype=float).reshape(-1, 4))
+        err = goal - self.fk(theta)
+        damping = 1e-10 * np.eye(3)
+        for _ in range(steps):
+            active = np.linalg.norm(err, axis=1) >= tol
+            if not active.any():
+                break
+            th = theta[active]
+            j = self.jacobian(th)
+            jt = np.swapaxes(j, -1, -2)
+            delta = (jt @ np.linalg.solve(j @ jt + damping, err[active][..., None]))[..., 0]
+            th = self.clip(th + delta)
+            theta[active] = th
+            err[active] = goal[active] - self.fk(th)
+        return theta, np.linalg.norm(err, axis=1)
+
     def refine(
         self, target: ArrayLike, seed: ArrayLike, *, steps: int = 8, tol: float = 1e-7
     ) -> IKResult:

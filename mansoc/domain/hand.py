@@ -9,7 +9,7 @@ contact: does the assigned finger reach it, with which joints, and how well cond
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,24 +111,60 @@ class Hand:
         With ``surface`` (the real object), a posture whose links would pass through the object
         does not count as reaching (``collides``).
         """
+        return self.reach_many(name, [hand_frame], as_vector(point_o)[None, :], surface)[0]
+
+    def reach_many(
+        self,
+        name: str,
+        hand_frames: Sequence[Transform],
+        points_o: ArrayLike,
+        surface: Surface | None = None,
+    ) -> list[FingerReach]:
+        """:meth:`reach` for ``N`` (hand frame, object-frame point) pairs at once — the Hand
+        Prerogative's virtual displacements, all scored in one vectorised pass."""
         spec = self.model.finger(name)
-        target = self.to_finger(name, hand_frame, point_o)
-        sol = self.workspaces[name].solve(spec.model, target)
-        collides = (
-            sol.reachable
-            and surface is not None
-            and self.link_clearance(name, hand_frame, sol.joints, surface) < 0
-        )
-        reachable = sol.reachable and not collides
-        return FingerReach(
-            name,
-            reachable,
-            sol.joints,
-            sol.index if reachable else 0.0,
-            sol.residual,
-            target,
-            collides,
-        )
+        points = np.asarray(points_o, dtype=float).reshape(-1, 3)
+        to_object = [frame @ spec.mount for frame in hand_frames]
+        targets = np.array(
+            [t.inverse().apply(p) for t, p in zip(to_object, points, strict=True)]
+        ).reshape(-1, 3)
+        sols = self.workspaces[name].solve_many(spec.model, targets)
+        collides = np.zeros(len(sols), dtype=bool)
+        hits = [i for i, sol in enumerate(sols) if sol.reachable]
+        if surface is not None and hits:
+            joints = np.array([sols[i].joints for i in hits])
+            rot = np.array([to_object[i].rotation for i in hits])
+            shift = np.array([to_object[i].translation for i in hits])
+            pts = np.einsum("nij,nkj->nki", rot, spec.model.joint_points(joints))
+            clearance = self._clearance(pts + shift[:, None, :], surface)
+            collides[hits] = clearance < 0
+        return [
+            FingerReach(
+                name,
+                sol.reachable and not bool(collides[i]),
+                sol.joints,
+                sol.index if sol.reachable and not collides[i] else 0.0,
+                sol.residual,
+                targets[i],
+                bool(collides[i]),
+            )
+            for i, sol in enumerate(sols)
+        ]
+
+    @staticmethod
+    def _clearance(points: FloatArray, surface: Surface) -> FloatArray:
+        """Smallest signed distance of each finger's links ``(N, 5, 3)`` to ``surface``.
+
+        The links are sampled along their length; the last fifth of the distal link, which
+        meets the contact, is left out.
+        """
+        t = np.linspace(0.0, 1.0, 7)[None, None, :, None]
+        start, end = points[:, :-1, None, :], points[:, 1:, None, :]
+        reach = np.ones((1, points.shape[1] - 1, 1, 1))
+        reach[:, -1] = 0.8
+        samples = start + (reach * t) * (end - start)
+        d = surface.signed_distance(samples.reshape(-1, 3)).reshape(len(points), -1)
+        return np.asarray(d.min(axis=1), dtype=float)
 
     def link_clearance(
         self, name: str, hand_frame: Transform, joints: ArrayLike, surface: Surface
@@ -139,12 +175,7 @@ class Hand:
         meets the contact, is left out.
         """
         pts = self.finger_points(name, hand_frame, joints)
-        t = np.linspace(0.0, 1.0, 7)[None, :, None]
-        start, end = pts[:-1, None, :], pts[1:, None, :]
-        reach = np.ones((len(pts) - 1, 1, 1))
-        reach[-1] = 0.8
-        samples = start + (reach * t) * (end - start)
-        return float(surface.signed_distance(samples.reshape(-1, 3)).min())
+        return float(self._clearance(pts[None], surface)[0])
 
     def index_field(self, name: str, hand_frame: Transform, point_o: ArrayLike) -> float:
         """The interpolated workspace index at an object-frame point (0 when unreachable)."""

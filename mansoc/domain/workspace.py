@@ -20,10 +20,12 @@ index reported for it is the exact weighted index at the refined joints.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -257,6 +259,60 @@ class WorkspaceModel:
         order = np.lexsort((-self.index[tuple(idx.T)], np.round(dist / self.bin_size, 3)))
         i, j, k = idx[order[0]]
         return np.array(self.joints[i, j, k], dtype=float)
+
+    @cached_property
+    def _offsets(self) -> NDArray[np.intp]:
+        # The nearest bin and its 26 neighbours, in the row-major order of a block scan.
+        return np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=np.intp)
+
+    @cached_property
+    def _max_index(self) -> float:
+        return max(float(self.index.max()), 1e-300)
+
+    def seeds(self, points: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """:meth:`seed` for points ``(N, 3)``: joints ``(N, 4)`` and which points have one."""
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        shape = np.array(self.shape)
+        idx = np.rint((p - self.origin) / self.bin_size).astype(np.intp)[:, None, :]
+        idx = idx + self._offsets[None]
+        valid = np.all((idx >= 0) & (idx < shape), axis=-1)
+        idx = np.clip(idx, 0, shape - 1)
+        values = self.index[idx[..., 0], idx[..., 1], idx[..., 2]]
+        valid &= values > 0
+        dist = np.linalg.norm(self.origin + idx * self.bin_size - p[:, None, :], axis=-1)
+        # Closest bin first, ties broken by the larger index (as seed's lexsort does).
+        key = np.round(dist / self.bin_size, 3) * 1e4 - values / self._max_index
+        key[~valid] = np.inf
+        best = np.argmin(key, axis=1)
+        rows = np.arange(len(p))
+        ok = np.isfinite(key[rows, best])
+        chosen = idx[rows, best]
+        joints = np.asarray(self.joints[chosen[:, 0], chosen[:, 1], chosen[:, 2]], dtype=float)
+        joints[~ok] = np.nan
+        return joints, ok
+
+    def solve_many(
+        self, finger: FingerModel, points: ArrayLike, *, tol: float = 1e-6
+    ) -> list[FingerSolution]:
+        """:meth:`solve` for points ``(N, 3)`` at once."""
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        seeds, ok = self.seeds(p)
+        joints = np.full((len(p), 4), np.nan)
+        residual = np.full(len(p), math.inf)
+        index = np.zeros(len(p))
+        if ok.any():
+            joints[ok], residual[ok] = finger.refine_many(p[ok], seeds[ok], tol=tol * 0.1)
+            index[ok] = finger.weighted_index(joints[ok])
+        reachable = ok & (residual <= tol) & (index > 0)
+        return [
+            FingerSolution(
+                bool(reachable[i]),
+                joints[i],
+                float(index[i]) if reachable[i] else 0.0,
+                float(residual[i]),
+            )
+            for i in range(len(p))
+        ]
 
     def solve(self, finger: FingerModel, point: ArrayLike, *, tol: float = 1e-6) -> FingerSolution:
         """Joints placing the fingertip at ``point``: stored solution + Newton refinement."""

@@ -73,3 +73,34 @@ def test_a_posture_through_the_object_does_not_reach(hand: Hand) -> None:
     assert through.collides  # ...but only through the object
     assert not through.reachable
     assert through.index == 0.0
+
+
+def test_reach_many_agrees_with_one_at_a_time(hand: Hand, workspace: WorkspaceModel) -> None:
+    """The vectorised pass the Hand Prerogative scores its displacements with gives, point for
+    point, what the one-target path (seed lookup, Newton steps, link clearance) gives."""
+    from mansoc.domain.objects import Cylinder
+
+    rng = np.random.default_rng(3)
+    cyl = Cylinder(0.0508)
+    base = Transform.from_xyz_rpy((-0.085, -0.135, 0.0), (90, 0, 90), degrees=True)
+    n = 200
+    frames = [base.displaced(rng.normal(0, [0.01] * 3 + [0.1] * 3)) for _ in range(n)]
+    u = np.radians(rng.uniform(40, 160, n))  # the index finger's side of the cylinder
+    points = np.stack([0.0538 * np.cos(u), 0.0538 * np.sin(u), rng.uniform(0.0, 0.06, n)], 1)
+    finger = hand.model.finger("index")
+    many = hand.reach_many("index", frames, points, cyl)
+    assert sum(r.reachable for r in many) >= 30
+    assert sum(r.collides for r in many) >= 3
+    for frame, p, r in zip(frames, points, many, strict=True):
+        target = (frame @ finger.mount).inverse().apply(p)
+        one = workspace.solve(finger.model, target)
+        collides = one.reachable and hand.link_clearance("index", frame, one.joints, cyl) < 0
+        assert r.collides == collides
+        assert r.reachable == (one.reachable and not collides)
+        if one.reachable:
+            np.testing.assert_allclose(r.joints, one.joints, atol=1e-12)
+            assert r.residual == pytest.approx(one.residual, abs=1e-12)
+        if r.reachable:
+            assert r.index == pytest.approx(one.index, rel=1e-12)
+        else:
+            assert r.index == 0.0

@@ -8,6 +8,7 @@ system — which the Object and Hand Prerogatives consult when they weigh hypoth
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,13 @@ from mansoc.domain.hand import FingerReach, Hand
 from mansoc.domain.task import Task
 from mansoc.society.state import ContactsState, ContactState
 
-__all__ = ["ConditioningModels", "contacts_state", "finger_capacities", "reach_all"]
+__all__ = [
+    "ConditioningModels",
+    "contacts_state",
+    "finger_capacities",
+    "reach_all",
+    "reach_all_frames",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -76,6 +83,24 @@ def reach_all(
     return out
 
 
+def reach_all_frames(
+    models: ConditioningModels, frames: Sequence[Transform], cs: ContactSystem
+) -> list[dict[int, FingerReach]]:
+    """:func:`reach_all` for several hand frames at once (one vectorised pass per finger)."""
+    hand = models.hand
+    out: list[dict[int, FingerReach]] = [{} for _ in frames]
+    if hand is None or not frames:
+        return out
+    targets = cs.frame.p - models.clearance * cs.frame.n
+    for i, finger in enumerate(models.fingers):
+        if finger is None:
+            continue
+        points = np.repeat(targets[i][None, :], len(frames), axis=0)
+        for k, r in enumerate(hand.reach_many(finger, frames, points, models.obj.surface)):
+            out[k][i] = r
+    return out
+
+
 def finger_capacities(
     models: ConditioningModels, frame: Transform, reaches: dict[int, FingerReach]
 ) -> list[tuple[FloatArray, float, float] | None]:
@@ -87,7 +112,7 @@ def finger_capacities(
     for i, r in reaches.items():
         spec = hand.model.finger(r.finger)
         rot = (frame @ spec.mount).rotation
-        j = spec.model.jacobian(r.joints)
+        _, j = spec.model.tip_and_jacobian(r.joints)
         out[i] = (
             rot @ (j @ j.T) @ rot.T,
             float(spec.model.joint_limit_weight(r.joints)),

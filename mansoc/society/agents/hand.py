@@ -21,8 +21,14 @@ from typing import Literal
 from mansoc.domain.conditioning import compliance_error, hand_displacements
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.hand import FingerReach
 from mansoc.society.agent import Agent
-from mansoc.society.agents.context import ConditioningModels, finger_capacities, reach_all
+from mansoc.society.agents.context import (
+    ConditioningModels,
+    finger_capacities,
+    reach_all,
+    reach_all_frames,
+)
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import HandFrameState, HandScoreState
@@ -81,7 +87,11 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     def score(self, frame: Transform, cs: ContactSystem, phase: Phase) -> float | None:
         """Higher is better; ``None`` when a finger cannot reach its contact."""
-        reaches = reach_all(self.models, frame, cs)
+        return self._score(frame, reach_all(self.models, frame, cs), cs, phase)
+
+    def _score(
+        self, frame: Transform, reaches: dict[int, FingerReach], cs: ContactSystem, phase: Phase
+    ) -> float | None:
         if not all(r.reachable for r in reaches.values()):
             return None
         if phase == "prepare":
@@ -95,13 +105,15 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         base = float("-inf") if current is None else current
         while True:
             best: tuple[float, str, Transform] | None = None
-            for label, candidate in hand_displacements(
-                self.frame, self.translation_step, self.rotation_step
-            ):
-                await self.scheduler.checkpoint("conditioning")
-                s = self.score(candidate, cs, request.phase)
+            moves = hand_displacements(self.frame, self.translation_step, self.rotation_step)
+            await self.scheduler.checkpoint("conditioning")
+            frames = [candidate for _, candidate in moves]
+            reaches = reach_all_frames(self.models, frames, cs)
+            for (label, candidate), reach in zip(moves, reaches, strict=True):
+                s = self._score(candidate, reach, cs, request.phase)
                 if s is not None and s > base + 1e-15 and (best is None or s > best[0]):
                     best = (s, label, candidate)
+            await self.scheduler.checkpoint("conditioning")
             if best is not None:
                 self.frame = best[2]
                 self._write_frame(request.iteration, best[1])
