@@ -9,6 +9,7 @@ Further sinks (the bus bridge, the live view) subscribe with :meth:`Journal.subs
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any, Literal
@@ -51,6 +52,7 @@ def entry_payload(entry: Entry, t0: float) -> dict[str, Any]:
     }
 
 
+@functools.cache
 def _entry_schema(key: str) -> dict[str, Any]:
     value = KEYS[key].model_json_schema()
     return {

@@ -28,7 +28,7 @@ from mansoc.society.state import (
     RegraspState,
 )
 
-__all__ = ["SceneBuilder"]
+__all__ = ["SceneBuilder", "align_quaternion"]
 
 _INFINITE_DRAW_LENGTH = 0.3
 _CONE_HEIGHT = 0.02
@@ -53,15 +53,23 @@ def _q(xyzw: ArrayLike) -> fm.Quaternion:
 
 def _align(axis: ArrayLike, direction: ArrayLike) -> fm.Quaternion:
     """The rotation taking ``axis`` onto ``direction``."""
+    return _q(align_quaternion(axis, direction))
+
+
+def align_quaternion(axis: ArrayLike, direction: ArrayLike) -> np.ndarray:
+    """The unit quaternion (x, y, z, w) of the shortest rotation taking ``axis`` onto
+    ``direction``."""
     a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
     d = np.asarray(direction, dtype=float)
     d = d / np.linalg.norm(d)
     if np.allclose(a, -d):
         perp = np.array([0.0, 1.0, 0.0]) if abs(a[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
         rot = Rotation.from_rotvec(math.pi * np.cross(a, perp) / np.linalg.norm(np.cross(a, perp)))
-    else:
-        rot, _ = Rotation.align_vectors([d], [a])
-    return _q(rot.as_quat())
+        return np.asarray(rot.as_quat(), dtype=float)
+    # The half-way quaternion: (a × d, 1 + a·d), normalised (a scene is drawn per write).
+    q = np.append(np.cross(a, d), 1.0 + float(a @ d))
+    return np.asarray(q / np.linalg.norm(q), dtype=float)
 
 
 def _pose(position: ArrayLike, orientation: fm.Quaternion | None = None) -> fm.Pose:
