@@ -374,7 +374,10 @@ def _field_path(loc: tuple[int | str, ...]) -> str:
         elif item in ("cylinder", "sphere") and parts:
             continue  # discriminated-union tag, not a user-visible field
         else:
-            parts.append(("." if parts else "") + str(item))
+            name = str(item)
+            if not name.isprintable() or not name or any(c in name for c in " .[]"):
+                name = repr(name)  # an odd key still names itself on one line
+            parts.append(("." if parts else "") + name)
     return "".join(parts) or "(top level)"
 
 

@@ -1,9 +1,13 @@
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 
 import pytest
+import yaml
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
 
 from mansoc.config import ExperimentConfig, hand_model_path, load_experiment
 from mansoc.errors import ConfigError
@@ -155,3 +159,81 @@ def test_schema_is_json_schema() -> None:
     schema = ExperimentConfig.model_json_schema()
     assert schema["additionalProperties"] is False
     assert {"name", "object", "contacts"} <= set(schema["required"])
+
+
+# -- property-based fuzzing of the loader -----------------------------------------------------
+_leaf = (
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**6), 10**6)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=12)
+)
+_value = st.recursive(
+    _leaf,
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
+
+
+def _paths(node: object, prefix: tuple[object, ...] = ()) -> list[tuple[object, ...]]:
+    """Every path to a node of a parsed YAML document (mappings and lists)."""
+    out = [prefix] if prefix else []
+    if isinstance(node, dict):
+        for k, v in node.items():
+            out += _paths(v, (*prefix, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            out += _paths(v, (*prefix, i))
+    return out
+
+
+_FIG10 = yaml.safe_load((CONFIGS / "fig10_four_fingers.yaml").read_text())
+_FIG10["hand"]["model"] = str(hand_model_path("utah_mit"))  # loadable from a temporary directory
+_PATHS = _paths(_FIG10)
+
+
+def _outcome(path: Path) -> str:
+    """'ok' or 'refused'; any other exception escapes and fails the test."""
+    try:
+        load_experiment(path)
+    except ConfigError as exc:
+        message = str(exc)
+    else:
+        return "ok"
+    assert message.strip()
+    assert "\n" not in message  # one line
+    return "refused"
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.binary(max_size=400) | st.text(max_size=400).map(str.encode))
+def test_any_bytes_are_refused_or_loaded(tmp_path: Path, data: bytes) -> None:
+    _outcome(write(tmp_path, data, "fuzz.yaml"))
+
+
+@settings(
+    max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(where=st.sampled_from(_PATHS), value=_value)
+@example(where=("contacts", 1, "start"), value={"\n": None})  # a key that is a line break
+def test_a_mutated_field_is_refused_or_loaded(
+    tmp_path: Path, where: tuple[object, ...], value: object
+) -> None:
+    doc = copy.deepcopy(_FIG10)
+    node = doc
+    for key in where[:-1]:
+        node = node[key]  # type: ignore[index]
+    node[where[-1]] = value  # type: ignore[index]
+    path = write(tmp_path, yaml.safe_dump(doc), "mutated.yaml")
+    if _outcome(path) == "ok":
+        cfg = load_experiment(path)
+        assert math.isfinite(cfg.object.radius)
+        assert cfg.object.radius > 0
+        assert all(
+            x is None or math.isfinite(x) for c in cfg.contacts for x in (c.start.u_deg, c.start.v)
+        )
