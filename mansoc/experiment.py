@@ -39,7 +39,7 @@ from mansoc.domain.partition import holding_subsets
 from mansoc.domain.task import Task
 from mansoc.domain.workspace import WorkspaceModel
 from mansoc.domain.workspace_cache import load_or_build
-from mansoc.errors import ConfigError
+from mansoc.errors import ConfigError, MansocError
 from mansoc.io.bridge import BusBridge
 from mansoc.io.bus import AsyncBus, BusConfig, BusError, free_port
 from mansoc.io.execution import Placement, QueueHandPort, execute_grasp, val_for_hand_frame
@@ -309,6 +309,10 @@ def condition(exp: Experiment) -> tuple[ConditioningOutcome, ContactSystem]:
     return out[0], cond.object.cs
 
 
+class SafeHalt(MansocError):
+    """The run was halted safely (a hardware fault): every agent stops, nothing more is sent."""
+
+
 async def _society(
     exp: Experiment,
     journal: Journal,
@@ -367,6 +371,9 @@ async def _society(
         async def halt() -> None:
             await scheduler.attention("halt")
             journal.log("warning", "halt", f"safe halt, no further commands: {state.aborted}")
+            # Ends the society: an agent waiting for an attention it will never get again
+            # (Actuation, preempted) would otherwise wait for ever.
+            raise SafeHalt(state.aborted or "halted")
 
         helpers.append(("halt", halt()))
 

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import random
 import signal
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -23,58 +21,11 @@ from mcap.reader import make_reader
 from mansoc.io.bus import BusConfig, free_port, open_session, request_json
 from mansoc.io.replay import read_run, story
 from tests.conftest import CONFIGS, slow_fig10
+from tests.io.processes import mansoc, no_process_left_behind, proxies_of, stop
+
+_ = no_process_left_behind  # autouse here too
 
 pytestmark = pytest.mark.usefixtures("workspace")  # the workspace cache is warm
-
-
-def _env(cache: Path) -> dict[str, str]:
-    return {**os.environ, "MANSOC_CACHE_DIR": str(cache)}
-
-
-_SPAWNED: list[subprocess.Popen[str]] = []
-
-
-def mansoc(*args: str, cache: Path, **kw: Any) -> subprocess.Popen[str]:
-    p = subprocess.Popen(
-        [sys.executable, "-m", "mansoc.cli", *args],
-        env=_env(cache),
-        text=True,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        **kw,
-    )
-    _SPAWNED.append(p)
-    return p
-
-
-@pytest.fixture(autouse=True)
-def _no_process_left_behind() -> Iterator[None]:
-    """Whatever a test spawned is gone after it, even when the test failed half-way."""
-    yield
-    while _SPAWNED:
-        p = _SPAWNED.pop()
-        if p.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(p.pid, signal.SIGCONT)
-            p.kill()
-        p.communicate(timeout=10)
-
-
-def _stop(*procs: subprocess.Popen[str]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.kill()
-        p.communicate(timeout=10)
-
-
-def _proxies_of(port: int) -> list[int]:
-    out = subprocess.run(
-        ["pgrep", "-f", f"mansoc.cli proxy .*127.0.0.1:{port}"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    return [int(x) for x in out.stdout.split()]
 
 
 @pytest.fixture
@@ -160,7 +111,7 @@ def test_embedded_run_executes_the_grasp_and_is_watched_live(
     } <= topics
     arm_cmd = log.topic("/hw/arm/cmd")[0].data
     assert arm_cmd["val"].splitlines()[1].startswith("SET grasp = TRANS(")
-    assert _proxies_of(port) == []  # the embedded proxies were stopped
+    assert proxies_of(port) == []  # the embedded proxies were stopped
 
 
 def _kill_mid_run(
@@ -211,7 +162,7 @@ def test_a_proxy_dying_mid_run_aborts_within_a_second(
     finally:
         if how == signal.SIGSTOP:
             os.kill(proxies[1].pid, signal.SIGKILL)
-        _stop(*proxies)
+        stop(*proxies)
     assert run.returncode == 3, stderr
     assert "aborted" in stderr
     s = json.loads((out / "summary.json").read_text())
@@ -463,15 +414,15 @@ def test_embedded_proxies_do_not_outlive_a_killed_runtime(cache_dir: Path, tmp_p
         cache=cache_dir,
     )
     deadline = time.monotonic() + 30
-    while len(_proxies_of(port)) < 2:
+    while len(proxies_of(port)) < 2:
         assert time.monotonic() < deadline, "the proxies never started"
         time.sleep(0.1)
     time.sleep(1.0)
     run.kill()
     run.communicate(timeout=10)
     deadline = time.monotonic() + 5
-    while _proxies_of(port):
-        assert time.monotonic() < deadline, f"proxies left running: {_proxies_of(port)}"
+    while proxies_of(port):
+        assert time.monotonic() < deadline, f"proxies left running: {proxies_of(port)}"
         time.sleep(0.1)
 
 

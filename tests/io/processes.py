@@ -1,0 +1,66 @@
+"""Real processes for integration tests: ``mansoc`` subprocesses that never outlive a test."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+__all__ = ["mansoc", "no_process_left_behind", "proxies_of", "stop"]
+
+_SPAWNED: list[subprocess.Popen[str]] = []
+
+
+def _env(cache: Path) -> dict[str, str]:
+    return {**os.environ, "MANSOC_CACHE_DIR": str(cache)}
+
+
+def mansoc(*args: str, cache: Path, **kw: Any) -> subprocess.Popen[str]:
+    p = subprocess.Popen(
+        [sys.executable, "-m", "mansoc.cli", *args],
+        env=_env(cache),
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        **kw,
+    )
+    _SPAWNED.append(p)
+    return p
+
+
+@pytest.fixture(autouse=True)
+def no_process_left_behind() -> Iterator[None]:
+    """Whatever a test spawned is gone after it, even when the test failed half-way."""
+    yield
+    while _SPAWNED:
+        p = _SPAWNED.pop()
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(p.pid, signal.SIGCONT)
+            p.kill()
+        p.communicate(timeout=10)
+
+
+def stop(*procs: subprocess.Popen[str]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.communicate(timeout=10)
+
+
+def proxies_of(port: int, device: str = ".*") -> list[int]:
+    """PIDs of proxy processes (any, or one device) connected to loopback ``port``."""
+    out = subprocess.run(
+        ["pgrep", "-f", f"mansoc.cli proxy {device} .*127.0.0.1:{port}"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    return [int(x) for x in out.stdout.split()]

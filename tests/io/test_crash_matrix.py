@@ -1,0 +1,117 @@
+"""The crash matrix: SIGKILL the runtime, the arm proxy or the hand proxy, during conditioning,
+execution or actuation, with real processes on loopback zenoh.
+
+Whatever dies, the MCAP file is readable (recovered when the runtime itself was killed), no
+proxy is left running, and the summary, when there is one, tells what happened: a dead proxy
+ends the run ``aborted`` naming it (exit code 3); a killed runtime leaves no summary claiming
+anything.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mansoc.io.bus import BusConfig, free_port, open_session
+from mansoc.io.replay import read_run, recover, story
+from tests.conftest import CONFIGS
+from tests.io.processes import mansoc, no_process_left_behind, proxies_of
+
+_ = no_process_left_behind
+
+pytestmark = pytest.mark.usefixtures("workspace")
+
+# What to wait for on the bus before the kill: the society at work in each stage of the run.
+STAGES = {
+    "conditioning": "mansoc/run/*/bb/hand_score",
+    "execution": "mansoc/run/*/attention",
+    "actuation": "mansoc/run/*/bb/equilibrium",
+}
+
+
+def _config(tmp_path: Path, stage: str) -> Path:
+    cfg = yaml.safe_load((CONFIGS / "hold.yaml").read_text())
+    cfg["hardware"] = "embedded"
+    cfg["actuation"]["steps"] = 5000  # long enough to be killed in
+    if stage == "conditioning":  # small steps: conditioning lasts long enough to be killed in
+        cfg["conditioning"].update(
+            {"object_step": 0.0005, "hand_step": 0.0004, "min_hand_step": 0.00001}
+        )
+    path = tmp_path / "crash.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def _wait_for_stage(ep: str, stage: str) -> None:
+    watcher = open_session(BusConfig(connect=(ep,)))
+    reached = threading.Event()
+
+    def seen(sample: object) -> None:
+        if stage != "execution" or b'"to":"execution"' in sample.payload.to_bytes():
+            reached.set()
+
+    sub = watcher.declare_subscriber(STAGES[stage], seen)
+    try:
+        assert reached.wait(90), f"the run never reached {stage}"
+    finally:
+        sub.undeclare()
+        watcher.close()
+
+
+@pytest.mark.parametrize("stage", ["conditioning", "execution", "actuation"])
+@pytest.mark.parametrize("victim", ["runtime", "arm", "hand"])
+def test_sigkill(cache_dir: Path, tmp_path: Path, victim: str, stage: str) -> None:
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    out = tmp_path / "run"
+    run = mansoc(
+        "run", str(_config(tmp_path, stage)), "--out", str(out), "-q", "--no-figure",
+        "--listen", ep, cache=cache_dir,
+    )  # fmt: skip
+    _wait_for_stage(ep, stage)
+    if stage == "execution":
+        time.sleep(0.2)  # the hand is moving
+    assert run.poll() is None, "the run ended before the fault"
+    if victim == "runtime":
+        run.kill()
+    else:
+        pids = proxies_of(port, victim)
+        assert len(pids) == 1
+        os.kill(pids[0], signal.SIGKILL)
+    _, stderr = run.communicate(timeout=60)
+    deadline = time.monotonic() + 10
+    while proxies_of(port):  # no proxy outlives the run, whoever died
+        assert time.monotonic() < deadline, f"proxies left running: {proxies_of(port)}"
+        time.sleep(0.1)
+    summary = out / "summary.json"
+    if victim == "runtime":
+        assert run.returncode == -signal.SIGKILL
+        assert not summary.exists()  # nothing claims an outcome the run never reached
+        broken = read_run(out / "run.mcap")
+        assert not broken.complete
+        assert broken.messages  # readable up to the kill
+        fixed = tmp_path / "fixed.mcap"
+        count, _ = recover(out / "run.mcap", fixed)
+        assert count == len(broken.messages)
+        assert read_run(fixed).complete
+        return
+    assert run.returncode == 3, stderr
+    s = json.loads(summary.read_text())
+    assert s["status"] == "aborted"
+    assert s["reason"].startswith(f"{victim} proxy lost")
+    log = read_run(out / "run.mcap")
+    assert log.complete
+    st = story(log)
+    assert (st["status"], st["reason"]) == (s["status"], s["reason"])
+    halts = [m for m in log.topic("/attention") if m.data["to"] == "halt"]
+    assert len(halts) == 1
+    assert not [
+        m for m in log.messages if m.topic.endswith("/cmd") and m.log_time_ns > halts[0].log_time_ns
+    ]
