@@ -75,6 +75,9 @@ class BusConfig:
         c.insert_json5("mode", json.dumps(self.mode))
         c.insert_json5("scouting/multicast/enabled", "false")
         c.insert_json5("scouting/gossip/enabled", "false")
+        # Small JSON messages gain nothing from shared memory, and each session that used it
+        # left a /dev/shm segment open after closing (a file handle leaked per run).
+        c.insert_json5("transport/shared_memory/enabled", "false")
         c.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         c.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         return c
