@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.task import Task, evaluate_task
@@ -36,6 +37,7 @@ __all__ = [
     "Migration",
     "compliance_error",
     "error_gradient",
+    "error_gradient_fd",
     "hand_displacements",
     "migrate",
 ]
@@ -59,7 +61,77 @@ class Migration:
 
 
 def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> FloatArray:
-    """``∂error/∂(u_i, v_i)`` ``(k, 2)`` through the derivative wrench model (0 for fixed)."""
+    """``∂error/∂(u_i, v_i)`` ``(k, 2)`` through the derivative wrench model (0 for fixed).
+
+    Analytic, in time linear in the number of contacts: moving contact ``c`` by ``dq`` changes
+    its columns by ``∂W_c/∂q dq``, hence ``G = W Wᵀ`` by the 6 × 6 ``dG = D Wcᵀ + Wc Dᵀ``; the
+    basis vectors follow first-order eigenvector perturbation ``db_i = Σ_j u_j (u_jᵀ dG u_i) /
+    (λ_i − λ_j)``; each capability changes through its direction (its subgradient, the sum of
+    the active columns) and through contact ``c``'s own active column; ``min(cap, |T·b|)`` takes
+    the derivative of whichever side is smaller. Agrees with central differences of the defined
+    error (:func:`error_gradient_fd`) away from the kinks of the max/min terms.
+    """
+    w = np.asarray(cs.wrenches, dtype=float)  # (k, 6, m)
+    k = w.shape[0]
+    grad = np.zeros((k, 2))
+    reqs = task.requirements()
+    idx = [i for i, f in enumerate(free) if f]
+    if k == 0 or reqs.shape[0] == 0 or not idx:
+        return grad
+    dwu, dwv = cs.wrench_derivatives
+    a = wrench_matrix(w)
+    u, sv, _ = np.linalg.svd(a, full_matrices=True)  # u: (6, 6)
+    if sv.size == 0 or sv[0] <= 0:
+        return grad
+    lam = np.zeros(6)
+    lam[: sv.size] = sv**2
+    keep = np.zeros(6, dtype=bool)
+    keep[: sv.size] = sv > RANK_TOLERANCE * sv[0]
+    basis = u[:, keep]  # (6, r), as wrench_basis
+    proj = reqs @ basis  # (R, r)
+    sgn = np.sign(proj)
+    dirs = sgn[..., None] * basis.T[None, :, :]  # (R, r, 6)
+    colproj = np.einsum("Rri,kim->Rrkm", dirs, w)
+    kstar = colproj.argmax(axis=-1)  # (R, r, k): each contact's best column
+    best = np.take_along_axis(colproj, kstar[..., None], axis=-1)[..., 0]
+    active = best > 0
+    cap = np.sum(np.where(active, best, 0.0), axis=-1)  # (R, r)
+    mag = np.minimum(cap, np.abs(proj))
+    use_cap = cap < np.abs(proj)
+    resid = reqs - np.einsum("Rr,Rr,ir->Ri", sgn, mag, basis)
+    wt = np.swapaxes(w, 1, 2)  # (k, m, 6)
+    chosen = wt[np.arange(k)[None, None, :], kstar]  # (R, r, k, 6)
+    subgrad = np.sum(np.where(active[..., None], chosen, 0.0), axis=2)  # (R, r, 6)
+    # All perturbations at once: contact c, coordinate q.
+    cs_idx = np.array(idx)
+    d = np.stack([dwu[cs_idx], dwv[cs_idx]], axis=1)  # (n, 2, 6, m)
+    wc = w[cs_idx][:, None]  # (n, 1, 6, m)
+    dg = d @ np.swapaxes(wc, -1, -2)
+    dg = dg + np.swapaxes(dg, -1, -2)  # (n, 2, 6, 6)
+    m_ = np.einsum("aj,ncab,bi->ncji", u, dg, u[:, keep])  # u_jᵀ dG u_i
+    denom = lam[keep][None, :] - lam[:, None]  # (6, r): λ_i − λ_j
+    ok = np.abs(denom) > 1e-12 * lam[0]
+    coef = np.where(ok, m_ / np.where(ok, denom, 1.0), 0.0)
+    db = np.einsum("aj,ncji->ncai", u, coef)  # (n, 2, 6, r)
+    dabsp = sgn * np.einsum("Ra,ncar->ncRr", reqs, db)
+    own_cols = np.swapaxes(d, -1, -2)  # (n, 2, m, 6)
+    own_term = np.zeros_like(dabsp)
+    for n_, c in enumerate(cs_idx):
+        cols = own_cols[n_][:, kstar[:, :, c]]  # (2, R, r, 6)
+        own_term[n_] = np.where(active[:, :, c], np.einsum("Rri,qRri->qRr", dirs, cols), 0.0)
+    dcap = sgn * np.einsum("Rri,ncir->ncRr", subgrad, db) + own_term
+    dmag = np.where(use_cap, dcap, dabsp)
+    dres = -(
+        np.einsum("Rr,ncRr,ir->ncRi", sgn, dmag, basis)
+        + np.einsum("Rr,Rr,ncir->ncRi", sgn, mag, db)
+    )
+    grad[cs_idx] = 2.0 * np.einsum("Ri,ncRi->nc", resid, dres)
+    return grad
+
+
+def error_gradient_fd(cs: ContactSystem, task: Task, free: Sequence[bool]) -> FloatArray:
+    """The same gradient by central differences of the defined error at ``W ± h ∂W/∂q``
+    (two task evaluations per coordinate: quadratic in the number of contacts)."""
     w = cs.wrenches
     dwu, dwv = cs.wrench_derivatives
     grad = np.zeros((len(cs), 2))
