@@ -24,6 +24,7 @@ from mansoc.domain.conditioning import migrate
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.task import Task
+from mansoc.society.blackboard import Entry
 
 __all__ = ["conditioning_speed", "object_scaling"]
 
@@ -55,30 +56,52 @@ def _scipy_time_to(exp: experiment.Experiment, method: str, target: float) -> tu
     return reached[0], best[0]
 
 
+def _agent_time_to(exp: experiment.Experiment, target: float) -> tuple[float, float]:
+    """Seconds until the Conditioning agent's task error first reaches ``target`` (inf if
+    never) and its total time to convergence."""
+    t0 = time.perf_counter()
+    reached = [math.inf]
+
+    def seen(entry: Entry) -> None:
+        if entry.key == "task_error" and entry.value.error <= target and reached[0] == math.inf:
+            reached[0] = time.perf_counter() - t0
+
+    experiment.condition(exp, on_write=seen)
+    return reached[0], time.perf_counter() - t0
+
+
 def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
     out: list[Figure] = []
     for name, paper in PAPER_S.items():
         exp = experiment.load(root / "configs" / f"{name}.yaml", progress=False)
-        experiment.condition(exp)  # warm-up (and the workspace cache)
-        final: list[float] = []
-
-        def once(e: experiment.Experiment = exp, store: list[float] = final) -> None:
-            _, cs = experiment.condition(e)
-            store.append(cs.evaluate(e.task).error)
-
-        times = timed(once, repeats)
-        med = statistics.median(times)
-        target = max(max(final), exp.config.conditioning.tolerance)
+        _, cs = experiment.condition(exp)  # warm-up (and the workspace cache)
+        final = cs.evaluate(exp.task).error
+        target = max(final, exp.config.conditioning.tolerance)
+        to_target: list[float] = []
+        total: list[float] = []
+        for _ in range(repeats):
+            t, whole = _agent_time_to(exp, target)
+            to_target.append(t)
+            total.append(whole)
+        med = statistics.median(total)
+        agent = statistics.median(to_target)
         fig10 = name == "fig10_four_fingers"
         out.append(
             Figure(
                 "conditioning",
-                f"{name}: Conditioning agent to convergence (error {max(final):.2g})",
-                ms(times),
+                f"{name}: Conditioning agent to convergence (error {final:.2g})",
+                ms(total),
                 f"paper {paper} s (VAX 11/750)",
                 f"{paper / med:.0f}x faster",
                 "< 50 ms median" if fig10 else "-",
                 med < 0.05 if fig10 else None,
+            )
+        )
+        out.append(
+            Figure(
+                "conditioning",
+                f"{name}: Conditioning agent to error <= {target:.2g} (object prerogative)",
+                ms(to_target),
             )
         )
         for method in ("L-BFGS-B", "Nelder-Mead"):
@@ -89,12 +112,16 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
                     "conditioning",
                     f"{name}: scipy {method} to error <= {target:.2g}",
                     f"{1e3 * t:.3g} ms" if reached else f"not reached (best {best:.3g})",
-                    "Conditioning agent",
-                    (f"agent {t / med:.1f}x faster" if t >= med else f"scipy {med / t:.0f}x faster")
+                    "the agent, to the same error",
+                    (
+                        f"agent {t / agent:.1f}x faster"
+                        if t >= agent
+                        else f"scipy {agent / t:.1f}x faster"
+                    )
                     if reached
                     else "agent only",
-                    ">= 3x slower than the agent",
-                    (t / med >= 3) if reached else True,
+                    "agent >= 3x faster",
+                    (t / agent >= 3) if reached else True,
                 )
             )
     return out

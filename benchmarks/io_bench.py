@@ -94,7 +94,7 @@ def bus_round_trip(n: int = 500) -> list[Figure]:
     ]
 
 
-def recorder_cost(root: Path, messages: int = 20000, repeats: int = 3) -> list[Figure]:
+def recorder_cost(root: Path, messages: int = 20000, repeats: int = 7) -> list[Figure]:
     payload = {"t": 0.0, "value": {"x": [0.1] * 12, "name": "c_index"}}
     schema = {"type": "object"}
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,9 +105,10 @@ def recorder_cost(root: Path, messages: int = 20000, repeats: int = 3) -> list[F
         rate = messages / (time.perf_counter() - t0)
         exp = experiment.load(root / "configs" / "fig10_four_fingers.yaml", progress=False)
         experiment.condition(exp)  # warm
-        off = timed(lambda: experiment.condition(exp), repeats)
+        off: list[float] = []
         on: list[float] = []
-        for k in range(repeats):
+        for k in range(repeats):  # interleaved, so both see the same machine
+            off += timed(lambda: experiment.condition(exp), 1)
             r = experiment.run(
                 exp, Path(tmp) / f"on{k}", experiment.RunOptions(hardware="none", figure=False)
             )

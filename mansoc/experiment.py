@@ -66,7 +66,7 @@ from mansoc.society.agents.finger import FingerPrerogative
 from mansoc.society.agents.hand import HandPrerogative
 from mansoc.society.agents.object import ObjectPrerogative
 from mansoc.society.agents.regrasp import RegraspAgent, RegraspImpossible, Replacement
-from mansoc.society.blackboard import Blackboard
+from mansoc.society.blackboard import Blackboard, Entry
 from mansoc.society.envelope import Envelope, EnvelopeWatch
 from mansoc.society.scheduler import Scheduler, SupervisorResult, supervise
 from mansoc.society.state import KEYS, SensedState, TaskState
@@ -279,16 +279,20 @@ class _Outcome:
     hardware: dict[str, Any] | None = None
 
 
-def condition(exp: Experiment) -> tuple[ConditioningOutcome, ContactSystem]:
+def condition(
+    exp: Experiment, on_write: Callable[[Entry], None] | None = None
+) -> tuple[ConditioningOutcome, ContactSystem]:
     """Run the Conditioning agent alone to its outcome, nothing recorded (no journal, no bus).
 
-    For scripts and benchmarks; :func:`run` is the same society with its journal, hardware and
-    actuation.
+    For scripts and benchmarks (``on_write`` sees every blackboard write); :func:`run` is the
+    same society with its journal, hardware and actuation.
     """
     models = exp.models
     board = Blackboard()
     for key, value_type in KEYS.items():
         board.define(key, value_type)
+    if on_write is not None:
+        board.add_sink(on_write)
     scheduler = Scheduler()
     obj = ObjectPrerogative(board, scheduler, models)
     hand = HandPrerogative(board, scheduler, models) if exp.hand else None
