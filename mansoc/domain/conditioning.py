@@ -31,11 +31,12 @@ from numpy.typing import NDArray
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
-from mansoc.domain.task import Task, evaluate_task
+from mansoc.domain.task import Task, evaluate_task, task_errors
 
 __all__ = [
     "Migration",
     "compliance_error",
+    "compliance_errors",
     "error_gradient",
     "error_gradient_fd",
     "hand_displacements",
@@ -209,14 +210,6 @@ def hand_displacements(
     return out
 
 
-def ellipsoid_radius(jjt: FloatArray, directions: FloatArray) -> FloatArray:
-    """Radius of the velocity ellipsoid ``{J ω : |ω| ≤ 1}`` along unit ``directions`` ``(m, 3)``."""
-    lam, vec = np.linalg.eigh(jjt)
-    lam = np.maximum(lam, 1e-16)
-    proj = directions @ vec
-    return np.asarray(1.0 / np.sqrt(np.sum(proj**2 / lam, axis=-1)), dtype=float)
-
-
 def compliance_error(
     cs: ContactSystem,
     task: Task,
@@ -227,19 +220,33 @@ def compliance_error(
     ``finger_capacity[i]`` is ``(J Jᵀ in the object frame, W, reach)`` for a contact made by a
     finger, or ``None`` for a contact without one (full capability).
     """
+    return float(compliance_errors(cs, task, [finger_capacity])[0])
+
+
+def compliance_errors(
+    cs: ContactSystem,
+    task: Task,
+    capacities: Sequence[Sequence[tuple[FloatArray, float, float] | None]],
+) -> FloatArray:
+    """:func:`compliance_error` for several sets of finger capacities (hand frames) at once."""
     forces = cs.obj.contact_model.forces(cs.frame)  # (k, m, 3)
-    w = cs.wrenches.copy()
-    rows = [i for i, cap in enumerate(finger_capacity) if cap is not None]
-    if rows:
-        caps = [finger_capacity[i] for i in rows]
-        jjt = np.array([c[0] for c in caps if c is not None])
-        factor = np.array([c[1] / c[2] for c in caps if c is not None])
-        f = forces[rows]
-        unit = f / np.linalg.norm(f, axis=-1, keepdims=True)
-        # The velocity ellipsoid's radius along each column, all fingers at once.
+    unit = forces / np.linalg.norm(forces, axis=-1, keepdims=True)
+    w = np.repeat(cs.wrenches[None], len(capacities), axis=0)  # (B, k, 6, m)
+    entries = [
+        (b, i, cap)
+        for b, caps in enumerate(capacities)
+        for i, cap in enumerate(caps)
+        if cap is not None
+    ]
+    if entries:
+        jjt = np.array([cap[0] for _, _, cap in entries])
+        factor = np.array([cap[1] / cap[2] for _, _, cap in entries])
+        rows = np.array([i for _, i, _ in entries])
+        batch = np.array([b for b, _, _ in entries])
+        # The velocity ellipsoid's radius along each column, all fingers of all frames at once.
         lam, vec = np.linalg.eigh(jjt)
         lam = np.maximum(lam, 1e-16)
-        proj = np.einsum("kmi,kij->kmj", unit, vec)
-        radius = 1.0 / np.sqrt(np.sum(proj**2 / lam[:, None, :], axis=-1))
-        w[rows] = w[rows] * (factor[:, None] * radius)[:, None, :]
-    return evaluate_task(w, task).error
+        proj = np.einsum("nmi,nij->nmj", unit[rows], vec)
+        radius = 1.0 / np.sqrt(np.sum(proj**2 / lam[:, None, :], axis=-1))  # (n, m)
+        w[batch, rows] = w[batch, rows] * (factor[:, None] * radius)[:, None, :]
+    return task_errors(w, task)

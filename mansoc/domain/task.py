@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mansoc.domain.contact import wrench_basis, wrench_matrix
+from mansoc.domain.contact import RANK_TOLERANCE, wrench_basis, wrench_matrix
 from mansoc.domain.geometry import as_vector
 
 __all__ = [
@@ -31,6 +31,7 @@ __all__ = [
     "capability",
     "evaluate_task",
     "task_error",
+    "task_errors",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -125,6 +126,31 @@ def evaluate_task(wrenches: ArrayLike, task: Task) -> TaskEvaluation:
     residuals = reqs - np.einsum("mr,mr,ir->mi", signs, mags, basis)
     error = float(np.sum(residuals**2))
     return TaskEvaluation(error, basis.shape[1], basis, reqs, residuals)
+
+
+def task_errors(wrenches: ArrayLike, task: Task) -> FloatArray:
+    """:func:`evaluate_task`'s error for a batch of contact systems ``(B, k, 6, m)`` at once.
+
+    Each system keeps its own basis (its left singular vectors above the rank tolerance); the
+    vectors below it are zeroed, which drops them from the decomposition exactly.
+    """
+    w = np.asarray(wrenches, dtype=float)
+    reqs = task.requirements()
+    b = w.shape[0]
+    if reqs.shape[0] == 0 or w.size == 0:
+        return np.zeros(b)
+    mat = np.moveaxis(w, 2, 1).reshape(b, 6, -1)  # (B, 6, k·m): each system's W
+    u, sv, _ = np.linalg.svd(mat, full_matrices=False)  # u: (B, 6, r)
+    keep = (sv > RANK_TOLERANCE * sv[:, :1]) & (sv[:, :1] > 0)
+    basis = u * keep[:, None, :]
+    proj = np.einsum("mi,bir->bmr", reqs, basis)
+    signs = np.sign(proj)
+    directions = signs[..., None] * np.swapaxes(basis, 1, 2)[:, None, :, :]  # (B, R, r, 6)
+    colproj = np.einsum("bRri,bkim->bRrkm", directions, w)
+    caps = np.sum(np.maximum(colproj.max(axis=-1), 0.0), axis=-1)  # (B, R, r)
+    mags = np.minimum(caps, np.abs(proj))
+    residuals = reqs[None] - np.einsum("bmr,bmr,bir->bmi", signs, mags, basis)
+    return np.asarray(np.sum(residuals**2, axis=(1, 2)), dtype=float)
 
 
 def task_error(wrenches: ArrayLike, task: Task) -> float:

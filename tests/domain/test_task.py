@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mansoc.domain.contact import Frictionless
@@ -108,3 +108,27 @@ def test_task_validation() -> None:
         Task(np.array([-1.0, 0, 0, 0, 0, 0]), np.zeros(6))
     with pytest.raises(ValueError, match="expected 6 numbers"):
         Task(np.ones(5), np.zeros(6))
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    u=st.lists(st.floats(-3.2, 3.2), min_size=1, max_size=5),
+    scale=st.floats(0.1, 2.0),
+    robustness=st.lists(st.floats(0, 1), min_size=6, max_size=6),
+    load=st.lists(st.floats(-1, 1), min_size=6, max_size=6),
+)
+def test_batched_task_errors_equal_one_at_a_time(
+    u: list[float], scale: float, robustness: list[float], load: list[float]
+) -> None:
+    """The Hand Prerogative's batch (each system with its own basis and rank) gives exactly what
+    evaluate_task gives for each system."""
+    from mansoc.domain.grasp import GraspObject
+    from mansoc.domain.objects import Cylinder
+    from mansoc.domain.task import task_errors
+
+    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+    base = obj.contacts(np.array(u), np.zeros(len(u))).wrenches
+    batch = np.stack([base, base * scale, base[:, :, :1] * np.ones_like(base), np.zeros_like(base)])
+    task = Task(np.array(robustness), np.array(load))
+    one = [evaluate_task(w, task).error for w in batch]
+    np.testing.assert_allclose(task_errors(batch, task), one, rtol=1e-12, atol=1e-12)

@@ -9,7 +9,7 @@ system — which the Object and Hand Prerogatives consult when they weigh hypoth
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +50,11 @@ class ConditioningModels:
     hand_step: float
     hand_rotation_step: float
     min_hand_step: float
+    # Reaches already worked out, by (hand frame, contact sites): the Hand Prerogative scores
+    # the frame it moves to, and the Finger Prerogative and the next request ask again.
+    _reaches: dict[bytes, dict[int, FingerReach]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
 
     @property
     def free(self) -> tuple[bool, ...]:
@@ -74,13 +79,35 @@ def reach_all(
     hand = models.hand
     if hand is None:
         return {}
+    if only is None:
+        known = models._reaches.get(_reach_key(frame, cs))
+        if known is not None:
+            return dict(known)
     targets = cs.frame.p - models.clearance * cs.frame.n
     out: dict[int, FingerReach] = {}
     for i, finger in enumerate(models.fingers):
         if finger is None or (only is not None and i not in only):
             continue
         out[i] = hand.reach(finger, frame, targets[i], models.obj.surface)
+    if only is None:
+        _remember(models, frame, cs, out)
     return out
+
+
+_MEMO_SIZE = 64
+
+
+def _reach_key(frame: Transform, cs: ContactSystem) -> bytes:
+    return frame.matrix.tobytes() + cs.u.tobytes() + cs.v.tobytes()
+
+
+def _remember(
+    models: ConditioningModels, frame: Transform, cs: ContactSystem, reaches: dict[int, FingerReach]
+) -> None:
+    memo = models._reaches
+    if len(memo) >= _MEMO_SIZE:
+        memo.pop(next(iter(memo)))  # the oldest
+    memo[_reach_key(frame, cs)] = dict(reaches)
 
 
 def reach_all_frames(
@@ -98,6 +125,8 @@ def reach_all_frames(
         points = np.repeat(targets[i][None, :], len(frames), axis=0)
         for k, r in enumerate(hand.reach_many(finger, frames, points, models.obj.surface)):
             out[k][i] = r
+    for frame, reaches in zip(frames, out, strict=True):
+        _remember(models, frame, cs, reaches)
     return out
 
 

@@ -18,7 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from mansoc.domain.conditioning import compliance_error, hand_displacements
+import numpy as np
+
+from mansoc.domain.conditioning import compliance_errors, hand_displacements
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import FingerReach
@@ -92,12 +94,29 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
     def _score(
         self, frame: Transform, reaches: dict[int, FingerReach], cs: ContactSystem, phase: Phase
     ) -> float | None:
-        if not all(r.reachable for r in reaches.values()):
-            return None
+        return self._scores([frame], [reaches], cs, phase)[0]
+
+    def _scores(
+        self,
+        frames: list[Transform],
+        reaches: list[dict[int, FingerReach]],
+        cs: ContactSystem,
+        phase: Phase,
+    ) -> list[float | None]:
+        """Each frame's score (all compliance errors in one batch); ``None``: a finger misses."""
+        ok = [all(r.reachable for r in rs.values()) for rs in reaches]
         if phase == "prepare":
-            return float(sum(r.index for r in reaches.values()))
-        caps = finger_capacities(self.models, frame, reaches)
-        return -compliance_error(cs, self.models.task, caps)
+            return [
+                float(sum(r.index for r in rs.values())) if good else None
+                for rs, good in zip(reaches, ok, strict=True)
+            ]
+        live = [k for k, good in enumerate(ok) if good]
+        caps = [finger_capacities(self.models, frames[k], reaches[k]) for k in live]
+        errors = compliance_errors(cs, self.models.task, caps) if live else np.zeros(0)
+        out: list[float | None] = [None] * len(frames)
+        for k, e in zip(live, errors, strict=True):
+            out[k] = -float(e)
+        return out
 
     async def handle(self, request: HandRequest) -> HandResult:
         cs = self._contacts()
@@ -109,8 +128,8 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
             await self.scheduler.checkpoint("conditioning")
             frames = [candidate for _, candidate in moves]
             reaches = reach_all_frames(self.models, frames, cs)
-            for (label, candidate), reach in zip(moves, reaches, strict=True):
-                s = self._score(candidate, reach, cs, request.phase)
+            scores = self._scores(frames, reaches, cs, request.phase)
+            for (label, candidate), s in zip(moves, scores, strict=True):
                 if s is not None and s > base + 1e-15 and (best is None or s > best[0]):
                     best = (s, label, candidate)
             await self.scheduler.checkpoint("conditioning")
