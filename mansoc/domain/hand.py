@@ -120,36 +120,52 @@ class Hand:
         points_o: ArrayLike,
         surface: Surface | None = None,
     ) -> list[FingerReach]:
-        """:meth:`reach` for ``N`` (hand frame, object-frame point) pairs at once — the Hand
-        Prerogative's virtual displacements, all scored in one vectorised pass."""
-        spec = self.model.finger(name)
+        """:meth:`reach` for ``N`` (hand frame, object-frame point) pairs of one finger."""
         points = np.asarray(points_o, dtype=float).reshape(-1, 3)
-        to_object = [frame @ spec.mount for frame in hand_frames]
-        targets = np.array(
-            [t.inverse().apply(p) for t, p in zip(to_object, points, strict=True)]
-        ).reshape(-1, 3)
-        sols = self.workspaces[name].solve_many(spec.model, targets)
-        collides = np.zeros(len(sols), dtype=bool)
-        hits = [i for i, sol in enumerate(sols) if sol.reachable]
-        if surface is not None and hits:
-            joints = np.array([sols[i].joints for i in hits])
-            rot = np.array([to_object[i].rotation for i in hits])
-            shift = np.array([to_object[i].translation for i in hits])
-            pts = np.einsum("nij,nkj->nki", rot, spec.model.joint_points(joints))
-            clearance = self._clearance(pts + shift[:, None, :], surface)
-            collides[hits] = clearance < 0
-        return [
-            FingerReach(
-                name,
-                sol.reachable and not bool(collides[i]),
-                sol.joints,
-                sol.index if sol.reachable and not collides[i] else 0.0,
-                sol.residual,
-                targets[i],
-                bool(collides[i]),
-            )
-            for i, sol in enumerate(sols)
-        ]
+        return self.reach_pairs(
+            [(name, f, p) for f, p in zip(hand_frames, points, strict=True)], surface
+        )
+
+    def reach_pairs(
+        self,
+        pairs: Sequence[tuple[str, Transform, FloatArray]],
+        surface: Surface | None = None,
+    ) -> list[FingerReach]:
+        """:meth:`reach` for any (finger, hand frame, object-frame point) triples at once — the
+        Hand Prerogative's virtual displacements for all fingers, in one vectorised pass per
+        workspace model the fingers share."""
+        out: list[FingerReach | None] = [None] * len(pairs)
+        groups: dict[str, list[int]] = {}
+        for n, (name, _, _) in enumerate(pairs):
+            groups.setdefault(self.workspaces[name].key, []).append(n)
+        for rows in groups.values():
+            specs = [self.model.finger(pairs[n][0]) for n in rows]
+            to_object = [pairs[n][1] @ spec.mount for n, spec in zip(rows, specs, strict=True)]
+            targets = np.array(
+                [t.inverse().apply(pairs[n][2]) for n, t in zip(rows, to_object, strict=True)]
+            ).reshape(-1, 3)
+            model = specs[0].model
+            sols = self.workspaces[pairs[rows[0]][0]].solve_many(model, targets)
+            collides = np.zeros(len(sols), dtype=bool)
+            hits = [i for i, sol in enumerate(sols) if sol.reachable]
+            if surface is not None and hits:
+                joints = np.array([sols[i].joints for i in hits])
+                rot = np.array([to_object[i].rotation for i in hits])
+                shift = np.array([to_object[i].translation for i in hits])
+                pts = np.einsum("nij,nkj->nki", rot, model.joint_points(joints))
+                collides[hits] = self._clearance(pts + shift[:, None, :], surface) < 0
+            for i, (n, sol) in enumerate(zip(rows, sols, strict=True)):
+                ok = sol.reachable and not bool(collides[i])
+                out[n] = FingerReach(
+                    pairs[n][0],
+                    ok,
+                    sol.joints,
+                    sol.index if ok else 0.0,
+                    sol.residual,
+                    targets[i],
+                    bool(collides[i]),
+                )
+        return [r for r in out if r is not None]
 
     @staticmethod
     def _clearance(points: FloatArray, surface: Surface) -> FloatArray:

@@ -119,14 +119,19 @@ def reach_all_frames(
     if hand is None or not frames:
         return out
     targets = cs.frame.p - models.clearance * cs.frame.n
-    for i, finger in enumerate(models.fingers):
-        if finger is None:
-            continue
-        points = np.repeat(targets[i][None, :], len(frames), axis=0)
-        for k, r in enumerate(hand.reach_many(finger, frames, points, models.obj.surface)):
-            out[k][i] = r
-    for frame, reaches in zip(frames, out, strict=True):
-        _remember(models, frame, cs, reaches)
+    which = [
+        (k, i, finger)
+        for k in range(len(frames))
+        for i, finger in enumerate(models.fingers)
+        if finger is not None
+    ]
+    reaches = hand.reach_pairs(
+        [(finger, frames[k], targets[i]) for k, i, finger in which], models.obj.surface
+    )
+    for (k, i, _), r in zip(which, reaches, strict=True):
+        out[k][i] = r
+    for frame, reaches_k in zip(frames, out, strict=True):
+        _remember(models, frame, cs, reaches_k)
     return out
 
 
