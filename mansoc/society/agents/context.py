@@ -24,6 +24,7 @@ __all__ = [
     "ConditioningModels",
     "contacts_state",
     "finger_capacities",
+    "finger_capacities_many",
     "reach_all",
     "reach_all_frames",
 ]
@@ -98,7 +99,9 @@ _MEMO_SIZE = 64
 
 
 def _reach_key(frame: Transform, cs: ContactSystem) -> bytes:
-    return frame.matrix.tobytes() + cs.u.tobytes() + cs.v.tobytes()
+    # Rounded: the frame read back from the blackboard (quaternion, position) differs from the
+    # Hand Prerogative's own by round-off only.
+    return np.round(np.concatenate([frame.matrix.ravel(), cs.u, cs.v]), 12).tobytes()
 
 
 def _remember(
@@ -139,19 +142,36 @@ def finger_capacities(
     models: ConditioningModels, frame: Transform, reaches: dict[int, FingerReach]
 ) -> list[tuple[FloatArray, float, float] | None]:
     """``(J Jᵀ in the object frame, W, reach)`` per contact with a finger, else ``None``."""
-    out: list[tuple[FloatArray, float, float] | None] = [None] * len(models.names)
+    return finger_capacities_many(models, [frame], [reaches])[0]
+
+
+def finger_capacities_many(
+    models: ConditioningModels,
+    frames: Sequence[Transform],
+    reaches: Sequence[dict[int, FingerReach]],
+) -> list[list[tuple[FloatArray, float, float] | None]]:
+    """:func:`finger_capacities` for several hand frames, the Jacobians all in one batch."""
+    out: list[list[tuple[FloatArray, float, float] | None]] = [
+        [None] * len(models.names) for _ in frames
+    ]
     hand = models.hand
     if hand is None:
         return out
-    for i, r in reaches.items():
-        spec = hand.model.finger(r.finger)
-        rot = (frame @ spec.mount).rotation
-        _, j = spec.model.tip_and_jacobian(r.joints)
-        out[i] = (
-            rot @ (j @ j.T) @ rot.T,
-            float(spec.model.joint_limit_weight(r.joints)),
-            spec.model.reach,
-        )
+    which = [(k, i, r) for k, rs in enumerate(reaches) for i, r in rs.items()]
+    if not which:
+        return out
+    specs = [hand.model.finger(r.finger) for _, _, r in which]
+    joints = np.array([r.joints for _, _, r in which])
+    rot = np.array(
+        [(frames[k] @ spec.mount).rotation for (k, _, _), spec in zip(which, specs, strict=True)]
+    )
+    # The fingers share one kinematic model's formulas; their dimensions may differ.
+    jac = np.array(
+        [spec.model.tip_and_jacobian(th)[1] for spec, th in zip(specs, joints, strict=True)]
+    )
+    jjt = rot @ (jac @ np.swapaxes(jac, 1, 2)) @ np.swapaxes(rot, 1, 2)
+    for n, ((k, i, _), spec) in enumerate(zip(which, specs, strict=True)):
+        out[k][i] = (jjt[n], float(spec.model.joint_limit_weight(joints[n])), spec.model.reach)
     return out
 
 

@@ -27,7 +27,7 @@ from mansoc.domain.hand import FingerReach
 from mansoc.society.agent import Agent
 from mansoc.society.agents.context import (
     ConditioningModels,
-    finger_capacities,
+    finger_capacities_many,
     reach_all,
     reach_all_frames,
 )
@@ -111,7 +111,9 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
                 for rs, good in zip(reaches, ok, strict=True)
             ]
         live = [k for k, good in enumerate(ok) if good]
-        caps = [finger_capacities(self.models, frames[k], reaches[k]) for k in live]
+        caps = finger_capacities_many(
+            self.models, [frames[k] for k in live], [reaches[k] for k in live]
+        )
         errors = compliance_errors(cs, self.models.task, caps) if live else np.zeros(0)
         out: list[float | None] = [None] * len(frames)
         for k, e in zip(live, errors, strict=True):
