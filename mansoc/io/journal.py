@@ -3,13 +3,17 @@
 A :class:`Journal` is the one place the society's events leave the event loop's world: it takes
 blackboard writes, agent statuses, attention switches and log lines, and writes each to its MCAP
 topic (``/bb/<key>``, ``/agent/<name>``, ``/attention``, ``/log``, ``/summary``), redrawing the
-3-D scene (``/scene``, ``/tf``) whenever the contacts, the fingers or the hand frame change.
+3-D scene (``/scene``, ``/tf``) when the contacts, the fingers, the hand frame, the grip or a
+regrasp change: at most every 20 ms with the latest state (every blackboard write is on its own
+topic anyway), every phase of a finger replacement, and the final state before the summary.
 Further sinks (the bus bridge, the live view) subscribe with :meth:`Journal.subscribe`.
 """
 
 from __future__ import annotations
 
+import asyncio
 import functools
+import math
 import time
 from collections.abc import Callable
 from typing import Any, Literal
@@ -167,6 +171,9 @@ HW_SCHEMAS: dict[str, dict[str, Any]] = {
 Subscriber = Callable[[str, dict[str, Any]], None]
 
 
+SCENE_PERIOD = 0.02  # s: the 3-D scene is redrawn at up to 50 Hz (every write is in /bb anyway)
+
+
 class Journal:
     """Writes a run's events to the recorder (and tells subscribers)."""
 
@@ -176,6 +183,8 @@ class Journal:
         self.t0 = time.monotonic() if t0 is None else t0
         self._subscribers: list[Subscriber] = []
         self._latest: dict[str, Any] = {}
+        self._draw_pending = False
+        self._last_draw = -math.inf
 
     def subscribe(self, fn: Subscriber) -> None:
         self._subscribers.append(fn)
@@ -193,10 +202,39 @@ class Journal:
         self.recorder.write_json(topic, f"mansoc.bb.{entry.key}", _entry_schema(entry.key), payload)
         self._latest[entry.key] = entry.value
         self._tell(topic, payload)
-        if entry.key in ("contacts", "fingers", "hand_frame", "equilibrium", "regrasp"):
+        if entry.key == "regrasp":  # every phase of a replacement gets its own scene
+            self._draw_pending = False
+            self.draw()
+        elif entry.key in ("contacts", "fingers", "hand_frame", "equilibrium"):
+            self._draw_soon()
+
+    def _draw_soon(self) -> None:
+        """Redraw at most every ``SCENE_PERIOD`` seconds, always with the latest state."""
+        if self._draw_pending:
+            return
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:
+            self.draw()
+            return
+        self._draw_pending = True
+        wait = self._last_draw + SCENE_PERIOD - time.monotonic()
+        if wait <= 0:
+            loop.call_soon(self._draw_pending_scene)
+        else:
+            loop.call_later(wait, self._draw_pending_scene)
+
+    def _draw_pending_scene(self) -> None:
+        if self._draw_pending:
+            self._draw_pending = False
             self.draw()
 
+    def flush_scene(self) -> None:
+        """Draw a pending scene now (before the summary: nothing is left undrawn)."""
+        self._draw_pending_scene()
+
     def draw(self) -> None:
+        self._last_draw = time.monotonic()
         t_ns = time.time_ns()
         contacts: ContactsState | None = self._latest.get("contacts")
         fingers: FingersState | None = self._latest.get("fingers")
@@ -241,5 +279,6 @@ class Journal:
         self._tell(topic, payload)
 
     def summary(self, summary: dict[str, Any]) -> None:
+        self.flush_scene()
         self.recorder.write_json("/summary", "mansoc.Summary", SUMMARY_SCHEMA, summary)
         self._tell("/summary", summary)

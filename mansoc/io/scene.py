@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import foxglove.messages as fm
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial.transform import Rotation
 
 from mansoc.domain.objects import Cylinder, Sphere, Surface
 from mansoc.society.state import (
@@ -59,17 +58,20 @@ def _align(axis: ArrayLike, direction: ArrayLike) -> fm.Quaternion:
 def align_quaternion(axis: ArrayLike, direction: ArrayLike) -> np.ndarray:
     """The unit quaternion (x, y, z, w) of the shortest rotation taking ``axis`` onto
     ``direction``."""
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    d = np.asarray(direction, dtype=float)
-    d = d / np.linalg.norm(d)
-    if np.allclose(a, -d):
-        perp = np.array([0.0, 1.0, 0.0]) if abs(a[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        rot = Rotation.from_rotvec(math.pi * np.cross(a, perp) / np.linalg.norm(np.cross(a, perp)))
-        return np.asarray(rot.as_quat(), dtype=float)
-    # The half-way quaternion: (a × d, 1 + a·d), normalised (a scene is drawn per write).
-    q = np.append(np.cross(a, d), 1.0 + float(a @ d))
-    return np.asarray(q / np.linalg.norm(q), dtype=float)
+    # Plain floats: a scene has a few arrows and cones per contact and is drawn per write.
+    ax, ay, az = (float(c) for c in np.asarray(axis, dtype=float))
+    dx, dy, dz = (float(c) for c in np.asarray(direction, dtype=float))
+    na, nd = math.sqrt(ax * ax + ay * ay + az * az), math.sqrt(dx * dx + dy * dy + dz * dz)
+    ax, ay, az, dx, dy, dz = ax / na, ay / na, az / na, dx / nd, dy / nd, dz / nd
+    dot = ax * dx + ay * dy + az * dz
+    if dot < -1.0 + 1e-12:  # opposite: half a turn about any axis perpendicular to ``axis``
+        px, py, pz = (0.0, 1.0, 0.0) if abs(ay) < 0.9 else (1.0, 0.0, 0.0)
+        cx, cy, cz = ay * pz - az * py, az * px - ax * pz, ax * py - ay * px
+        nc = math.sqrt(cx * cx + cy * cy + cz * cz)
+        return np.array([cx / nc, cy / nc, cz / nc, 0.0])
+    # The half-way quaternion: (a × d, 1 + a·d), normalised.
+    q = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx, 1.0 + dot])
+    return np.asarray(q / math.sqrt(float(q @ q)), dtype=float)
 
 
 def _pose(position: ArrayLike, orientation: fm.Quaternion | None = None) -> fm.Pose:
