@@ -129,3 +129,26 @@ def test_bad_config_run_exits_2_and_writes_nothing(
     assert expected in lines[0]
     assert "Traceback" not in res.stderr
     assert not out.exists()
+
+
+def test_every_bad_config_run_exits_2_with_one_line_and_writes_nothing(
+    cache_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """All the malformed experiment files of test_config, through the CLI's own entry point
+    (in-process: the same code as the console script, without 40 interpreter start-ups)."""
+    from mansoc.cli import main
+    from tests.test_config import BAD
+
+    assert len(BAD) >= 30
+    for case, (text, expected) in BAD.items():
+        path = tmp_path / f"bad-{len(case)}.yaml"
+        path.write_bytes(text if isinstance(text, bytes) else text.encode())
+        out = tmp_path / "out"
+        code = main(["run", str(path), "--out", str(out), "-q"])
+        err = capsys.readouterr().err
+        assert code == 2, case
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, (case, err)
+        assert expected in lines[0], (case, lines[0])
+        assert "Traceback" not in err
+        assert not out.exists(), case
