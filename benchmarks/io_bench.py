@@ -9,6 +9,7 @@ with the journal (MCAP, scene) against the same conditioning with nothing record
 
 from __future__ import annotations
 
+import json
 import statistics
 import subprocess
 import sys
@@ -23,7 +24,7 @@ from mansoc.io.bus import BusConfig, Keys, open_session, request_json
 from mansoc.io.hardware import spawn_proxies, stop_processes
 from mansoc.io.recorder import Recorder
 
-__all__ = ["bus_round_trip", "recorder_cost"]
+__all__ = ["bus_round_trip", "recorder_cost", "state_stream"]
 
 _ECHO = textwrap.dedent(
     """
@@ -91,6 +92,45 @@ def bus_round_trip(n: int = 500) -> list[Figure]:
             ratio <= 2.0,
         ),
         Figure("bus", "hand proxy state stream, as received", f"{rate:.0f} messages/s"),
+    ]
+
+
+def state_stream(rate_hz: float = 2000.0, seconds: float = 2.0) -> list[Figure]:
+    """The hand proxy publishing its state at ``rate_hz`` (far above its 50 Hz default): what a
+    subscriber in another process receives, and how many sequence numbers it missed."""
+    config = BusConfig.loopback(prefix="stream")
+    endpoint = config.listen[0]
+    session = open_session(config)
+    got: list[tuple[float, int]] = []
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mansoc.cli", "proxy", "hand", "--connect", endpoint,
+         "--prefix", "stream", "--rate", str(rate_hz)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        _wait_for(session, Keys("stream").hw("hand", "cmd"))
+        sub = session.declare_subscriber(
+            Keys("stream").hw("hand", "state"),
+            lambda s: got.append((time.perf_counter(), json.loads(s.payload.to_bytes())["seq"])),
+        )
+        time.sleep(seconds)
+        sub.undeclare()
+    finally:
+        stop_processes([proc])
+        session.close()
+    if len(got) < 2:
+        return [Figure("bus", f"state stream at {rate_hz:g} Hz", "nothing received")]
+    rate = (len(got) - 1) / (got[-1][0] - got[0][0])
+    sent = got[-1][1] - got[0][1] + 1
+    lost = sent - len(got)
+    return [
+        Figure(
+            "bus",
+            f"hand proxy state stream asked for {rate_hz:g} Hz, as received",
+            f"{rate:.0f} messages/s",
+            f"{sent} published in the window",
+            f"{lost} missed ({100 * lost / sent:.1f}%)",
+        )
     ]
 
 
