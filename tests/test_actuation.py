@@ -39,11 +39,15 @@ def turning(**envelope: object) -> dict[str, object]:
     }
 
 
+def run_shipped(name: str, tmp_path_factory: pytest.TempPathFactory) -> RunResult:
+    exp = experiment.load(CONFIGS / f"{name}.yaml", progress=False)
+    out = tmp_path_factory.mktemp(name)
+    return experiment.run(exp, out, experiment.RunOptions(hardware="none", figure=False))
+
+
 @pytest.fixture(scope="module")
 def hold(tmp_path_factory: pytest.TempPathFactory) -> RunResult:
-    exp = experiment.load(CONFIGS / "hold.yaml", progress=False)
-    out = tmp_path_factory.mktemp("hold")
-    return experiment.run(exp, out, experiment.RunOptions(hardware="none", figure=False))
+    return run_shipped("hold", tmp_path_factory)
 
 
 def test_hold_completes_with_forces_in_the_cones(hold: RunResult) -> None:
@@ -125,9 +129,7 @@ def test_an_impossible_regrasp_aborts_safely(impossible: RunResult) -> None:
 
 @pytest.fixture(scope="module")
 def rotate(tmp_path_factory: pytest.TempPathFactory) -> RunResult:
-    exp = experiment.load(CONFIGS / "rotate.yaml", progress=False)
-    out = tmp_path_factory.mktemp("rotate")
-    return experiment.run(exp, out, experiment.RunOptions(hardware="none", figure=False))
+    return run_shipped("rotate", tmp_path_factory)
 
 
 def test_rotate_turns_the_object_half_a_turn_by_finger_gaiting(rotate: RunResult) -> None:

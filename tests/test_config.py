@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from mansoc.config import ExperimentConfig, hand_model_path, load_experiment
 from mansoc.errors import ConfigError
 from tests.conftest import CONFIGS
+from tests.strategies import json_values
 
 GOOD = """\
 name: t
@@ -162,20 +163,7 @@ def test_schema_is_json_schema() -> None:
 
 
 # -- property-based fuzzing of the loader -----------------------------------------------------
-_leaf = (
-    st.none()
-    | st.booleans()
-    | st.integers(-(10**6), 10**6)
-    | st.floats(allow_nan=True, allow_infinity=True)
-    | st.text(max_size=12)
-)
-_value = st.recursive(
-    _leaf,
-    lambda inner: (
-        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
-    ),
-    max_leaves=12,
-)
+_value = json_values(max_leaves=12, max_size=4)
 
 
 def _paths(node: object, prefix: tuple[object, ...] = ()) -> list[tuple[object, ...]]:

@@ -22,21 +22,9 @@ from mansoc.io.bus import BusConfig
 from mansoc.io.proxies.arm import ArmProxy
 from mansoc.io.proxies.base import CommandError
 from mansoc.io.proxies.hand import FingerTarget, HandProxy
+from tests.strategies import json_values
 
-json_leaf = (
-    st.none()
-    | st.booleans()
-    | st.integers(-(10**12), 10**12)
-    | st.floats(allow_nan=True, allow_infinity=True)
-    | st.text(max_size=20)
-)
-json_value = st.recursive(
-    json_leaf,
-    lambda inner: (
-        st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=8), inner, max_size=5)
-    ),
-    max_leaves=20,
-)
+json_value = json_values()
 bad = json_value | st.floats(allow_nan=True, allow_infinity=True)
 
 
