@@ -383,6 +383,7 @@ async def _society(
 
         async def main() -> None:
             outcome = await cond.run()
+            state.conditioning_s = time.perf_counter() - t0  # the Conditioning agent alone
             await execute(outcome)
             if actuation is not None and state.aborted is None:
                 if outcome.status == "iteration_limit":
@@ -427,7 +428,8 @@ async def _society(
             scheduler.grant("conditioning", "run started: conditioning the grasp")
             t0 = time.perf_counter()
             state.sup = await supervise(("conditioning", main()), helpers)
-            state.conditioning_s = time.perf_counter() - t0
+            if state.conditioning_s == 0.0:  # it never finished: the time until the run ended
+                state.conditioning_s = time.perf_counter() - t0
             if regrasp is not None:
                 state.replacements = list(regrasp.replacements)
             if actuation is not None:
