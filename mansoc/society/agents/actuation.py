@@ -17,14 +17,14 @@ The object turning by ``φ`` about its z axis is, in the object frame, the hand 
 from __future__ import annotations
 
 import math
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mansoc.domain.displacement import finger_rates
-from mansoc.domain.equilibrium import cone_violation, scaled_wrench
+from mansoc.domain.equilibrium import EquilibriumResult, cone_violation, scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.society.agent import Agent, AgentStatus, StatusSink
 from mansoc.society.agents.context import ConditioningModels
@@ -45,6 +45,7 @@ __all__ = [
     "ActuationOutcome",
     "DisplacementPrerogative",
     "EquilibriumPrerogative",
+    "contact_forces",
     "frame_of",
     "frame_state",
 ]
@@ -61,6 +62,22 @@ def frame_state(frame: Transform, iteration: int, label: str) -> HandFrameState:
         quaternion_xyzw=[float(x) for x in frame.quaternion_xyzw],
         displacement=label,
     )
+
+
+def contact_forces(
+    names: Sequence[str], eq: EquilibriumResult, normals: np.ndarray, friction: float
+) -> list[ContactForce]:
+    """Each contact's grip force of an equilibrium, with its friction-cone margin."""
+    return [
+        ContactForce(
+            name=name,
+            force=[float(x) for x in eq.forces[n]],
+            normal=[float(x) for x in normals[n]],
+            normal_force=float(eq.normal_forces[n]),
+            cone_margin=-cone_violation(eq.forces[n], normals[n], friction),
+        )
+        for n, name in enumerate(names)
+    ]
 
 
 def gravity_at(g0: np.ndarray, angle: float) -> np.ndarray:
@@ -188,16 +205,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
             message=eq.message,
             external=[float(x) for x in external],
             max_intensity=eq.max_intensity if eq.feasible else -1.0,
-            contacts=[
-                ContactForce(
-                    name=c.name,
-                    force=[float(x) for x in eq.forces[i]],
-                    normal=[float(x) for x in cs.frame.n[i]],
-                    normal_force=float(eq.normal_forces[i]),
-                    cone_margin=-cone_violation(eq.forces[i], cs.frame.n[i], mu),
-                )
-                for i, c in enumerate(contacts.contacts)
-            ],
+            contacts=contact_forces([c.name for c in contacts.contacts], eq, cs.frame.n, mu),
             torques=torques,
         )
         self.bb.write("equilibrium", state)

@@ -17,14 +17,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mansoc.domain.equilibrium import cone_violation, scaled_wrench
+from mansoc.domain.equilibrium import scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import FingerReach
 from mansoc.domain.partition import holding_subsets
 from mansoc.errors import MansocError
 from mansoc.society.agent import AgentStatus, StatusSink
-from mansoc.society.agents.actuation import frame_of, gravity_at
+from mansoc.society.agents.actuation import contact_forces, frame_of, gravity_at
 from mansoc.society.agents.context import ConditioningModels, contacts_state
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import EnvelopeWatch
@@ -32,7 +32,6 @@ from mansoc.society.ports import HandPort
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import (
     ActuationState,
-    ContactForce,
     FingersState,
     FingerState,
     RegraspState,
@@ -61,6 +60,10 @@ def _travel(within: list[bool], direction: int) -> list[int]:
 
 class RegraspImpossible(MansocError):
     """No subset of the contacts can hold the object while a finger is replaced."""
+
+
+class NothingHolds(RegraspImpossible):
+    """This finger cannot be lifted now: no subset of the other contacts holds without it."""
 
 
 @dataclass(frozen=True)
@@ -170,9 +173,7 @@ class RegraspAgent:
             cause = "; ".join(v.describe() for v in violators if v.finger == finger)
             try:
                 return await self._replace(finger, cause, fingers, by_name)
-            except RegraspImpossible as exc:
-                if not str(exc).startswith("no subset"):
-                    raise
+            except NothingHolds as exc:
                 return await self._make_way(finger, cause, exc)
         if any(v.what.startswith("partition") for v in self.watch.violations):
             # Keep the set partitionable: move the finger that restores it, worst-placed first.
@@ -238,7 +239,7 @@ class RegraspAgent:
             cs, m.task, external, min_normal=self.min_grip, tolerance=m.tolerance, without=[i]
         )
         if not holds:
-            raise RegraspImpossible(
+            raise NothingHolds(
                 f"no subset of the other contacts can hold the object while {finger} is lifted"
             )
         hold = min(
@@ -246,17 +247,12 @@ class RegraspAgent:
             key=lambda h: h.equilibrium.max_intensity,
         )
         held = tuple(contacts.contacts[j].name for j in hold.contacts)
-        mu = float(getattr(m.obj.contact_model, "friction", 0.0))
-        held_forces = [
-            ContactForce(
-                name=contacts.contacts[j].name,
-                force=[float(x) for x in hold.equilibrium.forces[n]],
-                normal=[float(x) for x in cs.frame.n[j]],
-                normal_force=float(hold.equilibrium.normal_forces[n]),
-                cone_margin=-cone_violation(hold.equilibrium.forces[n], cs.frame.n[j], mu),
-            )
-            for n, j in enumerate(hold.contacts)
-        ]
+        held_forces = contact_forces(
+            held,
+            hold.equilibrium,
+            cs.frame.n[list(hold.contacts)],
+            float(getattr(m.obj.contact_model, "friction", 0.0)),
+        )
         number = len(self.replacements) + 1
         before = by_name[finger].index if finger in by_name else 0.0
         from_uv = (float(cs.u[i]), float(cs.v[i]))
@@ -359,8 +355,10 @@ class RegraspAgent:
         min_replaceable: int = 0,
         frees: int | None = None,
     ) -> tuple[float, float, FingerReach, int] | None:
-        """The reachable site of best index where the whole set meets the task and holds
-        (and, with ``frees``, after which some subset without that contact holds)."""
+        """Where to put the finger back: among the reachable sites inside the envelope where
+        the whole set meets the task and holds (and, with ``frees``, after which some subset
+        without that contact holds), the one after which most contacts stay replaceable, then
+        with the most travel left in the direction of the turn, then the best conditioned."""
         m = self.models
         hand = m.hand
         assert hand is not None
