@@ -300,3 +300,31 @@ def test_foxglove_scene_decodes_with_the_protobuf_schemas(runs: dict[str, RunRes
     assert [hand.translation.x, hand.translation.y, hand.translation.z] == pytest.approx(
         r.summary["hand_frame"]["position"]
     )
+
+
+def test_a_file_cut_anywhere_reads_up_to_the_cut(
+    runs: dict[str, RunResult], tmp_path: Path
+) -> None:
+    """A killed run's MCAP ends wherever the kill fell, even inside a record header: reading it
+    never fails with anything but ReplayError (nothing readable at all), and what it yields is a
+    prefix of the complete file's messages."""
+    from mansoc.io.replay import ReplayError
+
+    data = runs["fig5_two_sites"].mcap.read_bytes()
+    full = read_run(runs["fig5_two_sites"].mcap)
+    assert full.complete
+    cut = tmp_path / "cut.mcap"
+    offsets = sorted({*range(0, len(data), max(1, len(data) // 150)), *range(1, 64), len(data) - 1})
+    readable = 0
+    for n in offsets:
+        cut.write_bytes(data[:n])
+        try:
+            log = read_run(cut)
+        except ReplayError:
+            continue
+        readable += 1
+        assert not log.complete
+        assert [m.data for m in log.messages] == [
+            m.data for m in full.messages[: len(log.messages)]
+        ]
+    assert readable >= 100

@@ -9,6 +9,7 @@ what ``mansoc replay`` prints and what must agree with ``summary.json``.
 from __future__ import annotations
 
 import json
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -104,7 +105,16 @@ def read_run(path: Path) -> RunLog:
                         )
                     )
             log.complete = True
-        except (McapError, EOFError, ValueError, OSError, KeyError) as exc:
+        except (
+            McapError,
+            EOFError,
+            ValueError,
+            OSError,
+            KeyError,
+            IndexError,
+            struct.error,
+        ) as exc:
+            # A file cut short (a killed run) ends anywhere, even inside a record's header.
             if not log.messages and not log.metadata:
                 raise ReplayError(f"{path}: not a readable MCAP file ({exc})") from None
     return log
