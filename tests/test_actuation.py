@@ -261,3 +261,19 @@ def test_rotate_scene_shows_the_regrasp_sequence(rotate: RunResult) -> None:
     grips = [s["grip_forces"] for s in by_id if "grip_forces" in s]
     assert grips
     assert all(len(g.arrows) == 4 for g in grips)
+
+
+def test_the_result_table_tells_the_actuation(rotate: RunResult) -> None:
+    from rich.console import Console
+
+    from mansoc.io.console import print_summary
+
+    console = Console(record=True, width=200)
+    print_summary(rotate.summary, {}, console)
+    text = console.export_text()
+    reps = rotate.summary["actuation"]["replacements"]
+    fingers = ", ".join(r["finger"] for r in reps)
+    assert (
+        f"rotate: turned 180.0° of 180°, {rotate.summary['actuation']['preemptions']} interrupts, "
+        f"{len(reps)} finger replacements ({fingers})"
+    ) in text

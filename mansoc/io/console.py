@@ -102,6 +102,20 @@ def print_summary(
     t.add_row(
         "wall time", f"{summary['wall_s']:.2f} s (conditioning {summary['conditioning_s']:.2f} s)"
     )
+    act = summary.get("actuation")
+    if act:
+        done = (
+            f"turned {act['angle_deg']:.1f}° of {act['target_deg']:g}°"
+            if act.get("motion") == "rotate" and act.get("angle_deg") is not None
+            else f"{act.get('steps') or 0} steps"
+        )
+        reps = act.get("replacements") or []
+        fingers = ", ".join(r["finger"] for r in reps)
+        t.add_row(
+            "actuation",
+            f"{act.get('motion')}: {done}, {act.get('preemptions') or 0} interrupts, "
+            f"{len(reps)} finger replacements" + (f" ({fingers})" if fingers else ""),
+        )
     for ct in summary["contacts"]:
         t.add_row(
             f"contact {ct['name']}",
