@@ -140,20 +140,23 @@ class Hand:
             groups.setdefault(self.workspaces[name].key, []).append(n)
         for rows in groups.values():
             specs = [self.model.finger(pairs[n][0]) for n in rows]
-            to_object = [pairs[n][1] @ spec.mount for n, spec in zip(rows, specs, strict=True)]
-            targets = np.array(
-                [t.inverse().apply(pairs[n][2]) for n, t in zip(rows, to_object, strict=True)]
-            ).reshape(-1, 3)
+            # Finger base frames in the object frame, T_O_H @ mount, all at once.
+            r_h = np.array([pairs[n][1].rotation for n in rows])
+            t_h = np.array([pairs[n][1].translation for n in rows])
+            r_m = np.array([spec.mount.rotation for spec in specs])
+            t_m = np.array([spec.mount.translation for spec in specs])
+            rot = r_h @ r_m
+            shift = np.einsum("nij,nj->ni", r_h, t_m) + t_h
+            points = np.array([pairs[n][2] for n in rows], dtype=float).reshape(-1, 3)
+            targets = np.einsum("nji,nj->ni", rot, points - shift)  # Rᵀ (p − t)
             model = specs[0].model
             sols = self.workspaces[pairs[rows[0]][0]].solve_many(model, targets)
             collides = np.zeros(len(sols), dtype=bool)
             hits = [i for i, sol in enumerate(sols) if sol.reachable]
             if surface is not None and hits:
                 joints = np.array([sols[i].joints for i in hits])
-                rot = np.array([to_object[i].rotation for i in hits])
-                shift = np.array([to_object[i].translation for i in hits])
-                pts = np.einsum("nij,nkj->nki", rot, model.joint_points(joints))
-                collides[hits] = self._clearance(pts + shift[:, None, :], surface) < 0
+                pts = np.einsum("nij,nkj->nki", rot[hits], model.joint_points(joints))
+                collides[hits] = self._clearance(pts + shift[hits][:, None, :], surface) < 0
             for i, (n, sol) in enumerate(zip(rows, sols, strict=True)):
                 ok = sol.reachable and not bool(collides[i])
                 out[n] = FingerReach(
