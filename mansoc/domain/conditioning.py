@@ -2,9 +2,10 @@
 
 **Object Prerogative** (:func:`migrate`). The derivative wrench systems ``∂w/∂u``, ``∂w/∂v`` give
 a first-order model of how each contact's wrench columns change as its site moves over the
-surface (the paper's Figure 2(b)). The task error is differentiated through that model: for each
-free surface coordinate ``q`` the defined task error is evaluated at ``W ± h ∂W/∂q`` (central
-difference), which gives the error gradient expressed in the derivative wrenches. The migration
+surface (the paper's Figure 2(b)). The task error is differentiated through that model,
+analytically (:func:`error_gradient`, in time linear in the number of contacts; the central
+differences of the defined error at ``W ± h ∂W/∂q``, :func:`error_gradient_fd`, check it),
+which gives the error gradient expressed in the derivative wrenches. The migration
 is the steepest-descent step in surface arc length (so ``u`` and ``v`` are commensurate), scaled
 so that no site travels more than ``max_step`` metres, and then accepted only if the **defined**
 error at the new sites (recomputed exactly, not linearised) is lower and the caller's
