@@ -9,10 +9,19 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, settings
 
+# Derandomized: CI sees the same examples on every run (a new failure comes with a new change,
+# not with the day's luck). HYPOTHESIS_PROFILE=explore searches afresh, with more examples.
 settings.register_profile(
-    "mansoc", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+    "mansoc",
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=True,
 )
-settings.load_profile("mansoc")
+settings.register_profile(
+    "explore", max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "mansoc"))
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"

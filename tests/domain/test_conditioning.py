@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from mansoc.domain.conditioning import error_gradient, error_gradient_fd
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
-from mansoc.domain.task import Task
+from mansoc.domain.task import Task, evaluate_task
 
 angles = st.lists(st.floats(-math.pi, math.pi), min_size=2, max_size=6)
 
@@ -50,10 +50,25 @@ def test_analytic_gradient_matches_central_differences(
     numeric = error_gradient_fd(cs, task, free)
     assert np.all(np.isfinite(analytic))
     np.testing.assert_array_equal(analytic[-1], 0.0)
-    # Away from the kinks of max and min (a central difference may straddle one: rare).
     scale = max(1.0, float(np.abs(numeric).max()))
-    close = np.abs(analytic - numeric) <= 1e-5 * scale
-    assert close.mean() >= 0.9, (analytic, numeric)
+    w = cs.wrenches
+    derivs = cs.wrench_derivatives
+    base = evaluate_task(w, task).error
+    for i in range(k - 1):
+        for j in range(2):
+            if abs(analytic[i, j] - numeric[i, j]) <= 1e-5 * scale:
+                continue
+            # A central difference straddling a kink of the max/min terms averages the two
+            # sides; the analytic value is the derivative on the side of the current active set.
+            h = 1e-8
+            moved = w.copy()
+            moved[i] += h * derivs[j][i]
+            forward = (evaluate_task(moved, task).error - base) / h
+            moved[i] -= 2 * h * derivs[j][i]
+            backward = (base - evaluate_task(moved, task).error) / h
+            assert min(abs(analytic[i, j] - forward), abs(analytic[i, j] - backward)) <= 1e-4 * (
+                scale
+            ), (i, j, analytic[i, j], numeric[i, j], forward, backward)
 
 
 def test_known_gradient_two_antipodal_contacts() -> None:
@@ -66,3 +81,25 @@ def test_known_gradient_two_antipodal_contacts() -> None:
     g = error_gradient(cs, task, [True, True])
     np.testing.assert_allclose(g, error_gradient_fd(cs, task, [True, True]), atol=1e-7)
     np.testing.assert_allclose(g[0, 0], g[1, 0], atol=1e-9)  # symmetric about the axis
+
+
+def test_a_kink_within_the_central_difference_step() -> None:
+    """Found by hypothesis: a kink of the capability lies within 1e-6 of these sites, so the
+    central difference averages two slopes; the analytic gradient is the slope at the sites
+    (one-sided differences at 1e-8 agree with it on both sides)."""
+    u = [0.0, 2.037802227656882, 0.0, -0.14937169812402384, -0.17604079940507722]
+    v = [0.0, 0.04747272829740759, 0.028965394451831217, 0.019974991685498183, -0.0026144]
+    cs = GraspObject.with_friction(Cylinder(0.0508), 0.5630738630037235).contacts(
+        np.array(u), np.array(v)
+    )
+    task = Task(np.zeros(6), np.array([0, 0, 0, 1.0, 0, 0]))
+    g = error_gradient(cs, task, [True] * 4 + [False])
+    w, (_, dwv) = cs.wrenches, cs.wrench_derivatives
+    base = evaluate_task(w, task).error
+    for i in (2, 3):
+        for sign in (1.0, -1.0):
+            moved = w.copy()
+            moved[i] += sign * 1e-8 * dwv[i]
+            slope = sign * (evaluate_task(moved, task).error - base) / 1e-8
+            assert abs(slope - g[i, 1]) < 1e-5
+    assert abs(error_gradient_fd(cs, task, [True] * 4 + [False])[3, 1] - g[3, 1]) > 0.1
