@@ -101,6 +101,7 @@ def write_results(figures: list[Figure], path: Path, started: datetime.datetime)
 
 def main() -> None:
     started = datetime.datetime.now(datetime.UTC)
+    t0 = time.perf_counter()
     figures: list[Figure] = []
     console = Console()
     for name, bench in (
@@ -123,10 +124,8 @@ def main() -> None:
     console.print(table)
     out = ROOT / "benchmarks" / "RESULTS.md"
     write_results(figures, out, started)
-    console.print(f"written {out.relative_to(ROOT)} in {time.perf_counter() - T0:.0f} s")
+    console.print(f"written {out.relative_to(ROOT)} in {time.perf_counter() - t0:.0f} s")
 
-
-T0 = time.perf_counter()
 
 if __name__ == "__main__":
     main()

@@ -19,8 +19,9 @@ import numpy as np
 
 from benchmarks.common import Figure, ms, timed
 from mansoc import experiment
-from mansoc.domain.displacement import finger_rates
+from mansoc.domain.displacement import follow_contact
 from mansoc.domain.equilibrium import scaled_wrench
+from mansoc.society.agents.actuation import DisplacementPrerogative
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import Envelope, EnvelopeWatch
 from mansoc.society.scheduler import Preempted, Scheduler
@@ -155,15 +156,15 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
         spec = m.hand.model.finger(name)
         targets.append((frame @ spec.mount).inverse().apply(p - m.clearance * normal))
 
+    gain = DisplacementPrerogative.null_gain
+
     def equilibrium() -> None:
         cs.moved(cs.u, cs.v).equilibrium(external, min_normal=act.min_grip)
 
     def displacement() -> None:
         for (name, theta), target in zip(fingers, targets, strict=True):
             assert name is not None
-            model = m.hand.model.finger(name).model
-            th = model.clip(theta + finger_rates(model, theta, target - model.fk(theta), 0.02))
-            model.refine(target, th, steps=12, tol=1e-8)
+            follow_contact(m.hand.model.finger(name).model, theta, target, gain)
 
     def cycle() -> None:
         equilibrium()

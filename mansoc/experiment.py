@@ -53,7 +53,7 @@ from mansoc.io.hardware import (
 from mansoc.io.journal import Journal
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
-from mansoc.society.agent import AgentStatus
+from mansoc.society.agent import AgentStatus, StatusSink
 from mansoc.society.agents.actuation import (
     ActuationAgent,
     ActuationOutcome,
@@ -279,6 +279,38 @@ class _Outcome:
     hardware: dict[str, Any] | None = None
 
 
+def _conditioning_society(
+    exp: Experiment,
+    scheduler: Scheduler,
+    sink: StatusSink | None = None,
+    board_sink: Callable[[Entry], None] | None = None,
+) -> tuple[Blackboard, ConditioningAgent, list[tuple[str, Coroutine[Any, Any, Any]]]]:
+    """The blackboard (with the task on it), the Conditioning agent and its prerogatives'
+    serving tasks; ``board_sink`` sees every write, the first ones included."""
+    models = exp.models
+    board = Blackboard()
+    for key, value_type in KEYS.items():
+        board.define(key, value_type)
+    if board_sink is not None:
+        board.add_sink(board_sink)
+    board.view("experiment", writes={"task"}).write(
+        "task",
+        TaskState(
+            robustness=[float(x) for x in exp.task.robustness],
+            load=[float(x) for x in exp.task.load],
+            labels=exp.task.requirement_labels(),
+        ),
+    )
+    obj = ObjectPrerogative(board, scheduler, models, status_sink=sink)
+    hand = HandPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
+    finger = FingerPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
+    cond = ConditioningAgent(board, scheduler, models, obj, hand, finger, status_sink=sink)
+    helpers: list[tuple[str, Coroutine[Any, Any, Any]]] = [("object", obj.serve())]
+    if hand is not None and finger is not None:
+        helpers += [("hand", hand.serve()), ("finger", finger.serve())]
+    return board, cond, helpers
+
+
 def condition(
     exp: Experiment, on_write: Callable[[Entry], None] | None = None
 ) -> tuple[ConditioningOutcome, ContactSystem]:
@@ -287,20 +319,8 @@ def condition(
     For scripts and benchmarks (``on_write`` sees every blackboard write); :func:`run` is the
     same society with its journal, hardware and actuation.
     """
-    models = exp.models
-    board = Blackboard()
-    for key, value_type in KEYS.items():
-        board.define(key, value_type)
-    if on_write is not None:
-        board.add_sink(on_write)
     scheduler = Scheduler()
-    obj = ObjectPrerogative(board, scheduler, models)
-    hand = HandPrerogative(board, scheduler, models) if exp.hand else None
-    finger = FingerPrerogative(board, scheduler, models) if exp.hand else None
-    cond = ConditioningAgent(board, scheduler, models, obj, hand, finger)
-    helpers: list[tuple[str, Coroutine[Any, Any, Any]]] = [("object", obj.serve())]
-    if hand is not None and finger is not None:
-        helpers += [("hand", hand.serve()), ("finger", finger.serve())]
+    _, cond, helpers = _conditioning_society(exp, scheduler, board_sink=on_write)
     out: list[ConditioningOutcome] = []
 
     async def main() -> None:
@@ -326,31 +346,11 @@ async def _society(
     out: Path,
     finish: Callable[[_Outcome], None],
 ) -> _Outcome:
-    models = exp.models
-    board = Blackboard()
-    for key, value_type in KEYS.items():
-        board.define(key, value_type)
-    board.add_sink(journal.blackboard)
     scheduler = Scheduler(on_switch=journal.attention)
-    board.view("experiment", writes={"task"}).write(
-        "task",
-        TaskState(
-            robustness=[float(x) for x in exp.task.robustness],
-            load=[float(x) for x in exp.task.load],
-            labels=exp.task.requirement_labels(),
-        ),
-    )
     sink = journal.agent
-    obj = ObjectPrerogative(board, scheduler, models, status_sink=sink)
-    hand = HandPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
-    finger = FingerPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
-    cond = ConditioningAgent(board, scheduler, models, obj, hand, finger, status_sink=sink)
-    helpers: list[tuple[str, Coroutine[Any, Any, Any]]] = [
-        ("object", obj.serve()),
-        ("recorder-flush", journal.recorder.flush_periodically()),
-    ]
-    if hand is not None and finger is not None:
-        helpers += [("hand", hand.serve()), ("finger", finger.serve())]
+    board, cond, helpers = _conditioning_society(exp, scheduler, sink, journal.blackboard)
+    models, hand = exp.models, cond.hand
+    helpers.append(("recorder-flush", journal.recorder.flush_periodically()))
     actuation, regrasp = _actuation_agents(exp, board, scheduler, sink, helpers)
 
     state = _Outcome(cond, scheduler, SupervisorResult("ok"), 0.0, board=board)

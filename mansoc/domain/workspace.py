@@ -238,27 +238,10 @@ class WorkspaceModel:
         p = np.asarray(points, dtype=float)
         return np.asarray(self._interp(p.reshape(-1, 3))[:, 1:].reshape(p.shape))
 
-    def _bin_of(self, point: FloatArray) -> NDArray[np.intp]:
-        return np.rint((point - self.origin) / self.bin_size).astype(np.intp)
-
     def seed(self, point: ArrayLike) -> FloatArray | None:
         """Stored joints of the best reachable bin among the nearest bin and its neighbours."""
-        p = as_vector(point)
-        centre = self._bin_of(p)
-        lo = np.maximum(centre - 1, 0)
-        hi = np.minimum(centre + 2, np.array(self.shape))
-        if np.any(hi <= lo):
-            return None
-        block = self.index[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
-        if block.size == 0 or float(block.max()) <= 0:
-            return None
-        # Prefer the closest reachable bin; break ties by index.
-        idx = np.argwhere(block > 0) + lo
-        centres = self.origin + idx * self.bin_size
-        dist = np.linalg.norm(centres - p, axis=1)
-        order = np.lexsort((-self.index[tuple(idx.T)], np.round(dist / self.bin_size, 3)))
-        i, j, k = idx[order[0]]
-        return np.array(self.joints[i, j, k], dtype=float)
+        joints, ok = self.seeds(as_vector(point)[None, :])
+        return joints[0] if ok[0] else None
 
     @cached_property
     def _offsets(self) -> NDArray[np.intp]:
@@ -270,7 +253,11 @@ class WorkspaceModel:
         return max(float(self.index.max()), 1e-300)
 
     def seeds(self, points: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """:meth:`seed` for points ``(N, 3)``: joints ``(N, 4)`` and which points have one."""
+        """:meth:`seed` for points ``(N, 3)``: joints ``(N, 4)`` and which points have one.
+
+        Among the nearest bin and its 26 neighbours, the closest reachable one (distance rounded
+        to a thousandth of a bin), ties broken by the larger index.
+        """
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         shape = np.array(self.shape)
         idx = np.rint((p - self.origin) / self.bin_size).astype(np.intp)[:, None, :]
@@ -280,7 +267,7 @@ class WorkspaceModel:
         values = self.index[idx[..., 0], idx[..., 1], idx[..., 2]]
         valid &= values > 0
         dist = np.linalg.norm(self.origin + idx * self.bin_size - p[:, None, :], axis=-1)
-        # Closest bin first, ties broken by the larger index (as seed's lexsort does).
+        # Rounded distances differ by ≥ 1e-3 bins, so scaled by 1e4 they outweigh the index term.
         key = np.round(dist / self.bin_size, 3) * 1e4 - values / self._max_index
         key[~valid] = np.inf
         best = np.argmin(key, axis=1)
@@ -316,16 +303,7 @@ class WorkspaceModel:
 
     def solve(self, finger: FingerModel, point: ArrayLike, *, tol: float = 1e-6) -> FingerSolution:
         """Joints placing the fingertip at ``point``: stored solution + Newton refinement."""
-        p = as_vector(point)
-        seed = self.seed(p)
-        if seed is None:
-            return FingerSolution(False, np.full(4, np.nan), 0.0, math.inf)
-        result = finger.refine(p, seed, tol=tol * 0.1)
-        index = float(finger.weighted_index(result.joints))
-        reachable = result.residual <= tol and index > 0
-        return FingerSolution(
-            reachable, result.joints, index if reachable else 0.0, result.residual
-        )
+        return self.solve_many(finger, as_vector(point)[None, :], tol=tol)[0]
 
 
 def _grid_bounds(finger: FingerModel, bin_size: float) -> tuple[FloatArray, tuple[int, int, int]]:

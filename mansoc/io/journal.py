@@ -220,18 +220,15 @@ class Journal:
         self._draw_pending = True
         wait = self._last_draw + SCENE_PERIOD - time.monotonic()
         if wait <= 0:
-            loop.call_soon(self._draw_pending_scene)
+            loop.call_soon(self.flush_scene)
         else:
-            loop.call_later(wait, self._draw_pending_scene)
+            loop.call_later(wait, self.flush_scene)
 
-    def _draw_pending_scene(self) -> None:
+    def flush_scene(self) -> None:
+        """Draw a pending scene now (the final state, before the summary)."""
         if self._draw_pending:
             self._draw_pending = False
             self.draw()
-
-    def flush_scene(self) -> None:
-        """Draw a pending scene now (before the summary: nothing is left undrawn)."""
-        self._draw_pending_scene()
 
     def draw(self) -> None:
         self._last_draw = time.monotonic()
@@ -279,6 +276,5 @@ class Journal:
         self._tell(topic, payload)
 
     def summary(self, summary: dict[str, Any]) -> None:
-        self.flush_scene()
         self.recorder.write_json("/summary", "mansoc.Summary", SUMMARY_SCHEMA, summary)
         self._tell("/summary", summary)

@@ -77,7 +77,8 @@ def test_a_posture_through_the_object_does_not_reach(hand: Hand) -> None:
 
 def test_reach_many_agrees_with_one_at_a_time(hand: Hand, workspace: WorkspaceModel) -> None:
     """The vectorised pass the Hand Prerogative scores its displacements with gives, point for
-    point, what the one-target path (seed lookup, Newton steps, link clearance) gives."""
+    point, what one target at a time gives: the stored seed, plain-float Newton steps
+    (FingerModel.refine), the link clearance of that posture."""
     from mansoc.domain.objects import Cylinder
 
     rng = np.random.default_rng(3)
@@ -93,14 +94,19 @@ def test_reach_many_agrees_with_one_at_a_time(hand: Hand, workspace: WorkspaceMo
     assert sum(r.collides for r in many) >= 3
     for frame, p, r in zip(frames, points, many, strict=True):
         target = (frame @ finger.mount).inverse().apply(p)
-        one = workspace.solve(finger.model, target)
-        collides = one.reachable and hand.link_clearance("index", frame, one.joints, cyl) < 0
+        seed = workspace.seed(target)
+        if seed is None:
+            assert not r.reachable
+            continue
+        one = finger.model.refine(target, seed, tol=1e-7)
+        index = float(finger.model.weighted_index(one.joints))
+        kinematic = one.residual <= 1e-6 and index > 0
+        collides = kinematic and hand.link_clearance("index", frame, one.joints, cyl) < 0
         assert r.collides == collides
-        assert r.reachable == (one.reachable and not collides)
-        if one.reachable:
-            np.testing.assert_allclose(r.joints, one.joints, atol=1e-12)
-            assert r.residual == pytest.approx(one.residual, abs=1e-12)
+        assert r.reachable == (kinematic and not collides)
+        np.testing.assert_allclose(r.joints, one.joints, atol=1e-9)
+        assert r.residual == pytest.approx(one.residual, abs=1e-9)
         if r.reachable:
-            assert r.index == pytest.approx(one.index, rel=1e-12)
+            assert r.index == pytest.approx(index, rel=1e-9)
         else:
             assert r.index == 0.0

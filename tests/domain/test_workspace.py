@@ -107,3 +107,32 @@ def test_progress_callback_reaches_total(finger: FingerModel) -> None:
     build_workspace(small, 0.01, on_progress=lambda d, t: seen.append((d, t)))
     assert seen
     assert seen[-1][0] == seen[-1][1]
+
+
+def test_seeds_are_the_closest_reachable_neighbour_bins(workspace: WorkspaceModel) -> None:
+    """Against a plain scan of the 3 × 3 × 3 block around each point: the closest reachable bin
+    (distance rounded to 1e-3 bins), ties broken by the larger stored index."""
+    rng = np.random.default_rng(11)
+    lo = workspace.origin - 2 * workspace.bin_size
+    hi = workspace.origin + (np.array(workspace.shape) + 1) * workspace.bin_size
+    points = rng.uniform(lo, hi, size=(400, 3))
+    joints, ok = workspace.seeds(points)
+    centres = workspace.bin_centers()
+    assert 20 < ok.sum() < len(points)
+    for p, q, has in zip(points, joints, ok, strict=True):
+        near = np.rint((p - workspace.origin) / workspace.bin_size).astype(int)
+        best: tuple[float, float] | None = None
+        expected = None
+        for off in np.ndindex(3, 3, 3):
+            b = near + np.array(off) - 1
+            if np.any(b < 0) or np.any(b >= workspace.shape) or workspace.index[tuple(b)] <= 0:
+                continue
+            key = (
+                round(float(np.linalg.norm(centres[tuple(b)] - p)) / workspace.bin_size, 3),
+                -float(workspace.index[tuple(b)]),
+            )
+            if best is None or key < best:
+                best, expected = key, workspace.joints[tuple(b)]
+        assert has == (expected is not None)
+        if expected is not None:
+            np.testing.assert_array_equal(q, expected)

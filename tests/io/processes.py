@@ -7,13 +7,10 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import pytest
-
-__all__ = ["mansoc", "no_process_left_behind", "proxies_of", "stop"]
+__all__ = ["kill_spawned", "mansoc", "proxies_of", "stop"]
 
 _SPAWNED: list[subprocess.Popen[str]] = []
 
@@ -35,10 +32,8 @@ def mansoc(*args: str, cache: Path, **kw: Any) -> subprocess.Popen[str]:
     return p
 
 
-@pytest.fixture(autouse=True)
-def no_process_left_behind() -> Iterator[None]:
-    """Whatever a test spawned is gone after it, even when the test failed half-way."""
-    yield
+def kill_spawned() -> None:
+    """Kill and reap whatever :func:`mansoc` started (SIGCONT first: it may be stopped)."""
     while _SPAWNED:
         p = _SPAWNED.pop()
         if p.poll() is None:

@@ -21,9 +21,7 @@ from mcap.reader import make_reader
 from mansoc.io.bus import BusConfig, free_port, open_session, request_json
 from mansoc.io.replay import read_run, story
 from tests.conftest import CONFIGS, slow_fig10
-from tests.io.processes import mansoc, no_process_left_behind, proxies_of, stop
-
-_ = no_process_left_behind  # autouse here too
+from tests.io.processes import mansoc, proxies_of, stop
 
 pytestmark = pytest.mark.usefixtures("workspace")  # the workspace cache is warm
 

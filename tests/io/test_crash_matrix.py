@@ -22,9 +22,7 @@ import yaml
 from mansoc.io.bus import BusConfig, free_port, open_session
 from mansoc.io.replay import read_run, recover, story
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc, no_process_left_behind, proxies_of
-
-_ = no_process_left_behind
+from tests.io.processes import mansoc, proxies_of
 
 pytestmark = pytest.mark.usefixtures("workspace")
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mansoc.domain.displacement import finger_rates
+from mansoc.domain.displacement import follow_contact
 from mansoc.domain.equilibrium import EquilibriumResult, cone_violation, scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.society.agent import Agent, AgentStatus, StatusSink
@@ -126,12 +126,9 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
             spec = hand.model.finger(c.finger)
             theta = joints[c.finger]
             to_base = (new_frame @ spec.mount).inverse()
-            target = to_base.apply(np.array(c.position))
-            velocity = target - spec.model.fk(theta)
-            theta = spec.model.clip(
-                theta + finger_rates(spec.model, theta, velocity, self.null_gain)
+            res = follow_contact(
+                spec.model, theta, to_base.apply(np.array(c.position)), self.null_gain
             )
-            res = spec.model.refine(target, theta, steps=12, tol=1e-8)
             ok = res.converged and bool(spec.model.within_limits(res.joints))
             index = float(spec.model.weighted_index(res.joints)) if ok else 0.0
             self.weights[c.finger] = float(spec.model.joint_limit_weight(res.joints))

@@ -89,12 +89,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     def score(self, frame: Transform, cs: ContactSystem, phase: Phase) -> float | None:
         """Higher is better; ``None`` when a finger cannot reach its contact."""
-        return self._score(frame, reach_all(self.models, frame, cs), cs, phase)
-
-    def _score(
-        self, frame: Transform, reaches: dict[int, FingerReach], cs: ContactSystem, phase: Phase
-    ) -> float | None:
-        return self._scores([frame], [reaches], cs, phase)[0]
+        return self._scores([frame], [reach_all(self.models, frame, cs)], cs, phase)[0]
 
     def _scores(
         self,

@@ -365,18 +365,20 @@ class RegraspAgent:
         v0 = float(cs.v[i])
         envelope = self.watch.config
         grid = np.arange(-math.pi, math.pi, _SITE_STEP)
-        within: list[FingerReach | None] = []
-        for u in grid:
-            f = m.obj.surface.frame(u, v0)
-            r = hand.reach(finger, frame, f.p - m.clearance * f.n, m.obj.surface)
-            ok = (
-                r.reachable
-                and r.index >= envelope.min_index
-                and float(hand.model.finger(finger).model.joint_limit_weight(r.joints))
-                >= envelope.min_joint_weight
-            )
-            within.append(r if ok else None)
-            await self.scheduler.checkpoint("conditioning")
+        sites = m.obj.surface.frame(grid, np.full_like(grid, v0))
+        reaches = hand.reach_many(
+            finger, [frame] * len(grid), sites.p - m.clearance * sites.n, m.obj.surface
+        )
+        await self.scheduler.checkpoint("conditioning")
+        model = hand.model.finger(finger).model
+        within: list[FingerReach | None] = [
+            r
+            if r.reachable
+            and r.index >= envelope.min_index
+            and float(model.joint_limit_weight(r.joints)) >= envelope.min_joint_weight
+            else None
+            for r in reaches
+        ]
         travel = _travel([r is not None for r in within], self._direction())
         candidates = [
             (travel[k], r.index, float(grid[k]), v0, r)
