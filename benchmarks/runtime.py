@@ -4,24 +4,28 @@ Blackboard: a write to the moment a reader awaiting ``changed`` on that key runs
 an ``asyncio.Event`` set → wait, the bare mechanism underneath). Interrupt: a ``fingers`` write
 that leaves the envelope (the real :class:`EnvelopeWatch` sink) to the moment Conditioning holds
 the attention while Actuation spins on checkpoints. Actuation cycle: the Equilibrium
-Prerogative's LP and the Displacement Prerogative's rates and Newton steps for four fingers, on
-the rotate scenario's grasp.
+Prerogative's LP (warm-started, as the loop runs it, against a fresh solve) and the Displacement
+Prerogative's rates and Newton steps for four fingers, on the rotate scenario's grasp with the
+load turning a step each cycle.
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 import statistics
 import time
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from benchmarks.common import Figure, ms, timed
 from mansoc import experiment
-from mansoc.domain.displacement import follow_contact
-from mansoc.domain.equilibrium import scaled_wrench
-from mansoc.society.agents.actuation import DisplacementPrerogative
+from mansoc.domain.displacement import follow_contacts
+from mansoc.domain.equilibrium import GripProgram, GripSolver, scaled_wrench
+from mansoc.domain.geometry import Transform
+from mansoc.society.agents.actuation import DisplacementPrerogative, gravity_at
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import Envelope, EnvelopeWatch
 from mansoc.society.scheduler import Preempted, Scheduler
@@ -138,6 +142,9 @@ def society_overhead(n: int = 2000) -> list[Figure]:
 
 
 def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
+    """Control cycles on the rotate scenario's grasp while the load turns by ``step_deg`` a
+    cycle, as in the loop: the warm-started grip LP (baseline: a fresh ``linprog`` solve of the
+    same program each cycle) and the four fingers' step, batched by kinematics."""
     exp = experiment.load(root / "configs" / "rotate.yaml", progress=False)
     m = exp.models
     assert m.hand is not None
@@ -147,41 +154,88 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
     reaches = exp.finger_reaches()
     act = exp.config.actuation
     weight = act.mass * np.asarray(act.gravity)
-    external = scaled_wrench(weight, np.zeros(3), m.obj.torque_scale)
-    frame = m.hand_frame
-    fingers = [(c.finger, r.joints) for c, r in zip(exp.config.contacts, reaches, strict=True)]
-    targets = []
-    for (name, _), p, normal in zip(fingers, cs.frame.p, cs.frame.n, strict=True):
-        assert name is not None
-        spec = m.hand.model.finger(name)
-        targets.append((frame @ spec.mount).inverse().apply(p - m.clearance * normal))
-
+    loads = [
+        scaled_wrench(
+            gravity_at(weight, math.radians(i * act.step_deg)), np.zeros(3), m.obj.torque_scale
+        )
+        for i in range(n)
+    ]
+    names = [c.finger for c in exp.config.contacts]
+    model = m.hand.model.finger(names[0] or "").model
+    assert len({m.hand.workspaces[f or ""].key for f in names}) == 1  # one batch
+    mounts = [m.hand.model.finger(f or "").mount for f in names]
+    sites = cs.frame.p - m.clearance * cs.frame.n
+    # Each cycle the hand frame turns by −step about the object's axis: the contacts move in
+    # the finger frames and each finger follows from where the last cycle left it, over the
+    # first ``span`` steps (before rotate's first regrasp), again and again.
+    span = 15
+    turned = [
+        Transform.from_rotation(Rotation.from_rotvec([0, 0, -math.radians(i * act.step_deg)]))
+        @ m.hand_frame
+        for i in range(span)
+    ]
+    targets = [
+        np.array(
+            [(f @ mount).inverse().apply(site) for mount, site in zip(mounts, sites, strict=True)]
+        )
+        for f in turned
+    ]
+    state = {"joints": np.array([r.joints for r in reaches]), "cycle": 0}
+    program = GripProgram.build(
+        cs.wrenches, cs.obj.contact_model.forces(cs.frame), cs.frame.n, act.min_grip
+    )
+    grip = GripSolver(program)
     gain = DisplacementPrerogative.null_gain
+    turn = iter(range(10**9))
 
     def equilibrium() -> None:
-        cs.moved(cs.u, cs.v).equilibrium(external, min_normal=act.min_grip)
+        grip.solve(loads[next(turn) % n])
+
+    def cold() -> None:
+        cs.equilibrium(loads[next(turn) % n], min_normal=act.min_grip)
 
     def displacement() -> None:
-        for (name, theta), target in zip(fingers, targets, strict=True):
-            assert name is not None
-            follow_contact(m.hand.model.finger(name).model, theta, target, gain)
+        i = int(state["cycle"])
+        if i % span == 0:
+            state["joints"] = np.array([r.joints for r in reaches])
+        joints, residual = follow_contacts(model, state["joints"], targets[i % span], gain)
+        assert float(residual.max()) < 1e-6  # every finger stays on its contact
+        model.weighted_index(joints)
+        model.joint_limit_weight(joints)
+        state["joints"], state["cycle"] = joints, i + 1
 
     def cycle() -> None:
         equilibrium()
         displacement()
 
+    for i in range(0, n, 7):  # the warm path finds the same optimum as the one-shot solve
+        assert (
+            abs(
+                grip.solve(loads[i]).max_intensity
+                - cs.equilibrium(loads[i], min_normal=act.min_grip).max_intensity
+            )
+            < 1e-7
+        )
+    base = timed(cold, n)
     eq = timed(equilibrium, n)
     disp = timed(displacement, n)
     cyc = timed(cycle, n)
     return [
-        Figure("actuation", "Equilibrium Prerogative LP (4 contacts, HiGHS)", ms(eq)),
-        Figure("actuation", "Displacement Prerogative (4 fingers)", ms(disp)),
+        Figure(
+            "actuation",
+            "Equilibrium Prerogative LP (4 contacts, HiGHS warm start, "
+            f"load turning {act.step_deg:g}° a cycle)",
+            f"{ms(eq)}, p99 {1e3 * _p99(eq):.3g} ms",
+            f"fresh linprog solve {ms(base)}",
+            f"{statistics.median(base) / statistics.median(eq):.0f}x faster",
+        ),
+        Figure("actuation", "Displacement Prerogative (4 fingers, one batch)", ms(disp)),
         Figure(
             "actuation",
             "control cycle: equilibrium + displacement",
             f"{ms(cyc)}, p99 {1e3 * _p99(cyc):.3g} ms",
             "1 kHz budget 1 ms",
-            f"{statistics.median(cyc) / 1e-3:.1f}x the budget",
+            f"{statistics.median(cyc) / 1e-3:.2f}x the budget",
             "p99 < 1 ms",
             _p99(cyc) < 1e-3,
         ),

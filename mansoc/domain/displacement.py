@@ -3,7 +3,8 @@
 For a fingertip velocity ``v`` (finger base frame) the joint rates are
 ``θ̇ = J⁺ v + (I − J⁺ J) k ∇index(θ)``: the pseudo-inverse follows the contact, and the finger's
 redundancy (its 1-D self-motion) is spent climbing the weighted manipulability index, toward
-better conditioning. The gradient is taken by central differences of the exact weighted index.
+better conditioning. ``J⁺`` is the damped least-squares inverse (λ = 1e-10, as in the Newton
+steps), and the gradient is taken by central differences of the weighted index.
 :func:`follow_contact` is one control step of a finger: those rates toward the contact's new
 place, then Newton steps onto it.
 """
@@ -15,42 +16,63 @@ from numpy.typing import ArrayLike, NDArray
 
 from mansoc.domain.finger import FingerModel, IKResult
 
-__all__ = ["finger_rates", "follow_contact", "index_gradient"]
+__all__ = ["finger_rates", "follow_contact", "follow_contacts", "index_gradient"]
 
 FloatArray = NDArray[np.float64]
 
+_DAMPING = 1e-10 * np.eye(3)
+
 
 def index_gradient(finger: FingerModel, theta: ArrayLike, h: float = 1e-6) -> FloatArray:
-    """``∂ index / ∂θ`` (4,), central differences of the weighted index."""
-    th = np.asarray(theta, dtype=float)
-    steps = np.eye(4) * h
-    plus = finger.weighted_index(th + steps)
-    minus = finger.weighted_index(th - steps)
-    return np.asarray((plus - minus) / (2 * h), dtype=float)
+    """``∂ index / ∂θ`` ``(..., 4)``, central differences of the weighted index."""
+    th = np.asarray(theta, dtype=float)[..., None, :]
+    steps = np.concatenate([np.eye(4), -np.eye(4)]) * h
+    index = finger.weighted_index(th + steps)  # one batch: the four + then the four − steps
+    return np.asarray((index[..., :4] - index[..., 4:]) / (2 * h), dtype=float)
+
+
+def _rates(
+    finger: FingerModel, theta: FloatArray, j: FloatArray, velocity: FloatArray, null_gain: float
+) -> FloatArray:
+    # J⁺ = Jᵀ (J Jᵀ + λI)⁻¹, damped as in the Newton steps: bounded near singular postures.
+    jt = np.swapaxes(j, -1, -2)
+    pinv = np.swapaxes(np.linalg.solve(j @ jt + _DAMPING, j), -1, -2)
+    rates = (pinv @ velocity[..., None])[..., 0]
+    if null_gain:
+        grad = index_gradient(finger, theta)
+        norm = np.linalg.norm(grad, axis=-1, keepdims=True)
+        climb = np.divide(null_gain * grad, norm, out=np.zeros_like(grad), where=norm > 0)
+        rates = rates + ((np.eye(4) - pinv @ j) @ climb[..., None])[..., 0]
+    return np.asarray(rates, dtype=float)
 
 
 def finger_rates(
     finger: FingerModel, theta: ArrayLike, velocity: ArrayLike, null_gain: float = 0.0
 ) -> FloatArray:
-    """Joint rates following fingertip ``velocity`` with null-space motion up the index."""
+    """Joint rates ``(..., 4)`` following fingertip ``velocity`` ``(..., 3)`` with null-space
+    motion up the index (at most ``null_gain`` rad)."""
     th = np.asarray(theta, dtype=float)
-    j = finger.jacobian(th)
-    pinv = np.linalg.pinv(j)
-    rates = pinv @ np.asarray(velocity, dtype=float)
-    if null_gain:
-        grad = index_gradient(finger, th)
-        norm = float(np.linalg.norm(grad))
-        if norm > 0:
-            rates = rates + (np.eye(4) - pinv @ j) @ (null_gain * grad / norm)
-    return np.asarray(rates, dtype=float)
+    v = np.asarray(velocity, dtype=float)
+    return _rates(finger, th, finger.jacobian(th), v, null_gain)
+
+
+def follow_contacts(
+    finger: FingerModel, thetas: ArrayLike, targets: ArrayLike, null_gain: float = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    """One control step of ``N`` fingers of the same kinematics at once: joint rates toward
+    fingertip ``targets`` ``(N, 3)`` (finger base frames) from ``thetas`` ``(N, 4)``, then
+    Newton steps onto them. Returns the joints ``(N, 4)`` and residuals ``(N,)``."""
+    th = np.asarray(thetas, dtype=float).reshape(-1, 4)
+    goal = np.asarray(targets, dtype=float).reshape(-1, 3)
+    tip, j = finger.tip_and_jacobian_many(th)
+    th = finger.clip(th + _rates(finger, th, j, goal - tip, null_gain))
+    return finger.refine_many(goal, th, steps=12, tol=1e-8)
 
 
 def follow_contact(
     finger: FingerModel, theta: ArrayLike, target: ArrayLike, null_gain: float = 0.0
 ) -> IKResult:
-    """One control step: joint rates toward fingertip ``target`` (finger base frame), with
-    null-space motion up the index, then Newton steps onto the target."""
-    th = np.asarray(theta, dtype=float)
-    goal = np.asarray(target, dtype=float)
-    th = finger.clip(th + finger_rates(finger, th, goal - finger.fk(th), null_gain))
-    return finger.refine(goal, th, steps=12, tol=1e-8)
+    """:func:`follow_contacts` for one finger."""
+    joints, residual = follow_contacts(finger, theta, target, null_gain)
+    r = float(residual[0])
+    return IKResult(joints[0], r, r < 1e-6)

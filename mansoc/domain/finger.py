@@ -127,17 +127,33 @@ class FingerModel:
 
     def jacobian(self, theta: ArrayLike) -> FloatArray:
         """``∂p/∂θ``, shape ``(..., 3, 4)``."""
+        return self.tip_and_jacobian_many(theta)[1]
+
+    def tip_and_jacobian_many(self, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """``fk`` ``(..., 3)`` and ``jacobian`` ``(..., 3, 4)`` from one set of sines and
+        cosines (the Newton loop needs both at every step)."""
         th = np.asarray(theta, dtype=float)
-        phi, r, _ = self._planar(th)
+        phi = th[..., 1:].cumsum(-1)
         lc = self.links * np.cos(phi)
         ls = self.links * np.sin(phi)
+        r = self.abduction_offset + lc.sum(-1)
+        h = ls.sum(-1)
         # Joint j moves every link from j on: reverse cumulative sums.
-        dr = -np.flip(np.cumsum(np.flip(ls, -1), -1), -1)
-        dh = np.flip(np.cumsum(np.flip(lc, -1), -1), -1)
-        c0, s0 = np.cos(th[..., 0]), np.sin(th[..., 0])
-        col0 = np.stack([-r * s0, r * c0, np.zeros_like(r)], axis=-1)
-        cols = np.stack([dr * c0[..., None], dr * s0[..., None], dh], axis=-2)
-        return np.concatenate([col0[..., :, None], cols], axis=-1)
+        dr = -ls[..., ::-1].cumsum(-1)[..., ::-1]
+        dh = lc[..., ::-1].cumsum(-1)[..., ::-1]
+        c0, s0 = np.cos(th[..., :1]), np.sin(th[..., :1])
+        out = np.empty((*th.shape[:-1], 3, 4))
+        out[..., 0, :1] = -r[..., None] * s0
+        out[..., 1, :1] = r[..., None] * c0
+        out[..., 2, 0] = 0.0
+        out[..., 0, 1:] = dr * c0
+        out[..., 1, 1:] = dr * s0
+        out[..., 2, 1:] = dh
+        tip = np.empty((*th.shape[:-1], 3))
+        tip[..., :1] = r[..., None] * c0
+        tip[..., 1:2] = r[..., None] * s0
+        tip[..., 2] = h
+        return tip, out
 
     # -- conditioning -------------------------------------------------------------------------
     def strain(self, theta: ArrayLike) -> FloatArray:
@@ -212,19 +228,24 @@ class FingerModel:
         """
         goal = np.asarray(targets, dtype=float).reshape(-1, 3)
         theta = self.clip(np.asarray(seeds, dtype=float).reshape(-1, 4))
-        err = goal - self.fk(theta)
+        tip, jac = self.tip_and_jacobian_many(theta)
+        err = goal - tip
         damping = 1e-10 * np.eye(3)
         for _ in range(steps):
-            active = np.linalg.norm(err, axis=1) >= tol
+            active = np.sqrt(np.einsum("ni,ni->n", err, err)) >= tol
             if not active.any():
                 break
-            th = theta[active]
-            j = self.jacobian(th)
+            everyone = bool(active.all())
+            j = jac if everyone else jac[active]
+            e = err if everyone else err[active]
             jt = np.swapaxes(j, -1, -2)
-            delta = (jt @ np.linalg.solve(j @ jt + damping, err[active][..., None]))[..., 0]
-            th = self.clip(th + delta)
-            theta[active] = th
-            err[active] = goal[active] - self.fk(th)
+            th = theta if everyone else theta[active]
+            th = self.clip(th + (jt @ np.linalg.solve(j @ jt + damping, e[..., None]))[..., 0])
+            t, jn = self.tip_and_jacobian_many(th)
+            if everyone:
+                theta, jac, err = th, jn, goal - t
+            else:
+                theta[active], jac[active], err[active] = th, jn, goal[active] - t
         return theta, np.linalg.norm(err, axis=1)
 
     def refine(

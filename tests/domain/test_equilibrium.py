@@ -5,7 +5,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mansoc.domain.equilibrium import cone_violation, joint_torques, scaled_wrench
+from mansoc.domain.equilibrium import (
+    GripProgram,
+    GripSolver,
+    cone_violation,
+    joint_torques,
+    scaled_wrench,
+)
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.partition import holding_subsets, subset_holds
@@ -70,3 +76,44 @@ def test_partition_of_a_four_finger_grasp() -> None:
     assert {h.contacts for h in holds} == {(0, 1, 3), (0, 2, 3), (1, 2, 3)}
     assert holding_subsets(cs, task, WEIGHT, min_normal=1.0, tolerance=1e-9, without=[3]) == []
     assert subset_holds(cs, (0, 1, 2), task, WEIGHT, min_normal=1.0, tolerance=1e-9) is None
+
+
+def _grip(cs: object, min_normal: float) -> GripSolver:
+    from mansoc.domain.grasp import ContactSystem
+
+    assert isinstance(cs, ContactSystem)
+    return GripSolver(
+        GripProgram.build(
+            cs.wrenches, cs.obj.contact_model.forces(cs.frame), cs.frame.n, min_normal
+        )
+    )
+
+
+def test_warm_started_grip_finds_the_one_shot_optimum_as_the_load_turns() -> None:
+    cs = CYL.contacts(np.radians([0, 95, 180, 265]), np.array([0.02, -0.01, 0.02, -0.01]))
+    grip = _grip(cs, 1.0)
+    for angle in np.radians(np.arange(0, 360, 3)):
+        load = scaled_wrench([4 * np.cos(angle), 4 * np.sin(angle), -2.0], [0, 0, 0], R)
+        cold = cs.equilibrium(load, min_normal=1.0)
+        warm = grip.solve(load)
+        assert warm.feasible
+        assert cold.feasible
+        assert warm.max_intensity == pytest.approx(cold.max_intensity, rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(cs.matrix @ warm.intensities.reshape(-1), -load, atol=1e-9)
+        assert np.all(warm.normal_forces >= 1.0 - 1e-9)
+        assert np.all(warm.intensities <= warm.max_intensity + 1e-9)
+
+
+def test_warm_started_grip_reports_an_impossible_load_and_recovers() -> None:
+    cs = CYL.contacts(np.radians([0, 180]), np.zeros(2))
+    grip = _grip(cs, 1.0)
+    held = scaled_wrench([0, 0, -1.0], [0, 0, 0], R)  # friction holds it along the axis
+    pulled = scaled_wrench([0, 0, 0], [0.1, 0, 0], R)  # no torque about the line x
+    assert grip.solve(held).feasible
+    bad = grip.solve(pulled)
+    assert not bad.feasible
+    assert bad.message == "not in force closure for this load"
+    assert not cs.equilibrium(pulled, min_normal=1.0).feasible
+    again = grip.solve(held)
+    assert again.feasible
+    assert again.max_intensity == pytest.approx(cs.equilibrium(held, 1.0).max_intensity)

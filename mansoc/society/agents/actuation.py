@@ -23,9 +23,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mansoc.domain.displacement import follow_contact
-from mansoc.domain.equilibrium import EquilibriumResult, cone_violation, scaled_wrench
+from mansoc.domain.displacement import follow_contacts
+from mansoc.domain.equilibrium import (
+    EquilibriumResult,
+    GripProgram,
+    GripSolver,
+    cone_violation,
+    scaled_wrench,
+)
 from mansoc.domain.geometry import Transform
+from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent, AgentStatus, StatusSink
 from mansoc.society.agents.context import ConditioningModels
 from mansoc.society.blackboard import Blackboard
@@ -48,6 +55,7 @@ __all__ = [
     "contact_forces",
     "frame_of",
     "frame_state",
+    "gravity_at",
 ]
 
 
@@ -117,30 +125,44 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         frame = frame_of(self.bb.read("hand_frame"))
         new_frame = Transform.from_rotation(Rotation.from_rotvec([0.0, 0.0, -dphi])) @ frame
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
+        moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
+        # Fingers of the same kinematics take their step in one batch.
+        groups: dict[str, list[int]] = {}
+        for n, c in enumerate(moving):
+            assert c.finger is not None
+            groups.setdefault(hand.workspaces[c.finger].key, []).append(n)
+        solved: dict[int, tuple[np.ndarray, bool, float, float]] = {}
+        for members in groups.values():
+            specs = [hand.model.finger(moving[n].finger or "") for n in members]
+            targets = [
+                (new_frame @ spec.mount).inverse().apply(np.array(moving[n].position))
+                for n, spec in zip(members, specs, strict=True)
+            ]
+            thetas = [joints[moving[n].finger or ""] for n in members]
+            model = specs[0].model
+            rows, residuals = follow_contacts(model, thetas, targets, self.null_gain)
+            good = (residuals < 1e-6) & model.within_limits(rows).astype(bool)
+            indices_n = model.weighted_index(rows)
+            weight = model.joint_limit_weight(rows)
+            for i, n in enumerate(members):
+                ok = bool(good[i])
+                solved[n] = (rows[i], ok, float(indices_n[i]) if ok else 0.0, float(weight[i]))
         out: list[FingerState] = []
         indices: dict[str, float] = {}
         reachable = True
-        for c in contacts.contacts:
-            if c.finger is None or c.finger not in joints:
-                continue
-            spec = hand.model.finger(c.finger)
-            theta = joints[c.finger]
-            to_base = (new_frame @ spec.mount).inverse()
-            res = follow_contact(
-                spec.model, theta, to_base.apply(np.array(c.position)), self.null_gain
-            )
-            ok = res.converged and bool(spec.model.within_limits(res.joints))
-            index = float(spec.model.weighted_index(res.joints)) if ok else 0.0
-            self.weights[c.finger] = float(spec.model.joint_limit_weight(res.joints))
+        for n, c in enumerate(moving):
+            assert c.finger is not None
+            theta, ok, index, weight_n = solved[n]
+            self.weights[c.finger] = weight_n
             reachable = reachable and ok
             indices[c.finger] = index
-            pts = hand.finger_points(c.finger, new_frame, res.joints)
+            pts = hand.finger_points(c.finger, new_frame, theta)
             out.append(
                 FingerState(
                     name=c.finger,
                     contact=c.name,
                     reachable=ok,
-                    joints=[float(x) for x in res.joints],
+                    joints=[float(x) for x in theta],
                     index=index,
                     tip=[float(x) for x in pts[-1]],
                     points=[[float(x) for x in p] for p in pts],
@@ -174,16 +196,28 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         self.mass = mass
         self.g0 = np.asarray(gravity, dtype=float)
         self.min_grip = min_grip
+        self._grip: tuple[tuple[tuple[float, float], ...], ContactSystem, GripSolver] | None = None
+
+    def grip_for(self, contacts: ContactsState) -> tuple[ContactSystem, GripSolver]:
+        """The contact system and its warm-started grip LP, rebuilt only when a contact moves."""
+        key = tuple((c.u, c.v) for c in contacts.contacts)
+        if self._grip is None or self._grip[0] != key:
+            cs = self.models.contacts_from(contacts)
+            program = GripProgram.build(
+                cs.wrenches, cs.obj.contact_model.forces(cs.frame), cs.frame.n, self.min_grip
+            )
+            self._grip = (key, cs, GripSolver(program))
+        return self._grip[1], self._grip[2]
 
     async def handle(self, request: int) -> EquilibriumState:
         m = self.models
         contacts: ContactsState = self.bb.read("contacts")
         act: ActuationState | None = self.bb.read("actuation")
         angle = math.radians(act.angle_deg) if act is not None else 0.0
-        cs = m.contacts_from(contacts)
+        cs, grip = self.grip_for(contacts)
         weight = self.mass * gravity_at(self.g0, angle)
         external = scaled_wrench(weight, np.zeros(3), m.obj.torque_scale)
-        eq = cs.equilibrium(external, min_normal=self.min_grip)
+        eq = grip.solve(external)
         mu = float(getattr(m.obj.contact_model, "friction", 0.0))
         torques: dict[str, list[float]] = {}
         if eq.feasible and m.hand is not None:

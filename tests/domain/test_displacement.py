@@ -1,0 +1,68 @@
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from mansoc.domain.displacement import (
+    finger_rates,
+    follow_contact,
+    follow_contacts,
+    index_gradient,
+)
+from mansoc.domain.finger import FingerModel
+
+from .test_finger import joints
+
+# Postures away from the joint limits' corners, where the index is smooth.
+INNER = np.radians([[-10, 20, 30, 25], [5, 40, 60, 40], [15, 10, 80, 60], [0, 60, 40, 20]])
+
+
+def test_index_gradient_matches_differences_of_the_svd_index(finger: FingerModel) -> None:
+    @given(joints(finger))
+    def check(th: np.ndarray) -> None:
+        h = 1e-6
+        steps = np.eye(4) * h
+        numeric = (finger.weighted_index(th + steps) - finger.weighted_index(th - steps)) / (2 * h)
+        np.testing.assert_allclose(index_gradient(finger, th), numeric, rtol=1e-12, atol=1e-15)
+
+    check()
+
+
+def test_rates_follow_the_tip_and_spend_the_rest_climbing_the_index(finger: FingerModel) -> None:
+    v = np.array([0.001, -0.0005, 0.0008])
+    for th in INNER:
+        plain = finger_rates(finger, th, v)
+        climbing = finger_rates(finger, th, v, null_gain=0.02)
+        j = finger.jacobian(th)
+        # Damped least squares (λ = 1e-10 against J Jᵀ ~ 1e-3) follows v to within 1e-6 of it.
+        np.testing.assert_allclose(j @ plain, v, rtol=1e-6, atol=1e-12)
+        np.testing.assert_allclose(
+            j @ climbing, j @ plain, atol=1e-12
+        )  # the null motion moves no tip
+        null = climbing - plain
+        assert np.linalg.norm(null) <= 0.02 + 1e-12
+        assert null @ index_gradient(finger, th) > 0  # uphill
+
+
+def test_rates_have_no_nan_at_a_singular_posture(finger: FingerModel) -> None:
+    straight = np.zeros(4)  # fully stretched: rank 2
+    rates = finger_rates(finger, straight, [0.0, 0.0, 0.001], null_gain=0.02)
+    assert np.all(np.isfinite(rates))
+
+
+def test_batched_step_equals_one_finger_at_a_time(finger: FingerModel) -> None:
+    small = st.floats(-0.004, 0.004)
+
+    @given(st.tuples(small, small, small))
+    def check(shift: tuple[float, float, float]) -> None:
+        targets = finger.fk(INNER) + np.array(shift)
+        joints_n, residuals = follow_contacts(finger, INNER, targets, null_gain=0.02)
+        np.testing.assert_array_less(residuals, 1e-8)
+        np.testing.assert_allclose(finger.fk(joints_n), targets, atol=1e-8)
+        for th, target, row in zip(INNER, targets, joints_n, strict=True):
+            one = follow_contact(finger, th, target, null_gain=0.02)
+            assert one.converged
+            np.testing.assert_allclose(one.joints, row, atol=1e-12)
+
+    check()
