@@ -168,6 +168,11 @@ class ConditioningConfig(Strict):
     min_hand_step: PositiveFloat = Field(
         0.00025, description="the hand's step is halved down to this before it stalls (m)"
     )
+    hand_pattern_moves: bool = Field(
+        False,
+        description="after the best virtual displacement, also try 2-16x further along it and "
+        "along the twelve scores' gradient (default: the paper's plain one-step search)",
+    )
 
 
 class WorldConfig(Strict):

@@ -186,6 +186,7 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
         hand_step=cond.hand_step,
         hand_rotation_step=math.radians(cond.hand_rotation_step_deg),
         min_hand_step=cond.min_hand_step,
+        hand_pattern_moves=cond.hand_pattern_moves,
     )
     return Experiment(path=p, config=cfg, models=models)
 

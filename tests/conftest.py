@@ -67,10 +67,11 @@ def slow_fig10(tmp_path: Path, hardware: str) -> Path:
     cfg = yaml.safe_load((CONFIGS / "fig10_four_fingers.yaml").read_text())
     cfg["conditioning"].update(
         {
-            "object_step": 0.0005,
-            "hand_step": 0.0004,
-            "min_hand_step": 0.00001,
-            "max_iterations": 5000,
+            # ~3000 iterations, 15 s here: the killing tests end it long before.
+            "object_step": 0.00005,
+            "hand_step": 0.00002,
+            "min_hand_step": 1e-8,
+            "max_iterations": 100000,
         }
     )
     cfg["hardware"] = hardware

@@ -114,6 +114,40 @@ def test_fig10_ends_with_all_four_fingers_reaching(runs: dict[str, RunResult]) -
     assert s["rank_final"] == 6
 
 
+@pytest.mark.parametrize(
+    ("stem", "fewer"), [("fig9_two_fingers_3d", False), ("fig10_four_fingers", True)]
+)
+def test_hand_pattern_moves_comply_at_least_as_well(tmp_path: Path, stem: str, fewer: bool) -> None:
+    """The option's pattern moves reach an equal or better compliance than the paper's plain
+    search and the same task error — on fig10 in fewer iterations (on fig9 they go on to a
+    much better one); each move is labelled for what it was."""
+    outcomes = {}
+    for pattern in (False, True):
+        cfg = yaml.safe_load((CONFIGS / f"{stem}.yaml").read_text())
+        cfg["conditioning"]["hand_pattern_moves"] = pattern
+        path = tmp_path / f"{stem}_{pattern}.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        exp = experiment.load(path, progress=False)
+        last: dict[str, Any] = {}
+        labels: list[str] = []
+
+        def seen(entry: Any, last: dict[str, Any] = last, labels: list[str] = labels) -> None:
+            last[entry.key] = entry.value
+            if entry.key == "hand_frame":
+                labels.append(entry.value.displacement)
+
+        outcome, cs = experiment.condition(exp, on_write=seen)
+        outcomes[pattern] = (outcome, cs.evaluate(exp.task).error, last["hand_score"], labels)
+    plain, pattern = outcomes[False], outcomes[True]
+    assert pattern[0].status == plain[0].status
+    assert pattern[1] == pytest.approx(plain[1], abs=1e-9)
+    if fewer:
+        assert pattern[0].iterations < plain[0].iterations
+    assert pattern[2].score >= plain[2].score - 1e-12
+    assert not any(" x" in label or "gradient" in label for label in plain[3])
+    assert any(" x" in label for label in pattern[3])  # the pattern moves were taken
+
+
 def _json_messages(path: Path) -> list[tuple[str, dict[str, Any], Any]]:
     out = []
     with path.open("rb") as fh:

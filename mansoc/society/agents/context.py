@@ -51,6 +51,7 @@ class ConditioningModels:
     hand_step: float
     hand_rotation_step: float
     min_hand_step: float
+    hand_pattern_moves: bool
     # Reaches already worked out, by (hand frame, contact sites): the Hand Prerogative scores
     # the frame it moves to, and the Finger Prerogative and the next request ask again.
     _reaches: dict[bytes, dict[int, FingerReach]] = field(
@@ -85,11 +86,15 @@ def reach_all(
         if known is not None:
             return dict(known)
     targets = cs.frame.p - models.clearance * cs.frame.n
-    out: dict[int, FingerReach] = {}
-    for i, finger in enumerate(models.fingers):
-        if finger is None or (only is not None and i not in only):
-            continue
-        out[i] = hand.reach(finger, frame, targets[i], models.obj.surface)
+    which = [
+        (i, finger)
+        for i, finger in enumerate(models.fingers)
+        if finger is not None and (only is None or i in only)
+    ]
+    reaches = hand.reach_pairs(
+        [(finger, frame, targets[i]) for i, finger in which], models.obj.surface
+    )
+    out = {i: r for (i, _), r in zip(which, reaches, strict=True)}
     if only is None:
         _remember(models, frame, cs, out)
     return out
@@ -160,18 +165,24 @@ def finger_capacities_many(
     which = [(k, i, r) for k, rs in enumerate(reaches) for i, r in rs.items()]
     if not which:
         return out
-    specs = [hand.model.finger(r.finger) for _, _, r in which]
     joints = np.array([r.joints for _, _, r in which])
-    rot = np.array(
-        [(frames[k] @ spec.mount).rotation for (k, _, _), spec in zip(which, specs, strict=True)]
-    )
-    # The fingers share one kinematic model's formulas; their dimensions may differ.
-    jac = np.array(
-        [spec.model.tip_and_jacobian(th)[1] for spec, th in zip(specs, joints, strict=True)]
-    )
+    frame_rot = np.array([f.rotation for f in frames])
+    mount_rot = np.array([hand.model.finger(r.finger).mount.rotation for _, _, r in which])
+    rot = frame_rot[[k for k, _, _ in which]] @ mount_rot
+    jac = np.empty((len(which), 3, 4))
+    weight = np.empty(len(which))
+    reach = np.empty(len(which))
+    groups: dict[str, list[int]] = {}
+    for n, (_, _, r) in enumerate(which):
+        groups.setdefault(hand.workspaces[r.finger].key, []).append(n)
+    for rows in groups.values():  # one batch per kinematic model the fingers share
+        model = hand.model.finger(which[rows[0]][2].finger).model
+        jac[rows] = model.tip_and_jacobian_many(joints[rows])[1]
+        weight[rows] = model.joint_limit_weight(joints[rows])
+        reach[rows] = model.reach
     jjt = rot @ (jac @ np.swapaxes(jac, 1, 2)) @ np.swapaxes(rot, 1, 2)
-    for n, ((k, i, _), spec) in enumerate(zip(which, specs, strict=True)):
-        out[k][i] = (jjt[n], float(spec.model.joint_limit_weight(joints[n])), spec.model.reach)
+    for n, (k, i, _) in enumerate(which):
+        out[k][i] = (jjt[n], float(weight[n]), float(reach[n]))
     return out
 
 

@@ -58,6 +58,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     name = "hand"
     priority = 1
+    pattern_multiples = (2, 4, 8, 16)
     reads = frozenset({"contacts", "hand_frame"})
     writes = frozenset({"hand_frame", "hand_score"})
 
@@ -71,6 +72,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         self.frame: Transform = models.hand_frame
         self.translation_step = models.hand_step
         self.rotation_step = models.hand_rotation_step
+        self._current: tuple[tuple[object, ...], float] | None = None
         self._write_frame(0, "start")
 
     def _write_frame(self, iteration: int, displacement: str) -> None:
@@ -117,7 +119,11 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     async def handle(self, request: HandRequest) -> HandResult:
         cs = self._contacts()
-        current = self.score(self.frame, cs, request.phase)
+        key = (request.phase, tuple(cs.u), tuple(cs.v))
+        if self._current is not None and self._current[0] == key:
+            current: float | None = self._current[1]  # where the last move ended
+        else:
+            current = self.score(self.frame, cs, request.phase)
         base = float("-inf") if current is None else current
         while True:
             best: tuple[float, str, Transform] | None = None
@@ -130,8 +136,11 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
                 if s is not None and s > base + 1e-15 and (best is None or s > best[0]):
                     best = (s, label, candidate)
             await self.scheduler.checkpoint("conditioning")
+            if best is not None and self.models.hand_pattern_moves:
+                best = self._pattern(best, [m[0] for m in moves], scores, cs, request.phase)
             if best is not None:
                 self.frame = best[2]
+                self._current = (key, best[0])
                 self._write_frame(request.iteration, best[1])
                 self._write_score(request, best[0], stalled=False)
                 return HandResult(True, best[0], best[1])
@@ -140,6 +149,44 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
                 return HandResult(False, base, "none")
             self.translation_step /= 2
             self.rotation_step /= 2
+
+    def _pattern(
+        self,
+        best: tuple[float, str, Transform],
+        labels: list[str],
+        scores: list[float | None],
+        cs: ContactSystem,
+        phase: Phase,
+    ) -> tuple[float, str, Transform]:
+        """Pattern moves after the best virtual displacement: further along it, and along the
+        gradient the twelve scores give (central differences in step units), at the
+        :attr:`pattern_multiples` of a step — all scored in one batch; the best that improves
+        on ``best`` is taken. A win beyond one step lets the steps grow back."""
+        steps = np.array([self.translation_step] * 3 + [self.rotation_step] * 3)
+        axis = labels.index(best[1])
+        along = np.zeros(6)
+        along[axis // 2] = (1.0 if axis % 2 == 0 else -1.0) * steps[axis // 2]
+        tries: list[tuple[str, np.ndarray]] = [
+            (f"{best[1]} x{k}", along * k) for k in self.pattern_multiples
+        ]
+        if all(x is not None for x in scores):
+            ss = np.array(scores, dtype=float).reshape(6, 2)
+            grad = (ss[:, 0] - ss[:, 1]) / 2.0
+            norm = float(np.linalg.norm(grad))
+            if norm > 0:
+                direction = grad / norm * steps
+                tries += [(f"gradient x{k}", direction * k) for k in (1, *self.pattern_multiples)]
+        frames = [self.frame.displaced(twist) for _, twist in tries]
+        reaches = reach_all_frames(self.models, frames, cs)
+        for (label, _), frame, s in zip(
+            tries, frames, self._scores(frames, reaches, cs, phase), strict=True
+        ):
+            if s is not None and s > best[0] + 1e-15:
+                best = (s, label, frame)
+        if best[1] not in labels and not best[1].endswith(" x1"):
+            self.translation_step = min(2 * self.translation_step, self.models.hand_step)
+            self.rotation_step = min(2 * self.rotation_step, self.models.hand_rotation_step)
+        return best
 
     def _write_score(self, request: HandRequest, score: float, *, stalled: bool) -> None:
         self.bb.write(
