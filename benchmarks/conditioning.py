@@ -1,15 +1,20 @@
 """Conditioning speed against the paper and scipy.optimize, and the Object Prerogative's scaling.
 
 The Conditioning agent runs alone (:func:`mansoc.experiment.condition`: no journal, warm
-workspace cache). The scipy baselines minimise the same task error over the same free contact
-sites from the same start (the object's error alone: they know nothing of the fingers, which only
-makes their problem easier); "equal or better" is an error at or below the agent's final error or
-the conditioning tolerance, whichever is larger. Scaling: one reach-unlimited migration step for
-k contacts on the cylinder, and the fitted exponent of its cost in k.
+workspace cache), with the paper's one-step hand search and with the pattern-move option. The
+scipy baselines minimise the same task error over the same free contact sites from the same start
+(the object's error alone: they know nothing of the fingers, which only makes their problem
+easier); "equal or better" is an error at or below the agent's final error or the conditioning
+tolerance, whichever is larger. They are compared twice: with the Object Prerogative alone — the
+part of the agent that minimises that error, its hand held at the start and every migration still
+checked for reach — and with the whole agent, whose time also pays for the Hand and Finger
+Prerogatives working in between. Scaling: one reach-unlimited migration step for k contacts on
+the cylinder, and the fitted exponent of its cost in k.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 import time
@@ -21,9 +26,10 @@ from scipy.optimize import minimize
 from benchmarks.common import Figure, ms, timed
 from mansoc import experiment
 from mansoc.domain.conditioning import migrate
-from mansoc.domain.grasp import GraspObject
+from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.task import Task
+from mansoc.society.agents.context import reach_all
 from mansoc.society.blackboard import Entry
 
 __all__ = ["conditioning_speed", "object_scaling"]
@@ -70,6 +76,57 @@ def _agent_time_to(exp: experiment.Experiment, target: float) -> tuple[float, fl
     return reached[0], time.perf_counter() - t0
 
 
+def _object_time_to(exp: experiment.Experiment, target: float) -> tuple[float, float]:
+    """Seconds until the Object Prerogative alone — the hand held at its starting frame, every
+    migration still checked for reach — first reaches ``target`` (inf if never), and the best
+    error it reaches."""
+    m = exp.models
+    moving = tuple(i for i, free in enumerate(m.free) if free)
+    frame = m.hand_frame
+    cs = exp.contacts
+    t0 = time.perf_counter()
+    error = cs.evaluate(m.task).error
+
+    def reaches(candidate: ContactSystem) -> bool:
+        return frame is None or all(
+            r.reachable for r in reach_all(m, frame, candidate, moving).values()
+        )
+
+    for _ in range(m.max_iterations):
+        if error <= target:
+            return time.perf_counter() - t0, error
+        step = migrate(cs, m.task, m.free, max_step=m.object_step, accept=reaches, error=error)
+        if not step.improved:
+            break
+        cs, error = step.contacts, step.error
+    return (time.perf_counter() - t0 if error <= target else math.inf), error
+
+
+def _with_pattern_moves(exp: experiment.Experiment) -> experiment.Experiment:
+    cond = exp.config.conditioning.model_copy(update={"hand_pattern_moves": True})
+    config = exp.config.model_copy(update={"conditioning": cond})
+    models = dataclasses.replace(exp.models, hand_pattern_moves=True, _reaches={})
+    return dataclasses.replace(exp, config=config, models=models)
+
+
+def _versus(
+    label: str, scipy_s: float, ours_s: float, method: str, name: str, target: float
+) -> Figure:
+    return Figure(
+        "conditioning",
+        f"{name}: scipy {method} to error <= {target:.2g}",
+        f"{1e3 * scipy_s:.3g} ms (median of 3)",
+        f"{label} {1e3 * ours_s:.3g} ms" if math.isfinite(ours_s) else f"{label}: not reached",
+        (
+            f"ours {scipy_s / ours_s:.1f}x faster"
+            if scipy_s >= ours_s
+            else f"scipy {ours_s / scipy_s:.1f}x faster"
+        ),
+        "ours >= 3x faster",
+        scipy_s / ours_s >= 3,
+    )
+
+
 def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
     out: list[Figure] = []
     for name, paper in PAPER_S.items():
@@ -77,15 +134,11 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
         _, cs = experiment.condition(exp)  # warm-up (and the workspace cache)
         final = cs.evaluate(exp.task).error
         target = max(final, exp.config.conditioning.tolerance)
-        to_target: list[float] = []
-        total: list[float] = []
-        for _ in range(repeats):
-            t, whole = _agent_time_to(exp, target)
-            to_target.append(t)
-            total.append(whole)
-        med = statistics.median(total)
-        agent = statistics.median(to_target)
         fig10 = name == "fig10_four_fingers"
+        runs = [_agent_time_to(exp, target) for _ in range(repeats)]
+        total = [whole for _, whole in runs]
+        to_target = [t for t, _ in runs]
+        med = statistics.median(total)
         out.append(
             Figure(
                 "conditioning",
@@ -97,33 +150,58 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
                 med < 0.05 if fig10 else None,
             )
         )
+        patterned = _with_pattern_moves(exp)
+        experiment.condition(patterned)
+        pattern = [_agent_time_to(patterned, target)[1] for _ in range(repeats)]
         out.append(
             Figure(
                 "conditioning",
-                f"{name}: Conditioning agent to error <= {target:.2g} (object prerogative)",
+                f"{name}: the same with hand_pattern_moves (better compliance, see docs)",
+                ms(pattern),
+                "the paper's one-step search above",
+                f"{med / statistics.median(pattern):.2f}x",
+                "< 50 ms median" if fig10 else "-",
+                statistics.median(pattern) < 0.05 if fig10 else None,
+            )
+        )
+        agent = statistics.median(to_target)
+        alone_runs = [_object_time_to(exp, target) for _ in range(repeats)]
+        alone = statistics.median(t for t, _ in alone_runs)
+        out.append(
+            Figure(
+                "conditioning",
+                f"{name}: Conditioning agent to error <= {target:.2g} (object, hand and finger "
+                "prerogatives)",
                 ms(to_target),
             )
         )
-        for method in ("L-BFGS-B", "Nelder-Mead"):
-            t, best = _scipy_time_to(exp, method, target)
-            reached = math.isfinite(t)
-            out.append(
-                Figure(
-                    "conditioning",
-                    f"{name}: scipy {method} to error <= {target:.2g}",
-                    f"{1e3 * t:.3g} ms" if reached else f"not reached (best {best:.3g})",
-                    "the agent, to the same error",
-                    (
-                        f"agent {t / agent:.1f}x faster"
-                        if t >= agent
-                        else f"scipy {agent / t:.1f}x faster"
-                    )
-                    if reached
-                    else "agent only",
-                    "agent >= 3x faster",
-                    (t / agent >= 3) if reached else True,
-                )
+        out.append(
+            Figure(
+                "conditioning",
+                f"{name}: Object Prerogative alone to error <= {target:.2g} (hand held, reach "
+                "checked)",
+                ms([t for t, _ in alone_runs]) if math.isfinite(alone) else "not reached",
             )
+        )
+        for method in ("L-BFGS-B", "Nelder-Mead"):
+            tries = [_scipy_time_to(exp, method, target) for _ in range(3)]
+            t = statistics.median(x for x, _ in tries)
+            best = min(b for _, b in tries)
+            if not math.isfinite(t):
+                out.append(
+                    Figure(
+                        "conditioning",
+                        f"{name}: scipy {method} to error <= {target:.2g}",
+                        f"not reached (best {best:.3g})",
+                        "-",
+                        "ours only",
+                        "ours >= 3x faster",
+                        True,
+                    )
+                )
+                continue
+            out.append(_versus("Object Prerogative alone", t, alone, method, name, target))
+            out.append(_versus("whole Conditioning agent", t, agent, method, name, target))
     return out
 
 

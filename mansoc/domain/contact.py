@@ -20,6 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain.geometry import cross
 from mansoc.domain.objects import SurfaceFrame
 
 __all__ = [
@@ -131,7 +132,7 @@ def wrenches_of_forces(
     Returns ``(..., 6, m)``: one wrench column per force.
     """
     arm = np.asarray(points, dtype=float) - np.asarray(center, dtype=float)
-    torques = np.cross(arm[..., None, :], forces) / torque_scale
+    torques = cross(arm[..., None, :], forces) / torque_scale
     return np.asarray(np.swapaxes(np.concatenate([forces, torques], axis=-1), -1, -2), dtype=float)
 
 
@@ -160,7 +161,7 @@ def contact_wrench_derivatives(
     arm = np.asarray(frame.p, dtype=float) - np.asarray(center, dtype=float)
 
     def derivative(f_d: FloatArray, p_d: FloatArray) -> FloatArray:
-        torque = (np.cross(p_d[..., None, :], f) + np.cross(arm[..., None, :], f_d)) / torque_scale
+        torque = (cross(p_d[..., None, :], f) + cross(arm[..., None, :], f_d)) / torque_scale
         return np.asarray(np.swapaxes(np.concatenate([f_d, torque], axis=-1), -1, -2), dtype=float)
 
     return derivative(f_u, frame.p_u), derivative(f_v, frame.p_v)

@@ -24,10 +24,19 @@ _DAMPING = 1e-10 * np.eye(3)
 
 
 def index_gradient(finger: FingerModel, theta: ArrayLike, h: float = 1e-6) -> FloatArray:
-    """``∂ index / ∂θ`` ``(..., 4)``, central differences of the weighted index."""
+    """``∂ index / ∂θ`` ``(..., 4)``, central differences of the weighted index.
+
+    Only the gradient's direction is used, so the index is taken here as ``W³ √det(J Jᵀ)``:
+    equal to :meth:`FingerModel.weighted_index`'s ``W³ Π σ_i`` but without its SVD, which would
+    be most of a control cycle. The two differ by round-off, which matters only at a singular
+    posture, where the difference is ~1e-12 against indices of ~1e-3.
+    """
     th = np.asarray(theta, dtype=float)[..., None, :]
     steps = np.concatenate([np.eye(4), -np.eye(4)]) * h
-    index = finger.weighted_index(th + steps)  # one batch: the four + then the four − steps
+    shifted = th + steps  # one batch: the four + then the four − steps
+    j = finger.jacobian(shifted)
+    gram = np.maximum(np.linalg.det(j @ np.swapaxes(j, -1, -2)), 0.0)
+    index = finger.joint_limit_weight(shifted) ** 3 * np.sqrt(gram)
     return np.asarray((index[..., :4] - index[..., 4:]) / (2 * h), dtype=float)
 
 
@@ -42,7 +51,8 @@ def _rates(
         grad = index_gradient(finger, theta)
         norm = np.linalg.norm(grad, axis=-1, keepdims=True)
         climb = np.divide(null_gain * grad, norm, out=np.zeros_like(grad), where=norm > 0)
-        rates = rates + ((np.eye(4) - pinv @ j) @ climb[..., None])[..., 0]
+        # (I − J⁺J) climb, as climb − J⁺ (J climb): two mat-vecs instead of a 4 × 4 product.
+        rates = rates + climb - (pinv @ (j @ climb[..., None]))[..., 0]
     return np.asarray(rates, dtype=float)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Transform", "as_vector", "skew"]
+__all__ = ["Transform", "as_vector", "cross", "skew"]
 
 FloatArray = NDArray[np.float64]
 
@@ -26,6 +26,18 @@ def as_vector(values: ArrayLike, size: int = 3) -> FloatArray:
     if out.shape != (size,):
         raise ValueError(f"expected {size} numbers, got {out.size}")
     out.setflags(write=False)
+    return out
+
+
+def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """``a × b`` over the last axis (length 3), broadcasting the rest — ``np.cross`` without
+    its general-axis bookkeeping, which dominates for the small arrays of the inner loops."""
+    x = np.asarray(a, dtype=float)
+    y = np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(x.shape, y.shape))
+    out[..., 0] = x[..., 1] * y[..., 2] - x[..., 2] * y[..., 1]
+    out[..., 1] = x[..., 2] * y[..., 0] - x[..., 0] * y[..., 2]
+    out[..., 2] = x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]
     return out
 
 

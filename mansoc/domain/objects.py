@@ -66,7 +66,11 @@ class Surface(Protocol):
 
 
 def _stack(*components: FloatArray) -> FloatArray:
-    return np.stack(np.broadcast_arrays(*components), axis=-1)
+    # Filled in place: np.stack(np.broadcast_arrays(...)) costs several times more per call.
+    out = np.empty((*np.broadcast_shapes(*(np.shape(c) for c in components)), len(components)))
+    for i, c in enumerate(components):
+        out[..., i] = c
+    return out
 
 
 def _require_positive(what: str, value: float) -> None:

@@ -24,7 +24,8 @@ def test_index_gradient_matches_differences_of_the_svd_index(finger: FingerModel
         h = 1e-6
         steps = np.eye(4) * h
         numeric = (finger.weighted_index(th + steps) - finger.weighted_index(th - steps)) / (2 * h)
-        np.testing.assert_allclose(index_gradient(finger, th), numeric, rtol=1e-12, atol=1e-15)
+        # √det(J Jᵀ) for Π σ: round-off apart (at a singular posture: ~1e-6 of gradients ~1e-3).
+        np.testing.assert_allclose(index_gradient(finger, th), numeric, rtol=1e-6, atol=2e-6)
 
     check()
 
