@@ -23,6 +23,7 @@ about the object's centre.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -194,20 +195,35 @@ def migrate(
     return Migration(cs, current, False, 0.0, gnorm, limited)
 
 
+def _axis_rotation(axis: int, angle: float) -> FloatArray:
+    """The rotation by ``angle`` about coordinate axis ``axis``, in closed form."""
+    c, s = math.cos(angle), math.sin(angle)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    rot = np.eye(3)
+    rot[i, i] = rot[j, j] = c
+    rot[j, i], rot[i, j] = s, -s
+    return rot
+
+
 def hand_displacements(
     frame: Transform, translation_step: float, rotation_step: float
 ) -> list[tuple[str, Transform]]:
     """The twelve virtual displacements: ± a step along x, y, z and about x, y, z (object axes).
 
-    Rotations turn the hand about its own origin.
+    Rotations turn the hand about its own origin (as :meth:`Transform.displaced` does).
     """
     out: list[tuple[str, Transform]] = []
-    for axis, name in enumerate(("x", "y", "z", "rx", "ry", "rz")):
-        size = translation_step if axis < 3 else rotation_step
-        for sign in (1.0, -1.0):
-            twist = np.zeros(6)
-            twist[axis] = sign * size
-            out.append((f"{'+' if sign > 0 else '-'}{name}", frame.displaced(twist)))
+    for axis, name in enumerate(("x", "y", "z")):
+        for sign, mark in ((1.0, "+"), (-1.0, "-")):
+            shift = np.zeros(3)
+            shift[axis] = sign * translation_step
+            out.append(
+                (f"{mark}{name}", Transform._trusted(frame.rotation, frame.translation + shift))
+            )
+    for axis, name in enumerate(("rx", "ry", "rz")):
+        for sign, mark in ((1.0, "+"), (-1.0, "-")):
+            rot = _axis_rotation(axis, sign * rotation_step) @ frame.rotation
+            out.append((f"{mark}{name}", Transform._trusted(rot, frame.translation.copy())))
     return out
 
 

@@ -29,6 +29,7 @@ __all__ = [
     "Task",
     "TaskEvaluation",
     "capability",
+    "column_max",
     "evaluate_task",
     "task_error",
     "task_errors",
@@ -97,6 +98,15 @@ class TaskEvaluation:
         return np.asarray(np.sum(self.residuals**2, axis=1), dtype=float)
 
 
+def column_max(x: FloatArray) -> FloatArray:
+    """``x.max(axis=-1)`` for a short last axis (a contact's few pyramid columns), as pairwise
+    maxima: numpy's reduction over a tiny inner axis costs twenty times more."""
+    out = x[..., 0]
+    for j in range(1, x.shape[-1]):
+        out = np.maximum(out, x[..., j])
+    return np.asarray(out, dtype=float)
+
+
 def capability(directions: ArrayLike, wrenches: ArrayLike) -> FloatArray:
     """One-sided capability ``cap(d) = Σ_contacts max(0, max_k d · w_k)``.
 
@@ -106,9 +116,11 @@ def capability(directions: ArrayLike, wrenches: ArrayLike) -> FloatArray:
     w = np.asarray(wrenches, dtype=float)
     if w.size == 0:
         return np.zeros(d.shape[:-1])
-    # (..., k, m): the projection of every contact column on every direction.
-    proj = np.einsum("...i,kim->...km", d, w)
-    return np.asarray(np.sum(np.maximum(proj.max(axis=-1), 0.0), axis=-1), dtype=float)
+    # (..., k, m): the projection of every contact column on every direction (one matmul:
+    # einsum does not reach BLAS here and was most of the task error's cost).
+    k, _, m = w.shape
+    proj = (d @ np.moveaxis(w, 1, 0).reshape(6, k * m)).reshape(*d.shape[:-1], k, m)
+    return np.asarray(np.sum(np.maximum(column_max(proj), 0.0), axis=-1), dtype=float)
 
 
 def evaluate_task(wrenches: ArrayLike, task: Task) -> TaskEvaluation:
@@ -146,8 +158,10 @@ def task_errors(wrenches: ArrayLike, task: Task) -> FloatArray:
     proj = np.einsum("mi,bir->bmr", reqs, basis)
     signs = np.sign(proj)
     directions = signs[..., None] * np.swapaxes(basis, 1, 2)[:, None, :, :]  # (B, R, r, 6)
-    colproj = np.einsum("bRri,bkim->bRrkm", directions, w)
-    caps = np.sum(np.maximum(colproj.max(axis=-1), 0.0), axis=-1)  # (B, R, r)
+    n_req, rank = directions.shape[1:3]
+    k, m = w.shape[1], w.shape[3]
+    colproj = (directions.reshape(b, n_req * rank, 6) @ mat).reshape(b, n_req, rank, k, m)
+    caps = np.sum(np.maximum(column_max(colproj), 0.0), axis=-1)  # (B, R, r)
     mags = np.minimum(caps, np.abs(proj))
     residuals = reqs[None] - np.einsum("bmr,bmr,bir->bmi", signs, mags, basis)
     return np.asarray(np.sum(residuals**2, axis=(1, 2)), dtype=float)

@@ -8,7 +8,8 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from mansoc.domain.conditioning import error_gradient, error_gradient_fd
+from mansoc.domain.conditioning import error_gradient, error_gradient_fd, hand_displacements
+from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.task import Task, evaluate_task
@@ -103,3 +104,23 @@ def test_a_kink_within_the_central_difference_step() -> None:
             slope = sign * (evaluate_task(moved, task).error - base) / 1e-8
             assert abs(slope - g[i, 1]) < 1e-5
     assert abs(error_gradient_fd(cs, task, [True] * 4 + [False])[3, 1] - g[3, 1]) > 0.1
+
+
+@given(
+    st.tuples(*[st.floats(-3.0, 3.0)] * 3),
+    st.tuples(*[st.floats(-1.0, 1.0)] * 3),
+    st.floats(1e-4, 0.01),
+    st.floats(1e-3, 0.1),
+)
+def test_virtual_displacements_are_the_twelve_twists(
+    rpy: tuple[float, float, float], xyz: tuple[float, float, float], step: float, angle: float
+) -> None:
+    frame = Transform.from_xyz_rpy(xyz, rpy)
+    moves = hand_displacements(frame, step, angle)
+    assert [label for label, _ in moves] == [
+        f"{s}{a}" for a in ("x", "y", "z", "rx", "ry", "rz") for s in "+-"
+    ]
+    for n, (_, moved) in enumerate(moves):
+        twist = np.zeros(6)
+        twist[n // 2] = (step if n < 6 else angle) * (1 if n % 2 == 0 else -1)
+        assert moved.is_close(frame.displaced(twist), atol=1e-12)
