@@ -94,7 +94,9 @@ class Transform:
 
     @classmethod
     def from_quaternion(cls, xyzw: ArrayLike, translation: ArrayLike = (0, 0, 0)) -> Transform:
-        return cls.from_rotation(Rotation.from_quat(np.asarray(xyzw, dtype=float)), translation)
+        # scipy normalises the quaternion (and rejects a zero one): the matrix is orthonormal.
+        rot = Rotation.from_quat(np.asarray(xyzw, dtype=float)).as_matrix()
+        return cls._trusted(np.asarray(rot, dtype=float), as_vector(translation).copy())
 
     @classmethod
     def from_matrix(cls, matrix: ArrayLike) -> Transform:

@@ -203,6 +203,21 @@ class Hand:
 
     def finger_points(self, name: str, hand_frame: Transform, joints: ArrayLike) -> FloatArray:
         """The finger's joint and tip positions ``(5, 3)`` in the object frame."""
-        spec = self.model.finger(name)
-        pts = spec.model.joint_points(np.asarray(joints, dtype=float))
-        return (hand_frame @ spec.mount).apply(pts)
+        out = self.finger_points_many([name], hand_frame, np.asarray(joints)[None, :])
+        return np.asarray(out[0], dtype=float)
+
+    def finger_points_many(
+        self, names: Sequence[str], hand_frame: Transform, joints: ArrayLike
+    ) -> FloatArray:
+        """:meth:`finger_points` of several fingers ``(n, 5, 3)``, one batch per kinematics."""
+        th = np.asarray(joints, dtype=float).reshape(-1, 4)
+        local = np.empty((len(names), 5, 3))
+        groups: dict[str, list[int]] = {}
+        for n, name in enumerate(names):
+            groups.setdefault(self.workspaces[name].key, []).append(n)
+        for rows in groups.values():
+            local[rows] = self.model.finger(names[rows[0]]).model.joint_points(th[rows])
+        bases = [hand_frame @ self.model.finger(name).mount for name in names]
+        rot = np.array([b.rotation for b in bases])
+        shift = np.array([b.translation for b in bases])
+        return np.asarray(np.einsum("nij,nkj->nki", rot, local) + shift[:, None, :])

@@ -110,3 +110,17 @@ def test_reach_many_agrees_with_one_at_a_time(hand: Hand, workspace: WorkspaceMo
             assert r.index == pytest.approx(index, rel=1e-9)
         else:
             assert r.index == 0.0
+
+
+def test_finger_points_of_all_fingers_at_once(hand: Hand) -> None:
+    frame = Transform.from_xyz_rpy([-0.085, -0.135, 0.0], [90, 0, 90], degrees=True)
+    names = ["thumb", "index", "ring", "middle"]
+    joints = np.radians([[5, 30, 40, 20], [-10, 50, 20, 60], [0, 10, 80, 30], [20, 0, 0, 0]])
+    many = hand.finger_points_many(names, frame, joints)
+    assert many.shape == (4, 5, 3)
+    for name, th, pts in zip(names, joints, many, strict=True):
+        spec = hand.model.finger(name)
+        expected = (frame @ spec.mount).apply(spec.model.joint_points(th))
+        np.testing.assert_allclose(pts, expected, atol=1e-15)
+        np.testing.assert_allclose(hand.finger_points(name, frame, th), expected, atol=1e-15)
+        np.testing.assert_allclose(pts[-1], (frame @ spec.mount).apply(spec.model.fk(th)))

@@ -27,6 +27,7 @@ __all__ = [
     "finger_capacities_many",
     "reach_all",
     "reach_all_frames",
+    "remember_reach",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -96,7 +97,7 @@ def reach_all(
     )
     out = {i: r for (i, _), r in zip(which, reaches, strict=True)}
     if only is None:
-        _remember(models, frame, cs, out)
+        remember_reach(models, frame, cs, out)
     return out
 
 
@@ -109,9 +110,10 @@ def _reach_key(frame: Transform, cs: ContactSystem) -> bytes:
     return np.round(np.concatenate([frame.matrix.ravel(), cs.u, cs.v]), 12).tobytes()
 
 
-def _remember(
+def remember_reach(
     models: ConditioningModels, frame: Transform, cs: ContactSystem, reaches: dict[int, FingerReach]
 ) -> None:
+    """Keep a frame's reaches for the next :func:`reach_all` of the same state."""
     memo = models._reaches
     if len(memo) >= _MEMO_SIZE:
         memo.pop(next(iter(memo)))  # the oldest
@@ -119,9 +121,16 @@ def _remember(
 
 
 def reach_all_frames(
-    models: ConditioningModels, frames: Sequence[Transform], cs: ContactSystem
+    models: ConditioningModels,
+    frames: Sequence[Transform],
+    cs: ContactSystem,
+    *,
+    remember: bool = True,
 ) -> list[dict[int, FingerReach]]:
-    """:func:`reach_all` for several hand frames at once (one vectorised pass per finger)."""
+    """:func:`reach_all` for several hand frames at once (one vectorised pass per finger).
+
+    ``remember=False``: the caller keeps (with :func:`remember_reach`) only the one it takes.
+    """
     hand = models.hand
     out: list[dict[int, FingerReach]] = [{} for _ in frames]
     if hand is None or not frames:
@@ -138,8 +147,9 @@ def reach_all_frames(
     )
     for (k, i, _), r in zip(which, reaches, strict=True):
         out[k][i] = r
-    for frame, reaches_k in zip(frames, out, strict=True):
-        _remember(models, frame, cs, reaches_k)
+    if remember:
+        for frame, reaches_k in zip(frames, out, strict=True):
+            remember_reach(models, frame, cs, reaches_k)
     return out
 
 

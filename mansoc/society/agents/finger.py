@@ -7,6 +7,10 @@ model's stored solution refined by Newton steps), with which joints, and its wei
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
+import numpy as np
+
 from mansoc.domain.geometry import Transform
 from mansoc.society.agent import Agent
 from mansoc.society.agents.context import ConditioningModels, reach_all
@@ -41,11 +45,18 @@ class FingerPrerogative(Agent[int, FingersState]):
             return state
         frame = Transform.from_quaternion(frame_state.quaternion_xyzw, frame_state.position)
         cs = self.models.contacts_from(contacts)
-        fingers = []
-        for i, r in sorted(reach_all(self.models, frame, cs).items()):
-            points = (
-                self.models.hand.finger_points(r.finger, frame, r.joints) if r.reachable else None
+        reaches = sorted(reach_all(self.models, frame, cs).items())
+        held = [r for _, r in reaches if r.reachable]
+        points: Iterator[np.ndarray] = iter(
+            self.models.hand.finger_points_many(
+                [r.finger for r in held], frame, np.array([r.joints for r in held])
             )
+            if held
+            else []
+        )
+        fingers = []
+        for i, r in reaches:
+            pts = next(points) if r.reachable else None
             fingers.append(
                 FingerState(
                     name=r.finger,
@@ -53,8 +64,8 @@ class FingerPrerogative(Agent[int, FingersState]):
                     reachable=r.reachable,
                     joints=[float(x) for x in r.joints] if r.reachable else None,
                     index=float(r.index),
-                    tip=[float(x) for x in points[-1]] if points is not None else None,
-                    points=[[float(x) for x in p] for p in points] if points is not None else None,
+                    tip=[float(x) for x in pts[-1]] if pts is not None else None,
+                    points=pts.tolist() if pts is not None else None,
                 )
             )
         state = FingersState(iteration=request, fingers=fingers)

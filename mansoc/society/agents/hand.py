@@ -30,6 +30,7 @@ from mansoc.society.agents.context import (
     finger_capacities_many,
     reach_all,
     reach_all_frames,
+    remember_reach,
 )
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
@@ -38,6 +39,7 @@ from mansoc.society.state import HandFrameState, HandScoreState
 __all__ = ["HandPrerogative", "HandRequest", "HandResult"]
 
 Phase = Literal["prepare", "comply"]
+_Move = tuple[float, str, Transform, dict[int, FingerReach]]  # score, label, frame, its reaches
 
 
 @dataclass(frozen=True)
@@ -126,20 +128,21 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
             current = self.score(self.frame, cs, request.phase)
         base = float("-inf") if current is None else current
         while True:
-            best: tuple[float, str, Transform] | None = None
+            best: _Move | None = None
             moves = hand_displacements(self.frame, self.translation_step, self.rotation_step)
             await self.scheduler.checkpoint("conditioning")
             frames = [candidate for _, candidate in moves]
-            reaches = reach_all_frames(self.models, frames, cs)
+            reaches = reach_all_frames(self.models, frames, cs, remember=False)
             scores = self._scores(frames, reaches, cs, request.phase)
-            for (label, candidate), s in zip(moves, scores, strict=True):
+            for (label, candidate), s, r in zip(moves, scores, reaches, strict=True):
                 if s is not None and s > base + 1e-15 and (best is None or s > best[0]):
-                    best = (s, label, candidate)
+                    best = (s, label, candidate, r)
             await self.scheduler.checkpoint("conditioning")
             if best is not None and self.models.hand_pattern_moves:
                 best = self._pattern(best, [m[0] for m in moves], scores, cs, request.phase)
             if best is not None:
                 self.frame = best[2]
+                remember_reach(self.models, best[2], cs, best[3])  # the Finger Prerogative's next
                 self._current = (key, best[0])
                 self._write_frame(request.iteration, best[1])
                 self._write_score(request, best[0], stalled=False)
@@ -152,12 +155,12 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     def _pattern(
         self,
-        best: tuple[float, str, Transform],
+        best: _Move,
         labels: list[str],
         scores: list[float | None],
         cs: ContactSystem,
         phase: Phase,
-    ) -> tuple[float, str, Transform]:
+    ) -> _Move:
         """Pattern moves after the best virtual displacement: further along it, and along the
         gradient the twelve scores give (central differences in step units), at the
         :attr:`pattern_multiples` of a step — all scored in one batch; the best that improves
@@ -177,12 +180,12 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
                 direction = grad / norm * steps
                 tries += [(f"gradient x{k}", direction * k) for k in (1, *self.pattern_multiples)]
         frames = [self.frame.displaced(twist) for _, twist in tries]
-        reaches = reach_all_frames(self.models, frames, cs)
-        for (label, _), frame, s in zip(
-            tries, frames, self._scores(frames, reaches, cs, phase), strict=True
+        reaches = reach_all_frames(self.models, frames, cs, remember=False)
+        for (label, _), frame, s, r in zip(
+            tries, frames, self._scores(frames, reaches, cs, phase), reaches, strict=True
         ):
             if s is not None and s > best[0] + 1e-15:
-                best = (s, label, frame)
+                best = (s, label, frame, r)
         if best[1] not in labels and not best[1].endswith(" x1"):
             self.translation_step = min(2 * self.translation_step, self.models.hand_step)
             self.rotation_step = min(2 * self.rotation_step, self.models.hand_rotation_step)
