@@ -94,14 +94,17 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
     proj = reqs @ basis  # (R, r)
     sgn = np.sign(proj)
     dirs = sgn[..., None] * basis.T[None, :, :]  # (R, r, 6)
-    colproj = np.einsum("Rri,kim->Rrkm", dirs, w)
+    n_req, rank = dirs.shape[:2]
+    m = w.shape[2]
+    columns = np.moveaxis(w, 1, 0).reshape(6, k * m)
+    colproj = (dirs.reshape(-1, 6) @ columns).reshape(n_req, rank, k, m)
     kstar = colproj.argmax(axis=-1)  # (R, r, k): each contact's best column
     best = np.take_along_axis(colproj, kstar[..., None], axis=-1)[..., 0]
     active = best > 0
     cap = np.sum(np.where(active, best, 0.0), axis=-1)  # (R, r)
     mag = np.minimum(cap, np.abs(proj))
     use_cap = cap < np.abs(proj)
-    resid = reqs - np.einsum("Rr,Rr,ir->Ri", sgn, mag, basis)
+    resid = reqs - (sgn * mag) @ basis.T
     wt = np.swapaxes(w, 1, 2)  # (k, m, 6)
     chosen = wt[np.arange(k)[None, None, :], kstar]  # (R, r, k, 6)
     subgrad = np.sum(np.where(active[..., None], chosen, 0.0), axis=2)  # (R, r, 6)
@@ -111,24 +114,24 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
     wc = w[cs_idx][:, None]  # (n, 1, 6, m)
     dg = d @ np.swapaxes(wc, -1, -2)
     dg = dg + np.swapaxes(dg, -1, -2)  # (n, 2, 6, 6)
-    m_ = np.einsum("aj,ncab,bi->ncji", u, dg, u[:, keep])  # u_jᵀ dG u_i
+    m_ = u.T @ dg @ basis  # u_jᵀ dG u_i (matmuls throughout: einsum misses BLAS here)
     denom = lam[keep][None, :] - lam[:, None]  # (6, r): λ_i − λ_j
     ok = np.abs(denom) > 1e-12 * lam[0]
     coef = np.where(ok, m_ / np.where(ok, denom, 1.0), 0.0)
-    db = np.einsum("aj,ncji->ncai", u, coef)  # (n, 2, 6, r)
-    dabsp = sgn * np.einsum("Ra,ncar->ncRr", reqs, db)
+    db = u @ coef  # (n, 2, 6, r)
+    dabsp = sgn * (reqs @ db)
+    # Each moving contact's own active column moves too: ∂(dir · w_c,k*) along its derivative.
     own_cols = np.swapaxes(d, -1, -2)  # (n, 2, m, 6)
-    own_term = np.zeros_like(dabsp)
-    for n_, c in enumerate(cs_idx):
-        cols = own_cols[n_][:, kstar[:, :, c]]  # (2, R, r, 6)
-        own_term[n_] = np.where(active[:, :, c], np.einsum("Rri,qRri->qRr", dirs, cols), 0.0)
-    dcap = sgn * np.einsum("Rri,ncir->ncRr", subgrad, db) + own_term
+    ks = np.moveaxis(kstar[:, :, cs_idx], -1, 0)  # (n, R, r)
+    cols = own_cols[np.arange(len(cs_idx))[:, None, None], :, ks]  # (n, R, r, 2, 6)
+    own = np.sum(dirs[None, :, :, None, :] * cols, axis=-1)  # (n, R, r, 2)
+    own = np.where(np.moveaxis(active[:, :, cs_idx], -1, 0)[..., None], own, 0.0)
+    own_term = np.moveaxis(own, -1, 1)  # (n, 2, R, r)
+    db_t = np.swapaxes(db, -1, -2)  # (n, 2, r, 6)
+    dcap = sgn * np.sum(subgrad * db_t[:, :, None], axis=-1) + own_term
     dmag = np.where(use_cap, dcap, dabsp)
-    dres = -(
-        np.einsum("Rr,ncRr,ir->ncRi", sgn, dmag, basis)
-        + np.einsum("Rr,Rr,ncir->ncRi", sgn, mag, db)
-    )
-    grad[cs_idx] = 2.0 * np.einsum("Ri,ncRi->nc", resid, dres)
+    dres = -((sgn * dmag) @ basis.T + (sgn * mag) @ db_t)  # (n, 2, R, 6)
+    grad[cs_idx] = 2.0 * np.sum(dres * resid, axis=(-2, -1))
     return grad
 
 

@@ -66,8 +66,9 @@ class Surface(Protocol):
 
 
 def _stack(*components: FloatArray) -> FloatArray:
-    # Filled in place: np.stack(np.broadcast_arrays(...)) costs several times more per call.
-    out = np.empty((*np.broadcast_shapes(*(np.shape(c) for c in components)), len(components)))
+    """Components of one shape (the frames build them so) as the last axis, filled in place:
+    np.stack with its shape bookkeeping costs several times more on these small arrays."""
+    out = np.empty((*components[0].shape, len(components)))
     for i, c in enumerate(components):
         out[..., i] = c
     return out

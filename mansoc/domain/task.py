@@ -16,7 +16,7 @@ The scalar task error is ``Σ_T |E(T)|²``: zero exactly when the contact system
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,6 +46,7 @@ class Task:
 
     robustness: FloatArray
     load: FloatArray
+    _requirements: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         robustness = as_vector(self.robustness, 6)
@@ -56,13 +57,18 @@ class Task:
             raise ValueError("robustness thresholds must be non-negative")
         object.__setattr__(self, "robustness", robustness)
         object.__setattr__(self, "load", load)
+        object.__setattr__(self, "_requirements", self._requirement_rows())
 
     @classmethod
     def uniform(cls, threshold: float = 1.0, load: ArrayLike = (0, 0, 0, 0, 0, 0)) -> Task:
         return cls(np.full(6, float(threshold)), np.asarray(load, dtype=float))
 
     def requirements(self) -> FloatArray:
-        """The requirement set as rows ``(m, 6)``: ``+Ω_Ri e_i, −Ω_Ri e_i`` …, then ``Ω_T``."""
+        """The requirement set as rows ``(m, 6)``: ``+Ω_Ri e_i, −Ω_Ri e_i`` …, then ``Ω_T``
+        (built once: read-only)."""
+        return self._requirements
+
+    def _requirement_rows(self) -> FloatArray:
         rows: list[FloatArray] = []
         for i, omega in enumerate(self.robustness):
             if omega > 0:
@@ -71,7 +77,9 @@ class Task:
                 rows.extend([e, -e])
         if np.any(self.load != 0):
             rows.append(np.array(self.load, dtype=float))
-        return np.array(rows, dtype=float).reshape(-1, 6)
+        out = np.array(rows, dtype=float).reshape(-1, 6)
+        out.setflags(write=False)
+        return out
 
     def requirement_labels(self) -> list[str]:
         labels: list[str] = []
