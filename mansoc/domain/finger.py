@@ -136,23 +136,23 @@ class FingerModel:
         phi = th[..., 1:].cumsum(-1)
         lc = self.links * np.cos(phi)
         ls = self.links * np.sin(phi)
-        r = self.abduction_offset + lc.sum(-1)
-        h = ls.sum(-1)
-        # Joint j moves every link from j on: reverse cumulative sums.
-        dr = -ls[..., ::-1].cumsum(-1)[..., ::-1]
+        # Joint j moves every link from j on: reverse cumulative sums; the first of them are the
+        # tip's radial distance (less the abduction offset) and height.
         dh = lc[..., ::-1].cumsum(-1)[..., ::-1]
-        c0, s0 = np.cos(th[..., :1]), np.sin(th[..., :1])
+        dr = ls[..., ::-1].cumsum(-1)[..., ::-1]  # −∂r/∂θ_j
+        r = self.abduction_offset + dh[..., 0]
+        c0, s0 = np.cos(th[..., 0]), np.sin(th[..., 0])
         out = np.empty((*th.shape[:-1], 3, 4))
-        out[..., 0, :1] = -r[..., None] * s0
-        out[..., 1, :1] = r[..., None] * c0
+        out[..., 0, 0] = -r * s0
+        out[..., 1, 0] = r * c0
         out[..., 2, 0] = 0.0
-        out[..., 0, 1:] = dr * c0
-        out[..., 1, 1:] = dr * s0
+        out[..., 0, 1:] = dr * -c0[..., None]
+        out[..., 1, 1:] = dr * -s0[..., None]
         out[..., 2, 1:] = dh
         tip = np.empty((*th.shape[:-1], 3))
-        tip[..., :1] = r[..., None] * c0
-        tip[..., 1:2] = r[..., None] * s0
-        tip[..., 2] = h
+        tip[..., 0] = r * c0
+        tip[..., 1] = r * s0
+        tip[..., 2] = dr[..., 0]
         return tip, out
 
     # -- conditioning -------------------------------------------------------------------------
