@@ -12,7 +12,7 @@ error at the new sites (recomputed exactly, not linearised) is lower and the cal
 ``accept`` check passes (the finger can reach). A backtracking search halves the step; when no
 step helps, the prerogative has stalled — the paper's local minimum — and says so.
 
-**Hand Prerogative** (:func:`hand_displacements`, :func:`compliance_error`). The hand frame is
+**Hand Prerogative** (:func:`hand_displacements`, :func:`compliance_errors`). The hand frame is
 moved by virtual displacements of ± a step along each of the six axes. Before the object
 converges, candidates are scored by the fingers' weighted indices; after, by the task error of
 the contact system as the fingers can apply it: each contact column ``f`` is scaled by the
@@ -37,7 +37,6 @@ from mansoc.domain.task import Task, evaluate_task, task_errors
 
 __all__ = [
     "Migration",
-    "compliance_error",
     "compliance_errors",
     "error_gradient",
     "error_gradient_fd",
@@ -230,43 +229,28 @@ def hand_displacements(
     return out
 
 
-def compliance_error(
-    cs: ContactSystem,
-    task: Task,
-    finger_capacity: Sequence[tuple[FloatArray, float, float] | None],
-) -> float:
-    """Task error of the contact system as the fingers can apply it.
-
-    ``finger_capacity[i]`` is ``(J Jᵀ in the object frame, W, reach)`` for a contact made by a
-    finger, or ``None`` for a contact without one (full capability).
-    """
-    return float(compliance_errors(cs, task, [finger_capacity])[0])
-
-
 def compliance_errors(
     cs: ContactSystem,
     task: Task,
-    capacities: Sequence[Sequence[tuple[FloatArray, float, float] | None]],
+    systems: int,
+    batch: NDArray[np.intp],
+    rows: NDArray[np.intp],
+    jjt: FloatArray,
+    factor: FloatArray,
 ) -> FloatArray:
-    """:func:`compliance_error` for several sets of finger capacities (hand frames) at once."""
+    """Task errors of ``systems`` copies of the contact system as the fingers can apply it:
+    finger ``n`` acts in system ``batch[n]`` at contact ``rows[n]``, with ``J Jᵀ`` ``jjt[n]`` in
+    the object frame and ``W / reach`` ``factor[n]``; each of its contact's columns is scaled by
+    ``W / reach`` times the finger's velocity-ellipsoid radius along it (contacts without a
+    finger keep their full capability)."""
     forces = cs.obj.contact_model.forces(cs.frame)  # (k, m, 3)
     unit = forces / np.linalg.norm(forces, axis=-1, keepdims=True)
-    w = np.repeat(cs.wrenches[None], len(capacities), axis=0)  # (B, k, 6, m)
-    entries = [
-        (b, i, cap)
-        for b, caps in enumerate(capacities)
-        for i, cap in enumerate(caps)
-        if cap is not None
-    ]
-    if entries:
-        jjt = np.array([cap[0] for _, _, cap in entries])
-        factor = np.array([cap[1] / cap[2] for _, _, cap in entries])
-        rows = np.array([i for _, i, _ in entries])
-        batch = np.array([b for b, _, _ in entries])
+    w = np.repeat(cs.wrenches[None], systems, axis=0)  # (B, k, 6, m)
+    if len(rows):
         # The velocity ellipsoid's radius along each column, all fingers of all frames at once.
         lam, vec = np.linalg.eigh(jjt)
         lam = np.maximum(lam, 1e-16)
-        proj = np.einsum("nmi,nij->nmj", unit[rows], vec)
+        proj = unit[rows] @ vec  # (n, m, 3)
         radius = 1.0 / np.sqrt(np.sum(proj**2 / lam[:, None, :], axis=-1))  # (n, m)
         w[batch, rows] = w[batch, rows] * (factor[:, None] * radius)[:, None, :]
     return task_errors(w, task)

@@ -20,7 +20,7 @@ from mansoc.domain.geometry import Transform, as_vector
 from mansoc.domain.objects import Surface
 from mansoc.domain.workspace import WorkspaceModel
 
-__all__ = ["FingerReach", "FingerSpec", "Hand", "HandModel"]
+__all__ = ["FingerReach", "FingerSpec", "Hand", "HandModel", "Reaches"]
 
 FloatArray = NDArray[np.float64]
 
@@ -83,6 +83,30 @@ class FingerReach:
 
 
 @dataclass(frozen=True, eq=False)
+class Reaches:
+    """:class:`FingerReach` of ``N`` (finger, hand frame, point) triples, as arrays."""
+
+    fingers: tuple[str, ...]
+    reachable: NDArray[np.bool_]  # (N,)
+    joints: FloatArray  # (N, 4)
+    index: FloatArray  # (N,), 0 where not reachable
+    residual: FloatArray  # (N,)
+    targets: FloatArray  # (N, 3), in the fingers' base frames
+    collides: NDArray[np.bool_]  # (N,)
+
+    def reach(self, n: int) -> FingerReach:
+        return FingerReach(
+            self.fingers[n],
+            bool(self.reachable[n]),
+            self.joints[n],
+            float(self.index[n]),
+            float(self.residual[n]),
+            self.targets[n],
+            bool(self.collides[n]),
+        )
+
+
+@dataclass(frozen=True, eq=False)
 class Hand:
     """A hand model with a workspace model per finger."""
 
@@ -131,10 +155,27 @@ class Hand:
         pairs: Sequence[tuple[str, Transform, FloatArray]],
         surface: Surface | None = None,
     ) -> list[FingerReach]:
-        """:meth:`reach` for any (finger, hand frame, object-frame point) triples at once — the
-        Hand Prerogative's virtual displacements for all fingers, in one vectorised pass per
-        workspace model the fingers share."""
-        out: list[FingerReach | None] = [None] * len(pairs)
+        """:meth:`reach` for any (finger, hand frame, object-frame point) triples at once."""
+        batch = self.reach_arrays(pairs, surface)
+        return [batch.reach(n) for n in range(len(pairs))]
+
+    def reach_arrays(
+        self,
+        pairs: Sequence[tuple[str, Transform, FloatArray]],
+        surface: Surface | None = None,
+    ) -> Reaches:
+        """:meth:`reach_pairs` as arrays — the Hand Prerogative's virtual displacements for all
+        fingers, in one vectorised pass per workspace model the fingers share."""
+        n_pairs = len(pairs)
+        out = Reaches(
+            tuple(name for name, _, _ in pairs),
+            np.zeros(n_pairs, dtype=bool),
+            np.full((n_pairs, 4), np.nan),
+            np.zeros(n_pairs),
+            np.full(n_pairs, np.inf),
+            np.zeros((n_pairs, 3)),
+            np.zeros(n_pairs, dtype=bool),
+        )
         groups: dict[str, list[int]] = {}
         for n, (name, _, _) in enumerate(pairs):
             groups.setdefault(self.workspaces[name].key, []).append(n)
@@ -150,25 +191,22 @@ class Hand:
             points = np.array([pairs[n][2] for n in rows], dtype=float).reshape(-1, 3)
             targets = np.einsum("nji,nj->ni", rot, points - shift)  # Rᵀ (p − t)
             model = specs[0].model
-            sols = self.workspaces[pairs[rows[0]][0]].solve_many(model, targets)
-            collides = np.zeros(len(sols), dtype=bool)
-            hits = [i for i, sol in enumerate(sols) if sol.reachable]
-            if surface is not None and hits:
-                joints = np.array([sols[i].joints for i in hits])
-                pts = np.einsum("nij,nkj->nki", rot[hits], model.joint_points(joints))
+            reachable, joints, index, residual = self.workspaces[pairs[rows[0]][0]].solve_arrays(
+                model, targets
+            )
+            collides = np.zeros(len(rows), dtype=bool)
+            hits = np.flatnonzero(reachable)
+            if surface is not None and hits.size:
+                pts = np.einsum("nij,nkj->nki", rot[hits], model.joint_points(joints[hits]))
                 collides[hits] = self._clearance(pts + shift[hits][:, None, :], surface) < 0
-            for i, (n, sol) in enumerate(zip(rows, sols, strict=True)):
-                ok = sol.reachable and not bool(collides[i])
-                out[n] = FingerReach(
-                    pairs[n][0],
-                    ok,
-                    sol.joints,
-                    sol.index if ok else 0.0,
-                    sol.residual,
-                    targets[i],
-                    bool(collides[i]),
-                )
-        return [r for r in out if r is not None]
+            ok = reachable & ~collides
+            out.reachable[rows] = ok
+            out.joints[rows] = joints
+            out.index[rows] = np.where(ok, index, 0.0)
+            out.residual[rows] = residual
+            out.targets[rows] = targets
+            out.collides[rows] = collides
+        return out
 
     @staticmethod
     def _clearance(points: FloatArray, surface: Surface) -> FloatArray:

@@ -278,10 +278,11 @@ class WorkspaceModel:
         joints[~ok] = np.nan
         return joints, ok
 
-    def solve_many(
+    def solve_arrays(
         self, finger: FingerModel, points: ArrayLike, *, tol: float = 1e-6
-    ) -> list[FingerSolution]:
-        """:meth:`solve` for points ``(N, 3)`` at once."""
+    ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray]:
+        """:meth:`solve` for points ``(N, 3)`` at once, as arrays: reachable ``(N,)``, joints
+        ``(N, 4)``, weighted index ``(N,)`` (0 where not reachable) and residual ``(N,)``."""
         p = np.asarray(points, dtype=float).reshape(-1, 3)
         seeds, ok = self.seeds(p)
         joints = np.full((len(p), 4), np.nan)
@@ -291,14 +292,16 @@ class WorkspaceModel:
             joints[ok], residual[ok] = finger.refine_many(p[ok], seeds[ok], tol=tol * 0.1)
             index[ok] = finger.weighted_index(joints[ok])
         reachable = ok & (residual <= tol) & (index > 0)
+        return reachable, joints, np.where(reachable, index, 0.0), residual
+
+    def solve_many(
+        self, finger: FingerModel, points: ArrayLike, *, tol: float = 1e-6
+    ) -> list[FingerSolution]:
+        """:meth:`solve` for points ``(N, 3)`` at once."""
+        reachable, joints, index, residual = self.solve_arrays(finger, points, tol=tol)
         return [
-            FingerSolution(
-                bool(reachable[i]),
-                joints[i],
-                float(index[i]) if reachable[i] else 0.0,
-                float(residual[i]),
-            )
-            for i in range(len(p))
+            FingerSolution(bool(reachable[i]), joints[i], float(index[i]), float(residual[i]))
+            for i in range(len(reachable))
         ]
 
     def solve(self, finger: FingerModel, point: ArrayLike, *, tol: float = 1e-6) -> FingerSolution:

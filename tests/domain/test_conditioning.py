@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -124,3 +125,30 @@ def test_virtual_displacements_are_the_twelve_twists(
         twist = np.zeros(6)
         twist[n // 2] = (step if n < 6 else angle) * (1 if n % 2 == 0 else -1)
         assert moved.is_close(frame.displaced(twist), atol=1e-12)
+
+
+def test_compliance_scales_each_fingered_contact_by_its_velocity_ellipsoid() -> None:
+    from mansoc.domain.conditioning import compliance_errors
+    from mansoc.domain.task import task_errors
+
+    cs = GraspObject.with_friction(Cylinder(0.05), 0.5).contacts(
+        np.radians([0.0, 120.0, 240.0]), np.zeros(3)
+    )
+    task = Task.uniform(1.0)
+    # System 0: no fingers (full capability). System 1: contact 2 by a finger whose J Jᵀ is
+    # r² I (an isotropic ellipsoid of radius r) with W / reach = f: its columns scale by f r.
+    r, f = 0.3, 0.5
+    errors = compliance_errors(
+        cs,
+        task,
+        2,
+        np.array([1], dtype=np.intp),
+        np.array([2], dtype=np.intp),
+        (r**2 * np.eye(3))[None],
+        np.array([f]),
+    )
+    scaled = cs.wrenches.copy()
+    scaled[2] *= f * r
+    expected = task_errors(np.stack([cs.wrenches, scaled]), task)
+    np.testing.assert_allclose(errors, expected, rtol=1e-12)
+    assert errors[0] == pytest.approx(cs.evaluate(task).error, abs=1e-12)

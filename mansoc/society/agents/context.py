@@ -16,17 +16,17 @@ from numpy.typing import NDArray
 
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
-from mansoc.domain.hand import FingerReach, Hand
+from mansoc.domain.hand import FingerReach, Hand, Reaches
 from mansoc.domain.task import Task
 from mansoc.society.state import ContactsState, ContactState
 
 __all__ = [
     "ConditioningModels",
+    "FrameReaches",
+    "capacity_arrays",
     "contacts_state",
-    "finger_capacities",
-    "finger_capacities_many",
     "reach_all",
-    "reach_all_frames",
+    "reach_frames",
     "remember_reach",
 ]
 
@@ -120,80 +120,79 @@ def remember_reach(
     memo[_reach_key(frame, cs)] = dict(reaches)
 
 
-def reach_all_frames(
-    models: ConditioningModels,
-    frames: Sequence[Transform],
-    cs: ContactSystem,
-    *,
-    remember: bool = True,
-) -> list[dict[int, FingerReach]]:
-    """:func:`reach_all` for several hand frames at once (one vectorised pass per finger).
+@dataclass(frozen=True, eq=False)
+class FrameReaches:
+    """Every finger's reach of its contact from each of ``F`` hand frames, as arrays: row
+    ``k · n + j`` is frame ``k``, finger slot ``j`` (contact ``contacts[j]``)."""
 
-    ``remember=False``: the caller keeps (with :func:`remember_reach`) only the one it takes.
-    """
+    frames: tuple[Transform, ...]
+    contacts: tuple[int, ...]
+    reaches: Reaches
+
+    @property
+    def all_reach(self) -> NDArray[np.bool_]:
+        """``(F,)``: every finger reaches its contact from that frame."""
+        return np.asarray(self.reaches.reachable.reshape(len(self.frames), -1).all(axis=1))
+
+    @property
+    def index_sum(self) -> FloatArray:
+        """``(F,)``: the sum of the fingers' weighted indices."""
+        return np.asarray(self.reaches.index.reshape(len(self.frames), -1).sum(axis=1))
+
+    def of(self, k: int) -> dict[int, FingerReach]:
+        """Frame ``k``'s reaches, keyed by contact index (as :func:`reach_all`)."""
+        n = len(self.contacts)
+        return {i: self.reaches.reach(k * n + j) for j, i in enumerate(self.contacts)}
+
+
+def reach_frames(
+    models: ConditioningModels, frames: Sequence[Transform], cs: ContactSystem
+) -> FrameReaches:
+    """:func:`reach_all` for several hand frames at once, as arrays (one vectorised pass per
+    kinematic model the fingers share)."""
     hand = models.hand
-    out: list[dict[int, FingerReach]] = [{} for _ in frames]
-    if hand is None or not frames:
-        return out
+    slots = tuple(i for i, finger in enumerate(models.fingers) if finger is not None)
+    if hand is None or not frames or not slots:
+        empty = Reaches(
+            (),
+            *(np.zeros(0, dtype=bool), np.zeros((0, 4)), np.zeros(0)),
+            np.zeros(0),
+            np.zeros((0, 3)),
+            np.zeros(0, dtype=bool),
+        )
+        return FrameReaches(tuple(frames), (), empty)
     targets = cs.frame.p - models.clearance * cs.frame.n
-    which = [
-        (k, i, finger)
-        for k in range(len(frames))
-        for i, finger in enumerate(models.fingers)
-        if finger is not None
-    ]
-    reaches = hand.reach_pairs(
-        [(finger, frames[k], targets[i]) for k, i, finger in which], models.obj.surface
-    )
-    for (k, i, _), r in zip(which, reaches, strict=True):
-        out[k][i] = r
-    if remember:
-        for frame, reaches_k in zip(frames, out, strict=True):
-            remember_reach(models, frame, cs, reaches_k)
-    return out
+    pairs = [(models.fingers[i] or "", frame, targets[i]) for frame in frames for i in slots]
+    return FrameReaches(tuple(frames), slots, hand.reach_arrays(pairs, models.obj.surface))
 
 
-def finger_capacities(
-    models: ConditioningModels, frame: Transform, reaches: dict[int, FingerReach]
-) -> list[tuple[FloatArray, float, float] | None]:
-    """``(J Jᵀ in the object frame, W, reach)`` per contact with a finger, else ``None``."""
-    return finger_capacities_many(models, [frame], [reaches])[0]
-
-
-def finger_capacities_many(
+def capacity_arrays(
     models: ConditioningModels,
-    frames: Sequence[Transform],
-    reaches: Sequence[dict[int, FingerReach]],
-) -> list[list[tuple[FloatArray, float, float] | None]]:
-    """:func:`finger_capacities` for several hand frames, the Jacobians all in one batch."""
-    out: list[list[tuple[FloatArray, float, float] | None]] = [
-        [None] * len(models.names) for _ in frames
-    ]
+    frame_rotations: FloatArray,
+    fingers: Sequence[str],
+    joints: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """For ``N`` fingers — hand frame rotation ``(N, 3, 3)``, name, joints ``(N, 4)`` — the
+    Jacobian's ``J Jᵀ`` in the object frame ``(N, 3, 3)``, the joint-limit weight ``W`` and the
+    finger's reach ``(N,)``, the Jacobians in one batch per kinematic model the fingers share."""
     hand = models.hand
-    if hand is None:
-        return out
-    which = [(k, i, r) for k, rs in enumerate(reaches) for i, r in rs.items()]
-    if not which:
-        return out
-    joints = np.array([r.joints for _, _, r in which])
-    frame_rot = np.array([f.rotation for f in frames])
-    mount_rot = np.array([hand.model.finger(r.finger).mount.rotation for _, _, r in which])
-    rot = frame_rot[[k for k, _, _ in which]] @ mount_rot
-    jac = np.empty((len(which), 3, 4))
-    weight = np.empty(len(which))
-    reach = np.empty(len(which))
+    assert hand is not None
+    n = len(fingers)
+    mount_rot = np.array([hand.model.finger(name).mount.rotation for name in fingers])
+    rot = frame_rotations @ mount_rot
+    jac = np.empty((n, 3, 4))
+    weight = np.empty(n)
+    reach = np.empty(n)
     groups: dict[str, list[int]] = {}
-    for n, (_, _, r) in enumerate(which):
-        groups.setdefault(hand.workspaces[r.finger].key, []).append(n)
-    for rows in groups.values():  # one batch per kinematic model the fingers share
-        model = hand.model.finger(which[rows[0]][2].finger).model
+    for k, name in enumerate(fingers):
+        groups.setdefault(hand.workspaces[name].key, []).append(k)
+    for rows in groups.values():
+        model = hand.model.finger(fingers[rows[0]]).model
         jac[rows] = model.tip_and_jacobian_many(joints[rows])[1]
         weight[rows] = model.joint_limit_weight(joints[rows])
         reach[rows] = model.reach
     jjt = rot @ (jac @ np.swapaxes(jac, 1, 2)) @ np.swapaxes(rot, 1, 2)
-    for n, (k, i, _) in enumerate(which):
-        out[k][i] = (jjt[n], float(weight[n]), float(reach[n]))
-    return out
+    return jjt, weight, reach
 
 
 def contacts_state(models: ConditioningModels, cs: ContactSystem, iteration: int) -> ContactsState:

@@ -7,7 +7,7 @@ contact on the virtual object. The score depends on the phase the Conditioning a
 - ``prepare`` (the Object Prerogative has not converged): maximise the sum of the fingers'
   weighted indices — the manipulability gradient toward well-conditioned postures;
 - ``comply`` (it has): minimise the task error of the contact system as the fingers can apply
-  it (:func:`mansoc.domain.conditioning.compliance_error`) — the hand complies to the task.
+  it (:func:`mansoc.domain.conditioning.compliance_errors`) — the hand complies to the task.
 
 When no displacement improves, the steps are halved down to a floor before the prerogative
 reports a stall. The agent owns ``hand_frame`` and ``hand_score``.
@@ -23,13 +23,12 @@ import numpy as np
 from mansoc.domain.conditioning import compliance_errors, hand_displacements
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
-from mansoc.domain.hand import FingerReach
 from mansoc.society.agent import Agent
 from mansoc.society.agents.context import (
     ConditioningModels,
-    finger_capacities_many,
-    reach_all,
-    reach_all_frames,
+    FrameReaches,
+    capacity_arrays,
+    reach_frames,
     remember_reach,
 )
 from mansoc.society.blackboard import Blackboard
@@ -39,7 +38,7 @@ from mansoc.society.state import HandFrameState, HandScoreState
 __all__ = ["HandPrerogative", "HandRequest", "HandResult"]
 
 Phase = Literal["prepare", "comply"]
-_Move = tuple[float, str, Transform, dict[int, FingerReach]]  # score, label, frame, its reaches
+_Move = tuple[float, str, Transform, FrameReaches, int]  # score, label, frame, reaches, row
 
 
 @dataclass(frozen=True)
@@ -93,28 +92,33 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     def score(self, frame: Transform, cs: ContactSystem, phase: Phase) -> float | None:
         """Higher is better; ``None`` when a finger cannot reach its contact."""
-        return self._scores([frame], [reach_all(self.models, frame, cs)], cs, phase)[0]
+        return self._scores(reach_frames(self.models, [frame], cs), cs, phase)[0]
 
-    def _scores(
-        self,
-        frames: list[Transform],
-        reaches: list[dict[int, FingerReach]],
-        cs: ContactSystem,
-        phase: Phase,
-    ) -> list[float | None]:
+    def _scores(self, batch: FrameReaches, cs: ContactSystem, phase: Phase) -> list[float | None]:
         """Each frame's score (all compliance errors in one batch); ``None``: a finger misses."""
-        ok = [all(r.reachable for r in rs.values()) for rs in reaches]
+        ok = batch.all_reach
         if phase == "prepare":
-            return [
-                float(sum(r.index for r in rs.values())) if good else None
-                for rs, good in zip(reaches, ok, strict=True)
-            ]
-        live = [k for k, good in enumerate(ok) if good]
-        caps = finger_capacities_many(
-            self.models, [frames[k] for k in live], [reaches[k] for k in live]
+            return [float(x) if good else None for x, good in zip(batch.index_sum, ok, strict=True)]
+        out: list[float | None] = [None] * len(batch.frames)
+        live = np.flatnonzero(ok)
+        if live.size == 0:
+            return out
+        n = len(batch.contacts)
+        sel = (live[:, None] * n + np.arange(n)).ravel()  # the live frames' rows
+        rotations = np.repeat(np.array([batch.frames[k].rotation for k in live]), n, axis=0)
+        names = [batch.reaches.fingers[r] for r in sel]
+        jjt, weight, reach = capacity_arrays(
+            self.models, rotations, names, batch.reaches.joints[sel]
         )
-        errors = compliance_errors(cs, self.models.task, caps) if live else np.zeros(0)
-        out: list[float | None] = [None] * len(frames)
+        errors = compliance_errors(
+            cs,
+            self.models.task,
+            live.size,
+            np.repeat(np.arange(live.size), n),
+            np.tile(np.array(batch.contacts, dtype=np.intp), live.size),
+            jjt,
+            weight / reach,
+        )
         for k, e in zip(live, errors, strict=True):
             out[k] = -float(e)
         return out
@@ -131,18 +135,18 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
             best: _Move | None = None
             moves = hand_displacements(self.frame, self.translation_step, self.rotation_step)
             await self.scheduler.checkpoint("conditioning")
-            frames = [candidate for _, candidate in moves]
-            reaches = reach_all_frames(self.models, frames, cs, remember=False)
-            scores = self._scores(frames, reaches, cs, request.phase)
-            for (label, candidate), s, r in zip(moves, scores, reaches, strict=True):
+            batch = reach_frames(self.models, [candidate for _, candidate in moves], cs)
+            scores = self._scores(batch, cs, request.phase)
+            for k, ((label, candidate), s) in enumerate(zip(moves, scores, strict=True)):
                 if s is not None and s > base + 1e-15 and (best is None or s > best[0]):
-                    best = (s, label, candidate, r)
+                    best = (s, label, candidate, batch, k)
             await self.scheduler.checkpoint("conditioning")
             if best is not None and self.models.hand_pattern_moves:
                 best = self._pattern(best, [m[0] for m in moves], scores, cs, request.phase)
             if best is not None:
                 self.frame = best[2]
-                remember_reach(self.models, best[2], cs, best[3])  # the Finger Prerogative's next
+                # The Finger Prerogative asks next about the frame taken.
+                remember_reach(self.models, best[2], cs, best[3].of(best[4]))
                 self._current = (key, best[0])
                 self._write_frame(request.iteration, best[1])
                 self._write_score(request, best[0], stalled=False)
@@ -180,12 +184,12 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
                 direction = grad / norm * steps
                 tries += [(f"gradient x{k}", direction * k) for k in (1, *self.pattern_multiples)]
         frames = [self.frame.displaced(twist) for _, twist in tries]
-        reaches = reach_all_frames(self.models, frames, cs, remember=False)
-        for (label, _), frame, s, r in zip(
-            tries, frames, self._scores(frames, reaches, cs, phase), reaches, strict=True
+        batch = reach_frames(self.models, frames, cs)
+        for k, ((label, _), frame, s) in enumerate(
+            zip(tries, frames, self._scores(batch, cs, phase), strict=True)
         ):
             if s is not None and s > best[0] + 1e-15:
-                best = (s, label, frame, r)
+                best = (s, label, frame, batch, k)
         if best[1] not in labels and not best[1].endswith(" x1"):
             self.translation_step = min(2 * self.translation_step, self.models.hand_step)
             self.rotation_step = min(2 * self.rotation_step, self.models.hand_rotation_step)
