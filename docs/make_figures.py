@@ -36,10 +36,11 @@ def main() -> None:
             shutil.copy(r.figure, out / f"{name}.png")
             s = r.summary
             contacts = ", ".join(
-                f"{c['name']} u {math.degrees(c['u']):.1f}° v {c['v']:.3f}" for c in s["contacts"]
+                f"{c['name']} u {math.degrees(c['u']):.1f}° v {c['v']:.3f}".replace("-", "−")
+                for c in s["contacts"]
             )
             fingers = ", ".join(
-                f"{f['name']} {f0['index']:.2e}→{f['index']:.2e}"
+                f"{f['name']} {f0['index']:.2e} → {f['index']:.2e}"
                 for f0, f in zip(start["fingers"], s["fingers"], strict=True)
             )
             print(
