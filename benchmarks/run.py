@@ -27,7 +27,11 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.common import Figure, ms, timed  # noqa: E402
 from benchmarks.conditioning import conditioning_speed, object_scaling  # noqa: E402
 from benchmarks.io_bench import bus_round_trip, recorder_cost, state_stream  # noqa: E402
-from benchmarks.runtime import actuation_cycle, society_overhead  # noqa: E402
+from benchmarks.runtime import (  # noqa: E402
+    actuation_cycle,
+    actuation_in_society,
+    society_overhead,
+)
 from mansoc.config import load_hand_model  # noqa: E402
 from mansoc.domain.workspace_cache import load_or_build  # noqa: E402
 
@@ -110,6 +114,7 @@ def main() -> None:
         ("scaling", object_scaling),
         ("runtime", society_overhead),
         ("actuation", lambda: actuation_cycle(ROOT)),
+        ("actuation loop", lambda: actuation_in_society(ROOT)),
         ("bus", bus_round_trip),
         ("state stream", state_stream),
         ("logging", lambda: recorder_cost(ROOT)),

@@ -12,12 +12,15 @@ load turning a step each cycle.
 from __future__ import annotations
 
 import asyncio
+import itertools
 import math
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy.spatial.transform import Rotation
 
 from benchmarks.common import Figure, ms, timed
@@ -25,13 +28,14 @@ from mansoc import experiment
 from mansoc.domain.displacement import follow_contacts
 from mansoc.domain.equilibrium import GripProgram, GripSolver, scaled_wrench
 from mansoc.domain.geometry import Transform
+from mansoc.io.replay import read_run
 from mansoc.society.agents.actuation import DisplacementPrerogative, gravity_at
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import Envelope, EnvelopeWatch
 from mansoc.society.scheduler import Preempted, Scheduler
 from mansoc.society.state import FingersState, FingerState, PhaseState
 
-__all__ = ["actuation_cycle", "society_overhead"]
+__all__ = ["actuation_cycle", "actuation_in_society", "society_overhead"]
 
 
 def _p99(xs: list[float]) -> float:
@@ -239,4 +243,34 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
             "p99 < 1 ms",
             _p99(cyc) < 1e-3,
         ),
+    ]
+
+
+def actuation_in_society(root: Path, steps: int = 1000) -> list[Figure]:
+    """The whole loop as a run has it: ``hold`` for ``steps`` control steps in the society — the
+    Actuation agent, both prerogatives on the blackboard, the envelope watch and the journal
+    writing every entry to MCAP — timed from the log: the period between ``/bb/actuation``
+    entries."""
+    cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
+    cfg["actuation"]["steps"] = steps
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hold.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        exp = experiment.load(path, progress=False)
+        result = experiment.run(
+            exp, Path(tmp) / "run", experiment.RunOptions(hardware="none", figure=False)
+        )
+        assert result.summary["status"] == "completed"
+        stamps = [
+            m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
+        ]
+    periods = [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
+    return [
+        Figure(
+            "actuation",
+            f"the loop in the society: hold, {steps} steps, journal on (period between steps)",
+            f"{ms(periods)}, p99 {1e3 * _p99(periods):.3g} ms",
+            "the control cycle's math above",
+            f"{1 / statistics.median(periods):.0f} steps/s",
+        )
     ]

@@ -23,7 +23,6 @@ about the object's centre.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -31,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
-from mansoc.domain.geometry import Transform
+from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.task import Task, evaluate_task, task_errors
 
@@ -197,16 +196,6 @@ def migrate(
     return Migration(cs, current, False, 0.0, gnorm, limited)
 
 
-def _axis_rotation(axis: int, angle: float) -> FloatArray:
-    """The rotation by ``angle`` about coordinate axis ``axis``, in closed form."""
-    c, s = math.cos(angle), math.sin(angle)
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    rot = np.eye(3)
-    rot[i, i] = rot[j, j] = c
-    rot[j, i], rot[i, j] = s, -s
-    return rot
-
-
 def hand_displacements(
     frame: Transform, translation_step: float, rotation_step: float
 ) -> list[tuple[str, Transform]]:
@@ -224,7 +213,7 @@ def hand_displacements(
             )
     for axis, name in enumerate(("rx", "ry", "rz")):
         for sign, mark in ((1.0, "+"), (-1.0, "-")):
-            rot = _axis_rotation(axis, sign * rotation_step) @ frame.rotation
+            rot = axis_rotation(axis, sign * rotation_step) @ frame.rotation
             out.append((f"{mark}{name}", Transform._trusted(rot, frame.translation.copy())))
     return out
 

@@ -8,6 +8,7 @@ Names follow the ``T_a_b`` convention throughout mansoc (pose of b in a).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Transform", "as_vector", "cross", "skew"]
+__all__ = ["Transform", "as_vector", "axis_rotation", "cross", "skew"]
 
 FloatArray = NDArray[np.float64]
 
@@ -39,6 +40,17 @@ def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
     out[..., 1] = x[..., 2] * y[..., 0] - x[..., 0] * y[..., 2]
     out[..., 2] = x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]
     return out
+
+
+def axis_rotation(axis: int, angle: float) -> FloatArray:
+    """The rotation matrix by ``angle`` about coordinate axis ``axis`` (0, 1, 2: x, y, z), in
+    closed form (scipy's Rotation costs more than the rest of a control step's geometry)."""
+    c, s = math.cos(angle), math.sin(angle)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    rot = np.eye(3)
+    rot[i, i] = rot[j, j] = c
+    rot[j, i], rot[i, j] = s, -s
+    return rot
 
 
 def skew(v: ArrayLike) -> FloatArray:

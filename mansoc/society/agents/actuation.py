@@ -21,7 +21,6 @@ from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mansoc.domain.displacement import follow_contacts
 from mansoc.domain.equilibrium import (
@@ -31,7 +30,7 @@ from mansoc.domain.equilibrium import (
     cone_violation,
     scaled_wrench,
 )
-from mansoc.domain.geometry import Transform
+from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent, AgentStatus, StatusSink
 from mansoc.society.agents.context import ConditioningModels
@@ -90,7 +89,7 @@ def contact_forces(
 
 def gravity_at(g0: np.ndarray, angle: float) -> np.ndarray:
     """Gravity in the object frame once the object has turned by ``angle`` about its z axis."""
-    return np.asarray(Rotation.from_rotvec([0.0, 0.0, -angle]).apply(g0), dtype=float)
+    return np.asarray(axis_rotation(2, -angle) @ g0, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -123,7 +122,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         contacts: ContactsState = self.bb.read("contacts")
         fingers: FingersState = self.bb.read("fingers")
         frame = frame_of(self.bb.read("hand_frame"))
-        new_frame = Transform.from_rotation(Rotation.from_rotvec([0.0, 0.0, -dphi])) @ frame
+        new_frame = Transform._trusted(axis_rotation(2, -dphi), np.zeros(3)) @ frame
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
         moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
         # Fingers of the same kinematics take their step in one batch.
@@ -150,13 +149,18 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         out: list[FingerState] = []
         indices: dict[str, float] = {}
         reachable = True
+        drawn = hand.finger_points_many(
+            [c.finger or "" for c in moving],
+            new_frame,
+            np.array([solved[n][0] for n in range(len(moving))]).reshape(-1, 4),
+        )
         for n, c in enumerate(moving):
             assert c.finger is not None
             theta, ok, index, weight_n = solved[n]
             self.weights[c.finger] = weight_n
             reachable = reachable and ok
             indices[c.finger] = index
-            pts = hand.finger_points(c.finger, new_frame, theta)
+            pts = drawn[n]
             out.append(
                 FingerState(
                     name=c.finger,
@@ -165,7 +169,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
                     joints=[float(x) for x in theta],
                     index=index,
                     tip=[float(x) for x in pts[-1]],
-                    points=[[float(x) for x in p] for p in pts],
+                    points=pts.tolist(),
                 )
             )
         self.bb.write("hand_frame", frame_state(new_frame, step, "object turned"))
@@ -228,7 +232,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
                 if c.finger in joints:
                     spec = m.hand.model.finger(c.finger)
                     rot = (frame @ spec.mount).rotation
-                    j = spec.model.jacobian(np.array(joints[c.finger]))
+                    j = spec.model.tip_and_jacobian(np.array(joints[c.finger]))[1]
                     torques[c.finger] = [float(x) for x in j.T @ (rot.T @ eq.forces[i])]
         state = EquilibriumState(
             step=request,
