@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import functools
+import json
 import math
 import time
 from collections.abc import Callable
@@ -197,11 +198,28 @@ class Journal:
         return time.monotonic() - self.t0
 
     def blackboard(self, entry: Entry) -> None:
-        payload = entry_payload(entry, self.t0)
         topic = f"/bb/{entry.key}"
-        self.recorder.write_json(topic, f"mansoc.bb.{entry.key}", _entry_schema(entry.key), payload)
+        schema = _entry_schema(entry.key)
+        if isinstance(entry.value, BaseModel):
+            # pydantic's own encoder: several times faster than model_dump + json.dumps, which
+            # was most of the journal's cost in the control loop. States are finite by model.
+            meta = json.dumps(
+                {
+                    "t": entry.t_monotonic - self.t0,
+                    "writer": entry.writer,
+                    "version": entry.version,
+                },
+                separators=(",", ":"),
+            )
+            data = f'{meta[:-1]},"value":'.encode() + entry.value.model_dump_json().encode() + b"}"
+            self.recorder.write_json_bytes(topic, f"mansoc.bb.{entry.key}", schema, data)
+        else:
+            self.recorder.write_json(
+                topic, f"mansoc.bb.{entry.key}", schema, entry_payload(entry, self.t0)
+            )
         self._latest[entry.key] = entry.value
-        self._tell(topic, payload)
+        if self._subscribers:
+            self._tell(topic, entry_payload(entry, self.t0))
         if entry.key == "regrasp":  # every phase of a replacement gets its own scene
             self._draw_pending = False
             self.draw()

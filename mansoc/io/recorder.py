@@ -115,12 +115,23 @@ class Recorder:
         t_ns: int | None = None,
     ) -> None:
         """One JSON message on ``topic`` whose channel schema is ``schema``."""
+        data = json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
+        self.write_json_bytes(topic, schema_name, schema, data, t_ns)
+
+    def write_json_bytes(
+        self,
+        topic: str,
+        schema_name: str,
+        schema: dict[str, Any],
+        data: bytes,
+        t_ns: int | None = None,
+    ) -> None:
+        """:meth:`write_json` of a payload already encoded (UTF-8 JSON)."""
         if topic not in self._channels:
             sid = self._schema_id(
                 schema_name, SCHEMA_ENCODING, json.dumps(inline_refs(schema)).encode()
             )
             self._channel_id(topic, JSON_ENCODING, sid)
-        data = json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
         self._add(self._channels[topic], data, t_ns)
 
     def write_message(self, topic: str, message: Any, t_ns: int | None = None) -> None:

@@ -33,7 +33,8 @@ __all__ = [
 
 
 class State(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # Finite numbers only: every entry is logged as JSON, and a NaN is refused where it is made.
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class TaskState(State):

@@ -1,0 +1,70 @@
+"""The journal's fast path: blackboard entries encoded by pydantic read back as the payloads."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+from pydantic import ValidationError
+
+from mansoc.domain.objects import Cylinder
+from mansoc.io.journal import Journal, entry_payload
+from mansoc.io.recorder import Recorder
+from mansoc.io.replay import read_run
+from mansoc.io.scene import SceneBuilder
+from mansoc.society.blackboard import Entry
+from mansoc.society.state import FingersState, FingerState, HandScoreState
+
+
+def _entry(key: str, value: object, version: int) -> Entry:
+    return Entry(key, value, version, "hand", time.monotonic(), time.time())
+
+
+def test_journaled_entries_read_back_as_their_payloads(tmp_path: Path) -> None:
+    finger = FingerState(
+        name="index",
+        contact="c_index",
+        reachable=True,
+        joints=[0.1, -0.2, 1e-17, 0.4],
+        index=4.5e-4,
+        tip=[0.1, 0.2, 0.3],
+        points=[[0.012345678901234567, -2.5e-9, 1e300]] * 5,
+    )
+    entries = [
+        _entry("fingers", FingersState(iteration=3, fingers=[finger, finger]), 1),
+        _entry(
+            "hand_score",
+            HandScoreState(
+                iteration=3,
+                phase="comply",
+                score=-0.6954660000000001,
+                translation_step=0.002,
+                rotation_step=math.radians(1.0),
+                stalled=False,
+            ),
+            2,
+        ),
+    ]
+    path = tmp_path / "j.mcap"
+    with Recorder(path) as rec:
+        journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
+        for e in entries:
+            journal.blackboard(e)
+        expected = [entry_payload(e, journal.t0) for e in entries]
+    log = read_run(path)
+    got = [m.data for m in log.messages if m.topic.startswith("/bb/")]
+    assert got == expected  # every float exactly, through pydantic's encoder
+
+
+def test_a_state_refuses_a_non_finite_number() -> None:
+    with pytest.raises(ValidationError):
+        HandScoreState(
+            iteration=1,
+            phase="comply",
+            score=float("nan"),
+            translation_step=0.002,
+            rotation_step=0.01,
+            stalled=False,
+        )
