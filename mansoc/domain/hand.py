@@ -94,6 +94,20 @@ class Reaches:
     targets: FloatArray  # (N, 3), in the fingers' base frames
     collides: NDArray[np.bool_]  # (N,)
 
+    @classmethod
+    def unreached(cls, fingers: Sequence[str]) -> Reaches:
+        """Rows for ``fingers`` that reach nothing yet (to be filled in)."""
+        n = len(fingers)
+        return cls(
+            tuple(fingers),
+            np.zeros(n, dtype=bool),
+            np.full((n, 4), np.nan),
+            np.zeros(n),
+            np.full(n, np.inf),
+            np.zeros((n, 3)),
+            np.zeros(n, dtype=bool),
+        )
+
     def reach(self, n: int) -> FingerReach:
         return FingerReach(
             self.fingers[n],
@@ -166,16 +180,7 @@ class Hand:
     ) -> Reaches:
         """:meth:`reach_pairs` as arrays — the Hand Prerogative's virtual displacements for all
         fingers, in one vectorised pass per workspace model the fingers share."""
-        n_pairs = len(pairs)
-        out = Reaches(
-            tuple(name for name, _, _ in pairs),
-            np.zeros(n_pairs, dtype=bool),
-            np.full((n_pairs, 4), np.nan),
-            np.zeros(n_pairs),
-            np.full(n_pairs, np.inf),
-            np.zeros((n_pairs, 3)),
-            np.zeros(n_pairs, dtype=bool),
-        )
+        out = Reaches.unreached([name for name, _, _ in pairs])
         groups: dict[str, list[int]] = {}
         for n, (name, _, _) in enumerate(pairs):
             groups.setdefault(self.workspaces[name].key, []).append(n)

@@ -153,14 +153,7 @@ def reach_frames(
     hand = models.hand
     slots = tuple(i for i, finger in enumerate(models.fingers) if finger is not None)
     if hand is None or not frames or not slots:
-        empty = Reaches(
-            (),
-            *(np.zeros(0, dtype=bool), np.zeros((0, 4)), np.zeros(0)),
-            np.zeros(0),
-            np.zeros((0, 3)),
-            np.zeros(0, dtype=bool),
-        )
-        return FrameReaches(tuple(frames), (), empty)
+        return FrameReaches(tuple(frames), (), Reaches.unreached([]))
     targets = cs.frame.p - models.clearance * cs.frame.n
     pairs = [(models.fingers[i] or "", frame, targets[i]) for frame in frames for i in slots]
     return FrameReaches(tuple(frames), slots, hand.reach_arrays(pairs, models.obj.surface))
