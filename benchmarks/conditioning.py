@@ -5,9 +5,10 @@ workspace cache), with the paper's one-step hand search and with the pattern-mov
 scipy baselines minimise the same task error over the same free contact sites from the same start
 (the object's error alone: they know nothing of the fingers, which only makes their problem
 easier); "equal or better" is an error at or below the agent's final error or the conditioning
-tolerance, whichever is larger. They are compared twice: with the Object Prerogative alone — the
-part of the agent that minimises that error, its hand held at the start and every migration still
-checked for reach — and with the whole agent, whose time also pays for the Hand and Finger
+tolerance, whichever is larger. They are compared three times: with the Object Prerogative on
+their own problem (no reach check); with the Object Prerogative alone as the agent runs it — the
+part of the agent that minimises that error, its hand held at the start and every migration
+checked for reach; and with the whole agent, whose time also pays for the Hand and Finger
 Prerogatives working in between. Scaling: one reach-unlimited migration step for k contacts on
 the cylinder, and the fitted exponent of its cost in k.
 """
@@ -76,10 +77,12 @@ def _agent_time_to(exp: experiment.Experiment, target: float) -> tuple[float, fl
     return reached[0], time.perf_counter() - t0
 
 
-def _object_time_to(exp: experiment.Experiment, target: float) -> tuple[float, float]:
+def _object_time_to(
+    exp: experiment.Experiment, target: float, *, reach: bool = True
+) -> tuple[float, float]:
     """Seconds until the Object Prerogative alone — the hand held at its starting frame, every
-    migration still checked for reach — first reaches ``target`` (inf if never), and the best
-    error it reaches."""
+    migration checked for reach (``reach=False``: not, which is scipy's problem) — first
+    reaches ``target`` (inf if never), and the best error it reaches."""
     m = exp.models
     moving = tuple(i for i, free in enumerate(m.free) if free)
     frame = m.hand_frame
@@ -95,7 +98,14 @@ def _object_time_to(exp: experiment.Experiment, target: float) -> tuple[float, f
     for _ in range(m.max_iterations):
         if error <= target:
             return time.perf_counter() - t0, error
-        step = migrate(cs, m.task, m.free, max_step=m.object_step, accept=reaches, error=error)
+        step = migrate(
+            cs,
+            m.task,
+            m.free,
+            max_step=m.object_step,
+            accept=reaches if reach else None,
+            error=error,
+        )
         if not step.improved:
             break
         cs, error = step.contacts, step.error
@@ -167,6 +177,8 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
         agent = statistics.median(to_target)
         alone_runs = [_object_time_to(exp, target) for _ in range(repeats)]
         alone = statistics.median(t for t, _ in alone_runs)
+        free_runs = [_object_time_to(exp, target, reach=False) for _ in range(repeats)]
+        free = statistics.median(t for t, _ in free_runs)
         out.append(
             Figure(
                 "conditioning",
@@ -181,6 +193,14 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
                 f"{name}: Object Prerogative alone to error <= {target:.2g} (hand held, reach "
                 "checked)",
                 ms([t for t, _ in alone_runs]) if math.isfinite(alone) else "not reached",
+            )
+        )
+        out.append(
+            Figure(
+                "conditioning",
+                f"{name}: Object Prerogative alone to error <= {target:.2g}, no reach check "
+                "(scipy's problem)",
+                ms([t for t, _ in free_runs]) if math.isfinite(free) else "not reached",
             )
         )
         for method in ("L-BFGS-B", "Nelder-Mead"):
@@ -200,6 +220,7 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
                     )
                 )
                 continue
+            out.append(_versus("Object Prerogative, no reach check", t, free, method, name, target))
             out.append(_versus("Object Prerogative alone", t, alone, method, name, target))
             out.append(_versus("whole Conditioning agent", t, agent, method, name, target))
     return out
