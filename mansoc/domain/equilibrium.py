@@ -38,6 +38,7 @@ __all__ = [
     "GripProgram",
     "GripSolver",
     "cone_violation",
+    "cone_violations",
     "equilibrium_forces",
     "joint_torques",
     "scaled_wrench",
@@ -198,11 +199,16 @@ class GripSolver:
 def cone_violation(force: ArrayLike, normal: ArrayLike, friction: float) -> float:
     """How far a contact force lies outside its friction cone (≤ 0 inside):
     ``|f_t| − μ f_n``, with ``f_n`` along the inward normal."""
-    fv = as_vector(force)
-    nv = as_vector(normal)
-    fn = float(fv @ nv)
-    ft = float(np.linalg.norm(fv - fn * nv))
-    return ft - friction * fn
+    return float(cone_violations(as_vector(force)[None], as_vector(normal)[None], friction)[0])
+
+
+def cone_violations(forces: ArrayLike, normals: ArrayLike, friction: float) -> FloatArray:
+    """:func:`cone_violation` of ``k`` contacts at once: forces and normals ``(k, 3)``."""
+    f = np.asarray(forces, dtype=float)
+    n = np.asarray(normals, dtype=float)
+    fn = np.einsum("ki,ki->k", f, n)
+    ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
+    return np.asarray(ft - friction * fn, dtype=float)
 
 
 def joint_torques(jacobian: ArrayLike, force_in_finger_frame: ArrayLike) -> FloatArray:

@@ -129,7 +129,9 @@ class Transform:
 
     @property
     def quaternion_xyzw(self) -> FloatArray:
-        q = Rotation.from_matrix(self.rotation).as_quat()
+        # A Transform's rotation is proper orthonormal (checked when made, or a product of such):
+        # scipy's re-orthogonalisation would be most of the cost.
+        q = Rotation.from_matrix(self.rotation, assume_valid=True).as_quat()
         return np.asarray(q if q[3] >= 0 else -q, dtype=float)
 
     def rpy(self, *, degrees: bool = False) -> FloatArray:

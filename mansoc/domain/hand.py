@@ -260,7 +260,24 @@ class Hand:
             groups.setdefault(self.workspaces[name].key, []).append(n)
         for rows in groups.values():
             local[rows] = self.model.finger(names[rows[0]]).model.joint_points(th[rows])
-        bases = [hand_frame @ self.model.finger(name).mount for name in names]
-        rot = np.array([b.rotation for b in bases])
-        shift = np.array([b.translation for b in bases])
+        rot, shift = self.finger_bases(names, hand_frame)
         return np.asarray(np.einsum("nij,nkj->nki", rot, local) + shift[:, None, :])
+
+    def finger_bases(
+        self, names: Sequence[str], hand_frame: Transform
+    ) -> tuple[FloatArray, FloatArray]:
+        """The fingers' base frames in the object frame, ``T_O_H @ mount``, as rotations
+        ``(n, 3, 3)`` and origins ``(n, 3)``."""
+        specs = [self.model.finger(name) for name in names]
+        r_m = np.array([spec.mount.rotation for spec in specs]).reshape(-1, 3, 3)
+        t_m = np.array([spec.mount.translation for spec in specs]).reshape(-1, 3)
+        rot = hand_frame.rotation @ r_m
+        return rot, t_m @ hand_frame.rotation.T + hand_frame.translation
+
+    def to_fingers(
+        self, names: Sequence[str], hand_frame: Transform, points_o: ArrayLike
+    ) -> FloatArray:
+        """Object-frame points ``(n, 3)``, each in its finger's base frame."""
+        rot, shift = self.finger_bases(names, hand_frame)
+        p = np.asarray(points_o, dtype=float).reshape(-1, 3)
+        return np.asarray(np.einsum("nji,nj->ni", rot, p - shift))

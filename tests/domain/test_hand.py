@@ -124,3 +124,14 @@ def test_finger_points_of_all_fingers_at_once(hand: Hand) -> None:
         np.testing.assert_allclose(pts, expected, atol=1e-15)
         np.testing.assert_allclose(hand.finger_points(name, frame, th), expected, atol=1e-15)
         np.testing.assert_allclose(pts[-1], (frame @ spec.mount).apply(spec.model.fk(th)))
+
+
+def test_points_into_all_finger_frames_at_once(hand: Hand) -> None:
+    frame = Transform.from_xyz_rpy([-0.085, -0.135, 0.0], [90, 0, 90], degrees=True)
+    names = ["thumb", "index", "ring", "middle", "index"]
+    points = np.array(
+        [[0.05, 0.0, 0.01], [0.0, 0.05, 0.0], [-0.02, 0.03, 0.04], [0, 0, 0], [1, 2, 3]]
+    )
+    many = hand.to_fingers(names, frame, points)
+    for name, p, q in zip(names, points, many, strict=True):
+        np.testing.assert_allclose(q, hand.to_finger(name, frame, p), atol=1e-15)

@@ -27,7 +27,7 @@ from mansoc.domain.equilibrium import (
     EquilibriumResult,
     GripProgram,
     GripSolver,
-    cone_violation,
+    cone_violations,
     scaled_wrench,
 )
 from mansoc.domain.geometry import Transform, axis_rotation
@@ -75,13 +75,14 @@ def contact_forces(
     names: Sequence[str], eq: EquilibriumResult, normals: np.ndarray, friction: float
 ) -> list[ContactForce]:
     """Each contact's grip force of an equilibrium, with its friction-cone margin."""
+    margins = -cone_violations(eq.forces, normals, friction)
     return [
         ContactForce(
             name=name,
-            force=[float(x) for x in eq.forces[n]],
-            normal=[float(x) for x in normals[n]],
+            force=eq.forces[n].tolist(),
+            normal=normals[n].tolist(),
             normal_force=float(eq.normal_forces[n]),
-            cone_margin=-cone_violation(eq.forces[n], normals[n], friction),
+            cone_margin=float(margins[n]),
         )
         for n, name in enumerate(names)
     ]
@@ -121,7 +122,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         assert hand is not None
         contacts: ContactsState = self.bb.read("contacts")
         fingers: FingersState = self.bb.read("fingers")
-        frame = frame_of(self.bb.read("hand_frame"))
+        frame = self.models.frame_of(self.bb.read("hand_frame"))
         new_frame = Transform._trusted(axis_rotation(2, -dphi), np.zeros(3)) @ frame
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
         moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
@@ -132,13 +133,10 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
             groups.setdefault(hand.workspaces[c.finger].key, []).append(n)
         solved: dict[int, tuple[np.ndarray, bool, float, float]] = {}
         for members in groups.values():
-            specs = [hand.model.finger(moving[n].finger or "") for n in members]
-            targets = [
-                (new_frame @ spec.mount).inverse().apply(np.array(moving[n].position))
-                for n, spec in zip(members, specs, strict=True)
-            ]
-            thetas = [joints[moving[n].finger or ""] for n in members]
-            model = specs[0].model
+            names = [moving[n].finger or "" for n in members]
+            targets = hand.to_fingers(names, new_frame, [moving[n].position for n in members])
+            thetas = [joints[name] for name in names]
+            model = hand.model.finger(names[0]).model
             rows, residuals = follow_contacts(model, thetas, targets, self.null_gain)
             good = (residuals < 1e-6) & model.within_limits(rows).astype(bool)
             indices_n = model.weighted_index(rows)
@@ -172,7 +170,9 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
                     points=pts.tolist(),
                 )
             )
-        self.bb.write("hand_frame", frame_state(new_frame, step, "object turned"))
+        written = frame_state(new_frame, step, "object turned")
+        self.models.frame_written(written, new_frame)
+        self.bb.write("hand_frame", written)
         self.bb.write("fingers", FingersState(iteration=step, fingers=out))
         return DisplacementResult(reachable, indices, dict(self.weights))
 
@@ -226,14 +226,13 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         torques: dict[str, list[float]] = {}
         if eq.feasible and m.hand is not None:
             fingers: FingersState = self.bb.read("fingers")
-            frame = frame_of(self.bb.read("hand_frame"))
+            frame = m.frame_of(self.bb.read("hand_frame"))
             joints = {f.name: f.joints for f in fingers.fingers if f.joints is not None}
-            for i, c in enumerate(contacts.contacts):
-                if c.finger in joints:
-                    spec = m.hand.model.finger(c.finger)
-                    rot = (frame @ spec.mount).rotation
-                    j = spec.model.tip_and_jacobian(np.array(joints[c.finger]))[1]
-                    torques[c.finger] = [float(x) for x in j.T @ (rot.T @ eq.forces[i])]
+            held = [(i, c.finger) for i, c in enumerate(contacts.contacts) if c.finger in joints]
+            rots, _ = m.hand.finger_bases([name for _, name in held], frame)
+            for (i, name), rot in zip(held, rots, strict=True):
+                j = m.hand.model.finger(name).model.tip_and_jacobian(np.array(joints[name]))[1]
+                torques[name] = (j.T @ (rot.T @ eq.forces[i])).tolist()
         state = EquilibriumState(
             step=request,
             feasible=eq.feasible,

@@ -18,7 +18,7 @@ from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand, Reaches
 from mansoc.domain.task import Task
-from mansoc.society.state import ContactsState, ContactState
+from mansoc.society.state import ContactsState, ContactState, HandFrameState
 
 __all__ = [
     "ConditioningModels",
@@ -58,6 +58,25 @@ class ConditioningModels:
     _reaches: dict[bytes, dict[int, FingerReach]] = field(
         default_factory=dict, repr=False, compare=False
     )
+    # The hand frame each recent ``hand_frame`` entry stands for, by the entry (entries are
+    # immutable, so identity will do): the writer's own transform, not a quaternion round trip.
+    _frames: list[tuple[HandFrameState, Transform]] = field(
+        default_factory=list, repr=False, compare=False
+    )
+
+    def frame_of(self, state: HandFrameState) -> Transform:
+        """The transform a ``hand_frame`` entry describes."""
+        for known, frame in self._frames:
+            if known is state:
+                return frame
+        frame = Transform.from_quaternion(state.quaternion_xyzw, state.position)
+        self.frame_written(state, frame)
+        return frame
+
+    def frame_written(self, state: HandFrameState, frame: Transform) -> None:
+        """Remember that ``state`` (about to be written) describes ``frame``."""
+        self._frames.insert(0, (state, frame))
+        del self._frames[4:]
 
     @property
     def free(self) -> tuple[bool, ...]:
