@@ -89,7 +89,13 @@ class PointContactWithFriction:
 
     def _combine(self, n: FloatArray, t1: FloatArray, t2: FloatArray) -> FloatArray:
         mu = self.friction
-        return np.stack([n, n + mu * t1, n - mu * t1, n + mu * t2, n - mu * t2], axis=-2)
+        out = np.empty((*n.shape[:-1], 5, 3))  # filled in place: cheaper than np.stack here
+        out[..., 0, :] = n
+        out[..., 1, :] = n + mu * t1
+        out[..., 2, :] = n - mu * t1
+        out[..., 3, :] = n + mu * t2
+        out[..., 4, :] = n - mu * t2
+        return out
 
     def forces(self, frame: SurfaceFrame) -> FloatArray:
         return self._combine(frame.n, frame.t1, frame.t2)
@@ -132,8 +138,15 @@ def wrenches_of_forces(
     Returns ``(..., 6, m)``: one wrench column per force.
     """
     arm = np.asarray(points, dtype=float) - np.asarray(center, dtype=float)
-    torques = cross(arm[..., None, :], forces) / torque_scale
-    return np.asarray(np.swapaxes(np.concatenate([forces, torques], axis=-1), -1, -2), dtype=float)
+    return _stack_wrenches(forces, cross(arm[..., None, :], forces) / torque_scale)
+
+
+def _stack_wrenches(forces: FloatArray, torques: FloatArray) -> FloatArray:
+    """Force and torque rows ``(..., m, 3)`` each, as wrench columns ``(..., 6, m)``."""
+    out = np.empty((*forces.shape[:-2], 6, forces.shape[-2]))
+    out[..., :3, :] = np.swapaxes(forces, -1, -2)
+    out[..., 3:, :] = np.swapaxes(torques, -1, -2)
+    return out
 
 
 def contact_wrenches(
@@ -162,7 +175,7 @@ def contact_wrench_derivatives(
 
     def derivative(f_d: FloatArray, p_d: FloatArray) -> FloatArray:
         torque = (cross(p_d[..., None, :], f) + cross(arm[..., None, :], f_d)) / torque_scale
-        return np.asarray(np.swapaxes(np.concatenate([f_d, torque], axis=-1), -1, -2), dtype=float)
+        return _stack_wrenches(f_d, torque)
 
     return derivative(f_u, frame.p_u), derivative(f_v, frame.p_v)
 
