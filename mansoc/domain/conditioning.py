@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
-from mansoc.domain.geometry import Transform, axis_rotation
+from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.task import Task, evaluate_task, task_errors
 
@@ -201,20 +201,15 @@ def hand_displacements(
 ) -> list[tuple[str, Transform]]:
     """The twelve virtual displacements: ± a step along x, y, z and about x, y, z (object axes).
 
-    Rotations turn the hand about its own origin (as :meth:`Transform.displaced` does).
+    Rotations turn the hand about its own origin.
     """
     out: list[tuple[str, Transform]] = []
-    for axis, name in enumerate(("x", "y", "z")):
-        for sign, mark in ((1.0, "+"), (-1.0, "-")):
-            shift = np.zeros(3)
-            shift[axis] = sign * translation_step
-            out.append(
-                (f"{mark}{name}", Transform._trusted(frame.rotation, frame.translation + shift))
-            )
-    for axis, name in enumerate(("rx", "ry", "rz")):
-        for sign, mark in ((1.0, "+"), (-1.0, "-")):
-            rot = axis_rotation(axis, sign * rotation_step) @ frame.rotation
-            out.append((f"{mark}{name}", Transform._trusted(rot, frame.translation.copy())))
+    for axis, name in enumerate(("x", "y", "z", "rx", "ry", "rz")):
+        size = translation_step if axis < 3 else rotation_step
+        for sign in (1.0, -1.0):
+            twist = np.zeros(6)
+            twist[axis] = sign * size
+            out.append((f"{'+' if sign > 0 else '-'}{name}", frame.displaced(twist)))
     return out
 
 

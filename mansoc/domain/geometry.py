@@ -89,6 +89,11 @@ class Transform:
         return out
 
     @classmethod
+    def about_axis(cls, axis: int, angle: float) -> Transform:
+        """The rotation by ``angle`` about coordinate axis ``axis`` through the origin."""
+        return cls._trusted(axis_rotation(axis, angle), np.zeros(3))
+
+    @classmethod
     def identity(cls) -> Transform:
         return cls()
 
@@ -165,8 +170,15 @@ class Transform:
         displacement of the Hand Prerogative.
         """
         d = as_vector(twist, 6)
-        rot = Rotation.from_rotvec(np.array(d[3:])).as_matrix()
-        return Transform._trusted(rot @ self.rotation, self.translation + d[:3])
+        turn = np.flatnonzero(d[3:])
+        if turn.size == 0:
+            rot = np.array(self.rotation)
+        elif turn.size == 1:  # about one axis (the virtual displacements): in closed form
+            axis = int(turn[0])
+            rot = axis_rotation(axis, float(d[3 + axis])) @ self.rotation
+        else:
+            rot = Rotation.from_rotvec(np.array(d[3:])).as_matrix() @ self.rotation
+        return Transform._trusted(rot, self.translation + d[:3])
 
     def is_close(self, other: Transform, atol: float = 1e-9) -> bool:
         return bool(

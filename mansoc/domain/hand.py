@@ -181,10 +181,7 @@ class Hand:
         """:meth:`reach_pairs` as arrays — the Hand Prerogative's virtual displacements for all
         fingers, in one vectorised pass per workspace model the fingers share."""
         out = Reaches.unreached([name for name, _, _ in pairs])
-        groups: dict[str, list[int]] = {}
-        for n, (name, _, _) in enumerate(pairs):
-            groups.setdefault(self.workspaces[name].key, []).append(n)
-        for rows in groups.values():
+        for rows in self.kinematic_groups([name for name, _, _ in pairs]):
             specs = [self.model.finger(pairs[n][0]) for n in rows]
             # Finger base frames in the object frame, T_O_H @ mount, all at once.
             r_h = np.array([pairs[n][1].rotation for n in rows])
@@ -255,13 +252,18 @@ class Hand:
         """:meth:`finger_points` of several fingers ``(n, 5, 3)``, one batch per kinematics."""
         th = np.asarray(joints, dtype=float).reshape(-1, 4)
         local = np.empty((len(names), 5, 3))
-        groups: dict[str, list[int]] = {}
-        for n, name in enumerate(names):
-            groups.setdefault(self.workspaces[name].key, []).append(n)
-        for rows in groups.values():
+        for rows in self.kinematic_groups(names):
             local[rows] = self.model.finger(names[rows[0]]).model.joint_points(th[rows])
         rot, shift = self.finger_bases(names, hand_frame)
         return np.asarray(np.einsum("nij,nkj->nki", rot, local) + shift[:, None, :])
+
+    def kinematic_groups(self, names: Sequence[str]) -> list[list[int]]:
+        """The positions in ``names`` grouped by the kinematics (workspace model) the fingers
+        share: the batches of every vectorised pass over several fingers."""
+        groups: dict[str, list[int]] = {}
+        for n, name in enumerate(names):
+            groups.setdefault(self.workspaces[name].key, []).append(n)
+        return list(groups.values())
 
     def finger_bases(
         self, names: Sequence[str], hand_frame: Transform

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from mansoc.domain.conditioning import error_gradient, error_gradient_fd, hand_displacements
 from mansoc.domain.geometry import Transform
@@ -124,7 +125,12 @@ def test_virtual_displacements_are_the_twelve_twists(
     for n, (_, moved) in enumerate(moves):
         twist = np.zeros(6)
         twist[n // 2] = (step if n < 6 else angle) * (1 if n % 2 == 0 else -1)
-        assert moved.is_close(frame.displaced(twist), atol=1e-12)
+        # The closed-form axis rotations against scipy's rotation vector, about the hand origin.
+        expected = Transform(
+            Rotation.from_rotvec(twist[3:]).as_matrix() @ frame.rotation,
+            frame.translation + twist[:3],
+        )
+        assert moved.is_close(expected, atol=1e-12)
 
 
 def test_compliance_scales_each_fingered_contact_by_its_velocity_ellipsoid() -> None:

@@ -52,14 +52,9 @@ __all__ = [
     "DisplacementPrerogative",
     "EquilibriumPrerogative",
     "contact_forces",
-    "frame_of",
     "frame_state",
     "gravity_at",
 ]
-
-
-def frame_of(state: HandFrameState) -> Transform:
-    return Transform.from_quaternion(state.quaternion_xyzw, state.position)
 
 
 def frame_state(frame: Transform, iteration: int, label: str) -> HandFrameState:
@@ -123,16 +118,12 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         contacts: ContactsState = self.bb.read("contacts")
         fingers: FingersState = self.bb.read("fingers")
         frame = self.models.frame_of(self.bb.read("hand_frame"))
-        new_frame = Transform._trusted(axis_rotation(2, -dphi), np.zeros(3)) @ frame
+        new_frame = Transform.about_axis(2, -dphi) @ frame
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
         moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
-        # Fingers of the same kinematics take their step in one batch.
-        groups: dict[str, list[int]] = {}
-        for n, c in enumerate(moving):
-            assert c.finger is not None
-            groups.setdefault(hand.workspaces[c.finger].key, []).append(n)
         solved: dict[int, tuple[np.ndarray, bool, float, float]] = {}
-        for members in groups.values():
+        # Fingers of the same kinematics take their step in one batch.
+        for members in hand.kinematic_groups([c.finger or "" for c in moving]):
             names = [moving[n].finger or "" for n in members]
             targets = hand.to_fingers(names, new_frame, [moving[n].position for n in members])
             thetas = [joints[name] for name in names]

@@ -195,10 +195,7 @@ def capacity_arrays(
     jac = np.empty((n, 3, 4))
     weight = np.empty(n)
     reach = np.empty(n)
-    groups: dict[str, list[int]] = {}
-    for k, name in enumerate(fingers):
-        groups.setdefault(hand.workspaces[name].key, []).append(k)
-    for rows in groups.values():
+    for rows in hand.kinematic_groups(fingers):
         model = hand.model.finger(fingers[rows[0]]).model
         jac[rows] = model.tip_and_jacobian_many(joints[rows])[1]
         weight[rows] = model.joint_limit_weight(joints[rows])

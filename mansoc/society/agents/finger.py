@@ -11,7 +11,6 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from mansoc.domain.geometry import Transform
 from mansoc.society.agent import Agent
 from mansoc.society.agents.context import ConditioningModels, reach_all
 from mansoc.society.blackboard import Blackboard
@@ -43,7 +42,7 @@ class FingerPrerogative(Agent[int, FingersState]):
             state = FingersState(iteration=request, fingers=[])
             self.bb.write("fingers", state)
             return state
-        frame = Transform.from_quaternion(frame_state.quaternion_xyzw, frame_state.position)
+        frame = self.models.frame_of(frame_state)
         cs = self.models.contacts_from(contacts)
         reaches = sorted(reach_all(self.models, frame, cs).items())
         held = [r for _, r in reaches if r.reachable]

@@ -71,7 +71,7 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
         state: HandFrameState | None = self.bb.read("hand_frame")
         if state is None:
             return self.models.hand_frame
-        return Transform.from_quaternion(state.quaternion_xyzw, state.position)
+        return self.models.frame_of(state)
 
     async def handle(self, request: int) -> MigrationResult:
         iteration = request

@@ -24,7 +24,7 @@ from mansoc.domain.hand import FingerReach
 from mansoc.domain.partition import holding_subsets
 from mansoc.errors import MansocError
 from mansoc.society.agent import AgentStatus, StatusSink
-from mansoc.society.agents.actuation import contact_forces, frame_of, gravity_at
+from mansoc.society.agents.actuation import contact_forces, gravity_at
 from mansoc.society.agents.context import ConditioningModels, contacts_state
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import EnvelopeWatch
@@ -276,7 +276,7 @@ class RegraspAgent:
 
         # Where it will go is planned before anything is lifted: a finger is only let go once
         # there is a site to put it back.
-        frame = frame_of(self.bb.read("hand_frame"))
+        frame = self.models.frame_of(self.bb.read("hand_frame"))
         best = await self._best_site(
             cs, i, finger, frame, external, min_replaceable=min_replaceable, frees=frees
         )
