@@ -373,9 +373,16 @@ async def _society(
             if exp.config.execution.states == "intermediate" and hand is not None:
                 helpers.append(("intermediate", _send_intermediate(exp, board, queue)))
 
+        halted: list[bool] = []
+
+        def log_halt() -> None:
+            if not halted:
+                halted.append(True)
+                journal.log("warning", "halt", f"safe halt, no further commands: {state.aborted}")
+
         async def halt() -> None:
             await scheduler.attention("halt")
-            journal.log("warning", "halt", f"safe halt, no further commands: {state.aborted}")
+            log_halt()
             # Ends the society: an agent waiting for an attention it will never get again
             # (Actuation, preempted) would otherwise wait for ever.
             raise SafeHalt(state.aborted or "halted")
@@ -429,6 +436,9 @@ async def _society(
             scheduler.grant("conditioning", "run started: conditioning the grasp")
             t0 = time.perf_counter()
             state.sup = await supervise(("conditioning", main()), helpers)
+            if scheduler.holder == "halt":  # the society may end before the halt agent starts
+                scheduler.settle()
+                log_halt()
             if state.conditioning_s == 0.0:  # it never finished: the time until the run ended
                 state.conditioning_s = time.perf_counter() - t0
             if regrasp is not None:

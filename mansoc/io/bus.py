@@ -25,6 +25,7 @@ import contextlib
 import json
 import socket
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -132,6 +133,7 @@ def request_json(
     session: zenoh.Session, key: str, payload: Any, timeout: float = 10.0
 ) -> dict[str, Any]:
     """A blocking query: send ``payload`` to queryable ``key``, return its (first) JSON reply."""
+    start = time.monotonic()
     replies = session.get(key, payload=encode(payload), encoding=JSON, timeout=timeout)
     for reply in replies:
         if reply.ok is not None:
@@ -141,6 +143,9 @@ def request_json(
             return data
         if reply.err is not None:
             raise BusError(f"{key}: {reply.err.payload.to_string()}")
+    elapsed = time.monotonic() - start
+    if elapsed < 0.9 * timeout:  # the query ended early: no queryable left to answer it
+        raise BusError(f"{key}: no reply (the query ended after {elapsed:.2f} s unanswered)")
     raise BusError(f"{key}: no reply within {timeout} s")
 
 

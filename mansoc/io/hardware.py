@@ -189,6 +189,7 @@ class CommandQueue:
     bus: AsyncBus
     journal: Journal
     timeout: float = 30.0
+    loss_grace_s: float = 1.0  # how long an unanswered command waits for news of a lost device
     halted: str | None = None
     sent: int = 0
     _halt: asyncio.Event = field(default_factory=asyncio.Event)
@@ -218,6 +219,12 @@ class CommandQueue:
         try:
             reply = request.result()
         except BusError as exc:
+            # A proxy killed mid-command ends its query unanswered a moment before its token
+            # goes: that is the device lost (an abort), not the device refusing the command.
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._halt.wait(), self.loss_grace_s)
+            if self.halted is not None:
+                raise HardwareAborted(f"{device} command abandoned: {self.halted}") from None
             reply = {"ok": False, "error": str(exc)}
         self.journal.hardware(device, "reply", reply)
         return reply

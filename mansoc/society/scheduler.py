@@ -6,7 +6,9 @@ agent waits for it with ``await scheduler.attention(name)``; the scheduler grant
 revokes the holder's attention at once — the holder notices at its next
 ``await scheduler.checkpoint(name)`` and gets :class:`Preempted` — and grants it to ``to``.
 Every switch is recorded as an :class:`AttentionSwitch` with its cause and its latency: the
-time from the grant or interrupt to the moment the new holder actually starts.
+time from the grant or interrupt to the moment the new holder actually starts. A switch whose
+holder never starts because the run ended first (a halt racing the end of the society) is
+recorded by ``settle()`` with the latency until then.
 
 :func:`supervise` runs agent coroutines as tasks; the first exception ends the run with
 status ``failed`` and the traceback, every other task is cancelled and awaited, so nothing is
@@ -106,6 +108,10 @@ class Scheduler:
         self.switches.append(switch)
         if self.on_switch is not None:
             self.on_switch(switch)
+
+    def settle(self) -> None:
+        """The run is over: record a switch whose new holder never started (latency until now)."""
+        self._record()
 
     def grant(self, to: str | None, cause: str) -> None:
         """Give the attention to ``to`` (``None``: to nobody)."""

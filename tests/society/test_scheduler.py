@@ -30,6 +30,22 @@ async def test_grant_records_switch_when_the_agent_starts() -> None:
     assert s.switches[-1].to_json()["from"] == "a"
 
 
+async def test_settle_records_a_switch_whose_holder_never_started() -> None:
+    """An interrupt at the very end of a run is still in the record, exactly once."""
+    s = Scheduler()
+    s.grant("actuation", "start")
+    await s.attention("actuation")
+    s.interrupt("hand proxy lost", to="halt")
+    assert [sw.to_agent for sw in s.switches] == ["actuation"]
+    await asyncio.sleep(0.01)
+    s.settle()
+    s.settle()
+    last = s.switches[-1]
+    assert len(s.switches) == 2
+    assert (last.from_agent, last.to_agent, last.cause) == ("actuation", "halt", "hand proxy lost")
+    assert last.latency_s >= 0.01
+
+
 async def test_interrupt_preempts_at_the_next_checkpoint() -> None:
     """A 2 s chunked job is cut off at its next checkpoint and the halt agent starts at once."""
     s = Scheduler()

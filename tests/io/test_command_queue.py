@@ -1,0 +1,117 @@
+"""The command queue over real zenoh sessions: a device lost mid-command aborts, not refuses."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from mansoc.domain.objects import Cylinder
+from mansoc.io.bus import AsyncBus, BusConfig, encode, free_port, open_session
+from mansoc.io.hardware import CommandQueue, HardwareAborted
+from mansoc.io.journal import Journal
+from mansoc.io.recorder import Recorder
+from mansoc.io.replay import read_run
+from mansoc.io.scene import SceneBuilder
+
+
+@pytest.fixture
+async def bus_and_device(tmp_path: Path) -> AsyncIterator[tuple[AsyncBus, zenoh.Session, Path]]:
+    """The runtime's bus listening on loopback and a device session connected to it."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    bus = AsyncBus.open(BusConfig(listen=(ep,)))
+    device = open_session(BusConfig(connect=(ep,)))
+    try:
+        yield bus, device, tmp_path / "q.mcap"
+    finally:
+        device.close()
+        bus.close()
+
+
+def _queue(bus: AsyncBus, rec: Recorder) -> CommandQueue:
+    return CommandQueue(
+        bus, Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None)), loss_grace_s=0.5
+    )
+
+
+def _answering(device: zenoh.Session, key: str, answer: bool) -> Any:
+    """A queryable that replies ``{"ok": true}``, or drops every query unanswered (a dying proxy)."""
+
+    def on_query(query: zenoh.Query) -> None:
+        if answer:
+            query.reply(key, encode({"ok": True}))
+
+    return device.declare_queryable(key, on_query)
+
+
+async def _until_routed(queue: CommandQueue, key: str) -> None:
+    for _ in range(100):  # the two sessions need a moment to exchange their declarations
+        reply = await queue.bus.request(key, {"op": "status"}, timeout=0.2)
+        if reply.get("ok"):
+            return
+    raise AssertionError("the device never answered")
+
+
+async def test_a_command_answered_is_journaled_with_its_reply(
+    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
+) -> None:
+    bus, device, path = bus_and_device
+    key = bus.keys.hw("hand", "cmd")
+    qbl = _answering(device, key, answer=True)
+    with Recorder(path) as rec:
+        queue = _queue(bus, rec)
+        await _until_routed(queue, key)
+        assert await queue.submit("hand", {"op": "status"}) == {"ok": True}
+    qbl.undeclare()
+    topics = [m.topic for m in read_run(path).messages]
+    assert topics == ["/hw/hand/cmd", "/hw/hand/reply"]
+
+
+async def test_an_unanswered_command_of_a_device_then_lost_is_an_abort(
+    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
+) -> None:
+    """The query ends unanswered, the loss is reported 50 ms later: HardwareAborted, not a refusal."""
+    bus, device, path = bus_and_device
+    key = bus.keys.hw("hand", "cmd")
+    qbl = _answering(device, key, answer=True)
+    with Recorder(path) as rec:
+        queue = _queue(bus, rec)
+        await _until_routed(queue, key)
+        qbl.undeclare()
+        qbl = _answering(device, key, answer=False)
+        asyncio.get_running_loop().call_later(0.05, queue.halt, "hand proxy lost (test)")
+        with pytest.raises(
+            HardwareAborted, match=r"hand command abandoned: hand proxy lost \(test\)"
+        ):
+            await queue.submit("hand", {"op": "grasp"}, timeout=5.0)
+        with pytest.raises(HardwareAborted, match="not sent to hand"):
+            await queue.submit("hand", {"op": "grasp"})
+    qbl.undeclare()
+
+
+async def test_an_unanswered_command_of_a_live_device_is_an_error_reply(
+    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
+) -> None:
+    """No loss follows: after the grace the command fails as a reply saying the query went unanswered."""
+    bus, device, path = bus_and_device
+    key = bus.keys.hw("hand", "cmd")
+    qbl = _answering(device, key, answer=True)
+    with Recorder(path) as rec:
+        queue = _queue(bus, rec)
+        await _until_routed(queue, key)
+        qbl.undeclare()
+        qbl = _answering(device, key, answer=False)
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        reply = await queue.submit("hand", {"op": "grasp"}, timeout=5.0)
+        waited = loop.time() - t0
+    qbl.undeclare()
+    assert reply["ok"] is False
+    assert "unanswered" in reply["error"]
+    assert "within" not in reply["error"]
+    assert 0.5 <= waited < 4.0  # the grace, not the 5 s timeout
+    assert [m.topic for m in read_run(path).messages][-1] == "/hw/hand/reply"
