@@ -11,7 +11,7 @@ import pytest
 import zenoh
 
 from mansoc.domain.objects import Cylinder
-from mansoc.io.bus import AsyncBus, BusConfig, encode, free_port, open_session
+from mansoc.io.bus import AsyncBus, BusConfig, BusError, encode, free_port, open_session
 from mansoc.io.hardware import CommandQueue, HardwareAborted
 from mansoc.io.journal import Journal
 from mansoc.io.recorder import Recorder
@@ -50,7 +50,11 @@ def _answering(device: zenoh.Session, key: str, answer: bool) -> Any:
 
 async def _until_routed(queue: CommandQueue, key: str) -> None:
     for _ in range(100):  # the two sessions need a moment to exchange their declarations
-        reply = await queue.bus.request(key, {"op": "status"}, timeout=0.2)
+        try:
+            reply = await queue.bus.request(key, {"op": "status"}, timeout=0.2)
+        except BusError:
+            await asyncio.sleep(0.05)
+            continue
         if reply.get("ok"):
             return
     raise AssertionError("the device never answered")

@@ -14,10 +14,13 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 import yaml
+import zenoh
 
 from mansoc.io.bus import BusConfig, free_port, open_session
 from mansoc.io.replay import read_run, recover, story
@@ -47,17 +50,21 @@ def _config(tmp_path: Path, stage: str) -> Path:
     return path
 
 
-def _wait_for_stage(ep: str, stage: str) -> None:
-    watcher = open_session(BusConfig(connect=(ep,)))
+@contextmanager
+def _watching(stage: str) -> Iterator[tuple[str, threading.Event]]:
+    """A session of the test's own, listening before the run starts (the run connects to it),
+    so no sign of the stage can go out before the subscription is in place."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    watcher = open_session(BusConfig(listen=(ep,)))
     reached = threading.Event()
 
-    def seen(sample: object) -> None:
+    def seen(sample: zenoh.Sample) -> None:
         if stage != "execution" or b'"to":"execution"' in sample.payload.to_bytes():
             reached.set()
 
     sub = watcher.declare_subscriber(STAGES[stage], seen)
     try:
-        assert reached.wait(90), f"the run never reached {stage}"
+        yield ep, reached
     finally:
         sub.undeclare()
         watcher.close()
@@ -69,11 +76,12 @@ def test_sigkill(cache_dir: Path, tmp_path: Path, victim: str, stage: str) -> No
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     out = tmp_path / "run"
-    run = mansoc(
-        "run", str(_config(tmp_path, stage)), "--out", str(out), "-q", "--no-figure",
-        "--listen", ep, cache=cache_dir,
-    )  # fmt: skip
-    _wait_for_stage(ep, stage)
+    with _watching(stage) as (watch_ep, reached):
+        run = mansoc(
+            "run", str(_config(tmp_path, stage)), "--out", str(out), "-q", "--no-figure",
+            "--listen", ep, "--connect", watch_ep, cache=cache_dir,
+        )  # fmt: skip
+        assert reached.wait(90), f"the run never reached {stage}"
     if stage == "execution":
         time.sleep(0.2)  # the hand is moving
     assert run.poll() is None, "the run ended before the fault"
