@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -144,15 +145,18 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
     if not listen and not connect:
         raise ConfigError("a proxy needs --connect (the runtime's endpoint) or --listen")
     config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
+    parent = args.parent_pid
+    if parent is None and args.exit_with_parent:
+        parent = os.getppid()
     if args.device == "arm":
         from mansoc.io.proxies.arm import ArmProxy
 
-        return ArmProxy(config, rate_hz=args.rate).serve(exit_with_parent=args.exit_with_parent)
+        return ArmProxy(config, rate_hz=args.rate).serve(parent_pid=parent)
     from mansoc.config import hand_model_path, load_hand_model
     from mansoc.io.proxies.hand import HandProxy
 
     model = load_hand_model(hand_model_path(args.hand_model))
-    return HandProxy(config, model, rate_hz=args.rate).serve(exit_with_parent=args.exit_with_parent)
+    return HandProxy(config, model, rate_hz=args.rate).serve(parent_pid=parent)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
@@ -237,6 +241,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hand-model", default="utah_mit", help="hand model name or file (hand only)")
     p.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the parent process dies"
+    )
+    p.add_argument(
+        "--parent-pid",
+        type=int,
+        metavar="PID",
+        help="stop when process PID (the runtime that started this proxy) is no longer the parent",
     )
     p.set_defaults(func=_cmd_proxy)
 

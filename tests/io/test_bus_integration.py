@@ -424,6 +424,27 @@ def test_embedded_proxies_do_not_outlive_a_killed_runtime(cache_dir: Path, tmp_p
         time.sleep(0.1)
 
 
+def test_a_proxy_whose_runtime_died_while_it_started_stops_at_once(cache_dir: Path) -> None:
+    """The runtime named by --parent-pid is already gone (the proxy was re-parented while it was
+    still importing): the proxy stops instead of serving for ever."""
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    port = free_port()
+    proxy = mansoc(
+        "proxy", "arm", "--connect", f"tcp/127.0.0.1:{port}", "--parent-pid", str(gone.pid),
+        cache=cache_dir,
+    )  # fmt: skip
+    _, stderr = proxy.communicate(timeout=30)
+    assert proxy.returncode == 0, stderr
+    mine = mansoc(
+        "proxy", "arm", "--connect", f"tcp/127.0.0.1:{port}", "--parent-pid", str(os.getpid()),
+        cache=cache_dir,
+    )  # fmt: skip
+    time.sleep(3.0)
+    assert mine.poll() is None  # its parent is alive: it serves
+    stop(mine)
+
+
 def test_actuation_commands_follow_on_the_hand_proxy(cache_dir: Path, tmp_path: Path) -> None:
     out = run_embedded(cache_dir, tmp_path, "hold.yaml", actuation={"steps": 20})
     s = json.loads((out / "summary.json").read_text())

@@ -163,6 +163,9 @@ class Proxy(ABC):
             if item is None:
                 return
             query, command = item
+            if self._stop.is_set():  # queued before the stop: refused, not started
+                self._reply(query, {"ok": False, "op": command["op"], "error": "proxy stopping"})
+                continue
             with self._lock:
                 self.busy = True
             try:
@@ -197,13 +200,15 @@ class Proxy(ABC):
         finally:
             pub.undeclare()
 
-    def serve(self, *, exit_with_parent: bool = False) -> int:
+    def serve(self, *, parent_pid: int | None = None) -> int:
         """Run until SIGTERM or SIGINT (or the parent's death); returns the exit code.
 
-        ``exit_with_parent``: an embedded proxy never outlives the runtime that started it,
-        even one killed with SIGKILL.
+        ``parent_pid``: the process that started this proxy. An embedded proxy never outlives
+        the runtime that started it, even one killed with SIGKILL — and even killed while the
+        proxy was still starting up (then the proxy is already an orphan here and stops at once).
         """
-        parent = os.getppid()
+        if parent_pid is not None and os.getppid() != parent_pid:
+            return 0
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self._stop.set())
         session = open_session(self.config)
@@ -220,13 +225,14 @@ class Proxy(ABC):
             )
             publisher.start()
             while not self._stop.wait(0.2):
-                if exit_with_parent and os.getppid() != parent:
+                if parent_pid is not None and os.getppid() != parent_pid:
+                    self._stop.set()  # the state publisher stops now too
                     break
             token.undeclare()
             queryable.undeclare()
             self._work.put(None)
             publisher.join(timeout=2)
-            worker.join(timeout=2)
+            worker.join(timeout=0.5)  # a motion under way is abandoned (a daemon thread)
         finally:
             self.stop_device()
             session.close()
