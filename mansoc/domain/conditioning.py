@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
-from mansoc.domain.task import Task, evaluate_task, task_errors
+from mansoc.domain.task import Task, column_max, evaluate_task, task_errors
 
 __all__ = [
     "Migration",
@@ -97,7 +97,7 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
     columns = np.moveaxis(w, 1, 0).reshape(6, k * m)
     colproj = (dirs.reshape(-1, 6) @ columns).reshape(n_req, rank, k, m)
     kstar = colproj.argmax(axis=-1)  # (R, r, k): each contact's best column
-    best = np.take_along_axis(colproj, kstar[..., None], axis=-1)[..., 0]
+    best = column_max(colproj)  # its projection (the value at kstar)
     active = best > 0
     cap = np.sum(np.where(active, best, 0.0), axis=-1)  # (R, r)
     mag = np.minimum(cap, np.abs(proj))
@@ -105,7 +105,7 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
     resid = reqs - (sgn * mag) @ basis.T
     wt = np.swapaxes(w, 1, 2)  # (k, m, 6)
     chosen = wt[np.arange(k)[None, None, :], kstar]  # (R, r, k, 6)
-    subgrad = np.sum(np.where(active[..., None], chosen, 0.0), axis=2)  # (R, r, 6)
+    subgrad = (active[..., None, :].astype(float) @ chosen)[..., 0, :]  # (R, r, 6)
     # All perturbations at once: contact c, coordinate q.
     cs_idx = np.array(idx)
     d = np.stack([dwu[cs_idx], dwv[cs_idx]], axis=1)  # (n, 2, 6, m)
