@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
@@ -75,11 +76,11 @@ async def test_a_command_answered_is_journaled_with_its_reply(
     assert topics == ["/hw/hand/cmd", "/hw/hand/reply"]
 
 
-async def test_an_unanswered_command_of_a_device_then_lost_is_an_abort(
-    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
-) -> None:
-    """The query ends unanswered, the loss is reported 50 ms later: HardwareAborted, not a refusal."""
-    bus, device, path = bus_and_device
+@asynccontextmanager
+async def _dying_device(
+    bus: AsyncBus, device: zenoh.Session, path: Path
+) -> AsyncIterator[CommandQueue]:
+    """A queue whose device answered once and now drops every query (a proxy dying)."""
     key = bus.keys.hw("hand", "cmd")
     qbl = _answering(device, key, answer=True)
     with Recorder(path) as rec:
@@ -87,6 +88,17 @@ async def test_an_unanswered_command_of_a_device_then_lost_is_an_abort(
         await _until_routed(queue, key)
         qbl.undeclare()
         qbl = _answering(device, key, answer=False)
+        try:
+            yield queue
+        finally:
+            qbl.undeclare()
+
+
+async def test_an_unanswered_command_of_a_device_then_lost_is_an_abort(
+    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
+) -> None:
+    """The query ends unanswered, the loss is reported 50 ms later: HardwareAborted, not a refusal."""
+    async with _dying_device(*bus_and_device) as queue:
         asyncio.get_running_loop().call_later(0.05, queue.halt, "hand proxy lost (test)")
         with pytest.raises(
             HardwareAborted, match=r"hand command abandoned: hand proxy lost \(test\)"
@@ -94,28 +106,19 @@ async def test_an_unanswered_command_of_a_device_then_lost_is_an_abort(
             await queue.submit("hand", {"op": "grasp"}, timeout=5.0)
         with pytest.raises(HardwareAborted, match="not sent to hand"):
             await queue.submit("hand", {"op": "grasp"})
-    qbl.undeclare()
 
 
 async def test_an_unanswered_command_of_a_live_device_is_an_error_reply(
     bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
 ) -> None:
     """No loss follows: after the grace the command fails as a reply saying the query went unanswered."""
-    bus, device, path = bus_and_device
-    key = bus.keys.hw("hand", "cmd")
-    qbl = _answering(device, key, answer=True)
-    with Recorder(path) as rec:
-        queue = _queue(bus, rec)
-        await _until_routed(queue, key)
-        qbl.undeclare()
-        qbl = _answering(device, key, answer=False)
-        loop = asyncio.get_running_loop()
+    loop = asyncio.get_running_loop()
+    async with _dying_device(*bus_and_device) as queue:
         t0 = loop.time()
         reply = await queue.submit("hand", {"op": "grasp"}, timeout=5.0)
         waited = loop.time() - t0
-    qbl.undeclare()
     assert reply["ok"] is False
     assert "unanswered" in reply["error"]
     assert "within" not in reply["error"]
     assert 0.5 <= waited < 4.0  # the grace, not the 5 s timeout
-    assert [m.topic for m in read_run(path).messages][-1] == "/hw/hand/reply"
+    assert [m.topic for m in read_run(bus_and_device[2]).messages][-1] == "/hw/hand/reply"
