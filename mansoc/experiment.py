@@ -699,7 +699,7 @@ def run(
         summary: dict[str, Any] = {}
 
         def finish(outcome: _Outcome) -> None:
-            journal.flush_scene()  # the final state drawn before the messages are counted
+            journal.flush()  # the final state drawn before the messages are counted
             sup = outcome.sup
             if sup.status == "failed" and outcome.aborted is None:
                 journal.log("error", sup.agent or "?", sup.error or "failed", sup.traceback)

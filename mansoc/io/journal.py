@@ -6,7 +6,10 @@ topic (``/bb/<key>``, ``/agent/<name>``, ``/attention``, ``/log``, ``/summary``)
 3-D scene (``/scene``, ``/tf``) when the contacts, the fingers, the hand frame, the grip or a
 regrasp change: at most every 20 ms with the latest state (every blackboard write is on its own
 topic anyway), every phase of a finger replacement, and the final state before the summary.
-Further sinks (the bus bridge, the live view) subscribe with :meth:`Journal.subscribe`.
+An agent's status that only counts one more step is coalesced the same way (at most every 50 ms
+per agent, the latest count, flushed before the summary); a change of state, attention or error
+goes out at once. Further sinks (the bus bridge, the live view) subscribe with
+:meth:`Journal.subscribe`.
 """
 
 from __future__ import annotations
@@ -173,6 +176,9 @@ Subscriber = Callable[[str, dict[str, Any]], None]
 
 
 SCENE_PERIOD = 0.02  # s: the 3-D scene is redrawn at up to 50 Hz (every write is in /bb anyway)
+# s: an agent's status that only counts another step goes out at most at 20 Hz, with the latest
+# count; any other change (state, attention, error) goes out at once.
+AGENT_PERIOD = 0.05
 
 
 class Journal:
@@ -185,6 +191,8 @@ class Journal:
         self._subscribers: list[Subscriber] = []
         self._latest: dict[str, Any] = {}
         self._draw_pending = False
+        self._agents: dict[str, tuple[tuple[Any, ...], float]] = {}  # what went out, when
+        self._agents_pending: dict[str, AgentStatus] = {}
         self._last_draw = -math.inf
 
     def subscribe(self, fn: Subscriber) -> None:
@@ -265,6 +273,41 @@ class Journal:
         self.recorder.write_message("/tf", self.scene.transforms(t_ns, hand), t_ns)
 
     def agent(self, status: AgentStatus) -> None:
+        """Record an agent's status; one that only counts another step is coalesced (at most
+        every ``AGENT_PERIOD`` seconds per agent, always the latest)."""
+        key = (status.state, status.has_attention, status.last_error)
+        sent = self._agents.get(status.name)
+        if sent is not None and sent[0] == key:
+            wait = sent[1] + AGENT_PERIOD - time.monotonic()
+            if wait > 0:
+                if status.name not in self._agents_pending:
+                    try:
+                        asyncio.get_running_loop().call_later(wait, self._flush_agent, status.name)
+                    except RuntimeError:  # no loop: nothing would flush it later
+                        self._write_agent(status)
+                        return
+                self._agents_pending[status.name] = status
+                return
+        self._write_agent(status)
+
+    def _flush_agent(self, name: str) -> None:
+        status = self._agents_pending.get(name)
+        if status is not None:
+            self._write_agent(status)
+
+    def flush(self) -> None:
+        """Write everything coalesced: pending agent statuses and the scene (before the
+        summary)."""
+        for name in list(self._agents_pending):
+            self._flush_agent(name)
+        self.flush_scene()
+
+    def _write_agent(self, status: AgentStatus) -> None:
+        self._agents_pending.pop(status.name, None)
+        self._agents[status.name] = (
+            (status.state, status.has_attention, status.last_error),
+            time.monotonic(),
+        )
         payload = {"t": self.now(), **status.to_json()}
         self.recorder.write_json(
             f"/agent/{status.name}", "mansoc.AgentStatus", AGENT_SCHEMA, payload

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 import time
 from pathlib import Path
@@ -10,10 +11,11 @@ import pytest
 from pydantic import ValidationError
 
 from mansoc.domain.objects import Cylinder
-from mansoc.io.journal import Journal, entry_payload
+from mansoc.io.journal import AGENT_PERIOD, Journal, entry_payload
 from mansoc.io.recorder import Recorder
 from mansoc.io.replay import read_run
 from mansoc.io.scene import SceneBuilder
+from mansoc.society.agent import AgentStatus
 from mansoc.society.blackboard import Entry
 from mansoc.society.state import FingersState, FingerState, HandScoreState
 
@@ -68,3 +70,37 @@ def test_a_state_refuses_a_non_finite_number() -> None:
             rotation_step=0.01,
             stalled=False,
         )
+
+
+async def test_agent_statuses_that_only_count_steps_are_coalesced(tmp_path: Path) -> None:
+    """200 steps in a burst leave a handful of /agent records, the last with the last count; a
+    failure goes out at once, and nothing is left pending after flush()."""
+
+    def status(steps: int, state: str = "idle", error: str | None = None) -> AgentStatus:
+        return AgentStatus("hand", state, False, steps, 1, ("hand_frame",), error)
+
+    path = tmp_path / "a.mcap"
+    with Recorder(path) as rec:
+        journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
+        for k in range(1, 201):
+            journal.agent(status(k))
+        journal.flush()
+        burst = rec.messages
+        journal.agent(status(201, "failed", "ZeroDivisionError: boom"))
+        await asyncio.sleep(2 * AGENT_PERIOD)  # nothing was pending: nothing more comes
+    records = [m.data for m in read_run(path).topic("/agent/hand")]
+    assert 2 <= burst <= 5
+    assert [r["steps"] for r in records][:burst] == sorted(r["steps"] for r in records[:burst])
+    assert records[burst - 1]["steps"] == 200
+    assert (records[-1]["state"], records[-1]["steps"]) == ("failed", 201)
+    assert len(records) == burst + 1
+
+
+async def test_a_coalesced_status_goes_out_by_itself_after_the_period(tmp_path: Path) -> None:
+    path = tmp_path / "b.mcap"
+    with Recorder(path) as rec:
+        journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
+        for k in (1, 2, 3):
+            journal.agent(AgentStatus("finger", "idle", False, k, 0, (), None))
+        await asyncio.sleep(3 * AGENT_PERIOD)
+    assert [m.data["steps"] for m in read_run(path).topic("/agent/finger")] == [1, 3]
