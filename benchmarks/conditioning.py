@@ -120,12 +120,18 @@ def _with_pattern_moves(exp: experiment.Experiment) -> experiment.Experiment:
 
 
 def _versus(
-    label: str, scipy_s: float, ours_s: float, method: str, name: str, target: float
+    label: str,
+    scipy_s: float,
+    ours_s: float,
+    method: str,
+    name: str,
+    target: float,
+    scipy_times: list[float],
 ) -> Figure:
     return Figure(
         "conditioning",
         f"{name}: scipy {method} to error <= {target:.2g}",
-        f"{1e3 * scipy_s:.3g} ms (median of 3)",
+        ms(scipy_times),
         f"{label} {1e3 * ours_s:.3g} ms" if math.isfinite(ours_s) else f"{label}: not reached",
         (
             f"ours {scipy_s / ours_s:.1f}x faster"
@@ -204,8 +210,9 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
             )
         )
         for method in ("L-BFGS-B", "Nelder-Mead"):
-            tries = [_scipy_time_to(exp, method, target) for _ in range(3)]
-            t = statistics.median(x for x, _ in tries)
+            tries = [_scipy_time_to(exp, method, target) for _ in range(repeats)]
+            times = [x for x, _ in tries]
+            t = statistics.median(times)
             best = min(b for _, b in tries)
             if not math.isfinite(t):
                 out.append(
@@ -220,9 +227,12 @@ def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
                     )
                 )
                 continue
-            out.append(_versus("Object Prerogative, no reach check", t, free, method, name, target))
-            out.append(_versus("Object Prerogative alone", t, alone, method, name, target))
-            out.append(_versus("whole Conditioning agent", t, agent, method, name, target))
+            for label, ours in (
+                ("Object Prerogative, no reach check", free),
+                ("Object Prerogative alone", alone),
+                ("whole Conditioning agent", agent),
+            ):
+                out.append(_versus(label, t, ours, method, name, target, times))
     return out
 
 
