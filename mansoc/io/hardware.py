@@ -190,7 +190,7 @@ class CommandQueue:
     bus: AsyncBus
     journal: Journal
     timeout: float = 30.0
-    loss_grace_s: float = 1.0  # how long an unanswered command waits for news of a lost device
+    loss_grace_s: float = 2.0  # an unanswered command waits this long for news of a lost device
     halted: str | None = None
     sent: int = 0
     _halt: asyncio.Event = field(default_factory=asyncio.Event)
