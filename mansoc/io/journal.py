@@ -181,6 +181,11 @@ SCENE_PERIOD = 0.02  # s: the 3-D scene is redrawn at up to 50 Hz (every write i
 AGENT_PERIOD = 0.05
 
 
+def _beyond_steps(status: AgentStatus) -> tuple[Any, ...]:
+    """What a status says besides its step count."""
+    return (status.state, status.has_attention, status.last_error)
+
+
 class Journal:
     """Writes a run's events to the recorder (and tells subscribers)."""
 
@@ -275,9 +280,8 @@ class Journal:
     def agent(self, status: AgentStatus) -> None:
         """Record an agent's status; one that only counts another step is coalesced (at most
         every ``AGENT_PERIOD`` seconds per agent, always the latest)."""
-        key = (status.state, status.has_attention, status.last_error)
         sent = self._agents.get(status.name)
-        if sent is not None and sent[0] == key:
+        if sent is not None and sent[0] == _beyond_steps(status):
             wait = sent[1] + AGENT_PERIOD - time.monotonic()
             if wait > 0:
                 if status.name not in self._agents_pending:
@@ -304,10 +308,7 @@ class Journal:
 
     def _write_agent(self, status: AgentStatus) -> None:
         self._agents_pending.pop(status.name, None)
-        self._agents[status.name] = (
-            (status.state, status.has_attention, status.last_error),
-            time.monotonic(),
-        )
+        self._agents[status.name] = (_beyond_steps(status), time.monotonic())
         payload = {"t": self.now(), **status.to_json()}
         self.recorder.write_json(
             f"/agent/{status.name}", "mansoc.AgentStatus", AGENT_SCHEMA, payload
