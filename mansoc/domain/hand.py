@@ -182,18 +182,15 @@ class Hand:
         fingers, in one vectorised pass per workspace model the fingers share."""
         out = Reaches.unreached([name for name, _, _ in pairs])
         for rows in self.kinematic_groups([name for name, _, _ in pairs]):
-            specs = [self.model.finger(pairs[n][0]) for n in rows]
-            # Finger base frames in the object frame, T_O_H @ mount, all at once.
-            r_h = np.array([pairs[n][1].rotation for n in rows])
-            t_h = np.array([pairs[n][1].translation for n in rows])
-            r_m = np.array([spec.mount.rotation for spec in specs])
-            t_m = np.array([spec.mount.translation for spec in specs])
-            rot = r_h @ r_m
-            shift = np.einsum("nij,nj->ni", r_h, t_m) + t_h
-            points = np.array([pairs[n][2] for n in rows], dtype=float).reshape(-1, 3)
-            targets = np.einsum("nji,nj->ni", rot, points - shift)  # Rᵀ (p − t)
-            model = specs[0].model
-            reachable, joints, index, residual = self.workspaces[pairs[rows[0]][0]].solve_arrays(
+            names = [pairs[n][0] for n in rows]
+            rot, shift = self._bases(
+                names,
+                np.array([pairs[n][1].rotation for n in rows]),
+                np.array([pairs[n][1].translation for n in rows]),
+            )
+            targets = _into(rot, shift, np.array([pairs[n][2] for n in rows], dtype=float))
+            model = self.model.finger(names[0]).model
+            reachable, joints, index, residual = self.workspaces[names[0]].solve_arrays(
                 model, targets
             )
             collides = np.zeros(len(rows), dtype=bool)
@@ -270,16 +267,27 @@ class Hand:
     ) -> tuple[FloatArray, FloatArray]:
         """The fingers' base frames in the object frame, ``T_O_H @ mount``, as rotations
         ``(n, 3, 3)`` and origins ``(n, 3)``."""
+        return self._bases(names, hand_frame.rotation, hand_frame.translation)
+
+    def _bases(
+        self, names: Sequence[str], r_h: FloatArray, t_h: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        # One hand frame (3, 3), (3,) for all fingers, or one per finger (n, 3, 3), (n, 3).
         specs = [self.model.finger(name) for name in names]
         r_m = np.array([spec.mount.rotation for spec in specs]).reshape(-1, 3, 3)
         t_m = np.array([spec.mount.translation for spec in specs]).reshape(-1, 3)
-        rot = hand_frame.rotation @ r_m
-        return rot, t_m @ hand_frame.rotation.T + hand_frame.translation
+        if r_h.ndim == 2:
+            return r_h @ r_m, t_m @ r_h.T + t_h
+        return r_h @ r_m, np.einsum("nij,nj->ni", r_h, t_m) + t_h
 
     def to_fingers(
         self, names: Sequence[str], hand_frame: Transform, points_o: ArrayLike
     ) -> FloatArray:
         """Object-frame points ``(n, 3)``, each in its finger's base frame."""
         rot, shift = self.finger_bases(names, hand_frame)
-        p = np.asarray(points_o, dtype=float).reshape(-1, 3)
-        return np.asarray(np.einsum("nji,nj->ni", rot, p - shift))
+        return _into(rot, shift, np.asarray(points_o, dtype=float))
+
+
+def _into(rot: FloatArray, shift: FloatArray, points: FloatArray) -> FloatArray:
+    """Points ``(n, 3)`` into frames ``(R, t)`` ``(n, 3, 3)``, ``(n, 3)``: ``Rᵀ (p − t)``."""
+    return np.asarray(np.einsum("nji,nj->ni", rot, points.reshape(-1, 3) - shift))
