@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain import kernels
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform, as_vector
 from mansoc.domain.objects import Surface
@@ -188,16 +189,24 @@ class Hand:
                 np.array([pairs[n][1].rotation for n in rows]),
                 np.array([pairs[n][1].translation for n in rows]),
             )
-            targets = _into(rot, shift, np.array([pairs[n][2] for n in rows], dtype=float))
+            points = np.array([pairs[n][2] for n in rows], dtype=float)
             model = self.model.finger(names[0]).model
-            reachable, joints, index, residual = self.workspaces[names[0]].solve_arrays(
-                model, targets
-            )
+            workspace = self.workspaces[names[0]]
+            if kernels.enabled():
+                targets, reachable, joints, index, residual, pts = kernels.reach_rows(
+                    rot, shift, points, **workspace.kernel_arguments(model)
+                )
+            else:
+                targets = _into(rot, shift, points)
+                reachable, joints, index, residual = workspace.solve_arrays(model, targets)
             collides = np.zeros(len(rows), dtype=bool)
             hits = np.flatnonzero(reachable)
             if surface is not None and hits.size:
-                pts = np.einsum("nij,nkj->nki", rot[hits], model.joint_points(joints[hits]))
-                collides[hits] = self._clearance(pts + shift[hits][:, None, :], surface) < 0
+                if not kernels.enabled():
+                    local = model.joint_points(joints[hits])
+                    pts = np.zeros((len(rows), 5, 3))
+                    pts[hits] = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
+                collides[hits] = self._clearance(pts[hits], surface) < 0
             ok = reachable & ~collides
             out.reachable[rows] = ok
             out.joints[rows] = joints

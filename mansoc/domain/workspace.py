@@ -26,6 +26,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -293,6 +294,29 @@ class WorkspaceModel:
             index[ok] = finger.weighted_index(joints[ok])
         reachable = ok & (residual <= tol) & (index > 0)
         return reachable, joints, np.where(reachable, index, 0.0), residual
+
+    def kernel_arguments(self, finger: FingerModel) -> dict[str, Any]:
+        """What :func:`mansoc.domain.kernels.reach_rows` needs of this model and ``finger``."""
+        return {
+            "origin": self.origin,
+            "bin_size": self.bin_size,
+            "grid_index": self._grid_index,
+            "grid_joints": self._grid_joints,
+            "max_index": self._max_index,
+            "links": finger.links,
+            "abduction_offset": finger.abduction_offset,
+            "joint_min": finger.joint_min,
+            "joint_max": finger.joint_max,
+            "joint_nominal": finger.joint_nominal,
+        }
+
+    @cached_property
+    def _grid_index(self) -> FloatArray:
+        return np.require(self.index, float, ["C", "W"])
+
+    @cached_property
+    def _grid_joints(self) -> FloatArray:
+        return np.require(self.joints, float, ["C", "W"])
 
     def solve_many(
         self, finger: FingerModel, points: ArrayLike, *, tol: float = 1e-6

@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from mansoc.domain import kernels
+from mansoc.domain.conditioning import compliance_errors
+from mansoc.domain.contact import RANK_TOLERANCE
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand, Reaches
@@ -25,6 +28,7 @@ __all__ = [
     "FrameReaches",
     "capacity_arrays",
     "contacts_state",
+    "frame_compliance_errors",
     "reach_all",
     "reach_frames",
     "remember_reach",
@@ -202,6 +206,50 @@ def capacity_arrays(
         reach[rows] = model.reach
     jjt = rot @ (jac @ np.swapaxes(jac, 1, 2)) @ np.swapaxes(rot, 1, 2)
     return jjt, weight, reach
+
+
+def frame_compliance_errors(
+    models: ConditioningModels, batch: FrameReaches, cs: ContactSystem, live: NDArray[np.intp]
+) -> FloatArray:
+    """The compliance task error (:func:`mansoc.domain.conditioning.compliance_errors`) of
+    each frame ``live`` of ``batch``, whose fingers all reach: one batch for all of them."""
+    hand = models.hand
+    assert hand is not None
+    n = len(batch.contacts)
+    sel = (live[:, None] * n + np.arange(n)).ravel()  # the live frames' rows
+    frame_rot = np.array([batch.frames[k].rotation for k in live])
+    if kernels.enabled():
+        specs = [hand.model.finger(batch.reaches.fingers[j]) for j in range(n)]
+        forces = cs.obj.contact_model.forces(cs.frame)
+        return kernels.compliance_errors(
+            frame_rot,
+            np.array([spec.mount.rotation for spec in specs]),
+            batch.reaches.joints[sel].reshape(live.size, n, 4),
+            links=np.array([spec.model.links for spec in specs]),
+            abduction_offset=np.array([spec.model.abduction_offset for spec in specs]),
+            joint_min=np.array([spec.model.joint_min for spec in specs]),
+            joint_max=np.array([spec.model.joint_max for spec in specs]),
+            joint_nominal=np.array([spec.model.joint_nominal for spec in specs]),
+            reach=np.array([spec.model.reach for spec in specs]),
+            contact=np.array(batch.contacts, dtype=np.intp),
+            unit_forces=forces / np.linalg.norm(forces, axis=-1, keepdims=True),
+            wrenches=cs.wrenches,
+            requirements=models.task.requirements(),
+            rank_tolerance=RANK_TOLERANCE,
+        )
+    names = [batch.reaches.fingers[r] for r in sel]
+    jjt, weight, reach = capacity_arrays(
+        models, np.repeat(frame_rot, n, axis=0), names, batch.reaches.joints[sel]
+    )
+    return compliance_errors(
+        cs,
+        models.task,
+        live.size,
+        np.repeat(np.arange(live.size), n),
+        np.tile(np.array(batch.contacts, dtype=np.intp), live.size),
+        jjt,
+        weight / reach,
+    )
 
 
 def contacts_state(models: ConditioningModels, cs: ContactSystem, iteration: int) -> ContactsState:

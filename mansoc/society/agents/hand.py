@@ -20,14 +20,14 @@ from typing import Literal
 
 import numpy as np
 
-from mansoc.domain.conditioning import compliance_errors, hand_displacements
+from mansoc.domain.conditioning import hand_displacements
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent
 from mansoc.society.agents.context import (
     ConditioningModels,
     FrameReaches,
-    capacity_arrays,
+    frame_compliance_errors,
     reach_frames,
     remember_reach,
 )
@@ -103,22 +103,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         live = np.flatnonzero(ok)
         if live.size == 0:
             return out
-        n = len(batch.contacts)
-        sel = (live[:, None] * n + np.arange(n)).ravel()  # the live frames' rows
-        rotations = np.repeat(np.array([batch.frames[k].rotation for k in live]), n, axis=0)
-        names = [batch.reaches.fingers[r] for r in sel]
-        jjt, weight, reach = capacity_arrays(
-            self.models, rotations, names, batch.reaches.joints[sel]
-        )
-        errors = compliance_errors(
-            cs,
-            self.models.task,
-            live.size,
-            np.repeat(np.arange(live.size), n),
-            np.tile(np.array(batch.contacts, dtype=np.intp), live.size),
-            jjt,
-            weight / reach,
-        )
+        errors = frame_compliance_errors(self.models, batch, cs, live)
         for k, e in zip(live, errors, strict=True):
             out[k] = -float(e)
         return out

@@ -1,0 +1,315 @@
+"""The numba source of :mod:`mansoc.domain.kernels` (imported only through it).
+
+Each function restates, row by row, a computation whose definition is the numpy code named in
+its docstring; the tests hold the two equal to round-off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, error_model="numpy")
+
+
+@_jit
+def _tip_jac(th, links, a0, tip, jac):  # type: ignore[no-untyped-def]
+    """``FingerModel.tip_and_jacobian_many`` for one posture, into ``tip`` (3,), ``jac``
+    (3, 4)."""
+    p1 = th[1]
+    p2 = p1 + th[2]
+    p3 = p2 + th[3]
+    c1, c2, c3 = links[0] * math.cos(p1), links[1] * math.cos(p2), links[2] * math.cos(p3)
+    s1, s2, s3 = links[0] * math.sin(p1), links[1] * math.sin(p2), links[2] * math.sin(p3)
+    dh0, dh1, dh2 = c3 + c2 + c1, c3 + c2, c3
+    dr0, dr1, dr2 = s3 + s2 + s1, s3 + s2, s3
+    r = a0 + dh0
+    ca, sa = math.cos(th[0]), math.sin(th[0])
+    tip[0], tip[1], tip[2] = r * ca, r * sa, dr0
+    jac[0, 0], jac[1, 0], jac[2, 0] = -r * sa, r * ca, 0.0
+    jac[0, 1], jac[1, 1], jac[2, 1] = dr0 * -ca, dr0 * -sa, dh0
+    jac[0, 2], jac[1, 2], jac[2, 2] = dr1 * -ca, dr1 * -sa, dh1
+    jac[0, 3], jac[1, 3], jac[2, 3] = dr2 * -ca, dr2 * -sa, dh2
+
+
+@_jit
+def _jjt(jac, a):  # type: ignore[no-untyped-def]
+    for i in range(3):
+        for j in range(i, 3):
+            s = 0.0
+            for q in range(4):
+                s += jac[i, q] * jac[j, q]
+            a[i, j] = s
+            a[j, i] = s
+
+
+@_jit
+def _weight(th, jmin, jmax, jnom):  # type: ignore[no-untyped-def]
+    """``FingerModel.joint_limit_weight``: the raised cosine of the strain."""
+    s = 0.0
+    for q in range(4):
+        s += ((th[q] - jnom[q]) / (jmax[q] - jmin[q])) ** 2
+    return (math.cos(math.pi * s) + 1.0) / 2.0 if s <= 1.0 else 0.0
+
+
+@_jit
+def reach_rows(  # type: ignore[no-untyped-def]
+    rot,
+    shift,
+    points,
+    origin,
+    bin_size,
+    grid_index,
+    grid_joints,
+    max_index,
+    links,
+    a0,
+    jmin,
+    jmax,
+    jnom,
+    steps,
+    tol,
+):
+    """``WorkspaceModel.solve_arrays`` for points ``(N, 3)`` given in frames ``(R, t)``
+    (``Hand.reach_arrays``): the point in the frame, the workspace seed (the nearest reachable
+    of 27 bins by distance rounded to 1e-3 bins, ties by index), damped Newton steps
+    (λ = 1e-10) within the joint ranges, the weighted index ``W³ √det(J Jᵀ)``, and the joint
+    points ``(N, 5, 3)`` back in the frames' parent (for the link clearance)."""
+    n = points.shape[0]
+    targets = np.empty((n, 3))
+    reachable = np.zeros(n, dtype=np.bool_)
+    joints = np.full((n, 4), np.nan)
+    index = np.zeros(n)
+    residual = np.full(n, np.inf)
+    joint_points = np.zeros((n, 5, 3))
+    tip = np.empty(3)
+    jac = np.empty((3, 4))
+    a = np.empty((3, 3))
+    e = np.empty(3)
+    sh0, sh1, sh2 = grid_index.shape
+    inner = tol * 0.1
+    for k in range(n):
+        p = targets[k]
+        for i in range(3):
+            p[i] = (
+                rot[k, 0, i] * (points[k, 0] - shift[k, 0])
+                + rot[k, 1, i] * (points[k, 1] - shift[k, 1])
+                + rot[k, 2, i] * (points[k, 2] - shift[k, 2])
+            )
+        if not (np.isfinite(p[0]) and np.isfinite(p[1]) and np.isfinite(p[2])):
+            continue
+        best, bi, bj, bk = np.inf, -1, -1, -1
+        c0 = int(np.rint((p[0] - origin[0]) / bin_size))
+        c1 = int(np.rint((p[1] - origin[1]) / bin_size))
+        c2 = int(np.rint((p[2] - origin[2]) / bin_size))
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                for dk in range(-1, 2):
+                    i, j, m = c0 + di, c1 + dj, c2 + dk
+                    if i < 0 or j < 0 or m < 0 or i >= sh0 or j >= sh1 or m >= sh2:
+                        continue
+                    v = grid_index[i, j, m]
+                    if not v > 0:
+                        continue
+                    dx = origin[0] + i * bin_size - p[0]
+                    dy = origin[1] + j * bin_size - p[1]
+                    dz = origin[2] + m * bin_size - p[2]
+                    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    key = np.round(d / bin_size, 3) * 1e4 - v / max_index
+                    if key < best:
+                        best, bi, bj, bk = key, i, j, m
+        if bi < 0:
+            continue
+        th = joints[k]
+        for q in range(4):
+            th[q] = min(max(grid_joints[bi, bj, bk, q], jmin[q]), jmax[q])
+        _tip_jac(th, links, a0, tip, jac)
+        for i in range(3):
+            e[i] = p[i] - tip[i]
+        for _ in range(steps):
+            if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < inner:
+                break
+            _jjt(jac, a)
+            for i in range(3):
+                a[i, i] += 1e-10
+            y = np.linalg.solve(a, e)
+            for q in range(4):
+                step = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
+                th[q] = min(max(th[q] + step, jmin[q]), jmax[q])
+            _tip_jac(th, links, a0, tip, jac)
+            for i in range(3):
+                e[i] = p[i] - tip[i]
+        res = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        residual[k] = res
+        _jjt(jac, a)
+        det = (
+            a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+            - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+            + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0])
+        )
+        w = _weight(th, jmin, jmax, jnom)
+        value = w * w * w * math.sqrt(max(det, 0.0))
+        if not (res <= tol and value > 0):
+            continue
+        reachable[k] = True
+        index[k] = value
+        ca, sa = math.cos(th[0]), math.sin(th[0])
+        r, h, phi = a0, 0.0, 0.0
+        local = np.zeros((5, 3))
+        local[1, 0], local[1, 1] = r * ca, r * sa
+        for q in range(3):
+            phi += th[q + 1]
+            r += links[q] * math.cos(phi)
+            h += links[q] * math.sin(phi)
+            local[q + 2, 0], local[q + 2, 1], local[q + 2, 2] = r * ca, r * sa, h
+        for q in range(5):
+            for i in range(3):
+                joint_points[k, q, i] = (
+                    rot[k, i, 0] * local[q, 0]
+                    + rot[k, i, 1] * local[q, 1]
+                    + rot[k, i, 2] * local[q, 2]
+                    + shift[k, i]
+                )
+    return targets, reachable, joints, index, residual, joint_points
+
+
+@_jit
+def compliance_errors(  # type: ignore[no-untyped-def]
+    frame_rot,
+    mount_rot,
+    joints,
+    links,
+    a0,
+    jmin,
+    jmax,
+    jnom,
+    reach,
+    contact,
+    unit,
+    wrenches,
+    requirements,
+    rank_tolerance,
+):
+    """``conditioning.compliance_errors`` (with ``capacity_arrays``) for ``F`` hand frames
+    ``(F, 3, 3)`` and ``S`` finger slots: slot ``s`` (mount rotation, kinematics, joints
+    ``joints[f, s]``) acts at contact ``contact[s]``. Each of that contact's columns is scaled
+    by ``W / reach`` times the velocity-ellipsoid radius along it, from the eigen-decomposition
+    of ``J Jᵀ`` in the object frame (eigenvalues floored at 1e-16); then the task error of each
+    frame's system (``task.task_errors``: its left singular vectors above the rank
+    tolerance)."""
+    nf, ns = frame_rot.shape[0], mount_rot.shape[0]
+    k, _, m = wrenches.shape
+    out = np.empty(nf)
+    rot = np.empty((3, 3))
+    tip = np.empty(3)
+    jac = np.empty((3, 4))
+    jj = np.empty((3, 3))
+    w_mat = np.empty((6, k * m))
+    radius = np.empty(m)
+    for f in range(nf):
+        for c in range(k):
+            for i in range(6):
+                for col in range(m):
+                    w_mat[i, c * m + col] = wrenches[c, i, col]
+        for s in range(ns):
+            for i in range(3):
+                for j in range(3):
+                    rot[i, j] = (
+                        frame_rot[f, i, 0] * mount_rot[s, 0, j]
+                        + frame_rot[f, i, 1] * mount_rot[s, 1, j]
+                        + frame_rot[f, i, 2] * mount_rot[s, 2, j]
+                    )
+            th = joints[f, s]
+            _tip_jac(th, links[s], a0[s], tip, jac)
+            _jjt(jac, jj)
+            factor = _weight(th, jmin[s], jmax[s], jnom[s]) / reach[s]
+            c = contact[s]
+            _radii(jj, rot, unit[c], radius)
+            for col in range(m):
+                scale = factor * radius[col]
+                for i in range(6):
+                    w_mat[i, c * m + col] *= scale
+        out[f] = _task_error(w_mat, k, m, requirements, rank_tolerance)
+    return out
+
+
+@_jit
+def _radii(jj, rot, unit, radius):  # type: ignore[no-untyped-def]
+    """The velocity-ellipsoid radius ``1 / √(f̂ᵀ A⁻¹ f̂)`` along each unit column ``unit[col]``,
+    ``A = R (J Jᵀ) Rᵀ``: by Cholesky of ``J Jᵀ`` when its smallest eigenvalue is surely above
+    the 1e-16 floor (λ_min ≥ 4 det / tr²), else from the floored eigen-decomposition."""
+    tr = jj[0, 0] + jj[1, 1] + jj[2, 2]
+    det = (
+        jj[0, 0] * (jj[1, 1] * jj[2, 2] - jj[1, 2] * jj[2, 1])
+        - jj[0, 1] * (jj[1, 0] * jj[2, 2] - jj[1, 2] * jj[2, 0])
+        + jj[0, 2] * (jj[1, 0] * jj[2, 1] - jj[1, 1] * jj[2, 0])
+    )
+    if tr > 0 and 4.0 * det / (tr * tr) > 1e-12:
+        l00 = math.sqrt(jj[0, 0])
+        l10 = jj[1, 0] / l00
+        l20 = jj[2, 0] / l00
+        l11 = math.sqrt(jj[1, 1] - l10 * l10)
+        l21 = (jj[2, 1] - l20 * l10) / l11
+        l22 = math.sqrt(jj[2, 2] - l20 * l20 - l21 * l21)
+        for col in range(unit.shape[0]):
+            # g = Rᵀ f̂ in the finger's frame; f̂ᵀ A⁻¹ f̂ = |L⁻¹ g|².
+            g0 = rot[0, 0] * unit[col, 0] + rot[1, 0] * unit[col, 1] + rot[2, 0] * unit[col, 2]
+            g1 = rot[0, 1] * unit[col, 0] + rot[1, 1] * unit[col, 1] + rot[2, 1] * unit[col, 2]
+            g2 = rot[0, 2] * unit[col, 0] + rot[1, 2] * unit[col, 1] + rot[2, 2] * unit[col, 2]
+            z0 = g0 / l00
+            z1 = (g1 - l10 * z0) / l11
+            z2 = (g2 - l20 * z0 - l21 * z1) / l22
+            radius[col] = 1.0 / math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+        return
+    lam, vec = np.linalg.eigh(rot @ jj @ rot.T)
+    for col in range(unit.shape[0]):
+        acc = 0.0
+        for q in range(3):
+            pr = unit[col, 0] * vec[0, q] + unit[col, 1] * vec[1, q] + unit[col, 2] * vec[2, q]
+            acc += pr * pr / max(lam[q], 1e-16)
+        radius[col] = 1.0 / math.sqrt(acc)
+
+
+@_jit
+def _task_error(w_mat, k, m, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
+    """``task.task_errors`` of one system ``W`` ``(6, k·m)``: ``Σ_T |E(T)|²`` over its left
+    singular vectors above the rank tolerance."""
+    u, sv, _ = np.linalg.svd(w_mat, full_matrices=False)
+    r = sv.shape[0]
+    keep = np.zeros(r, dtype=np.bool_)
+    for b in range(r):
+        keep[b] = sv[b] > rank_tolerance * sv[0] and sv[0] > 0
+    # Capability along ± each basis vector: Σ_contacts max(0, max_columns ± b · w).
+    proj = u.T @ w_mat
+    cap_pos = np.zeros(r)
+    cap_neg = np.zeros(r)
+    for b in range(r):
+        for c in range(k):
+            hi, lo = -np.inf, np.inf
+            for col in range(m):
+                x = proj[b, c * m + col]
+                hi, lo = max(hi, x), min(lo, x)
+            cap_pos[b] += max(hi, 0.0)
+            cap_neg[b] += max(-lo, 0.0)
+    total = 0.0
+    res = np.empty(6)
+    for t in range(requirements.shape[0]):
+        for i in range(6):
+            res[i] = requirements[t, i]
+        for b in range(r):
+            if not keep[b]:
+                continue
+            along = 0.0
+            for i in range(6):
+                along += requirements[t, i] * u[i, b]
+            if along == 0:
+                continue
+            sign = 1.0 if along > 0 else -1.0
+            mag = min(cap_pos[b] if along > 0 else cap_neg[b], abs(along))
+            for i in range(6):
+                res[i] -= sign * mag * u[i, b]
+        for i in range(6):
+            total += res[i] * res[i]
+    return total

@@ -1,0 +1,203 @@
+"""Compiled kernels for the Conditioning agent's hot path (numba), and the switch that picks them.
+
+Each planning iteration scores a dozen hypothetical hand frames, each with every finger's
+inverse kinematics, link clearance and weighted capacities. In numpy that is a few hundred calls
+on arrays of some fifty rows, and numpy's per-call cost, not the arithmetic, sets the time. The
+kernels here do the same computations row by row in compiled loops:
+
+- :func:`reach_rows` — ``WorkspaceModel.solve_arrays`` behind ``Hand.reach_arrays``: a point in
+  each finger's base frame, its workspace seed, Newton steps, the weighted index, the joint
+  points;
+- :func:`compliance_errors` — ``conditioning.compliance_errors`` with ``capacity_arrays``: the
+  task error of the contact system as the fingers can apply it, for each frame.
+
+The numpy functions stay the definition: every kernel is tested equal to its numpy counterpart
+to round-off. The one intended difference: the weighted index is ``W³ √det(J Jᵀ)`` here where
+numpy takes the product of the singular values (equal in exact arithmetic; at an exact
+singularity the determinant may round to ≤ 0, and the posture then counts as unreachable, where
+it would count as reaching with an index of ~1e-20).
+
+numba compiles on first use and caches the machine code on disk beside this package
+(``python -m mansoc.domain.kernels`` does it ahead of time; ``make`` runs it at install). Its
+import costs ~0.2 s, so the kernels are loaded only by the processes that plan, on their first
+call. ``MANSOC_KERNELS=numpy`` (or numba missing) selects the numpy path everywhere; a run
+records which path it took.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["backend", "compliance_errors", "enabled", "reach_rows", "using", "warm"]
+
+FloatArray = NDArray[np.float64]
+
+_ENV = "MANSOC_KERNELS"
+_module: ModuleType | None = None
+_choice: bool | None = None  # None: decide from the environment on first use
+
+
+def enabled() -> bool:
+    """Whether the compiled kernels are in use (numba importable, not switched off)."""
+    global _choice
+    if _choice is None:
+        wanted = os.environ.get(_ENV, "compiled").strip().lower() != "numpy"
+        _choice = wanted and _load() is not None
+    return _choice
+
+
+def backend() -> str:
+    """``"compiled"`` or ``"numpy"``: the path the hot loops take (for logs and summaries)."""
+    return "compiled" if enabled() else "numpy"
+
+
+@contextmanager
+def using(compiled: bool) -> Iterator[None]:
+    """Force the compiled (if available) or the numpy path inside the block (tests, benchmarks)."""
+    global _choice
+    before = _choice
+    _choice = compiled and _load() is not None
+    try:
+        yield
+    finally:
+        _choice = before
+
+
+def _load() -> ModuleType | None:
+    global _module
+    if _module is None:
+        try:
+            from mansoc.domain import _compiled
+        except ImportError:  # numba missing or broken: the numpy path serves
+            return None
+        _module = _compiled
+    return _module
+
+
+def _kernels() -> Any:
+    module = _load()
+    if module is None:
+        raise RuntimeError("the compiled kernels are unavailable (numba cannot be imported)")
+    return module
+
+
+def _arg(a: Any) -> FloatArray:
+    # One array type per argument (C order, float64, writable), so that the kernels compiled
+    # ahead of time are the ones called; a read-only input is copied (they are small).
+    return np.require(a, float, ["C", "W"])
+
+
+def reach_rows(
+    rot: FloatArray,
+    shift: FloatArray,
+    points: FloatArray,
+    *,
+    origin: FloatArray,
+    bin_size: float,
+    grid_index: FloatArray,
+    grid_joints: FloatArray,
+    max_index: float,
+    links: FloatArray,
+    abduction_offset: float,
+    joint_min: FloatArray,
+    joint_max: FloatArray,
+    joint_nominal: FloatArray,
+    steps: int = 8,
+    tol: float = 1e-6,
+) -> tuple[FloatArray, NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Points ``(N, 3)`` reached by one kinematic model from base frames ``(N, 3, 3)``,
+    ``(N, 3)``: targets in the base frames, reachable, joints, weighted index, residual, and
+    the joint points ``(N, 5, 3)`` in the points' frame (zero where not reachable)."""
+    out = _kernels().reach_rows(
+        _arg(rot),
+        _arg(shift),
+        _arg(points),
+        _arg(origin),
+        float(bin_size),
+        grid_index,
+        grid_joints,
+        float(max_index),
+        _arg(links),
+        float(abduction_offset),
+        _arg(joint_min),
+        _arg(joint_max),
+        _arg(joint_nominal),
+        int(steps),
+        float(tol),
+    )
+    return tuple(out)
+
+
+def compliance_errors(
+    frame_rot: FloatArray,
+    mount_rot: FloatArray,
+    joints: FloatArray,
+    *,
+    links: FloatArray,
+    abduction_offset: FloatArray,
+    joint_min: FloatArray,
+    joint_max: FloatArray,
+    joint_nominal: FloatArray,
+    reach: FloatArray,
+    contact: NDArray[np.intp],
+    unit_forces: FloatArray,
+    wrenches: FloatArray,
+    requirements: FloatArray,
+    rank_tolerance: float,
+) -> FloatArray:
+    """Compliance task errors ``(F,)`` of ``F`` hand frames ``(F, 3, 3)`` with ``S`` finger
+    slots (mount rotations ``(S, 3, 3)``, joints ``(F, S, 4)``, kinematics per slot, contact
+    per slot) on a contact system's wrenches ``(k, 6, m)`` and unit forces ``(k, m, 3)``."""
+    out = _kernels().compliance_errors(
+        _arg(frame_rot),
+        _arg(mount_rot),
+        _arg(joints),
+        _arg(links),
+        _arg(abduction_offset),
+        _arg(joint_min),
+        _arg(joint_max),
+        _arg(joint_nominal),
+        _arg(reach),
+        np.require(contact, np.intp, ["C", "W"]),
+        _arg(unit_forces),
+        _arg(wrenches),
+        _arg(requirements),
+        float(rank_tolerance),
+    )
+    return np.asarray(out, dtype=float)
+
+
+def warm() -> float:
+    """Compile (or load from the disk cache) every kernel; the seconds it took."""
+    t0 = time.perf_counter()
+    k = _kernels()
+    eye = np.eye(3)[None]
+    grid = np.ones((3, 3, 3))
+    posture = np.array([0.0, 0.6, 0.9, 0.8])
+    limits = (np.full(4, -2.0), np.full(4, 2.0), np.zeros(4))
+    k.reach_rows(
+        eye, np.zeros((1, 3)), np.full((1, 3), 0.05), np.zeros(3), 0.01, grid,
+        np.broadcast_to(posture, (3, 3, 3, 4)).copy(), 1.0, np.full(3, 0.04), 0.01,
+        *limits, 8, 1e-6,
+    )  # fmt: skip
+    k.compliance_errors(
+        eye, eye, posture[None, None], np.full((1, 3), 0.04), np.full(1, 0.01),
+        limits[0][None], limits[1][None], limits[2][None], np.ones(1), np.zeros(1, np.intp),
+        np.tile(np.eye(3)[None, :2], (1, 1, 1)), np.ones((1, 6, 2)), np.eye(6), 1e-9,
+    )  # fmt: skip
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    if _load() is None:
+        print("numba is unavailable: the numpy path will be used")
+    else:
+        print(f"compiled kernels ready in {warm():.1f} s")
