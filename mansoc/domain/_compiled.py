@@ -46,6 +46,31 @@ def _jjt(jac, a):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _spd_solve(a, e, y):  # type: ignore[no-untyped-def]
+    """``y = a⁻¹ e`` for a symmetric positive definite 3 × 3 ``a`` (Cholesky; LU if a pivot
+    fails, as ``np.linalg.solve`` would do)."""
+    d0 = a[0, 0]
+    if d0 > 0:
+        l00 = math.sqrt(d0)
+        l10, l20 = a[1, 0] / l00, a[2, 0] / l00
+        d1 = a[1, 1] - l10 * l10
+        if d1 > 0:
+            l11 = math.sqrt(d1)
+            l21 = (a[2, 1] - l20 * l10) / l11
+            d2 = a[2, 2] - l20 * l20 - l21 * l21
+            if d2 > 0:
+                l22 = math.sqrt(d2)
+                z0 = e[0] / l00
+                z1 = (e[1] - l10 * z0) / l11
+                z2 = (e[2] - l20 * z0 - l21 * z1) / l22
+                y[2] = z2 / l22
+                y[1] = (z1 - l21 * y[2]) / l11
+                y[0] = (z0 - l10 * y[1] - l20 * y[2]) / l00
+                return
+    y[:] = np.linalg.solve(a, e)
+
+
+@_jit
 def _weight(th, jmin, jmax, jnom):  # type: ignore[no-untyped-def]
     """``FingerModel.joint_limit_weight``: the raised cosine of the strain."""
     s = 0.0
@@ -88,6 +113,8 @@ def reach_rows(  # type: ignore[no-untyped-def]
     jac = np.empty((3, 4))
     a = np.empty((3, 3))
     e = np.empty(3)
+    y = np.empty(3)
+    local = np.empty((5, 3))
     sh0, sh1, sh2 = grid_index.shape
     inner = tol * 0.1
     for k in range(n):
@@ -134,7 +161,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
             _jjt(jac, a)
             for i in range(3):
                 a[i, i] += 1e-10
-            y = np.linalg.solve(a, e)
+            _spd_solve(a, e, y)
             for q in range(4):
                 step = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
                 th[q] = min(max(th[q] + step, jmin[q]), jmax[q])
@@ -157,7 +184,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
         index[k] = value
         ca, sa = math.cos(th[0]), math.sin(th[0])
         r, h, phi = a0, 0.0, 0.0
-        local = np.zeros((5, 3))
+        local[:, :] = 0.0
         local[1, 0], local[1, 1] = r * ca, r * sa
         for q in range(3):
             phi += th[q + 1]

@@ -227,8 +227,7 @@ def compliance_errors(
     the object frame and ``W / reach`` ``factor[n]``; each of its contact's columns is scaled by
     ``W / reach`` times the finger's velocity-ellipsoid radius along it (contacts without a
     finger keep their full capability)."""
-    forces = cs.obj.contact_model.forces(cs.frame)  # (k, m, 3)
-    unit = forces / np.linalg.norm(forces, axis=-1, keepdims=True)
+    unit = cs.unit_forces  # (k, m, 3)
     w = np.repeat(cs.wrenches[None], systems, axis=0)  # (B, k, 6, m)
     if len(rows):
         # The velocity ellipsoid's radius along each column, all fingers of all frames at once.

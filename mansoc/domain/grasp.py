@@ -99,6 +99,12 @@ class ContactSystem:
             self.frame, self.obj.contact_model, self.obj.torque_scale, self.obj.center
         )
 
+    @cached_property
+    def unit_forces(self) -> FloatArray:
+        """The contact model's force columns as unit vectors ``(k, m, 3)``."""
+        forces = self.obj.contact_model.forces(self.frame)
+        return np.asarray(forces / np.linalg.norm(forces, axis=-1, keepdims=True), dtype=float)
+
     @property
     def matrix(self) -> FloatArray:
         """The ``6 × m·k`` contact system matrix W."""

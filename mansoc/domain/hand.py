@@ -10,7 +10,7 @@ contact: does the assigned finger reach it, with which joints, and how well cond
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -127,6 +127,13 @@ class Hand:
 
     model: HandModel
     workspaces: Mapping[str, WorkspaceModel]
+    # Mount arrays by finger-name sequence: the batches ask for the same few again and again.
+    _mount_arrays: dict[tuple[str, ...], tuple[FloatArray, FloatArray]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    _slot_arrays: dict[tuple[str, ...], kernels.SlotArrays] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         missing = set(self.model.finger_names) - set(self.workspaces)
@@ -179,20 +186,38 @@ class Hand:
         pairs: Sequence[tuple[str, Transform, FloatArray]],
         surface: Surface | None = None,
     ) -> Reaches:
-        """:meth:`reach_pairs` as arrays — the Hand Prerogative's virtual displacements for all
-        fingers, in one vectorised pass per workspace model the fingers share."""
-        out = Reaches.unreached([name for name, _, _ in pairs])
-        for rows in self.kinematic_groups([name for name, _, _ in pairs]):
-            names = [pairs[n][0] for n in rows]
-            rot, shift = self._bases(
-                names,
-                np.array([pairs[n][1].rotation for n in rows]),
-                np.array([pairs[n][1].translation for n in rows]),
-            )
-            points = np.array([pairs[n][2] for n in rows], dtype=float)
-            model = self.model.finger(names[0]).model
-            workspace = self.workspaces[names[0]]
-            if kernels.enabled():
+        """:meth:`reach_pairs` as arrays (see :meth:`reach_rows`)."""
+        return self.reach_rows(
+            [name for name, _, _ in pairs],
+            np.array([frame.rotation for _, frame, _ in pairs]).reshape(-1, 3, 3),
+            np.array([frame.translation for _, frame, _ in pairs]).reshape(-1, 3),
+            np.array([point for _, _, point in pairs], dtype=float).reshape(-1, 3),
+            surface,
+        )
+
+    def reach_rows(
+        self,
+        names: Sequence[str],
+        hand_rotations: FloatArray,
+        hand_origins: FloatArray,
+        points_o: FloatArray,
+        surface: Surface | None = None,
+    ) -> Reaches:
+        """:meth:`reach` for ``N`` rows at once: finger ``names[n]``, hand frame ``T_O_H`` as
+        rotations ``(N, 3, 3)`` and origins ``(N, 3)``, object-frame point ``(N, 3)`` — the
+        Hand Prerogative's virtual displacements for all fingers, one pass per workspace model
+        the fingers share (compiled, or numpy: :mod:`mansoc.domain.kernels`)."""
+        out = Reaches.unreached(names)
+        compiled = kernels.enabled()
+        for rows in self.kinematic_groups(names):
+            every = len(rows) == len(names)
+            sel = slice(None) if every else np.array(rows, dtype=np.intp)
+            group = names if every else [names[n] for n in rows]
+            rot, shift = self._bases(group, hand_rotations[sel], hand_origins[sel])
+            points = points_o[sel]
+            model = self.model.finger(group[0]).model
+            workspace = self.workspaces[group[0]]
+            if compiled:
                 targets, reachable, joints, index, residual, pts = kernels.reach_rows(
                     rot, shift, points, **workspace.kernel_arguments(model)
                 )
@@ -202,18 +227,19 @@ class Hand:
             collides = np.zeros(len(rows), dtype=bool)
             hits = np.flatnonzero(reachable)
             if surface is not None and hits.size:
-                if not kernels.enabled():
+                if compiled:
+                    pts = pts[hits]
+                else:
                     local = model.joint_points(joints[hits])
-                    pts = np.zeros((len(rows), 5, 3))
-                    pts[hits] = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
-                collides[hits] = self._clearance(pts[hits], surface) < 0
+                    pts = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
+                collides[hits] = self._clearance(pts, surface) < 0
             ok = reachable & ~collides
-            out.reachable[rows] = ok
-            out.joints[rows] = joints
-            out.index[rows] = np.where(ok, index, 0.0)
-            out.residual[rows] = residual
-            out.targets[rows] = targets
-            out.collides[rows] = collides
+            out.reachable[sel] = ok
+            out.joints[sel] = joints
+            out.index[sel] = np.where(ok, index, 0.0)
+            out.residual[sel] = residual
+            out.targets[sel] = targets
+            out.collides[sel] = collides
         return out
 
     @staticmethod
@@ -282,12 +308,45 @@ class Hand:
         self, names: Sequence[str], r_h: FloatArray, t_h: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
         # One hand frame (3, 3), (3,) for all fingers, or one per finger (n, 3, 3), (n, 3).
-        specs = [self.model.finger(name) for name in names]
-        r_m = np.array([spec.mount.rotation for spec in specs]).reshape(-1, 3, 3)
-        t_m = np.array([spec.mount.translation for spec in specs]).reshape(-1, 3)
+        r_m, t_m = self._mounts(names)
         if r_h.ndim == 2:
             return r_h @ r_m, t_m @ r_h.T + t_h
         return r_h @ r_m, np.einsum("nij,nj->ni", r_h, t_m) + t_h
+
+    def _mounts(self, names: Sequence[str]) -> tuple[FloatArray, FloatArray]:
+        """The mounts of ``names`` as rotations ``(n, 3, 3)`` and origins ``(n, 3)``."""
+        key = tuple(names)
+        known = self._mount_arrays.get(key)
+        if known is None:
+            specs = [self.model.finger(name) for name in names]
+            known = (
+                np.array([spec.mount.rotation for spec in specs]).reshape(-1, 3, 3),
+                np.array([spec.mount.translation for spec in specs]).reshape(-1, 3),
+            )
+            if len(self._mount_arrays) > 64:
+                self._mount_arrays.clear()
+            self._mount_arrays[key] = known
+        return known
+
+    def slot_arrays(self, names: Sequence[str]) -> kernels.SlotArrays:
+        """The mounts and kinematics of ``names``, as the compiled kernels take them."""
+        key = ("slots", *names)
+        known = self._slot_arrays.get(key)
+        if known is None:
+            specs = [self.model.finger(name) for name in names]
+            known = kernels.SlotArrays(
+                np.array([spec.mount.rotation for spec in specs]),
+                np.array([spec.model.links for spec in specs]),
+                np.array([spec.model.abduction_offset for spec in specs]),
+                np.array([spec.model.joint_min for spec in specs]),
+                np.array([spec.model.joint_max for spec in specs]),
+                np.array([spec.model.joint_nominal for spec in specs]),
+                np.array([spec.model.reach for spec in specs]),
+            )
+            if len(self._slot_arrays) > 64:
+                self._slot_arrays.clear()
+            self._slot_arrays[key] = known
+        return known
 
     def to_fingers(
         self, names: Sequence[str], hand_frame: Transform, points_o: ArrayLike

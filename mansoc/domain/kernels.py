@@ -30,13 +30,22 @@ import os
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["backend", "compliance_errors", "enabled", "reach_rows", "using", "warm"]
+__all__ = [
+    "SlotArrays",
+    "backend",
+    "compliance_errors",
+    "enabled",
+    "reach_rows",
+    "using",
+    "warm",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -89,6 +98,25 @@ def _kernels() -> Any:
     return module
 
 
+@dataclass(frozen=True, eq=False)
+class SlotArrays:
+    """The mounts and kinematics of ``S`` fingers as the kernels take them: rotations
+    ``(S, 3, 3)``, links ``(S, 3)``, abduction offsets, joint ranges and nominal postures
+    ``(S, 4)``, reaches ``(S,)``."""
+
+    mount_rotation: FloatArray
+    links: FloatArray
+    abduction_offset: FloatArray
+    joint_min: FloatArray
+    joint_max: FloatArray
+    joint_nominal: FloatArray
+    reach: FloatArray
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            object.__setattr__(self, name, _arg(getattr(self, name)))
+
+
 def _arg(a: Any) -> FloatArray:
     # One array type per argument (C order, float64, writable), so that the kernels compiled
     # ahead of time are the ones called; a read-only input is copied (they are small).
@@ -138,34 +166,28 @@ def reach_rows(
 
 def compliance_errors(
     frame_rot: FloatArray,
-    mount_rot: FloatArray,
     joints: FloatArray,
-    *,
-    links: FloatArray,
-    abduction_offset: FloatArray,
-    joint_min: FloatArray,
-    joint_max: FloatArray,
-    joint_nominal: FloatArray,
-    reach: FloatArray,
     contact: NDArray[np.intp],
+    slots: SlotArrays,
     unit_forces: FloatArray,
     wrenches: FloatArray,
     requirements: FloatArray,
     rank_tolerance: float,
 ) -> FloatArray:
     """Compliance task errors ``(F,)`` of ``F`` hand frames ``(F, 3, 3)`` with ``S`` finger
-    slots (mount rotations ``(S, 3, 3)``, joints ``(F, S, 4)``, kinematics per slot, contact
-    per slot) on a contact system's wrenches ``(k, 6, m)`` and unit forces ``(k, m, 3)``."""
+    slots (``slots``: mounts and kinematics; joints ``(F, S, 4)``; slot ``s`` at contact
+    ``contact[s]``) on a contact system's wrenches ``(k, 6, m)`` and unit forces
+    ``(k, m, 3)``."""
     out = _kernels().compliance_errors(
         _arg(frame_rot),
-        _arg(mount_rot),
+        slots.mount_rotation,
         _arg(joints),
-        _arg(links),
-        _arg(abduction_offset),
-        _arg(joint_min),
-        _arg(joint_max),
-        _arg(joint_nominal),
-        _arg(reach),
+        slots.links,
+        slots.abduction_offset,
+        slots.joint_min,
+        slots.joint_max,
+        slots.joint_nominal,
+        slots.reach,
         np.require(contact, np.intp, ["C", "W"]),
         _arg(unit_forces),
         _arg(wrenches),

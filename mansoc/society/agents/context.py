@@ -67,6 +67,10 @@ class ConditioningModels:
     _frames: list[tuple[HandFrameState, Transform]] = field(
         default_factory=list, repr=False, compare=False
     )
+    # Likewise the contact system of each recent ``contacts`` entry.
+    _systems: list[tuple[ContactsState, ContactSystem]] = field(
+        default_factory=list, repr=False, compare=False
+    )
 
     def frame_of(self, state: HandFrameState) -> Transform:
         """The transform a ``hand_frame`` entry describes."""
@@ -87,12 +91,19 @@ class ConditioningModels:
         return tuple(not f for f in self.fixed)
 
     def contacts_from(self, state: ContactsState | None) -> ContactSystem:
-        """The contact system a ``contacts`` entry describes (the start if there is none)."""
+        """The contact system a ``contacts`` entry describes (the start if there is none); the
+        same object for the same entry, so its frames and wrenches are worked out once."""
         if state is None:
             return self.start
-        return self.obj.contacts(
+        for known, cs in self._systems:
+            if known is state:
+                return cs
+        cs = self.obj.contacts(
             np.array([c.u for c in state.contacts]), np.array([c.v for c in state.contacts])
         )
+        self._systems.insert(0, (state, cs))
+        del self._systems[4:]
+        return cs
 
 
 def reach_all(
@@ -177,9 +188,16 @@ def reach_frames(
     slots = tuple(i for i, finger in enumerate(models.fingers) if finger is not None)
     if hand is None or not frames or not slots:
         return FrameReaches(tuple(frames), (), Reaches.unreached([]))
-    targets = cs.frame.p - models.clearance * cs.frame.n
-    pairs = [(models.fingers[i] or "", frame, targets[i]) for frame in frames for i in slots]
-    return FrameReaches(tuple(frames), slots, hand.reach_arrays(pairs, models.obj.surface))
+    targets = (cs.frame.p - models.clearance * cs.frame.n)[list(slots)]
+    n = len(frames)
+    reaches = hand.reach_rows(
+        [models.fingers[i] or "" for i in slots] * n,
+        np.repeat(np.array([frame.rotation for frame in frames]), len(slots), axis=0),
+        np.repeat(np.array([frame.translation for frame in frames]), len(slots), axis=0),
+        np.tile(targets, (n, 1)),
+        models.obj.surface,
+    )
+    return FrameReaches(tuple(frames), slots, reaches)
 
 
 def capacity_arrays(
@@ -219,23 +237,15 @@ def frame_compliance_errors(
     sel = (live[:, None] * n + np.arange(n)).ravel()  # the live frames' rows
     frame_rot = np.array([batch.frames[k].rotation for k in live])
     if kernels.enabled():
-        specs = [hand.model.finger(batch.reaches.fingers[j]) for j in range(n)]
-        forces = cs.obj.contact_model.forces(cs.frame)
         return kernels.compliance_errors(
             frame_rot,
-            np.array([spec.mount.rotation for spec in specs]),
             batch.reaches.joints[sel].reshape(live.size, n, 4),
-            links=np.array([spec.model.links for spec in specs]),
-            abduction_offset=np.array([spec.model.abduction_offset for spec in specs]),
-            joint_min=np.array([spec.model.joint_min for spec in specs]),
-            joint_max=np.array([spec.model.joint_max for spec in specs]),
-            joint_nominal=np.array([spec.model.joint_nominal for spec in specs]),
-            reach=np.array([spec.model.reach for spec in specs]),
-            contact=np.array(batch.contacts, dtype=np.intp),
-            unit_forces=forces / np.linalg.norm(forces, axis=-1, keepdims=True),
-            wrenches=cs.wrenches,
-            requirements=models.task.requirements(),
-            rank_tolerance=RANK_TOLERANCE,
+            np.array(batch.contacts, dtype=np.intp),
+            hand.slot_arrays(batch.reaches.fingers[:n]),
+            cs.unit_forces,
+            cs.wrenches,
+            models.task.requirements(),
+            RANK_TOLERANCE,
         )
     names = [batch.reaches.fingers[r] for r in sel]
     jjt, weight, reach = capacity_arrays(
