@@ -30,13 +30,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
-from mansoc.domain.geometry import Transform
+from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.task import Task, column_max, evaluate_task, task_errors
 
 __all__ = [
+    "DISPLACEMENT_LABELS",
     "Migration",
     "compliance_errors",
+    "displacement_arrays",
     "error_gradient",
     "error_gradient_fd",
     "hand_displacements",
@@ -196,6 +198,12 @@ def migrate(
     return Migration(cs, current, False, 0.0, gnorm, limited)
 
 
+DISPLACEMENT_LABELS = tuple(
+    f"{sign}{name}" for name in ("x", "y", "z", "rx", "ry", "rz") for sign in "+-"
+)
+"""The twelve virtual displacements' names, in the order of :func:`hand_displacements`."""
+
+
 def hand_displacements(
     frame: Transform, translation_step: float, rotation_step: float
 ) -> list[tuple[str, Transform]]:
@@ -204,13 +212,31 @@ def hand_displacements(
     Rotations turn the hand about its own origin.
     """
     out: list[tuple[str, Transform]] = []
-    for axis, name in enumerate(("x", "y", "z", "rx", "ry", "rz")):
-        size = translation_step if axis < 3 else rotation_step
-        for sign in (1.0, -1.0):
-            twist = np.zeros(6)
-            twist[axis] = sign * size
-            out.append((f"{'+' if sign > 0 else '-'}{name}", frame.displaced(twist)))
+    for axis, label in enumerate(DISPLACEMENT_LABELS):
+        twist = np.zeros(6)
+        twist[axis // 2] = (1.0 if axis % 2 == 0 else -1.0) * (
+            translation_step if axis < 6 else rotation_step
+        )
+        out.append((label, frame.displaced(twist)))
     return out
+
+
+def displacement_arrays(
+    frame: Transform, translation_step: float, rotation_step: float
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`hand_displacements` as rotations ``(12, 3, 3)`` and origins ``(12, 3)`` (what
+    :meth:`Transform.displaced` gives for each twist, without a transform per frame)."""
+    rotations = np.empty((12, 3, 3))
+    rotations[:6] = frame.rotation
+    origins = np.empty((12, 3))
+    origins[:] = frame.translation
+    for axis in range(3):
+        for sign in (0, 1):
+            step = translation_step if sign == 0 else -translation_step
+            origins[2 * axis + sign, axis] = frame.translation[axis] + step
+            angle = rotation_step if sign == 0 else -rotation_step
+            rotations[6 + 2 * axis + sign] = axis_rotation(axis, angle) @ frame.rotation
+    return rotations, origins
 
 
 def compliance_errors(

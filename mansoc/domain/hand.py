@@ -134,6 +134,9 @@ class Hand:
     _slot_arrays: dict[tuple[str, ...], kernels.SlotArrays] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
+    _groups: dict[tuple[str, ...], list[list[int]]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         missing = set(self.model.finger_names) - set(self.workspaces)
@@ -249,11 +252,7 @@ class Hand:
         The links are sampled along their length; the last fifth of the distal link, which
         meets the contact, is left out.
         """
-        t = np.linspace(0.0, 1.0, 7)[None, None, :, None]
-        start, end = points[:, :-1, None, :], points[:, 1:, None, :]
-        reach = np.ones((1, points.shape[1] - 1, 1, 1))
-        reach[:, -1] = 0.8
-        samples = start + (reach * t) * (end - start)
+        samples = _LINK_SAMPLES @ points  # (N, 28, 3)
         d = surface.signed_distance(samples.reshape(-1, 3)).reshape(len(points), -1)
         return np.asarray(d.min(axis=1), dtype=float)
 
@@ -292,10 +291,17 @@ class Hand:
     def kinematic_groups(self, names: Sequence[str]) -> list[list[int]]:
         """The positions in ``names`` grouped by the kinematics (workspace model) the fingers
         share: the batches of every vectorised pass over several fingers."""
-        groups: dict[str, list[int]] = {}
-        for n, name in enumerate(names):
-            groups.setdefault(self.workspaces[name].key, []).append(n)
-        return list(groups.values())
+        key = tuple(names)
+        known = self._groups.get(key)
+        if known is None:
+            groups: dict[str, list[int]] = {}
+            for n, name in enumerate(names):
+                groups.setdefault(self.workspaces[name].key, []).append(n)
+            known = list(groups.values())
+            if len(self._groups) > 64:
+                self._groups.clear()
+            self._groups[key] = known
+        return [list(rows) for rows in known]
 
     def finger_bases(
         self, names: Sequence[str], hand_frame: Transform
@@ -354,6 +360,22 @@ class Hand:
         """Object-frame points ``(n, 3)``, each in its finger's base frame."""
         rot, shift = self.finger_bases(names, hand_frame)
         return _into(rot, shift, np.asarray(points_o, dtype=float))
+
+
+def _link_samples() -> FloatArray:
+    # Seven points along each of the four links (base → abduction axis → three phalanges), the
+    # distal one to four fifths of its length, as weights on the five joint points: (28, 5).
+    out = np.zeros((4, 7, 5))
+    for link in range(4):
+        a = np.linspace(0.0, 0.8 if link == 3 else 1.0, 7)
+        out[link, :, link] = 1.0 - a
+        out[link, :, link + 1] = a
+    out = out.reshape(28, 5)
+    out.setflags(write=False)
+    return out
+
+
+_LINK_SAMPLES = _link_samples()
 
 
 def _into(rot: FloatArray, shift: FloatArray, points: FloatArray) -> FloatArray:

@@ -120,6 +120,13 @@ class SlotArrays:
 def _arg(a: Any) -> FloatArray:
     # One array type per argument (C order, float64, writable), so that the kernels compiled
     # ahead of time are the ones called; a read-only input is copied (they are small).
+    if (
+        type(a) is np.ndarray
+        and a.dtype == np.float64
+        and a.flags.c_contiguous
+        and a.flags.writeable
+    ):
+        return a
     return np.require(a, float, ["C", "W"])
 
 

@@ -30,6 +30,7 @@ __all__ = [
     "contacts_state",
     "frame_compliance_errors",
     "reach_all",
+    "reach_frame_arrays",
     "reach_frames",
     "remember_reach",
 ]
@@ -156,22 +157,30 @@ def remember_reach(
 
 @dataclass(frozen=True, eq=False)
 class FrameReaches:
-    """Every finger's reach of its contact from each of ``F`` hand frames, as arrays: row
-    ``k · n + j`` is frame ``k``, finger slot ``j`` (contact ``contacts[j]``)."""
+    """Every finger's reach of its contact from each of ``F`` hand frames (rotations
+    ``(F, 3, 3)``, origins ``(F, 3)``), as arrays: row ``k · n + j`` is frame ``k``, finger
+    slot ``j`` (contact ``contacts[j]``)."""
 
-    frames: tuple[Transform, ...]
+    rotations: FloatArray
+    origins: FloatArray
     contacts: tuple[int, ...]
     reaches: Reaches
+
+    def __len__(self) -> int:
+        return int(self.rotations.shape[0])
+
+    def frame(self, k: int) -> Transform:
+        return Transform(self.rotations[k], self.origins[k])
 
     @property
     def all_reach(self) -> NDArray[np.bool_]:
         """``(F,)``: every finger reaches its contact from that frame."""
-        return np.asarray(self.reaches.reachable.reshape(len(self.frames), -1).all(axis=1))
+        return np.asarray(self.reaches.reachable.reshape(len(self), -1).all(axis=1))
 
     @property
     def index_sum(self) -> FloatArray:
         """``(F,)``: the sum of the fingers' weighted indices."""
-        return np.asarray(self.reaches.index.reshape(len(self.frames), -1).sum(axis=1))
+        return np.asarray(self.reaches.index.reshape(len(self), -1).sum(axis=1))
 
     def of(self, k: int) -> dict[int, FingerReach]:
         """Frame ``k``'s reaches, keyed by contact index (as :func:`reach_all`)."""
@@ -184,20 +193,33 @@ def reach_frames(
 ) -> FrameReaches:
     """:func:`reach_all` for several hand frames at once, as arrays (one vectorised pass per
     kinematic model the fingers share)."""
+    return reach_frame_arrays(
+        models,
+        np.array([frame.rotation for frame in frames]).reshape(-1, 3, 3),
+        np.array([frame.translation for frame in frames]).reshape(-1, 3),
+        cs,
+    )
+
+
+def reach_frame_arrays(
+    models: ConditioningModels, rotations: FloatArray, origins: FloatArray, cs: ContactSystem
+) -> FrameReaches:
+    """:func:`reach_frames` for hand frames given as rotations ``(F, 3, 3)`` and origins
+    ``(F, 3)``."""
     hand = models.hand
     slots = tuple(i for i, finger in enumerate(models.fingers) if finger is not None)
-    if hand is None or not frames or not slots:
-        return FrameReaches(tuple(frames), (), Reaches.unreached([]))
+    n = rotations.shape[0]
+    if hand is None or n == 0 or not slots:
+        return FrameReaches(rotations, origins, (), Reaches.unreached([]))
     targets = (cs.frame.p - models.clearance * cs.frame.n)[list(slots)]
-    n = len(frames)
     reaches = hand.reach_rows(
         [models.fingers[i] or "" for i in slots] * n,
-        np.repeat(np.array([frame.rotation for frame in frames]), len(slots), axis=0),
-        np.repeat(np.array([frame.translation for frame in frames]), len(slots), axis=0),
+        np.repeat(rotations, len(slots), axis=0),
+        np.repeat(origins, len(slots), axis=0),
         np.tile(targets, (n, 1)),
         models.obj.surface,
     )
-    return FrameReaches(tuple(frames), slots, reaches)
+    return FrameReaches(rotations, origins, slots, reaches)
 
 
 def capacity_arrays(
@@ -235,7 +257,7 @@ def frame_compliance_errors(
     assert hand is not None
     n = len(batch.contacts)
     sel = (live[:, None] * n + np.arange(n)).ravel()  # the live frames' rows
-    frame_rot = np.array([batch.frames[k].rotation for k in live])
+    frame_rot = batch.rotations[live]
     if kernels.enabled():
         return kernels.compliance_errors(
             frame_rot,

@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from mansoc.domain.conditioning import hand_displacements
+from mansoc.domain.conditioning import DISPLACEMENT_LABELS, displacement_arrays
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent
@@ -28,6 +28,7 @@ from mansoc.society.agents.context import (
     ConditioningModels,
     FrameReaches,
     frame_compliance_errors,
+    reach_frame_arrays,
     reach_frames,
     remember_reach,
 )
@@ -39,6 +40,15 @@ __all__ = ["HandPrerogative", "HandRequest", "HandResult"]
 
 Phase = Literal["prepare", "comply"]
 _Move = tuple[float, str, Transform, FrameReaches, int]  # score, label, frame, reaches, row
+
+
+def _best_above(scores: list[float | None], floor: float) -> tuple[int, float] | None:
+    """The first of the highest scores above ``floor``, with its position."""
+    top: tuple[int, float] | None = None
+    for k, s in enumerate(scores):
+        if s is not None and s > floor and (top is None or s > top[1]):
+            top = (k, s)
+    return top
 
 
 @dataclass(frozen=True)
@@ -99,7 +109,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         ok = batch.all_reach
         if phase == "prepare":
             return [float(x) if good else None for x, good in zip(batch.index_sum, ok, strict=True)]
-        out: list[float | None] = [None] * len(batch.frames)
+        out: list[float | None] = [None] * len(batch)
         live = np.flatnonzero(ok)
         if live.size == 0:
             return out
@@ -118,16 +128,18 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         base = float("-inf") if current is None else current
         while True:
             best: _Move | None = None
-            moves = hand_displacements(self.frame, self.translation_step, self.rotation_step)
+            rotations, origins = displacement_arrays(
+                self.frame, self.translation_step, self.rotation_step
+            )
             await self.scheduler.checkpoint("conditioning")
-            batch = reach_frames(self.models, [candidate for _, candidate in moves], cs)
+            batch = reach_frame_arrays(self.models, rotations, origins, cs)
             scores = self._scores(batch, cs, request.phase)
-            for k, ((label, candidate), s) in enumerate(zip(moves, scores, strict=True)):
-                if s is not None and s > base + 1e-15 and (best is None or s > best[0]):
-                    best = (s, label, candidate, batch, k)
+            top = _best_above(scores, base + 1e-15)
+            if top is not None:
+                best = (top[1], DISPLACEMENT_LABELS[top[0]], batch.frame(top[0]), batch, top[0])
             await self.scheduler.checkpoint("conditioning")
             if best is not None and self.models.hand_pattern_moves:
-                best = self._pattern(best, [m[0] for m in moves], scores, cs, request.phase)
+                best = self._pattern(best, list(DISPLACEMENT_LABELS), scores, cs, request.phase)
             if best is not None:
                 self.frame = best[2]
                 # The Finger Prerogative asks next about the frame taken.
