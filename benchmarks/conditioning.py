@@ -115,7 +115,7 @@ def _object_time_to(
 def _with_pattern_moves(exp: experiment.Experiment) -> experiment.Experiment:
     cond = exp.config.conditioning.model_copy(update={"hand_pattern_moves": True})
     config = exp.config.model_copy(update={"conditioning": cond})
-    models = dataclasses.replace(exp.models, hand_pattern_moves=True, _reaches={})
+    models = dataclasses.replace(exp.models, hand_pattern_moves=True)
     return dataclasses.replace(exp, config=config, models=models)
 
 

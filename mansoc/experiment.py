@@ -11,6 +11,7 @@ journal as the blackboard's sink, and writes ``run.mcap``, ``summary.json`` and 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import math
 import subprocess
@@ -321,6 +322,7 @@ def condition(
     same society with its journal, hardware and actuation.
     """
     scheduler = Scheduler()
+    exp = dataclasses.replace(exp, models=exp.models.fresh())  # every run starts cold
     _, cond, helpers = _conditioning_society(exp, scheduler, board_sink=on_write)
     out: list[ConditioningOutcome] = []
 

@@ -89,6 +89,12 @@ class Transform:
         return out
 
     @classmethod
+    def unchecked(cls, rotation: ArrayLike, translation: ArrayLike) -> Transform:
+        """From parts valid by construction (a product of rotation matrices, a transform's own
+        arrays), copied: the orthonormality check, which holds to round-off, is skipped."""
+        return cls._trusted(np.array(rotation, dtype=float), np.array(translation, dtype=float))
+
+    @classmethod
     def about_axis(cls, axis: int, angle: float) -> Transform:
         """The rotation by ``angle`` about coordinate axis ``axis`` through the origin."""
         return cls._trusted(axis_rotation(axis, angle), np.zeros(3))

@@ -71,6 +71,7 @@ class FingerReach:
     residual: float
     target: FloatArray  # the contact point in the finger's base frame
     collides: bool = False  # the posture would put a link inside the object
+    points: FloatArray | None = None  # joint points (5, 3) in the object frame, if reachable
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -94,6 +95,7 @@ class Reaches:
     residual: FloatArray  # (N,)
     targets: FloatArray  # (N, 3), in the fingers' base frames
     collides: NDArray[np.bool_]  # (N,)
+    points: FloatArray  # (N, 5, 3): joint points in the object frame where reachable
 
     @classmethod
     def unreached(cls, fingers: Sequence[str]) -> Reaches:
@@ -107,17 +109,20 @@ class Reaches:
             np.full(n, np.inf),
             np.zeros((n, 3)),
             np.zeros(n, dtype=bool),
+            np.full((n, 5, 3), np.nan),
         )
 
     def reach(self, n: int) -> FingerReach:
+        reachable = bool(self.reachable[n])
         return FingerReach(
             self.fingers[n],
-            bool(self.reachable[n]),
+            reachable,
             self.joints[n],
             float(self.index[n]),
             float(self.residual[n]),
             self.targets[n],
             bool(self.collides[n]),
+            self.points[n] if reachable else None,
         )
 
 
@@ -229,13 +234,15 @@ class Hand:
                 reachable, joints, index, residual = workspace.solve_arrays(model, targets)
             collides = np.zeros(len(rows), dtype=bool)
             hits = np.flatnonzero(reachable)
-            if surface is not None and hits.size:
+            if hits.size:
                 if compiled:
                     pts = pts[hits]
                 else:
                     local = model.joint_points(joints[hits])
                     pts = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
-                collides[hits] = self._clearance(pts, surface) < 0
+                out.points[hits if every else np.asarray(rows)[hits]] = pts
+                if surface is not None:
+                    collides[hits] = self._clearance(pts, surface) < 0
             ok = reachable & ~collides
             out.reachable[sel] = ok
             out.joints[sel] = joints
@@ -365,12 +372,12 @@ class Hand:
 def _link_samples() -> FloatArray:
     # Seven points along each of the four links (base → abduction axis → three phalanges), the
     # distal one to four fifths of its length, as weights on the five joint points: (28, 5).
-    out = np.zeros((4, 7, 5))
+    weights = np.zeros((4, 7, 5))
     for link in range(4):
         a = np.linspace(0.0, 0.8 if link == 3 else 1.0, 7)
-        out[link, :, link] = 1.0 - a
-        out[link, :, link + 1] = a
-    out = out.reshape(28, 5)
+        weights[link, :, link] = 1.0 - a
+        weights[link, :, link + 1] = a
+    out = weights.reshape(28, 5)
     out.setflags(write=False)
     return out
 

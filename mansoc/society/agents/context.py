@@ -9,7 +9,7 @@ system — which the Object and Hand Prerogatives consult when they weigh hypoth
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,10 +68,19 @@ class ConditioningModels:
     _frames: list[tuple[HandFrameState, Transform]] = field(
         default_factory=list, repr=False, compare=False
     )
+    # The last few remembered reaches by the very frame and contact system objects (the
+    # agents share them by entry), before the rounded key is worked out.
+    _recent: list[tuple[Transform, ContactSystem, dict[int, FingerReach]]] = field(
+        default_factory=list, repr=False, compare=False
+    )
     # Likewise the contact system of each recent ``contacts`` entry.
     _systems: list[tuple[ContactsState, ContactSystem]] = field(
         default_factory=list, repr=False, compare=False
     )
+
+    def fresh(self) -> ConditioningModels:
+        """The same models with nothing remembered (a new run's)."""
+        return replace(self, _reaches={}, _frames=[], _recent=[], _systems=[])
 
     def frame_of(self, state: HandFrameState) -> Transform:
         """The transform a ``hand_frame`` entry describes."""
@@ -118,6 +127,9 @@ def reach_all(
     if hand is None:
         return {}
     if only is None:
+        for f, c, recent in models._recent:
+            if f is frame and c is cs:
+                return dict(recent)
         known = models._reaches.get(_reach_key(frame, cs))
         if known is not None:
             return dict(known)
@@ -153,6 +165,8 @@ def remember_reach(
     if len(memo) >= _MEMO_SIZE:
         memo.pop(next(iter(memo)))  # the oldest
     memo[_reach_key(frame, cs)] = dict(reaches)
+    models._recent.insert(0, (frame, cs, dict(reaches)))
+    del models._recent[4:]
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,7 +184,8 @@ class FrameReaches:
         return int(self.rotations.shape[0])
 
     def frame(self, k: int) -> Transform:
-        return Transform(self.rotations[k], self.origins[k])
+        # The frames are transforms, or products of a transform with axis rotations.
+        return Transform.unchecked(self.rotations[k], self.origins[k])
 
     @property
     def all_reach(self) -> NDArray[np.bool_]:

@@ -45,7 +45,7 @@ class FingerPrerogative(Agent[int, FingersState]):
         frame = self.models.frame_of(frame_state)
         cs = self.models.contacts_from(contacts)
         reaches = sorted(reach_all(self.models, frame, cs).items())
-        held = [r for _, r in reaches if r.reachable]
+        held = [r for _, r in reaches if r.reachable and r.points is None]
         points: Iterator[np.ndarray] = iter(
             self.models.hand.finger_points_many(
                 [r.finger for r in held], frame, np.array([r.joints for r in held])
@@ -55,7 +55,7 @@ class FingerPrerogative(Agent[int, FingersState]):
         )
         fingers = []
         for i, r in reaches:
-            pts = next(points) if r.reachable else None
+            pts = r.points if r.points is not None else next(points) if r.reachable else None
             fingers.append(
                 FingerState(
                     name=r.finger,

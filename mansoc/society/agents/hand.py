@@ -87,15 +87,16 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         self._write_frame(0, "start")
 
     def _write_frame(self, iteration: int, displacement: str) -> None:
-        self.bb.write(
-            "hand_frame",
-            HandFrameState(
-                iteration=iteration,
-                position=[float(x) for x in self.frame.translation],
-                quaternion_xyzw=[float(x) for x in self.frame.quaternion_xyzw],
-                displacement=displacement,
-            ),
+        state = HandFrameState(
+            iteration=iteration,
+            position=[float(x) for x in self.frame.translation],
+            quaternion_xyzw=[float(x) for x in self.frame.quaternion_xyzw],
+            displacement=displacement,
         )
+        # Readers work with this transform, not its quaternion round trip (as the actuation
+        # agents do).
+        self.models.frame_written(state, self.frame)
+        self.bb.write("hand_frame", state)
 
     def _contacts(self) -> ContactSystem:
         return self.models.contacts_from(self.bb.read("contacts"))
