@@ -300,16 +300,50 @@ def _radii(jj, rot, unit, radius):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _left_singular(w_mat):  # type: ignore[no-untyped-def]
+    """Left singular vectors and values of ``W`` ``(6, n)``, largest first: from the
+    eigen-decomposition of ``W Wᵀ`` when ``W`` is well conditioned (σ_min / σ_max > 1e-4, so
+    the vectors carry at most ~κ ε of error and the rank is surely full), else by SVD."""
+    n = w_mat.shape[1]
+    if n >= 6:
+        gram = np.empty((6, 6))
+        for i in range(6):
+            for j in range(i, 6):
+                acc = 0.0
+                for c in range(n):
+                    acc += w_mat[i, c] * w_mat[j, c]
+                gram[i, j] = acc
+                gram[j, i] = acc
+        lam, vec = np.linalg.eigh(gram)  # ascending
+        if lam[0] > 1e-8 * lam[5]:
+            u = np.empty((6, 6))
+            sv = np.empty(6)
+            for b in range(6):
+                sv[b] = math.sqrt(lam[5 - b])
+                for i in range(6):
+                    u[i, b] = vec[i, 5 - b]
+            return u, sv
+    u, sv, _ = np.linalg.svd(w_mat, full_matrices=False)
+    return u, sv
+
+
+@_jit
 def _task_error(w_mat, k, m, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
     """``task.task_errors`` of one system ``W`` ``(6, k·m)``: ``Σ_T |E(T)|²`` over its left
     singular vectors above the rank tolerance."""
-    u, sv, _ = np.linalg.svd(w_mat, full_matrices=False)
+    u, sv = _left_singular(w_mat)
     r = sv.shape[0]
     keep = np.zeros(r, dtype=np.bool_)
     for b in range(r):
         keep[b] = sv[b] > rank_tolerance * sv[0] and sv[0] > 0
     # Capability along ± each basis vector: Σ_contacts max(0, max_columns ± b · w).
-    proj = u.T @ w_mat
+    proj = np.zeros((r, k * m))
+    for b in range(r):
+        for col in range(k * m):
+            acc = 0.0
+            for i in range(6):
+                acc += u[i, b] * w_mat[i, col]
+            proj[b, col] = acc
     cap_pos = np.zeros(r)
     cap_neg = np.zeros(r)
     for b in range(r):
