@@ -32,6 +32,7 @@ from mansoc.config import (
     load_experiment,
     load_hand_model,
 )
+from mansoc.domain import kernels
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand
@@ -772,6 +773,7 @@ def _summary(
         "hardware": _hardware_summary(run),
         "actuation": _actuation_summary(exp, run),
         "messages_logged": 0,
+        "kernels": kernels.backend(),
     }
 
 

@@ -302,8 +302,11 @@ def _radii(jj, rot, unit, radius):  # type: ignore[no-untyped-def]
 @_jit
 def _left_singular(w_mat):  # type: ignore[no-untyped-def]
     """Left singular vectors and values of ``W`` ``(6, n)``, largest first: from the
-    eigen-decomposition of ``W Wᵀ`` when ``W`` is well conditioned (σ_min / σ_max > 1e-4, so
-    the vectors carry at most ~κ ε of error and the rank is surely full), else by SVD."""
+    eigen-decomposition of ``W Wᵀ`` when ``W`` is well conditioned (σ_min / σ_max > 0.1: the
+    rank is surely full and the vectors' round-off is at most σ_max / (σ_i + σ_j) ≤ 5 times
+    the SVD's own) and its singular values are apart (eigenvalue gaps > 1e-6 λ_max), else by
+    SVD. Where singular values coincide the basis within their span is LAPACK's choice, and
+    the task error depends on it: that case must take the same SVD as the numpy code."""
     n = w_mat.shape[1]
     if n >= 6:
         gram = np.empty((6, 6))
@@ -315,7 +318,10 @@ def _left_singular(w_mat):  # type: ignore[no-untyped-def]
                 gram[i, j] = acc
                 gram[j, i] = acc
         lam, vec = np.linalg.eigh(gram)  # ascending
-        if lam[0] > 1e-8 * lam[5]:
+        separated = True
+        for b in range(5):
+            separated = separated and lam[b + 1] - lam[b] > 1e-6 * lam[5]
+        if lam[0] > 1e-2 * lam[5] and separated:
             u = np.empty((6, 6))
             sv = np.empty(6)
             for b in range(6):

@@ -1,0 +1,170 @@
+"""The compiled kernels against the numpy code that defines what they compute."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
+from mansoc.domain import _compiled, kernels
+from mansoc.domain.conditioning import compliance_errors, displacement_arrays, hand_displacements
+from mansoc.domain.contact import RANK_TOLERANCE
+from mansoc.domain.geometry import Transform
+from mansoc.domain.grasp import GraspObject
+from mansoc.domain.hand import Hand, HandModel
+from mansoc.domain.objects import Cylinder
+from mansoc.domain.task import Task, task_errors
+from mansoc.domain.workspace import WorkspaceModel
+
+pytestmark = pytest.mark.skipif(not kernels.enabled(), reason="numba unavailable")
+
+
+@pytest.fixture(scope="module")
+def hand(utah_mit: HandModel, workspace: WorkspaceModel) -> Hand:
+    return Hand(utah_mit, {name: workspace for name in utah_mit.finger_names})
+
+
+def _rows(hand: Hand, n: int, seed: int) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """``n`` random (finger, hand frame, point) rows: points near the object, frames about the
+    fig6 frame, so that some reach, some collide and some miss."""
+    rng = np.random.default_rng(seed)
+    base = Transform.from_xyz_rpy((-0.085, -0.135, 0.0), (90, 0, 90), degrees=True)
+    names = list(rng.choice(hand.model.finger_names, n))
+    frames = [base.displaced(np.concatenate([rng.normal(0, 0.01, 3), rng.normal(0, 0.1, 3)]))]
+    frames += [f.displaced(rng.normal(0, 0.01, 6)) for f in frames * (n - 1)]
+    angles = rng.uniform(-np.pi, np.pi, n)
+    radius = rng.uniform(0.04, 0.09, n)
+    points = np.stack([radius * np.cos(angles), radius * np.sin(angles), rng.normal(0, 0.03, n)], 1)
+    rot = np.array([f.rotation for f in frames[:n]])
+    shift = np.array([f.translation for f in frames[:n]])
+    return names, rot, shift, points
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_reach_rows_equal_the_numpy_definition(hand: Hand, seed: int) -> None:
+    names, rot, shift, points = _rows(hand, 400, seed)
+    cyl = Cylinder(0.0508)
+    with kernels.using(True):
+        fast = hand.reach_rows(names, rot, shift, points, cyl)
+    with kernels.using(False):
+        ref = hand.reach_rows(names, rot, shift, points, cyl)
+    # Some of each kind, or the comparison says little.
+    assert 0 < fast.reachable.sum() < len(names)
+    assert fast.collides.any()
+    np.testing.assert_array_equal(fast.reachable, ref.reachable)
+    np.testing.assert_array_equal(fast.collides, ref.collides)
+    np.testing.assert_allclose(fast.targets, ref.targets, rtol=0, atol=1e-15)
+    # Newton stops once within 1e-7 m: a row may take one step more or less on either path,
+    # so postures agree to the solver's tolerance, not to round-off.
+    np.testing.assert_allclose(fast.joints, ref.joints, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fast.index, ref.index, rtol=1e-6, atol=0)
+    seeded = np.isfinite(ref.residual)
+    np.testing.assert_array_equal(np.isfinite(fast.residual), seeded)
+    ok = ref.reachable
+    assert np.all(fast.residual[ok] <= 1e-6)
+    np.testing.assert_allclose(fast.points[ok], ref.points[ok], rtol=0, atol=1e-7)
+
+
+def test_reach_rows_at_a_singular_posture_have_no_nan(hand: Hand) -> None:
+    """A point at the stretched finger's full reach: J loses rank; nothing is NaN and the
+    posture does not count as reaching with an index of round-off."""
+    spec = hand.model.finger("index")
+    tip = spec.model.fk(np.zeros(4))  # straight out: singular
+    point = Transform.identity().apply((spec.mount).apply(tip))
+    out = hand.reach_rows(["index"], np.eye(3)[None], np.zeros((1, 3)), point[None])
+    assert not np.isnan(out.index).any()
+    assert out.index[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_compliance_kernel_equals_the_numpy_definition(hand: Hand) -> None:
+    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+    cs = obj.contacts(np.radians([80, 95, 100, -90]), [0.03, 0.0, -0.03, 0.0])
+    task = Task(robustness=np.ones(6), load=np.zeros(6))
+    names = ["index", "middle", "ring", "thumb"]
+    rng = np.random.default_rng(4)
+    spec = hand.model.finger("index").model
+    frames = 7
+    joints = rng.uniform(spec.joint_min, spec.joint_max, (frames, 4, 4))
+    joints[0, 1] = [0.0, 0.0, 0.0, 0.0]  # a singular finger: the eigen-decomposition path
+    rot = np.array([Transform.from_xyz_rpy((0, 0, 0), rng.normal(0, 1, 3)).rotation] * frames)
+    slots = hand.slot_arrays(names)
+    fast = kernels.compliance_errors(
+        rot,
+        joints,
+        np.arange(4, dtype=np.intp),
+        slots,
+        cs.unit_forces,
+        cs.wrenches,
+        task.requirements(),
+        RANK_TOLERANCE,
+    )
+    from mansoc.society.agents.context import ConditioningModels, capacity_arrays
+
+    models = ConditioningModels(
+        obj, task, cs, tuple(names), tuple(names), (False,) * 4, hand, None,
+        0.0, 1, 1e-9, 0.004, 0.002, 0.01, 1e-4, False,
+    )  # fmt: skip
+    jjt, weight, reach = capacity_arrays(
+        models, np.repeat(rot, 4, axis=0), names * frames, joints.reshape(-1, 4)
+    )
+    ref = compliance_errors(
+        cs,
+        task,
+        frames,
+        np.repeat(np.arange(frames), 4),
+        np.tile(np.arange(4), frames),
+        jjt,
+        weight / reach,
+    )
+    assert np.all(np.isfinite(fast))
+    np.testing.assert_allclose(fast, ref, rtol=1e-10, atol=1e-14)
+
+
+def _task_error(w: np.ndarray, task: Task) -> float:
+    k, _, m = w.shape
+    mat = np.ascontiguousarray(np.moveaxis(w, 0, 1).reshape(6, -1))
+    return float(_compiled._task_error(mat, k, m, np.array(task.requirements()), RANK_TOLERANCE))
+
+
+def test_task_error_of_known_systems() -> None:
+    """DESIGN.md's examples: antipodal contacts (rank 5, the SVD path) 2.0; three at 120°
+    (full rank, the Gram path) 0."""
+    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+    task = Task(robustness=np.ones(6), load=np.zeros(6))
+    antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])
+    assert _task_error(antipodal.wrenches, task) == pytest.approx(2.0, abs=1e-12)
+    triple = obj.contacts(np.radians([0, 120, 240]), [0.0, 0.0, 0.0])
+    assert _task_error(triple.wrenches, task) == pytest.approx(0.0, abs=1e-12)
+
+
+@given(
+    st.lists(st.floats(-np.pi, np.pi), min_size=1, max_size=5),
+    st.floats(0.0, 1.0),
+    st.integers(0, 2**31),
+)
+def test_task_error_equals_the_numpy_definition(u: list[float], mu: float, seed: int) -> None:
+    obj = GraspObject.with_friction(Cylinder(0.0508), mu)
+    v = np.random.default_rng(seed).uniform(-0.05, 0.05, len(u))
+    cs = obj.contacts(u, v)
+    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
+    # Where singular values (nearly) coincide, the basis within their span — hence the error
+    # when a capability binds — is set by round-off on either path: not a comparison.
+    sv = np.linalg.svd(cs.matrix, compute_uv=False)
+    assume(np.all(np.abs(np.diff(sv)) > 1e-6 * sv[0]))
+    ref = float(task_errors(cs.wrenches[None], task)[0])
+    assert _task_error(cs.wrenches, task) == pytest.approx(ref, rel=1e-9, abs=1e-12)
+
+
+def test_displacement_arrays_are_the_twelve_displacements() -> None:
+    frame = Transform.from_xyz_rpy((0.01, -0.2, 0.05), (0.3, -0.2, 1.1))
+    rotations, origins = displacement_arrays(frame, 0.002, 0.0174)
+    for k, (_, moved) in enumerate(hand_displacements(frame, 0.002, 0.0174)):
+        np.testing.assert_array_equal(rotations[k], moved.rotation)
+        np.testing.assert_array_equal(origins[k], moved.translation)
+
+
+def test_the_numpy_path_can_be_chosen() -> None:
+    with kernels.using(False):
+        assert kernels.backend() == "numpy"
+    assert kernels.backend() == "compiled"
