@@ -380,3 +380,147 @@ def _task_error(w_mat, k, m, requirements, rank_tolerance):  # type: ignore[no-u
         for i in range(6):
             total += res[i] * res[i]
     return total
+
+
+@_jit
+def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
+    """``conditioning.error_gradient``: ``∂error/∂(u_i, v_i)`` ``(k, 2)`` of contact wrenches
+    ``w`` ``(k, 6, m)`` through their derivative wrenches, for the contacts ``free`` (indices).
+    The basis is the full left SVD of ``W`` and its vectors follow first-order perturbation;
+    each capability moves through its direction (the active columns' sum) and through the
+    moving contact's own active column; ``min(cap, |T·b|)`` takes the smaller side's
+    derivative."""
+    k, _, m = w.shape
+    nreq = requirements.shape[0]
+    grad = np.zeros((k, 2))
+    if k == 0 or nreq == 0 or free.shape[0] == 0:
+        return grad
+    a = np.empty((6, k * m))
+    for c in range(k):
+        for i in range(6):
+            for col in range(m):
+                a[i, c * m + col] = w[c, i, col]
+    u, sv, _ = np.linalg.svd(a, full_matrices=True)
+    if sv.shape[0] == 0 or not sv[0] > 0:
+        return grad
+    lam = np.zeros(6)
+    keep = np.zeros(6, dtype=np.bool_)
+    for b in range(sv.shape[0]):
+        lam[b] = sv[b] * sv[b]
+        keep[b] = sv[b] > rank_tolerance * sv[0]
+    r = 0
+    for b in range(6):
+        if keep[b]:
+            r += 1
+    basis = np.empty((6, r))
+    lam_kept = np.empty(r)
+    j = 0
+    for b in range(6):
+        if keep[b]:
+            basis[:, j] = u[:, b]
+            lam_kept[j] = lam[b]
+            j += 1
+    proj = np.zeros((nreq, r))
+    for t in range(nreq):
+        for b in range(r):
+            acc = 0.0
+            for i in range(6):
+                acc += requirements[t, i] * basis[i, b]
+            proj[t, b] = acc
+    sgn = np.sign(proj)
+    # Each contact's best column along each signed basis direction.
+    kstar = np.zeros((nreq, r, k), dtype=np.intp)
+    best = np.zeros((nreq, r, k))
+    cap = np.zeros((nreq, r))
+    subgrad = np.zeros((nreq, r, 6))
+    for t in range(nreq):
+        for b in range(r):
+            for c in range(k):
+                top = -np.inf
+                arg = 0
+                for col in range(m):
+                    acc = 0.0
+                    for i in range(6):
+                        acc += sgn[t, b] * basis[i, b] * w[c, i, col]
+                    if acc > top:
+                        top, arg = acc, col
+                kstar[t, b, c] = arg
+                best[t, b, c] = top
+                if top > 0:
+                    cap[t, b] += top
+                    for i in range(6):
+                        subgrad[t, b, i] += w[c, i, arg]
+    mag = np.minimum(cap, np.abs(proj))
+    resid = np.empty((nreq, 6))
+    for t in range(nreq):
+        for i in range(6):
+            acc = requirements[t, i]
+            for b in range(r):
+                acc -= sgn[t, b] * mag[t, b] * basis[i, b]
+            resid[t, i] = acc
+    dg = np.empty((6, 6))
+    m_ = np.empty((6, r))
+    db = np.empty((6, r))
+    dmag = np.empty((nreq, r))
+    for f in range(free.shape[0]):
+        c = free[f]
+        for q in range(2):
+            d = dwu[c] if q == 0 else dwv[c]
+            for i in range(6):
+                for jj in range(6):
+                    acc = 0.0
+                    for col in range(m):
+                        acc += d[i, col] * w[c, jj, col]
+                    dg[i, jj] = acc
+            for i in range(6):
+                for jj in range(i, 6):
+                    s = dg[i, jj] + dg[jj, i]
+                    dg[i, jj] = s
+                    dg[jj, i] = s
+            # u_jᵀ dG u_i over (λ_i − λ_j), then db = u · coef.
+            for jj in range(6):
+                for b in range(r):
+                    denom = lam_kept[b] - lam[jj]
+                    if abs(denom) > 1e-12 * lam[0]:
+                        acc = 0.0
+                        for i in range(6):
+                            inner = 0.0
+                            for l2 in range(6):
+                                inner += dg[i, l2] * basis[l2, b]
+                            acc += u[i, jj] * inner
+                        m_[jj, b] = acc / denom
+                    else:
+                        m_[jj, b] = 0.0
+            for i in range(6):
+                for b in range(r):
+                    acc = 0.0
+                    for jj in range(6):
+                        acc += u[i, jj] * m_[jj, b]
+                    db[i, b] = acc
+            for t in range(nreq):
+                for b in range(r):
+                    if cap[t, b] < abs(proj[t, b]):
+                        # d cap: the direction turns (the subgradient), and the contact's own
+                        # active column moves.
+                        acc = 0.0
+                        for i in range(6):
+                            acc += subgrad[t, b, i] * db[i, b]
+                        acc *= sgn[t, b]
+                        if best[t, b, c] > 0:
+                            for i in range(6):
+                                acc += sgn[t, b] * basis[i, b] * d[i, kstar[t, b, c]]
+                    else:
+                        acc = 0.0
+                        for i in range(6):
+                            acc += requirements[t, i] * db[i, b]
+                        acc *= sgn[t, b]
+                    dmag[t, b] = acc
+            total = 0.0
+            for t in range(nreq):
+                for i in range(6):
+                    dres = 0.0
+                    for b in range(r):
+                        dres -= sgn[t, b] * (dmag[t, b] * basis[i, b] + mag[t, b] * db[i, b])
+                    total += dres * resid[t, i]
+            grad[c, q] = 2.0 * total
+    return grad

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from mansoc.domain import kernels
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
 from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
@@ -82,6 +83,8 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
     if k == 0 or reqs.shape[0] == 0 or not idx:
         return grad
     dwu, dwv = cs.wrench_derivatives
+    if kernels.enabled():
+        return kernels.error_gradient(w, dwu, dwv, np.array(idx), reqs, RANK_TOLERANCE)
     a = wrench_matrix(w)
     u, sv, _ = np.linalg.svd(a, full_matrices=True)  # u: (6, 6)
     if sv.size == 0 or sv[0] <= 0:

@@ -9,7 +9,9 @@ kernels here do the same computations row by row in compiled loops:
   each finger's base frame, its workspace seed, Newton steps, the weighted index, the joint
   points;
 - :func:`compliance_errors` — ``conditioning.compliance_errors`` with ``capacity_arrays``: the
-  task error of the contact system as the fingers can apply it, for each frame.
+  task error of the contact system as the fingers can apply it, for each frame;
+- :func:`error_gradient` — ``conditioning.error_gradient``, the Object Prerogative's analytic
+  gradient.
 
 The numpy functions stay the definition: every kernel is tested equal to its numpy counterpart
 to round-off. The one intended difference: the weighted index is ``W³ √det(J Jᵀ)`` here where
@@ -42,6 +44,7 @@ __all__ = [
     "backend",
     "compliance_errors",
     "enabled",
+    "error_gradient",
     "reach_rows",
     "using",
     "warm",
@@ -204,6 +207,27 @@ def compliance_errors(
     return np.asarray(out, dtype=float)
 
 
+def error_gradient(
+    wrenches: FloatArray,
+    du: FloatArray,
+    dv: FloatArray,
+    free: NDArray[np.intp],
+    requirements: FloatArray,
+    rank_tolerance: float,
+) -> FloatArray:
+    """The task error's gradient ``(k, 2)`` in the free contacts' ``(u, v)`` from wrenches
+    ``(k, 6, m)`` and derivative wrenches ``∂w/∂u``, ``∂w/∂v`` (0 for the others)."""
+    out = _kernels().error_gradient(
+        _arg(wrenches),
+        _arg(du),
+        _arg(dv),
+        np.require(free, np.intp, ["C", "W"]),
+        _arg(requirements),
+        float(rank_tolerance),
+    )
+    return np.asarray(out, dtype=float)
+
+
 def warm() -> float:
     """Compile (or load from the disk cache) every kernel; the seconds it took."""
     t0 = time.perf_counter()
@@ -222,6 +246,8 @@ def warm() -> float:
         limits[0][None], limits[1][None], limits[2][None], np.ones(1), np.zeros(1, np.intp),
         np.tile(np.eye(3)[None, :2], (1, 1, 1)), np.ones((1, 6, 2)), np.eye(6), 1e-9,
     )  # fmt: skip
+    w = np.ones((1, 6, 2))
+    k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
     return time.perf_counter() - t0
 
 

@@ -168,3 +168,38 @@ def test_the_numpy_path_can_be_chosen() -> None:
     with kernels.using(False):
         assert kernels.backend() == "numpy"
     assert kernels.backend() == "compiled"
+
+
+@given(
+    st.lists(st.floats(-np.pi, np.pi), min_size=1, max_size=5),
+    st.floats(0.1, 1.0),
+    st.booleans(),
+    st.lists(st.floats(0, 1), min_size=6, max_size=6),
+    st.lists(st.floats(-1, 1), min_size=6, max_size=6),
+    st.integers(0, 2**31),
+)
+def test_error_gradient_equals_the_numpy_definition(
+    u: list[float],
+    mu: float,
+    sphere: bool,
+    robustness: list[float],
+    load: list[float],
+    seed: int,
+) -> None:
+    """Any rank (the perturbation keeps the kept basis), fixed contacts at zero."""
+    from mansoc.domain.conditioning import error_gradient
+    from mansoc.domain.objects import Sphere
+
+    surface = Sphere(0.05) if sphere else Cylinder(0.0508)
+    v = np.random.default_rng(seed).uniform(-0.04, 0.04, len(u))
+    cs = GraspObject.with_friction(surface, mu).contacts(u, v)
+    sv = np.linalg.svd(cs.matrix, compute_uv=False)
+    assume(sv.size < 2 or np.all(np.abs(np.diff(sv)) > 1e-6 * sv[0]))  # a well-set basis
+    task = Task(np.array(robustness), np.array(load))
+    free = [i % 2 == 0 for i in range(len(u))]
+    fast = error_gradient(cs, task, free)
+    with kernels.using(False):
+        ref = error_gradient(cs, task, free)
+    scale = max(1.0, float(np.abs(ref).max()))
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_array_equal(fast[1::2], 0.0)
