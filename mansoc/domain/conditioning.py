@@ -229,16 +229,20 @@ def displacement_arrays(
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`hand_displacements` as rotations ``(12, 3, 3)`` and origins ``(12, 3)`` (what
     :meth:`Transform.displaced` gives for each twist, without a transform per frame)."""
+    turns = np.array(
+        [
+            axis_rotation(axis, angle)
+            for axis in range(3)
+            for angle in (rotation_step, -rotation_step)
+        ]
+    )
     rotations = np.empty((12, 3, 3))
     rotations[:6] = frame.rotation
+    rotations[6:] = turns @ frame.rotation
     origins = np.empty((12, 3))
     origins[:] = frame.translation
-    for axis in range(3):
-        for sign in (0, 1):
-            step = translation_step if sign == 0 else -translation_step
-            origins[2 * axis + sign, axis] = frame.translation[axis] + step
-            angle = rotation_step if sign == 0 else -rotation_step
-            rotations[6 + 2 * axis + sign] = axis_rotation(axis, angle) @ frame.rotation
+    rows = np.arange(6)
+    origins[rows, rows // 2] += np.tile([translation_step, -translation_step], 3)
     return rotations, origins
 
 

@@ -133,6 +133,12 @@ def _arg(a: Any) -> FloatArray:
     return np.require(a, float, ["C", "W"])
 
 
+def _index(a: Any) -> NDArray[np.intp]:
+    if type(a) is np.ndarray and a.dtype == np.intp and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.require(a, np.intp, ["C", "W"])
+
+
 def reach_rows(
     rot: FloatArray,
     shift: FloatArray,
@@ -198,7 +204,7 @@ def compliance_errors(
         slots.joint_max,
         slots.joint_nominal,
         slots.reach,
-        np.require(contact, np.intp, ["C", "W"]),
+        _index(contact),
         _arg(unit_forces),
         _arg(wrenches),
         _arg(requirements),
@@ -221,7 +227,7 @@ def error_gradient(
         _arg(wrenches),
         _arg(du),
         _arg(dv),
-        np.require(free, np.intp, ["C", "W"]),
+        _index(free),
         _arg(requirements),
         float(rank_tolerance),
     )

@@ -204,6 +204,9 @@ class WorkspaceModel:
     index: FloatArray
     joints: FloatArray
     _interp: RegularGridInterpolator = field(init=False, repr=False)
+    _kernel_arguments: dict[FingerModel, dict[str, Any]] = field(
+        init=False, repr=False, default_factory=dict
+    )
 
     def __post_init__(self) -> None:
         origin = as_vector(self.origin)
@@ -296,19 +299,24 @@ class WorkspaceModel:
         return reachable, joints, np.where(reachable, index, 0.0), residual
 
     def kernel_arguments(self, finger: FingerModel) -> dict[str, Any]:
-        """What :func:`mansoc.domain.kernels.reach_rows` needs of this model and ``finger``."""
-        return {
-            "origin": self.origin,
-            "bin_size": self.bin_size,
-            "grid_index": self._grid_index,
-            "grid_joints": self._grid_joints,
-            "max_index": self._max_index,
-            "links": finger.links,
-            "abduction_offset": finger.abduction_offset,
-            "joint_min": finger.joint_min,
-            "joint_max": finger.joint_max,
-            "joint_nominal": finger.joint_nominal,
-        }
+        """What :func:`mansoc.domain.kernels.reach_rows` needs of this model and ``finger``
+        (writable copies, made once: the kernels take one array type)."""
+        known = self._kernel_arguments.get(finger)
+        if known is None:
+            known = {
+                "origin": np.array(self.origin),
+                "bin_size": self.bin_size,
+                "grid_index": self._grid_index,
+                "grid_joints": self._grid_joints,
+                "max_index": self._max_index,
+                "links": np.array(finger.links),
+                "abduction_offset": finger.abduction_offset,
+                "joint_min": np.array(finger.joint_min),
+                "joint_max": np.array(finger.joint_max),
+                "joint_nominal": np.array(finger.joint_nominal),
+            }
+            self._kernel_arguments[finger] = known
+        return known
 
     @cached_property
     def _grid_index(self) -> FloatArray:
