@@ -672,6 +672,7 @@ def run(
     """Condition the grasp of ``exp`` (and execute it on the proxies), writing run.mcap,
     summary.json and figure.png to ``out_dir``."""
     opts = options or RunOptions()
+    exp = dataclasses.replace(exp, models=exp.models.fresh())  # nothing remembered from before
     hardware = opts.hardware or exp.config.hardware
     if exp.hand is None:
         hardware = "none"  # nothing for a hand or an arm to do

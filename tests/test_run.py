@@ -266,8 +266,11 @@ def test_sigkill_keeps_everything_older_than_one_second(
     p.communicate(timeout=10)
     log = read_run(mcap)
     assert not log.complete
-    seqs = [m.sequence for m in log.messages]
-    assert seqs == list(range(1, len(seqs) + 1))  # nothing missing before the damage
+    by_topic: dict[str, list[int]] = {}
+    for m in log.messages:
+        by_topic.setdefault(m.topic, []).append(m.sequence)
+    for topic, seqs in by_topic.items():  # nothing missing before the damage, on any channel
+        assert seqs == list(range(1, len(seqs) + 1)), topic
     assert log.messages[-1].log_time_ns >= killed_at_ns - 1_000_000_000
     assert log.metadata["experiment"]["name"] == "fig10_four_fingers"
     assert not (out / "summary.json").exists()

@@ -60,8 +60,17 @@ def entry_payload(entry: Entry, t0: float) -> dict[str, Any]:
     }
 
 
+_DRAWN = frozenset({"contacts", "fingers", "hand_frame", "equilibrium"})  # keys the scene shows
+
+
+@functools.cache
+def _quoted(name: str) -> str:
+    return json.dumps(name)
+
+
 @functools.cache
 def _entry_schema(key: str) -> dict[str, Any]:
+    # Once per key (pydantic builds a schema afresh on every call): callers only read it.
     value = KEYS[key].model_json_schema()
     return {
         "title": f"mansoc.bb.{key}",
@@ -175,7 +184,7 @@ HW_SCHEMAS: dict[str, dict[str, Any]] = {
 Subscriber = Callable[[str, dict[str, Any]], None]
 
 
-SCENE_PERIOD = 0.02  # s: the 3-D scene is redrawn at up to 50 Hz (every write is in /bb anyway)
+SCENE_PERIOD = 0.05  # s: the 3-D scene is a view, redrawn at up to 20 Hz (every state is in /bb)
 # s: an agent's status that only counts another step goes out at most at 20 Hz, with the latest
 # count; any other change (state, attention, error) goes out at once.
 AGENT_PERIOD = 0.05
@@ -199,6 +208,9 @@ class Journal:
         self._agents: dict[str, tuple[tuple[Any, ...], float]] = {}  # what went out, when
         self._agents_pending: dict[str, AgentStatus] = {}
         self._last_draw = -math.inf
+        self._bb_channels: dict[str, tuple[str, str, dict[str, Any]]] = {}
+        for key in KEYS:  # the schemas' encodings, before the run (pydantic takes ~0.5 ms each)
+            recorder.prepare_schema(f"mansoc.bb.{key}", _entry_schema(key))
 
     def subscribe(self, fn: Subscriber) -> None:
         self._subscribers.append(fn)
@@ -211,32 +223,33 @@ class Journal:
         return time.monotonic() - self.t0
 
     def blackboard(self, entry: Entry) -> None:
-        topic = f"/bb/{entry.key}"
-        schema = _entry_schema(entry.key)
-        if isinstance(entry.value, BaseModel):
-            # pydantic's own encoder: several times faster than model_dump + json.dumps, which
-            # was most of the journal's cost in the control loop. States are finite by model.
-            meta = json.dumps(
-                {
-                    "t": entry.t_monotonic - self.t0,
-                    "writer": entry.writer,
-                    "version": entry.version,
-                },
-                separators=(",", ":"),
+        key = entry.key
+        channel = self._bb_channels.get(key)
+        if channel is None:
+            channel = (f"/bb/{key}", f"mansoc.bb.{key}", _entry_schema(key))
+            self._bb_channels[key] = channel
+        topic, name, schema = channel
+        value = entry.value
+        serializer = getattr(type(value), "__pydantic_serializer__", None)
+        if serializer is not None:
+            # pydantic's own encoder, straight to bytes: several times faster than model_dump +
+            # json.dumps, which was most of the journal's cost in the control loop (states are
+            # finite by model). The envelope by hand: float repr is what json.dumps writes.
+            head = (
+                f'{{"t":{entry.t_monotonic - self.t0!r},"writer":{_quoted(entry.writer)},'
+                f'"version":{int(entry.version)},"value":'
             )
-            data = f'{meta[:-1]},"value":'.encode() + entry.value.model_dump_json().encode() + b"}"
-            self.recorder.write_json_bytes(topic, f"mansoc.bb.{entry.key}", schema, data)
+            data = head.encode() + serializer.to_json(value) + b"}"
+            self.recorder.write_json_bytes(topic, name, schema, data, int(entry.t_wall * 1e9))
         else:
-            self.recorder.write_json(
-                topic, f"mansoc.bb.{entry.key}", schema, entry_payload(entry, self.t0)
-            )
-        self._latest[entry.key] = entry.value
+            self.recorder.write_json(topic, name, schema, entry_payload(entry, self.t0))
+        self._latest[key] = value
         if self._subscribers:
             self._tell(topic, entry_payload(entry, self.t0))
-        if entry.key == "regrasp":  # every phase of a replacement gets its own scene
+        if key == "regrasp":  # every phase of a replacement gets its own scene
             self._draw_pending = False
             self.draw()
-        elif entry.key in ("contacts", "fingers", "hand_frame", "equilibrium"):
+        elif key in _DRAWN and not self._draw_pending:
             self._draw_soon()
 
     def _draw_soon(self) -> None:

@@ -1,5 +1,9 @@
 """The MCAP recorder: every blackboard write, agent status, attention switch and log line.
 
+The file is written by foxglove-sdk's MCAP writer (Rust; ~1 µs a message where the pure-Python
+``mcap`` writer takes ~6–10 µs — most of the journal's cost in the planning and control loops);
+the ``mcap`` package reads it back (:mod:`mansoc.io.replay`).
+
 JSON channels carry a JSON Schema (``jsonschema`` encoding, ``$ref``s inlined so any viewer can
 use it) so Foxglove decodes them; the 3-D scene (``/scene``, ``/tf``) is protobuf, built with the
 foxglove-sdk message classes, whose schemas they supply. The experiment YAML goes in as
@@ -15,9 +19,10 @@ import asyncio
 import json
 import time
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import Any, Protocol
 
-from mcap.writer import CompressionType, Writer
+import foxglove
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
 __all__ = ["FoxgloveMessage", "Recorder", "inline_refs"]
 
@@ -48,6 +53,19 @@ def inline_refs(schema: dict[str, Any]) -> dict[str, Any]:
     return walk(schema)  # type: ignore[no-any-return]
 
 
+_ENCODED: dict[str, bytes] = {}
+
+
+def _encoded(name: str, schema: dict[str, Any]) -> bytes:
+    # A schema name stands for one schema (the blackboard key's state type): each run's file
+    # registers the same few, so their encoding is made once per process.
+    data = _ENCODED.get(name)
+    if data is None:
+        data = json.dumps(inline_refs(schema)).encode()
+        _ENCODED[name] = data
+    return data
+
+
 class Recorder:
     """Writes one run's MCAP file."""
 
@@ -60,48 +78,40 @@ class Recorder:
         chunk_size: int = 32 * 1024,
     ) -> None:
         self.path = path
-        self._file: IO[bytes] = path.open("wb")
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="mansoc")
+        # A context of its own: the channels go to this file and to no other sink.
+        self._context = foxglove.Context()
+        # LZ4: a third of zstd's time per chunk for 1.5x the bytes (MCAP's choice for
+        # recording live; Foxglove and the mcap tools read both).
+        options = MCAPWriteOptions(
+            compression=MCAPCompression.Lz4, chunk_size=chunk_size, profile=""
+        )
+        self._writer = foxglove.open_mcap(
+            path, allow_overwrite=True, context=self._context, writer_options=options
+        )
         for name, data in (metadata or {}).items():
-            self._writer.add_metadata(name, data)
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
-        self._sequence = 0
+            self._writer.write_metadata(name, data)
+        self._channels: dict[str, foxglove.Channel] = {}
         self.messages = 0
         self.flush_interval = flush_interval
         self._last_flush = time.monotonic()
         self._closed = False
         self._writer.flush()
 
-    def _schema_id(self, name: str, encoding: str, data: bytes) -> int:
-        sid = self._schemas.get(name)
-        if sid is None:
-            sid = self._writer.register_schema(name=name, encoding=encoding, data=data)
-            self._schemas[name] = sid
-        return sid
+    def prepare_schema(self, name: str, schema: dict[str, Any]) -> None:
+        """Encode a JSON schema ahead of its first message (kept for the process)."""
+        _encoded(name, schema)
 
-    def _channel_id(self, topic: str, encoding: str, schema_id: int) -> int:
-        cid = self._channels.get(topic)
-        if cid is None:
-            cid = self._writer.register_channel(
-                topic=topic, message_encoding=encoding, schema_id=schema_id
-            )
-            self._channels[topic] = cid
-        return cid
+    def _channel(self, topic: str, encoding: str, schema: foxglove.Schema) -> foxglove.Channel:
+        channel = foxglove.Channel(
+            topic, message_encoding=encoding, schema=schema, context=self._context
+        )
+        self._channels[topic] = channel
+        return channel
 
-    def _add(self, channel_id: int, data: bytes, t_ns: int | None) -> None:
+    def _add(self, channel: foxglove.Channel, data: bytes, t_ns: int | None) -> None:
         if self._closed:
             return
-        now = time.time_ns() if t_ns is None else t_ns
-        self._sequence += 1
-        self._writer.add_message(
-            channel_id=channel_id,
-            log_time=now,
-            data=data,
-            publish_time=now,
-            sequence=self._sequence,
-        )
+        channel.base.log(data, time.time_ns() if t_ns is None else t_ns, None)
         self.messages += 1
         if time.monotonic() - self._last_flush >= self.flush_interval:
             self.flush()
@@ -127,20 +137,30 @@ class Recorder:
         t_ns: int | None = None,
     ) -> None:
         """:meth:`write_json` of a payload already encoded (UTF-8 JSON)."""
-        if topic not in self._channels:
-            sid = self._schema_id(
-                schema_name, SCHEMA_ENCODING, json.dumps(inline_refs(schema)).encode()
+        channel = self._channels.get(topic)
+        if channel is None:
+            channel = self._channel(
+                topic,
+                JSON_ENCODING,
+                foxglove.Schema(
+                    name=schema_name,
+                    encoding=SCHEMA_ENCODING,
+                    data=_encoded(schema_name, schema),
+                ),
             )
-            self._channel_id(topic, JSON_ENCODING, sid)
-        self._add(self._channels[topic], data, t_ns)
+        self._add(channel, data, t_ns)
 
     def write_message(self, topic: str, message: Any, t_ns: int | None = None) -> None:
         """One foxglove-sdk message (protobuf) on ``topic``."""
-        if topic not in self._channels:
+        channel = self._channels.get(topic)
+        if channel is None:
             s = type(message).get_schema()
-            sid = self._schema_id(s.name, s.encoding, bytes(s.data))
-            self._channel_id(topic, s.encoding, sid)
-        self._add(self._channels[topic], message.encode(), t_ns)
+            channel = self._channel(
+                topic,
+                s.encoding,
+                foxglove.Schema(name=s.name, encoding=s.encoding, data=bytes(s.data)),
+            )
+        self._add(channel, message.encode(), t_ns)
 
     def flush(self) -> None:
         if self._closed:
@@ -158,8 +178,9 @@ class Recorder:
     def close(self) -> None:
         if self._closed:
             return
-        self._writer.finish()
-        self._file.close()
+        for channel in self._channels.values():
+            channel.close()
+        self._writer.close()
         self._closed = True
 
     def __enter__(self) -> Recorder:

@@ -12,7 +12,8 @@ naming it and the contacts that hold the object meanwhile (``regrasp``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import foxglove.messages as fm
 import numpy as np
@@ -89,6 +90,7 @@ class SceneBuilder:
     surface: Surface
     friction: float
     palm_size: tuple[float, float, float] | None = None
+    _made: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def _timestamp(self, t_ns: int) -> fm.Timestamp:
         return fm.Timestamp(sec=t_ns // 1_000_000_000, nsec=t_ns % 1_000_000_000)
@@ -123,9 +125,16 @@ class SceneBuilder:
         regrasp: RegraspState | None = None,
     ) -> fm.SceneUpdate:
         ts = self._timestamp(t_ns)
-        entities = [self.object_entity(t_ns)]
+        # The object never changes and the contacts seldom (the hand moves far more often):
+        # their entities are built once, stamped when they were.
+        if "object" not in self._made:
+            self._made["object"] = self.object_entity(t_ns)
+        entities = [self._made["object"]]
         lifting = regrasp.finger if regrasp is not None and regrasp.phase == "lift" else None
-        if contacts is not None:
+        made = self._made.get("contacts")
+        if contacts is not None and made is not None and made[0] is contacts:
+            entities.extend(made[1])
+        elif contacts is not None:
             spheres, arrows, cones = [], [], []
             for c in contacts.contacts:
                 p, n = np.array(c.position), np.array(c.normal)
@@ -165,6 +174,7 @@ class SceneBuilder:
                     timestamp=ts, frame_id="object", id="friction_cones", cylinders=cones
                 )
             )
+            self._made["contacts"] = (contacts, entities[-2:])
         if fingers is not None:
             lines: list[fm.LinePrimitive] = []
             joints: list[fm.SpherePrimitive] = []
