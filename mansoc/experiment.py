@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import gc
 import json
 import math
 import subprocess
 import time
-from collections.abc import Callable, Coroutine
+from collections.abc import Callable, Coroutine, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -331,10 +333,34 @@ def condition(
         scheduler.grant("conditioning", "conditioning alone")
         out.append(await cond.run())
 
-    sup = asyncio.run(supervise(("conditioning", main()), helpers))
+    with steady_heap():
+        sup = asyncio.run(supervise(("conditioning", main()), helpers))
     if sup.exception is not None:
         raise sup.exception
     return out[0], cond.object.cs
+
+
+_frozen = [0]
+
+
+@contextmanager
+def steady_heap() -> Iterator[None]:
+    """Run a society with the objects alive before it out of the cyclic collector's way.
+
+    Some 150 000 objects (modules — numba's and scipy's most — models, configs) exist before a
+    run; a full collection over them cost ~10 ms and came mid-iteration, every few runs a
+    100 ms stall. They are frozen (``gc.freeze``) for the run and unfrozen after it, so nothing
+    the caller keeps stays exempt; what the run allocates is collected as usual.
+    """
+    if _frozen[0] == 0:
+        gc.freeze()
+    _frozen[0] += 1
+    try:
+        yield
+    finally:
+        _frozen[0] -= 1
+        if _frozen[0] == 0:
+            gc.unfreeze()
 
 
 class SafeHalt(MansocError):
@@ -712,7 +738,8 @@ def run(
             summary["messages_logged"] = recorder.messages + 1
             journal.summary(summary)
 
-        asyncio.run(_society(exp, journal, opts, run_id, hardware, out, finish))
+        with steady_heap():
+            asyncio.run(_society(exp, journal, opts, run_id, hardware, out, finish))
     summary_path = out / "summary.json"
     summary_path.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     fig_path: Path | None = None
