@@ -143,7 +143,7 @@ def _versus(
     )
 
 
-def conditioning_speed(root: Path, repeats: int = 5) -> list[Figure]:
+def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
     out: list[Figure] = []
     for name, paper in PAPER_S.items():
         exp = experiment.load(root / "configs" / f"{name}.yaml", progress=False)

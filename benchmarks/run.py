@@ -36,6 +36,9 @@ from mansoc.config import load_hand_model  # noqa: E402
 from mansoc.domain.workspace_cache import load_or_build  # noqa: E402
 
 
+SETTLE_S = 2.0
+
+
 def workspace() -> list[Figure]:
     finger = load_hand_model(ROOT / "configs" / "hands" / "utah_mit.yaml").finger("index").model
     cold: list[float] = []
@@ -108,8 +111,9 @@ def main() -> None:
     t0 = time.perf_counter()
     figures: list[Figure] = []
     console = Console()
+    # The workspace group goes last and every group starts after a pause: on this VM a few
+    # seconds of full load (the cold builds) slow whatever follows by up to 2x for a while.
     for name, bench in (
-        ("workspace", workspace),
         ("conditioning", lambda: conditioning_speed(ROOT)),
         ("scaling", object_scaling),
         ("runtime", society_overhead),
@@ -118,8 +122,10 @@ def main() -> None:
         ("bus", bus_round_trip),
         ("state stream", state_stream),
         ("logging", lambda: recorder_cost(ROOT)),
+        ("workspace", workspace),
     ):
         with console.status(f"benchmark: {name}"):
+            time.sleep(SETTLE_S)
             figures += bench()
     table = Table(title="mansoc benchmarks (medians)")
     for col in ("group", "measure", "median", "baseline", "ratio", "target", "verdict"):
