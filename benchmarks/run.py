@@ -35,7 +35,6 @@ from benchmarks.runtime import (  # noqa: E402
 from mansoc.config import load_hand_model  # noqa: E402
 from mansoc.domain.workspace_cache import load_or_build  # noqa: E402
 
-
 SETTLE_S = 2.0
 
 
