@@ -324,6 +324,7 @@ def condition(
     For scripts and benchmarks (``on_write`` sees every blackboard write); :func:`run` is the
     same society with its journal, hardware and actuation.
     """
+    kernels.ready()
     scheduler = Scheduler()
     exp = dataclasses.replace(exp, models=exp.models.fresh())  # every run starts cold
     _, cond, helpers = _conditioning_society(exp, scheduler, board_sink=on_write)
@@ -715,6 +716,7 @@ def run(
         "mansoc": {"version": __version__, "run_id": run_id, "hardware": hardware},
     }
     error_initial = exp.contacts.evaluate(exp.task).error
+    kernels.ready()  # process set-up, not the run's time
     t_start = time.perf_counter()
     palm = None
     if exp.hand is not None:

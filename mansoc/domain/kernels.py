@@ -46,6 +46,7 @@ __all__ = [
     "enabled",
     "error_gradient",
     "reach_rows",
+    "ready",
     "using",
     "warm",
 ]
@@ -232,6 +233,18 @@ def error_gradient(
         float(rank_tolerance),
     )
     return np.asarray(out, dtype=float)
+
+
+def ready() -> None:
+    """Load the kernels now (import, disk cache, first dispatch) if they are in use, so that
+    the first planning step does not pay for it (~0.4 s); once per process."""
+    global _ready
+    if not _ready and enabled():
+        warm()
+    _ready = True
+
+
+_ready = False
 
 
 def warm() -> float:
