@@ -9,8 +9,9 @@ contact: does the assigned finger reach it, with which joints, and how well cond
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -132,7 +133,7 @@ class Hand:
 
     model: HandModel
     workspaces: Mapping[str, WorkspaceModel]
-    # Mount arrays by finger-name sequence: the batches ask for the same few again and again.
+    # Arrays by finger-name sequence (see _cached).
     _mount_arrays: dict[tuple[str, ...], tuple[FloatArray, FloatArray]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -298,17 +299,14 @@ class Hand:
     def kinematic_groups(self, names: Sequence[str]) -> list[list[int]]:
         """The positions in ``names`` grouped by the kinematics (workspace model) the fingers
         share: the batches of every vectorised pass over several fingers."""
-        key = tuple(names)
-        known = self._groups.get(key)
-        if known is None:
+
+        def build() -> list[list[int]]:
             groups: dict[str, list[int]] = {}
             for n, name in enumerate(names):
                 groups.setdefault(self.workspaces[name].key, []).append(n)
-            known = list(groups.values())
-            if len(self._groups) > 64:
-                self._groups.clear()
-            self._groups[key] = known
-        return [list(rows) for rows in known]
+            return list(groups.values())
+
+        return [list(rows) for rows in _cached(self._groups, tuple(names), build)]
 
     def finger_bases(
         self, names: Sequence[str], hand_frame: Transform
@@ -328,26 +326,22 @@ class Hand:
 
     def _mounts(self, names: Sequence[str]) -> tuple[FloatArray, FloatArray]:
         """The mounts of ``names`` as rotations ``(n, 3, 3)`` and origins ``(n, 3)``."""
-        key = tuple(names)
-        known = self._mount_arrays.get(key)
-        if known is None:
+
+        def build() -> tuple[FloatArray, FloatArray]:
             specs = [self.model.finger(name) for name in names]
-            known = (
+            return (
                 np.array([spec.mount.rotation for spec in specs]).reshape(-1, 3, 3),
                 np.array([spec.mount.translation for spec in specs]).reshape(-1, 3),
             )
-            if len(self._mount_arrays) > 64:
-                self._mount_arrays.clear()
-            self._mount_arrays[key] = known
-        return known
+
+        return _cached(self._mount_arrays, tuple(names), build)
 
     def slot_arrays(self, names: Sequence[str]) -> kernels.SlotArrays:
         """The mounts and kinematics of ``names``, as the compiled kernels take them."""
-        key = ("slots", *names)
-        known = self._slot_arrays.get(key)
-        if known is None:
+
+        def build() -> kernels.SlotArrays:
             specs = [self.model.finger(name) for name in names]
-            known = kernels.SlotArrays(
+            return kernels.SlotArrays(
                 np.array([spec.mount.rotation for spec in specs]),
                 np.array([spec.model.links for spec in specs]),
                 np.array([spec.model.abduction_offset for spec in specs]),
@@ -356,10 +350,8 @@ class Hand:
                 np.array([spec.model.joint_nominal for spec in specs]),
                 np.array([spec.model.reach for spec in specs]),
             )
-            if len(self._slot_arrays) > 64:
-                self._slot_arrays.clear()
-            self._slot_arrays[key] = known
-        return known
+
+        return _cached(self._slot_arrays, tuple(names), build)
 
     def to_fingers(
         self, names: Sequence[str], hand_frame: Transform, points_o: ArrayLike
@@ -367,6 +359,20 @@ class Hand:
         """Object-frame points ``(n, 3)``, each in its finger's base frame."""
         rot, shift = self.finger_bases(names, hand_frame)
         return _into(rot, shift, np.asarray(points_o, dtype=float))
+
+
+_T = TypeVar("_T")
+
+
+def _cached(cache: dict[tuple[str, ...], _T], key: tuple[str, ...], build: Callable[[], _T]) -> _T:
+    """``cache[key]``, built on first use; a cache past 64 entries starts afresh (the batches
+    ask for a few finger sequences again and again)."""
+    known = cache.get(key)
+    if known is None:
+        if len(cache) >= 64:
+            cache.clear()
+        known = cache[key] = build()
+    return known
 
 
 def _link_samples() -> FloatArray:

@@ -7,10 +7,6 @@ model's stored solution refined by Newton steps), with which joints, and its wei
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
-import numpy as np
-
 from mansoc.society.agent import Agent
 from mansoc.society.agents.context import ConditioningModels, reach_all
 from mansoc.society.blackboard import Blackboard
@@ -44,18 +40,9 @@ class FingerPrerogative(Agent[int, FingersState]):
             return state
         frame = self.models.frame_of(frame_state)
         cs = self.models.contacts_from(contacts)
-        reaches = sorted(reach_all(self.models, frame, cs).items())
-        held = [r for _, r in reaches if r.reachable and r.points is None]
-        points: Iterator[np.ndarray] = iter(
-            self.models.hand.finger_points_many(
-                [r.finger for r in held], frame, np.array([r.joints for r in held])
-            )
-            if held
-            else []
-        )
         fingers = []
-        for i, r in reaches:
-            pts = r.points if r.points is not None else next(points) if r.reachable else None
+        for i, r in sorted(reach_all(self.models, frame, cs).items()):
+            pts = r.points  # the joint points the reach found (None: it does not reach)
             fingers.append(
                 FingerState(
                     name=r.finger,
