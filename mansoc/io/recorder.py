@@ -7,9 +7,10 @@ the ``mcap`` package reads it back (:mod:`mansoc.io.replay`).
 JSON channels carry a JSON Schema (``jsonschema`` encoding, ``$ref``s inlined so any viewer can
 use it) so Foxglove decodes them; the 3-D scene (``/scene``, ``/tf``) is protobuf, built with the
 foxglove-sdk message classes, whose schemas they supply. The experiment YAML goes in as
-metadata. Chunks are small and the file is flushed at least every ``flush_interval`` seconds —
-on writes, and by :meth:`Recorder.flush_periodically` while the run is quiet — so a killed run
-loses at most its last second. ``close`` writes the summary section; a file without it can
+metadata. The file is flushed at least every ``flush_interval`` seconds — on writes, and by
+:meth:`Recorder.flush_periodically` while the run is quiet — and a flush ends the chunk, so a
+chunk holds at most half a second of the run (the size limit, 1 MB as mcap's default, only
+bounds a burst) and a killed run loses at most its last second. ``close`` writes the summary section; a file without it can
 still be read record by record.
 """
 
@@ -75,7 +76,7 @@ class Recorder:
         *,
         metadata: dict[str, dict[str, str]] | None = None,
         flush_interval: float = 0.5,
-        chunk_size: int = 32 * 1024,
+        chunk_size: int = 1024 * 1024,
     ) -> None:
         self.path = path
         # A context of its own: the channels go to this file and to no other sink.
