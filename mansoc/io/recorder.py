@@ -10,8 +10,8 @@ foxglove-sdk message classes, whose schemas they supply. The experiment YAML goe
 metadata. The file is flushed at least every ``flush_interval`` seconds — on writes, and by
 :meth:`Recorder.flush_periodically` while the run is quiet — and a flush ends the chunk, so a
 chunk holds at most half a second of the run (the size limit, 1 MB as mcap's default, only
-bounds a burst) and a killed run loses at most its last second. ``close`` writes the summary section; a file without it can
-still be read record by record.
+bounds a burst) and a killed run loses at most its last second. ``close`` writes the summary
+section; a file without it can still be read record by record.
 """
 
 from __future__ import annotations
