@@ -153,7 +153,9 @@ def recorder_cost(root: Path, messages: int = 20000, repeats: int = 21) -> list[
                 exp, Path(tmp) / f"on{k}", experiment.RunOptions(hardware="none", figure=False)
             )
             on.append(float(r.summary["conditioning_s"]))
-    slower = statistics.median(on) / statistics.median(off) - 1
+    # The median of the pairs' ratios: each pair ran back to back, so the machine's drift
+    # (±30 % over seconds here) cancels within it.
+    slower = statistics.median(a / b for a, b in zip(on, off, strict=True)) - 1
     return [
         Figure("logging", "recorder, sustained JSON messages into MCAP", f"{rate:.0f} messages/s"),
         Figure(
@@ -161,7 +163,7 @@ def recorder_cost(root: Path, messages: int = 20000, repeats: int = 21) -> list[
             "fig10 conditioning with the journal (MCAP + scene) on",
             ms(on),
             f"nothing recorded {ms(off)}",
-            f"{100 * slower:+.0f}%",
+            f"{100 * slower:+.0f}% (median of {repeats} paired ratios)",
             "<= +15%",
             slower <= 0.15,
         ),
