@@ -46,28 +46,55 @@ def _jjt(jac, a):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _spd_solve(a, e, y):  # type: ignore[no-untyped-def]
-    """``y = a⁻¹ e`` for a symmetric positive definite 3 × 3 ``a`` (Cholesky; LU if a pivot
-    fails, as ``np.linalg.solve`` would do)."""
+def _det3(a):  # type: ignore[no-untyped-def]
+    return (
+        a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
+        - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
+        + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0])
+    )
+
+
+@_jit
+def _cholesky(a, low):  # type: ignore[no-untyped-def]
+    """The lower Cholesky factor of a symmetric 3 × 3 ``a`` into ``low``; False if a pivot is
+    not positive (``a`` not positive definite to round-off)."""
     d0 = a[0, 0]
-    if d0 > 0:
-        l00 = math.sqrt(d0)
-        l10, l20 = a[1, 0] / l00, a[2, 0] / l00
-        d1 = a[1, 1] - l10 * l10
-        if d1 > 0:
-            l11 = math.sqrt(d1)
-            l21 = (a[2, 1] - l20 * l10) / l11
-            d2 = a[2, 2] - l20 * l20 - l21 * l21
-            if d2 > 0:
-                l22 = math.sqrt(d2)
-                z0 = e[0] / l00
-                z1 = (e[1] - l10 * z0) / l11
-                z2 = (e[2] - l20 * z0 - l21 * z1) / l22
-                y[2] = z2 / l22
-                y[1] = (z1 - l21 * y[2]) / l11
-                y[0] = (z0 - l10 * y[1] - l20 * y[2]) / l00
-                return
-    y[:] = np.linalg.solve(a, e)
+    if not d0 > 0:
+        return False
+    low[0, 0] = math.sqrt(d0)
+    low[1, 0] = a[1, 0] / low[0, 0]
+    low[2, 0] = a[2, 0] / low[0, 0]
+    d1 = a[1, 1] - low[1, 0] * low[1, 0]
+    if not d1 > 0:
+        return False
+    low[1, 1] = math.sqrt(d1)
+    low[2, 1] = (a[2, 1] - low[2, 0] * low[1, 0]) / low[1, 1]
+    d2 = a[2, 2] - low[2, 0] * low[2, 0] - low[2, 1] * low[2, 1]
+    if not d2 > 0:
+        return False
+    low[2, 2] = math.sqrt(d2)
+    return True
+
+
+@_jit
+def _forward(low, g, z):  # type: ignore[no-untyped-def]
+    """``z = L⁻¹ g`` for a lower-triangular 3 × 3 ``L``."""
+    z[0] = g[0] / low[0, 0]
+    z[1] = (g[1] - low[1, 0] * z[0]) / low[1, 1]
+    z[2] = (g[2] - low[2, 0] * z[0] - low[2, 1] * z[1]) / low[2, 2]
+
+
+@_jit
+def _spd_solve(a, e, y, low, z):  # type: ignore[no-untyped-def]
+    """``y = a⁻¹ e`` for a symmetric positive definite 3 × 3 ``a`` (Cholesky; LU if a pivot
+    fails, as ``np.linalg.solve`` would do); ``low`` (3, 3) and ``z`` (3,) are scratch."""
+    if not _cholesky(a, low):
+        y[:] = np.linalg.solve(a, e)
+        return
+    _forward(low, e, z)
+    y[2] = z[2] / low[2, 2]
+    y[1] = (z[1] - low[2, 1] * y[2]) / low[1, 1]
+    y[0] = (z[0] - low[1, 0] * y[1] - low[2, 0] * y[2]) / low[0, 0]
 
 
 @_jit
@@ -114,6 +141,8 @@ def reach_rows(  # type: ignore[no-untyped-def]
     a = np.empty((3, 3))
     e = np.empty(3)
     y = np.empty(3)
+    z = np.empty(3)
+    low = np.zeros((3, 3))
     local = np.empty((5, 3))
     sh0, sh1, sh2 = grid_index.shape
     inner = tol * 0.1
@@ -161,7 +190,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
             _jjt(jac, a)
             for i in range(3):
                 a[i, i] += 1e-10
-            _spd_solve(a, e, y)
+            _spd_solve(a, e, y, low, z)
             for q in range(4):
                 step = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
                 th[q] = min(max(th[q] + step, jmin[q]), jmax[q])
@@ -171,11 +200,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
         res = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         residual[k] = res
         _jjt(jac, a)
-        det = (
-            a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
-            - a[0, 1] * (a[1, 0] * a[2, 2] - a[1, 2] * a[2, 0])
-            + a[0, 2] * (a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0])
-        )
+        det = _det3(a)
         w = _weight(th, jmin, jmax, jnom)
         value = w * w * w * math.sqrt(max(det, 0.0))
         if not (res <= tol and value > 0):
@@ -268,27 +293,17 @@ def _radii(jj, rot, unit, radius):  # type: ignore[no-untyped-def]
     ``A = R (J Jᵀ) Rᵀ``: by Cholesky of ``J Jᵀ`` when its smallest eigenvalue is surely above
     the 1e-16 floor (λ_min ≥ 4 det / tr²), else from the floored eigen-decomposition."""
     tr = jj[0, 0] + jj[1, 1] + jj[2, 2]
-    det = (
-        jj[0, 0] * (jj[1, 1] * jj[2, 2] - jj[1, 2] * jj[2, 1])
-        - jj[0, 1] * (jj[1, 0] * jj[2, 2] - jj[1, 2] * jj[2, 0])
-        + jj[0, 2] * (jj[1, 0] * jj[2, 1] - jj[1, 1] * jj[2, 0])
-    )
-    if tr > 0 and 4.0 * det / (tr * tr) > 1e-12:
-        l00 = math.sqrt(jj[0, 0])
-        l10 = jj[1, 0] / l00
-        l20 = jj[2, 0] / l00
-        l11 = math.sqrt(jj[1, 1] - l10 * l10)
-        l21 = (jj[2, 1] - l20 * l10) / l11
-        l22 = math.sqrt(jj[2, 2] - l20 * l20 - l21 * l21)
+    low = np.zeros((3, 3))
+    if tr > 0 and 4.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):
+        g = np.empty(3)
+        z = np.empty(3)
         for col in range(unit.shape[0]):
             # g = Rᵀ f̂ in the finger's frame; f̂ᵀ A⁻¹ f̂ = |L⁻¹ g|².
-            g0 = rot[0, 0] * unit[col, 0] + rot[1, 0] * unit[col, 1] + rot[2, 0] * unit[col, 2]
-            g1 = rot[0, 1] * unit[col, 0] + rot[1, 1] * unit[col, 1] + rot[2, 1] * unit[col, 2]
-            g2 = rot[0, 2] * unit[col, 0] + rot[1, 2] * unit[col, 1] + rot[2, 2] * unit[col, 2]
-            z0 = g0 / l00
-            z1 = (g1 - l10 * z0) / l11
-            z2 = (g2 - l20 * z0 - l21 * z1) / l22
-            radius[col] = 1.0 / math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+            f = unit[col]
+            for i in range(3):
+                g[i] = rot[0, i] * f[0] + rot[1, i] * f[1] + rot[2, i] * f[2]
+            _forward(low, g, z)
+            radius[col] = 1.0 / math.sqrt(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
         return
     lam, vec = np.linalg.eigh(rot @ jj @ rot.T)
     for col in range(unit.shape[0]):

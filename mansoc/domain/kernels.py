@@ -56,6 +56,7 @@ FloatArray = NDArray[np.float64]
 _ENV = "MANSOC_KERNELS"
 _module: ModuleType | None = None
 _choice: bool | None = None  # None: decide from the environment on first use
+_ready = False  # the kernels have been loaded (ready())
 
 
 def enabled() -> bool:
@@ -121,23 +122,12 @@ class SlotArrays:
             object.__setattr__(self, name, _arg(getattr(self, name)))
 
 
-def _arg(a: Any) -> FloatArray:
-    # One array type per argument (C order, float64, writable), so that the kernels compiled
+def _arg(a: Any, dtype: type[np.generic] = np.float64) -> Any:
+    # One array type per argument (C order, ``dtype``, writable), so that the kernels compiled
     # ahead of time are the ones called; a read-only input is copied (they are small).
-    if (
-        type(a) is np.ndarray
-        and a.dtype == np.float64
-        and a.flags.c_contiguous
-        and a.flags.writeable
-    ):
+    if type(a) is np.ndarray and a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable:
         return a
-    return np.require(a, float, ["C", "W"])
-
-
-def _index(a: Any) -> NDArray[np.intp]:
-    if type(a) is np.ndarray and a.dtype == np.intp and a.flags.c_contiguous and a.flags.writeable:
-        return a
-    return np.require(a, np.intp, ["C", "W"])
+    return np.require(a, dtype, ["C", "W"])
 
 
 def reach_rows(
@@ -205,7 +195,7 @@ def compliance_errors(
         slots.joint_max,
         slots.joint_nominal,
         slots.reach,
-        _index(contact),
+        _arg(contact, np.intp),
         _arg(unit_forces),
         _arg(wrenches),
         _arg(requirements),
@@ -228,7 +218,7 @@ def error_gradient(
         _arg(wrenches),
         _arg(du),
         _arg(dv),
-        _index(free),
+        _arg(free, np.intp),
         _arg(requirements),
         float(rank_tolerance),
     )
@@ -242,9 +232,6 @@ def ready() -> None:
     if not _ready and enabled():
         warm()
     _ready = True
-
-
-_ready = False
 
 
 def warm() -> float:

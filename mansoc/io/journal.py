@@ -249,7 +249,7 @@ class Journal:
         if key == "regrasp":  # every phase of a replacement gets its own scene
             self._draw_pending = False
             self.draw()
-        elif key in _DRAWN and not self._draw_pending:
+        elif key in _DRAWN:
             self._draw_soon()
 
     def _draw_soon(self) -> None:

@@ -155,12 +155,8 @@ class Recorder:
         """One foxglove-sdk message (protobuf) on ``topic``."""
         channel = self._channels.get(topic)
         if channel is None:
-            s = type(message).get_schema()
-            channel = self._channel(
-                topic,
-                s.encoding,
-                foxglove.Schema(name=s.name, encoding=s.encoding, data=bytes(s.data)),
-            )
+            schema = type(message).get_schema()  # a foxglove.Schema already
+            channel = self._channel(topic, schema.encoding, schema)
         self._add(channel, message.encode(), t_ns)
 
     def flush(self) -> None:
