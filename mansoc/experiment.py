@@ -421,6 +421,7 @@ async def _society(
 
         async def main() -> None:
             outcome = await cond.run()
+            journal.flush()  # its record complete: the journal's cost is part of its time
             state.conditioning_s = time.perf_counter() - t0  # the Conditioning agent alone
             await execute(outcome)
             if actuation is not None and state.aborted is None:

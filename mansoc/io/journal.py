@@ -184,6 +184,14 @@ HW_SCHEMAS: dict[str, dict[str, Any]] = {
 Subscriber = Callable[[str, dict[str, Any]], None]
 
 
+# Blackboard writes are encoded and written in batches: one after another, the encoder and the
+# writer stay in the cache, where interleaved with the planner each write cost twice as much.
+# A batch is written before any other message (the file keeps the order of events), at every
+# flush (a killed run loses no more than before), and when it holds BATCH writes or spans
+# BATCH_AGE seconds (a 1 kHz loop's stall stays a fraction of a cycle).
+BATCH = 16
+BATCH_AGE = 0.05  # s
+
 SCENE_PERIOD = 0.05  # s: the 3-D scene is a view, redrawn at up to 20 Hz (every state is in /bb)
 # s: an agent's status that only counts another step goes out at most at 20 Hz, with the latest
 # count; any other change (state, attention, error) goes out at once.
@@ -193,6 +201,14 @@ AGENT_PERIOD = 0.05
 def _beyond_steps(status: AgentStatus) -> tuple[Any, ...]:
     """What a status says besides its step count."""
     return (status.state, status.has_attention, status.last_error)
+
+
+def _loop_running() -> bool:
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return False
+    return True
 
 
 class Journal:
@@ -209,6 +225,8 @@ class Journal:
         self._agents_pending: dict[str, AgentStatus] = {}
         self._last_draw = -math.inf
         self._bb_channels: dict[str, tuple[str, str, dict[str, Any]]] = {}
+        self._batch: list[Entry] = []
+        recorder.before_flush(self.drain)
         for key in KEYS:  # the schemas' encodings, before the run (pydantic takes ~0.5 ms each)
             recorder.prepare_schema(f"mansoc.bb.{key}", _entry_schema(key))
 
@@ -223,34 +241,54 @@ class Journal:
         return time.monotonic() - self.t0
 
     def blackboard(self, entry: Entry) -> None:
+        """Record a blackboard write: into the batch (written at the latest by the next
+        message of another kind, the next flush, ``BATCH`` writes or ``BATCH_AGE`` seconds),
+        or at once when no event loop runs."""
         key = entry.key
-        channel = self._bb_channels.get(key)
-        if channel is None:
-            channel = (f"/bb/{key}", f"mansoc.bb.{key}", _entry_schema(key))
-            self._bb_channels[key] = channel
-        topic, name, schema = channel
-        value = entry.value
-        serializer = getattr(type(value), "__pydantic_serializer__", None)
-        if serializer is not None:
-            # pydantic's own encoder, straight to bytes: several times faster than model_dump +
-            # json.dumps, which was most of the journal's cost in the control loop (states are
-            # finite by model). The envelope by hand: float repr is what json.dumps writes.
-            head = (
-                f'{{"t":{entry.t_monotonic - self.t0!r},"writer":{_quoted(entry.writer)},'
-                f'"version":{int(entry.version)},"value":'
-            )
-            data = head.encode() + serializer.to_json(value) + b"}"
-            self.recorder.write_json_bytes(topic, name, schema, data, int(entry.t_wall * 1e9))
-        else:
-            self.recorder.write_json(topic, name, schema, entry_payload(entry, self.t0))
-        self._latest[key] = value
+        batch = self._batch
+        batch.append(entry)
+        if (
+            len(batch) >= BATCH
+            or entry.t_monotonic - batch[0].t_monotonic >= BATCH_AGE
+            or not _loop_running()
+        ):
+            self.drain()
+        self._latest[key] = entry.value
         if self._subscribers:
-            self._tell(topic, entry_payload(entry, self.t0))
+            self._tell(f"/bb/{key}", entry_payload(entry, self.t0))
         if key == "regrasp":  # every phase of a replacement gets its own scene
             self._draw_pending = False
             self.draw()
         elif key in _DRAWN:
             self._draw_soon()
+
+    def drain(self) -> None:
+        """Write the batched blackboard writes (in the order they were made)."""
+        if not self._batch:
+            return
+        batch, self._batch = self._batch, []  # a flush while writing finds nothing left
+        channels, t0, write = self._bb_channels, self.t0, self.recorder.write_json_bytes
+        for entry in batch:
+            key = entry.key
+            channel = channels.get(key)
+            if channel is None:
+                channel = (f"/bb/{key}", f"mansoc.bb.{key}", _entry_schema(key))
+                channels[key] = channel
+            topic, name, schema = channel
+            value = entry.value
+            serializer = getattr(type(value), "__pydantic_serializer__", None)
+            if serializer is None:
+                self.recorder.write_json(topic, name, schema, entry_payload(entry, t0))
+                continue
+            # pydantic's own encoder, straight to bytes: several times faster than model_dump
+            # + json.dumps (states are finite by model). The envelope by hand: float repr is
+            # what json.dumps writes.
+            head = (
+                f'{{"t":{entry.t_monotonic - t0!r},"writer":{_quoted(entry.writer)},'
+                f'"version":{int(entry.version)},"value":'
+            )
+            data = head.encode() + serializer.to_json(value) + b"}"
+            write(topic, name, schema, data, int(entry.t_wall * 1e9))
 
     def _draw_soon(self) -> None:
         """Redraw at most every ``SCENE_PERIOD`` seconds, always with the latest state."""
@@ -275,6 +313,7 @@ class Journal:
             self.draw()
 
     def draw(self) -> None:
+        self.drain()
         self._last_draw = time.monotonic()
         t_ns = time.time_ns()
         contacts: ContactsState | None = self._latest.get("contacts")
@@ -318,8 +357,10 @@ class Journal:
         for name in list(self._agents_pending):
             self._flush_agent(name)
         self.flush_scene()
+        self.drain()
 
     def _write_agent(self, status: AgentStatus) -> None:
+        self.drain()
         self._agents_pending.pop(status.name, None)
         self._agents[status.name] = (_beyond_steps(status), time.monotonic())
         payload = {"t": self.now(), **status.to_json()}
@@ -329,11 +370,13 @@ class Journal:
         self._tell(f"/agent/{status.name}", payload)
 
     def attention(self, switch: AttentionSwitch) -> None:
+        self.drain()
         payload = switch.to_json()
         self.recorder.write_json("/attention", "mansoc.AttentionSwitch", ATTENTION_SCHEMA, payload)
         self._tell("/attention", payload)
 
     def log(self, level: Level, source: str, message: str, traceback: str | None = None) -> None:
+        self.drain()
         payload = {
             "t": self.now(),
             "level": level,
@@ -346,10 +389,12 @@ class Journal:
 
     def hardware(self, device: str, kind: str, payload: dict[str, Any]) -> None:
         """A proxy command, reply or state sample on ``/hw/<device>/<kind>``."""
+        self.drain()
         topic = f"/hw/{device}/{kind}"
         self.recorder.write_json(topic, HW_SCHEMAS[kind]["title"], HW_SCHEMAS[kind], payload)
         self._tell(topic, payload)
 
     def summary(self, summary: dict[str, Any]) -> None:
+        self.drain()
         self.recorder.write_json("/summary", "mansoc.Summary", SUMMARY_SCHEMA, summary)
         self._tell("/summary", summary)

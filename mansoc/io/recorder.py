@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -96,7 +97,13 @@ class Recorder:
         self.flush_interval = flush_interval
         self._last_flush = time.monotonic()
         self._closed = False
+        self._before_flush: list[Callable[[], None]] = []
         self._writer.flush()
+
+    def before_flush(self, fn: Callable[[], None]) -> None:
+        """Call ``fn`` before every flush and before closing (a writer that holds messages
+        back, the journal's batch, hands them over there)."""
+        self._before_flush.append(fn)
 
     def prepare_schema(self, name: str, schema: dict[str, Any]) -> None:
         """Encode a JSON schema ahead of its first message (kept for the process)."""
@@ -162,6 +169,8 @@ class Recorder:
     def flush(self) -> None:
         if self._closed:
             return
+        for fn in self._before_flush:
+            fn()
         self._writer.flush()
         self._last_flush = time.monotonic()
 
@@ -175,6 +184,8 @@ class Recorder:
     def close(self) -> None:
         if self._closed:
             return
+        for fn in self._before_flush:
+            fn()
         for channel in self._channels.values():
             channel.close()
         self._writer.close()

@@ -12,6 +12,7 @@ naming it and the contacts that hold the object meanwhile (``regrasp``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,19 +37,23 @@ _ARROW_LENGTH = 0.03
 _FORCE_SCALE = 0.01  # m of arrow per newton of grip force
 
 
-def _v(p: ArrayLike) -> fm.Vector3:
-    x, y, z = (float(c) for c in np.asarray(p, dtype=float))
-    return fm.Vector3(x=x, y=y, z=z)
+Vec = Sequence[float] | np.ndarray
 
 
-def _pt(p: ArrayLike) -> fm.Point3:
-    x, y, z = (float(c) for c in np.asarray(p, dtype=float))
-    return fm.Point3(x=x, y=y, z=z)
+# Unpacked, not through numpy: a scene is some hundred vectors, most of them lists already.
+def _v(p: Vec) -> fm.Vector3:
+    x, y, z = p
+    return fm.Vector3(x=float(x), y=float(y), z=float(z))
 
 
-def _q(xyzw: ArrayLike) -> fm.Quaternion:
-    x, y, z, w = (float(c) for c in np.asarray(xyzw, dtype=float))
-    return fm.Quaternion(x=x, y=y, z=z, w=w)
+def _pt(p: Vec) -> fm.Point3:
+    x, y, z = p
+    return fm.Point3(x=float(x), y=float(y), z=float(z))
+
+
+def _q(xyzw: Vec) -> fm.Quaternion:
+    x, y, z, w = xyzw
+    return fm.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
 
 
 def _align(axis: ArrayLike, direction: ArrayLike) -> fm.Quaternion:
@@ -75,7 +80,7 @@ def align_quaternion(axis: ArrayLike, direction: ArrayLike) -> np.ndarray:
     return np.asarray(q / math.sqrt(float(q @ q)), dtype=float)
 
 
-def _pose(position: ArrayLike, orientation: fm.Quaternion | None = None) -> fm.Pose:
+def _pose(position: Vec, orientation: fm.Quaternion | None = None) -> fm.Pose:
     return fm.Pose(position=_v(position), orientation=orientation or fm.Quaternion(w=1.0))
 
 

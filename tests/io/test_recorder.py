@@ -1,4 +1,5 @@
-"""The journal's fast path: blackboard entries encoded by pydantic read back as the payloads."""
+"""The journal: blackboard entries encoded by pydantic read back as their payloads, batched
+without losing their order, and coalesced agent statuses."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 from pydantic import ValidationError
 
 from mansoc.domain.objects import Cylinder
-from mansoc.io.journal import AGENT_PERIOD, Journal, entry_payload
+from mansoc.io.journal import AGENT_PERIOD, BATCH, BATCH_AGE, Journal, entry_payload
 from mansoc.io.recorder import Recorder
 from mansoc.io.replay import read_run
 from mansoc.io.scene import SceneBuilder
@@ -104,3 +105,60 @@ async def test_a_coalesced_status_goes_out_by_itself_after_the_period(tmp_path: 
             journal.agent(AgentStatus("finger", "idle", False, k, 0, (), None))
         await asyncio.sleep(3 * AGENT_PERIOD)
     assert [m.data["steps"] for m in read_run(path).topic("/agent/finger")] == [1, 3]
+
+
+def _score(k: int) -> HandScoreState:
+    return HandScoreState(
+        iteration=k,
+        phase="comply",
+        score=-1.0 / (k + 1),
+        translation_step=0.002,
+        rotation_step=0.01,
+        stalled=False,
+    )
+
+
+async def test_blackboard_writes_are_batched_in_order(tmp_path: Path) -> None:
+    """With a loop running, writes wait in the batch until a message of another kind, a full
+    batch, a flush or the close; the file holds them all, in the order they were made."""
+    path = tmp_path / "batch.mcap"
+    n = 5 + BATCH + 2
+    with Recorder(path) as rec:
+        journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
+        base = rec.messages
+        for k in range(5):
+            journal.blackboard(_entry("hand_score", _score(k), k + 1))
+        assert rec.messages == base  # held
+        journal.log("info", "test", "between")
+        assert rec.messages == base + 6  # the batch went out first
+        for k in range(5, 5 + BATCH):
+            journal.blackboard(_entry("hand_score", _score(k), k + 1))
+        assert rec.messages == base + 6 + BATCH  # a full batch goes out by itself
+        journal.blackboard(_entry("hand_score", _score(n - 2), n - 1))
+        rec.flush()
+        assert rec.messages == base + 7 + BATCH  # a flush takes the batch with it
+        journal.blackboard(_entry("hand_score", _score(n - 1), n))  # left for the close
+    topics = [m.topic for m in read_run(path).messages if m.topic in ("/bb/hand_score", "/log")]
+    assert topics == ["/bb/hand_score"] * 5 + ["/log"] + ["/bb/hand_score"] * (BATCH + 2)
+    versions = [m.data["version"] for m in read_run(path).topic("/bb/hand_score")]
+    assert versions == list(range(1, n + 1))
+
+
+async def test_a_batch_spanning_its_age_goes_out(tmp_path: Path) -> None:
+    path = tmp_path / "age.mcap"
+    with Recorder(path) as rec:
+        journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
+        base = rec.messages
+        old = Entry("hand_score", _score(0), 1, "hand", time.monotonic() - 2 * BATCH_AGE, 0.0)
+        journal.blackboard(old)
+        assert rec.messages == base
+        journal.blackboard(_entry("hand_score", _score(1), 2))
+        assert rec.messages == base + 2
+
+
+def test_without_a_loop_a_write_goes_out_at_once(tmp_path: Path) -> None:
+    with Recorder(tmp_path / "now.mcap") as rec:
+        journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
+        base = rec.messages
+        journal.blackboard(_entry("hand_score", _score(0), 1))
+        assert rec.messages == base + 1
