@@ -5,6 +5,14 @@
 contact with friction ``F1 ± μ t1`` and ``F1 ± μ t2`` — with the same torque scale as the task
 error. It is 0 when the edges do not span the 6-D wrench space or the origin is not strictly
 inside their hull.
+
+Qhull is asked first without pre-merging (``Q0``): in 6-D its default exact pre-merges (``Qx``)
+take about three times as long, and a planning run computes epsilon at every contact step. That
+hull is kept only when it proves itself — every facet has its neighbours (the triangulated
+surface is closed) and no point lies outside any facet's hyperplane — which makes every facet a
+supporting hyperplane of the true hull and the closed surface all of its boundary, so the
+smallest facet distance is epsilon. Otherwise (a precision error, a point outside) Qhull runs
+again with its defaults.
 """
 
 from __future__ import annotations
@@ -13,22 +21,46 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import ConvexHull, QhullError
 
-__all__ = ["ferrari_canny_epsilon"]
+from mansoc.domain.geometry import FloatArray
+
+__all__ = ["ferrari_canny_epsilon", "hull_facets"]
 
 _INTERIOR_TOLERANCE = 1e-12
+_OUTSIDE_TOLERANCE = 1e-10  # relative to the largest coordinate: Qhull's round-off is ~1e-15
+
+
+def hull_facets(points: FloatArray, *, merge: bool = False) -> FloatArray | None:
+    """Qhull's facet equations ``[unit normal, offset]`` (``normal·x + offset <= 0`` inside) of
+    the hull of ``points`` (N, d); without pre-merging when that hull holds (module docstring)
+    unless ``merge``; None when Qhull cannot build a hull."""
+    if not merge:
+        try:
+            hull = ConvexHull(points, qhull_options="Q0")
+        except QhullError:
+            pass
+        else:
+            eq = hull.equations
+            scale = max(1.0, float(np.abs(points).max()))
+            outside = float((points @ eq[:, :-1].T + eq[:, -1]).max())
+            if (hull.neighbors >= 0).all() and outside <= _OUTSIDE_TOLERANCE * scale:
+                return np.asarray(eq, dtype=float)
+    try:
+        return np.asarray(ConvexHull(points).equations, dtype=float)
+    except QhullError:
+        return None
 
 
 def ferrari_canny_epsilon(edge_wrenches: ArrayLike) -> float:
     """Epsilon of edge wrenches given as ``(k, 6, m)`` per contact or ``(6, N)`` columns."""
     w = np.asarray(edge_wrenches, dtype=float)
+    if w.ndim == 3 and w.shape[0] < 3:
+        # Two point contacts never resist a moment about the line through them: rank <= 5.
+        return 0.0
     points = np.moveaxis(w, -2, -1).reshape(-1, 6) if w.ndim == 3 else w.T
     if points.shape[0] < 7 or np.linalg.matrix_rank(points, tol=1e-9) < 6:
         return 0.0
-    try:
-        hull = ConvexHull(points)
-    except QhullError:
+    facets = hull_facets(np.ascontiguousarray(points))
+    if facets is None:
         return 0.0
-    # Facet equations are [normal, offset] with unit normals and normal·x + offset <= 0 inside.
-    distances = -hull.equations[:, -1]
-    radius = float(distances.min())
+    radius = float((-facets[:, -1]).min())
     return radius if radius > _INTERIOR_TOLERANCE else 0.0

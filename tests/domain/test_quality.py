@@ -4,10 +4,12 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from scipy.spatial import ConvexHull
 
+from mansoc.domain import quality
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
-from mansoc.domain.quality import ferrari_canny_epsilon
+from mansoc.domain.quality import ferrari_canny_epsilon, hull_facets
 
 R = 0.0508
 
@@ -49,3 +51,69 @@ def test_invariant_under_rotation_about_the_axis(shift: float) -> None:
 
 def test_accepts_column_matrix_and_too_few_points() -> None:
     assert ferrari_canny_epsilon(np.eye(6)) == 0.0
+
+
+def _edge_points(u: np.ndarray, v: np.ndarray, mu: float, sphere: bool) -> np.ndarray:
+    obj = GraspObject.with_friction(Sphere(R) if sphere else Cylinder(R), mu)
+    cs = obj.contacts(u, v)
+    w = cs.wrenches[:, :, list(obj.contact_model.edge_columns)]
+    return np.ascontiguousarray(np.moveaxis(w, -2, -1).reshape(-1, 6))
+
+
+@given(
+    st.integers(3, 8).flatmap(
+        lambda n: st.tuples(
+            st.lists(st.floats(-np.pi, np.pi), min_size=n, max_size=n),
+            st.lists(st.floats(-1.0, 1.0), min_size=n, max_size=n),
+        )
+    ),
+    st.sampled_from([0.3, 0.5, 0.8]),
+    st.booleans(),
+)
+def test_the_unmerged_hull_gives_qhulls_default_epsilon(
+    uv: tuple[list[float], list[float]], mu: float, sphere: bool
+) -> None:
+    u, v = np.array(uv[0]), np.array(uv[1]) * (0.8 if sphere else 0.02)
+    points = _edge_points(u, v, mu, sphere)
+    fast, merged = hull_facets(points), hull_facets(points, merge=True)
+    if merged is None:
+        assert fast is None
+        return
+    assert fast is not None
+    assert float((-fast[:, -1]).min()) == pytest.approx(float((-merged[:, -1]).min()), abs=1e-12)
+
+
+def test_a_hull_that_leaves_a_point_outside_is_not_kept(monkeypatch: pytest.MonkeyPatch) -> None:
+    points = _edge_points(np.radians([0, 120, 240]), np.zeros(3), 0.5, True)
+    real = ConvexHull
+
+    class Bad:
+        def __init__(self, pts: np.ndarray) -> None:
+            hull = real(pts)
+            self.neighbors = hull.neighbors
+            self.equations = hull.equations.copy()
+            self.equations[0, -1] += 0.5  # pulls a facet inwards, past its own vertices
+
+    def spy(pts: np.ndarray, qhull_options: str | None = None) -> object:
+        return Bad(pts) if qhull_options == "Q0" else real(pts)
+
+    monkeypatch.setattr(quality, "ConvexHull", spy)
+    facets = hull_facets(points)
+    assert facets is not None
+    np.testing.assert_array_equal(facets, real(points).equations)
+    assert ferrari_canny_epsilon(points.T) == pytest.approx(0.2579, abs=5e-5)
+
+
+@given(
+    st.lists(st.floats(-np.pi, np.pi), min_size=2, max_size=2),
+    st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2),
+    st.booleans(),
+)
+def test_two_contacts_never_span_the_wrench_space(
+    u: list[float], v: list[float], sphere: bool
+) -> None:
+    """The shortcut's reason: no pair of point contacts resists a moment about its own line."""
+    points = _edge_points(np.array(u), np.array(v) * (0.8 if sphere else 0.02), 0.8, sphere)
+    assert np.linalg.matrix_rank(points, tol=1e-9) <= 5
+    obj = GraspObject.with_friction(Sphere(R) if sphere else Cylinder(R), 0.8)
+    assert obj.contacts(np.array(u), np.array(v) * (0.8 if sphere else 0.02)).epsilon == 0.0
