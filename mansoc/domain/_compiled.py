@@ -539,3 +539,97 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                     total += dres * resid[t, i]
             grad[c, q] = 2.0 * total
     return grad
+
+
+@_jit
+def _index(th, links, a0, jmin, jmax, jnom, tip, jac, a):  # type: ignore[no-untyped-def]
+    """``W³ √det(J Jᵀ)`` at ``th`` (``tip``, ``jac``, ``a`` are scratch)."""
+    _tip_jac(th, links, a0, tip, jac)
+    _jjt(jac, a)
+    w = _weight(th, jmin, jmax, jnom)
+    return w * w * w * math.sqrt(max(_det3(a), 0.0))
+
+
+@_jit
+def follow_contacts(  # type: ignore[no-untyped-def]
+    thetas, goals, links, a0, jmin, jmax, jnom, null_gain, h, flat, steps, tol
+):
+    """``displacement.follow_contacts`` row by row: damped least-squares rates toward the goal
+    (λ = 1e-10) plus, with ``null_gain``, the null-space climb along the central-difference
+    gradient (step ``h``; none when its norm is at most ``flat``) of ``W³ √det(J Jᵀ)``,
+    clipped to the joint ranges; then Newton steps onto the goal until within ``tol``
+    (``FingerModel.refine_many``). Joints ``(N, 4)`` and residuals ``(N,)``."""
+    n = thetas.shape[0]
+    out = np.empty((n, 4))
+    residual = np.empty(n)
+    tip = np.empty(3)
+    jac = np.empty((3, 4))
+    a = np.empty((3, 3))
+    e = np.empty(3)
+    y = np.empty(3)
+    z = np.empty(3)
+    low = np.zeros((3, 3))
+    rates = np.empty(4)
+    grad = np.empty(4)
+    shifted = np.empty(4)
+    s_tip = np.empty(3)
+    s_jac = np.empty((3, 4))
+    s_a = np.empty((3, 3))
+    for k in range(n):
+        th = out[k]
+        for q in range(4):
+            th[q] = thetas[k, q]
+        _tip_jac(th, links, a0, tip, jac)
+        for i in range(3):
+            e[i] = goals[k, i] - tip[i]
+        _jjt(jac, a)
+        for i in range(3):
+            a[i, i] += 1e-10
+        _spd_solve(a, e, y, low, z)
+        for q in range(4):
+            rates[q] = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
+        if null_gain != 0.0:
+            norm = 0.0
+            for q in range(4):
+                for r in range(4):
+                    shifted[r] = th[r]
+                shifted[q] = th[q] + h
+                plus = _index(shifted, links, a0, jmin, jmax, jnom, s_tip, s_jac, s_a)
+                shifted[q] = th[q] - h
+                minus = _index(shifted, links, a0, jmin, jmax, jnom, s_tip, s_jac, s_a)
+                grad[q] = (plus - minus) / (2 * h)
+                norm += grad[q] * grad[q]
+            norm = math.sqrt(norm)
+            if norm > flat:
+                for q in range(4):
+                    grad[q] = null_gain * grad[q] / norm
+                for i in range(3):  # J climb
+                    e[i] = (
+                        jac[i, 0] * grad[0]
+                        + jac[i, 1] * grad[1]
+                        + jac[i, 2] * grad[2]
+                        + jac[i, 3] * grad[3]
+                    )
+                _spd_solve(a, e, y, low, z)  # (I − J⁺J) climb = climb − J⁺ (J climb)
+                for q in range(4):
+                    rates[q] += grad[q] - (jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2])
+        for q in range(4):
+            th[q] = min(max(th[q] + rates[q], jmin[q]), jmax[q])
+        _tip_jac(th, links, a0, tip, jac)
+        for i in range(3):
+            e[i] = goals[k, i] - tip[i]
+        for _ in range(steps):
+            if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < tol:
+                break
+            _jjt(jac, a)
+            for i in range(3):
+                a[i, i] += 1e-10
+            _spd_solve(a, e, y, low, z)
+            for q in range(4):
+                step = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
+                th[q] = min(max(th[q] + step, jmin[q]), jmax[q])
+            _tip_jac(th, links, a0, tip, jac)
+            for i in range(3):
+                e[i] = goals[k, i] - tip[i]
+        residual[k] = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    return out, residual

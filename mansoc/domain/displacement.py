@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain import kernels
 from mansoc.domain.finger import FingerModel, IKResult
 
 __all__ = ["finger_rates", "follow_contact", "follow_contacts", "index_gradient"]
@@ -21,9 +22,15 @@ __all__ = ["finger_rates", "follow_contact", "follow_contacts", "index_gradient"
 FloatArray = NDArray[np.float64]
 
 _DAMPING = 1e-10 * np.eye(3)
+_GRADIENT_STEP = 1e-6  # rad, the index gradient's central differences
+_NEWTON_STEPS = 12
+_NEWTON_TOL = 1e-8  # m
+# An index gradient this small is round-off (at a joint limit W = 0 it is ~1e-40): its
+# direction means nothing, so the self-motion stays still rather than step a full gain along it.
+_FLAT_GRADIENT = 1e-12
 
 
-def index_gradient(finger: FingerModel, theta: ArrayLike, h: float = 1e-6) -> FloatArray:
+def index_gradient(finger: FingerModel, theta: ArrayLike, h: float = _GRADIENT_STEP) -> FloatArray:
     """``∂ index / ∂θ`` ``(..., 4)``, central differences of the weighted index.
 
     Only the gradient's direction is used, so the index is taken here as ``W³ √det(J Jᵀ)``:
@@ -50,7 +57,8 @@ def _rates(
     if null_gain:
         grad = index_gradient(finger, theta)
         norm = np.linalg.norm(grad, axis=-1, keepdims=True)
-        climb = np.divide(null_gain * grad, norm, out=np.zeros_like(grad), where=norm > 0)
+        flat = norm <= _FLAT_GRADIENT
+        climb = np.divide(null_gain * grad, norm, out=np.zeros_like(grad), where=~flat)
         # (I − J⁺J) climb, as climb − J⁺ (J climb): two mat-vecs instead of a 4 × 4 product.
         rates = rates + climb - (pinv @ (j @ climb[..., None]))[..., 0]
     return np.asarray(rates, dtype=float)
@@ -74,9 +82,24 @@ def follow_contacts(
     Newton steps onto them. Returns the joints ``(N, 4)`` and residuals ``(N,)``."""
     th = np.asarray(thetas, dtype=float).reshape(-1, 4)
     goal = np.asarray(targets, dtype=float).reshape(-1, 3)
+    if kernels.enabled():
+        return kernels.follow_contacts(
+            th,
+            goal,
+            links=finger.links,
+            abduction_offset=finger.abduction_offset,
+            joint_min=finger.joint_min,
+            joint_max=finger.joint_max,
+            joint_nominal=finger.joint_nominal,
+            null_gain=null_gain,
+            h=_GRADIENT_STEP,
+            flat=_FLAT_GRADIENT,
+            steps=_NEWTON_STEPS,
+            tol=_NEWTON_TOL,
+        )
     tip, j = finger.tip_and_jacobian_many(th)
     th = finger.clip(th + _rates(finger, th, j, goal - tip, null_gain))
-    return finger.refine_many(goal, th, steps=12, tol=1e-8)
+    return finger.refine_many(goal, th, steps=_NEWTON_STEPS, tol=_NEWTON_TOL)
 
 
 def follow_contact(

@@ -11,7 +11,9 @@ kernels here do the same computations row by row in compiled loops:
 - :func:`compliance_errors` — ``conditioning.compliance_errors`` with ``capacity_arrays``: the
   task error of the contact system as the fingers can apply it, for each frame;
 - :func:`error_gradient` — ``conditioning.error_gradient``, the Object Prerogative's analytic
-  gradient.
+  gradient;
+- :func:`follow_contacts` — ``displacement.follow_contacts``, the Displacement Prerogative's
+  control step of the fingers (the 1 kHz loop's larger half).
 
 The numpy functions stay the definition: every kernel is tested equal to its numpy counterpart
 to round-off. The one intended difference: the weighted index is ``W³ √det(J Jᵀ)`` here where
@@ -45,6 +47,7 @@ __all__ = [
     "compliance_errors",
     "enabled",
     "error_gradient",
+    "follow_contacts",
     "reach_rows",
     "ready",
     "using",
@@ -225,6 +228,40 @@ def error_gradient(
     return np.asarray(out, dtype=float)
 
 
+def follow_contacts(
+    thetas: FloatArray,
+    targets: FloatArray,
+    *,
+    links: FloatArray,
+    abduction_offset: float,
+    joint_min: FloatArray,
+    joint_max: FloatArray,
+    joint_nominal: FloatArray,
+    null_gain: float,
+    h: float,
+    flat: float,
+    steps: int,
+    tol: float,
+) -> tuple[FloatArray, FloatArray]:
+    """One control step of ``N`` fingers of one kinematic model: joints ``(N, 4)`` and
+    residuals ``(N,)`` from postures ``(N, 4)`` toward fingertip targets ``(N, 3)``."""
+    joints, residual = _kernels().follow_contacts(
+        _arg(thetas),
+        _arg(targets),
+        _arg(links),
+        float(abduction_offset),
+        _arg(joint_min),
+        _arg(joint_max),
+        _arg(joint_nominal),
+        float(null_gain),
+        float(h),
+        float(flat),
+        int(steps),
+        float(tol),
+    )
+    return joints, residual
+
+
 def ready() -> None:
     """Load the kernels now (import, disk cache, first dispatch) if they are in use, so that
     the first planning step does not pay for it (~0.4 s); once per process."""
@@ -254,6 +291,10 @@ def warm() -> float:
     )  # fmt: skip
     w = np.ones((1, 6, 2))
     k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
+    k.follow_contacts(
+        posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
+        0.01, 1e-6, 1e-12, 12, 1e-8,
+    )  # fmt: skip
     return time.perf_counter() - t0
 
 

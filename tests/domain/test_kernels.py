@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from mansoc.domain import _compiled, kernels
 from mansoc.domain.conditioning import compliance_errors, displacement_arrays, hand_displacements
 from mansoc.domain.contact import RANK_TOLERANCE
+from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.hand import Hand, HandModel
@@ -203,3 +204,29 @@ def test_error_gradient_equals_the_numpy_definition(
     scale = max(1.0, float(np.abs(ref).max()))
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9 * scale)
     np.testing.assert_array_equal(fast[1::2], 0.0)
+
+
+@given(st.integers(0, 2**31), st.sampled_from([0.0, 0.01, 0.05]))
+def test_follow_contacts_equals_the_numpy_definition(
+    finger: FingerModel, seed: int, gain: float
+) -> None:
+    """Postures across the joint ranges (some at a limit, some near the straight finger),
+    targets up to 2 mm away: the same joints to the Newton tolerance, the same residuals."""
+    from mansoc.domain.displacement import follow_contacts
+
+    rng = np.random.default_rng(seed)
+    lo, hi = finger.joint_min, finger.joint_max
+    thetas = rng.uniform(lo, hi, (16, 4))
+    thetas[0] = lo  # at the limits
+    thetas[1] = np.clip(np.zeros(4), lo, hi)  # straight: near a singularity
+    tips, _ = finger.tip_and_jacobian_many(thetas)
+    targets = tips + rng.normal(0, 0.001, tips.shape)
+    fast = follow_contacts(finger, thetas, targets, gain)
+    with kernels.using(False):
+        ref = follow_contacts(finger, thetas, targets, gain)
+    assert np.isfinite(fast[0]).all()
+    np.testing.assert_allclose(fast[0], ref[0], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(fast[1], ref[1], rtol=0, atol=1e-9)
+    reached = ref[1] < 1e-8
+    assert reached.sum() >= 8  # most rows reach their targets, or this says little
+    np.testing.assert_array_equal(fast[1] < 1e-8, reached)
