@@ -315,37 +315,72 @@ def _radii(jj, rot, unit, radius):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def _left_singular(w_mat):  # type: ignore[no-untyped-def]
-    """Left singular vectors and values of ``W`` ``(6, n)``, largest first: from the
-    eigen-decomposition of ``W Wᵀ`` when ``W`` is well conditioned (σ_min / σ_max > 0.1: the
-    rank is surely full and the vectors' round-off is at most σ_max / (σ_i + σ_j) ≤ 5 times
-    the SVD's own) and its singular values are apart (eigenvalue gaps > 1e-6 λ_max), else by
-    SVD. Where singular values coincide the basis within their span is LAPACK's choice, and
-    the task error depends on it: that case must take the same SVD as the numpy code."""
+def _gram_singular(w_mat):  # type: ignore[no-untyped-def]
+    """Left singular vectors and values of ``W`` ``(6, n)``, largest first, from the
+    eigen-decomposition of ``W Wᵀ`` — when it is well set: ``W`` well conditioned
+    (σ_min / σ_max > 0.1: the rank is surely full and the vectors' round-off is at most
+    σ_max / (σ_i + σ_j) ≤ 5 times the SVD's own) and its singular values apart (eigenvalue gaps
+    > 1e-6 λ_max); ``ok`` False otherwise. Where singular values coincide the basis within
+    their span is LAPACK's choice, and the task error depends on it."""
     n = w_mat.shape[1]
-    if n >= 6:
-        gram = np.empty((6, 6))
+    u = np.empty((6, 6))
+    sv = np.empty(6)
+    if n < 6:
+        return False, u, sv
+    gram = np.empty((6, 6))
+    for i in range(6):
+        for j in range(i, 6):
+            acc = 0.0
+            for c in range(n):
+                acc += w_mat[i, c] * w_mat[j, c]
+            gram[i, j] = acc
+            gram[j, i] = acc
+    lam, vec = np.linalg.eigh(gram)  # ascending
+    separated = True
+    for b in range(5):
+        separated = separated and lam[b + 1] - lam[b] > 1e-6 * lam[5]
+    if not (lam[0] > 1e-2 * lam[5] and separated):
+        return False, u, sv
+    for b in range(6):
+        sv[b] = math.sqrt(lam[5 - b])
         for i in range(6):
-            for j in range(i, 6):
-                acc = 0.0
-                for c in range(n):
-                    acc += w_mat[i, c] * w_mat[j, c]
-                gram[i, j] = acc
-                gram[j, i] = acc
-        lam, vec = np.linalg.eigh(gram)  # ascending
-        separated = True
-        for b in range(5):
-            separated = separated and lam[b + 1] - lam[b] > 1e-6 * lam[5]
-        if lam[0] > 1e-2 * lam[5] and separated:
-            u = np.empty((6, 6))
-            sv = np.empty(6)
-            for b in range(6):
-                sv[b] = math.sqrt(lam[5 - b])
-                for i in range(6):
-                    u[i, b] = vec[i, 5 - b]
-            return u, sv
+            u[i, b] = vec[i, 5 - b]
+    return True, u, sv
+
+
+@_jit
+def _left_singular(w_mat):  # type: ignore[no-untyped-def]
+    """Left singular vectors and values of ``W``: :func:`_gram_singular` when it is well set,
+    else the SVD (that case must take the same SVD as the numpy code)."""
+    ok, u, sv = _gram_singular(w_mat)
+    if ok:
+        return u, sv
     u, sv, _ = np.linalg.svd(w_mat, full_matrices=False)
     return u, sv
+
+
+@_jit
+def task_error_well_set(w, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
+    """``task.evaluate_task``'s error of wrenches ``(k, 6, m)`` when their span's basis is
+    well set, else NaN (the caller takes the numpy definition): the Gram path when
+    :func:`_gram_singular` allows it, else the SVD when the kept singular values are apart by
+    more than 1e-3 σ_max (each kept vector then agrees with numpy's to ~1e-13, up to a sign
+    the error ignores)."""
+    k, _, m = w.shape
+    w_mat = np.empty((6, k * m))
+    for c in range(k):
+        for i in range(6):
+            for col in range(m):
+                w_mat[i, c * m + col] = w[c, i, col]
+    ok, u, sv = _gram_singular(w_mat)
+    if not ok:
+        u, sv, _ = np.linalg.svd(w_mat, full_matrices=False)
+        if sv.shape[0] == 0 or not sv[0] > 0:
+            return np.nan
+        for b in range(sv.shape[0] - 1):
+            if sv[b + 1] > rank_tolerance * sv[0] and sv[b] - sv[b + 1] <= 1e-3 * sv[0]:
+                return np.nan
+    return _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance)
 
 
 @_jit
@@ -353,6 +388,12 @@ def _task_error(w_mat, k, m, requirements, rank_tolerance):  # type: ignore[no-u
     """``task.task_errors`` of one system ``W`` ``(6, k·m)``: ``Σ_T |E(T)|²`` over its left
     singular vectors above the rank tolerance."""
     u, sv = _left_singular(w_mat)
+    return _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance)
+
+
+@_jit
+def _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
+    """``Σ_T |E(T)|²`` in the left singular basis ``u``, ``sv`` of ``W``."""
     r = sv.shape[0]
     keep = np.zeros(r, dtype=np.bool_)
     for b in range(r):

@@ -165,6 +165,17 @@ def _arc_metric(cs: ContactSystem) -> FloatArray:
     return np.asarray(np.maximum(m, 1e-6 * scale), dtype=float)
 
 
+def _candidate_error(cs: ContactSystem, task: Task) -> float:
+    """The task error of a line-search candidate: the compiled kernel where the system's basis
+    is well set (equal to the definition to round-off), the definition otherwise."""
+    reqs = task.requirements()
+    if kernels.enabled() and reqs.shape[0] and cs.wrenches.size:
+        error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
+        if error is not None:
+            return error
+    return cs.evaluate(task).error
+
+
 def migrate(
     cs: ContactSystem,
     task: Task,
@@ -192,7 +203,7 @@ def migrate(
         delta = step * direction / metric  # back to (du, dv)
         u, v = cs.obj.surface.clamp(cs.u + delta[:, 0], cs.v + delta[:, 1])
         candidate = cs.moved(u, v)
-        new_error = candidate.evaluate(task).error
+        new_error = _candidate_error(candidate, task)
         if new_error < current - _MIN_IMPROVEMENT:
             if accept is None or accept(candidate):
                 return Migration(candidate, new_error, True, step, gnorm, limited)

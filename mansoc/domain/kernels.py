@@ -12,6 +12,8 @@ kernels here do the same computations row by row in compiled loops:
   task error of the contact system as the fingers can apply it, for each frame;
 - :func:`error_gradient` — ``conditioning.error_gradient``, the Object Prerogative's analytic
   gradient;
+- :func:`task_error` — ``task.evaluate_task``'s error, for the Object Prerogative's line
+  search, where the span's basis is well set;
 - :func:`follow_contacts` — ``displacement.follow_contacts``, the Displacement Prerogative's
   control step of the fingers (the 1 kHz loop's larger half).
 
@@ -50,6 +52,7 @@ __all__ = [
     "follow_contacts",
     "reach_rows",
     "ready",
+    "task_error",
     "using",
     "warm",
 ]
@@ -228,6 +231,18 @@ def error_gradient(
     return np.asarray(out, dtype=float)
 
 
+def task_error(
+    wrenches: FloatArray, requirements: FloatArray, rank_tolerance: float
+) -> float | None:
+    """The task error of wrenches ``(k, 6, m)`` when their span's basis is well set (the kept
+    singular values apart: the basis is unique up to signs, which the error ignores); None
+    otherwise, where the numpy definition must decide."""
+    error = float(
+        _kernels().task_error_well_set(_arg(wrenches), _arg(requirements), float(rank_tolerance))
+    )
+    return None if error != error else error
+
+
 def follow_contacts(
     thetas: FloatArray,
     targets: FloatArray,
@@ -291,6 +306,7 @@ def warm() -> float:
     )  # fmt: skip
     w = np.ones((1, 6, 2))
     k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
+    k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
     k.follow_contacts(
         posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
         0.01, 1e-6, 1e-12, 12, 1e-8,

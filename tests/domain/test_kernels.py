@@ -230,3 +230,41 @@ def test_follow_contacts_equals_the_numpy_definition(
     reached = ref[1] < 1e-8
     assert reached.sum() >= 8  # most rows reach their targets, or this says little
     np.testing.assert_array_equal(fast[1] < 1e-8, reached)
+
+
+@given(
+    st.lists(st.floats(-np.pi, np.pi), min_size=1, max_size=5),
+    st.floats(0.0, 1.0),
+    st.integers(0, 2**31),
+)
+def test_candidate_task_error_equals_the_definition_or_defers(
+    u: list[float], mu: float, seed: int
+) -> None:
+    """Any rank: the kernel's error where the kept singular values are apart, else None (the
+    numpy definition decides)."""
+    obj = GraspObject.with_friction(Cylinder(0.0508), mu)
+    v = np.random.default_rng(seed).uniform(-0.05, 0.05, len(u))
+    cs = obj.contacts(u, v)
+    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
+    fast = kernels.task_error(cs.wrenches, task.requirements(), RANK_TOLERANCE)
+    ref = cs.evaluate(task).error
+    sv = np.linalg.svd(cs.matrix, compute_uv=False)
+    kept = sv[sv > RANK_TOLERANCE * sv[0]]
+    if np.all(np.diff(kept) < -1.1e-3 * sv[0]):  # apart: the kernel must answer
+        assert fast is not None
+    if fast is not None:
+        assert fast == pytest.approx(ref, rel=1e-9, abs=1e-12)
+
+
+def test_candidate_task_error_defers_where_singular_values_coincide() -> None:
+    """Three contacts 120° apart: the symmetry makes singular values coincide, and the basis
+    within their span (hence a bound capability's error) is the SVD's choice."""
+    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+    triple = obj.contacts(np.radians([0, 120, 240]), [0.0, 0.0, 0.0])
+    task = Task(robustness=np.ones(6), load=np.zeros(6))
+    assert kernels.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE) is None
+    antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])  # four singular values of 1
+    assert kernels.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE) is None
+    pair = obj.contacts([0.0, 2.5], [0.01, -0.02])  # rank 5, apart: the SVD path answers
+    error = kernels.task_error(pair.wrenches, task.requirements(), RANK_TOLERANCE)
+    assert error == pytest.approx(pair.evaluate(task).error, rel=1e-12)
