@@ -65,13 +65,12 @@ class Surface(Protocol):
     def inflated(self, clearance: float) -> Surface: ...
 
 
-def _stack(*components: FloatArray) -> FloatArray:
-    """Components of one shape (the frames build them so) as the last axis, filled in place:
-    np.stack with its shape bookkeeping costs several times more on these small arrays."""
-    out = np.empty((*components[0].shape, len(components)))
-    for i, c in enumerate(components):
-        out[..., i] = c
-    return out
+def _frame_block(shape: tuple[int, ...]) -> SurfaceFrame:
+    """A frame of zeros whose twelve fields are views of one block, for a shape to fill in
+    place: separate arrays stacked component by component cost several times more on these
+    small arrays, and most components of the shapes here are 0."""
+    block = np.zeros((12, *shape, 3))
+    return SurfaceFrame(*block)
 
 
 def _require_positive(what: str, value: float) -> None:
@@ -111,24 +110,17 @@ class Cylinder:
         u_ = np.asarray(u, dtype=float)
         v_ = np.asarray(v, dtype=float)
         c, s = np.cos(u_), np.sin(u_)
-        zero = np.zeros(np.broadcast(u_, v_).shape)
-        one = zero + 1.0
-        c, s = c + zero, s + zero
         r = self.radius
-        return SurfaceFrame(
-            p=_stack(r * c, r * s, v_ + zero),
-            n=_stack(-c, -s, zero),
-            t1=_stack(-s, c, zero),
-            t2=_stack(zero, zero, one),
-            p_u=_stack(-r * s, r * c, zero),
-            p_v=_stack(zero, zero, one),
-            n_u=_stack(s, -c, zero),
-            n_v=_stack(zero, zero, zero),
-            t1_u=_stack(-c, -s, zero),
-            t1_v=_stack(zero, zero, zero),
-            t2_u=_stack(zero, zero, zero),
-            t2_v=_stack(zero, zero, zero),
-        )
+        f = _frame_block(np.broadcast(u_, v_).shape)
+        f.p[..., 0], f.p[..., 1], f.p[..., 2] = r * c, r * s, v_
+        f.n[..., 0], f.n[..., 1] = -c, -s
+        f.t1[..., 0], f.t1[..., 1] = -s, c
+        f.t2[..., 2] = 1.0
+        f.p_u[..., 0], f.p_u[..., 1] = -r * s, r * c
+        f.p_v[..., 2] = 1.0
+        f.n_u[..., 0], f.n_u[..., 1] = s, -c
+        f.t1_u[..., 0], f.t1_u[..., 1] = -c, -s
+        return f
 
     def v_range(self) -> tuple[float, float]:
         if self.length is None:
@@ -177,28 +169,25 @@ class Sphere:
     def frame(self, u: ArrayLike, v: ArrayLike) -> SurfaceFrame:
         u_ = np.asarray(u, dtype=float)
         v_ = np.asarray(v, dtype=float)
-        zero = np.zeros(np.broadcast(u_, v_).shape)
-        cu, su = np.cos(u_) + zero, np.sin(u_) + zero
-        cv, sv = np.cos(v_) + zero, np.sin(v_) + zero
+        cu, su = np.cos(u_), np.sin(u_)
+        cv, sv = np.cos(v_), np.sin(v_)
         r = self.radius
-        radial = _stack(cv * cu, cv * su, sv)
-        radial_u = _stack(-cv * su, cv * cu, zero)
-        radial_v = _stack(-sv * cu, -sv * su, cv)
-        t2 = radial_v
-        return SurfaceFrame(
-            p=r * radial,
-            n=-radial,
-            t1=_stack(-su, cu, zero),
-            t2=t2,
-            p_u=r * radial_u,
-            p_v=r * radial_v,
-            n_u=-radial_u,
-            n_v=-radial_v,
-            t1_u=_stack(-cu, -su, zero),
-            t1_v=_stack(zero, zero, zero),
-            t2_u=_stack(sv * su, -sv * cu, zero),
-            t2_v=-radial,
-        )
+        f = _frame_block(np.broadcast(u_, v_).shape)
+        x, y = cv * cu, cv * su  # the radial direction (x, y, sv)
+        xu, yu = -cv * su, cv * cu  # ∂/∂u (xu, yu, 0)
+        xv, yv = -sv * cu, -sv * su  # ∂/∂v (xv, yv, cv)
+        f.p[..., 0], f.p[..., 1], f.p[..., 2] = r * x, r * y, r * sv
+        f.n[..., 0], f.n[..., 1], f.n[..., 2] = -x, -y, -sv
+        f.t1[..., 0], f.t1[..., 1] = -su, cu
+        f.t2[..., 0], f.t2[..., 1], f.t2[..., 2] = xv, yv, cv
+        f.p_u[..., 0], f.p_u[..., 1] = r * xu, r * yu
+        f.p_v[..., 0], f.p_v[..., 1], f.p_v[..., 2] = r * xv, r * yv, r * cv
+        f.n_u[..., 0], f.n_u[..., 1] = -xu, -yu
+        f.n_v[..., 0], f.n_v[..., 1], f.n_v[..., 2] = -xv, -yv, -cv
+        f.t1_u[..., 0], f.t1_u[..., 1] = -cu, -su
+        f.t2_u[..., 0], f.t2_u[..., 1] = sv * su, -sv * cu
+        f.t2_v[..., 0], f.t2_v[..., 1], f.t2_v[..., 2] = -x, -y, -sv
+        return f
 
     def v_range(self) -> tuple[float, float]:
         return (-math.pi / 2, math.pi / 2)
