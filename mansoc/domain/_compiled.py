@@ -364,8 +364,8 @@ def task_error_well_set(w, requirements, rank_tolerance):  # type: ignore[no-unt
     """``task.evaluate_task``'s error of wrenches ``(k, 6, m)`` when their span's basis is
     well set, else NaN (the caller takes the numpy definition): the Gram path when
     :func:`_gram_singular` allows it, else the SVD when the kept singular values are apart by
-    more than 1e-3 σ_max (each kept vector then agrees with numpy's to ~1e-13, up to a sign
-    the error ignores)."""
+    more than 1e-6 σ_max, as the Gram path's eigenvalues (each kept vector then agrees with
+    numpy's to round-off over the gap, ≤ ~1e-10, up to a sign the error ignores)."""
     k, _, m = w.shape
     w_mat = np.empty((6, k * m))
     for c in range(k):
@@ -378,7 +378,7 @@ def task_error_well_set(w, requirements, rank_tolerance):  # type: ignore[no-unt
         if sv.shape[0] == 0 or not sv[0] > 0:
             return np.nan
         for b in range(sv.shape[0] - 1):
-            if sv[b + 1] > rank_tolerance * sv[0] and sv[b] - sv[b + 1] <= 1e-3 * sv[0]:
+            if sv[b + 1] > rank_tolerance * sv[0] and sv[b] - sv[b + 1] <= 1e-6 * sv[0]:
                 return np.nan
     return _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance)
 
@@ -674,3 +674,113 @@ def follow_contacts(  # type: ignore[no-untyped-def]
                 e[i] = goals[k, i] - tip[i]
         residual[k] = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
     return out, residual
+
+
+@_jit
+def _columns(n, t1, t2, friction, j, f):  # type: ignore[no-untyped-def]
+    """Force column ``j`` of the point contact model into ``f``: ``n, n ± μ t1, n ± μ t2``
+    (``PointContactWithFriction._combine``; column 0 alone is the frictionless contact)."""
+    for i in range(3):
+        if j == 0:
+            f[i] = n[i]
+        elif j == 1:
+            f[i] = n[i] + friction * t1[i]
+        elif j == 2:
+            f[i] = n[i] - friction * t1[i]
+        elif j == 3:
+            f[i] = n[i] + friction * t2[i]
+        else:
+            f[i] = n[i] - friction * t2[i]
+
+
+@_jit
+def _torque(arm, f, out, c, j, rho):  # type: ignore[no-untyped-def]
+    out[c, 3, j] = (arm[1] * f[2] - arm[2] * f[1]) / rho
+    out[c, 4, j] = (arm[2] * f[0] - arm[0] * f[2]) / rho
+    out[c, 5, j] = (arm[0] * f[1] - arm[1] * f[0]) / rho
+
+
+@_jit
+def surface_wrench_systems(  # type: ignore[no-untyped-def]
+    kind, radius, u, v, friction, columns, rho, center, derivatives
+):
+    """``contact.contact_wrenches`` ``(k, 6, m)`` of sites ``(u, v)`` on a cylinder about z
+    (``kind`` 0: ``Cylinder.frame``) or a sphere (1: ``Sphere.frame``) of ``radius``, for the
+    point contact with friction (``columns`` 5) or without (1); torques ``(p − c) × f / ρ``.
+    With ``derivatives``, also ``contact.contact_wrench_derivatives`` ``∂w/∂u``, ``∂w/∂v``
+    (else two empty arrays)."""
+    k = u.shape[0]
+    out = np.empty((k, 6, columns))
+    kd = k if derivatives else 0
+    out_u = np.empty((kd, 6, columns))
+    out_v = np.empty((kd, 6, columns))
+    fr = np.zeros((12, 3))  # p, n, t1, t2 and their u, v derivatives, as SurfaceFrame
+    p, n, t1, t2, p_u, p_v, n_u, n_v = fr[0], fr[1], fr[2], fr[3], fr[4], fr[5], fr[6], fr[7]
+    t1_u, t1_v, t2_u, t2_v = fr[8], fr[9], fr[10], fr[11]
+    arm = np.empty(3)
+    f = np.empty(3)
+    fd = np.empty(3)
+    tq = np.empty(3)
+    for c in range(k):
+        cu, su = math.cos(u[c]), math.sin(u[c])
+        fr[:, :] = 0.0
+        if kind == 0:
+            p[0], p[1], p[2] = radius * cu, radius * su, v[c]
+            n[0], n[1] = -cu, -su
+            t1[0], t1[1] = -su, cu
+            t2[2] = 1.0
+            p_u[0], p_u[1] = -radius * su, radius * cu
+            p_v[2] = 1.0
+            n_u[0], n_u[1] = su, -cu
+            t1_u[0], t1_u[1] = -cu, -su
+        else:
+            cv, sv = math.cos(v[c]), math.sin(v[c])
+            x, y = cv * cu, cv * su
+            xu, yu = -cv * su, cv * cu
+            xv, yv = -sv * cu, -sv * su
+            p[0], p[1], p[2] = radius * x, radius * y, radius * sv
+            n[0], n[1], n[2] = -x, -y, -sv
+            t1[0], t1[1] = -su, cu
+            t2[0], t2[1], t2[2] = xv, yv, cv
+            p_u[0], p_u[1] = radius * xu, radius * yu
+            p_v[0], p_v[1], p_v[2] = radius * xv, radius * yv, radius * cv
+            n_u[0], n_u[1] = -xu, -yu
+            n_v[0], n_v[1], n_v[2] = -xv, -yv, -cv
+            t1_u[0], t1_u[1] = -cu, -su
+            t2_u[0], t2_u[1] = sv * su, -sv * cu
+            t2_v[0], t2_v[1], t2_v[2] = -x, -y, -sv
+        for i in range(3):
+            arm[i] = p[i] - center[i]
+        for j in range(columns):
+            _columns(n, t1, t2, friction, j, f)
+            for i in range(3):
+                out[c, i, j] = f[i]
+            _torque(arm, f, out, c, j, rho)
+            if not derivatives:
+                continue
+            # ∂w/∂q = [∂f/∂q ; (∂p/∂q × f + (p − c) × ∂f/∂q) / ρ]
+            for dq in range(2):
+                pd = p_u if dq == 0 else p_v
+                if dq == 0:
+                    _columns(n_u, t1_u, t2_u, friction, j, fd)
+                else:
+                    _columns(n_v, t1_v, t2_v, friction, j, fd)
+                dst = out_u if dq == 0 else out_v
+                tq[0] = pd[1] * f[2] - pd[2] * f[1]
+                tq[1] = pd[2] * f[0] - pd[0] * f[2]
+                tq[2] = pd[0] * f[1] - pd[1] * f[0]
+                for i in range(3):
+                    dst[c, i, j] = fd[i]
+                dst[c, 3, j] = (tq[0] + (arm[1] * fd[2] - arm[2] * fd[1])) / rho
+                dst[c, 4, j] = (tq[1] + (arm[2] * fd[0] - arm[0] * fd[2])) / rho
+                dst[c, 5, j] = (tq[2] + (arm[0] * fd[1] - arm[1] * fd[0])) / rho
+    return out, out_u, out_v
+
+
+@_jit
+def surface_task_error(  # type: ignore[no-untyped-def]
+    kind, radius, u, v, friction, columns, rho, center, requirements, rank_tolerance
+):
+    """:func:`task_error_well_set` of :func:`surface_wrench_systems`' wrenches."""
+    w, _, _ = surface_wrench_systems(kind, radius, u, v, friction, columns, rho, center, False)
+    return task_error_well_set(w, requirements, rank_tolerance)

@@ -30,9 +30,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mansoc.domain import kernels
-from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
+from mansoc.domain.contact import (
+    RANK_TOLERANCE,
+    Frictionless,
+    PointContactWithFriction,
+    wrench_matrix,
+)
 from mansoc.domain.geometry import Transform, axis_rotation
-from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.grasp import ContactSystem, GraspObject
+from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.task import Task, column_max, evaluate_task, task_errors
 
 __all__ = [
@@ -75,14 +81,18 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
     the derivative of whichever side is smaller. Agrees with central differences of the defined
     error (:func:`error_gradient_fd`) away from the kinks of the max/min terms.
     """
-    w = np.asarray(cs.wrenches, dtype=float)  # (k, 6, m)
-    k = w.shape[0]
+    k = len(cs)
     grad = np.zeros((k, 2))
     reqs = task.requirements()
     idx = [i for i, f in enumerate(free) if f]
     if k == 0 or reqs.shape[0] == 0 or not idx:
         return grad
-    dwu, dwv = cs.wrench_derivatives
+    sites = _site_model(cs.obj)
+    if sites is not None:  # the wrench systems from the sites, without frames
+        w, dwu, dwv = kernels.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
+    else:
+        w = np.asarray(cs.wrenches, dtype=float)  # (k, 6, m)
+        dwu, dwv = cs.wrench_derivatives
     if kernels.enabled():
         return kernels.error_gradient(w, dwu, dwv, np.array(idx), reqs, RANK_TOLERANCE)
     a = wrench_matrix(w)
@@ -165,12 +175,39 @@ def _arc_metric(cs: ContactSystem) -> FloatArray:
     return np.asarray(np.maximum(m, 1e-6 * scale), dtype=float)
 
 
+def _site_model(obj: GraspObject) -> kernels.SiteModel | None:
+    """``obj`` as the site kernels know it (a cylinder or a sphere, point contacts with or
+    without friction), or None; None too when the kernels are off."""
+    if not kernels.enabled():
+        return None
+    surface, model = obj.surface, obj.contact_model
+    if isinstance(surface, Cylinder):
+        kind, radius = 0, surface.radius
+    elif isinstance(surface, Sphere):
+        kind, radius = 1, surface.radius
+    else:
+        return None
+    if isinstance(model, PointContactWithFriction):
+        friction, columns = model.friction, 5
+    elif isinstance(model, Frictionless):
+        friction, columns = 0.0, 1
+    else:
+        return None
+    return kernels.SiteModel(kind, radius, friction, columns, obj.torque_scale, obj.center)
+
+
 def _candidate_error(cs: ContactSystem, task: Task) -> float:
-    """The task error of a line-search candidate: the compiled kernel where the system's basis
-    is well set (equal to the definition to round-off), the definition otherwise."""
+    """The task error of a line-search candidate: compiled where the system's basis is well
+    set (equal to the definition to round-off) — from its sites in one call when the object is
+    one the kernels know, so a rejected candidate never builds its frames — and the
+    definition otherwise."""
     reqs = task.requirements()
-    if kernels.enabled() and reqs.shape[0] and cs.wrenches.size:
-        error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
+    if kernels.enabled() and reqs.shape[0] and len(cs):
+        sites = _site_model(cs.obj)
+        if sites is None:
+            error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
+        else:
+            error = kernels.surface_task_error(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
         if error is not None:
             return error
     return cs.evaluate(task).error

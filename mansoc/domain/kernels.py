@@ -14,6 +14,10 @@ kernels here do the same computations row by row in compiled loops:
   gradient;
 - :func:`task_error` — ``task.evaluate_task``'s error, for the Object Prerogative's line
   search, where the span's basis is well set;
+- :func:`surface_task_error` — the same for sites ``(u, v)`` on a cylinder or a sphere with
+  point contacts, from the sites (``Cylinder.frame``/``Sphere.frame`` and
+  ``contact.contact_wrenches`` in the same loop, :func:`surface_wrench_systems`, which gives
+  the gradient its derivative wrenches too);
 - :func:`follow_contacts` — ``displacement.follow_contacts``, the Displacement Prerogative's
   control step of the fingers (the 1 kHz loop's larger half).
 
@@ -44,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "SiteModel",
     "SlotArrays",
     "backend",
     "compliance_errors",
@@ -52,6 +57,8 @@ __all__ = [
     "follow_contacts",
     "reach_rows",
     "ready",
+    "surface_task_error",
+    "surface_wrench_systems",
     "task_error",
     "using",
     "warm",
@@ -243,6 +250,67 @@ def task_error(
     return None if error != error else error
 
 
+@dataclass(frozen=True, eq=False)
+class SiteModel:
+    """An object as the site kernels know it: a cylinder about z (``kind`` 0) or a sphere (1)
+    of ``radius``, point contacts with friction (``columns`` 5) or without (1), the torque
+    scale ρ and the centre the torques are taken about."""
+
+    kind: int
+    radius: float
+    friction: float
+    columns: int
+    torque_scale: float
+    center: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _arg(self.center))
+
+
+def surface_wrench_systems(
+    model: SiteModel, u: FloatArray, v: FloatArray, *, derivatives: bool = False
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Contact wrenches ``(k, 6, m)`` of sites ``(u, v)`` and, with ``derivatives``, their
+    ``∂w/∂u`` and ``∂w/∂v`` (else empty)."""
+    w, dwu, dwv = _kernels().surface_wrench_systems(
+        model.kind,
+        model.radius,
+        _arg(u),
+        _arg(v),
+        model.friction,
+        model.columns,
+        model.torque_scale,
+        model.center,
+        derivatives,
+    )
+    return w, dwu, dwv
+
+
+def surface_task_error(
+    model: SiteModel,
+    u: FloatArray,
+    v: FloatArray,
+    requirements: FloatArray,
+    rank_tolerance: float,
+) -> float | None:
+    """:func:`task_error` of the sites' wrenches, in one call (None: numpy decides)."""
+    error = float(
+        _kernels().surface_task_error(
+            model.kind,
+            model.radius,
+            _arg(u),
+            _arg(v),
+            model.friction,
+            model.columns,
+            model.torque_scale,
+            model.center,
+            _arg(requirements),
+            float(rank_tolerance),
+        )
+    )
+    return None if error != error else error
+
+
 def follow_contacts(
     thetas: FloatArray,
     targets: FloatArray,
@@ -307,6 +375,9 @@ def warm() -> float:
     w = np.ones((1, 6, 2))
     k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
     k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
+    site = np.zeros(1)
+    k.surface_task_error(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
+    k.surface_wrench_systems(1, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), True)
     k.follow_contacts(
         posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
         0.01, 1e-6, 1e-12, 12, 1e-8,

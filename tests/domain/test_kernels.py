@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import assume, given
@@ -268,3 +270,36 @@ def test_candidate_task_error_defers_where_singular_values_coincide() -> None:
     pair = obj.contacts([0.0, 2.5], [0.01, -0.02])  # rank 5, apart: the SVD path answers
     error = kernels.task_error(pair.wrenches, task.requirements(), RANK_TOLERANCE)
     assert error == pytest.approx(pair.evaluate(task).error, rel=1e-12)
+
+
+@given(
+    st.lists(st.floats(-4.0, 4.0), min_size=1, max_size=6),
+    st.lists(st.floats(-1.5, 1.5), min_size=6, max_size=6),
+    st.sampled_from([0.0, 0.3, 0.8]),
+    st.booleans(),
+    st.booleans(),
+)
+def test_site_wrenches_equal_the_numpy_definition(
+    u: list[float], v: list[float], mu: float, sphere: bool, frictionless: bool
+) -> None:
+    """Wrenches and derivative wrenches from the sites alone, as the frames and the contact
+    model give them, on both surfaces and both contact models."""
+    from mansoc.domain.conditioning import _site_model
+    from mansoc.domain.contact import Frictionless
+    from mansoc.domain.objects import Sphere
+
+    surface = Sphere(0.05) if sphere else Cylinder(0.0508)
+    obj = GraspObject.with_friction(surface, mu)
+    if frictionless:
+        obj = dataclasses.replace(obj, contact_model=Frictionless())
+    cs = obj.contacts(u, v[: len(u)])
+    sites = _site_model(obj)
+    assert sites is not None
+    w, dwu, dwv = kernels.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
+    ref_u, ref_v = cs.wrench_derivatives
+    for fast, ref in ((w, cs.wrenches), (dwu, ref_u), (dwv, ref_v)):
+        np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
+    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
+    error = kernels.surface_task_error(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
+    if error is not None:
+        assert error == pytest.approx(cs.evaluate(task).error, rel=1e-9, abs=1e-12)
