@@ -123,12 +123,19 @@ def reach_rows(  # type: ignore[no-untyped-def]
     jnom,
     steps,
     tol,
+    surface_kind,
+    radius,
+    half_length,
+    samples,
 ):
     """``WorkspaceModel.solve_arrays`` for points ``(N, 3)`` given in frames ``(R, t)``
     (``Hand.reach_arrays``): the point in the frame, the workspace seed (the nearest reachable
     of 27 bins by distance rounded to 1e-3 bins, ties by index), damped Newton steps
-    (λ = 1e-10) within the joint ranges, the weighted index ``W³ √det(J Jᵀ)``, and the joint
-    points ``(N, 5, 3)`` back in the frames' parent (for the link clearance)."""
+    (λ = 1e-10) within the joint ranges, the weighted index ``W³ √det(J Jᵀ)``, the joint
+    points ``(N, 5, 3)`` back in the frames' parent, and — for a cylinder (``surface_kind`` 0,
+    ``half_length`` inf when infinite) or a sphere (1) of ``radius`` — each reaching row's link
+    clearance (``Hand._clearance``: the least signed distance of the link ``samples``, weights
+    ``(S, 5)`` on the joint points; inf where not computed)."""
     n = points.shape[0]
     targets = np.empty((n, 3))
     reachable = np.zeros(n, dtype=np.bool_)
@@ -136,6 +143,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
     index = np.zeros(n)
     residual = np.full(n, np.inf)
     joint_points = np.zeros((n, 5, 3))
+    clearance = np.full(n, np.inf)
     tip = np.empty(3)
     jac = np.empty((3, 4))
     a = np.empty((3, 3))
@@ -224,7 +232,33 @@ def reach_rows(  # type: ignore[no-untyped-def]
                     + rot[k, i, 2] * local[q, 2]
                     + shift[k, i]
                 )
-    return targets, reachable, joints, index, residual, joint_points
+        if surface_kind >= 0:
+            clearance[k] = _link_clearance(
+                joint_points[k], surface_kind, radius, half_length, samples
+            )
+    return targets, reachable, joints, index, residual, joint_points, clearance
+
+
+@_jit
+def _link_clearance(points, surface_kind, radius, half_length, samples):  # type: ignore[no-untyped-def]
+    """The least ``signed_distance`` (``Cylinder``: 0, ``Sphere``: 1) of the link samples."""
+    least = np.inf
+    for i in range(samples.shape[0]):
+        x, y, z = 0.0, 0.0, 0.0
+        for q in range(5):
+            x += samples[i, q] * points[q, 0]
+            y += samples[i, q] * points[q, 1]
+            z += samples[i, q] * points[q, 2]
+        if surface_kind == 1:
+            d = math.sqrt(x * x + y * y + z * z) - radius
+        else:
+            d = math.sqrt(x * x + y * y) - radius  # hypot to round-off (no overflow here)
+            if half_length < np.inf:
+                axial = abs(z) - half_length
+                outside = math.hypot(max(d, 0.0), max(axial, 0.0))
+                d = outside + min(max(d, axial), 0.0)
+        least = min(least, d)
+    return least
 
 
 @_jit

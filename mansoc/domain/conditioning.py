@@ -23,6 +23,7 @@ about the object's centre.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -277,21 +278,28 @@ def displacement_arrays(
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`hand_displacements` as rotations ``(12, 3, 3)`` and origins ``(12, 3)`` (what
     :meth:`Transform.displaced` gives for each twist, without a transform per frame)."""
-    turns = np.array(
-        [
-            axis_rotation(axis, angle)
-            for axis in range(3)
-            for angle in (rotation_step, -rotation_step)
-        ]
-    )
     rotations = np.empty((12, 3, 3))
     rotations[:6] = frame.rotation
-    rotations[6:] = turns @ frame.rotation
-    origins = np.empty((12, 3))
-    origins[:] = frame.translation
+    rotations[6:] = _turns(rotation_step) @ frame.rotation
+    return rotations, frame.translation + _shifts(translation_step)
+
+
+@functools.lru_cache(maxsize=64)
+def _turns(angle: float) -> FloatArray:
+    """The six axis rotations ``±angle`` about x, y, z (the steps change seldom: halved)."""
+    turns = np.array([axis_rotation(axis, a) for axis in range(3) for a in (angle, -angle)])
+    turns.setflags(write=False)
+    return turns
+
+
+@functools.lru_cache(maxsize=64)
+def _shifts(step: float) -> FloatArray:
+    """The twelve displacements' origin offsets: ``±step`` along x, y, z, then none."""
+    shifts = np.zeros((12, 3))
     rows = np.arange(6)
-    origins[rows, rows // 2] += np.tile([translation_step, -translation_step], 3)
-    return rotations, origins
+    shifts[rows, rows // 2] = np.tile([step, -step], 3)
+    shifts.setflags(write=False)
+    return shifts
 
 
 def compliance_errors(

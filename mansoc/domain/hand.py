@@ -9,6 +9,7 @@ contact: does the assigned finger reach it, with which joints, and how well cond
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
@@ -19,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from mansoc.domain import kernels
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform, as_vector
-from mansoc.domain.objects import Surface
+from mansoc.domain.objects import Cylinder, Sphere, Surface
 from mansoc.domain.workspace import WorkspaceModel
 
 __all__ = ["FingerReach", "FingerSpec", "Hand", "HandModel", "Reaches"]
@@ -218,6 +219,7 @@ class Hand:
         the fingers share (compiled, or numpy: :mod:`mansoc.domain.kernels`)."""
         out = Reaches.unreached(names)
         compiled = kernels.enabled()
+        known_surface = _surface_arguments(surface) if compiled else (-1, 0.0, 0.0)
         for rows in self.kinematic_groups(names):
             every = len(rows) == len(names)
             sel = slice(None) if every else np.array(rows, dtype=np.intp)
@@ -226,9 +228,15 @@ class Hand:
             points = points_o[sel]
             model = self.model.finger(group[0]).model
             workspace = self.workspaces[group[0]]
+            clearance = None
             if compiled:
-                targets, reachable, joints, index, residual, pts = kernels.reach_rows(
-                    rot, shift, points, **workspace.kernel_arguments(model)
+                targets, reachable, joints, index, residual, pts, clearance = kernels.reach_rows(
+                    rot,
+                    shift,
+                    points,
+                    **workspace.kernel_arguments(model),
+                    surface=known_surface,
+                    samples=_LINK_SAMPLES,
                 )
             else:
                 targets = _into(rot, shift, points)
@@ -243,7 +251,10 @@ class Hand:
                     pts = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
                 out.points[hits if every else np.asarray(rows)[hits]] = pts
                 if surface is not None:
-                    collides[hits] = self._clearance(pts, surface) < 0
+                    if clearance is not None and known_surface[0] >= 0:
+                        collides[hits] = clearance[hits] < 0
+                    else:
+                        collides[hits] = self._clearance(pts, surface) < 0
             ok = reachable & ~collides
             out.reachable[sel] = ok
             out.joints[sel] = joints
@@ -373,6 +384,16 @@ def _cached(cache: dict[tuple[str, ...], _T], key: tuple[str, ...], build: Calla
             cache.clear()
         known = cache[key] = build()
     return known
+
+
+def _surface_arguments(surface: Surface | None) -> tuple[int, float, float]:
+    """A surface as the reach kernel's clearance knows it: (0, radius, half length — inf when
+    infinite) for a cylinder, (1, radius, 0) for a sphere, (-1, 0, 0) for any other."""
+    if isinstance(surface, Cylinder):
+        return 0, surface.radius, math.inf if surface.length is None else surface.length / 2
+    if isinstance(surface, Sphere):
+        return 1, surface.radius, 0.0
+    return -1, 0.0, 0.0
 
 
 def _link_samples() -> FloatArray:

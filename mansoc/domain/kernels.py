@@ -160,10 +160,19 @@ def reach_rows(
     joint_nominal: FloatArray,
     steps: int = 8,
     tol: float = 1e-6,
-) -> tuple[FloatArray, NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray]:
+    surface: tuple[int, float, float] = (-1, 0.0, 0.0),
+    samples: FloatArray | None = None,
+) -> tuple[
+    FloatArray, NDArray[np.bool_], FloatArray, FloatArray, FloatArray, FloatArray, FloatArray
+]:
     """Points ``(N, 3)`` reached by one kinematic model from base frames ``(N, 3, 3)``,
-    ``(N, 3)``: targets in the base frames, reachable, joints, weighted index, residual, and
-    the joint points ``(N, 5, 3)`` in the points' frame (zero where not reachable)."""
+    ``(N, 3)``: targets in the base frames, reachable, joints, weighted index, residual, the
+    joint points ``(N, 5, 3)`` in the points' frame (zero where not reachable) and, for a
+    ``surface`` given as (kind: 0 cylinder, 1 sphere; radius; half length, inf if infinite)
+    with link ``samples`` ``(S, 5)``, each reaching row's link clearance (inf otherwise)."""
+    kind, radius, half_length = surface
+    if samples is None:
+        kind, samples = -1, _NO_SAMPLES
     out = _kernels().reach_rows(
         _arg(rot),
         _arg(shift),
@@ -180,8 +189,15 @@ def reach_rows(
         _arg(joint_nominal),
         int(steps),
         float(tol),
+        int(kind),
+        float(radius),
+        float(half_length),
+        _arg(samples),
     )
     return tuple(out)
+
+
+_NO_SAMPLES = np.zeros((0, 5))
 
 
 def compliance_errors(
@@ -365,7 +381,7 @@ def warm() -> float:
     k.reach_rows(
         eye, np.zeros((1, 3)), np.full((1, 3), 0.05), np.zeros(3), 0.01, grid,
         np.broadcast_to(posture, (3, 3, 3, 4)).copy(), 1.0, np.full(3, 0.04), 0.01,
-        *limits, 8, 1e-6,
+        *limits, 8, 1e-6, 0, 0.05, np.inf, np.ones((2, 5)) / 5,
     )  # fmt: skip
     k.compliance_errors(
         eye, eye, posture[None, None], np.full((1, 3), 0.04), np.full(1, 0.01),

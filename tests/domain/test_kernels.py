@@ -16,7 +16,7 @@ from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.hand import Hand, HandModel
-from mansoc.domain.objects import Cylinder
+from mansoc.domain.objects import Cylinder, Sphere, Surface
 from mansoc.domain.task import Task, task_errors
 from mansoc.domain.workspace import WorkspaceModel
 
@@ -44,14 +44,25 @@ def _rows(hand: Hand, n: int, seed: int) -> tuple[list[str], np.ndarray, np.ndar
     return names, rot, shift, points
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_reach_rows_equal_the_numpy_definition(hand: Hand, seed: int) -> None:
+@pytest.mark.parametrize(
+    ("seed", "surface"),
+    [
+        (0, Cylinder(0.0508)),
+        (1, Cylinder(0.0508)),
+        (2, Cylinder(0.0508)),
+        (3, Cylinder(0.0508, length=0.05)),  # the caps count in the clearance
+        (4, Sphere(0.0508)),
+    ],
+    ids=["cylinder-0", "cylinder-1", "cylinder-2", "finite-cylinder", "sphere"],
+)
+def test_reach_rows_equal_the_numpy_definition(hand: Hand, seed: int, surface: Surface) -> None:
+    """The kernel's reach, postures, indices, joint points and link clearance (collisions)
+    against numpy's, for each surface the kernel's clearance knows."""
     names, rot, shift, points = _rows(hand, 400, seed)
-    cyl = Cylinder(0.0508)
     with kernels.using(True):
-        fast = hand.reach_rows(names, rot, shift, points, cyl)
+        fast = hand.reach_rows(names, rot, shift, points, surface)
     with kernels.using(False):
-        ref = hand.reach_rows(names, rot, shift, points, cyl)
+        ref = hand.reach_rows(names, rot, shift, points, surface)
     # Some of each kind, or the comparison says little.
     assert 0 < fast.reachable.sum() < len(names)
     assert fast.collides.any()
@@ -191,7 +202,6 @@ def test_error_gradient_equals_the_numpy_definition(
 ) -> None:
     """Any rank (the perturbation keeps the kept basis), fixed contacts at zero."""
     from mansoc.domain.conditioning import error_gradient
-    from mansoc.domain.objects import Sphere
 
     surface = Sphere(0.05) if sphere else Cylinder(0.0508)
     v = np.random.default_rng(seed).uniform(-0.04, 0.04, len(u))
@@ -286,7 +296,6 @@ def test_site_wrenches_equal_the_numpy_definition(
     model give them, on both surfaces and both contact models."""
     from mansoc.domain.conditioning import _site_model
     from mansoc.domain.contact import Frictionless
-    from mansoc.domain.objects import Sphere
 
     surface = Sphere(0.05) if sphere else Cylinder(0.0508)
     obj = GraspObject.with_friction(surface, mu)

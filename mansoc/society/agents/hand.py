@@ -89,8 +89,8 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
     def _write_frame(self, iteration: int, displacement: str) -> None:
         state = HandFrameState(
             iteration=iteration,
-            position=[float(x) for x in self.frame.translation],
-            quaternion_xyzw=[float(x) for x in self.frame.quaternion_xyzw],
+            position=self.frame.translation.tolist(),
+            quaternion_xyzw=self.frame.quaternion_xyzw.tolist(),
             displacement=displacement,
         )
         # Readers work with this transform, not its quaternion round trip (as the actuation
