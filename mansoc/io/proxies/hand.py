@@ -81,6 +81,7 @@ class FingerController:
     _done: threading.Event = field(default_factory=threading.Event)
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
+    _reported: tuple[FloatArray, list[float], list[float]] | None = None
 
     def __post_init__(self) -> None:
         self.theta = self.spec.model.joint_nominal.copy()
@@ -225,11 +226,16 @@ class FingerController:
 
     def report(self) -> dict[str, Any]:
         with self._lock:
-            theta = self.theta.copy()
+            theta = self.theta
+            if self._reported is None or self._reported[0] is not theta:
+                # The posture is replaced, never changed in place: its tip is worked out once
+                # (a status and every state sample ask for it).
+                self._reported = (theta, theta.tolist(), self.tip(theta).tolist())
+            _, joints, tip = self._reported
             return {
                 "name": self.spec.name,
-                "joints": [float(x) for x in theta],
-                "tip": [float(x) for x in self.tip(theta)],
+                "joints": list(joints),
+                "tip": list(tip),
                 "status": self.status,
                 "contact": self.contact,
                 "tension": self.tension,
