@@ -54,7 +54,7 @@ from mansoc.io.hardware import (
     spawn_proxies,
     stop_processes,
 )
-from mansoc.io.journal import Journal
+from mansoc.io.journal import BATCH, PLANNING_BATCH, Journal
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
 from mansoc.society.agent import AgentStatus, StatusSink
@@ -420,8 +420,10 @@ async def _society(
         helpers.append(("halt", halt()))
 
         async def main() -> None:
+            journal.batch_size = PLANNING_BATCH
             outcome = await cond.run()
             journal.flush()  # its record complete: the journal's cost is part of its time
+            journal.batch_size = BATCH  # what follows may be a control loop
             state.conditioning_s = time.perf_counter() - t0  # the Conditioning agent alone
             await execute(outcome)
             if actuation is not None and state.aborted is None:

@@ -187,9 +187,11 @@ Subscriber = Callable[[str, dict[str, Any]], None]
 # Blackboard writes are encoded and written in batches: one after another, the encoder and the
 # writer stay in the cache, where interleaved with the planner each write cost twice as much.
 # A batch is written before any other message (the file keeps the order of events), at every
-# flush (a killed run loses no more than before), and when it holds BATCH writes or spans
-# BATCH_AGE seconds (a 1 kHz loop's stall stays a fraction of a cycle).
+# flush (a killed run loses no more than before), and when it holds ``Journal.batch_size``
+# writes or spans BATCH_AGE seconds. BATCH keeps a 1 kHz loop's stall a fraction of a cycle;
+# while the planner runs (bursts of writes, no deadline) a run raises it to PLANNING_BATCH.
 BATCH = 16
+PLANNING_BATCH = 256
 BATCH_AGE = 0.05  # s
 
 SCENE_PERIOD = 0.05  # s: the 3-D scene is a view, redrawn at up to 20 Hz (every state is in /bb)
@@ -226,6 +228,7 @@ class Journal:
         self._last_draw = -math.inf
         self._bb_channels: dict[str, tuple[str, str, dict[str, Any]]] = {}
         self._batch: list[Entry] = []
+        self.batch_size = BATCH  # writes held at most (PLANNING_BATCH while planning)
         recorder.before_flush(self.drain)
         for key in KEYS:  # the schemas' encodings, before the run (pydantic takes ~0.5 ms each)
             recorder.prepare_schema(f"mansoc.bb.{key}", _entry_schema(key))
@@ -242,13 +245,13 @@ class Journal:
 
     def blackboard(self, entry: Entry) -> None:
         """Record a blackboard write: into the batch (written at the latest by the next
-        message of another kind, the next flush, ``BATCH`` writes or ``BATCH_AGE`` seconds),
-        or at once when no event loop runs."""
+        message of another kind, the next flush, ``batch_size`` writes or ``BATCH_AGE``
+        seconds), or at once when no event loop runs."""
         key = entry.key
         batch = self._batch
         batch.append(entry)
         if (
-            len(batch) >= BATCH
+            len(batch) >= self.batch_size
             or entry.t_monotonic - batch[0].t_monotonic >= BATCH_AGE
             or not _loop_running()
         ):

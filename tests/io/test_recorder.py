@@ -12,7 +12,14 @@ import pytest
 from pydantic import ValidationError
 
 from mansoc.domain.objects import Cylinder
-from mansoc.io.journal import AGENT_PERIOD, BATCH, BATCH_AGE, Journal, entry_payload
+from mansoc.io.journal import (
+    AGENT_PERIOD,
+    BATCH,
+    BATCH_AGE,
+    PLANNING_BATCH,
+    Journal,
+    entry_payload,
+)
 from mansoc.io.recorder import Recorder
 from mansoc.io.replay import read_run
 from mansoc.io.scene import SceneBuilder
@@ -118,28 +125,30 @@ def _score(k: int) -> HandScoreState:
     )
 
 
-async def test_blackboard_writes_are_batched_in_order(tmp_path: Path) -> None:
+@pytest.mark.parametrize("size", [BATCH, PLANNING_BATCH])
+async def test_blackboard_writes_are_batched_in_order(tmp_path: Path, size: int) -> None:
     """With a loop running, writes wait in the batch until a message of another kind, a full
     batch, a flush or the close; the file holds them all, in the order they were made."""
     path = tmp_path / "batch.mcap"
-    n = 5 + BATCH + 2
+    n = 5 + size + 2
     with Recorder(path) as rec:
         journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
+        journal.batch_size = size
         base = rec.messages
         for k in range(5):
             journal.blackboard(_entry("hand_score", _score(k), k + 1))
         assert rec.messages == base  # held
         journal.log("info", "test", "between")
         assert rec.messages == base + 6  # the batch went out first
-        for k in range(5, 5 + BATCH):
+        for k in range(5, 5 + size):
             journal.blackboard(_entry("hand_score", _score(k), k + 1))
-        assert rec.messages == base + 6 + BATCH  # a full batch goes out by itself
+        assert rec.messages == base + 6 + size  # a full batch goes out by itself
         journal.blackboard(_entry("hand_score", _score(n - 2), n - 1))
         rec.flush()
-        assert rec.messages == base + 7 + BATCH  # a flush takes the batch with it
+        assert rec.messages == base + 7 + size  # a flush takes the batch with it
         journal.blackboard(_entry("hand_score", _score(n - 1), n))  # left for the close
     topics = [m.topic for m in read_run(path).messages if m.topic in ("/bb/hand_score", "/log")]
-    assert topics == ["/bb/hand_score"] * 5 + ["/log"] + ["/bb/hand_score"] * (BATCH + 2)
+    assert topics == ["/bb/hand_score"] * 5 + ["/log"] + ["/bb/hand_score"] * (size + 2)
     versions = [m.data["version"] for m in read_run(path).topic("/bb/hand_score")]
     assert versions == list(range(1, n + 1))
 
