@@ -35,6 +35,7 @@ from mansoc.config import (
     load_hand_model,
 )
 from mansoc.domain import kernels
+from mansoc.domain.conditioning import task_report
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand
@@ -762,7 +763,7 @@ def _summary(
     cond, scheduler, sup = run.cond, run.scheduler, run.sup
     conditioning_s = run.conditioning_s
     cs = cond.object.cs
-    ev = cs.evaluate(exp.task)
+    ev = task_report(cs, exp.task)  # as the last /bb/task_error has it
     outcome = cond.outcome
     if run.aborted is not None:
         status, reason = "aborted", run.aborted

@@ -394,13 +394,15 @@ def _left_singular(w_mat):  # type: ignore[no-untyped-def]
 
 
 @_jit
-def task_error_well_set(w, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
-    """``task.evaluate_task``'s error of wrenches ``(k, 6, m)`` when their span's basis is
-    well set, else NaN (the caller takes the numpy definition): the Gram path when
-    :func:`_gram_singular` allows it, else the SVD when the kept singular values are apart by
-    more than 1e-6 σ_max, as the Gram path's eigenvalues (each kept vector then agrees with
-    numpy's to round-off over the gap, ≤ ~1e-10, up to a sign the error ignores)."""
+def task_evaluation_well_set(w, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
+    """``task.evaluate_task`` of wrenches ``(k, 6, m)`` — error, rank and each requirement's
+    ``|E(T)|²`` — when their span's basis is well set, else a NaN error (the caller takes the
+    numpy definition): the Gram path when :func:`_gram_singular` allows it, else the SVD when
+    the kept singular values are apart by more than 1e-6 σ_max, as the Gram path's eigenvalues
+    (each kept vector then agrees with numpy's to round-off over the gap, ≤ ~1e-10, up to a
+    sign the error ignores)."""
     k, _, m = w.shape
+    norms = np.zeros(requirements.shape[0])
     w_mat = np.empty((6, k * m))
     for c in range(k):
         for i in range(6):
@@ -410,11 +412,23 @@ def task_error_well_set(w, requirements, rank_tolerance):  # type: ignore[no-unt
     if not ok:
         u, sv, _ = np.linalg.svd(w_mat, full_matrices=False)
         if sv.shape[0] == 0 or not sv[0] > 0:
-            return np.nan
+            return np.nan, 0, norms
         for b in range(sv.shape[0] - 1):
             if sv[b + 1] > rank_tolerance * sv[0] and sv[b] - sv[b + 1] <= 1e-6 * sv[0]:
-                return np.nan
-    return _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance)
+                return np.nan, 0, norms
+    rank = 0
+    for b in range(sv.shape[0]):
+        if sv[b] > rank_tolerance * sv[0]:
+            rank += 1
+    error = _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance, norms)
+    return error, rank, norms
+
+
+@_jit
+def task_error_well_set(w, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
+    """:func:`task_evaluation_well_set`'s error alone (NaN: the numpy definition decides)."""
+    error, _, _ = task_evaluation_well_set(w, requirements, rank_tolerance)
+    return error
 
 
 @_jit
@@ -422,12 +436,13 @@ def _task_error(w_mat, k, m, requirements, rank_tolerance):  # type: ignore[no-u
     """``task.task_errors`` of one system ``W`` ``(6, k·m)``: ``Σ_T |E(T)|²`` over its left
     singular vectors above the rank tolerance."""
     u, sv = _left_singular(w_mat)
-    return _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance)
+    return _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance, np.empty(0))
 
 
 @_jit
-def _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
-    """``Σ_T |E(T)|²`` in the left singular basis ``u``, ``sv`` of ``W``."""
+def _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance, norms):  # type: ignore[no-untyped-def]
+    """``Σ_T |E(T)|²`` in the left singular basis ``u``, ``sv`` of ``W``; each ``|E(T)|²`` into
+    ``norms`` when it has a place for every requirement."""
     r = sv.shape[0]
     keep = np.zeros(r, dtype=np.bool_)
     for b in range(r):
@@ -467,8 +482,13 @@ def _error_in_basis(u, sv, w_mat, k, m, requirements, rank_tolerance):  # type: 
             mag = min(cap_pos[b] if along > 0 else cap_neg[b], abs(along))
             for i in range(6):
                 res[i] -= sign * mag * u[i, b]
+        norm = 0.0
         for i in range(6):
-            total += res[i] * res[i]
+            square = res[i] * res[i]
+            total += square  # summed in this order as before the norms were kept
+            norm += square
+        if norms.shape[0] > t:
+            norms[t] = norm
     return total
 
 
@@ -812,9 +832,9 @@ def surface_wrench_systems(  # type: ignore[no-untyped-def]
 
 
 @_jit
-def surface_task_error(  # type: ignore[no-untyped-def]
+def surface_task_evaluation(  # type: ignore[no-untyped-def]
     kind, radius, u, v, friction, columns, rho, center, requirements, rank_tolerance
 ):
-    """:func:`task_error_well_set` of :func:`surface_wrench_systems`' wrenches."""
+    """:func:`task_evaluation_well_set` of :func:`surface_wrench_systems`' wrenches."""
     w, _, _ = surface_wrench_systems(kind, radius, u, v, friction, columns, rho, center, False)
-    return task_error_well_set(w, requirements, rank_tolerance)
+    return task_evaluation_well_set(w, requirements, rank_tolerance)

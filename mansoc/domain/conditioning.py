@@ -45,12 +45,14 @@ from mansoc.domain.task import Task, column_max, evaluate_task, task_errors
 __all__ = [
     "DISPLACEMENT_LABELS",
     "Migration",
+    "TaskReport",
     "compliance_errors",
     "displacement_arrays",
     "error_gradient",
     "error_gradient_fd",
     "hand_displacements",
     "migrate",
+    "task_report",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -197,21 +199,40 @@ def _site_model(obj: GraspObject) -> kernels.SiteModel | None:
     return kernels.SiteModel(kind, radius, friction, columns, obj.torque_scale, obj.center)
 
 
-def _candidate_error(cs: ContactSystem, task: Task) -> float:
-    """The task error of a line-search candidate: compiled where the system's basis is well
-    set (equal to the definition to round-off) — from its sites in one call when the object is
-    one the kernels know, so a rejected candidate never builds its frames — and the
-    definition otherwise."""
+@dataclass(frozen=True)
+class TaskReport:
+    """What is reported of a contact system's task error: the error ``Σ_T |E(T)|²``, the rank
+    of its wrench span and each requirement's ``|E(T)|²``."""
+
+    error: float
+    rank: int
+    residual_norms2: FloatArray
+
+
+def task_report(cs: ContactSystem, task: Task) -> TaskReport:
+    """:class:`TaskReport` of ``cs``: compiled from its sites where the object is one the
+    kernels know and the span's basis is well set (the defined error to round-off, without
+    building frames or wrenches in numpy), ``evaluate_task`` otherwise."""
     reqs = task.requirements()
-    if kernels.enabled() and reqs.shape[0] and len(cs):
-        sites = _site_model(cs.obj)
-        if sites is None:
-            error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
-        else:
-            error = kernels.surface_task_error(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
+    sites = _site_model(cs.obj) if reqs.shape[0] and len(cs) else None
+    if sites is not None:
+        out = kernels.surface_task_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
+        if out is not None:
+            return TaskReport(*out)
+    ev = cs.evaluate(task)
+    return TaskReport(ev.error, ev.rank, ev.residual_norms2)
+
+
+def _candidate_error(cs: ContactSystem, task: Task) -> float:
+    """The task error of a line-search candidate (:func:`task_report`'s; where the object is
+    not one the kernels know, compiled from its numpy wrenches when their basis is well set) —
+    a rejected candidate never builds its frames."""
+    reqs = task.requirements()
+    if kernels.enabled() and reqs.shape[0] and len(cs) and _site_model(cs.obj) is None:
+        error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
         if error is not None:
             return error
-    return cs.evaluate(task).error
+    return task_report(cs, task).error
 
 
 def migrate(

@@ -14,7 +14,8 @@ kernels here do the same computations row by row in compiled loops:
   gradient;
 - :func:`task_error` — ``task.evaluate_task``'s error, for the Object Prerogative's line
   search, where the span's basis is well set;
-- :func:`surface_task_error` — the same for sites ``(u, v)`` on a cylinder or a sphere with
+- :func:`surface_task_evaluation` — the same (with the rank and each requirement's residual) for
+  sites ``(u, v)`` on a cylinder or a sphere with
   point contacts, from the sites (``Cylinder.frame``/``Sphere.frame`` and
   ``contact.contact_wrenches`` in the same loop, :func:`surface_wrench_systems`, which gives
   the gradient its derivative wrenches too);
@@ -57,7 +58,7 @@ __all__ = [
     "follow_contacts",
     "reach_rows",
     "ready",
-    "surface_task_error",
+    "surface_task_evaluation",
     "surface_wrench_systems",
     "task_error",
     "using",
@@ -302,29 +303,30 @@ def surface_wrench_systems(
     return w, dwu, dwv
 
 
-def surface_task_error(
+def surface_task_evaluation(
     model: SiteModel,
     u: FloatArray,
     v: FloatArray,
     requirements: FloatArray,
     rank_tolerance: float,
-) -> float | None:
-    """:func:`task_error` of the sites' wrenches, in one call (None: numpy decides)."""
-    error = float(
-        _kernels().surface_task_error(
-            model.kind,
-            model.radius,
-            _arg(u),
-            _arg(v),
-            model.friction,
-            model.columns,
-            model.torque_scale,
-            model.center,
-            _arg(requirements),
-            float(rank_tolerance),
-        )
+) -> tuple[float, int, FloatArray] | None:
+    """The task error, rank and each requirement's ``|E(T)|²`` of the sites' wrenches, where
+    their span's basis is well set (as :func:`task_error`), in one call; None: numpy decides."""
+    error, rank, norms = _kernels().surface_task_evaluation(
+        model.kind,
+        model.radius,
+        _arg(u),
+        _arg(v),
+        model.friction,
+        model.columns,
+        model.torque_scale,
+        model.center,
+        _arg(requirements),
+        float(rank_tolerance),
     )
-    return None if error != error else error
+    if error != error:
+        return None
+    return float(error), int(rank), norms
 
 
 def follow_contacts(
@@ -392,7 +394,7 @@ def warm() -> float:
     k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
     k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
     site = np.zeros(1)
-    k.surface_task_error(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
+    k.surface_task_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
     k.surface_wrench_systems(1, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), True)
     k.follow_contacts(
         posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,

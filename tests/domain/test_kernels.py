@@ -309,6 +309,32 @@ def test_site_wrenches_equal_the_numpy_definition(
     for fast, ref in ((w, cs.wrenches), (dwu, ref_u), (dwv, ref_v)):
         np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
     task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
-    error = kernels.surface_task_error(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
-    if error is not None:
-        assert error == pytest.approx(cs.evaluate(task).error, rel=1e-9, abs=1e-12)
+    out = kernels.surface_task_evaluation(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
+    if out is not None:
+        ev = cs.evaluate(task)
+        assert out[0] == pytest.approx(ev.error, rel=1e-9, abs=1e-12)
+        assert out[1] == ev.rank
+        np.testing.assert_allclose(out[2], ev.residual_norms2, rtol=1e-9, atol=1e-12)
+
+
+def test_task_report_is_the_evaluation() -> None:
+    """The reported error, rank and residuals: the kernel's where the basis is well set, numpy's
+    (exactly) where it defers."""
+    from mansoc.domain.conditioning import task_report
+
+    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
+    general = obj.contacts([0.3, 2.0, 4.1], [0.01, -0.02, 0.015])
+    antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])  # coinciding singular values: numpy
+    for cs, exact in ((general, False), (antipodal, True)):
+        report, ev = task_report(cs, task), cs.evaluate(task)
+        assert report.rank == ev.rank
+        if exact:
+            assert report.error == ev.error
+            np.testing.assert_array_equal(report.residual_norms2, ev.residual_norms2)
+        else:
+            assert report.error == pytest.approx(ev.error, rel=1e-12)
+            # Residuals met exactly are round-off (~1e-31) on either path.
+            np.testing.assert_allclose(
+                report.residual_norms2, ev.residual_norms2, rtol=1e-12, atol=1e-24
+            )

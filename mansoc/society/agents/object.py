@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mansoc.domain.conditioning import migrate
+from mansoc.domain.conditioning import migrate, task_report
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent
@@ -50,7 +50,7 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
     def _write(
         self, iteration: int, gnorm: float, step: float, *, stalled: bool, limited: bool
     ) -> None:
-        ev = self.cs.evaluate(self.models.task)
+        ev = task_report(self.cs, self.models.task)
         self.bb.write("contacts", contacts_state(self.models, self.cs, iteration))
         self.bb.write(
             "task_error",
