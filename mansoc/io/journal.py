@@ -8,8 +8,11 @@ regrasp change: at most every 20 ms with the latest state (every blackboard writ
 topic anyway), every phase of a finger replacement, and the final state before the summary.
 An agent's status that only counts one more step is coalesced the same way (at most every 50 ms
 per agent, the latest count, flushed before the summary); a change of state, attention or error
-goes out at once. Further sinks (the bus bridge, the live view) subscribe with
-:meth:`Journal.subscribe`.
+goes out at once. Blackboard writes are encoded in batches (:meth:`Journal.drain`), written
+before any other message, at every recorder flush, and at ``batch_size`` writes or
+``BATCH_AGE`` seconds, so the file keeps the order of events. Further sinks (the bus bridge,
+the live view) subscribe with :meth:`Journal.subscribe` and are told at once. A journal lives
+on the event loop's thread (the bus hands its callbacks over to the loop).
 """
 
 from __future__ import annotations
