@@ -4,8 +4,10 @@ The Conditioning agent runs alone (:func:`mansoc.experiment.condition`: no journ
 workspace cache), with the paper's one-step hand search and with the pattern-move option. The
 scipy baselines minimise the same task error over the same free contact sites from the same start
 (the object's error alone: they know nothing of the fingers, which only makes their problem
-easier); "equal or better" is an error at or below the agent's final error or the conditioning
-tolerance, whichever is larger. They are compared three times: with the Object Prerogative on
+easier), evaluated as the Object Prerogative evaluates it (``conditioning.task_report``: the
+compiled error where it applies), so the comparison is of the minimisers; "equal or better"
+is an error at or below the agent's final error or the conditioning tolerance, whichever is
+larger. They are compared three times: with the Object Prerogative on
 their own problem (no reach check); with the Object Prerogative alone as the agent runs it — the
 part of the agent that minimises that error, its hand held at the start and every migration
 checked for reach; and with the whole agent, whose time also pays for the Hand and Finger
@@ -26,7 +28,7 @@ from scipy.optimize import minimize
 
 from benchmarks.common import Figure, ms, timed
 from mansoc import experiment
-from mansoc.domain.conditioning import migrate
+from mansoc.domain.conditioning import migrate, task_report
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.task import Task
@@ -52,7 +54,7 @@ def _scipy_time_to(exp: experiment.Experiment, method: str, target: float) -> tu
         u, v = cs0.u.copy(), cs0.v.copy()
         u[free], v[free] = x[:n], x[n:]
         u, v = cs0.obj.surface.clamp(u, v)
-        e = cs0.moved(u, v).evaluate(exp.task).error
+        e = task_report(cs0.moved(u, v), exp.task).error  # as the Object Prerogative's
         best[0] = min(best[0], e)
         if e <= target and reached[0] == math.inf:
             reached[0] = time.perf_counter() - t0
