@@ -32,7 +32,7 @@ from mansoc.domain.conditioning import migrate, task_report
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.task import Task
-from mansoc.society.agents.context import reach_all
+from mansoc.society.agents.context import reach_every
 from mansoc.society.blackboard import Entry
 
 __all__ = ["conditioning_speed", "object_scaling"]
@@ -93,9 +93,7 @@ def _object_time_to(
     error = cs.evaluate(m.task).error
 
     def reaches(candidate: ContactSystem) -> bool:
-        return frame is None or all(
-            r.reachable for r in reach_all(m, frame, candidate, moving).values()
-        )
+        return frame is None or reach_every(m, frame, candidate, moving)
 
     for _ in range(m.max_iterations):
         if error <= target:

@@ -30,6 +30,7 @@ __all__ = [
     "contacts_state",
     "frame_compliance_errors",
     "reach_all",
+    "reach_every",
     "reach_frame_arrays",
     "reach_frames",
     "remember_reach",
@@ -146,6 +147,27 @@ def reach_all(
     if only is None:
         remember_reach(models, frame, cs, out)
     return out
+
+
+def reach_every(
+    models: ConditioningModels, frame: Transform, cs: ContactSystem, only: tuple[int, ...]
+) -> bool:
+    """Whether every finger at the contacts ``only`` reaches its contact from ``frame`` — the
+    Object Prerogative's check of a migration: :func:`reach_all`'s verdict, in one pass over
+    arrays, without a :class:`FingerReach` per finger."""
+    hand = models.hand
+    rows = [i for i in only if models.fingers[i] is not None]
+    if hand is None or not rows:
+        return True
+    f = cs.frame
+    targets = f.p[rows] - models.clearance * f.n[rows]
+    n = len(rows)
+    rotations, origins = np.empty((n, 3, 3)), np.empty((n, 3))
+    rotations[:], origins[:] = frame.rotation, frame.translation  # cheaper than broadcast_to
+    reaches = hand.reach_rows(
+        [models.fingers[i] or "" for i in rows], rotations, origins, targets, models.obj.surface
+    )
+    return bool(reaches.reachable.all())
 
 
 _MEMO_SIZE = 64

@@ -15,7 +15,7 @@ from mansoc.domain.conditioning import migrate, task_report
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent
-from mansoc.society.agents.context import ConditioningModels, contacts_state, reach_all
+from mansoc.society.agents.context import ConditioningModels, contacts_state, reach_every
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import HandFrameState, TaskErrorState
@@ -81,9 +81,7 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
         def accept(candidate: ContactSystem) -> bool:
             if frame is None:
                 return True
-            return all(
-                r.reachable for r in reach_all(self.models, frame, candidate, moving).values()
-            )
+            return reach_every(self.models, frame, candidate, moving)
 
         await self.scheduler.checkpoint("conditioning")
         step = migrate(
