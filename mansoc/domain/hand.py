@@ -264,6 +264,41 @@ class Hand:
             out.collides[sel] = collides
         return out
 
+    def all_reach(
+        self,
+        names: Sequence[str],
+        hand_frame: Transform,
+        points_o: FloatArray,
+        surface: Surface | None = None,
+    ) -> bool:
+        """Whether every finger ``names[n]`` reaches ``points_o[n]`` (object frame) from one
+        hand frame without a link inside ``surface``: :meth:`reach_rows`' verdict, without its
+        arrays, stopping at the first kinematic group that fails."""
+        known = _surface_arguments(surface)
+        if not kernels.enabled() or (surface is not None and known[0] < 0):
+            n = len(names)
+            rotations, origins = np.empty((n, 3, 3)), np.empty((n, 3))
+            rotations[:], origins[:] = hand_frame.rotation, hand_frame.translation
+            return bool(
+                self.reach_rows(names, rotations, origins, points_o, surface).reachable.all()
+            )
+        for rows in self.kinematic_groups(names):
+            group = [names[n] for n in rows]
+            rot, shift = self._bases(group, hand_frame.rotation, hand_frame.translation)
+            model = self.model.finger(group[0]).model
+            out = kernels.reach_rows(
+                rot,
+                shift,
+                points_o[rows],
+                **self.workspaces[group[0]].kernel_arguments(model),
+                surface=known,
+                samples=_LINK_SAMPLES,
+            )
+            reachable, clearance = out[1], out[6]
+            if not (reachable & ~(clearance < 0)).all():
+                return False
+        return True
+
     @staticmethod
     def _clearance(points: FloatArray, surface: Surface) -> FloatArray:
         """Smallest signed distance of each finger's links ``(N, 5, 3)`` to ``surface``.

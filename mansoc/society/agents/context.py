@@ -153,21 +153,16 @@ def reach_every(
     models: ConditioningModels, frame: Transform, cs: ContactSystem, only: tuple[int, ...]
 ) -> bool:
     """Whether every finger at the contacts ``only`` reaches its contact from ``frame`` — the
-    Object Prerogative's check of a migration: :func:`reach_all`'s verdict, in one pass over
-    arrays, without a :class:`FingerReach` per finger."""
+    Object Prerogative's check of a migration: :func:`reach_all`'s verdict
+    (:meth:`Hand.all_reach`), without a :class:`FingerReach` per finger."""
     hand = models.hand
     rows = [i for i in only if models.fingers[i] is not None]
     if hand is None or not rows:
         return True
     f = cs.frame
     targets = f.p[rows] - models.clearance * f.n[rows]
-    n = len(rows)
-    rotations, origins = np.empty((n, 3, 3)), np.empty((n, 3))
-    rotations[:], origins[:] = frame.rotation, frame.translation  # cheaper than broadcast_to
-    reaches = hand.reach_rows(
-        [models.fingers[i] or "" for i in rows], rotations, origins, targets, models.obj.surface
-    )
-    return bool(reaches.reachable.all())
+    names = [models.fingers[i] or "" for i in rows]
+    return hand.all_reach(names, frame, targets, models.obj.surface)
 
 
 _MEMO_SIZE = 64
