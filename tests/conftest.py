@@ -61,19 +61,28 @@ def workspace(finger, cache_dir):  # type: ignore[no-untyped-def]
 
 
 def slow_fig10(tmp_path: Path, hardware: str) -> Path:
-    """fig10 with small steps: a run that takes long enough to be interrupted mid-way."""
+    """fig10 with small steps, then holding the grasp: a run that takes long enough to be
+    interrupted mid-way, however fast the planner has become."""
     import yaml
 
     cfg = yaml.safe_load((CONFIGS / "fig10_four_fingers.yaml").read_text())
     cfg["conditioning"].update(
         {
-            # ~3000 iterations, 15 s here: the killing tests end it long before.
+            # ~3000 iterations, 2–3 s here (15 s before the compiled kernels) ...
             "object_step": 0.00005,
             "hand_step": 0.00002,
             "min_hand_step": 1e-8,
             "max_iterations": 100000,
         }
     )
+    # ... then ~100 000 control steps, a minute or more: the killing tests end it long before.
+    cfg["actuation"] = {
+        "motion": "hold",
+        "steps": 100000,
+        "mass": 0.5,
+        "gravity": [0.0, 0.0, -9.81],
+        "min_grip": 1.0,
+    }
     cfg["hardware"] = hardware
     path = tmp_path / "long.yaml"
     path.write_text(yaml.safe_dump(cfg))
