@@ -98,6 +98,31 @@ def _spd_solve(a, e, y, low, z):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _newton(th, goal, links, a0, jmin, jmax, steps, tol, tip, jac, a, e, y, z, low):  # type: ignore[no-untyped-def]
+    """Damped Newton steps ``θ ← θ + Jᵀ (J Jᵀ + λI)⁻¹ e`` (λ = 1e-10) of ``th``, in place and
+    within the joint ranges, toward fingertip ``goal`` until ``|e| < tol`` or ``steps``; leaves
+    ``tip``, ``jac`` at the final posture and returns ``|e|`` (``a``, ``e``, ``y``, ``z``,
+    ``low`` are scratch)."""
+    _tip_jac(th, links, a0, tip, jac)
+    for i in range(3):
+        e[i] = goal[i] - tip[i]
+    for _ in range(steps):
+        if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < tol:
+            break
+        _jjt(jac, a)
+        for i in range(3):
+            a[i, i] += 1e-10
+        _spd_solve(a, e, y, low, z)
+        for q in range(4):
+            step = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
+            th[q] = min(max(th[q] + step, jmin[q]), jmax[q])
+        _tip_jac(th, links, a0, tip, jac)
+        for i in range(3):
+            e[i] = goal[i] - tip[i]
+    return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+
+
+@_jit
 def _weight(th, jmin, jmax, jnom):  # type: ignore[no-untyped-def]
     """``FingerModel.joint_limit_weight``: the raised cosine of the strain."""
     s = 0.0
@@ -189,23 +214,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
         th = joints[k]
         for q in range(4):
             th[q] = min(max(grid_joints[bi, bj, bk, q], jmin[q]), jmax[q])
-        _tip_jac(th, links, a0, tip, jac)
-        for i in range(3):
-            e[i] = p[i] - tip[i]
-        for _ in range(steps):
-            if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < inner:
-                break
-            _jjt(jac, a)
-            for i in range(3):
-                a[i, i] += 1e-10
-            _spd_solve(a, e, y, low, z)
-            for q in range(4):
-                step = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
-                th[q] = min(max(th[q] + step, jmin[q]), jmax[q])
-            _tip_jac(th, links, a0, tip, jac)
-            for i in range(3):
-                e[i] = p[i] - tip[i]
-        res = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        res = _newton(th, p, links, a0, jmin, jmax, steps, inner, tip, jac, a, e, y, z, low)
         residual[k] = res
         _jjt(jac, a)
         det = _det3(a)
@@ -710,23 +719,9 @@ def follow_contacts(  # type: ignore[no-untyped-def]
                     rates[q] += grad[q] - (jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2])
         for q in range(4):
             th[q] = min(max(th[q] + rates[q], jmin[q]), jmax[q])
-        _tip_jac(th, links, a0, tip, jac)
-        for i in range(3):
-            e[i] = goals[k, i] - tip[i]
-        for _ in range(steps):
-            if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) < tol:
-                break
-            _jjt(jac, a)
-            for i in range(3):
-                a[i, i] += 1e-10
-            _spd_solve(a, e, y, low, z)
-            for q in range(4):
-                step = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
-                th[q] = min(max(th[q] + step, jmin[q]), jmax[q])
-            _tip_jac(th, links, a0, tip, jac)
-            for i in range(3):
-                e[i] = goals[k, i] - tip[i]
-        residual[k] = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        residual[k] = _newton(
+            th, goals[k], links, a0, jmin, jmax, steps, tol, tip, jac, a, e, y, z, low
+        )
     return out, residual
 
 

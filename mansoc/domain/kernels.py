@@ -283,23 +283,26 @@ class SiteModel:
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _arg(self.center))
 
+    def arguments(self, u: FloatArray, v: FloatArray) -> tuple[Any, ...]:
+        """The site kernels' leading arguments for sites ``(u, v)``."""
+        return (
+            self.kind,
+            self.radius,
+            _arg(u),
+            _arg(v),
+            self.friction,
+            self.columns,
+            self.torque_scale,
+            self.center,
+        )
+
 
 def surface_wrench_systems(
     model: SiteModel, u: FloatArray, v: FloatArray, *, derivatives: bool = False
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Contact wrenches ``(k, 6, m)`` of sites ``(u, v)`` and, with ``derivatives``, their
     ``∂w/∂u`` and ``∂w/∂v`` (else empty)."""
-    w, dwu, dwv = _kernels().surface_wrench_systems(
-        model.kind,
-        model.radius,
-        _arg(u),
-        _arg(v),
-        model.friction,
-        model.columns,
-        model.torque_scale,
-        model.center,
-        derivatives,
-    )
+    w, dwu, dwv = _kernels().surface_wrench_systems(*model.arguments(u, v), derivatives)
     return w, dwu, dwv
 
 
@@ -313,16 +316,7 @@ def surface_task_evaluation(
     """The task error, rank and each requirement's ``|E(T)|²`` of the sites' wrenches, where
     their span's basis is well set (as :func:`task_error`), in one call; None: numpy decides."""
     error, rank, norms = _kernels().surface_task_evaluation(
-        model.kind,
-        model.radius,
-        _arg(u),
-        _arg(v),
-        model.friction,
-        model.columns,
-        model.torque_scale,
-        model.center,
-        _arg(requirements),
-        float(rank_tolerance),
+        *model.arguments(u, v), _arg(requirements), float(rank_tolerance)
     )
     if error != error:
         return None
