@@ -833,3 +833,32 @@ def surface_task_evaluation(  # type: ignore[no-untyped-def]
     """:func:`task_evaluation_well_set` of :func:`surface_wrench_systems`' wrenches."""
     w, _, _ = surface_wrench_systems(kind, radius, u, v, friction, columns, rho, center, False)
     return task_evaluation_well_set(w, requirements, rank_tolerance)
+
+
+@_jit
+def surface_sites(kind, radius, u, v):  # type: ignore[no-untyped-def]
+    """The points ``p``, inward normals ``n`` ``(k, 3)`` and ``|∂p/∂u|``, ``|∂p/∂v|`` ``(k, 2)``
+    of sites ``(u, v)`` on a cylinder (``kind`` 0) or a sphere (1), as ``Cylinder.frame`` /
+    ``Sphere.frame`` and ``np.linalg.norm`` give them."""
+    k = u.shape[0]
+    p = np.empty((k, 3))
+    n = np.empty((k, 3))
+    metric = np.empty((k, 2))
+    for c in range(k):
+        cu, su = math.cos(u[c]), math.sin(u[c])
+        if kind == 0:
+            p[c, 0], p[c, 1], p[c, 2] = radius * cu, radius * su, v[c]
+            n[c, 0], n[c, 1], n[c, 2] = -cu, -su, 0.0
+            a, b = -radius * su, radius * cu
+            metric[c, 0] = math.sqrt(a * a + b * b)
+            metric[c, 1] = 1.0
+        else:
+            cv, sv = math.cos(v[c]), math.sin(v[c])
+            x, y = cv * cu, cv * su
+            p[c, 0], p[c, 1], p[c, 2] = radius * x, radius * y, radius * sv
+            n[c, 0], n[c, 1], n[c, 2] = -x, -y, -sv
+            a, b = radius * (-cv * su), radius * (cv * cu)
+            metric[c, 0] = math.sqrt(a * a + b * b)
+            a, b, d = radius * (-sv * cu), radius * (-sv * su), radius * cv
+            metric[c, 1] = math.sqrt(a * a + b * b + d * d)
+    return p, n, metric

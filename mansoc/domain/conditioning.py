@@ -47,6 +47,7 @@ __all__ = [
     "Migration",
     "TaskReport",
     "compliance_errors",
+    "contact_points",
     "displacement_arrays",
     "error_gradient",
     "error_gradient_fd",
@@ -172,10 +173,24 @@ def error_gradient_fd(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Fl
 
 def _arc_metric(cs: ContactSystem) -> FloatArray:
     """``|∂p/∂u|`` and ``|∂p/∂v|`` per contact ``(k, 2)``, floored away from zero (poles)."""
-    f = cs.frame
     scale = cs.obj.surface.characteristic_radius
-    m = np.stack([np.linalg.norm(f.p_u, axis=-1), np.linalg.norm(f.p_v, axis=-1)], axis=-1)
+    sites = _site_model(cs.obj) if "frame" not in cs.__dict__ else None
+    if sites is not None:  # not worked out yet: from the sites, without the frame
+        m = kernels.surface_sites(sites, cs.u, cs.v)[2]
+    else:
+        f = cs.frame
+        m = np.stack([np.linalg.norm(f.p_u, axis=-1), np.linalg.norm(f.p_v, axis=-1)], axis=-1)
     return np.asarray(np.maximum(m, 1e-6 * scale), dtype=float)
+
+
+def contact_points(cs: ContactSystem) -> tuple[FloatArray, FloatArray]:
+    """The contacts' points and inward normals ``(k, 3)`` — from the sites when the object is
+    one the kernels know and the frames are not worked out yet, else from the frames."""
+    sites = _site_model(cs.obj) if "frame" not in cs.__dict__ else None
+    if sites is not None:
+        p, n, _ = kernels.surface_sites(sites, cs.u, cs.v)
+        return p, n
+    return cs.frame.p, cs.frame.n
 
 
 def _site_model(obj: GraspObject) -> kernels.SiteModel | None:

@@ -58,6 +58,7 @@ __all__ = [
     "follow_contacts",
     "reach_rows",
     "ready",
+    "surface_sites",
     "surface_task_evaluation",
     "surface_wrench_systems",
     "task_error",
@@ -306,6 +307,14 @@ def surface_wrench_systems(
     return w, dwu, dwv
 
 
+def surface_sites(
+    model: SiteModel, u: FloatArray, v: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The sites' points and inward normals ``(k, 3)`` and ``|∂p/∂u|``, ``|∂p/∂v|`` ``(k, 2)``."""
+    p, n, metric = _kernels().surface_sites(model.kind, model.radius, _arg(u), _arg(v))
+    return p, n, metric
+
+
 def surface_task_evaluation(
     model: SiteModel,
     u: FloatArray,
@@ -390,6 +399,7 @@ def warm() -> float:
     site = np.zeros(1)
     k.surface_task_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
     k.surface_wrench_systems(1, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), True)
+    k.surface_sites(0, 0.05, site, site)
     k.follow_contacts(
         posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
         0.01, 1e-6, 1e-12, 12, 1e-8,

@@ -308,6 +308,12 @@ def test_site_wrenches_equal_the_numpy_definition(
     ref_u, ref_v = cs.wrench_derivatives
     for fast, ref in ((w, cs.wrenches), (dwu, ref_u), (dwv, ref_v)):
         np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
+    points, normals, metric = kernels.surface_sites(sites, cs.u, cs.v)
+    f = cs.frame
+    np.testing.assert_allclose(points, f.p, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(normals, f.n, rtol=0, atol=1e-15)
+    norms = np.stack([np.linalg.norm(f.p_u, axis=-1), np.linalg.norm(f.p_v, axis=-1)], axis=-1)
+    np.testing.assert_allclose(metric, norms, rtol=0, atol=1e-15)
     task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
     out = kernels.surface_task_evaluation(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
     if out is not None:

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mansoc.domain import kernels
-from mansoc.domain.conditioning import compliance_errors
+from mansoc.domain.conditioning import compliance_errors, contact_points
 from mansoc.domain.contact import RANK_TOLERANCE
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
@@ -159,8 +159,8 @@ def reach_every(
     rows = [i for i in only if models.fingers[i] is not None]
     if hand is None or not rows:
         return True
-    f = cs.frame
-    targets = f.p[rows] - models.clearance * f.n[rows]
+    p, n = contact_points(cs)
+    targets = p[rows] - models.clearance * n[rows]
     names = [models.fingers[i] or "" for i in rows]
     return hand.all_reach(names, frame, targets, models.obj.surface)
 
