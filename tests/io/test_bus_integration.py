@@ -382,8 +382,17 @@ def run_embedded(cache: Path, tmp_path: Path, config: str, **changes: Any) -> Pa
 
 
 def test_intermediate_states_go_to_the_arm_while_planning(cache_dir: Path, tmp_path: Path) -> None:
+    # Small hand steps: fig6 plans in milliseconds otherwise, before a second move could go out.
     out = run_embedded(
-        cache_dir, tmp_path, "fig6_index_isotropic.yaml", execution={"states": "intermediate"}
+        cache_dir,
+        tmp_path,
+        "fig6_index_isotropic.yaml",
+        execution={"states": "intermediate"},
+        conditioning={
+            "hand_step": 0.00005,
+            "hand_rotation_step_deg": 0.02,
+            "max_iterations": 20000,
+        },
     )
     log = read_run(out / "run.mcap")
     moves = [m for m in log.topic("/hw/arm/cmd") if m.data["op"] == "move"]
