@@ -23,7 +23,7 @@ import yaml
 import zenoh
 
 from mansoc.io.bus import BusConfig, free_port, open_session
-from mansoc.io.replay import read_run, recover, story
+from mansoc.io.replay import RecordedMessage, read_run, recover, story
 from tests.conftest import CONFIGS
 from tests.io.processes import mansoc, proxies_of
 
@@ -42,12 +42,23 @@ def _config(tmp_path: Path, stage: str) -> Path:
     cfg["hardware"] = "embedded"
     cfg["actuation"]["steps"] = 5000  # long enough to be killed in
     if stage == "conditioning":  # small steps: conditioning lasts long enough to be killed in
-        cfg["conditioning"].update(
-            {"object_step": 0.0005, "hand_step": 0.0004, "min_hand_step": 0.00001}
+        cfg["conditioning"].update(  # (seconds, as slow_fig10's: the planner takes ms otherwise)
+            {
+                "object_step": 0.00005,
+                "hand_step": 0.00002,
+                "min_hand_step": 1e-8,
+                "max_iterations": 100000,
+            }
         )
     path = tmp_path / "crash.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path
+
+
+def _holder(messages: list[RecordedMessage]) -> str | None:
+    """Who held the attention last among ``messages``."""
+    switches = [m.data["to"] for m in messages if m.topic == "/attention"]
+    return switches[-1] if switches else None
 
 
 @contextmanager
@@ -118,6 +129,9 @@ def test_sigkill(cache_dir: Path, tmp_path: Path, victim: str, stage: str) -> No
     assert (st["status"], st["reason"]) == (s["status"], s["reason"])
     halts = [m for m in log.topic("/attention") if m.data["to"] == "halt"]
     assert len(halts) == 1
+    # The fault landed in the stage named (a killed runtime's file may not hold its last
+    # switch yet: the last half second is not flushed).
+    assert _holder([m for m in log.messages if m.log_time_ns < halts[0].log_time_ns]) == stage
     assert not [
         m for m in log.messages if m.topic.endswith("/cmd") and m.log_time_ns > halts[0].log_time_ns
     ]
