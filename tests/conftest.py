@@ -60,21 +60,23 @@ def workspace(finger, cache_dir):  # type: ignore[no-untyped-def]
     return model
 
 
+# Small steps: fig10's conditioning takes ~3000 iterations, 2–3 s here (15 s before the
+# compiled kernels), where the shipped steps take 60 and milliseconds.
+SLOW_CONDITIONING = {
+    "object_step": 0.00005,
+    "hand_step": 0.00002,
+    "min_hand_step": 1e-8,
+    "max_iterations": 100000,
+}
+
+
 def slow_fig10(tmp_path: Path, hardware: str) -> Path:
     """fig10 with small steps, then holding the grasp: a run that takes long enough to be
     interrupted mid-way, however fast the planner has become."""
     import yaml
 
     cfg = yaml.safe_load((CONFIGS / "fig10_four_fingers.yaml").read_text())
-    cfg["conditioning"].update(
-        {
-            # ~3000 iterations, 2–3 s here (15 s before the compiled kernels) ...
-            "object_step": 0.00005,
-            "hand_step": 0.00002,
-            "min_hand_step": 1e-8,
-            "max_iterations": 100000,
-        }
-    )
+    cfg["conditioning"].update(SLOW_CONDITIONING)  # 2–3 s here ...
     # ... then ~100 000 control steps, a minute or more: the killing tests end it long before.
     cfg["actuation"] = {
         "motion": "hold",

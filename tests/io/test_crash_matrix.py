@@ -24,7 +24,7 @@ import zenoh
 
 from mansoc.io.bus import BusConfig, free_port, open_session
 from mansoc.io.replay import RecordedMessage, read_run, recover, story
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, SLOW_CONDITIONING
 from tests.io.processes import mansoc, proxies_of
 
 pytestmark = pytest.mark.usefixtures("workspace")
@@ -42,14 +42,7 @@ def _config(tmp_path: Path, stage: str) -> Path:
     cfg["hardware"] = "embedded"
     cfg["actuation"]["steps"] = 5000  # long enough to be killed in
     if stage == "conditioning":  # small steps: conditioning lasts long enough to be killed in
-        cfg["conditioning"].update(  # (seconds, as slow_fig10's: the planner takes ms otherwise)
-            {
-                "object_step": 0.00005,
-                "hand_step": 0.00002,
-                "min_hand_step": 1e-8,
-                "max_iterations": 100000,
-            }
-        )
+        cfg["conditioning"].update(SLOW_CONDITIONING)
     path = tmp_path / "crash.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path
