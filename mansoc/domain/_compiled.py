@@ -98,6 +98,21 @@ def _spd_solve(a, e, y, low, z):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _newton_scratch():  # type: ignore[no-untyped-def]
+    """Scratch for :func:`_newton`: tip (3,), Jacobian (3, 4), J Jᵀ (3, 3), error, solution,
+    forward-substitution (3,) and Cholesky factor (3, 3)."""
+    return (
+        np.empty(3),
+        np.empty((3, 4)),
+        np.empty((3, 3)),
+        np.empty(3),
+        np.empty(3),
+        np.empty(3),
+        np.zeros((3, 3)),
+    )
+
+
+@_jit
 def _newton(th, goal, links, a0, jmin, jmax, steps, tol, tip, jac, a, e, y, z, low):  # type: ignore[no-untyped-def]
     """Damped Newton steps ``θ ← θ + Jᵀ (J Jᵀ + λI)⁻¹ e`` (λ = 1e-10) of ``th``, in place and
     within the joint ranges, toward fingertip ``goal`` until ``|e| < tol`` or ``steps``; leaves
@@ -169,13 +184,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
     residual = np.full(n, np.inf)
     joint_points = np.zeros((n, 5, 3))
     clearance = np.full(n, np.inf)
-    tip = np.empty(3)
-    jac = np.empty((3, 4))
-    a = np.empty((3, 3))
-    e = np.empty(3)
-    y = np.empty(3)
-    z = np.empty(3)
-    low = np.zeros((3, 3))
+    tip, jac, a, e, y, z, low = _newton_scratch()
     local = np.empty((5, 3))
     sh0, sh1, sh2 = grid_index.shape
     inner = tol * 0.1
@@ -666,13 +675,7 @@ def follow_contacts(  # type: ignore[no-untyped-def]
     n = thetas.shape[0]
     out = np.empty((n, 4))
     residual = np.empty(n)
-    tip = np.empty(3)
-    jac = np.empty((3, 4))
-    a = np.empty((3, 3))
-    e = np.empty(3)
-    y = np.empty(3)
-    z = np.empty(3)
-    low = np.zeros((3, 3))
+    tip, jac, a, e, y, z, low = _newton_scratch()
     rates = np.empty(4)
     grad = np.empty(4)
     shifted = np.empty(4)
@@ -750,6 +753,39 @@ def _torque(arm, f, out, c, j, rho):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _site_frame(kind, radius, u, v, fr):  # type: ignore[no-untyped-def]
+    """``Cylinder.frame`` (``kind`` 0) or ``Sphere.frame`` (1) of one site into ``fr``
+    ``(12, 3)``: p, n, t1, t2 and their u and v derivatives, in ``SurfaceFrame``'s order."""
+    cu, su = math.cos(u), math.sin(u)
+    fr[:, :] = 0.0
+    if kind == 0:
+        fr[0, 0], fr[0, 1], fr[0, 2] = radius * cu, radius * su, v
+        fr[1, 0], fr[1, 1] = -cu, -su
+        fr[2, 0], fr[2, 1] = -su, cu
+        fr[3, 2] = 1.0
+        fr[4, 0], fr[4, 1] = -radius * su, radius * cu
+        fr[5, 2] = 1.0
+        fr[6, 0], fr[6, 1] = su, -cu
+        fr[8, 0], fr[8, 1] = -cu, -su
+        return
+    cv, sv = math.cos(v), math.sin(v)
+    x, y = cv * cu, cv * su
+    xu, yu = -cv * su, cv * cu
+    xv, yv = -sv * cu, -sv * su
+    fr[0, 0], fr[0, 1], fr[0, 2] = radius * x, radius * y, radius * sv
+    fr[1, 0], fr[1, 1], fr[1, 2] = -x, -y, -sv
+    fr[2, 0], fr[2, 1] = -su, cu
+    fr[3, 0], fr[3, 1], fr[3, 2] = xv, yv, cv
+    fr[4, 0], fr[4, 1] = radius * xu, radius * yu
+    fr[5, 0], fr[5, 1], fr[5, 2] = radius * xv, radius * yv, radius * cv
+    fr[6, 0], fr[6, 1] = -xu, -yu
+    fr[7, 0], fr[7, 1], fr[7, 2] = -xv, -yv, -cv
+    fr[8, 0], fr[8, 1] = -cu, -su
+    fr[10, 0], fr[10, 1] = sv * su, -sv * cu
+    fr[11, 0], fr[11, 1], fr[11, 2] = -x, -y, -sv
+
+
+@_jit
 def surface_wrench_systems(  # type: ignore[no-untyped-def]
     kind, radius, u, v, friction, columns, rho, center, derivatives
 ):
@@ -771,33 +807,7 @@ def surface_wrench_systems(  # type: ignore[no-untyped-def]
     fd = np.empty(3)
     tq = np.empty(3)
     for c in range(k):
-        cu, su = math.cos(u[c]), math.sin(u[c])
-        fr[:, :] = 0.0
-        if kind == 0:
-            p[0], p[1], p[2] = radius * cu, radius * su, v[c]
-            n[0], n[1] = -cu, -su
-            t1[0], t1[1] = -su, cu
-            t2[2] = 1.0
-            p_u[0], p_u[1] = -radius * su, radius * cu
-            p_v[2] = 1.0
-            n_u[0], n_u[1] = su, -cu
-            t1_u[0], t1_u[1] = -cu, -su
-        else:
-            cv, sv = math.cos(v[c]), math.sin(v[c])
-            x, y = cv * cu, cv * su
-            xu, yu = -cv * su, cv * cu
-            xv, yv = -sv * cu, -sv * su
-            p[0], p[1], p[2] = radius * x, radius * y, radius * sv
-            n[0], n[1], n[2] = -x, -y, -sv
-            t1[0], t1[1] = -su, cu
-            t2[0], t2[1], t2[2] = xv, yv, cv
-            p_u[0], p_u[1] = radius * xu, radius * yu
-            p_v[0], p_v[1], p_v[2] = radius * xv, radius * yv, radius * cv
-            n_u[0], n_u[1] = -xu, -yu
-            n_v[0], n_v[1], n_v[2] = -xv, -yv, -cv
-            t1_u[0], t1_u[1] = -cu, -su
-            t2_u[0], t2_u[1] = sv * su, -sv * cu
-            t2_v[0], t2_v[1], t2_v[2] = -x, -y, -sv
+        _site_frame(kind, radius, u[c], v[c], fr)
         for i in range(3):
             arm[i] = p[i] - center[i]
         for j in range(columns):
@@ -838,27 +848,17 @@ def surface_task_evaluation(  # type: ignore[no-untyped-def]
 @_jit
 def surface_sites(kind, radius, u, v):  # type: ignore[no-untyped-def]
     """The points ``p``, inward normals ``n`` ``(k, 3)`` and ``|∂p/∂u|``, ``|∂p/∂v|`` ``(k, 2)``
-    of sites ``(u, v)`` on a cylinder (``kind`` 0) or a sphere (1), as ``Cylinder.frame`` /
-    ``Sphere.frame`` and ``np.linalg.norm`` give them."""
+    of sites ``(u, v)`` (:func:`_site_frame`), as ``np.linalg.norm`` gives the last two."""
     k = u.shape[0]
     p = np.empty((k, 3))
     n = np.empty((k, 3))
     metric = np.empty((k, 2))
+    fr = np.zeros((12, 3))
     for c in range(k):
-        cu, su = math.cos(u[c]), math.sin(u[c])
-        if kind == 0:
-            p[c, 0], p[c, 1], p[c, 2] = radius * cu, radius * su, v[c]
-            n[c, 0], n[c, 1], n[c, 2] = -cu, -su, 0.0
-            a, b = -radius * su, radius * cu
-            metric[c, 0] = math.sqrt(a * a + b * b)
-            metric[c, 1] = 1.0
-        else:
-            cv, sv = math.cos(v[c]), math.sin(v[c])
-            x, y = cv * cu, cv * su
-            p[c, 0], p[c, 1], p[c, 2] = radius * x, radius * y, radius * sv
-            n[c, 0], n[c, 1], n[c, 2] = -x, -y, -sv
-            a, b = radius * (-cv * su), radius * (cv * cu)
-            metric[c, 0] = math.sqrt(a * a + b * b)
-            a, b, d = radius * (-sv * cu), radius * (-sv * su), radius * cv
-            metric[c, 1] = math.sqrt(a * a + b * b + d * d)
+        _site_frame(kind, radius, u[c], v[c], fr)
+        for i in range(3):
+            p[c, i], n[c, i] = fr[0, i], fr[1, i]
+        for j in range(2):
+            d = fr[4 + j]
+            metric[c, j] = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     return p, n, metric
