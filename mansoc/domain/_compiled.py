@@ -556,6 +556,15 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                 acc += requirements[t, i] * basis[i, b]
             proj[t, b] = acc
     sgn = np.sign(proj)
+    # Each column along each basis vector; a sign ±1 negates the sum exactly.
+    along = np.zeros((r, k, m))
+    for b in range(r):
+        for c in range(k):
+            for col in range(m):
+                acc = 0.0
+                for i in range(6):
+                    acc += basis[i, b] * w[c, i, col]
+                along[b, c, col] = acc
     # Each contact's best column along each signed basis direction.
     kstar = np.zeros((nreq, r, k), dtype=np.intp)
     best = np.zeros((nreq, r, k))
@@ -563,15 +572,14 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
     subgrad = np.zeros((nreq, r, 6))
     for t in range(nreq):
         for b in range(r):
+            s_tb = sgn[t, b]
             for c in range(k):
                 top = -np.inf
                 arg = 0
                 for col in range(m):
-                    acc = 0.0
-                    for i in range(6):
-                        acc += sgn[t, b] * basis[i, b] * w[c, i, col]
-                    if acc > top:
-                        top, arg = acc, col
+                    x = s_tb * along[b, c, col] if s_tb != 0 else 0.0
+                    if x > top:
+                        top, arg = x, col
                 kstar[t, b, c] = arg
                 best[t, b, c] = top
                 if top > 0:
@@ -587,6 +595,7 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                 acc -= sgn[t, b] * mag[t, b] * basis[i, b]
             resid[t, i] = acc
     dg = np.empty((6, 6))
+    dgb = np.empty((6, r))
     m_ = np.empty((6, r))
     db = np.empty((6, r))
     dmag = np.empty((nreq, r))
@@ -606,16 +615,19 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                     dg[i, jj] = s
                     dg[jj, i] = s
             # u_jᵀ dG u_i over (λ_i − λ_j), then db = u · coef.
+            for i in range(6):
+                for b in range(r):
+                    inner = 0.0
+                    for l2 in range(6):
+                        inner += dg[i, l2] * basis[l2, b]
+                    dgb[i, b] = inner
             for jj in range(6):
                 for b in range(r):
                     denom = lam_kept[b] - lam[jj]
                     if abs(denom) > 1e-12 * lam[0]:
                         acc = 0.0
                         for i in range(6):
-                            inner = 0.0
-                            for l2 in range(6):
-                                inner += dg[i, l2] * basis[l2, b]
-                            acc += u[i, jj] * inner
+                            acc += u[i, jj] * dgb[i, b]
                         m_[jj, b] = acc / denom
                     else:
                         m_[jj, b] = 0.0

@@ -198,6 +198,11 @@ def _site_model(obj: GraspObject) -> kernels.SiteModel | None:
     without friction), or None; None too when the kernels are off."""
     if not kernels.enabled():
         return None
+    return _known_sites(obj)
+
+
+@functools.lru_cache(maxsize=32)  # by identity (GraspObject is eq=False); asked many times a step
+def _known_sites(obj: GraspObject) -> kernels.SiteModel | None:
     surface, model = obj.surface, obj.contact_model
     if isinstance(surface, Cylinder):
         kind, radius = 0, surface.radius

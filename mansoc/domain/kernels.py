@@ -140,8 +140,8 @@ class SlotArrays:
 def _arg(a: Any, dtype: type[np.generic] = np.float64) -> Any:
     # One array type per argument (C order, ``dtype``, writable), so that the kernels compiled
     # ahead of time are the ones called; a read-only input is copied (they are small).
-    if type(a) is np.ndarray and a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable:
-        return a
+    if type(a) is np.ndarray and a.dtype == dtype and a.flags.c_contiguous:
+        return a if a.flags.writeable else a.copy()  # copy(): a fifth of np.require's cost
     return np.require(a, dtype, ["C", "W"])
 
 
