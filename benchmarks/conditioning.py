@@ -11,7 +11,8 @@ larger. They are compared three times: with the Object Prerogative on
 their own problem (no reach check); with the Object Prerogative alone as the agent runs it — the
 part of the agent that minimises that error, its hand held at the start and every migration
 checked for reach; and with the whole agent, whose time also pays for the Hand and Finger
-Prerogatives working in between. Scaling: one reach-unlimited migration step for k contacts on
+Prerogatives working in between and for the epsilons it reports — reported, not judged against
+the 3× target (scipy's problem has none of that work; docs/performance.md "Against scipy"). Scaling: one reach-unlimited migration step for k contacts on
 the cylinder, and the fitted exponent of its cost in k.
 """
 
@@ -90,7 +91,7 @@ def _object_time_to(
     frame = m.hand_frame
     cs = exp.contacts
     t0 = time.perf_counter()
-    error = cs.evaluate(m.task).error
+    error = task_report(cs, m.task).error  # as the Object Prerogative's
 
     def reaches(candidate: ContactSystem) -> bool:
         return frame is None or reach_every(m, frame, candidate, moving)
@@ -127,7 +128,11 @@ def _versus(
     name: str,
     target: float,
     scipy_times: list[float],
+    *,
+    judged: bool = True,
 ) -> Figure:
+    """scipy's time against ours; ``judged``: against the 3× target (the whole agent is
+    reported only: its time also pays for work scipy's problem does not have)."""
     return Figure(
         "conditioning",
         f"{name}: scipy {method} to error <= {target:.2g}",
@@ -138,8 +143,8 @@ def _versus(
             if scipy_s >= ours_s
             else f"scipy {ours_s / scipy_s:.1f}x faster"
         ),
-        "ours >= 3x faster",
-        scipy_s / ours_s >= 3,
+        "ours >= 3x faster" if judged else "- (reported: not scipy's problem)",
+        scipy_s / ours_s >= 3 if judged else None,
     )
 
 
@@ -230,9 +235,13 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
             for label, ours in (
                 ("Object Prerogative, no reach check", free),
                 ("Object Prerogative alone", alone),
-                ("whole Conditioning agent", agent),
             ):
                 out.append(_versus(label, t, ours, method, name, target, times))
+            out.append(
+                _versus(
+                    "whole Conditioning agent", t, agent, method, name, target, times, judged=False
+                )
+            )
     return out
 
 

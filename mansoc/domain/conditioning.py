@@ -266,7 +266,7 @@ def migrate(
     error: float | None = None,
 ) -> Migration:
     """One reach-limited steepest-descent migration of the free contacts (see module doc)."""
-    current = cs.evaluate(task).error if error is None else error
+    current = _candidate_error(cs, task) if error is None else error
     grad = error_gradient(cs, task, free)
     metric = _arc_metric(cs)
     g_arc = grad / metric  # gradient per metre of surface travel

@@ -44,12 +44,12 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
         super().__init__(board, scheduler, resources=("contacts",), **kwargs)  # type: ignore[arg-type]
         self.models = models
         self.cs: ContactSystem = models.start
-        self.error = models.start.evaluate(models.task).error
-        self._write(0, 0.0, 0.0, stalled=False, limited=False)
+        self.error = self._write(0, 0.0, 0.0, stalled=False, limited=False)
 
     def _write(
         self, iteration: int, gnorm: float, step: float, *, stalled: bool, limited: bool
-    ) -> None:
+    ) -> float:
+        """Write the contacts and their task error; the error written."""
         ev = task_report(self.cs, self.models.task)
         self.bb.write("contacts", contacts_state(self.models, self.cs, iteration))
         self.bb.write(
@@ -66,6 +66,7 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
                 reach_limited=limited,
             ),
         )
+        return ev.error
 
     def _hand_frame(self) -> Transform | None:
         state: HandFrameState | None = self.bb.read("hand_frame")
