@@ -7,13 +7,13 @@ scipy baselines minimise the same task error over the same free contact sites fr
 easier), evaluated as the Object Prerogative evaluates it (``conditioning.task_report``: the
 compiled error where it applies), so the comparison is of the minimisers; "equal or better"
 is an error at or below the agent's final error or the conditioning tolerance, whichever is
-larger. They are compared three times: with the Object Prerogative on
-their own problem (no reach check); with the Object Prerogative alone as the agent runs it — the
-part of the agent that minimises that error, its hand held at the start and every migration
-checked for reach; and with the whole agent, whose time also pays for the Hand and Finger
-Prerogatives working in between and for the epsilons it reports — reported, not judged against
-the 3× target (scipy's problem has none of that work; docs/performance.md "Against scipy"). Scaling: one reach-unlimited migration step for k contacts on
-the cylinder, and the fitted exponent of its cost in k.
+larger. They are compared three times: with the Object Prerogative on their own problem (no
+reach check); with the Object Prerogative alone as the agent runs it — the part of the agent that
+minimises that error, its hand held at the start and every migration checked for reach; and with
+the whole agent, whose time also pays for the Hand and Finger Prerogatives working in between
+and for the epsilons it reports — reported, not judged against the 3× target (scipy's problem
+has none of that work; docs/performance.md "Against scipy"). Scaling: one reach-unlimited
+migration step for k contacts on the cylinder, and the fitted exponent of its cost in k.
 """
 
 from __future__ import annotations

@@ -147,12 +147,15 @@ def recorder_cost(root: Path, messages: int = 20000, repeats: int = 21) -> list[
         experiment.condition(exp)  # warm
         off: list[float] = []
         on: list[float] = []
+        options = experiment.RunOptions(hardware="none", figure=False)
         for k in range(repeats):  # interleaved, so both see the same machine
-            off += timed(lambda: experiment.condition(exp), 1)
-            r = experiment.run(
-                exp, Path(tmp) / f"on{k}", experiment.RunOptions(hardware="none", figure=False)
-            )
-            on.append(float(r.summary["conditioning_s"]))
+            # In turn first and second in its pair: which runs second shows in the ratio.
+            for journal in (False, True) if k % 2 == 0 else (True, False):
+                if journal:
+                    r = experiment.run(exp, Path(tmp) / f"on{k}", options)
+                    on.append(float(r.summary["conditioning_s"]))
+                else:  # the agent's own time: the span conditioning_s measures
+                    off.append(experiment.condition(exp)[0].wall_s)
     # The median of the pairs' ratios: each pair ran back to back, so the machine's drift
     # (±30 % over seconds here) cancels within it.
     slower = statistics.median(a / b for a, b in zip(on, off, strict=True)) - 1

@@ -425,7 +425,8 @@ async def _society(
             outcome = await cond.run()
             journal.flush()  # its record complete: the journal's cost is part of its time
             journal.batch_size = BATCH  # what follows may be a control loop
-            state.conditioning_s = time.perf_counter() - t0  # the Conditioning agent alone
+            # The Conditioning agent alone, from taking the attention (as outcome.wall_s)
+            state.conditioning_s = time.perf_counter() - (cond.started or t0)
             await execute(outcome)
             if actuation is not None and state.aborted is None:
                 if outcome.status == "iteration_limit":

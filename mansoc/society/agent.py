@@ -4,12 +4,17 @@ Agents are Minsky's: each has a private agenda (its ``handle`` of a request) and
 resources (the hand frame, each finger, the arm). A prerogative agent serves requests from the
 agent above it: :meth:`Agent.ask` puts a request in the agent's inbox and awaits the answer,
 while the agent's own task (:meth:`Agent.serve`) takes requests one at a time. Each step
-publishes the agent's status (state, attention, step count, last error) to the status sink.
+publishes the agent's status (state, attention, step count, last error) to the status sink:
+at once when it says more than a new step count, otherwise at most every ``STATUS_PERIOD``
+seconds with the latest count (a timer sends it when no step follows, and the task sends it
+when it ends), so a prerogative asked a thousand times a second does not build a thousand
+statuses a second for a sink that could show twenty.
 """
 
 from __future__ import annotations
 
 import asyncio
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,7 +23,9 @@ from typing import Any, ClassVar, Generic, TypeVar
 from mansoc.society.blackboard import AgentView, Blackboard
 from mansoc.society.scheduler import Scheduler
 
-__all__ = ["Agent", "AgentStatus", "StatusSink"]
+__all__ = ["STATUS_PERIOD", "Agent", "AgentStatus", "StatusSink"]
+
+STATUS_PERIOD = 0.05  # s: a status that only counts more steps goes out at most at 20 Hz
 
 Req = TypeVar("Req")
 Res = TypeVar("Res")
@@ -74,6 +81,9 @@ class Agent(ABC, Generic[Req, Res]):
         self.state = "idle"
         self.last_error: str | None = None
         self._status_sink = status_sink
+        self._status_sent: tuple[str, bool, str | None] | None = None  # beyond its count
+        self._status_due = 0.0  # monotonic time after which a new count alone goes out
+        self._status_timer: asyncio.TimerHandle | None = None
         self._inbox: asyncio.Queue[tuple[Req, asyncio.Future[Res]]] = asyncio.Queue()
 
     def status(self) -> AgentStatus:
@@ -88,8 +98,27 @@ class Agent(ABC, Generic[Req, Res]):
         )
 
     def publish_status(self) -> None:
-        if self._status_sink is not None:
-            self._status_sink(self.status())
+        """Send the status now."""
+        if self._status_sink is None:
+            return
+        if self._status_timer is not None:
+            self._status_timer.cancel()
+            self._status_timer = None
+        status = self.status()
+        self._status_sent = (status.state, status.has_attention, status.last_error)
+        self._status_due = time.monotonic() + STATUS_PERIOD
+        self._status_sink(status)
+
+    def _stepped(self) -> None:
+        """After a step: the status at once if it says more than the count, else when due."""
+        if self._status_sink is None or self._status_timer is not None:
+            return  # a timer already sends the latest
+        beyond = (self.state, self.scheduler.has_attention(self.name), self.last_error)
+        wait = self._status_due - time.monotonic()
+        if beyond != self._status_sent or wait <= 0:
+            self.publish_status()
+        else:
+            self._status_timer = asyncio.get_running_loop().call_later(wait, self.publish_status)
 
     async def ask(self, request: Req) -> Res:
         """Ask this agent for one step; resolves with its answer (or its exception)."""
@@ -100,26 +129,30 @@ class Agent(ABC, Generic[Req, Res]):
     async def serve(self) -> None:
         """The agent's task: take requests one at a time, forever (until cancelled)."""
         self.publish_status()
-        while True:
-            request, fut = await self._inbox.get()
-            self.state = "working"
-            try:
-                result = await self.handle(request)
-            except asyncio.CancelledError:
-                fut.cancel()
-                raise
-            except Exception as exc:
-                self.state = "failed"
-                self.last_error = f"{type(exc).__name__}: {exc}"
-                self.publish_status()
+        try:
+            while True:
+                request, fut = await self._inbox.get()
+                self.state = "working"
+                try:
+                    result = await self.handle(request)
+                except asyncio.CancelledError:
+                    fut.cancel()
+                    raise
+                except Exception as exc:
+                    self.state = "failed"
+                    self.last_error = f"{type(exc).__name__}: {exc}"
+                    self.publish_status()
+                    if not fut.done():
+                        fut.set_exception(exc)
+                    raise
+                self.steps += 1
+                self.state = "idle"
                 if not fut.done():
-                    fut.set_exception(exc)
-                raise
-            self.steps += 1
-            self.state = "idle"
-            if not fut.done():
-                fut.set_result(result)
-            self.publish_status()
+                    fut.set_result(result)
+                self._stepped()
+        finally:
+            if self._status_timer is not None:  # the last count, not left to a timer
+                self.publish_status()
 
     @abstractmethod
     async def handle(self, request: Req) -> Res:

@@ -15,6 +15,7 @@ the paper's local minimum) or ``iteration_limit``.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Literal
 
@@ -39,6 +40,7 @@ class ConditioningOutcome:
     reason: str
     iterations: int
     object_converged_at: int | None
+    wall_s: float  # from taking the attention to the outcome
 
 
 class ConditioningAgent:
@@ -69,6 +71,7 @@ class ConditioningAgent:
         self.outcome: ConditioningOutcome | None = None
         self._status_sink = status_sink
         self.state = "idle"
+        self.started: float | None = None  # perf_counter when it took the attention
 
     def publish_status(self) -> None:
         if self._status_sink is not None:
@@ -89,6 +92,7 @@ class ConditioningAgent:
 
     async def run(self) -> ConditioningOutcome:
         await self.scheduler.attention(self.name)
+        self.started = time.perf_counter()
         self.state = "working"
         self.publish_status()
         m = self.models
@@ -159,7 +163,8 @@ class ConditioningAgent:
             status = "iteration_limit"
         self._phase(it, "done", reason)
         self.bb.write("conditioning", ConditioningState(iteration=it, status=status, reason=reason))
-        self.outcome = ConditioningOutcome(status, reason, it, converged_at)
+        wall_s = time.perf_counter() - self.started
+        self.outcome = ConditioningOutcome(status, reason, it, converged_at, wall_s)
         self.state = "done"
         self.scheduler.grant(None, f"conditioning {status}")
         self.publish_status()
