@@ -134,7 +134,7 @@ def state_stream(rate_hz: float = 2000.0, seconds: float = 2.0) -> list[Figure]:
     ]
 
 
-def recorder_cost(root: Path, messages: int = 20000, repeats: int = 21) -> list[Figure]:
+def recorder_cost(root: Path, messages: int = 20000, repeats: int = 41) -> list[Figure]:
     payload = {"t": 0.0, "value": {"x": [0.1] * 12, "name": "c_index"}}
     schema = {"type": "object"}
     with tempfile.TemporaryDirectory() as tmp:

@@ -67,8 +67,8 @@ _DRAWN = frozenset({"contacts", "fingers", "hand_frame", "equilibrium"})  # keys
 
 
 @functools.cache
-def _quoted(name: str) -> str:
-    return json.dumps(name)
+def _writer_field(name: str) -> bytes:
+    return b',"writer":' + json.dumps(name).encode() + b',"version":'
 
 
 @functools.cache
@@ -287,13 +287,19 @@ class Journal:
                 self.recorder.write_json(topic, name, schema, entry_payload(entry, t0))
                 continue
             # pydantic's own encoder, straight to bytes: several times faster than model_dump
-            # + json.dumps (states are finite by model). The envelope by hand: float repr is
-            # what json.dumps writes.
-            head = (
-                f'{{"t":{entry.t_monotonic - t0!r},"writer":{_quoted(entry.writer)},'
-                f'"version":{int(entry.version)},"value":'
+            # + json.dumps (states are finite by model). The envelope by hand, joined once:
+            # float repr is what json.dumps writes.
+            data = b"".join(
+                (
+                    b'{"t":',
+                    repr(entry.t_monotonic - t0).encode(),
+                    _writer_field(entry.writer),
+                    str(int(entry.version)).encode(),
+                    b',"value":',
+                    serializer.to_json(value),
+                    b"}",
+                )
             )
-            data = head.encode() + serializer.to_json(value) + b"}"
             write(topic, name, schema, data, int(entry.t_wall * 1e9))
 
     def _draw_soon(self) -> None:
