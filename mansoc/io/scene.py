@@ -64,9 +64,15 @@ def _align(axis: ArrayLike, direction: ArrayLike) -> fm.Quaternion:
 def align_quaternion(axis: ArrayLike, direction: ArrayLike) -> np.ndarray:
     """The unit quaternion (x, y, z, w) of the shortest rotation taking ``axis`` onto
     ``direction``."""
+    a = [float(c) for c in np.asarray(axis, dtype=float)]
+    d = [float(c) for c in np.asarray(direction, dtype=float)]
+    return np.array(_aligned(a, d))
+
+
+def _aligned(axis: Sequence[float], direction: Sequence[float]) -> tuple[float, ...]:
     # Plain floats: a scene has a few arrows and cones per contact and is drawn per write.
-    ax, ay, az = (float(c) for c in np.asarray(axis, dtype=float))
-    dx, dy, dz = (float(c) for c in np.asarray(direction, dtype=float))
+    ax, ay, az = axis
+    dx, dy, dz = direction
     na, nd = math.sqrt(ax * ax + ay * ay + az * az), math.sqrt(dx * dx + dy * dy + dz * dz)
     ax, ay, az, dx, dy, dz = ax / na, ay / na, az / na, dx / nd, dy / nd, dz / nd
     dot = ax * dx + ay * dy + az * dz
@@ -74,10 +80,16 @@ def align_quaternion(axis: ArrayLike, direction: ArrayLike) -> np.ndarray:
         px, py, pz = (0.0, 1.0, 0.0) if abs(ay) < 0.9 else (1.0, 0.0, 0.0)
         cx, cy, cz = ay * pz - az * py, az * px - ax * pz, ax * py - ay * px
         nc = math.sqrt(cx * cx + cy * cy + cz * cz)
-        return np.array([cx / nc, cy / nc, cz / nc, 0.0])
+        return (cx / nc, cy / nc, cz / nc, 0.0)
     # The half-way quaternion: (a × d, 1 + a·d), normalised.
-    q = np.array([ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx, 1.0 + dot])
-    return np.asarray(q / math.sqrt(float(q @ q)), dtype=float)
+    qx, qy, qz, qw = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx, 1.0 + dot
+    nq = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    return (qx / nq, qy / nq, qz / nq, qw / nq)
+
+
+def _along(p: Sequence[float], n: Sequence[float], s: float) -> tuple[float, float, float]:
+    """``p + s n``."""
+    return (p[0] + s * n[0], p[1] + s * n[1], p[2] + s * n[2])
 
 
 def _pose(position: Vec, orientation: fm.Quaternion | None = None) -> fm.Pose:
@@ -142,7 +154,7 @@ class SceneBuilder:
         elif contacts is not None:
             spheres, arrows, cones = [], [], []
             for c in contacts.contacts:
-                p, n = np.array(c.position), np.array(c.normal)
+                p, n = c.position, c.normal
                 colour = _color(0.9, 0.5, 0.1) if c.fixed else _color(0.1, 0.6, 0.9)
                 spheres.append(
                     fm.SpherePrimitive(pose=_pose(p), size=_v([0.006] * 3), color=colour)
@@ -150,7 +162,7 @@ class SceneBuilder:
                 # The unit normal force the contact applies, drawn outside the surface.
                 arrows.append(
                     fm.ArrowPrimitive(
-                        pose=_pose(p - _ARROW_LENGTH * n, _align((1, 0, 0), n)),
+                        pose=_pose(_along(p, n, -_ARROW_LENGTH), _q(_aligned((1, 0, 0), n))),
                         shaft_length=0.7 * _ARROW_LENGTH,
                         shaft_diameter=0.002,
                         head_length=0.3 * _ARROW_LENGTH,
@@ -162,7 +174,10 @@ class SceneBuilder:
                 width = 2 * self.friction * _CONE_HEIGHT
                 cones.append(
                     fm.CylinderPrimitive(
-                        pose=_pose(p - 0.5 * _CONE_HEIGHT * n, _align((0, 0, 1), -n)),
+                        pose=_pose(
+                            _along(p, n, -0.5 * _CONE_HEIGHT),
+                            _q(_aligned((0, 0, 1), [-x for x in n])),
+                        ),
                         size=_v((width, width, _CONE_HEIGHT)),
                         bottom_scale=0.0,
                         top_scale=1.0,
