@@ -14,6 +14,10 @@ the whole agent, whose time also pays for the Hand and Finger Prerogatives worki
 and for the epsilons it reports — reported, not judged against the 3× target (scipy's problem
 has none of that work; docs/performance.md "Against scipy"). Scaling: one reach-unlimited
 migration step for k contacts on the cylinder, and the fitted exponent of its cost in k.
+
+Every measure of a config runs in rounds (:func:`_rounds`), and each ratio is the median of the
+rounds' ratios: measured in blocks, one after the other, the machine's drift between blocks
+(±30 % within seconds here) once turned fig9's reach-checked 4.8× into 2.8×.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import dataclasses
 import math
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -120,32 +125,65 @@ def _with_pattern_moves(exp: experiment.Experiment) -> experiment.Experiment:
     return dataclasses.replace(exp, config=config, models=models)
 
 
+def _ratio(scipy_s: list[float], ours_s: list[float]) -> float:
+    """The median of the rounds' ratios scipy / ours (each round ran both back to back, so the
+    machine's drift cancels within it); inf where ours reached the target and scipy did not."""
+    return statistics.median(a / b for a, b in zip(scipy_s, ours_s, strict=True))
+
+
 def _versus(
     label: str,
-    scipy_s: float,
-    ours_s: float,
+    scipy_times: list[float],
+    ours_times: list[float],
     method: str,
     name: str,
     target: float,
-    scipy_times: list[float],
     *,
     judged: bool = True,
 ) -> Figure:
-    """scipy's time against ours; ``judged``: against the 3× target (the whole agent is
-    reported only: its time also pays for work scipy's problem does not have)."""
+    """scipy's time against ours, round by round; ``judged``: against the 3× target (the whole
+    agent is reported only: its time also pays for work scipy's problem does not have)."""
+    ratio = _ratio(scipy_times, ours_times)
+    ours = statistics.median(ours_times)
     return Figure(
         "conditioning",
         f"{name}: scipy {method} to error <= {target:.2g}",
         ms(scipy_times),
-        f"{label} {1e3 * ours_s:.3g} ms" if math.isfinite(ours_s) else f"{label}: not reached",
-        (
-            f"ours {scipy_s / ours_s:.1f}x faster"
-            if scipy_s >= ours_s
-            else f"scipy {ours_s / scipy_s:.1f}x faster"
-        ),
+        f"{label} {1e3 * ours:.3g} ms" if math.isfinite(ours) else f"{label}: not reached",
+        (f"ours {ratio:.1f}x faster" if ratio >= 1 else f"scipy {1 / ratio:.1f}x faster")
+        + f" (median of {len(ours_times)} rounds)",
         "ours >= 3x faster" if judged else "- (reported: not scipy's problem)",
-        scipy_s / ours_s >= 3 if judged else None,
+        ratio >= 3 if judged else None,
     )
+
+
+_INNER = 3
+
+
+def _rounds(
+    exp: experiment.Experiment, target: float, repeats: int
+) -> dict[str, list[tuple[float, float]]]:
+    """Every measure of one config, round by round (``repeats`` rounds, the order turning
+    each round), so that ratios are taken within rounds and the machine's drift cancels. In a
+    round each measure runs ``_INNER`` times back to back and keeps its median run: after the
+    others' work the first run is cold, which costs the short ones most."""
+    patterned = _with_pattern_moves(exp)
+    experiment.condition(patterned)  # warm
+    measures: dict[str, Callable[[], tuple[float, float]]] = {
+        "agent": lambda: _agent_time_to(exp, target),
+        "pattern": lambda: _agent_time_to(patterned, target),
+        "alone": lambda: _object_time_to(exp, target),
+        "free": lambda: _object_time_to(exp, target, reach=False),
+        "L-BFGS-B": lambda: _scipy_time_to(exp, "L-BFGS-B", target),
+        "Nelder-Mead": lambda: _scipy_time_to(exp, "Nelder-Mead", target),
+    }
+    runs: dict[str, list[tuple[float, float]]] = {key: [] for key in measures}
+    keys = list(measures)
+    for k in range(repeats):
+        for key in keys[k % len(keys) :] + keys[: k % len(keys)]:
+            tries = sorted((measures[key]() for _ in range(_INNER)), key=lambda r: r[0])
+            runs[key].append(tries[_INNER // 2])
+    return runs
 
 
 def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
@@ -156,9 +194,8 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
         final = cs.evaluate(exp.task).error
         target = max(final, exp.config.conditioning.tolerance)
         fig10 = name == "fig10_four_fingers"
-        runs = [_agent_time_to(exp, target) for _ in range(repeats)]
-        total = [whole for _, whole in runs]
-        to_target = [t for t, _ in runs]
+        runs = _rounds(exp, target, repeats)
+        total = [whole for _, whole in runs["agent"]]
         med = statistics.median(total)
         out.append(
             Figure(
@@ -171,25 +208,21 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
                 med < 0.05 if fig10 else None,
             )
         )
-        patterned = _with_pattern_moves(exp)
-        experiment.condition(patterned)
-        pattern = [_agent_time_to(patterned, target)[1] for _ in range(repeats)]
+        pattern = [whole for _, whole in runs["pattern"]]
         out.append(
             Figure(
                 "conditioning",
                 f"{name}: the same with hand_pattern_moves (better compliance, see docs)",
                 ms(pattern),
                 "the paper's one-step search above",
-                f"{med / statistics.median(pattern):.2f}x",
+                f"{_ratio(total, pattern):.2f}x",
                 "< 50 ms median" if fig10 else "-",
                 statistics.median(pattern) < 0.05 if fig10 else None,
             )
         )
-        agent = statistics.median(to_target)
-        alone_runs = [_object_time_to(exp, target) for _ in range(repeats)]
-        alone = statistics.median(t for t, _ in alone_runs)
-        free_runs = [_object_time_to(exp, target, reach=False) for _ in range(repeats)]
-        free = statistics.median(t for t, _ in free_runs)
+        to_target = [t for t, _ in runs["agent"]]
+        alone = [t for t, _ in runs["alone"]]
+        free = [t for t, _ in runs["free"]]
         out.append(
             Figure(
                 "conditioning",
@@ -203,7 +236,7 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
                 "conditioning",
                 f"{name}: Object Prerogative alone to error <= {target:.2g} (hand held, reach "
                 "checked)",
-                ms([t for t, _ in alone_runs]) if math.isfinite(alone) else "not reached",
+                ms(alone) if math.isfinite(statistics.median(alone)) else "not reached",
             )
         )
         out.append(
@@ -211,15 +244,13 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
                 "conditioning",
                 f"{name}: Object Prerogative alone to error <= {target:.2g}, no reach check "
                 "(scipy's problem)",
-                ms([t for t, _ in free_runs]) if math.isfinite(free) else "not reached",
+                ms(free) if math.isfinite(statistics.median(free)) else "not reached",
             )
         )
         for method in ("L-BFGS-B", "Nelder-Mead"):
-            tries = [_scipy_time_to(exp, method, target) for _ in range(repeats)]
-            times = [x for x, _ in tries]
-            t = statistics.median(times)
-            best = min(b for _, b in tries)
-            if not math.isfinite(t):
+            times = [t for t, _ in runs[method]]
+            best = min(b for _, b in runs[method])
+            if not math.isfinite(statistics.median(times)):
                 out.append(
                     Figure(
                         "conditioning",
@@ -236,10 +267,16 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
                 ("Object Prerogative, no reach check", free),
                 ("Object Prerogative alone", alone),
             ):
-                out.append(_versus(label, t, ours, method, name, target, times))
+                out.append(_versus(label, times, ours, method, name, target))
             out.append(
                 _versus(
-                    "whole Conditioning agent", t, agent, method, name, target, times, judged=False
+                    "whole Conditioning agent",
+                    times,
+                    to_target,
+                    method,
+                    name,
+                    target,
+                    judged=False,
                 )
             )
     return out
