@@ -111,14 +111,18 @@ class Agent(ABC, Generic[Req, Res]):
 
     def _stepped(self) -> None:
         """After a step: the status at once if it says more than the count, else when due."""
-        if self._status_sink is None or self._status_timer is not None:
-            return  # a timer already sends the latest
+        if self._status_sink is None:
+            return
         beyond = (self.state, self.scheduler.has_attention(self.name), self.last_error)
-        wait = self._status_due - time.monotonic()
-        if beyond != self._status_sent or wait <= 0:
+        if beyond != self._status_sent:
             self.publish_status()
-        else:
-            self._status_timer = asyncio.get_running_loop().call_later(wait, self.publish_status)
+        elif self._status_timer is None:  # else the timer already sends the latest
+            wait = self._status_due - time.monotonic()
+            if wait <= 0:
+                self.publish_status()
+            else:
+                loop = asyncio.get_running_loop()
+                self._status_timer = loop.call_later(wait, self.publish_status)
 
     async def ask(self, request: Req) -> Res:
         """Ask this agent for one step; resolves with its answer (or its exception)."""

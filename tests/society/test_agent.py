@@ -66,3 +66,16 @@ async def test_a_failure_goes_out_at_once_with_its_error() -> None:
         await task
     last = seen[-1]
     assert (last.state, last.steps, last.last_error) == ("failed", 2, "ValueError: negative")
+
+
+async def test_a_change_of_attention_goes_out_at_once_even_with_a_count_pending() -> None:
+    agent, seen = _agent()
+    task = asyncio.create_task(agent.serve())
+    await agent.ask(1)
+    await agent.ask(2)  # a count pending on its timer
+    agent.scheduler.grant("doubler", "test")
+    await agent.ask(3)
+    assert [(s.steps, s.has_attention) for s in seen] == [(0, False), (3, True)]
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
