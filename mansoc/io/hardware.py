@@ -127,11 +127,12 @@ class HardwareLink:
         device = self._device_of(key)
         was = self.alive.get(device, False)
         self.alive[device] = alive
-        self.journal.log(
-            "info" if alive else "error",
-            f"hw/{device}",
-            f"{device} proxy {'alive' if alive else 'lost its liveliness token'}",
-        )
+        if alive:
+            self.journal.log("info", f"hw/{device}", f"{device} proxy alive")
+        elif self._closing:  # the run stops its proxies: expected
+            self.journal.log("info", f"hw/{device}", f"{device} proxy stopped (the run is over)")
+        else:
+            self.journal.log("error", f"hw/{device}", f"{device} proxy lost its liveliness token")
         if alive and all(self.alive.get(d) for d in self.devices):
             self._appeared.set()
         if was and not alive:

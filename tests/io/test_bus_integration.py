@@ -98,6 +98,8 @@ def test_embedded_run_executes_the_grasp_and_is_watched_live(
     assert [sw["to"] for sw in s["attention_switches"]] == ["conditioning", None, "execution", None]
     # Everything on the bus is in the MCAP too.
     log = read_run(out / "run.mcap")
+    # The run stopping its proxies is no fault.
+    assert [m.data["message"] for m in log.topic("/log") if m.data["level"] == "error"] == []
     topics = {m.topic for m in log.messages}
     assert {
         "/hw/arm/cmd",
