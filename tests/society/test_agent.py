@@ -6,6 +6,7 @@ import asyncio
 
 import pytest
 
+import mansoc.society.agent as agent_module
 from mansoc.society.agent import STATUS_PERIOD, Agent, AgentStatus
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
@@ -25,11 +26,14 @@ def _agent() -> tuple[Doubler, list[AgentStatus]]:
     return Doubler(Blackboard(), Scheduler(), status_sink=seen.append), seen
 
 
-async def test_steps_that_only_count_go_out_at_most_every_period_and_the_last_at_the_end() -> None:
+async def test_steps_that_only_count_go_out_at_most_every_period_and_the_last_at_the_end(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(agent_module, "STATUS_PERIOD", 5.0)  # the steps surely fit in it
     agent, seen = _agent()
     task = asyncio.create_task(agent.serve())
     assert [await agent.ask(k) for k in range(200)] == [2 * k for k in range(200)]
-    # 200 steps in far less than a period: only the start went out, the count is pending.
+    # 200 steps within the period: only the start went out, the count is pending.
     assert [s.steps for s in seen] == [0]
     task.cancel()
     with pytest.raises(asyncio.CancelledError):
@@ -68,7 +72,10 @@ async def test_a_failure_goes_out_at_once_with_its_error() -> None:
     assert (last.state, last.steps, last.last_error) == ("failed", 2, "ValueError: negative")
 
 
-async def test_a_change_of_attention_goes_out_at_once_even_with_a_count_pending() -> None:
+async def test_a_change_of_attention_goes_out_at_once_even_with_a_count_pending(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(agent_module, "STATUS_PERIOD", 5.0)
     agent, seen = _agent()
     task = asyncio.create_task(agent.serve())
     await agent.ask(1)
