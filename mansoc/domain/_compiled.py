@@ -46,6 +46,17 @@ def _jjt(jac, a):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _product_into(a, b, out):  # type: ignore[no-untyped-def]
+    """``out = a @ b``, each entry summed in index order."""
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            acc = 0.0
+            for k in range(a.shape[1]):
+                acc += a[i, k] * b[k, j]
+            out[i, j] = acc
+
+
+@_jit
 def _det3(a):  # type: ignore[no-untyped-def]
     return (
         a[0, 0] * (a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1])
@@ -615,12 +626,7 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                     dg[i, jj] = s
                     dg[jj, i] = s
             # u_jᵀ dG u_i over (λ_i − λ_j), then db = u · coef.
-            for i in range(6):
-                for b in range(r):
-                    inner = 0.0
-                    for l2 in range(6):
-                        inner += dg[i, l2] * basis[l2, b]
-                    dgb[i, b] = inner
+            _product_into(dg, basis, dgb)
             for jj in range(6):
                 for b in range(r):
                     denom = lam_kept[b] - lam[jj]
@@ -631,12 +637,7 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                         m_[jj, b] = acc / denom
                     else:
                         m_[jj, b] = 0.0
-            for i in range(6):
-                for b in range(r):
-                    acc = 0.0
-                    for jj in range(6):
-                        acc += u[i, jj] * m_[jj, b]
-                    db[i, b] = acc
+            _product_into(u, m_, db)
             for t in range(nreq):
                 for b in range(r):
                     if cap[t, b] < abs(proj[t, b]):

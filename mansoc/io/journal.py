@@ -29,7 +29,7 @@ from pydantic import BaseModel
 
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
-from mansoc.society.agent import AgentStatus
+from mansoc.society.agent import STATUS_PERIOD, AgentStatus
 from mansoc.society.blackboard import Entry
 from mansoc.society.scheduler import AttentionSwitch
 from mansoc.society.state import KEYS, ContactsState, FingersState, HandFrameState
@@ -200,7 +200,7 @@ BATCH_AGE = 0.05  # s
 SCENE_PERIOD = 0.05  # s: the 3-D scene is a view, redrawn at up to 20 Hz (every state is in /bb)
 # s: an agent's status that only counts another step goes out at most at 20 Hz, with the latest
 # count; any other change (state, attention, error) goes out at once.
-AGENT_PERIOD = 0.05
+AGENT_PERIOD = STATUS_PERIOD  # the rate the agent base keeps to itself
 
 
 def _beyond_steps(status: AgentStatus) -> tuple[Any, ...]:
