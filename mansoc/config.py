@@ -93,6 +93,11 @@ class TaskConfig(Strict):
 
     robustness: Wrench = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
     load: Wrench = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    error: Literal["distance", "paper"] = Field(
+        "distance",
+        description="the task error: the distance of each requirement to the wrench set the"
+        " contacts can apply (default), or the paper's basis formula (docs/conventions.md)",
+    )
 
     @model_validator(mode="after")
     def _non_negative(self) -> TaskConfig:
@@ -182,6 +187,18 @@ class WorldConfig(Strict):
 
     object: PoseConfig | None = None
     tool: PoseConfig = PoseConfig(position=(0.0, 0.0, 0.12))
+    arm: Literal["puma560", "none"] = Field(
+        "puma560",
+        description="the arm that carries the hand; it bounds the hand frames the planner may"
+        " take (none: the hand moves freely)",
+    )
+    joint_margin_deg: float = Field(
+        2.0,
+        ge=0.0,
+        le=45.0,
+        description="a hand frame is reachable when the arm's IK keeps this far from every"
+        " joint limit (degrees)",
+    )
 
 
 class ExecutionConfig(Strict):

@@ -35,6 +35,7 @@ from mansoc.config import (
     load_hand_model,
 )
 from mansoc.domain import kernels
+from mansoc.domain.arm import ArmBound, Puma560
 from mansoc.domain.conditioning import task_report
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
@@ -146,12 +147,13 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
     cfg = load_experiment(p)
     surface = _surface(cfg)
     obj = GraspObject.with_friction(surface, cfg.object.friction, cfg.object.torque_scale)
-    task = Task(np.array(cfg.task.robustness), np.array(cfg.task.load))
+    task = Task(np.array(cfg.task.robustness), np.array(cfg.task.load), cfg.task.error)
     u, v = zip(*(c.start.uv for c in cfg.contacts), strict=True)
     contacts = obj.contacts(np.array(u), np.array(v))
 
     hand: Hand | None = None
     frame: Transform | None = None
+    arm: ArmBound | None = None
     clearance = 0.0
     if cfg.hand is not None:
         model = load_hand_model(hand_model_path(cfg.hand.model, p))
@@ -173,6 +175,20 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
         hand = Hand(model, workspaces)
         frame = cfg.hand.frame.transform()
         clearance = cfg.hand.clearance
+        arm = _arm_bound(cfg, frame)
+        if arm is not None and not arm.reaches(frame):
+            margin = arm.margin_of(frame)
+            raise ConfigError(
+                "the arm cannot reach the starting hand frame"
+                + (
+                    " at all"
+                    if margin == -math.inf
+                    else f" with a {cfg.world.joint_margin_deg:g}° joint margin"
+                    f" (best {math.degrees(margin):.2f}°)"
+                ),
+                path=str(p),
+                field="hand.frame",
+            )
 
     cond = cfg.conditioning
     models = ConditioningModels(
@@ -192,8 +208,26 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
         hand_rotation_step=math.radians(cond.hand_rotation_step_deg),
         min_hand_step=cond.min_hand_step,
         hand_pattern_moves=cond.hand_pattern_moves,
+        arm=arm,
     )
     return Experiment(path=p, config=cfg, models=models)
+
+
+def _arm_bound(cfg: ExperimentConfig, start: Transform) -> ArmBound | None:
+    """The arm as it bounds the hand, from the experiment's ``world`` (None: no arm)."""
+    world = cfg.world
+    if world.arm == "none":
+        return None
+    tool = world.tool.transform()
+    margin = math.radians(world.joint_margin_deg)
+    if world.object is not None:
+        return ArmBound(Puma560(), world.object.transform(), tool, margin)
+    return ArmBound.at_ready(Puma560(), start, tool, margin)
+
+
+def _finite_or_none(x: float) -> float | None:
+    """JSON has no infinity: the task scale of a task without requirements is null."""
+    return x if math.isfinite(x) else None
 
 
 def _floats(a: Any) -> list[float]:
@@ -216,15 +250,18 @@ def evaluate(exp: Experiment) -> dict[str, Any]:
             fingers.append({**reaches[finger].to_json(), "contact": name})
     return {
         "name": exp.config.name,
+        "task_error": exp.task.error,
         "error": ev.error,
         "rank": ev.rank,
         "epsilon": exp.contacts.epsilon,
+        "task_scale": _finite_or_none(exp.contacts.task_scale(exp.task)),
         "requirements": [
             {
                 "label": labels[i],
                 "wrench": _floats(ev.requirements[i]),
                 "residual": _floats(ev.residuals[i]),
                 "error": float(ev.residual_norms2[i]),
+                **({} if ev.closest is None else {"closest": _floats(ev.closest[i])}),
             }
             for i in range(ev.requirements.shape[0])
         ],
@@ -685,6 +722,9 @@ async def _send_intermediate(exp: Experiment, board: Blackboard, queue: CommandQ
 
 
 def _placement(exp: Experiment) -> Placement:
+    arm = exp.models.arm
+    if arm is not None:
+        return Placement(arm.object_in_world, arm.hand_on_flange)
     world = exp.config.world
     tool = world.tool.transform()
     if world.object is not None:

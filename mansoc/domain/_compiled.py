@@ -11,6 +11,8 @@ import math
 import numba
 import numpy as np
 
+from mansoc.domain.nearest import closest_point as _closest_point_source
+
 _jit = numba.njit(cache=True, error_model="numpy")
 
 
@@ -306,14 +308,15 @@ def compliance_errors(  # type: ignore[no-untyped-def]
     wrenches,
     requirements,
     rank_tolerance,
+    distance,
 ):
     """``conditioning.compliance_errors`` (with ``capacity_arrays``) for ``F`` hand frames
     ``(F, 3, 3)`` and ``S`` finger slots: slot ``s`` (mount rotation, kinematics, joints
     ``joints[f, s]``) acts at contact ``contact[s]``. Each of that contact's columns is scaled
     by ``W / reach`` times the velocity-ellipsoid radius along it, from the eigen-decomposition
     of ``J Jᵀ`` in the object frame (eigenvalues floored at 1e-16); then the task error of each
-    frame's system (``task.task_errors``: its left singular vectors above the rank
-    tolerance)."""
+    frame's system: the distance error with ``distance``, else the paper's (``task.task_errors``:
+    its left singular vectors above the rank tolerance)."""
     nf, ns = frame_rot.shape[0], mount_rot.shape[0]
     k, _, m = wrenches.shape
     out = np.empty(nf)
@@ -346,7 +349,10 @@ def compliance_errors(  # type: ignore[no-untyped-def]
                 scale = factor * radius[col]
                 for i in range(6):
                     w_mat[i, c * m + col] *= scale
-        out[f] = _task_error(w_mat, k, m, requirements, rank_tolerance)
+        if distance:
+            out[f] = _distance_error(w_mat, k, m, requirements)
+        else:
+            out[f] = _task_error(w_mat, k, m, requirements, rank_tolerance)
     return out
 
 
@@ -875,3 +881,119 @@ def surface_sites(kind, radius, u, v):  # type: ignore[no-untyped-def]
             d = fr[4 + j]
             metric[c, j] = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     return p, n, metric
+
+
+_closest_point = _jit(_closest_point_source)
+
+
+@_jit
+def closest_points(w_mat, k, m, requirements):  # type: ignore[no-untyped-def]
+    """``wrench_set.closest_points``: each requirement's squared distance to the wrench set of
+    ``W`` ``(6, k·m)``, its closest point ``(R, 6)`` and column weights ``(R, k·m)``."""
+    n_req = requirements.shape[0]
+    d2 = np.zeros(n_req)
+    points = np.zeros((n_req, 6))
+    weights = np.zeros((n_req, k * m))
+    for t in range(n_req):
+        d2[t] = _closest_point(w_mat, k, m, requirements[t], weights[t], points[t])
+    return d2, points, weights
+
+
+@_jit
+def _distance_error(w_mat, k, m, requirements):  # type: ignore[no-untyped-def]
+    """``Σ_T |T − Π_C(T)|²`` of ``W`` ``(6, k·m)``, summed in requirement order."""
+    weights = np.zeros(k * m)
+    point = np.zeros(6)
+    total = 0.0
+    for t in range(requirements.shape[0]):
+        total += _closest_point(w_mat, k, m, requirements[t], weights, point)
+    return total
+
+
+@_jit
+def _flat(w):  # type: ignore[no-untyped-def]
+    k, _, m = w.shape
+    w_mat = np.empty((6, k * m))
+    for c in range(k):
+        for i in range(6):
+            for col in range(m):
+                w_mat[i, c * m + col] = w[c, i, col]
+    return w_mat
+
+
+@_jit
+def _rank(w_mat, rank_tolerance):  # type: ignore[no-untyped-def]
+    """The number of singular values of ``W`` above ``rank_tolerance`` times the largest."""
+    if w_mat.shape[1] == 0:
+        return 0
+    sv = np.linalg.svd(w_mat, full_matrices=False)[1]
+    if not sv[0] > 0:
+        return 0
+    rank = 0
+    for b in range(sv.shape[0]):
+        if sv[b] > rank_tolerance * sv[0]:
+            rank += 1
+    return rank
+
+
+@_jit
+def distance_evaluation(w, requirements, rank_tolerance):  # type: ignore[no-untyped-def]
+    """The distance error of wrenches ``(k, 6, m)``, the rank of their span and each
+    requirement's ``|T − Π_C(T)|²``."""
+    k, _, m = w.shape
+    w_mat = _flat(w)
+    d2, _, _ = closest_points(w_mat, k, m, requirements)
+    total = 0.0
+    for t in range(d2.shape[0]):
+        total += d2[t]
+    return total, _rank(w_mat, rank_tolerance), d2
+
+
+@_jit
+def surface_distance_evaluation(  # type: ignore[no-untyped-def]
+    kind, radius, u, v, friction, columns, rho, center, requirements, rank_tolerance
+):
+    """:func:`distance_evaluation` of :func:`surface_wrench_systems`' wrenches."""
+    w, _, _ = surface_wrench_systems(kind, radius, u, v, friction, columns, rho, center, False)
+    return distance_evaluation(w, requirements, rank_tolerance)
+
+
+@_jit
+def surface_distance_error(  # type: ignore[no-untyped-def]
+    kind, radius, u, v, friction, columns, rho, center, requirements
+):
+    """The distance error alone of the sites' wrenches (a line-search candidate's)."""
+    w, _, _ = surface_wrench_systems(kind, radius, u, v, friction, columns, rho, center, False)
+    k, _, m = w.shape
+    return _distance_error(_flat(w), k, m, requirements)
+
+
+@_jit
+def distance_gradient(w, dwu, dwv, free, requirements):  # type: ignore[no-untyped-def]
+    """``wrench_set.distance_gradient`` of the closest points of wrenches ``(k, 6, m)``:
+    ``−2 Σ_T (T − W λ*_T) · (∂W_c/∂q) λ*_T`` for the free contacts ``c``, ``(k, 2)``."""
+    k, _, m = w.shape
+    w_mat = _flat(w)
+    grad = np.zeros((k, 2))
+    weights = np.zeros(k * m)
+    point = np.zeros(6)
+    res = np.zeros(6)
+    for t in range(requirements.shape[0]):
+        _closest_point(w_mat, k, m, requirements[t], weights, point)
+        for i in range(6):
+            res[i] = requirements[t, i] - point[i]
+        for f in range(free.shape[0]):
+            c = free[f]
+            for q in range(2):
+                dw = dwu if q == 0 else dwv
+                acc = 0.0
+                for col in range(m):
+                    lam = weights[c * m + col]
+                    if lam == 0.0:
+                        continue
+                    s = 0.0
+                    for i in range(6):
+                        s += res[i] * dw[c, i, col]
+                    acc += lam * s
+                grad[c, q] += -2.0 * acc
+    return grad

@@ -1,7 +1,8 @@
 """The PUMA 560 arm (DESIGN.md §3.8): standard DH kinematics and analytic inverse kinematics.
 
 Parameters as in Corke's Robotics Toolbox model: ``d = (0.6718, 0, 0.15005, 0.4318, 0, 0)``,
-``a = (0, 0.4318, 0.0203, 0, 0, 0)``, ``α = (90°, 0, −90°, 90°, −90°, 0)``, with its joint limits.
+``a = (0, 0.4318, 0.0203, 0, 0, 0)``, ``α = (90°, 0, −90°, 90°, −90°, 0)``, and its joint limits
+(q1 ±160°, q2 −45…225°, q3 −225…45°, q4 −110…170°, q5 ±100°, q6 ±266°).
 Frame 6 sits at the spherical wrist's centre, so the position of the wrist fixes ``q1..q3``
 (shoulder left/right, elbow up/down) and the orientation fixes ``q4..q6`` (wrist flip): eight
 solutions in general. ``ik`` returns the one within limits nearest ``q_ref`` and raises
@@ -16,9 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain.geometry import Transform
 from mansoc.errors import UnreachableError
 
-__all__ = ["Puma560"]
+__all__ = ["ArmBound", "Puma560"]
 
 FloatArray = NDArray[np.float64]
 
@@ -49,7 +51,7 @@ class Puma560:
     qlim: FloatArray = field(
         default_factory=lambda: (
             np.array(
-                [[-160, 160], [-110, 110], [-135, 135], [-266, 266], [-100, 100], [-266, 266]],
+                [[-160, 160], [-45, 225], [-225, 45], [-110, 170], [-100, 100], [-266, 266]],
                 dtype=float,
             )
             * _DEG
@@ -95,8 +97,11 @@ class Puma560:
             out.append((a_, -b, c))
         return out
 
-    def ik_all(self, t: ArrayLike, q_ref: ArrayLike | None = None) -> list[FloatArray]:
-        """Every joint solution for the pose ``t`` within the joint limits."""
+    def ik_all(
+        self, t: ArrayLike, q_ref: ArrayLike | None = None, margin: float = 0.0
+    ) -> list[FloatArray]:
+        """Every joint solution for the pose ``t`` within the joint limits less ``margin``
+        (each joint wrapped by multiples of 2π to the value nearest ``q_ref`` there)."""
         tt = np.asarray(t, dtype=float)
         if tt.shape != (4, 4) or not np.all(np.isfinite(tt)):
             raise UnreachableError("target must be a finite 4x4 homogeneous transform")
@@ -129,16 +134,19 @@ class Puma560:
                     )
                 r36 = t03[:3, :3].T @ tt[:3, :3]
                 for q4, q5, q6 in self._wrist_solutions(r36, float(ref[3])):
-                    q = self._nearest_branch(np.array([q1, q2, q3, q4, q5, q6]), ref)
+                    q = self._nearest_branch(np.array([q1, q2, q3, q4, q5, q6]), ref, margin)
                     if q is not None:
                         sols.append(q)
         return sols
 
-    def _nearest_branch(self, q: FloatArray, ref: FloatArray) -> FloatArray | None:
-        """Each joint shifted by multiples of 2π to lie within limits, nearest ``ref``."""
+    def _nearest_branch(
+        self, q: FloatArray, ref: FloatArray, margin: float = 0.0
+    ) -> FloatArray | None:
+        """Each joint shifted by multiples of 2π to lie within limits less ``margin``, nearest
+        ``ref``."""
         out = np.empty(6)
         for i in range(6):
-            lo, hi = self.qlim[i]
+            lo, hi = self.qlim[i, 0] + margin, self.qlim[i, 1] - margin
             base = q[i] + 2 * math.pi * round((ref[i] - q[i]) / (2 * math.pi))
             options = [base + k * 2 * math.pi for k in (-2, -1, 0, 1, 2)]
             valid = [x for x in options if lo - 1e-9 <= x <= hi + 1e-9]
@@ -147,16 +155,160 @@ class Puma560:
             out[i] = min(valid, key=lambda x: abs(x - ref[i]))
         return out
 
+    def joint_margin(self, q: ArrayLike) -> float:
+        """How far ``q`` keeps from its nearest joint limit (rad; negative outside)."""
+        qq = np.asarray(q, dtype=float).reshape(6)
+        return float(min(np.min(qq - self.qlim[:, 0]), np.min(self.qlim[:, 1] - qq)))
+
+    def solve(
+        self, t: ArrayLike, q_ref: ArrayLike | None = None, margin: float = 0.0
+    ) -> FloatArray | None:
+        """The joint solution nearest ``q_ref`` among those keeping ``margin`` (rad) from every
+        joint limit; None when there is none."""
+        ref = self.q_ready if q_ref is None else np.asarray(q_ref, dtype=float)
+        tt = np.asarray(t, dtype=float)
+        sols = [
+            q
+            for q in self.ik_all(tt, ref, margin)
+            if np.allclose(self.fk(q), tt, atol=1e-6)
+        ]
+        if not sols:
+            return None
+        return min(sols, key=lambda q: float(np.sum((q - ref) ** 2)))
+
     def ik(self, t: ArrayLike, q_ref: ArrayLike | None = None) -> FloatArray:
         """The joint solution within limits nearest ``q_ref`` (default: the ready posture)."""
-        ref = self.q_ready if q_ref is None else np.asarray(q_ref, dtype=float)
-        sols = self.ik_all(t, ref)
-        tt = np.asarray(t, dtype=float)
-        sols = [q for q in sols if np.allclose(self.fk(q), tt, atol=1e-6)]
-        if not sols:
+        q = self.solve(t, q_ref)
+        if q is None:
+            tt = np.asarray(t, dtype=float)
             p = tt[:3, 3] if tt.shape == (4, 4) else None
             raise UnreachableError(
                 "pose is outside the PUMA 560's reach or joint limits"
                 + (f" (position {np.round(p, 4).tolist()} m)" if p is not None else "")
             )
-        return min(sols, key=lambda q: float(np.sum((q - ref) ** 2)))
+        return q
+
+    def reach_margins(self, rotations: ArrayLike, origins: ArrayLike) -> FloatArray:
+        """The largest joint margin (rad) any solution keeps for each of ``F`` flange poses
+        (rotations ``(F, 3, 3)``, origins ``(F, 3)``): the eight branches of :meth:`ik_all`,
+        each joint wrapped by 2π to its best place in its range; ``-inf`` where the pose is out
+        of reach. Vectorised over poses, without BLAS (einsum's own loops)."""
+        rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+        org = np.asarray(origins, dtype=float).reshape(-1, 3)
+        d1, d3, d4 = float(self.d[0]), float(self.d[2]), float(self.d[3])
+        a2, a3 = float(self.a[1]), float(self.a[2])
+        px, py, pz = org[:, 0], org[:, 1], org[:, 2] - d1
+        rho = np.hypot(px, py)
+        phi = np.arctan2(py, px)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            off = np.arcsin(np.clip(d3 / np.where(rho > 0, rho, np.inf), -1.0, 1.0))
+        l3 = math.hypot(a3, d4)
+        beta = math.atan2(d4, a3)
+        # Branches on a second axis: shoulder (2) × elbow (2), then the wrist flip (2).
+        q1 = np.stack([phi + off, phi + off, phi + math.pi - off, phi + math.pi - off], axis=1)
+        elbow = np.array([1.0, -1.0, 1.0, -1.0])
+        u = px[:, None] * np.cos(q1) + py[:, None] * np.sin(q1)
+        cpsi = (u * u + (pz * pz)[:, None] - a2 * a2 - l3 * l3) / (2 * a2 * l3)
+        ok = (np.abs(cpsi) <= 1 + 1e-12) & (rho >= abs(d3) - 1e-12)[:, None]
+        psi = elbow * np.arccos(np.clip(cpsi, -1.0, 1.0))
+        q3 = psi - beta
+        q2 = np.arctan2(pz[:, None], u) - np.arctan2(l3 * np.sin(psi), a2 + l3 * np.cos(psi))
+        r03 = self._rotation03(q1.ravel(), q2.ravel(), q3.ravel()).reshape(-1, 4, 3, 3)
+        r36 = np.einsum("fbji,fjk->fbik", r03, rot)
+        cb = np.clip(r36[..., 2, 2], -1.0, 1.0)
+        sb = np.hypot(r36[..., 0, 2], r36[..., 1, 2])
+        margin = np.minimum(
+            np.minimum(self._wrapped_margin(0, q1), self._wrapped_margin(1, q2)),
+            self._wrapped_margin(2, q3),
+        )  # (F, 4)
+        best = np.full(rot.shape[0], -np.inf)
+        for sign in (1.0, -1.0):
+            q4 = np.arctan2(sign * r36[..., 1, 2], sign * r36[..., 0, 2])
+            q5 = -np.arctan2(sign * sb, cb)
+            q6 = np.arctan2(sign * r36[..., 2, 1], -sign * r36[..., 2, 0])
+            wrist = np.minimum(
+                np.minimum(self._wrapped_margin(3, q4), self._wrapped_margin(4, q5)),
+                self._wrapped_margin(5, q6),
+            )
+            both = np.where(ok, np.minimum(margin, wrist), -np.inf)
+            best = np.maximum(best, both.max(axis=1))
+        return best
+
+    def _rotation03(self, q1: FloatArray, q2: FloatArray, q3: FloatArray) -> FloatArray:
+        """The rotation of frame 3 in the base frame ``(F, 3, 3)`` (the DH product, batched)."""
+        out = np.broadcast_to(np.eye(3), (q1.shape[0], 3, 3)).copy()
+        for i, q in enumerate((q1, q2, q3)):
+            ct, st = np.cos(q), np.sin(q)
+            ca, sa = math.cos(float(self.alpha[i])), math.sin(float(self.alpha[i]))
+            step = np.zeros((q.shape[0], 3, 3))
+            step[:, 0, 0], step[:, 0, 1], step[:, 0, 2] = ct, -st * ca, st * sa
+            step[:, 1, 0], step[:, 1, 1], step[:, 1, 2] = st, ct * ca, -ct * sa
+            step[:, 2, 1], step[:, 2, 2] = sa, ca
+            out = np.einsum("fij,fjk->fik", out, step)
+        return np.asarray(out)
+
+    def _wrapped_margin(self, i: int, q: FloatArray) -> FloatArray:
+        """Joint ``i``'s best margin over the 2π shifts of ``q`` (negative: no shift fits)."""
+        lo, hi = float(self.qlim[i, 0]), float(self.qlim[i, 1])
+        turn = 2 * math.pi
+        first = lo + np.mod(q - lo, turn)  # the lowest shift at or above lo
+        best = np.where(first <= hi, np.minimum(first - lo, hi - first), -np.inf)
+        second = first + turn
+        best = np.where(second <= hi, np.maximum(best, np.minimum(second - lo, hi - second)), best)
+        outside = -np.minimum(first - hi, lo + turn - first)  # first > hi: the gap to the range
+        return np.asarray(np.where(first <= hi, best, outside))
+
+
+@dataclass(frozen=True, eq=False)
+class ArmBound:
+    """The arm as it bounds the hand (DESIGN.md §3.8): the object in the world ``T_W_O``, the
+    hand on the flange ``T_6_H`` and the joint margin (rad) a reachable hand frame must keep.
+    A hand frame ``T_O_H`` is reachable when some IK solution of the flange pose
+    ``T_W_O · T_O_H · T_6_H⁻¹`` keeps the margin from every joint limit."""
+
+    arm: Puma560
+    object_in_world: Transform
+    hand_on_flange: Transform
+    margin: float
+
+    @classmethod
+    def at_ready(
+        cls, arm: Puma560, start_frame: Transform, hand_on_flange: Transform, margin: float
+    ) -> ArmBound:
+        """The object placed where the arm at its ready posture holds the hand at
+        ``start_frame``."""
+        flange = Transform.from_matrix(arm.fk(arm.q_ready))
+        return cls(arm, flange @ hand_on_flange @ start_frame.inverse(), hand_on_flange, margin)
+
+    def flange_pose(self, hand_frame: Transform) -> Transform:
+        return self.object_in_world @ hand_frame @ self.hand_on_flange.inverse()
+
+    def margin_of(self, hand_frame: Transform) -> float:
+        """The largest joint margin (rad) an IK solution keeps at ``hand_frame`` (``-inf``:
+        out of reach)."""
+        return float(self.margins(hand_frame.rotation[None], hand_frame.translation[None])[0])
+
+    def margins(self, rotations: ArrayLike, origins: ArrayLike) -> FloatArray:
+        """:meth:`Puma560.reach_margins` of hand frames given as rotations ``(F, 3, 3)`` and
+        origins ``(F, 3)`` in the object frame."""
+        rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+        org = np.asarray(origins, dtype=float).reshape(-1, 3)
+        world = self.object_in_world
+        tool = self.hand_on_flange.inverse()
+        # T_W_6 = T_W_O · (R, o) · T_H_6, batched without BLAS.
+        r_wh = np.einsum("ij,fjk->fik", world.rotation, rot)
+        o_wh = np.einsum("ij,fj->fi", world.rotation, org) + world.translation
+        r_w6 = np.einsum("fij,jk->fik", r_wh, tool.rotation)
+        o_w6 = np.einsum("fij,j->fi", r_wh, tool.translation) + o_wh
+        return self.arm.reach_margins(r_w6, o_w6)
+
+    def reachable(self, rotations: ArrayLike, origins: ArrayLike) -> NDArray[np.bool_]:
+        """``(F,)``: whether the arm reaches each hand frame with the margin."""
+        return np.asarray(self.margins(rotations, origins) >= self.margin)
+
+    def reaches(self, hand_frame: Transform) -> bool:
+        return bool(self.reachable(hand_frame.rotation[None], hand_frame.translation[None])[0])
+
+    def joints(self, hand_frame: Transform, q_ref: ArrayLike | None = None) -> FloatArray | None:
+        """The IK solution nearest ``q_ref`` that keeps the margin, or None."""
+        return self.arm.solve(self.flange_pose(hand_frame).matrix, q_ref, self.margin)

@@ -41,6 +41,7 @@ from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.task import Task, column_max, evaluate_task, task_errors
+from mansoc.domain.wrench_set import closest_points, distance_gradient
 
 __all__ = [
     "DISPLACEMENT_LABELS",
@@ -77,7 +78,8 @@ class Migration:
 def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> FloatArray:
     """``∂error/∂(u_i, v_i)`` ``(k, 2)`` through the derivative wrench model (0 for fixed).
 
-    Analytic, in time linear in the number of contacts: moving contact ``c`` by ``dq`` changes
+    The distance error's is the envelope theorem's (:func:`wrench_set.distance_gradient`).
+    The paper's is analytic, in time linear in the number of contacts: moving contact ``c`` by ``dq`` changes
     its columns by ``∂W_c/∂q dq``, hence ``G = W Wᵀ`` by the 6 × 6 ``dG = D Wcᵀ + Wc Dᵀ``; the
     basis vectors follow first-order eigenvector perturbation ``db_i = Σ_j u_j (u_jᵀ dG u_i) /
     (λ_i − λ_j)``; each capability changes through its direction (its subgradient, the sum of
@@ -97,6 +99,10 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
     else:
         w = np.asarray(cs.wrenches, dtype=float)  # (k, 6, m)
         dwu, dwv = cs.wrench_derivatives
+    if task.distance:
+        if kernels.enabled():
+            return kernels.distance_gradient(w, dwu, dwv, np.array(idx), reqs)
+        return distance_gradient(closest_points(w, reqs), dwu, dwv, free)
     if kernels.enabled():
         return kernels.error_gradient(w, dwu, dwv, np.array(idx), reqs, RANK_TOLERANCE)
     a = wrench_matrix(w)
@@ -236,9 +242,15 @@ def task_report(cs: ContactSystem, task: Task) -> TaskReport:
     reqs = task.requirements()
     sites = _site_model(cs.obj) if reqs.shape[0] and len(cs) else None
     if sites is not None:
+        if task.distance:
+            return TaskReport(
+                *kernels.surface_distance_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
+            )
         out = kernels.surface_task_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
         if out is not None:
             return TaskReport(*out)
+    elif task.distance and kernels.enabled() and reqs.shape[0] and len(cs):
+        return TaskReport(*kernels.distance_evaluation(cs.wrenches, reqs, RANK_TOLERANCE))
     ev = cs.evaluate(task)
     return TaskReport(ev.error, ev.rank, ev.residual_norms2)
 
@@ -248,7 +260,17 @@ def _candidate_error(cs: ContactSystem, task: Task) -> float:
     not one the kernels know, compiled from its numpy wrenches when their basis is well set) —
     a rejected candidate never builds its frames."""
     reqs = task.requirements()
-    if kernels.enabled() and reqs.shape[0] and len(cs) and _site_model(cs.obj) is None:
+    if task.distance and reqs.shape[0] and len(cs):
+        sites = _site_model(cs.obj)
+        if sites is not None:
+            return kernels.surface_distance_error(sites, cs.u, cs.v, reqs)
+    if (
+        not task.distance
+        and kernels.enabled()
+        and reqs.shape[0]
+        and len(cs)
+        and _site_model(cs.obj) is None
+    ):
         error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
         if error is not None:
             return error

@@ -25,6 +25,7 @@ from mansoc.domain.geometry import as_vector
 from mansoc.domain.objects import Surface, SurfaceFrame
 from mansoc.domain.quality import ferrari_canny_epsilon
 from mansoc.domain.task import Task, TaskEvaluation, evaluate_task
+from mansoc.domain.wrench_set import task_scale
 
 __all__ = ["ContactSystem", "GraspObject"]
 
@@ -112,6 +113,11 @@ class ContactSystem:
 
     def evaluate(self, task: Task) -> TaskEvaluation:
         return evaluate_task(self.wrenches, task)
+
+    def task_scale(self, task: Task) -> float:
+        """The task scale ``k*``: the largest ``k`` with ``k T`` in the wrench set for every
+        requirement ``T`` (DESIGN.md §3.3)."""
+        return task_scale(self.wrenches, task.requirements())
 
     def equilibrium(self, external: ArrayLike, min_normal: float = 0.0) -> EquilibriumResult:
         """Grip forces holding the scaled external wrench (the Equilibrium Prerogative's LP)."""

@@ -52,12 +52,17 @@ __all__ = [
     "SiteModel",
     "SlotArrays",
     "backend",
+    "closest_points",
     "compliance_errors",
+    "distance_evaluation",
+    "distance_gradient",
     "enabled",
     "error_gradient",
     "follow_contacts",
     "reach_rows",
     "ready",
+    "surface_distance_error",
+    "surface_distance_evaluation",
     "surface_sites",
     "surface_task_evaluation",
     "surface_wrench_systems",
@@ -211,11 +216,13 @@ def compliance_errors(
     wrenches: FloatArray,
     requirements: FloatArray,
     rank_tolerance: float,
+    *,
+    distance: bool = True,
 ) -> FloatArray:
     """Compliance task errors ``(F,)`` of ``F`` hand frames ``(F, 3, 3)`` with ``S`` finger
     slots (``slots``: mounts and kinematics; joints ``(F, S, 4)``; slot ``s`` at contact
     ``contact[s]``) on a contact system's wrenches ``(k, 6, m)`` and unit forces
-    ``(k, m, 3)``."""
+    ``(k, m, 3)``: the distance error, or the paper's without ``distance``."""
     out = _kernels().compliance_errors(
         _arg(frame_rot),
         slots.mount_rotation,
@@ -231,8 +238,63 @@ def compliance_errors(
         _arg(wrenches),
         _arg(requirements),
         float(rank_tolerance),
+        bool(distance),
     )
     return np.asarray(out, dtype=float)
+
+
+def closest_points(
+    w_mat: FloatArray, k: int, m: int, requirements: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``wrench_set.closest_points`` of ``W`` ``(6, k·m)``: squared distances ``(R,)``,
+    closest points ``(R, 6)`` and column weights ``(R, k·m)``."""
+    d2, points, weights = _kernels().closest_points(_arg(w_mat), int(k), int(m), _arg(requirements))
+    return d2, points, weights
+
+
+def distance_gradient(
+    wrenches: FloatArray,
+    du: FloatArray,
+    dv: FloatArray,
+    free: NDArray[np.intp],
+    requirements: FloatArray,
+) -> FloatArray:
+    """The distance error's gradient ``(k, 2)`` in the free contacts' ``(u, v)``
+    (``wrench_set.distance_gradient`` of ``closest_points``)."""
+    out = _kernels().distance_gradient(
+        _arg(wrenches), _arg(du), _arg(dv), _arg(free, np.intp), _arg(requirements)
+    )
+    return np.asarray(out, dtype=float)
+
+
+def distance_evaluation(
+    wrenches: FloatArray, requirements: FloatArray, rank_tolerance: float
+) -> tuple[float, int, FloatArray]:
+    """The distance error of wrenches ``(k, 6, m)``, their rank and each requirement's
+    squared distance."""
+    error, rank, d2 = _kernels().distance_evaluation(
+        _arg(wrenches), _arg(requirements), float(rank_tolerance)
+    )
+    return float(error), int(rank), d2
+
+
+def surface_distance_evaluation(
+    model: SiteModel, u: FloatArray, v: FloatArray, requirements: FloatArray, rank_tolerance: float
+) -> tuple[float, int, FloatArray]:
+    """:func:`distance_evaluation` of sites ``(u, v)``, their wrenches built in the kernel."""
+    error, rank, d2 = _kernels().surface_distance_evaluation(
+        *model.arguments(u, v), _arg(requirements), float(rank_tolerance)
+    )
+    return float(error), int(rank), d2
+
+
+def surface_distance_error(
+    model: SiteModel, u: FloatArray, v: FloatArray, requirements: FloatArray
+) -> float:
+    """The distance error alone of sites ``(u, v)`` (a line-search candidate's)."""
+    return float(
+        _kernels().surface_distance_error(*model.arguments(u, v), _arg(requirements))
+    )
 
 
 def error_gradient(
@@ -391,12 +453,17 @@ def warm() -> float:
     k.compliance_errors(
         eye, eye, posture[None, None], np.full((1, 3), 0.04), np.full(1, 0.01),
         limits[0][None], limits[1][None], limits[2][None], np.ones(1), np.zeros(1, np.intp),
-        np.tile(np.eye(3)[None, :2], (1, 1, 1)), np.ones((1, 6, 2)), np.eye(6), 1e-9,
+        np.tile(np.eye(3)[None, :2], (1, 1, 1)), np.ones((1, 6, 2)), np.eye(6), 1e-9, True,
     )  # fmt: skip
     w = np.ones((1, 6, 2))
     k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
     k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
+    k.distance_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6))
+    k.closest_points(np.ones((6, 2)), 1, 2, np.eye(6))
+    k.distance_evaluation(w, np.eye(6), 1e-9)
     site = np.zeros(1)
+    k.surface_distance_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
+    k.surface_distance_error(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6))
     k.surface_task_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
     k.surface_wrench_systems(1, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), True)
     k.surface_sites(0, 0.05, site, site)

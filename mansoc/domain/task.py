@@ -4,28 +4,40 @@ A task gives robustness thresholds ``Ω_R`` (one per object axis) and an anticip
 (a wrench the contacts must be able to apply). Its requirement set is ``±Ω_Ri e_i`` for every
 ``Ω_Ri > 0`` plus ``Ω_T`` when non-zero.
 
-The paper's error ``E = T − Σ mag_i b_i`` removes the part of each requirement ``T`` that lies in
-the contact wrench space within the contact system's capability. Contacts push and never pull,
-so the capability along a unit direction ``d`` is one-sided,
-``cap(d) = Σ_contacts max(0, max_k d · w_k)``, and for ``s_i = sign(T · b_i)``::
+Two task errors, chosen by :attr:`Task.error`:
 
-    E(T) = T − Σ_i s_i · min(cap(s_i b_i), |T · b_i|) · b_i
+- ``"distance"`` (the default): ``Σ_T |T − Π_C(T)|²``, each requirement's squared distance to
+  the wrench set ``C`` the contacts can apply (:mod:`mansoc.domain.wrench_set`). Zero exactly
+  when every requirement lies in ``C``; it depends on no basis.
+- ``"paper"``: the paper's literal formula. ``E = T − Σ mag_i b_i`` removes the part of each
+  requirement ``T`` that lies in the contact wrench space within the contact system's
+  capability, with ``b_i`` the left singular vectors of ``W`` above the rank tolerance and the
+  one-sided capability ``cap(d) = Σ_contacts max(0, max_k d · w_k)``; for
+  ``s_i = sign(T · b_i)``::
 
-The scalar task error is ``Σ_T |E(T)|²``: zero exactly when the contact system meets the task.
+      E(T) = T − Σ_i s_i · min(cap(s_i b_i), |T · b_i|) · b_i
+
+  and the error is ``Σ_T |E(T)|²``. Kept to compare with the paper: where ``W`` has repeated
+  singular values it depends on the basis LAPACK returns, and it scores 0 for some grasps that
+  cannot apply a required wrench (docs/conventions.md).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_basis, wrench_matrix
 from mansoc.domain.geometry import as_vector
+from mansoc.domain.wrench_set import closest_points
 
 __all__ = [
     "AXIS_NAMES",
+    "ERRORS",
+    "ErrorKind",
     "Task",
     "TaskEvaluation",
     "capability",
@@ -39,13 +51,18 @@ FloatArray = NDArray[np.float64]
 
 AXIS_NAMES = ("fx", "fy", "fz", "tx", "ty", "tz")
 
+ErrorKind = Literal["distance", "paper"]
+ERRORS: tuple[ErrorKind, ...] = ("distance", "paper")
+
 
 @dataclass(frozen=True, eq=False)
 class Task:
-    """Robustness thresholds ``Ω_R`` (6, non-negative) and an anticipated load ``Ω_T`` (6)."""
+    """Robustness thresholds ``Ω_R`` (6, non-negative), an anticipated load ``Ω_T`` (6) and
+    which task error scores a contact system (``"distance"`` or ``"paper"``)."""
 
     robustness: FloatArray
     load: FloatArray
+    error: ErrorKind = "distance"
     _requirements: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -55,13 +72,25 @@ class Task:
             raise ValueError("task thresholds and load must be finite")
         if np.any(robustness < 0):
             raise ValueError("robustness thresholds must be non-negative")
+        if self.error not in ERRORS:
+            raise ValueError(f"task error must be one of {', '.join(ERRORS)}, not {self.error!r}")
         object.__setattr__(self, "robustness", robustness)
         object.__setattr__(self, "load", load)
         object.__setattr__(self, "_requirements", self._requirement_rows())
 
     @classmethod
-    def uniform(cls, threshold: float = 1.0, load: ArrayLike = (0, 0, 0, 0, 0, 0)) -> Task:
-        return cls(np.full(6, float(threshold)), np.asarray(load, dtype=float))
+    def uniform(
+        cls,
+        threshold: float = 1.0,
+        load: ArrayLike = (0, 0, 0, 0, 0, 0),
+        error: ErrorKind = "distance",
+    ) -> Task:
+        return cls(np.full(6, float(threshold)), np.asarray(load, dtype=float), error)
+
+    @property
+    def distance(self) -> bool:
+        """Whether the task error is the distance error (the default)."""
+        return self.error == "distance"
 
     def requirements(self) -> FloatArray:
         """The requirement set as rows ``(m, 6)``: ``+Ω_Ri e_i, −Ω_Ri e_i`` …, then ``Ω_T``
@@ -93,13 +122,16 @@ class Task:
 
 @dataclass(frozen=True, eq=False)
 class TaskEvaluation:
-    """The task error of one contact system, with its parts."""
+    """The task error of one contact system, with its parts: the rank and basis of its wrench
+    span, each requirement's residual ``E(T)`` (the distance error's ``T − Π_C(T)``) and, for
+    the distance error, each requirement's closest point of the wrench set."""
 
     error: float
     rank: int
     basis: FloatArray
     requirements: FloatArray
     residuals: FloatArray
+    closest: FloatArray | None = None
 
     @property
     def residual_norms2(self) -> FloatArray:
@@ -138,6 +170,12 @@ def evaluate_task(wrenches: ArrayLike, task: Task) -> TaskEvaluation:
     basis = wrench_basis(wrench_matrix(w)) if w.size else np.zeros((6, 0))
     if reqs.shape[0] == 0:
         return TaskEvaluation(0.0, basis.shape[1], basis, reqs, np.zeros((0, 6)))
+    if task.distance:
+        if w.size == 0:
+            norms = np.sum(reqs**2, axis=1)
+            return TaskEvaluation(float(np.sum(norms)), 0, basis, reqs, reqs.copy(), 0 * reqs)
+        near = closest_points(w, reqs)
+        return TaskEvaluation(near.error, basis.shape[1], basis, reqs, near.residuals, near.points)
     proj = reqs @ basis  # (m, r)
     signs = np.sign(proj)
     directions = signs[..., None] * basis.T[None, :, :]  # (m, r, 6)
@@ -151,14 +189,19 @@ def evaluate_task(wrenches: ArrayLike, task: Task) -> TaskEvaluation:
 def task_errors(wrenches: ArrayLike, task: Task) -> FloatArray:
     """:func:`evaluate_task`'s error for a batch of contact systems ``(B, k, 6, m)`` at once.
 
-    Each system keeps its own basis (its left singular vectors above the rank tolerance); the
-    vectors below it are zeroed, which drops them from the decomposition exactly.
+    For the paper's error each system keeps its own basis (its left singular vectors above the
+    rank tolerance); the vectors below it are zeroed, which drops them from the decomposition
+    exactly.
     """
     w = np.asarray(wrenches, dtype=float)
     reqs = task.requirements()
     b = w.shape[0]
+    if reqs.shape[0] and w.size == 0 and task.distance:
+        return np.full(b, float(np.sum(reqs**2)))
     if reqs.shape[0] == 0 or w.size == 0:
         return np.zeros(b)
+    if task.distance:
+        return np.array([closest_points(system, reqs).error for system in w])
     mat = np.moveaxis(w, 2, 1).reshape(b, 6, -1)  # (B, 6, k·m): each system's W
     u, sv, _ = np.linalg.svd(mat, full_matrices=False)  # u: (B, 6, r)
     keep = (sv > RANK_TOLERANCE * sv[:, :1]) & (sv[:, :1] > 0)

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mansoc.domain import kernels
+from mansoc.domain.arm import ArmBound
 from mansoc.domain.conditioning import compliance_errors, contact_points
 from mansoc.domain.contact import RANK_TOLERANCE
 from mansoc.domain.geometry import Transform
@@ -59,6 +60,8 @@ class ConditioningModels:
     hand_rotation_step: float
     min_hand_step: float
     hand_pattern_moves: bool
+    # The arm that carries the hand: a hand frame it cannot reach is no candidate.
+    arm: ArmBound | None = None
     # Reaches already worked out, by (hand frame, contact sites): the Hand Prerogative scores
     # the frame it moves to, and the Finger Prerogative and the next request ask again.
     _reaches: dict[bytes, dict[int, FingerReach]] = field(
@@ -209,6 +212,17 @@ class FrameReaches:
         """``(F,)``: every finger reaches its contact from that frame."""
         return np.asarray(self.reaches.reachable.reshape(len(self), -1).all(axis=1))
 
+    def reachable(self, arm: ArmBound | None) -> NDArray[np.bool_]:
+        """``(F,)``: every finger reaches its contact from that frame, and the arm (if any)
+        reaches the frame with its joint margin."""
+        ok = self.all_reach
+        if arm is None or not ok.any():
+            return ok
+        live = np.flatnonzero(ok)
+        ok = ok.copy()
+        ok[live] = arm.reachable(self.rotations[live], self.origins[live])
+        return ok
+
     @property
     def index_sum(self) -> FloatArray:
         """``(F,)``: the sum of the fingers' weighted indices."""
@@ -300,6 +314,7 @@ def frame_compliance_errors(
             cs.wrenches,
             models.task.requirements(),
             RANK_TOLERANCE,
+            distance=models.task.distance,
         )
     names = [batch.reaches.fingers[r] for r in sel]
     jjt, weight, reach = capacity_arrays(

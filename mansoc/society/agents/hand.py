@@ -106,8 +106,9 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         return self._scores(reach_frames(self.models, [frame], cs), cs, phase)[0]
 
     def _scores(self, batch: FrameReaches, cs: ContactSystem, phase: Phase) -> list[float | None]:
-        """Each frame's score (all compliance errors in one batch); ``None``: a finger misses."""
-        ok = batch.all_reach
+        """Each frame's score (all compliance errors in one batch); ``None``: a finger misses,
+        or the arm cannot reach the frame."""
+        ok = batch.reachable(self.models.arm)
         if phase == "prepare":
             return [float(x) if good else None for x, good in zip(batch.index_sum, ok, strict=True)]
         out: list[float | None] = [None] * len(batch)

@@ -1,0 +1,179 @@
+"""The distance error and the task scale: known values, the QP definition, the gradient."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
+from mansoc.domain import kernels
+from mansoc.domain.grasp import ContactSystem, GraspObject
+from mansoc.domain.objects import Cylinder, Sphere
+from mansoc.domain.task import Task
+from mansoc.domain.wrench_set import (
+    closest_points,
+    closest_points_qp,
+    distance_gradient,
+    task_scale,
+)
+
+CYLINDER = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+UNIT = Task.uniform(1.0)
+
+
+def _system(u_deg: list[float], v: list[float] | None = None) -> ContactSystem:
+    return CYLINDER.contacts(np.radians(u_deg), np.zeros(len(u_deg)) if v is None else v)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_known_values(compiled: bool) -> None:
+    """DESIGN.md §3.3: antipodal pair 2.0 and k* 0; three at 120° 0.1359 and k* 0.75 (about x
+    the one-sided capability is only 0.866); one contact at +y under a load −y 9.6667."""
+    with kernels.using(compiled):
+        pair = _system([0, 180])
+        assert pair.evaluate(UNIT).rank == 5
+        assert pair.evaluate(UNIT).error == pytest.approx(2.0, abs=1e-12)
+        assert pair.task_scale(UNIT) == pytest.approx(0.0, abs=1e-9)
+        triple = _system([0, 120, 240])
+        assert triple.evaluate(UNIT).rank == 6
+        assert triple.evaluate(UNIT).error == pytest.approx(0.1358983849, abs=1e-9)
+        assert triple.task_scale(UNIT) == pytest.approx(0.75, abs=1e-9)
+        single = _system([90])
+        load = Task.uniform(1.0, (0, -1, 0, 0, 0, 0))
+        assert single.evaluate(load).error == pytest.approx(29 / 3, abs=1e-12)
+
+
+def test_triple_closest_point_about_x() -> None:
+    """The triple's +τx requirement is cut to 0.866 (τx = 0.5 R · √3 / ρ summed one-sidedly):
+    its closest point lies on the same axis."""
+    ev = _system([0, 120, 240]).evaluate(UNIT)
+    assert ev.closest is not None
+    tx = list(UNIT.requirement_labels()).index("+tx")
+    np.testing.assert_allclose(ev.closest[tx], [0, 0, 0, math.sqrt(3) / 2, 0, 0], atol=1e-12)
+
+
+def test_inside_the_set_is_zero_and_scale_above_one() -> None:
+    """Six contacts in two rings hold unit robustness: error 0 to round-off, k* ≥ 1."""
+    cs = _system([0, 120, 240, 60, 180, 300], [0.04, 0.04, 0.04, -0.04, -0.04, -0.04])
+    assert cs.evaluate(UNIT).error <= 1e-20
+    assert cs.task_scale(UNIT) >= 1.0
+
+
+def test_the_paper_formula_is_lenient() -> None:
+    """fig10's grasp as the paper's formula leaves it: it scores 0, but no contact forces can
+    apply a unit torque about y (k* = 0.896); the distance error says so."""
+    cs = _system([90, 90, 90, -90], [0.091, 0.0, -0.091, 0.0])
+    assert cs.evaluate(Task.uniform(1.0, error="paper")).error <= 1e-20
+    assert cs.evaluate(UNIT).error == pytest.approx(0.0120794, abs=1e-6)
+    assert cs.task_scale(UNIT) == pytest.approx(0.8956693, abs=1e-6)
+
+
+sites = st.integers(1, 5)
+
+
+def _random_system(data: st.DataObject, sphere: bool) -> tuple[ContactSystem, Task]:
+    k = data.draw(sites)
+    span = 1.3 if sphere else 0.06
+    u = data.draw(st.lists(st.floats(-math.pi, math.pi), min_size=k, max_size=k))
+    v = data.draw(st.lists(st.floats(-span, span), min_size=k, max_size=k))
+    friction = data.draw(st.floats(0.0, 1.2))
+    obj = GraspObject.with_friction(Sphere(0.05) if sphere else Cylinder(0.0508), friction)
+    robustness = data.draw(st.lists(st.floats(0, 2), min_size=6, max_size=6))
+    load = data.draw(st.lists(st.floats(-2, 2), min_size=6, max_size=6))
+    return obj.contacts(np.array(u), np.array(v)), Task(np.array(robustness), np.array(load))
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), sphere=st.booleans())
+def test_fast_path_equals_the_qp_definition(data: st.DataObject, sphere: bool) -> None:
+    cs, task = _random_system(data, sphere)
+    reqs = task.requirements()
+    assume(reqs.shape[0] > 0)
+    definition = closest_points_qp(cs.wrenches, reqs)
+    for compiled in (True, False):
+        with kernels.using(compiled):
+            fast = closest_points(cs.wrenches, reqs)
+        np.testing.assert_allclose(fast.distances2, definition.distances2, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(fast.points, definition.points, atol=1e-5)
+        # The weights are a feasible representation of the closest point.
+        assert np.all(fast.weights >= 0)
+        assert np.all(fast.weights.sum(axis=2) <= 1 + 1e-12)
+        rebuilt = np.einsum("tjc,jic->ti", fast.weights, cs.wrenches)
+        np.testing.assert_allclose(rebuilt, fast.points, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), sphere=st.booleans())
+def test_compiled_and_interpreted_are_bitwise_equal(data: st.DataObject, sphere: bool) -> None:
+    """One source, the same operations: no BLAS, no basis — the same bits on every path."""
+    cs, task = _random_system(data, sphere)
+    with kernels.using(True):
+        a = closest_points(cs.wrenches, task.requirements())
+    with kernels.using(False):
+        b = closest_points(cs.wrenches, task.requirements())
+    np.testing.assert_array_equal(a.distances2, b.distances2)
+    np.testing.assert_array_equal(a.weights, b.weights)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), sphere=st.booleans())
+def test_error_is_zero_exactly_when_the_scale_reaches_one(data: st.DataObject, sphere: bool) -> None:
+    cs, task = _random_system(data, sphere)
+    reqs = task.requirements()
+    assume(reqs.shape[0] > 0)
+    error = closest_points(cs.wrenches, reqs).error
+    scale = task_scale(cs.wrenches, reqs)
+    assert error >= 0 and math.isfinite(error)
+    assert 0 <= scale
+    # Away from the boundary (k* = 1 exactly) the two agree.
+    assume(abs(scale - 1) > 1e-6)
+    assert (error <= 1e-18) == (scale > 1)
+
+
+@settings(max_examples=80, deadline=None)
+@given(data=st.data(), sphere=st.booleans())
+def test_gradient_matches_one_sided_differences_away_from_kinks(
+    data: st.DataObject, sphere: bool
+) -> None:
+    cs, task = _random_system(data, sphere)
+    reqs = task.requirements()
+    assume(reqs.shape[0] > 0)
+    k = len(cs)
+    free = [True] * k
+    with kernels.using(False):
+        near = closest_points(cs.wrenches, reqs)
+        base = near.error
+        analytic = distance_gradient(near, *cs.wrench_derivatives, free)
+    with kernels.using(True):
+        from mansoc.domain.conditioning import error_gradient
+
+        np.testing.assert_allclose(error_gradient(cs, task, free), analytic, atol=1e-9)
+    h = 1e-7
+    w = cs.wrenches
+    for i in range(k):
+        for j, dw in enumerate(cs.wrench_derivatives):
+            plus, minus = w.copy(), w.copy()
+            plus[i] += h * dw[i]
+            minus[i] -= h * dw[i]
+            forward = (closest_points(plus, reqs).error - base) / h
+            backward = (base - closest_points(minus, reqs).error) / h
+            scale = max(1.0, abs(forward), abs(backward))
+            # A kink (the closest point's weights not unique, or its face changing) has two
+            # one-sided slopes; the gradient is defined away from them.
+            if abs(forward - backward) > 1e-4 * scale:
+                continue
+            assert analytic[i, j] == pytest.approx((forward + backward) / 2, abs=1e-4 * scale)
+
+
+def test_gradient_known_single_contact() -> None:
+    """One contact under a −y load and unit robustness: the least error is at +y (u = 90°),
+    so the gradient in u is negative below it and positive above."""
+    load = Task.uniform(1.0, (0, -1, 0, 0, 0, 0))
+    for u_deg, sign in ((60, -1), (120, 1)):
+        cs = _system([u_deg])
+        near = closest_points(cs.wrenches, load.requirements())
+        g = distance_gradient(near, *cs.wrench_derivatives, [True])
+        assert np.sign(g[0, 0]) == sign
