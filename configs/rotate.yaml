@@ -11,7 +11,9 @@ description: Rotate the cylinder 180 deg about its axis by finger gaiting
 object: {shape: cylinder, radius: 0.0508, friction: 1.0}
 # Robust along the axis and about the two axes across it; in the plane the weight is what counts
 # (the Equilibrium Prerogative checks it), and one-sided fingers cannot resist a pull.
-task: {robustness: [0, 0, 0.2, 0.1, 0.1, 0]}
+# The paper's formula for now: under the distance error no three fingers on one side meet the
+# task while the thumb is replaced, and the gaiting plan is yet to be redone for it.
+task: {robustness: [0, 0, 0.2, 0.1, 0.1, 0], error: paper}
 contacts:
   - {name: c_index, finger: index, start: {u_deg: 85, v: 0.03}}
   - {name: c_middle, finger: middle, start: {u_deg: 105, v: 0.0}}

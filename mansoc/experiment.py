@@ -831,6 +831,8 @@ def _summary(
         "error_initial": error_initial,
         "error_final": ev.error,
         "epsilon_final": cs.epsilon,
+        "task_scale_final": _finite_or_none(cs.task_scale(exp.task)),
+        "task_error": exp.task.error,
         "rank_final": ev.rank,
         "contacts": _contact_list(exp.models, cs),
         "hand_frame": frame.to_json() if frame is not None else None,

@@ -89,7 +89,7 @@ def test_fig4_from_anywhere_on_the_plus_y_half(tmp_path: Path, u_deg: float) -> 
         experiment.load(path, progress=False), tmp_path / "out", experiment.RunOptions(figure=False)
     )
     assert math.degrees(r.summary["contacts"][0]["u"]) == pytest.approx(90.0, abs=0.5)
-    assert r.summary["error_final"] == pytest.approx(7.0, abs=1e-6)
+    assert r.summary["error_final"] == pytest.approx(29 / 3, abs=1e-6)
 
 
 def test_fig6_keeps_the_contact_and_conditions_the_finger(runs: dict[str, RunResult]) -> None:

@@ -350,7 +350,7 @@ def compliance_errors(  # type: ignore[no-untyped-def]
                 for i in range(6):
                     w_mat[i, c * m + col] *= scale
         if distance:
-            out[f] = _distance_error(w_mat, k, m, requirements)
+            out[f] = _distance_error(w_mat, k, m, requirements)[0]
         else:
             out[f] = _task_error(w_mat, k, m, requirements, rank_tolerance)
     return out
@@ -901,13 +901,17 @@ def closest_points(w_mat, k, m, requirements):  # type: ignore[no-untyped-def]
 
 @_jit
 def _distance_error(w_mat, k, m, requirements):  # type: ignore[no-untyped-def]
-    """``Σ_T |T − Π_C(T)|²`` of ``W`` ``(6, k·m)``, summed in requirement order."""
+    """``Σ_T |T − Π_C(T)|²`` of ``W`` ``(6, k·m)`` and the tie-break ``Σ_T |T − Π_C(T)|``,
+    summed in requirement order."""
     weights = np.zeros(k * m)
     point = np.zeros(6)
     total = 0.0
+    spread = 0.0
     for t in range(requirements.shape[0]):
-        total += _closest_point(w_mat, k, m, requirements[t], weights, point)
-    return total
+        d2 = _closest_point(w_mat, k, m, requirements[t], weights, point)
+        total += d2
+        spread += math.sqrt(d2)
+    return total, spread
 
 
 @_jit
@@ -962,16 +966,19 @@ def surface_distance_evaluation(  # type: ignore[no-untyped-def]
 def surface_distance_error(  # type: ignore[no-untyped-def]
     kind, radius, u, v, friction, columns, rho, center, requirements
 ):
-    """The distance error alone of the sites' wrenches (a line-search candidate's)."""
+    """The distance error and its tie-break of the sites' wrenches (a line-search
+    candidate's)."""
     w, _, _ = surface_wrench_systems(kind, radius, u, v, friction, columns, rho, center, False)
     k, _, m = w.shape
     return _distance_error(_flat(w), k, m, requirements)
 
 
 @_jit
-def distance_gradient(w, dwu, dwv, free, requirements):  # type: ignore[no-untyped-def]
+def distance_gradient(w, dwu, dwv, free, requirements, spread):  # type: ignore[no-untyped-def]
     """``wrench_set.distance_gradient`` of the closest points of wrenches ``(k, 6, m)``:
-    ``−2 Σ_T (T − W λ*_T) · (∂W_c/∂q) λ*_T`` for the free contacts ``c``, ``(k, 2)``."""
+    ``−2 Σ_T (T − W λ*_T) · (∂W_c/∂q) λ*_T`` for the free contacts ``c``, ``(k, 2)``; with
+    ``spread`` the tie-break's, each requirement's term divided by ``2 |T − W λ*_T|`` (0 where
+    it is met)."""
     k, _, m = w.shape
     w_mat = _flat(w)
     grad = np.zeros((k, 2))
@@ -979,7 +986,10 @@ def distance_gradient(w, dwu, dwv, free, requirements):  # type: ignore[no-untyp
     point = np.zeros(6)
     res = np.zeros(6)
     for t in range(requirements.shape[0]):
-        _closest_point(w_mat, k, m, requirements[t], weights, point)
+        d2 = _closest_point(w_mat, k, m, requirements[t], weights, point)
+        coef = -2.0
+        if spread:
+            coef = -1.0 / math.sqrt(d2) if d2 > 1e-30 else 0.0
         for i in range(6):
             res[i] = requirements[t, i] - point[i]
         for f in range(free.shape[0]):
@@ -995,5 +1005,5 @@ def distance_gradient(w, dwu, dwv, free, requirements):  # type: ignore[no-untyp
                     for i in range(6):
                         s += res[i] * dw[c, i, col]
                     acc += lam * s
-                grad[c, q] += -2.0 * acc
+                grad[c, q] += coef * acc
     return grad

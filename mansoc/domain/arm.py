@@ -167,11 +167,7 @@ class Puma560:
         joint limit; None when there is none."""
         ref = self.q_ready if q_ref is None else np.asarray(q_ref, dtype=float)
         tt = np.asarray(t, dtype=float)
-        sols = [
-            q
-            for q in self.ik_all(tt, ref, margin)
-            if np.allclose(self.fk(q), tt, atol=1e-6)
-        ]
+        sols = [q for q in self.ik_all(tt, ref, margin) if np.allclose(self.fk(q), tt, atol=1e-6)]
         if not sols:
             return None
         return min(sols, key=lambda q: float(np.sum((q - ref) ** 2)))

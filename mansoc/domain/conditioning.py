@@ -37,6 +37,7 @@ from mansoc.domain.contact import (
     PointContactWithFriction,
     wrench_matrix,
 )
+from mansoc.domain.decisions import improves
 from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
@@ -60,7 +61,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 _H = 1e-6
-_MIN_IMPROVEMENT = 1e-12
+_FLAT = 1e-12  # a gradient norm (per metre of travel) below this is round-off: no direction
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,17 +76,20 @@ class Migration:
     limited: bool  # the accept check (reach) cut the step short at least once
 
 
-def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> FloatArray:
+def error_gradient(
+    cs: ContactSystem, task: Task, free: Sequence[bool], *, spread: bool = False
+) -> FloatArray:
     """``∂error/∂(u_i, v_i)`` ``(k, 2)`` through the derivative wrench model (0 for fixed).
 
-    The distance error's is the envelope theorem's (:func:`wrench_set.distance_gradient`).
-    The paper's is analytic, in time linear in the number of contacts: moving contact ``c`` by ``dq`` changes
-    its columns by ``∂W_c/∂q dq``, hence ``G = W Wᵀ`` by the 6 × 6 ``dG = D Wcᵀ + Wc Dᵀ``; the
-    basis vectors follow first-order eigenvector perturbation ``db_i = Σ_j u_j (u_jᵀ dG u_i) /
-    (λ_i − λ_j)``; each capability changes through its direction (its subgradient, the sum of
-    the active columns) and through contact ``c``'s own active column; ``min(cap, |T·b|)`` takes
-    the derivative of whichever side is smaller. Agrees with central differences of the defined
-    error (:func:`error_gradient_fd`) away from the kinks of the max/min terms.
+    The distance error's is the envelope theorem's (:func:`wrench_set.distance_gradient`); with
+    ``spread``, its tie-break's ``Σ_T |T − Π_C(T)|``. The paper's is analytic, in time linear in
+    the number of contacts: moving contact ``c`` by ``dq`` changes its columns by ``∂W_c/∂q
+    dq``, hence ``G = W Wᵀ`` by the 6 × 6 ``dG = D Wcᵀ + Wc Dᵀ``; the basis vectors follow
+    first-order eigenvector perturbation ``db_i = Σ_j u_j (u_jᵀ dG u_i) / (λ_i − λ_j)``; each
+    capability changes through its direction (its subgradient, the sum of the active columns)
+    and through contact ``c``'s own active column; ``min(cap, |T·b|)`` takes the derivative of
+    whichever side is smaller. Agrees with central differences of the defined error
+    (:func:`error_gradient_fd`) away from the kinks of the max/min terms.
     """
     k = len(cs)
     grad = np.zeros((k, 2))
@@ -101,8 +105,8 @@ def error_gradient(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Float
         dwu, dwv = cs.wrench_derivatives
     if task.distance:
         if kernels.enabled():
-            return kernels.distance_gradient(w, dwu, dwv, np.array(idx), reqs)
-        return distance_gradient(closest_points(w, reqs), dwu, dwv, free)
+            return kernels.distance_gradient(w, dwu, dwv, np.array(idx), reqs, spread=spread)
+        return distance_gradient(closest_points(w, reqs), dwu, dwv, free, spread=spread)
     if kernels.enabled():
         return kernels.error_gradient(w, dwu, dwv, np.array(idx), reqs, RANK_TOLERANCE)
     a = wrench_matrix(w)
@@ -255,15 +259,18 @@ def task_report(cs: ContactSystem, task: Task) -> TaskReport:
     return TaskReport(ev.error, ev.rank, ev.residual_norms2)
 
 
-def _candidate_error(cs: ContactSystem, task: Task) -> float:
-    """The task error of a line-search candidate (:func:`task_report`'s; where the object is
-    not one the kernels know, compiled from its numpy wrenches when their basis is well set) —
-    a rejected candidate never builds its frames."""
+def _candidate_scores(cs: ContactSystem, task: Task) -> tuple[float, float]:
+    """A line-search candidate's task error and tie-break (:func:`task_report`'s error; for the
+    distance error also ``Σ_T |T − Π_C(T)|``, else 0) — from the sites where the kernels know
+    the object, so a rejected candidate never builds its frames; for the paper's error compiled
+    from its numpy wrenches when their basis is well set."""
     reqs = task.requirements()
     if task.distance and reqs.shape[0] and len(cs):
         sites = _site_model(cs.obj)
         if sites is not None:
             return kernels.surface_distance_error(sites, cs.u, cs.v, reqs)
+        near = closest_points(cs.wrenches, reqs)
+        return near.error, near.spread
     if (
         not task.distance
         and kernels.enabled()
@@ -273,8 +280,16 @@ def _candidate_error(cs: ContactSystem, task: Task) -> float:
     ):
         error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
         if error is not None:
-            return error
-    return task_report(cs, task).error
+            return error, 0.0
+    return task_report(cs, task).error, 0.0
+
+
+def _better(new: tuple[float, float], old: tuple[float, float]) -> bool:
+    """Lexicographic, with the tolerance of DESIGN.md §3.9: a lower error, or a tied error and
+    a lower tie-break."""
+    if improves(new[0], old[0]):
+        return True
+    return not improves(old[0], new[0]) and improves(new[1], old[1])
 
 
 def migrate(
@@ -285,18 +300,26 @@ def migrate(
     max_step: float,
     min_step: float | None = None,
     accept: Callable[[ContactSystem], bool] | None = None,
-    error: float | None = None,
 ) -> Migration:
     """One reach-limited steepest-descent migration of the free contacts (see module doc)."""
-    current = _candidate_error(cs, task) if error is None else error
-    grad = error_gradient(cs, task, free)
+    current = _candidate_scores(cs, task)
     metric = _arc_metric(cs)
-    g_arc = grad / metric  # gradient per metre of surface travel
-    travel = np.linalg.norm(g_arc, axis=1)
-    gnorm = float(travel.max()) if travel.size else 0.0
-    if gnorm <= 1e-12:
-        return Migration(cs, current, False, 0.0, gnorm, False)
-    direction = -g_arc / gnorm  # the fastest site moves one metre per unit step
+    direction: FloatArray | None = None
+    gnorm = 0.0
+    # The error's gradient; where it vanishes (a plateau of the distance error), the
+    # tie-break's.
+    for spread in (False, True) if task.distance else (False,):
+        grad = error_gradient(cs, task, free, spread=spread)
+        g_arc = grad / metric  # gradient per metre of surface travel
+        travel = np.linalg.norm(g_arc, axis=1)
+        norm = float(travel.max()) if travel.size else 0.0
+        if not spread:
+            gnorm = norm
+        if norm > _FLAT:
+            direction = -g_arc / norm  # the fastest site moves one metre per unit step
+            break
+    if direction is None:
+        return Migration(cs, current[0], False, 0.0, gnorm, False)
     floor = max_step / 64 if min_step is None else min_step
     step = max_step
     limited = False
@@ -304,13 +327,13 @@ def migrate(
         delta = step * direction / metric  # back to (du, dv)
         u, v = cs.obj.surface.clamp(cs.u + delta[:, 0], cs.v + delta[:, 1])
         candidate = cs.moved(u, v)
-        new_error = _candidate_error(candidate, task)
-        if new_error < current - _MIN_IMPROVEMENT:
+        scores = _candidate_scores(candidate, task)
+        if _better(scores, current):
             if accept is None or accept(candidate):
-                return Migration(candidate, new_error, True, step, gnorm, limited)
+                return Migration(candidate, scores[0], True, step, gnorm, limited)
             limited = True
         step /= 2
-    return Migration(cs, current, False, 0.0, gnorm, limited)
+    return Migration(cs, current[0], False, 0.0, gnorm, limited)
 
 
 DISPLACEMENT_LABELS = tuple(

@@ -258,11 +258,14 @@ def distance_gradient(
     dv: FloatArray,
     free: NDArray[np.intp],
     requirements: FloatArray,
+    *,
+    spread: bool = False,
 ) -> FloatArray:
     """The distance error's gradient ``(k, 2)`` in the free contacts' ``(u, v)``
-    (``wrench_set.distance_gradient`` of ``closest_points``)."""
+    (``wrench_set.distance_gradient`` of ``closest_points``); with ``spread``, the gradient of
+    the tie-break ``Σ_T |T − Π_C(T)|``."""
     out = _kernels().distance_gradient(
-        _arg(wrenches), _arg(du), _arg(dv), _arg(free, np.intp), _arg(requirements)
+        _arg(wrenches), _arg(du), _arg(dv), _arg(free, np.intp), _arg(requirements), bool(spread)
     )
     return np.asarray(out, dtype=float)
 
@@ -290,11 +293,11 @@ def surface_distance_evaluation(
 
 def surface_distance_error(
     model: SiteModel, u: FloatArray, v: FloatArray, requirements: FloatArray
-) -> float:
-    """The distance error alone of sites ``(u, v)`` (a line-search candidate's)."""
-    return float(
-        _kernels().surface_distance_error(*model.arguments(u, v), _arg(requirements))
-    )
+) -> tuple[float, float]:
+    """The distance error of sites ``(u, v)`` and its tie-break ``Σ_T |T − Π_C(T)|`` (a
+    line-search candidate's)."""
+    error, spread = _kernels().surface_distance_error(*model.arguments(u, v), _arg(requirements))
+    return float(error), float(spread)
 
 
 def error_gradient(
@@ -458,7 +461,7 @@ def warm() -> float:
     w = np.ones((1, 6, 2))
     k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
     k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
-    k.distance_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6))
+    k.distance_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), True)
     k.closest_points(np.ones((6, 2)), 1, 2, np.eye(6))
     k.distance_evaluation(w, np.eye(6), 1e-9)
     site = np.zeros(1)

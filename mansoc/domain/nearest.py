@@ -42,7 +42,7 @@ _TIE = 1e-12
 _WEIGHT = 1e-13
 
 
-def closest_point(  # noqa: C901 - one function, so that numba compiles it unchanged
+def closest_point(
     w_mat: NDArray[np.float64],
     k: int,
     m: int,

@@ -61,6 +61,15 @@ class Closest:
         return total
 
     @property
+    def spread(self) -> float:
+        """The tie-break ``Σ_T |T − Π_C(T)|``: among grasps with the same error, the one whose
+        requirements are each nearer (docs/conventions.md)."""
+        total = 0.0
+        for d in self.distances2:
+            total += float(np.sqrt(d))
+        return total
+
+    @property
     def residuals(self) -> FloatArray:
         """``T − Π_C(T)`` per requirement ``(R, 6)``."""
         return np.asarray(self.requirements - self.points, dtype=float)
@@ -90,65 +99,127 @@ def closest_points(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
 
 
 def closest_points_qp(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
-    """:func:`closest_points` by its definition: ``min |x|²`` over ``x = T − W λ``, ``λ ≥ 0``,
-    each contact's ``Σ λ ≤ 1``, one HiGHS QP per requirement."""
+    """:func:`closest_points` by its definition: ``min |T − W λ|²`` over ``λ ≥ 0`` with each
+    contact's ``Σ λ ≤ 1``, one HiGHS QP per requirement."""
     reqs = np.asarray(requirements, dtype=float).reshape(-1, 6)
     w_mat, k, m = _columns(wrenches)
-    n = k * m
+    # A contact's repeated columns (friction 0) add nothing to C and make HiGHS's QP
+    # degenerate: each is solved once, its weight reported on the first.
+    kept = [
+        j * m + c
+        for j in range(k)
+        for c in range(m)
+        if not any(np.array_equal(w_mat[:, j * m + c], w_mat[:, j * m + b]) for b in range(c))
+    ]
+    owner = [col // m for col in kept]
+    n_all, n = k * m, len(kept)
     d2 = np.zeros(reqs.shape[0])
     points = np.zeros((reqs.shape[0], 6))
-    weights = np.zeros((reqs.shape[0], n))
-    # Columns: x (6, free), λ (n, ≥ 0). Rows: x + W λ = T (6), Σ_c λ_jc ≤ 1 (k).
-    a = np.zeros((6 + k, 6 + n))
-    a[:6, :6] = np.eye(6)
-    a[:6, 6:] = w_mat
-    for j in range(k):
-        a[6 + j, 6 + j * m : 6 + (j + 1) * m] = 1.0
-    csc = coo_array(a).tocsc()
+    weights = np.zeros((reqs.shape[0], n_all))
+    # min ½ λᵀ (2 WᵀW) λ − 2 (WᵀT)ᵀ λ (+ |T|²) over λ ≥ 0, one row Σ_c λ_jc ≤ 1 per contact.
+    w_kept = w_mat[:, kept]
+    gram = 2.0 * (w_kept.T @ w_kept)
+    tri = coo_array(np.tril(gram)).tocsc()  # HiGHS takes the lower triangle, column-wise
+    rows = coo_array((np.ones(n), (np.array(owner, dtype=int), np.arange(n))), shape=(k, n)).tocsc()
     for t, target in enumerate(reqs):
         lp = highspy.HighsLp()
-        lp.num_col_ = 6 + n
-        lp.num_row_ = 6 + k
-        lp.col_cost_ = np.zeros(6 + n)
-        lp.col_lower_ = np.concatenate([np.full(6, -highspy.kHighsInf), np.zeros(n)])
-        lp.col_upper_ = np.full(6 + n, highspy.kHighsInf)
-        lp.row_lower_ = np.concatenate([target, np.full(k, -highspy.kHighsInf)])
-        lp.row_upper_ = np.concatenate([target, np.ones(k)])
+        lp.num_col_ = n
+        lp.num_row_ = k
+        lp.col_cost_ = -2.0 * (w_kept.T @ target)
+        lp.col_lower_ = np.zeros(n)
+        lp.col_upper_ = np.full(n, highspy.kHighsInf)
+        lp.row_lower_ = np.full(k, -highspy.kHighsInf)
+        lp.row_upper_ = np.ones(k)
+        lp.offset_ = float(target @ target)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = csc.indptr.astype(np.int32)
-        lp.a_matrix_.index_ = csc.indices.astype(np.int32)
-        lp.a_matrix_.value_ = csc.data
+        lp.a_matrix_.start_ = rows.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = rows.indices.astype(np.int32)
+        lp.a_matrix_.value_ = rows.data
         hess = highspy.HighsHessian()
-        hess.dim_ = 6 + n
+        hess.dim_ = n
         hess.format_ = highspy.HessianFormat.kTriangular
-        hess.start_ = np.concatenate([np.arange(7), np.full(n, 6)]).astype(np.int32)
-        hess.index_ = np.arange(6, dtype=np.int32)
-        hess.value_ = np.full(6, 2.0)
+        hess.start_ = tri.indptr.astype(np.int32)
+        hess.index_ = tri.indices.astype(np.int32)
+        hess.value_ = tri.data
         model = highspy.HighsModel()
         model.lp_ = lp
         model.hessian_ = hess
-        h = highspy.Highs()
-        h.setOptionValue("output_flag", False)
-        h.passModel(model)
-        h.run()
-        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-            raise RuntimeError(f"the distance QP did not solve: {h.modelStatusToString(h.getModelStatus())}")
-        z = np.asarray(h.getSolution().col_value, dtype=float)
-        x = z[:6]
-        weights[t] = np.maximum(z[6:], 0.0)
-        points[t] = target - x
+        solved = _solve(model)
+        if solved is None:  # a degenerate Gram HiGHS cycles on: the form with x = T − W λ
+            solved = _solve_in_x(w_kept, owner, k, target)
+        lam = np.maximum(solved, 0.0)
+        weights[t, kept] = lam
+        points[t] = w_kept @ lam
+        x = target - points[t]
         d2[t] = float(x @ x)
     return Closest(reqs, d2, points, weights.reshape(-1, k, m))
 
 
+def _solve(model: highspy.HighsModel) -> FloatArray | None:
+    """HiGHS's optimum of ``model``, or None when it does not find one within its limits."""
+    h = highspy.Highs()  # type: ignore[no-untyped-call]
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("qp_iteration_limit", 10_000)
+    h.setOptionValue("time_limit", 5.0)
+    # Its default tolerances (1e-7) leave the optimum ~1e-9 high; the definition must be tighter.
+    h.setOptionValue("primal_feasibility_tolerance", 1e-12)
+    h.setOptionValue("dual_feasibility_tolerance", 1e-12)
+    h.passModel(model)
+    h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    return np.asarray(h.getSolution().col_value, dtype=float)
+
+
+def _solve_in_x(w_kept: FloatArray, owner: list[int], k: int, target: FloatArray) -> FloatArray:
+    """The same QP over ``(x, λ)``: ``min |x|²`` with ``x + W λ = T`` (a Hessian on x alone);
+    the weights ``λ``."""
+    n = w_kept.shape[1]
+    a = np.zeros((6 + k, 6 + n))
+    a[:6, :6] = np.eye(6)
+    a[:6, 6:] = w_kept
+    for col, j in enumerate(owner):
+        a[6 + j, 6 + col] = 1.0
+    csc = coo_array(a).tocsc()
+    lp = highspy.HighsLp()
+    lp.num_col_ = 6 + n
+    lp.num_row_ = 6 + k
+    lp.col_cost_ = np.zeros(6 + n)
+    lp.col_lower_ = np.concatenate([np.full(6, -highspy.kHighsInf), np.zeros(n)])
+    lp.col_upper_ = np.full(6 + n, highspy.kHighsInf)
+    lp.row_lower_ = np.concatenate([target, np.full(k, -highspy.kHighsInf)])
+    lp.row_upper_ = np.concatenate([target, np.ones(k)])
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = csc.indptr.astype(np.int32)
+    lp.a_matrix_.index_ = csc.indices.astype(np.int32)
+    lp.a_matrix_.value_ = csc.data
+    hess = highspy.HighsHessian()
+    hess.dim_ = 6 + n
+    hess.format_ = highspy.HessianFormat.kTriangular
+    hess.start_ = np.concatenate([np.arange(7), np.full(n, 6)]).astype(np.int32)
+    hess.index_ = np.arange(6, dtype=np.int32)
+    hess.value_ = np.full(6, 2.0)
+    model = highspy.HighsModel()
+    model.lp_ = lp
+    model.hessian_ = hess
+    z = _solve(model)
+    if z is None:
+        raise RuntimeError("the distance QP did not solve in either form")
+    return z[6:]
+
+
 def distance_gradient(
-    closest: Closest, du: ArrayLike, dv: ArrayLike, free: ArrayLike
+    closest: Closest, du: ArrayLike, dv: ArrayLike, free: ArrayLike, *, spread: bool = False
 ) -> FloatArray:
     """The distance error's gradient ``(k, 2)`` in the free contacts' ``(u, v)``, from the
     closest points' weights and the derivative wrenches ``∂w/∂u``, ``∂w/∂v`` ``(k, 6, m)``
-    (envelope theorem: the weights stay optimal to first order)."""
+    (envelope theorem: the weights stay optimal to first order); with ``spread``, the gradient
+    of the tie-break ``Σ_T |T − Π_C(T)|`` (each term over ``2 |T − Π_C(T)|``, 0 where met)."""
     free_mask = np.asarray(free, dtype=bool)
     res = closest.residuals  # (R, 6)
+    if spread:
+        d = np.sqrt(closest.distances2)
+        res = res * np.where(d > 1e-15, 1.0 / (2.0 * np.where(d > 1e-15, d, 1.0)), 0.0)[:, None]
     lam = closest.weights  # (R, k, m)
     out = np.zeros((lam.shape[1], 2))
     for q, dw in enumerate((np.asarray(du, dtype=float), np.asarray(dv, dtype=float))):
@@ -170,22 +241,22 @@ def task_scale(wrenches: ArrayLike, requirements: ArrayLike) -> float:
     n, n_req = k * m, reqs.shape[0]
     if n == 0:
         return 0.0
-    rows, cols, vals = [], [], []
+    # Rows 6t..6t+5: W λ_t − k T_t = 0; column 0 is k, then each requirement's n weights.
     w_coo = coo_array(w_mat)
-    for t in range(n_req):
-        rows.extend(t * 6 + w_coo.row)
-        cols.extend(1 + t * n + w_coo.col)
-        vals.extend(w_coo.data)
-        rows.extend(t * 6 + np.arange(6))
-        cols.extend(np.zeros(6, dtype=int))
-        vals.extend(-reqs[t])
+    rows = np.concatenate(
+        [np.concatenate([t * 6 + w_coo.row, t * 6 + np.arange(6)]) for t in range(n_req)]
+    )
+    cols = np.concatenate(
+        [np.concatenate([1 + t * n + w_coo.col, np.zeros(6, dtype=int)]) for t in range(n_req)]
+    )
+    vals = np.concatenate([np.concatenate([w_coo.data, -reqs[t]]) for t in range(n_req)])
     a_eq = coo_array((vals, (rows, cols)), shape=(6 * n_req, 1 + n * n_req))
     ub_rows = np.repeat(np.arange(k * n_req), m)
     ub_cols = 1 + np.arange(n * n_req)
     a_ub = coo_array((np.ones(n * n_req), (ub_rows, ub_cols)), shape=(k * n_req, 1 + n * n_req))
     cost = np.zeros(1 + n * n_req)
     cost[0] = -1.0
-    res = linprog(
+    res = linprog(  # type: ignore[call-overload]
         cost,
         A_ub=a_ub,
         b_ub=np.ones(k * n_req),

@@ -141,6 +141,8 @@ SUMMARY_SCHEMA: dict[str, Any] = {
         "error_initial": {"type": "number", "minimum": 0},
         "error_final": {"type": "number", "minimum": 0},
         "epsilon_final": {"type": "number", "minimum": 0},
+        "task_scale_final": {"type": ["number", "null"], "minimum": 0},
+        "task_error": {"type": "string", "enum": ["distance", "paper"]},
         "rank_final": {"type": "integer"},
         "contacts": {"type": "array"},
         "hand_frame": {"type": ["object", "null"]},

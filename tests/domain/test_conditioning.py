@@ -1,4 +1,5 @@
-"""The Object Prerogative's gradient: analytic, checked against central differences."""
+"""The Object Prerogative's gradient under the paper's formula: analytic, checked against
+central differences (the distance error's: tests/domain/test_wrench_set.py)."""
 
 from __future__ import annotations
 
@@ -41,7 +42,7 @@ def test_analytic_gradient_matches_central_differences(
     span = 1.2 if sphere else 0.05
     v = data.draw(st.lists(st.floats(-span, span), min_size=k, max_size=k))
     cs = GraspObject.with_friction(surface, friction).contacts(np.array(u), np.array(v))
-    task = Task(np.array(robustness), np.array(load))
+    task = Task(np.array(robustness), np.array(load), "paper")
     # Where the rank can change under a small move (antipodal pairs, a sphere's forces all
     # through its centre) the error is not differentiable: the analytic gradient keeps the rank,
     # a central difference jumps. Compare where the basis is smooth: full rank, distinct values.
@@ -80,7 +81,7 @@ def test_known_gradient_two_antipodal_contacts() -> None:
     opposite-signed moves cancel; the analytic and numeric values agree to 1e-7."""
     obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
     cs = obj.contacts(np.radians([10.0, 190.0]), np.array([0.0, 0.0]))
-    task = Task(np.array([1.0, 1.0, 0, 0, 0, 0.5]), np.zeros(6))
+    task = Task(np.array([1.0, 1.0, 0, 0, 0, 0.5]), np.zeros(6), "paper")
     g = error_gradient(cs, task, [True, True])
     np.testing.assert_allclose(g, error_gradient_fd(cs, task, [True, True]), atol=1e-7)
     np.testing.assert_allclose(g[0, 0], g[1, 0], atol=1e-9)  # symmetric about the axis
@@ -95,7 +96,7 @@ def test_a_kink_within_the_central_difference_step() -> None:
     cs = GraspObject.with_friction(Cylinder(0.0508), 0.5630738630037235).contacts(
         np.array(u), np.array(v)
     )
-    task = Task(np.zeros(6), np.array([0, 0, 0, 1.0, 0, 0]))
+    task = Task(np.zeros(6), np.array([0, 0, 0, 1.0, 0, 0]), "paper")
     g = error_gradient(cs, task, [True] * 4 + [False])
     w, (_, dwv) = cs.wrenches, cs.wrench_derivatives
     base = evaluate_task(w, task).error

@@ -66,14 +66,15 @@ def test_joint_torques_are_jacobian_transpose() -> None:
 
 
 def test_partition_of_a_four_finger_grasp() -> None:
-    """Three fingers on one side (u ≈ 84–96°) and a thumb opposite: only subsets with the thumb
-    hold; the thumb can never be the one lifted."""
+    """Three fingers on one side (u ≈ 84–96°) and a thumb opposite: only the two spread fingers
+    with the thumb meet robustness 0.3 (a torque about y needs the spread); the thumb can
+    never be the one lifted."""
     cs = CYL.contacts(
         np.radians([84.14, 96.47, 84.14, -85.0]), np.array([0.0441, 0.0, -0.0441, 0.0])
     )
     task = Task.uniform(0.3)
     holds = holding_subsets(cs, task, WEIGHT, min_normal=1.0, tolerance=1e-9)
-    assert {h.contacts for h in holds} == {(0, 1, 3), (0, 2, 3), (1, 2, 3)}
+    assert {h.contacts for h in holds} == {(0, 2, 3)}
     assert holding_subsets(cs, task, WEIGHT, min_normal=1.0, tolerance=1e-9, without=[3]) == []
     assert subset_holds(cs, (0, 1, 2), task, WEIGHT, min_normal=1.0, tolerance=1e-9) is None
 

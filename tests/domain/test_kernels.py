@@ -142,14 +142,15 @@ def _task_error(w: np.ndarray, task: Task) -> float:
 
 
 def test_task_error_of_known_systems() -> None:
-    """DESIGN.md's examples: antipodal contacts (rank 5, the SVD path) 2.0; three at 120°
-    (full rank, the Gram path) 0."""
+    """DESIGN.md's examples under the paper's formula: antipodal contacts (rank 5, the SVD
+    path) 2.0; three at 120° (full rank, repeated singular values) anything in [0, 0.0359]
+    as the basis within their span turns."""
     obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
-    task = Task(robustness=np.ones(6), load=np.zeros(6))
+    task = Task(robustness=np.ones(6), load=np.zeros(6), error="paper")
     antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])
     assert _task_error(antipodal.wrenches, task) == pytest.approx(2.0, abs=1e-12)
     triple = obj.contacts(np.radians([0, 120, 240]), [0.0, 0.0, 0.0])
-    assert _task_error(triple.wrenches, task) == pytest.approx(0.0, abs=1e-12)
+    assert -1e-12 <= _task_error(triple.wrenches, task) <= 0.0358983849 + 1e-9
 
 
 @given(
@@ -161,7 +162,7 @@ def test_task_error_equals_the_numpy_definition(u: list[float], mu: float, seed:
     obj = GraspObject.with_friction(Cylinder(0.0508), mu)
     v = np.random.default_rng(seed).uniform(-0.05, 0.05, len(u))
     cs = obj.contacts(u, v)
-    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
+    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]), error="paper")
     # Where singular values (nearly) coincide, the basis within their span — hence the error
     # when a capability binds — is set by round-off on either path: not a comparison.
     sv = np.linalg.svd(cs.matrix, compute_uv=False)
@@ -257,7 +258,7 @@ def test_candidate_task_error_equals_the_definition_or_defers(
     obj = GraspObject.with_friction(Cylinder(0.0508), mu)
     v = np.random.default_rng(seed).uniform(-0.05, 0.05, len(u))
     cs = obj.contacts(u, v)
-    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
+    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]), error="paper")
     fast = kernels.task_error(cs.wrenches, task.requirements(), RANK_TOLERANCE)
     ref = cs.evaluate(task).error
     sv = np.linalg.svd(cs.matrix, compute_uv=False)
@@ -273,7 +274,7 @@ def test_candidate_task_error_defers_where_singular_values_coincide() -> None:
     within their span (hence a bound capability's error) is the SVD's choice."""
     obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
     triple = obj.contacts(np.radians([0, 120, 240]), [0.0, 0.0, 0.0])
-    task = Task(robustness=np.ones(6), load=np.zeros(6))
+    task = Task(robustness=np.ones(6), load=np.zeros(6), error="paper")
     assert kernels.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE) is None
     antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])  # four singular values of 1
     assert kernels.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE) is None
@@ -314,7 +315,7 @@ def test_site_wrenches_equal_the_numpy_definition(
     np.testing.assert_allclose(normals, f.n, rtol=0, atol=1e-15)
     norms = np.stack([np.linalg.norm(f.p_u, axis=-1), np.linalg.norm(f.p_v, axis=-1)], axis=-1)
     np.testing.assert_allclose(metric, norms, rtol=0, atol=1e-15)
-    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]))
+    task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]), error="paper")
     out = kernels.surface_task_evaluation(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
     if out is not None:
         ev = cs.evaluate(task)

@@ -38,10 +38,16 @@ def test_antipodal_pair_rank_5_error_2() -> None:
     assert sum(norms.values()) == pytest.approx(2.0)
 
 
-def test_three_contacts_at_120_degrees_meet_the_task() -> None:
-    ev = CYL.contacts(np.radians([0, 120, 240]), np.zeros(3)).evaluate(UNIT)
+def test_three_contacts_at_120_degrees() -> None:
+    """Distance error 0.1359: about ±x the contacts can apply only 0.866 of a unit torque. The
+    paper's formula depends on the basis within the repeated singular values' span: anything in
+    [0, 0.0359]."""
+    cs = CYL.contacts(np.radians([0, 120, 240]), np.zeros(3))
+    ev = cs.evaluate(UNIT)
     assert ev.rank == 6
-    assert ev.error == pytest.approx(0.0, abs=1e-12)
+    assert ev.error == pytest.approx(0.1358983849, abs=1e-9)
+    paper = cs.evaluate(Task.uniform(1.0, error="paper")).error
+    assert -1e-12 <= paper <= 0.0358983849 + 1e-9
 
 
 def test_one_sided_capability_of_a_single_contact() -> None:
@@ -68,10 +74,24 @@ def test_load_within_and_beyond_capability() -> None:
 
 
 def test_figure_4_minimum_is_the_plus_y_point() -> None:
+    """The distance error's least, 29/3, is at +y, on a plateau symmetric about it (about
+    ±26°: the load's deficit traded against the robustness terms); only +y meets the load.
+    The paper's formula has its least, 7, at +y alone."""
     u = np.radians(np.arange(-180, 180, 5))
-    errors = [CYL.contacts([x], [0.0]).evaluate(LOAD_MINUS_Y).error for x in u]
-    assert np.degrees(u[int(np.argmin(errors))]) == pytest.approx(90.0)
-    assert min(errors) == pytest.approx(7.0)
+    evs = [CYL.contacts([x], [0.0]).evaluate(LOAD_MINUS_Y) for x in u]
+    errors = np.array([ev.error for ev in evs])
+    assert errors.min() == pytest.approx(29 / 3, abs=1e-9)
+    at = np.degrees(u[np.abs(errors - 29 / 3) < 1e-9])
+    assert 90 in at
+    np.testing.assert_allclose(np.sort(180 - at), np.sort(at))  # symmetric about +y
+    load = [ev.residual_norms2[-1] for ev in evs]
+    assert np.degrees(u[int(np.argmin(load))]) == pytest.approx(90.0)
+    paper = [
+        CYL.contacts([x], [0.0]).evaluate(Task.uniform(1.0, [0, -1, 0, 0, 0, 0], "paper")).error
+        for x in u
+    ]
+    assert np.degrees(u[int(np.argmin(paper))]) == pytest.approx(90.0)
+    assert min(paper) == pytest.approx(7.0)
 
 
 def test_frictionless_antipodal_pair() -> None:

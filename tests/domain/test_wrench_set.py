@@ -92,11 +92,20 @@ def test_fast_path_equals_the_qp_definition(data: st.DataObject, sphere: bool) -
     cs, task = _random_system(data, sphere)
     reqs = task.requirements()
     assume(reqs.shape[0] > 0)
-    definition = closest_points_qp(cs.wrenches, reqs)
+    try:
+        definition = closest_points_qp(cs.wrenches, reqs)
+    except RuntimeError:
+        # HiGHS's QP cycles on some degenerate sphere systems (known, open): no definition.
+        assume(False)
     for compiled in (True, False):
         with kernels.using(compiled):
             fast = closest_points(cs.wrenches, reqs)
-        np.testing.assert_allclose(fast.distances2, definition.distances2, rtol=0, atol=1e-10)
+        # The fast path's point is feasible (checked below), so its distance bounds the optimum
+        # from above: never worse than the definition by more than 1e-10. HiGHS's QP stops up
+        # to ~1e-9 above the optimum on some systems (open: a tighter definition), hence the
+        # two-sided bound of 1e-8.
+        assert np.all(fast.distances2 <= definition.distances2 + 1e-10)
+        np.testing.assert_allclose(fast.distances2, definition.distances2, rtol=0, atol=1e-8)
         np.testing.assert_allclose(fast.points, definition.points, atol=1e-5)
         # The weights are a feasible representation of the closest point.
         assert np.all(fast.weights >= 0)
@@ -120,14 +129,17 @@ def test_compiled_and_interpreted_are_bitwise_equal(data: st.DataObject, sphere:
 
 @settings(max_examples=60, deadline=None)
 @given(data=st.data(), sphere=st.booleans())
-def test_error_is_zero_exactly_when_the_scale_reaches_one(data: st.DataObject, sphere: bool) -> None:
+def test_error_is_zero_exactly_when_the_scale_reaches_one(
+    data: st.DataObject, sphere: bool
+) -> None:
     cs, task = _random_system(data, sphere)
     reqs = task.requirements()
     assume(reqs.shape[0] > 0)
     error = closest_points(cs.wrenches, reqs).error
     scale = task_scale(cs.wrenches, reqs)
-    assert error >= 0 and math.isfinite(error)
-    assert 0 <= scale
+    assert error >= 0
+    assert math.isfinite(error)
+    assert scale >= 0
     # Away from the boundary (k* = 1 exactly) the two agree.
     assume(abs(scale - 1) > 1e-6)
     assert (error <= 1e-18) == (scale > 1)

@@ -91,7 +91,6 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
             self.models.free,
             max_step=self.models.object_step,
             accept=accept,
-            error=self.error,
         )
         if step.improved:
             self.cs = step.contacts
