@@ -41,7 +41,7 @@ def test_all_solutions_reach_the_pose() -> None:
     t = ARM.fk(q)
     sols = ARM.ik_all(t, q)
     good = [s for s in sols if np.allclose(ARM.fk(s), t, atol=1e-8)]
-    assert len(good) >= 4
+    assert len(good) >= 2  # Corke's q2, q3, q4 limits keep two of the eight branches here
     assert len({tuple(np.round(s, 6)) for s in good}) == len(good)
 
 
@@ -71,3 +71,32 @@ def test_non_finite_target_is_unreachable() -> None:
     t[0, 3] = np.nan
     with pytest.raises(UnreachableError, match="finite"):
         ARM.ik(t)
+
+
+def test_known_pose_from_the_issue_is_solved() -> None:
+    """A pose the IK once refused (q2 beyond 110°, inside Corke's −45…225°)."""
+    q = np.radians([-58.1, 139.7, -27.0, -43.9, 59.4, 75.5])
+    np.testing.assert_allclose(ARM.ik(ARM.fk(q), q), q, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_ik_is_complete_inside_the_limits() -> None:
+    """10,000 random postures inside the limits, a quarter of them with q4 or q6 within 3° of a
+    limit (q6 spans more than a turn): every pose is solved, and the batched reach margins agree
+    that each keeps at least its own posture's margin."""
+    rng = np.random.default_rng(7)
+    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    qs = rng.uniform(lo, hi, (10_000, 6))
+    edge = rng.random(10_000) < 0.25
+    for j in (3, 5):
+        near = rng.uniform(0, np.radians(3), 10_000)
+        qs[edge, j] = np.where(rng.random(edge.sum()) < 0.5, lo[j] + near[edge], hi[j] - near[edge])
+    poses = np.array([ARM.fk(q) for q in qs])
+    for q, t in zip(qs, poses, strict=True):
+        sol = ARM.ik(t, q_ref=q)
+        np.testing.assert_allclose(ARM.fk(sol), t, atol=1e-8)
+        assert ARM.within_limits(sol)
+    margins = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
+    own = np.array([ARM.joint_margin(q) for q in qs])
+    assert np.all(margins >= own - 1e-9)
+
