@@ -110,7 +110,6 @@ def _object_time_to(
             m.free,
             max_step=m.object_step,
             accept=reaches if reach else None,
-            error=error,
         )
         if not step.improved:
             break
