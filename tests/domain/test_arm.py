@@ -99,4 +99,3 @@ def test_ik_is_complete_inside_the_limits() -> None:
     margins = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
     own = np.array([ARM.joint_margin(q) for q in qs])
     assert np.all(margins >= own - 1e-9)
-
