@@ -172,9 +172,9 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
                 spec.model, cfg.hand.workspace_bin, progress=progress, label=spec.name
             )
             workspaces[spec.name] = by_key.setdefault(ws.key, ws)
+        clearance = cfg.hand.clearance
         hand = Hand(model, workspaces)
         frame = cfg.hand.frame.transform()
-        clearance = cfg.hand.clearance
         arm = _arm_bound(cfg, frame)
         if arm is not None and not arm.reaches(frame):
             margin = arm.margin_of(frame)
@@ -225,6 +225,23 @@ def _arm_bound(cfg: ExperimentConfig, start: Transform) -> ArmBound | None:
     return ArmBound.at_ready(Puma560(), start, tool, margin)
 
 
+def arm_report(models: ConditioningModels, frame: Transform | None) -> dict[str, Any] | None:
+    """Whether the arm reaches ``frame`` with its joint margin, the largest margin it keeps
+    there (degrees, null when out of reach) and that solution's joints (degrees); None without
+    an arm or a hand."""
+    arm = models.arm
+    if arm is None or frame is None:
+        return None
+    margin = arm.margin_of(frame)
+    joints = arm.joints(frame)
+    return {
+        "reaches": bool(arm.reaches(frame)),
+        "joint_margin_deg": math.degrees(margin) if math.isfinite(margin) else None,
+        "required_margin_deg": math.degrees(arm.margin),
+        "joints_deg": None if joints is None else [math.degrees(float(q)) for q in joints],
+    }
+
+
 def _finite_or_none(x: float) -> float | None:
     """JSON has no infinity: the task scale of a task without requirements is null."""
     return x if math.isfinite(x) else None
@@ -267,6 +284,7 @@ def evaluate(exp: Experiment) -> dict[str, Any]:
         ],
         "contacts": _contact_list(exp.models, exp.contacts),
         "fingers": fingers,
+        "arm": arm_report(exp.models, exp.hand_frame),
     }
 
 
@@ -836,6 +854,7 @@ def _summary(
         "rank_final": ev.rank,
         "contacts": _contact_list(exp.models, cs),
         "hand_frame": frame.to_json() if frame is not None else None,
+        "arm": arm_report(cond.models, frame),
         "fingers": [
             {
                 "name": r.finger,

@@ -76,8 +76,8 @@ def test_hold_completes_with_forces_in_the_cones(hold: RunResult) -> None:
 
 @pytest.fixture(scope="module")
 def impossible(tmp_path_factory: pytest.TempPathFactory) -> RunResult:
-    """Turning the object with the thumb alone opposite three fingers bunched at one site: the
-    thumb leaves the envelope first, and nothing can hold the object without it."""
+    """Turning the object with the thumb alone opposite three fingers bunched at one site: a
+    finger leaves the envelope at once, and nothing can hold the object without it."""
     cfg = yaml.safe_load((CONFIGS / "hold.yaml").read_text())
     cfg["name"] = "impossible"
     cfg["task"] = {"robustness": [0.3, 0, 0.3, 0.3, 0.3, 0.3], "load": [0, -1, 0, 0, 0, 0]}
@@ -91,7 +91,12 @@ def test_an_envelope_violation_preempts_actuation(impossible: RunResult) -> None
     to_cond = [sw for sw in switches if sw["from"] == "actuation" and sw["to"] == "conditioning"]
     assert len(to_cond) == 1
     sw = to_cond[0]
-    assert sw["cause"].startswith("envelope violated: thumb: weighted index")
+    assert sw["cause"].startswith("envelope violated: ")
+    violators = [part.split(":")[0] for part in sw["cause"].split(": ", 1)[1].split("; ")]
+    assert all(
+        part.split(": ", 1)[1].startswith("weighted index")
+        for part in sw["cause"].split(": ", 1)[1].split("; ")
+    )
     assert 0 <= sw["latency_s"] < 0.5
     log = read_run(impossible.mcap)
     switch_msg = next(
@@ -102,21 +107,26 @@ def test_an_envelope_violation_preempts_actuation(impossible: RunResult) -> None
     commands = log.topic("/bb/actuation")
     assert commands
     assert all(m.log_time_ns < switch_msg.log_time_ns for m in commands)  # nothing after it
-    # The violation is real: the last finger state before the switch has the thumb below bound.
+    # The violation is real: the last finger state before the switch has exactly the named
+    # fingers below the bound.
     fingers = [m for m in log.topic("/bb/fingers") if m.log_time_ns <= switch_msg.log_time_ns][-1]
-    thumb = next(f for f in fingers.data["value"]["fingers"] if f["name"] == "thumb")
-    assert thumb["index"] < 2.0e-4
+    below = [f["name"] for f in fingers.data["value"]["fingers"] if f["index"] < 2.0e-4]
+    assert below == violators
 
 
 def test_an_impossible_regrasp_aborts_safely(impossible: RunResult) -> None:
     s = impossible.summary
     assert s["status"] == "aborted"
     assert impossible.exit_code == 3
-    assert s["reason"] == (
-        "regrasp impossible: no subset of the other contacts can hold the object while thumb "
-        "is lifted"
-    )
     log = read_run(impossible.mcap)
+    # The finger to replace is the worst-conditioned violator.
+    switch_msg = next(m for m in log.topic("/attention") if m.data["from"] == "actuation")
+    fingers = [m for m in log.topic("/bb/fingers") if m.log_time_ns <= switch_msg.log_time_ns][-1]
+    worst = min(fingers.data["value"]["fingers"], key=lambda f: f["index"])["name"]
+    assert s["reason"] == (
+        "regrasp impossible: no subset of the other contacts can hold the object while "
+        f"{worst} is lifted"
+    )
     assert log.complete
     st = story(log)
     assert (st["status"], st["reason"]) == (s["status"], s["reason"])
@@ -188,7 +198,8 @@ def test_rotate_forces_stay_in_their_cones_and_held_subsets_pass(rotate: RunResu
 
     mu, mass, g0 = 1.0, 0.5, np.array([0.0, 9.81, 0.0])
     obj = GraspObject.with_friction(Cylinder(0.0508), mu)
-    task = Task(np.array([0.0, 0.0, 0.2, 0.1, 0.1, 0.0]), np.zeros(6))
+    error = yaml.safe_load((CONFIGS / "rotate.yaml").read_text())["task"].get("error", "distance")
+    task = Task(np.array([0.0, 0.0, 0.2, 0.1, 0.1, 0.0]), np.zeros(6), error=error)
     log = read_run(rotate.mcap)
     commands = log.topic("/bb/actuation")
 

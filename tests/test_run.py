@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -70,6 +71,11 @@ def test_every_shipped_config_runs(runs: dict[str, RunResult], stem: str) -> Non
     for sw in on_disk["attention_switches"]:
         assert sw["latency_s"] >= 0
         assert sw["cause"]
+    # Every planned grasp with a hand is one the arm executes (DESIGN.md §3.8).
+    if s["hand_frame"] is not None:
+        arm = s["arm"]
+        assert arm["reaches"]
+        assert arm["joint_margin_deg"] >= arm["required_margin_deg"]
 
 
 def test_fig4_ends_at_the_plus_y_point(runs: dict[str, RunResult]) -> None:
@@ -92,19 +98,41 @@ def test_fig4_from_anywhere_on_the_plus_y_half(tmp_path: Path, u_deg: float) -> 
     assert r.summary["error_final"] == pytest.approx(29 / 3, abs=1e-6)
 
 
-def test_fig6_keeps_the_contact_and_conditions_the_finger(runs: dict[str, RunResult]) -> None:
-    s = runs["fig6_index_isotropic"].summary
+def test_fig6_keeps_the_contact_and_the_hand_complies(runs: dict[str, RunResult]) -> None:
+    """The object cannot improve, so the contact stays; the hand frame moves while its
+    compliance score (the distance error of the finger's weighted capability) only improves."""
+    run = runs["fig6_index_isotropic"]
+    s = run.summary
     start = experiment.evaluate(
         experiment.load(CONFIGS / "fig6_index_isotropic.yaml", progress=False)
     )
     c0, c1 = start["contacts"][0], s["contacts"][0]
     assert (c1["u"], c1["v"]) == pytest.approx((c0["u"], c0["v"]), abs=1e-12)
-    assert s["fingers"][0]["index"] > start["fingers"][0]["index"] * 1.02
     assert s["hand_frame"]["position"] != pytest.approx(
         yaml.safe_load((CONFIGS / "fig6_index_isotropic.yaml").read_text())["hand"]["frame"][
             "position"
         ]
     )
+    scores = [v["score"] for v in read_run(run.mcap).values("hand_score") if v["phase"] == "comply"]
+    assert len(scores) > 10
+    assert all(b >= a for a, b in itertools.pairwise(scores))
+    assert scores[-1] > scores[0] + 0.1
+    assert s["fingers"][0]["reachable"]
+    assert s["fingers"][0]["index"] > 0
+
+
+def test_fig6_under_the_paper_formula_conditions_the_finger(tmp_path: Path) -> None:
+    """With the paper's formula the hand frame migrates to where the index finger is more
+    isotropically conditioned, as the paper's Figure 6 shows."""
+    cfg = yaml.safe_load((CONFIGS / "fig6_index_isotropic.yaml").read_text())
+    cfg["task"]["error"] = "paper"
+    path = tmp_path / "fig6_paper.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    exp = experiment.load(path, progress=False)
+    start = experiment.evaluate(exp)
+    r = experiment.run(exp, tmp_path / "out", experiment.RunOptions(hardware="none", figure=False))
+    assert r.summary["status"] == "converged"
+    assert r.summary["fingers"][0]["index"] > start["fingers"][0]["index"] * 1.02
 
 
 def test_fig10_ends_with_all_four_fingers_reaching(runs: dict[str, RunResult]) -> None:
@@ -119,8 +147,9 @@ def test_fig10_ends_with_all_four_fingers_reaching(runs: dict[str, RunResult]) -
 )
 def test_hand_pattern_moves_comply_at_least_as_well(tmp_path: Path, stem: str, fewer: bool) -> None:
     """The option's pattern moves reach an equal or better compliance than the paper's plain
-    search and the same task error — on fig10 in fewer iterations (on fig9 they go on to a
-    much better one); each move is labelled for what it was."""
+    search and the object prerogative still converges (to its own local minimum: the hand's
+    path changes which one) — on fig10 in fewer iterations; each move is labelled for what it
+    was."""
     outcomes = {}
     for pattern in (False, True):
         cfg = yaml.safe_load((CONFIGS / f"{stem}.yaml").read_text())
@@ -139,8 +168,7 @@ def test_hand_pattern_moves_comply_at_least_as_well(tmp_path: Path, stem: str, f
         outcome, cs = experiment.condition(exp, on_write=seen)
         outcomes[pattern] = (outcome, cs.evaluate(exp.task).error, last["hand_score"], labels)
     plain, pattern = outcomes[False], outcomes[True]
-    assert pattern[0].status == plain[0].status
-    assert pattern[1] == pytest.approx(plain[1], abs=1e-9)
+    assert pattern[0].status == plain[0].status == "converged"
     if fewer:
         assert pattern[0].iterations < plain[0].iterations
     assert pattern[2].score >= plain[2].score - 1e-12

@@ -9,8 +9,12 @@ which gives the error gradient expressed in the derivative wrenches. The migrati
 is the steepest-descent step in surface arc length (so ``u`` and ``v`` are commensurate), scaled
 so that no site travels more than ``max_step`` metres, and then accepted only if the **defined**
 error at the new sites (recomputed exactly, not linearised) is lower and the caller's
-``accept`` check passes (the finger can reach). A backtracking search halves the step; when no
-step helps, the prerogative has stalled — the paper's local minimum — and says so.
+``accept`` check passes (the finger can reach). A backtracking search halves the step. The
+distance error has plateaus (one contact under a load: 29/3 over ±26° about +y); candidates are
+compared lexicographically — the error, then ``Σ_T |T − Π_C(T)|`` — with the tolerance of
+:mod:`mansoc.domain.decisions`, and when the error's own gradient finds no improving step (it
+vanishes, or is round-off at a plateau's edge) the tie-break's gradient is searched next. When
+neither helps, the prerogative has stalled — the paper's local minimum — and says so.
 
 **Hand Prerogative** (:func:`hand_displacements`, :func:`compliance_errors`). The hand frame is
 moved by virtual displacements of ± a step along each of the six axes. Before the object
@@ -304,10 +308,10 @@ def migrate(
     """One reach-limited steepest-descent migration of the free contacts (see module doc)."""
     current = _candidate_scores(cs, task)
     metric = _arc_metric(cs)
-    direction: FloatArray | None = None
     gnorm = 0.0
-    # The error's gradient; where it vanishes (a plateau of the distance error), the
-    # tie-break's.
+    limited = False
+    # Down the error's gradient; where that finds no improvement — a plateau of the distance
+    # error, or its edge, where the error's slope is round-off — down the tie-break's.
     for spread in (False, True) if task.distance else (False,):
         grad = error_gradient(cs, task, free, spread=spread)
         g_arc = grad / metric  # gradient per metre of surface travel
@@ -315,24 +319,21 @@ def migrate(
         norm = float(travel.max()) if travel.size else 0.0
         if not spread:
             gnorm = norm
-        if norm > _FLAT:
-            direction = -g_arc / norm  # the fastest site moves one metre per unit step
-            break
-    if direction is None:
-        return Migration(cs, current[0], False, 0.0, gnorm, False)
-    floor = max_step / 64 if min_step is None else min_step
-    step = max_step
-    limited = False
-    while step >= floor:
-        delta = step * direction / metric  # back to (du, dv)
-        u, v = cs.obj.surface.clamp(cs.u + delta[:, 0], cs.v + delta[:, 1])
-        candidate = cs.moved(u, v)
-        scores = _candidate_scores(candidate, task)
-        if _better(scores, current):
-            if accept is None or accept(candidate):
-                return Migration(candidate, scores[0], True, step, gnorm, limited)
-            limited = True
-        step /= 2
+        if norm <= _FLAT:
+            continue
+        direction = -g_arc / norm  # the fastest site moves one metre per unit step
+        floor = max_step / 64 if min_step is None else min_step
+        step = max_step
+        while step >= floor:
+            delta = step * direction / metric  # back to (du, dv)
+            u, v = cs.obj.surface.clamp(cs.u + delta[:, 0], cs.v + delta[:, 1])
+            candidate = cs.moved(u, v)
+            scores = _candidate_scores(candidate, task)
+            if _better(scores, current):
+                if accept is None or accept(candidate):
+                    return Migration(candidate, scores[0], True, step, gnorm, limited)
+                limited = True
+            step /= 2
     return Migration(cs, current[0], False, 0.0, gnorm, limited)
 
 

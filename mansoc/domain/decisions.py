@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["ABS", "REL", "best_index", "improves", "tolerance"]
+__all__ = ["ABS", "REL", "best_improving", "best_index", "improves", "tolerance"]
 
 REL = 1e-9
 """Scores within this fraction of the larger magnitude are tied."""
@@ -46,3 +46,14 @@ def best_index(scores: Sequence[float | None], *, maximize: bool = False) -> int
         if s is not None and not improves(best, s, maximize=maximize):
             return k
     return None  # pragma: no cover - the best is tied with itself
+
+
+def best_improving(
+    scores: Sequence[float | None], reference: float, *, maximize: bool = False
+) -> int | None:
+    """:func:`best_index` among the candidates that improve on ``reference``; None when none
+    does."""
+    better = [
+        s if s is not None and improves(s, reference, maximize=maximize) else None for s in scores
+    ]
+    return best_index(better, maximize=maximize)

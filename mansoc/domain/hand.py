@@ -23,7 +23,17 @@ from mansoc.domain.geometry import Transform, as_vector
 from mansoc.domain.objects import Cylinder, Sphere, Surface
 from mansoc.domain.workspace import WorkspaceModel
 
-__all__ = ["FingerReach", "FingerSpec", "Hand", "HandModel", "Reaches"]
+__all__ = [
+    "OPEN_POSTURE",
+    "STANDOFFS",
+    "Approach",
+    "FingerReach",
+    "FingerSpec",
+    "Hand",
+    "HandModel",
+    "Reaches",
+    "approach_posture",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -134,6 +144,10 @@ class Hand:
 
     model: HandModel
     workspaces: Mapping[str, WorkspaceModel]
+    link_margin: float = 0.0
+    """How far every link must keep off the real object (m): the planner's virtual object is
+    inflated by this much for the links as well as the tips, so the guarded approach's last
+    millimetres along the normal bring no link onto the object."""
     # Arrays by finger-name sequence (see _cached).
     _mount_arrays: dict[tuple[str, ...], tuple[FloatArray, FloatArray]] = field(
         default_factory=dict, init=False, repr=False, compare=False
@@ -164,8 +178,8 @@ class Hand:
     ) -> FingerReach:
         """The Finger Prerogative for one contact: reach, joints and weighted index.
 
-        With ``surface`` (the real object), a posture whose links would pass through the object
-        does not count as reaching (``collides``).
+        With ``surface`` (the real object), a posture whose links would come nearer the object
+        than :attr:`link_margin` does not count as reaching (``collides``).
         """
         return self.reach_many(name, [hand_frame], as_vector(point_o)[None, :], surface)[0]
 
@@ -252,9 +266,9 @@ class Hand:
                 out.points[hits if every else np.asarray(rows)[hits]] = pts
                 if surface is not None:
                     if clearance is not None and known_surface[0] >= 0:
-                        collides[hits] = clearance[hits] < 0
+                        collides[hits] = clearance[hits] < self.link_margin
                     else:
-                        collides[hits] = self._clearance(pts, surface) < 0
+                        collides[hits] = self._clearance(pts, surface) < self.link_margin
             ok = reachable & ~collides
             out.reachable[sel] = ok
             out.joints[sel] = joints
@@ -295,7 +309,7 @@ class Hand:
                 samples=_LINK_SAMPLES,
             )
             reachable, clearance = out[1], out[6]
-            if not (reachable & ~(clearance < 0)).all():
+            if not (reachable & ~(clearance < self.link_margin)).all():
                 return False
         return True
 
@@ -450,3 +464,60 @@ _LINK_SAMPLES = _link_samples()
 def _into(rot: FloatArray, shift: FloatArray, points: FloatArray) -> FloatArray:
     """Points ``(n, 3)`` into frames ``(R, t)`` ``(n, 3, 3)``, ``(n, 3)``: ``Rᵀ (p − t)``."""
     return np.asarray(np.einsum("nji,nj->ni", rot, points.reshape(-1, 3) - shift))
+
+
+OPEN_POSTURE = np.array([0.0, 0.0, 0.05, 0.05])
+"""The hand's open posture: every digit nearly straight (not exactly: singular)."""
+
+STANDOFFS = (0.03, 0.025, 0.02, 0.015, 0.01, 0.005)
+"""Pre-grasp distances out along the contact normal (m), tried farthest first."""
+
+
+@dataclass(frozen=True)
+class Approach:
+    """How a finger comes at its contact: a joint-space move from ``OPEN_POSTURE`` to
+    ``posture``, whose tip is ``standoff`` metres out along the normal, then a Cartesian move
+    in along the normal."""
+
+    standoff: float
+    posture: FloatArray
+
+
+def approach_posture(
+    hand: Hand,
+    name: str,
+    hand_frame: Transform,
+    joints: ArrayLike,
+    normal: ArrayLike,
+    surface: Surface,
+    *,
+    clearance: float,
+    samples: int = 24,
+) -> Approach | None:
+    """The farthest of :data:`STANDOFFS` from which finger ``name`` comes at its planned
+    contact (``joints``; ``normal`` the contact's inward normal, the approach direction, in
+    the object frame): the posture
+    there reaches it (Newton steps from ``joints``) with every link and the tip at least
+    ``clearance`` off ``surface``, and the straight joint-space path to it from the open
+    posture never touches the surface. None when no standoff qualifies."""
+    spec = hand.model.finger(name)
+    model = spec.model
+    q_site = np.asarray(joints, dtype=float)
+    n = as_vector(normal)
+    tip_o = hand.finger_points(name, hand_frame, q_site)[-1]
+    to_finger = (hand_frame @ spec.mount).inverse()
+    alphas = np.linspace(0.0, 1.0, samples)[:, None]
+    for d in STANDOFFS:
+        ik = model.refine(to_finger.apply(tip_o - d * n), q_site, steps=30)
+        if not ik.converged:
+            continue
+        path = OPEN_POSTURE + alphas * (ik.joints - OPEN_POSTURE)
+        pts = hand.finger_points_many([name] * samples, hand_frame, path)
+        links = Hand._clearance(pts, surface)
+        tips = surface.signed_distance(pts[:, -1, :])
+        if links[-1] < clearance or tips[-1] < clearance:
+            continue
+        if (links <= 0).any() or (tips <= 0).any():
+            continue
+        return Approach(d, ik.joints)
+    return None

@@ -5,7 +5,10 @@ The hand frame goes to the arm as a homogeneous transform turned into VAL II: th
 flange). The contacts go to the hand, per finger, as the contact site on the virtual object and
 the last phalange's direction in the hand frame, a 3×3 Cartesian stiffness, and the approach
 direction (the inward normal) for the guarded move that makes the actual contact. The sequence
-is: open the hand, move the arm, tell the hand where the object is, grasp.
+is: open the hand, move the arm, tell the hand where the object is, preshape, grasp. The
+preshape takes each finger in a straight joint-space move to a posture whose tip is a standoff
+out along the contact normal (3 cm, or less where the finger cannot reach that far), checked
+clear of the object on the way; the grasp then comes in along the normal from there.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.hand import OPEN_POSTURE, Approach, approach_posture
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.val2 import to_val
 from mansoc.io.hardware import CommandQueue, HardwareAborted
@@ -26,9 +30,11 @@ from mansoc.society.agents.context import ConditioningModels, reach_all
 __all__ = [
     "Placement",
     "QueueHandPort",
+    "approaches",
     "execute_grasp",
     "grasp_command",
     "object_command",
+    "preshape_command",
     "val_for_hand_frame",
 ]
 
@@ -68,6 +74,36 @@ def object_command(models: ConditioningModels, hand_frame: Transform) -> dict[st
     return cmd
 
 
+def approaches(
+    models: ConditioningModels, cs: ContactSystem, hand_frame: Transform
+) -> dict[str, Approach | None]:
+    """Each finger's :func:`~mansoc.domain.hand.approach_posture` to its planned contact."""
+    hand = models.hand
+    assert hand is not None
+    return {
+        r.finger: approach_posture(
+            hand,
+            r.finger,
+            hand_frame,
+            r.joints,
+            cs.frame.n[i],
+            models.obj.surface,
+            clearance=models.clearance,
+        )
+        for i, r in sorted(reach_all(models, hand_frame, cs).items())
+    }
+
+
+def preshape_command(plans: dict[str, Approach | None], *, timeout_s: float) -> dict[str, Any]:
+    """The joint-space moves to each finger's approach posture (a finger without one keeps the
+    open posture and comes at its site from the proxy's default standoff)."""
+    postures = {
+        name: [float(x) for x in (OPEN_POSTURE if plan is None else plan.posture)]
+        for name, plan in plans.items()
+    }
+    return {"op": "preshape", "postures": postures, "timeout_s": timeout_s}
+
+
 def grasp_command(
     models: ConditioningModels,
     cs: ContactSystem,
@@ -76,6 +112,7 @@ def grasp_command(
     stiffness: float,
     guarded: bool,
     timeout_s: float,
+    plans: dict[str, Approach | None] | None = None,
 ) -> dict[str, Any]:
     hand = models.hand
     assert hand is not None
@@ -95,6 +132,9 @@ def grasp_command(
                 "approach": [float(x) for x in approach],
             }
         )
+        plan = None if plans is None else plans.get(r.finger)
+        if plan is not None:
+            fingers[-1]["standoff"] = plan.standoff
     return {"op": "grasp", "fingers": fingers, "guarded": guarded, "timeout_s": timeout_s}
 
 
@@ -111,15 +151,23 @@ async def execute_grasp(
 ) -> dict[str, Any]:
     """Run the conditioned state on the proxies; the replies, and whether every step went well."""
     steps: dict[str, Any] = {}
+    plans = approaches(models, cs, hand_frame)
     plan: list[tuple[str, str, dict[str, Any]]] = [
         ("hand", "open", {"op": "open", "timeout_s": timeout_s}),
         ("arm", "move", {"op": "move", "val": val_for_hand_frame(placement, hand_frame)}),
         ("hand", "object", object_command(models, hand_frame)),
+        ("hand", "preshape", preshape_command(plans, timeout_s=timeout_s)),
         (
             "hand",
             "grasp",
             grasp_command(
-                models, cs, hand_frame, stiffness=stiffness, guarded=guarded, timeout_s=timeout_s
+                models,
+                cs,
+                hand_frame,
+                stiffness=stiffness,
+                guarded=guarded,
+                timeout_s=timeout_s,
+                plans=plans,
             ),
         ),
     ]

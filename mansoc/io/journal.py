@@ -146,6 +146,16 @@ SUMMARY_SCHEMA: dict[str, Any] = {
         "rank_final": {"type": "integer"},
         "contacts": {"type": "array"},
         "hand_frame": {"type": ["object", "null"]},
+        "arm": {
+            "type": ["object", "null"],
+            "properties": {
+                "reaches": {"type": "boolean"},
+                "joint_margin_deg": {"type": ["number", "null"]},
+                "required_margin_deg": {"type": "number", "minimum": 0},
+                "joints_deg": {"type": ["array", "null"], "items": {"type": "number"}},
+            },
+            "required": ["reaches", "joint_margin_deg"],
+        },
         "fingers": {"type": "array"},
         "attention_switches": {"type": "array"},
         "messages_logged": {"type": "integer"},

@@ -86,7 +86,7 @@ def test_embedded_run_executes_the_grasp_and_is_watched_live(
     ):
         assert seen.get(key, 0) > 0, key
     s = json.loads((out / "summary.json").read_text())
-    assert s["status"] == "satisfied"
+    assert s["status"] == "converged"  # fig10 ends at a local minimum of the distance error
     hw = s["hardware"]
     assert hw["mode"] == "embedded"
     assert hw["lost"] == {}

@@ -2,8 +2,8 @@
 
 Counted before (after one warm-up run: zenoh starts its runtime with the first session and
 keeps it) and after: file handles (sockets among them: a zenoh session left open keeps its
-listening socket), the interpreter's threads, Python threads, child processes — none may
-change; zenoh's own pool threads, which come and go with load, must not grow with the number of
+listening socket), Python threads, child processes — none may change; the interpreter's OS
+threads may not grow; zenoh's own pool threads, which come and go with load, must not grow with the number of
 runs (once idle, no more than after the warm-up). Every run must converge and execute, and no listener may be left on the runs' ports.
 """
 
@@ -95,7 +95,13 @@ def test_fifty_runs_leak_nothing(tmp_path: Path) -> None:
         endpoints += summary["hardware"]["endpoints"]
         pools.append(_pool_threads())
     after = _counts()
-    assert after == before, f"before {before}, after {after}"
+    # Threads the interpreter started before the runs may idle out meanwhile (fewer is no
+    # leak); every other count must come back exactly.
+    key = "OS threads of the interpreter"
+    assert after[key] <= before[key], f"before {before}, after {after}"
+    assert {k: v for k, v in after.items() if k != key} == {
+        k: v for k, v in before.items() if k != key
+    }, f"before {before}, after {after}"
     # Pool threads idle out after ten seconds: within twenty, no more may be left than after the
     # warm-up run (a leaked session would keep its own).
     deadline = time.monotonic() + 20

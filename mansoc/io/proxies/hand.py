@@ -13,9 +13,11 @@ point 3 cm out along the normal, reaches the (virtual-object) site, then creeps 
 approach direction until the tip touches.
 
 Commands: ``object`` (shape, radius, length, hand_frame = T_O_H), ``grasp`` (per finger:
-``site`` and ``distal`` in the hand frame, 3×3 ``stiffness`` in N/m, optional ``approach``,
+``site`` and ``distal`` in the hand frame, 3×3 ``stiffness`` in N/m, optional ``approach`` and
+``standoff`` (the pre-grasp distance, default 3 cm),
 ``guarded``, ``timeout_s``), ``open`` (every finger, or those named in ``fingers``, back to a
-nearly straight posture), ``status``.
+nearly straight posture), ``preshape`` (``postures``: finger name → joint vector, joint-space
+moves before a grasp), ``status``.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from numpy.typing import NDArray
 
 from mansoc.config import hand_model_path, load_hand_model
 from mansoc.domain.geometry import Transform
-from mansoc.domain.hand import FingerSpec, HandModel
+from mansoc.domain.hand import OPEN_POSTURE, FingerSpec, HandModel
 from mansoc.domain.objects import Cylinder, Sphere, Surface
 from mansoc.io.bus import BusConfig
 from mansoc.io.proxies.base import CommandError, Proxy, finite_vector, require
@@ -47,9 +49,9 @@ CURL_RATE = 1.0  # rad/s, distal curl reflex
 APPROACH_SPEED = 0.02  # m/s, guarded creep
 MAX_APPROACH = 0.012  # m
 CONVERGED = 0.0005  # m
+PAD = 0.4  # the distal phalange's last 40 %: a touch there is a fingertip contact
 PREGRASP = 0.03  # m: fingers come at their sites from this far out along the normal
 PREGRASP_REACHED = 0.003  # m
-OPEN_POSTURE = np.array([0.0, 0.0, 0.05, 0.05])  # nearly straight (not exactly: singular)
 
 
 @dataclass
@@ -113,7 +115,8 @@ class FingerController:
         return self.spec.mount.apply(self.spec.model.fk(theta))
 
     def _penetration(self, theta: FloatArray) -> tuple[float, float]:
-        """Signed distance of the tip and of the proximal links (min) to the object."""
+        """Signed distance (min) to the object of the fingertip — its pad, the distal
+        phalange's last ``PAD`` — and of the links proximal to it."""
         obj = self.get_object()
         if obj is None:
             return (np.inf, np.inf)
@@ -123,9 +126,10 @@ class FingerController:
         t = np.linspace(0.0, 1.0, 6)[None, :, None]
         starts, ends = pts_o[:-1, None, :], pts_o[1:, None, :]
         reach = np.ones((len(pts_o) - 1, 1, 1))
-        reach[-1] = 0.7
+        reach[-1] = 1.0 - PAD
         links = (starts + reach * t * (ends - starts)).reshape(-1, 3)
-        return float(surface.signed_distance(pts_o[-1])), float(
+        pad = pts_o[-2] + np.linspace(1.0 - PAD, 1.0, 5)[:, None] * (pts_o[-1] - pts_o[-2])
+        return float(surface.signed_distance(pad).min()), float(
             surface.signed_distance(links).min()
         )
 
@@ -137,8 +141,12 @@ class FingerController:
             model = self.spec.model
             theta = self.theta
             if target.posture is not None:
-                step_ = np.clip(target.posture - theta, -MAX_JOINT_RATE * dt, MAX_JOINT_RATE * dt)
-                self.theta = model.clip(theta + step_)
+                # A coordinated move: every joint arrives together, so the path is the straight
+                # line in joint space the runtime checked.
+                gap = target.posture - theta
+                longest = float(np.abs(gap).max())
+                scale = min(1.0, MAX_JOINT_RATE * dt / longest) if longest > 0 else 1.0
+                self.theta = model.clip(theta + scale * gap)
                 self.error = float(np.linalg.norm(target.posture - self.theta))
                 if self.error < 1e-4:
                     self._finish("converged", "none", 0.0)
@@ -153,7 +161,19 @@ class FingerController:
             j = model.jacobian(theta)
             # τ = Jᵀ F drives a compliant fingertip: ẋ = A F, resolved to the joints (DLS).
             xdot = ADMITTANCE * (rot.T @ force)
-            rate = j.T @ np.linalg.solve(j @ j.T + DAMPING**2 * np.eye(3), xdot)
+            # A joint held at its limit by the motion asked of it drops out of the solve, so
+            # the others make up the motion (a site at the workspace's edge is still reached).
+            free = np.ones(4, dtype=bool)
+            for _ in range(4):
+                jf = j * free
+                rate = jf.T @ np.linalg.solve(jf @ jf.T + DAMPING**2 * np.eye(3), xdot)
+                held = free & (
+                    ((theta <= model.joint_min + 1e-9) & (rate < 0))
+                    | ((theta >= model.joint_max - 1e-9) & (rate > 0))
+                )
+                if not held.any():
+                    break
+                free &= ~held
             # Null-space motion turning the last phalange toward the commanded direction.
             d_cmd = rot.T @ target.distal
             h = 1e-5
@@ -168,8 +188,9 @@ class FingerController:
                     for ei in np.eye(4)
                 ]
             )
-            pinv = np.linalg.pinv(j)
-            rate = rate + (np.eye(4) - pinv @ j) @ (2.0 * grad)
+            jf = j * free
+            pinv = np.linalg.pinv(jf)
+            rate = rate + ((np.eye(4) - pinv @ jf) @ (2.0 * grad)) * free
             rate = np.clip(rate, -MAX_JOINT_RATE, MAX_JOINT_RATE)
             new = model.clip(theta + rate * dt)
             tip_sd, link_sd = self._penetration(new)
@@ -192,7 +213,13 @@ class FingerController:
                 self._finish("contact", "tip", float(np.linalg.norm(force)))
                 return
             self.theta = new
-            if self.error < CONVERGED and target.via is None:
+            # What the joints still free to move can correct: a creep that runs out of the
+            # workspace's edge goes on with the part of it the finger can follow.
+            e_local = rot.T @ e
+            reachable = float(np.linalg.norm(jf @ (pinv @ e_local)))
+            creeping = target.travelled > 0 or target.approach is not None
+            settled = (reachable if creeping else self.error) < CONVERGED
+            if settled and target.via is None:
                 if (
                     target.guarded
                     and target.approach is not None
@@ -292,6 +319,7 @@ class HandProxy(Proxy):
         allowed = {
             "status": {"op"},
             "open": {"op", "timeout_s", "fingers"},
+            "preshape": {"op", "timeout_s", "postures"},
             "object": {"op", "shape", "radius", "length", "hand_frame"},
             "grasp": {"op", "fingers", "guarded", "timeout_s"},
         }
@@ -311,6 +339,25 @@ class HandProxy(Proxy):
                 f"fingers must be distinct names among {', '.join(self.fingers)}",
             )
             return {"op": op, "timeout_s": timeout, "fingers": names}
+        if op == "preshape":
+            postures = command.get("postures")
+            require(
+                isinstance(postures, dict) and 0 < len(postures) <= len(self.fingers),
+                f"postures must map 1 to {len(self.fingers)} finger names to joint vectors (rad)",
+            )
+            assert isinstance(postures, dict)
+            goals: dict[str, FloatArray] = {}
+            for name, q in postures.items():
+                require(name in self.fingers, f"postures: unknown finger {name!r}")
+                model = self.model.finger(name).model
+                theta = np.array(finite_vector(q, 4, f"postures.{name}"))
+                require(
+                    bool(np.all(theta >= model.joint_min - 1e-9))
+                    and bool(np.all(theta <= model.joint_max + 1e-9)),
+                    f"postures.{name} is outside the finger's joint limits",
+                )
+                goals[name] = model.clip(theta)
+            return {"op": op, "timeout_s": timeout, "postures": goals}
         if op == "object":
             shape = command.get("shape")
             require(shape in ("cylinder", "sphere"), "shape must be 'cylinder' or 'sphere'")
@@ -340,7 +387,7 @@ class HandProxy(Proxy):
         for i, f in enumerate(fingers):
             where = f"fingers[{i}]"
             require(isinstance(f, dict), f"{where} must be an object")
-            extra = set(f) - {"name", "site", "distal", "stiffness", "approach"}
+            extra = set(f) - {"name", "site", "distal", "stiffness", "approach", "standoff"}
             require(not extra, f"{where}: unknown fields: {', '.join(sorted(extra))}")
             name = f.get("name")
             require(
@@ -371,7 +418,17 @@ class HandProxy(Proxy):
             local = spec.mount.inverse().apply(site)
             if float(np.linalg.norm(local)) > spec.model.reach + 1e-9:
                 raise CommandError(f"{where}.site is outside finger {name}'s workspace")
-            via = None if approach is None else site - PREGRASP * approach
+            standoff = PREGRASP
+            if f.get("standoff") is not None:
+                standoff = f["standoff"]
+                require(
+                    isinstance(standoff, (int, float))
+                    and not isinstance(standoff, bool)
+                    and 0.0 <= standoff <= 0.1,
+                    f"{where}.standoff must be a distance in [0, 0.1] m",
+                )
+                standoff = float(standoff)
+            via = None if approach is None or standoff == 0 else site - standoff * approach
             targets[name] = FingerTarget(
                 site, distal / np.linalg.norm(distal), k, approach, guarded, via=via
             )
@@ -397,6 +454,20 @@ class HandProxy(Proxy):
                 )
                 for name, f in self.fingers.items()
                 if name in command["fingers"]
+            }
+        elif op == "preshape":
+            # Preshape: joint-space moves to the given postures, unguarded (the runtime sends
+            # postures clear of the object).
+            targets = {
+                name: FingerTarget(
+                    self.fingers[name].tip(theta),
+                    self.fingers[name].spec.mount.apply_vector(np.array([1.0, 0.0, 0.0])),
+                    np.zeros((3, 3)),
+                    None,
+                    False,
+                    posture=theta,
+                )
+                for name, theta in command["postures"].items()
             }
         else:
             targets = command["targets"]

@@ -20,6 +20,7 @@ from typing import Literal
 
 import numpy as np
 
+from mansoc.domain import decisions
 from mansoc.domain.conditioning import DISPLACEMENT_LABELS, displacement_arrays
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
@@ -43,12 +44,15 @@ _Move = tuple[float, str, Transform, FrameReaches, int]  # score, label, frame, 
 
 
 def _best_above(scores: list[float | None], floor: float) -> tuple[int, float] | None:
-    """The first of the highest scores above ``floor``, with its position."""
-    top: tuple[int, float] | None = None
-    for k, s in enumerate(scores):
-        if s is not None and s > floor and (top is None or s > top[1]):
-            top = (k, s)
-    return top
+    """The first of the highest scores that improve on ``floor`` beyond the tolerance of
+    :mod:`mansoc.domain.decisions`, with its position (the displacements' fixed order breaks
+    ties)."""
+    k = decisions.best_improving(scores, floor, maximize=True)
+    if k is None:
+        return None
+    s = scores[k]
+    assert s is not None
+    return k, s
 
 
 @dataclass(frozen=True)
@@ -136,7 +140,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
             await self.scheduler.checkpoint("conditioning")
             batch = reach_frame_arrays(self.models, rotations, origins, cs)
             scores = self._scores(batch, cs, request.phase)
-            top = _best_above(scores, base + 1e-15)
+            top = _best_above(scores, base)
             if top is not None:
                 best = (top[1], DISPLACEMENT_LABELS[top[0]], batch.frame(top[0]), batch, top[0])
             await self.scheduler.checkpoint("conditioning")
@@ -184,11 +188,10 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
                 tries += [(f"gradient x{k}", direction * k) for k in (1, *self.pattern_multiples)]
         frames = [self.frame.displaced(twist) for _, twist in tries]
         batch = reach_frames(self.models, frames, cs)
-        for k, ((label, _), frame, s) in enumerate(
-            zip(tries, frames, self._scores(batch, cs, phase), strict=True)
-        ):
-            if s is not None and s > best[0] + 1e-15:
-                best = (s, label, frame, batch, k)
+        top = _best_above(self._scores(batch, cs, phase), best[0])
+        if top is not None:
+            k, s = top
+            best = (s, tries[k][0], frames[k], batch, k)
         if best[1] not in labels and not best[1].endswith(" x1"):
             self.translation_step = min(2 * self.translation_step, self.models.hand_step)
             self.rotation_step = min(2 * self.rotation_step, self.models.hand_rotation_step)

@@ -12,11 +12,13 @@ released: :class:`RegraspImpossible` ends the run, which aborts safely and says 
 from __future__ import annotations
 
 import asyncio
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mansoc.domain import decisions
 from mansoc.domain.equilibrium import scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
@@ -41,6 +43,35 @@ __all__ = ["RegraspAgent", "RegraspImpossible", "Replacement"]
 
 _SITE_STEP = math.radians(3.0)
 _CANDIDATES = 24  # feasible sites weighed per replacement, best conditioned first
+
+
+def _site_order(
+    a: tuple[int, float, float, float, FingerReach], b: tuple[int, float, float, float, FingerReach]
+) -> int:
+    """Candidate sites: more travel first, then the better index; indices tied within the
+    decisions tolerance keep the grid's order (the sort is stable)."""
+    if a[0] != b[0]:
+        return -1 if a[0] > b[0] else 1
+    if decisions.improves(a[1], b[1], maximize=True):
+        return -1
+    if decisions.improves(b[1], a[1], maximize=True):
+        return 1
+    return 0
+
+
+def _worst_first(names: list[str], by_name: dict[str, FingerState]) -> list[str]:
+    """``names`` ordered by weighted index, worst first; ties keep the given order."""
+
+    def order(a: str, b: str) -> int:
+        ia = by_name[a].index if a in by_name else 0.0
+        ib = by_name[b].index if b in by_name else 0.0
+        if decisions.improves(ia, ib):
+            return -1
+        if decisions.improves(ib, ia):
+            return 1
+        return 0
+
+    return sorted(names, key=functools.cmp_to_key(order))
 
 
 def _travel(within: list[bool], direction: int) -> list[int]:
@@ -166,10 +197,13 @@ class RegraspAgent:
         fingers: FingersState = self.bb.read("fingers")
         by_name = {f.name: f for f in fingers.fingers}
         if violators:
-            finger = min(
-                {v.finger for v in violators if v.finger},
-                key=lambda name: by_name[name].index if name in by_name else 0.0,
-            )
+            # The worst-conditioned violator; ties go to the first in the hand's finger order.
+            names = [f.name for f in fingers.fingers if f.name in {v.finger for v in violators}]
+            names += sorted({v.finger for v in violators if v.finger} - set(names))
+            finger = names[
+                decisions.best_index([by_name[n].index if n in by_name else 0.0 for n in names])
+                or 0
+            ]
             cause = "; ".join(v.describe() for v in violators if v.finger == finger)
             try:
                 return await self._replace(finger, cause, fingers, by_name)
@@ -186,7 +220,7 @@ class RegraspAgent:
             movable = [c.finger for c in contacts.contacts if c.finger and c.name not in blocked]
             cause = "; ".join(v.describe() for v in self.watch.violations)
             need = len(contacts.contacts) - len(blocked) + 1  # replaceable after the move
-            for finger in sorted(movable, key=lambda n: by_name[n].index if n in by_name else 0):
+            for finger in _worst_first(movable, by_name):
                 try:
                     return await self._replace(
                         finger, cause, fingers, by_name, min_replaceable=need
@@ -207,7 +241,7 @@ class RegraspAgent:
         fingers: FingersState = self.bb.read("fingers")
         by_name = {f.name: f for f in fingers.fingers}
         others = [c.finger for c in contacts.contacts if c.finger and c.finger != finger]
-        for other in sorted(others, key=lambda n: by_name[n].index if n in by_name else 0.0):
+        for other in _worst_first(others, by_name):
             try:
                 await self._replace(
                     other, f"making way for {finger} ({cause})", fingers, by_name, frees=i
@@ -242,10 +276,8 @@ class RegraspAgent:
             raise NothingHolds(
                 f"no subset of the other contacts can hold the object while {finger} is lifted"
             )
-        hold = min(
-            (h for h in holds if len(h.contacts) == len(holds[0].contacts)),
-            key=lambda h: h.equilibrium.max_intensity,
-        )
+        largest = [h for h in holds if len(h.contacts) == len(holds[0].contacts)]
+        hold = largest[decisions.best_index([h.equilibrium.max_intensity for h in largest]) or 0]
         held = tuple(contacts.contacts[j].name for j in hold.contacts)
         held_forces = contact_forces(
             held,
@@ -385,8 +417,9 @@ class RegraspAgent:
             for k, r in enumerate(within)
             if r is not None
         ]
-        # Longest travel in the direction of motion first, then the best conditioned.
-        candidates.sort(key=lambda c: (-c[0], -c[1]))
+        # Longest travel in the direction of motion first, then the best conditioned (indices
+        # within the decisions tolerance are tied and keep the grid's order).
+        candidates.sort(key=functools.cmp_to_key(_site_order))
         best: tuple[int, int, float, float, float, FingerReach] | None = None
         feasible = 0
         for steps, index, u, v, r in candidates:
@@ -419,7 +452,13 @@ class RegraspAgent:
             if frees is not None and frees not in replaceable:
                 continue
             count = len(replaceable)
-            if best is None or (count, steps, index) > best[:3]:
+            if (
+                best is None
+                or (count, steps) > best[:2]
+                or (
+                    (count, steps) == best[:2] and decisions.improves(index, best[2], maximize=True)
+                )
+            ):
                 best = (count, steps, index, u, v, r)
             await self.scheduler.checkpoint("conditioning")
         if best is None or best[0] < min_replaceable:
