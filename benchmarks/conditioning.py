@@ -189,7 +189,8 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
     out: list[Figure] = []
     for name, paper in PAPER_S.items():
         exp = experiment.load(root / "configs" / f"{name}.yaml", progress=False)
-        _, cs = experiment.condition(exp)  # warm-up (and the workspace cache)
+        outcome, cs = experiment.condition(exp)  # warm-up (and the workspace cache)
+        pattern_iterations = experiment.condition(_with_pattern_moves(exp))[0].iterations
         final = cs.evaluate(exp.task).error
         target = max(final, exp.config.conditioning.tolerance)
         fig10 = name == "fig10_four_fingers"
@@ -199,7 +200,8 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
         out.append(
             Figure(
                 "conditioning",
-                f"{name}: Conditioning agent to convergence (error {final:.2g})",
+                f"{name}: Conditioning agent to convergence ({outcome.iterations} iterations, "
+                f"error {final:.2g})",
                 ms(total),
                 f"paper {paper} s (VAX 11/750)",
                 f"{paper / med:.0f}x faster",
@@ -211,7 +213,7 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
         out.append(
             Figure(
                 "conditioning",
-                f"{name}: the same with hand_pattern_moves (better compliance, see docs)",
+                f"{name}: the same with hand_pattern_moves ({pattern_iterations} iterations)",
                 ms(pattern),
                 "the paper's one-step search above",
                 f"{_ratio(total, pattern):.2f}x",

@@ -85,12 +85,32 @@ def machine() -> str:
     )
 
 
+def blas() -> str:
+    """The BLAS libraries loaded and the core type each runs (threadpoolctl), and the kernel
+    path: what a run's numbers depend on besides the CPU."""
+    from threadpoolctl import threadpool_info
+
+    from mansoc.domain import kernels
+
+    libs = [
+        f"{lib.get('internal_api')} {lib.get('version')} ({lib.get('architecture', '?')})"
+        for lib in threadpool_info()
+        if lib.get("user_api") == "blas"
+    ]
+    forced = os.environ.get("OPENBLAS_CORETYPE")
+    return (
+        f"{', '.join(libs) or 'none found'}"
+        f"{f'; OPENBLAS_CORETYPE={forced}' if forced else ''}; kernels: {kernels.backend()}"
+    )
+
+
 def write_results(figures: list[Figure], path: Path, started: datetime.datetime) -> None:
     lines = [
         "# Benchmark results",
         "",
         f"- date: {started:%Y-%m-%d %H:%M} UTC",
         f"- machine: {machine()}",
+        f"- BLAS (core type in use): {blas()}",
         "- `make bench` (benchmarks/run.py); medians, spread = interquartile range; every ratio "
         "is against a baseline measured in the same run.",
         "",

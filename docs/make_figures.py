@@ -43,9 +43,11 @@ def main() -> None:
                 f"{f['name']} {f0['index']:.2e} → {f['index']:.2e}"
                 for f0, f in zip(start["fingers"], s["fingers"], strict=True)
             )
+            scale = s["task_scale_final"]
             print(
                 f"| {name} | {s['status']} | {s['error_initial']:.4g} → {s['error_final']:.4g} | "
-                f"{s['iterations']} | {s['conditioning_s']:.2f} s | {contacts} | {fingers or '-'} |"
+                f"{'-' if scale is None else f'{scale:.3g}'} | {s['iterations']} | "
+                f"{s['conditioning_s']:.2f} s | {contacts} | {fingers or '-'} |"
             )
 
 

@@ -11,6 +11,7 @@ import math
 import numba
 import numpy as np
 
+from mansoc.domain.nearest import MET
 from mansoc.domain.nearest import closest_point as _closest_point_source
 
 _jit = numba.njit(cache=True, error_model="numpy")
@@ -901,8 +902,8 @@ def closest_points(w_mat, k, m, requirements):  # type: ignore[no-untyped-def]
 
 @_jit
 def _distance_error(w_mat, k, m, requirements):  # type: ignore[no-untyped-def]
-    """``Σ_T |T − Π_C(T)|²`` of ``W`` ``(6, k·m)`` and the tie-break ``Σ_T |T − Π_C(T)|``,
-    summed in requirement order."""
+    """``Σ_T |T − Π_C(T)|²`` of ``W`` ``(6, k·m)`` and the tie-break
+    ``Σ_T max(|T − Π_C(T)| − MET, 0)``, summed in requirement order."""
     weights = np.zeros(k * m)
     point = np.zeros(6)
     total = 0.0
@@ -910,7 +911,7 @@ def _distance_error(w_mat, k, m, requirements):  # type: ignore[no-untyped-def]
     for t in range(requirements.shape[0]):
         d2 = _closest_point(w_mat, k, m, requirements[t], weights, point)
         total += d2
-        spread += math.sqrt(d2)
+        spread += max(math.sqrt(d2) - MET, 0.0)
     return total, spread
 
 
@@ -978,7 +979,7 @@ def distance_gradient(w, dwu, dwv, free, requirements, spread):  # type: ignore[
     """``wrench_set.distance_gradient`` of the closest points of wrenches ``(k, 6, m)``:
     ``−2 Σ_T (T − W λ*_T) · (∂W_c/∂q) λ*_T`` for the free contacts ``c``, ``(k, 2)``; with
     ``spread`` the tie-break's, each requirement's term divided by ``2 |T − W λ*_T|`` (0 where
-    it is met)."""
+    it is met: within ``MET``)."""
     k, _, m = w.shape
     w_mat = _flat(w)
     grad = np.zeros((k, 2))
@@ -989,7 +990,7 @@ def distance_gradient(w, dwu, dwv, free, requirements, spread):  # type: ignore[
         d2 = _closest_point(w_mat, k, m, requirements[t], weights, point)
         coef = -2.0
         if spread:
-            coef = -1.0 / math.sqrt(d2) if d2 > 1e-30 else 0.0
+            coef = -1.0 / math.sqrt(d2) if d2 > MET * MET else 0.0
         for i in range(6):
             res[i] = requirements[t, i] - point[i]
         for f in range(free.shape[0]):

@@ -29,7 +29,11 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MAX_CORRAL", "MAX_MAJOR", "closest_point"]
+__all__ = ["MAX_CORRAL", "MAX_MAJOR", "MET", "closest_point"]
+
+MET = 1e-6
+"""A requirement this near the wrench set (a distance, scaled units) counts as met for the
+plateau tie-break: its distance is round-off of the closest point, its direction noise."""
 
 MAX_MAJOR = 200
 """Major steps at most (a six-dimensional polytope needs a few dozen at worst)."""

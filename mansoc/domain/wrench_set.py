@@ -20,6 +20,7 @@ same on every machine.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import highspy
@@ -29,7 +30,7 @@ from scipy.optimize import linprog
 from scipy.sparse import coo_array
 
 from mansoc.domain import kernels
-from mansoc.domain.nearest import closest_point
+from mansoc.domain.nearest import MET, closest_point
 
 __all__ = [
     "Closest",
@@ -62,11 +63,12 @@ class Closest:
 
     @property
     def spread(self) -> float:
-        """The tie-break ``Σ_T |T − Π_C(T)|``: among grasps with the same error, the one whose
-        requirements are each nearer (docs/conventions.md)."""
+        """The tie-break ``Σ_T max(|T − Π_C(T)| − MET, 0)``: among grasps with the same error,
+        the one whose requirements are each nearer; a requirement within ``MET`` of the set
+        counts as met (docs/conventions.md)."""
         total = 0.0
         for d in self.distances2:
-            total += float(np.sqrt(d))
+            total += max(math.sqrt(float(d)) - MET, 0.0)
         return total
 
     @property
@@ -214,12 +216,12 @@ def distance_gradient(
     """The distance error's gradient ``(k, 2)`` in the free contacts' ``(u, v)``, from the
     closest points' weights and the derivative wrenches ``∂w/∂u``, ``∂w/∂v`` ``(k, 6, m)``
     (envelope theorem: the weights stay optimal to first order); with ``spread``, the gradient
-    of the tie-break ``Σ_T |T − Π_C(T)|`` (each term over ``2 |T − Π_C(T)|``, 0 where met)."""
+    of the tie-break (each term over ``2 |T − Π_C(T)|``, 0 where met: within ``MET``)."""
     free_mask = np.asarray(free, dtype=bool)
     res = closest.residuals  # (R, 6)
     if spread:
         d = np.sqrt(closest.distances2)
-        res = res * np.where(d > 1e-15, 1.0 / (2.0 * np.where(d > 1e-15, d, 1.0)), 0.0)[:, None]
+        res = res * np.where(d > MET, 1.0 / (2.0 * np.where(d > MET, d, 1.0)), 0.0)[:, None]
     lam = closest.weights  # (R, k, m)
     out = np.zeros((lam.shape[1], 2))
     for q, dw in enumerate((np.asarray(du, dtype=float), np.asarray(dv, dtype=float))):

@@ -135,3 +135,31 @@ def test_points_into_all_finger_frames_at_once(hand: Hand) -> None:
     many = hand.to_fingers(names, frame, points)
     for name, p, q in zip(names, points, many, strict=True):
         np.testing.assert_allclose(q, hand.to_finger(name, frame, p), atol=1e-15)
+
+
+@pytest.mark.parametrize(("u_deg", "v", "name"), [(90, 0.0, "middle"), (90, 0.06, "index")])
+def test_approach_posture_stands_off_along_the_normal_clear_of_the_object(
+    hand: Hand, u_deg: float, v: float, name: str
+) -> None:
+    """fig10's hand frame: the approach posture puts the tip a standoff out along the normal,
+    with the whole finger at least the clearance off the object and the straight joint-space
+    path from the open posture touching nothing."""
+    from mansoc.domain.hand import OPEN_POSTURE, STANDOFFS, approach_posture
+    from mansoc.domain.objects import Cylinder
+
+    frame = Transform.from_xyz_rpy((-0.085, -0.135, 0.0), (90, 0, 90), degrees=True)
+    surface = Cylinder(0.0508)
+    f = surface.frame(np.radians([u_deg]), np.array([v]))
+    site = f.p[0] - 0.003 * f.n[0]  # on the virtual object (normals point inward)
+    r = hand.reach(name, frame, site, surface)
+    assert r.reachable
+    plan = approach_posture(hand, name, frame, r.joints, f.n[0], surface, clearance=0.003)
+    assert plan is not None
+    assert plan.standoff in STANDOFFS
+    tip = hand.finger_points(name, frame, plan.posture)[-1]
+    np.testing.assert_allclose(tip, site - plan.standoff * f.n[0], atol=1e-6)
+    assert hand.link_clearance(name, frame, plan.posture, surface) >= 0.003
+    for a in np.linspace(0, 1, 41):
+        q = OPEN_POSTURE + a * (plan.posture - OPEN_POSTURE)
+        pts = hand.finger_points(name, frame, q)
+        assert surface.signed_distance(pts).min() > 0

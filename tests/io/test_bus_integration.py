@@ -94,7 +94,7 @@ def test_embedded_run_executes_the_grasp_and_is_watched_live(
     assert hw["execution"]["contacts_made"] == 4
     assert all(f["contact"] == "tip" and 0 < f["tension"] < 1.0 for f in hw["execution"]["fingers"])
     assert hw["proxies"]["arm"]["executed"] == 1
-    assert hw["proxies"]["hand"]["executed"] == 3  # open, object, grasp
+    assert hw["proxies"]["hand"]["executed"] == 4  # open, object, preshape, grasp
     assert [sw["to"] for sw in s["attention_switches"]] == ["conditioning", None, "execution", None]
     # Everything on the bus is in the MCAP too.
     log = read_run(out / "run.mcap")

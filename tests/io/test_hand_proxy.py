@@ -121,8 +121,60 @@ def test_proximal_contact_stiffens_the_proximal_joints_and_curls_the_distal(
         ),
         ({"op": "open", "timeout_s": 99}, "timeout_s"),
         ({"op": "squeeze"}, "unknown op"),
+        ({"op": "preshape", "postures": {"index": [0, 0, 0, 2.0]}}, "joint limits"),
+        ({"op": "preshape", "postures": {"pinky": [0, 0, 0, 0]}}, "unknown finger"),
+        ({"op": "preshape", "postures": {"index": [0, 0, 0]}}, "postures.index"),
+        ({"op": "preshape", "postures": []}, "postures must map"),
+        (
+            {
+                "op": "grasp",
+                "fingers": [{"name": "index", "site": [0.15, 0.03, 0.05], "standoff": -0.01}],
+            },
+            "standoff",
+        ),
     ],
 )
 def test_validation_names_the_problem(proxy: HandProxy, command: dict, message: str) -> None:
     with pytest.raises(CommandError, match=message):
         proxy.validate(command)
+
+
+def test_preshape_moves_every_joint_together_along_the_straight_line(proxy: HandProxy) -> None:
+    goal = np.radians([20.0, 30.0, 10.0, 60.0])
+    command = proxy.validate({"op": "preshape", "postures": {"index": goal.tolist()}})
+    f = proxy.fingers["index"]
+    start = f.theta.copy()
+    target = FingerTarget(
+        f.tip(goal), np.array([1.0, 0, 0]), np.zeros((3, 3)), None, False, posture=goal
+    )
+    assert command["postures"]["index"] == pytest.approx(goal)
+    f.command(target)
+    for _ in range(3):
+        f.step(0.005)
+        # Each intermediate posture lies on the segment from start to goal.
+        a = (f.theta - start) / (goal - start)
+        np.testing.assert_allclose(a, a[0], atol=1e-12)
+        assert 0 < a[0] < 1
+    run(f)
+    assert f.status == "converged"
+    np.testing.assert_allclose(f.theta, goal, atol=1e-4)
+
+
+def test_a_site_at_the_abduction_limit_is_reached_and_touched(proxy: HandProxy) -> None:
+    """With the abduction at its limit the other joints make up the motion, and the creep goes
+    on along what they can follow until the pad touches."""
+    f = proxy.fingers["index"]
+    model = f.spec.model
+    goal = np.array([model.joint_max[0], np.radians(10), np.radians(40), np.radians(40)])
+    tip = f.tip(goal)
+    # Approach tilted sideways, into the abduction limit, toward a sphere beyond the site.
+    side = f.spec.mount.apply_vector(np.array([0.0, 1.0, 0.0]))
+    down = f.spec.mount.apply_vector(np.array([0.0, 0.0, 1.0]))
+    approach = (down + 0.5 * side) / np.linalg.norm(down + 0.5 * side)
+    radius = 0.03
+    proxy._object = (Sphere(radius), Transform.from_xyz_rpy(tip + (0.002 + radius) * approach))
+    f.theta = goal.copy()
+    f.command(FingerTarget(tip, np.array([1.0, 0, 0]), np.eye(3) * 200, approach, True))
+    run(f)
+    assert (f.status, f.contact) == ("contact", "tip")
+    assert f.theta[0] == pytest.approx(model.joint_max[0])
