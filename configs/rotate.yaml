@@ -11,8 +11,9 @@ description: Rotate the cylinder 180 deg about its axis by finger gaiting
 object: {shape: cylinder, radius: 0.0508, friction: 1.0}
 # Robust along the axis and about the two axes across it; in the plane the weight is what counts
 # (the Equilibrium Prerogative checks it), and one-sided fingers cannot resist a pull.
-# The paper's formula for now: under the distance error no three fingers on one side meet the
-# task while the thumb is replaced, and the gaiting plan is yet to be redone for it.
+# The paper's formula: under the distance error three contacts within a half circle cannot apply
+# a pure fz at all, so this gait's held subsets fail it (docs/scenarios.md says why and what is
+# left).
 task: {robustness: [0, 0, 0.2, 0.1, 0.1, 0], error: paper}
 contacts:
   - {name: c_index, finger: index, start: {u_deg: 85, v: 0.03}}
