@@ -1,19 +1,20 @@
 """Conditioning speed against the paper and scipy.optimize, and the Object Prerogative's scaling.
 
-The Conditioning agent runs alone (:func:`mansoc.experiment.condition`: no journal, warm
-workspace cache), with the paper's one-step hand search and with the pattern-move option. The
-scipy baselines minimise the same task error over the same free contact sites from the same start
-(the object's error alone: they know nothing of the fingers, which only makes their problem
-easier), evaluated as the Object Prerogative evaluates it (``conditioning.task_report``: the
-compiled error where it applies), so the comparison is of the minimisers; "equal or better"
-is an error at or below the agent's final error or the conditioning tolerance, whichever is
-larger. They are compared three times: with the Object Prerogative on their own problem (no
-reach check); with the Object Prerogative alone as the agent runs it — the part of the agent that
-minimises that error, its hand held at the start and every migration checked for reach; and with
-the whole agent, whose time also pays for the Hand and Finger Prerogatives working in between
-and for the epsilons it reports — reported, not judged against the 3× target (scipy's problem
-has none of that work; docs/performance.md "Against scipy"). Scaling: one reach-unlimited
-migration step for k contacts on the cylinder, and the fitted exponent of its cost in k.
+The Conditioning agent runs alone (:func:`mansoc.experiment.condition`: no journal, warm workspace
+cache), with the paper's one-step hand search and with the pattern-move option. The scipy baselines
+minimise the same task error over the same free contact sites from the same start (the object's
+error alone: they know nothing of the fingers, which only makes their problem easier), evaluated as
+the Object Prerogative evaluates it (``conditioning.task_report``: the compiled error where it
+applies), so the comparison is of the minimisers; the race is to the error our steepest descent
+stalls at on their problem (no reach check, hand held) or the conditioning tolerance, whichever is
+larger — the distance error has local minima, and the whole agent, moving the hand, may end lower
+than the Object Prerogative alone. They are compared three times: with the Object Prerogative on
+their own problem (no reach check); with the Object Prerogative alone as the agent runs it — the
+part of the agent that minimises that error, its hand held at the start and every migration checked
+for reach; and with the whole agent, whose time also pays for the Hand and Finger Prerogatives
+working in between and for the epsilons it reports — reported, not judged against the 3× target
+(scipy's problem has none of that work; docs/performance.md "Against scipy"). Scaling: one reach-
+unlimited migration step for k contacts on the cylinder, and the fitted exponent of its cost in k.
 
 Every measure of a config runs in rounds (:func:`_rounds`), and each ratio is the median of the
 rounds' ratios: measured in blocks, one after the other, the machine's drift between blocks
@@ -142,8 +143,18 @@ def _versus(
 ) -> Figure:
     """scipy's time against ours, round by round; ``judged``: against the 3× target (the whole
     agent is reported only: its time also pays for work scipy's problem does not have)."""
-    ratio = _ratio(scipy_times, ours_times)
     ours = statistics.median(ours_times)
+    if not math.isfinite(ours):
+        return Figure(
+            "conditioning",
+            f"{name}: scipy {method} to error <= {target:.2g}",
+            ms(scipy_times),
+            f"{label}: not reached",
+            "scipy only",
+            "- (reported: not scipy's problem)" if not judged else "ours >= 3x faster",
+            None if not judged else False,
+        )
+    ratio = _ratio(scipy_times, ours_times)
     return Figure(
         "conditioning",
         f"{name}: scipy {method} to error <= {target:.2g}",
@@ -159,8 +170,15 @@ def _versus(
 _INNER = 3
 
 
+def _object_final(exp: experiment.Experiment) -> float:
+    """The error the Object Prerogative alone, with no reach check, stalls at: scipy's problem
+    solved by our descent, the error the minimisers race to."""
+    _, error = _object_time_to(exp, -1.0, reach=False)
+    return error
+
+
 def _rounds(
-    exp: experiment.Experiment, target: float, repeats: int
+    exp: experiment.Experiment, target: float, repeats: int, object_target: float | None = None
 ) -> dict[str, list[tuple[float, float]]]:
     """Every measure of one config, round by round (``repeats`` rounds, the order turning
     each round), so that ratios are taken within rounds and the machine's drift cancels. In a
@@ -168,13 +186,14 @@ def _rounds(
     others' work the first run is cold, which costs the short ones most."""
     patterned = _with_pattern_moves(exp)
     experiment.condition(patterned)  # warm
+    obj = target if object_target is None else object_target
     measures: dict[str, Callable[[], tuple[float, float]]] = {
         "agent": lambda: _agent_time_to(exp, target),
         "pattern": lambda: _agent_time_to(patterned, target),
-        "alone": lambda: _object_time_to(exp, target),
-        "free": lambda: _object_time_to(exp, target, reach=False),
-        "L-BFGS-B": lambda: _scipy_time_to(exp, "L-BFGS-B", target),
-        "Nelder-Mead": lambda: _scipy_time_to(exp, "Nelder-Mead", target),
+        "alone": lambda: _object_time_to(exp, obj),
+        "free": lambda: _object_time_to(exp, obj, reach=False),
+        "L-BFGS-B": lambda: _scipy_time_to(exp, "L-BFGS-B", obj),
+        "Nelder-Mead": lambda: _scipy_time_to(exp, "Nelder-Mead", obj),
     }
     runs: dict[str, list[tuple[float, float]]] = {key: [] for key in measures}
     keys = list(measures)
@@ -193,8 +212,10 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
         pattern_iterations = experiment.condition(_with_pattern_moves(exp))[0].iterations
         final = cs.evaluate(exp.task).error
         target = max(final, exp.config.conditioning.tolerance)
+        # The minimisers race our descent on scipy's problem to where that descent stalls.
+        obj_target = max(_object_final(exp) * (1 + 1e-9), exp.config.conditioning.tolerance)
         fig10 = name == "fig10_four_fingers"
-        runs = _rounds(exp, target, repeats)
+        runs = _rounds(exp, target, repeats, obj_target)
         total = [whole for _, whole in runs["agent"]]
         med = statistics.median(total)
         out.append(
@@ -235,16 +256,16 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
         out.append(
             Figure(
                 "conditioning",
-                f"{name}: Object Prerogative alone to error <= {target:.2g} (hand held, reach "
-                "checked)",
+                f"{name}: Object Prerogative alone to error <= {obj_target:.2g} (hand held, "
+                "reach checked)",
                 ms(alone) if math.isfinite(statistics.median(alone)) else "not reached",
             )
         )
         out.append(
             Figure(
                 "conditioning",
-                f"{name}: Object Prerogative alone to error <= {target:.2g}, no reach check "
-                "(scipy's problem)",
+                f"{name}: Object Prerogative alone to error <= {obj_target:.2g}, no reach "
+                "check (scipy's problem)",
                 ms(free) if math.isfinite(statistics.median(free)) else "not reached",
             )
         )
@@ -255,7 +276,7 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
                 out.append(
                     Figure(
                         "conditioning",
-                        f"{name}: scipy {method} to error <= {target:.2g}",
+                        f"{name}: scipy {method} to error <= {obj_target:.2g}",
                         f"not reached (best {best:.3g})",
                         "-",
                         "ours only",
@@ -268,15 +289,15 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
                 ("Object Prerogative, no reach check", free),
                 ("Object Prerogative alone", alone),
             ):
-                out.append(_versus(label, times, ours, method, name, target))
+                out.append(_versus(label, times, ours, method, name, obj_target))
             out.append(
                 _versus(
-                    "whole Conditioning agent",
+                    f"whole Conditioning agent (to its final {target:.2g})",
                     times,
                     to_target,
                     method,
                     name,
-                    target,
+                    obj_target,
                     judged=False,
                 )
             )

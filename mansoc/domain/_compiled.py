@@ -11,10 +11,14 @@ import math
 import numba
 import numpy as np
 
+from mansoc.domain.arm import reach_margins_loop as _reach_margins_source
 from mansoc.domain.nearest import MET
 from mansoc.domain.nearest import closest_point as _closest_point_source
 
 _jit = numba.njit(cache=True, error_model="numpy")
+
+reach_margins = _jit(_reach_margins_source)
+"""``Puma560.reach_margins``: its scalar restatement ``arm.reach_margins_loop``, compiled."""
 
 
 @_jit

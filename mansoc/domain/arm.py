@@ -11,16 +11,18 @@ solutions in general. ``ik`` returns the one within limits nearest ``q_ref`` and
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain import kernels
 from mansoc.domain.geometry import Transform
 from mansoc.errors import UnreachableError
 
-__all__ = ["ArmBound", "Puma560"]
+__all__ = ["ArmBound", "Puma560", "reach_margins_loop"]
 
 FloatArray = NDArray[np.float64]
 
@@ -188,9 +190,12 @@ class Puma560:
         """The largest joint margin (rad) any solution keeps for each of ``F`` flange poses
         (rotations ``(F, 3, 3)``, origins ``(F, 3)``): the eight branches of :meth:`ik_all`,
         each joint wrapped by 2π to its best place in its range; ``-inf`` where the pose is out
-        of reach. Vectorised over poses, without BLAS (einsum's own loops)."""
+        of reach. Vectorised over poses, without BLAS (einsum's own loops); compiled from
+        :func:`reach_margins_loop` where the kernels are in use."""
         rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
         org = np.asarray(origins, dtype=float).reshape(-1, 3)
+        if kernels.enabled():
+            return kernels.reach_margins(rot, org, self.d, self.a, self.alpha, self.qlim)
         d1, d3, d4 = float(self.d[0]), float(self.d[2]), float(self.d[3])
         a2, a3 = float(self.a[1]), float(self.a[2])
         px, py, pz = org[:, 0], org[:, 1], org[:, 2] - d1
@@ -289,14 +294,25 @@ class ArmBound:
         origins ``(F, 3)`` in the object frame."""
         rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
         org = np.asarray(origins, dtype=float).reshape(-1, 3)
-        world = self.object_in_world
-        tool = self.hand_on_flange.inverse()
+        w_rot, w_org, t_rot, t_org = self._frames
         # T_W_6 = T_W_O · (R, o) · T_H_6, batched without BLAS.
-        r_wh = np.einsum("ij,fjk->fik", world.rotation, rot)
-        o_wh = np.einsum("ij,fj->fi", world.rotation, org) + world.translation
-        r_w6 = np.einsum("fij,jk->fik", r_wh, tool.rotation)
-        o_w6 = np.einsum("fij,j->fi", r_wh, tool.translation) + o_wh
+        r_wh = np.einsum("ij,fjk->fik", w_rot, rot)
+        o_wh = np.einsum("ij,fj->fi", w_rot, org) + w_org
+        r_w6 = np.einsum("fij,jk->fik", r_wh, t_rot)
+        o_w6 = np.einsum("fij,j->fi", r_wh, t_org) + o_wh
         return self.arm.reach_margins(r_w6, o_w6)
+
+    @functools.cached_property
+    def _frames(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``T_W_O`` and ``T_H_6`` as rotation and origin arrays, worked out once."""
+        tool = self.hand_on_flange.inverse()
+        world = self.object_in_world
+        return (
+            np.asarray(world.rotation, dtype=float),
+            np.asarray(world.translation, dtype=float),
+            np.asarray(tool.rotation, dtype=float),
+            np.asarray(tool.translation, dtype=float),
+        )
 
     def reachable(self, rotations: ArrayLike, origins: ArrayLike) -> NDArray[np.bool_]:
         """``(F,)``: whether the arm reaches each hand frame with the margin."""
@@ -308,3 +324,89 @@ class ArmBound:
     def joints(self, hand_frame: Transform, q_ref: ArrayLike | None = None) -> FloatArray | None:
         """The IK solution nearest ``q_ref`` that keeps the margin, or None."""
         return self.arm.solve(self.flange_pose(hand_frame).matrix, q_ref, self.margin)
+
+
+def reach_margins_loop(
+    rot: NDArray[np.float64],
+    org: NDArray[np.float64],
+    d: NDArray[np.float64],
+    a: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    qlim: NDArray[np.float64],
+    out: NDArray[np.float64],
+) -> None:
+    """:meth:`Puma560.reach_margins` frame by frame, in plain scalar Python that numba compiles
+    unchanged (:mod:`mansoc.domain._compiled`): the same branches, the same 2π wrapping."""
+    d1, d3, d4 = d[0], d[2], d[3]
+    a2, a3 = a[1], a[2]
+    l3 = math.hypot(a3, d4)
+    beta = math.atan2(d4, a3)
+    turn = 2 * math.pi
+    r03 = np.zeros((3, 3))
+    step = np.zeros((3, 3))
+    tmp = np.zeros((3, 3))
+    r36 = np.zeros((3, 3))
+    q = np.zeros(6)
+    for f in range(rot.shape[0]):
+        px, py, pz = org[f, 0], org[f, 1], org[f, 2] - d1
+        rho = math.hypot(px, py)
+        phi = math.atan2(py, px)
+        best = -math.inf
+        if rho >= abs(d3) - 1e-12:
+            ratio = d3 / rho if rho > 0 else 0.0
+            off = math.asin(min(1.0, max(-1.0, ratio)))
+            for branch in range(8):
+                q[0] = phi + off if branch < 4 else phi + math.pi - off
+                elbow = 1.0 if (branch // 2) % 2 == 0 else -1.0
+                sign = 1.0 if branch % 2 == 0 else -1.0
+                u = px * math.cos(q[0]) + py * math.sin(q[0])
+                cpsi = (u * u + pz * pz - a2 * a2 - l3 * l3) / (2 * a2 * l3)
+                if abs(cpsi) > 1 + 1e-12:
+                    continue
+                psi = elbow * math.acos(min(1.0, max(-1.0, cpsi)))
+                q[2] = psi - beta
+                q[1] = math.atan2(pz, u) - math.atan2(l3 * math.sin(psi), a2 + l3 * math.cos(psi))
+                # R03: the DH rotations of joints 1–3, multiplied in order.
+                for i in range(3):
+                    for j in range(3):
+                        r03[i, j] = 1.0 if i == j else 0.0
+                for jt in range(3):
+                    ct, st = math.cos(q[jt]), math.sin(q[jt])
+                    ca, sa = math.cos(alpha[jt]), math.sin(alpha[jt])
+                    step[0, 0], step[0, 1], step[0, 2] = ct, -st * ca, st * sa
+                    step[1, 0], step[1, 1], step[1, 2] = st, ct * ca, -ct * sa
+                    step[2, 0], step[2, 1], step[2, 2] = 0.0, sa, ca
+                    for i in range(3):
+                        for j in range(3):
+                            s = 0.0
+                            for kk in range(3):
+                                s += r03[i, kk] * step[kk, j]
+                            tmp[i, j] = s
+                    for i in range(3):
+                        for j in range(3):
+                            r03[i, j] = tmp[i, j]
+                for i in range(3):
+                    for j in range(3):
+                        s = 0.0
+                        for kk in range(3):
+                            s += r03[kk, i] * rot[f, kk, j]
+                        r36[i, j] = s
+                cb = min(1.0, max(-1.0, r36[2, 2]))
+                sb = math.hypot(r36[0, 2], r36[1, 2])
+                q[3] = math.atan2(sign * r36[1, 2], sign * r36[0, 2])
+                q[4] = -math.atan2(sign * sb, cb)
+                q[5] = math.atan2(sign * r36[2, 1], -sign * r36[2, 0])
+                margin = math.inf
+                for jt in range(6):
+                    lo, hi = qlim[jt, 0], qlim[jt, 1]
+                    first = lo + ((q[jt] - lo) % turn)
+                    if first > hi:
+                        m = -min(first - hi, lo + turn - first)
+                    else:
+                        m = min(first - lo, hi - first)
+                        second = first + turn
+                        if second <= hi:
+                            m = max(m, min(second - lo, hi - second))
+                    margin = min(margin, m)
+                best = max(best, margin)
+        out[f] = best

@@ -42,6 +42,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -59,6 +60,7 @@ __all__ = [
     "enabled",
     "error_gradient",
     "follow_contacts",
+    "reach_margins",
     "reach_rows",
     "ready",
     "surface_distance_error",
@@ -105,9 +107,32 @@ def using(compiled: bool) -> Iterator[None]:
         _choice = before
 
 
+_SOURCES = ("_compiled.py", "nearest.py", "arm.py")
+"""The files the compiled kernels' source comes from: ``_compiled`` jits functions defined in
+the other two, and numba's disk cache watches only the file it caches for."""
+
+
+def _drop_stale_cache() -> None:
+    """Remove ``_compiled``'s numba cache when a source it compiles is newer than it: numba
+    would otherwise keep kernels that inline an old ``nearest.closest_point``."""
+    here = Path(__file__).resolve().parent
+    cached = list((here / "__pycache__").glob("_compiled.*.nb[ic]"))
+    if not cached:
+        return
+    try:
+        newest = max((here / name).stat().st_mtime for name in _SOURCES)
+        oldest = min(f.stat().st_mtime for f in cached)
+    except OSError:
+        return
+    if newest > oldest:
+        for f in cached:
+            f.unlink(missing_ok=True)
+
+
 def _load() -> ModuleType | None:
     global _module
     if _module is None:
+        _drop_stale_cache()
         try:
             from mansoc.domain import _compiled
         except ImportError:  # numba missing or broken: the numpy path serves
@@ -241,6 +266,22 @@ def compliance_errors(
         bool(distance),
     )
     return np.asarray(out, dtype=float)
+
+
+def reach_margins(
+    rotations: FloatArray,
+    origins: FloatArray,
+    d: FloatArray,
+    a: FloatArray,
+    alpha: FloatArray,
+    qlim: FloatArray,
+) -> FloatArray:
+    """``Puma560.reach_margins`` of flange poses (rotations ``(F, 3, 3)``, origins ``(F, 3)``)
+    for DH ``d``, ``a``, ``alpha`` and joint limits ``qlim`` ``(6, 2)``."""
+    rot, org = _arg(rotations), _arg(origins)
+    out = np.empty(rot.shape[0])
+    _kernels().reach_margins(rot, org, _arg(d), _arg(a), _arg(alpha), _arg(qlim), out)
+    return out
 
 
 def closest_points(
@@ -463,6 +504,8 @@ def warm() -> float:
     k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
     k.distance_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), True)
     k.closest_points(np.ones((6, 2)), 1, 2, np.eye(6))
+    dh = np.ones(6)
+    k.reach_margins(eye, np.ones((1, 3)), dh, dh, dh, np.ones((6, 2)), np.zeros(1))
     k.distance_evaluation(w, np.eye(6), 1e-9)
     site = np.zeros(1)
     k.surface_distance_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)

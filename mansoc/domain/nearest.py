@@ -6,11 +6,14 @@ pick, for every contact, either no force or one of its columns; its support map 
 min-norm point of ``C − T``, which Wolfe's algorithm (1976) finds from the support map alone: it
 keeps a *corral* of at most seven affinely independent vertices (in six dimensions) with
 positive weights whose affine hull's min-norm point is the current iterate; each major step adds
-the vertex the support map gives against the iterate, and minor steps drop vertices whose
-affine weight turns non-positive. It ends when no vertex improves on the iterate by more than a
-relative ``1e-15`` of the wrenches' squared size (the gap bounds the squared distance's error
-by twice that), and at most ``MAX_MAJOR`` steps. The corral's weights give each column's weight
-``λ``, the closest point's representation ``W λ*`` that the task error's gradient needs.
+the vertex the support map gives against the iterate, and minor steps drop vertices whose affine
+weight turns non-positive. It ends when no vertex improves on the iterate by more than a
+relative ``1e-15`` of the wrenches' squared size (the gap bounds the squared distance's error by
+twice that), when a major step no longer lowers the iterate's squared norm by that much (round-
+off can make it cycle among a face's vertices: at fig10's final grasp it did so for every one of
+the 200 steps allowed, 40 times the work), and at most ``MAX_MAJOR`` steps. The corral's weights
+give each column's weight ``λ``, the closest point's representation ``W λ*`` that the task
+error's gradient needs.
 
 Determinism (DESIGN.md §3.9): the support map takes, per contact, the first column within
 ``1e-12 |d| |w|`` of the best (none when the best is within that of zero), so a tie between
@@ -96,6 +99,7 @@ def closest_point(
     size = 1
     first = True
     stalled = False
+    last_xx = math.inf
     major = 0
     while major < MAX_MAJOR and not stalled:
         major += 1
@@ -248,6 +252,9 @@ def closest_point(
             xx += x[i] * x[i]
         if xx <= 1e-30 * size2:
             break  # the target is in the set
+        if xx > last_xx - _GAP * size2:
+            break  # no progress: round-off cycling among the face's vertices, the iterate stands
+        last_xx = xx
         for i in range(6):
             d[i] = -x[i]
     for a in range(size):

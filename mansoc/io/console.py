@@ -62,7 +62,7 @@ class LiveView:
             (f"{self.name} ", "bold"),
             f"iteration {iteration}  phase {phase.get('phase', 'start')}  ",
             f"task error {err.get('error', float('nan')):.4g}  rank {err.get('rank', '-')}  ",
-            f"epsilon {err.get('epsilon', float('nan')):.3g}",
+            f"epsilon {'-' if err.get('epsilon') is None else format(err['epsilon'], '.3g')}",
         )
         parts: list[Any] = [head]
         if hand:

@@ -27,6 +27,11 @@ __all__ = ["MonitorState", "monitor"]
 _SPARK = "▁▂▃▄▅▆▇█"
 
 
+def _eps(value: float | None) -> str:
+    """Epsilon as shown: ``-`` for the states between stalls, which carry none."""
+    return "-" if value is None else f"{value:.3g}"
+
+
 def sparkline(values: list[float], width: int = 40) -> str:
     vals = [v for v in values[-width:] if math.isfinite(v)]
     if not vals:
@@ -108,7 +113,7 @@ class MonitorState:
             parts.append(
                 Text(
                     f"task error {te.get('error', math.nan):.4g}  rank {te.get('rank')}  "
-                    f"epsilon {te.get('epsilon', math.nan):.3g}  "
+                    f"epsilon {_eps(te.get('epsilon'))}  "
                     f"phase {(self.phase or {}).get('phase', '-')}  {sparkline(self.errors)}"
                 )
             )

@@ -157,7 +157,9 @@ def story(log: RunLog) -> dict[str, Any]:
         "error_initial": errors[0]["error"] if errors else None,
         "error_final": errors[-1]["error"] if errors else None,
         "rank_final": errors[-1]["rank"] if errors else None,
-        "epsilon_final": errors[-1]["epsilon"] if errors else None,
+        "epsilon_final": next(
+            (e["epsilon"] for e in reversed(errors) if e.get("epsilon") is not None), None
+        ),
         "phases": phases,
         "attention_switches": switches,
         "contacts": contacts["contacts"] if contacts else [],

@@ -81,7 +81,7 @@ class EnvelopeWatch:
         if self._task is not None:
             if self._task.error > c.max_error:
                 out.append(Violation(None, "task error", self._task.error, c.max_error))
-            if self._task.epsilon < c.min_epsilon:
+            if self._task.epsilon is not None and self._task.epsilon < c.min_epsilon:
                 out.append(Violation(None, "epsilon", self._task.epsilon, c.min_epsilon))
         return out
 

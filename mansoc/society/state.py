@@ -63,12 +63,14 @@ class ContactsState(State):
 
 
 class TaskErrorState(State):
-    """The defined task error of the current contact system, its rank and epsilon."""
+    """The defined task error of the current contact system, its rank and epsilon (computed
+    for the states that stand — the start and every stall; null on the way between, where a
+    6-D hull would cost as much as the rest of the iteration)."""
 
     iteration: int
     error: float
     rank: int
-    epsilon: float
+    epsilon: float | None
     residuals: list[float]  # |E(T)|² per requirement, in the task's label order
     gradient_norm: float
     step: float

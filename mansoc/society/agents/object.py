@@ -58,7 +58,7 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
                 iteration=iteration,
                 error=ev.error,
                 rank=ev.rank,
-                epsilon=self.cs.epsilon,
+                epsilon=self.cs.epsilon if stalled or iteration == 0 else None,
                 residuals=[float(x) for x in ev.residual_norms2],
                 gradient_norm=gnorm,
                 step=step,
