@@ -288,6 +288,18 @@ def _candidate_scores(cs: ContactSystem, task: Task) -> tuple[float, float]:
     return task_report(cs, task).error, 0.0
 
 
+SITE_GRID = 2.0**-30
+"""Migrated sites lie on this grid (rad and m, about 1e-9): see :func:`_snap`."""
+
+
+def _snap(x: FloatArray) -> FloatArray:
+    """``x`` rounded to :data:`SITE_GRID`. A fixed-length steepest-descent step can amplify a
+    perturbation several times per iteration (fig10 at the edge of reach: ×2 to ×8 over its
+    first fifteen steps), so the last-bit differences between kernel paths or BLAS builds grew
+    into 1e-11 m of site and 2e-9 of error; rounded each step, they vanish before they grow."""
+    return np.asarray(np.round(x / SITE_GRID) * SITE_GRID, dtype=float)
+
+
 def _better(new: tuple[float, float], old: tuple[float, float]) -> bool:
     """Lexicographic, with the tolerance of DESIGN.md §3.9: a lower error, or a tied error and
     a lower tie-break."""
@@ -326,7 +338,7 @@ def migrate(
         step = max_step
         while step >= floor:
             delta = step * direction / metric  # back to (du, dv)
-            u, v = cs.obj.surface.clamp(cs.u + delta[:, 0], cs.v + delta[:, 1])
+            u, v = cs.obj.surface.clamp(_snap(cs.u + delta[:, 0]), _snap(cs.v + delta[:, 1]))
             candidate = cs.moved(u, v)
             scores = _candidate_scores(candidate, task)
             if _better(scores, current):

@@ -127,22 +127,32 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
     async def handle(self, request: HandRequest) -> HandResult:
         cs = self._contacts()
         key = (request.phase, tuple(cs.u), tuple(cs.v))
-        if self._current is not None and self._current[0] == key:
-            current: float | None = self._current[1]  # where the last move ended
-        else:
-            current = self.score(self.frame, cs, request.phase)
+        # The current frame's score, unless the last move left it: then it is scored in the
+        # first batch, ahead of the displacements (one pass over the fingers, not two).
+        known = self._current is not None and self._current[0] == key
+        current: float | None = self._current[1] if self._current is not None and known else None
         base = float("-inf") if current is None else current
         while True:
             best: _Move | None = None
             rotations, origins = displacement_arrays(
                 self.frame, self.translation_step, self.rotation_step
             )
+            ahead = 0 if known else 1
+            if ahead:
+                rotations = np.concatenate([self.frame.rotation[None], rotations])
+                origins = np.concatenate([self.frame.translation[None], origins])
             await self.scheduler.checkpoint("conditioning")
             batch = reach_frame_arrays(self.models, rotations, origins, cs)
-            scores = self._scores(batch, cs, request.phase)
+            all_scores = self._scores(batch, cs, request.phase)
+            if ahead:
+                current = all_scores[0]
+                base = float("-inf") if current is None else current
+                known = True
+            scores = all_scores[ahead:]
             top = _best_above(scores, base)
             if top is not None:
-                best = (top[1], DISPLACEMENT_LABELS[top[0]], batch.frame(top[0]), batch, top[0])
+                k = top[0] + ahead
+                best = (top[1], DISPLACEMENT_LABELS[top[0]], batch.frame(k), batch, k)
             await self.scheduler.checkpoint("conditioning")
             if best is not None and self.models.hand_pattern_moves:
                 best = self._pattern(best, list(DISPLACEMENT_LABELS), scores, cs, request.phase)
