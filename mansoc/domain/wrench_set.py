@@ -149,12 +149,48 @@ def closest_points_qp(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
         solved = _solve(model)
         if solved is None:  # a degenerate Gram HiGHS cycles on: the form with x = T − W λ
             solved = _solve_in_x(w_kept, owner, k, target)
-        lam = np.maximum(solved, 0.0)
+        lam = _polish(w_kept, owner, k, target, np.maximum(solved, 0.0))
         weights[t, kept] = lam
         points[t] = w_kept @ lam
         x = target - points[t]
         d2[t] = float(x @ x)
     return Closest(reqs, d2, points, weights.reshape(-1, k, m))
+
+
+def _polish(
+    w_kept: FloatArray, owner: list[int], k: int, target: FloatArray, lam: FloatArray
+) -> FloatArray:
+    """One exact step on HiGHS's active set: the least-squares KKT solution over the columns
+    it uses, with the contacts whose budget it exhausts held at 1 (minimum norm where the Gram
+    matrix is singular — repeated contacts). Kept when feasible and no worse; HiGHS's QP stops
+    up to ~1e-8 short on such degenerate systems."""
+    support = np.flatnonzero(lam > 1e-9 * max(1.0, float(lam.max())))
+    if support.size == 0:
+        return lam
+    own = np.asarray(owner)
+    sums = np.bincount(own, weights=lam, minlength=k)
+    active = [j for j in range(k) if sums[j] > 1.0 - 1e-7]
+    ws = w_kept[:, support]
+    a = np.array([[1.0 if own[c] == j else 0.0 for c in support] for j in active])
+    n, r = support.size, len(active)
+    kkt = np.zeros((n + r, n + r))
+    kkt[:n, :n] = 2.0 * ws.T @ ws
+    if r:
+        kkt[:n, n:] = a.T
+        kkt[n:, :n] = a
+    rhs = np.concatenate([2.0 * ws.T @ target, np.ones(r)])
+    sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+    out = np.zeros_like(lam)
+    out[support] = sol[:n]
+    if (out < -1e-13).any() or (np.bincount(own, weights=out, minlength=k) > 1.0 + 1e-12).any():
+        return lam
+    out = np.maximum(out, 0.0)
+
+    def objective(x: FloatArray) -> float:
+        e = target - w_kept @ x
+        return float(e @ e)
+
+    return out if objective(out) <= objective(lam) else lam
 
 
 def _solve(model: highspy.HighsModel) -> FloatArray | None:
@@ -166,6 +202,9 @@ def _solve(model: highspy.HighsModel) -> FloatArray | None:
     # Its default tolerances (1e-7) leave the optimum ~1e-9 high; the definition must be tighter.
     h.setOptionValue("primal_feasibility_tolerance", 1e-12)
     h.setOptionValue("dual_feasibility_tolerance", 1e-12)
+    # Its QP regularises the Hessian by 1e-7, which biases degenerate systems (repeated or
+    # nearly parallel columns) by ~1e-9; the definition takes none to speak of.
+    h.setOptionValue("qp_regularization_value", 1e-14)
     h.passModel(model)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:

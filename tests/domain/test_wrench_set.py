@@ -90,6 +90,7 @@ def _random_system(data: st.DataObject, sphere: bool) -> tuple[ContactSystem, Ta
 @given(data=st.data(), sphere=st.booleans())
 def test_fast_path_equals_the_qp_definition(data: st.DataObject, sphere: bool) -> None:
     cs, task = _random_system(data, sphere)
+    friction = float(getattr(cs.obj.contact_model, "friction", 0.0))
     reqs = task.requirements()
     assume(reqs.shape[0] > 0)
     try:
@@ -100,12 +101,13 @@ def test_fast_path_equals_the_qp_definition(data: st.DataObject, sphere: bool) -
     for compiled in (True, False):
         with kernels.using(compiled):
             fast = closest_points(cs.wrenches, reqs)
-        # The fast path's point is feasible (checked below), so its distance bounds the optimum
-        # from above: never worse than the definition by more than 1e-10. HiGHS's QP stops up
-        # to ~1e-9 above the optimum on some systems (open: a tighter definition), hence the
-        # two-sided bound of 1e-8.
+        # Never worse than the definition (its point is feasible, checked below), and held to
+        # it within 1e-10 both ways (DESIGN.md §3.3) — except where friction below 1e-3 makes
+        # each contact's columns parallel to within it: HiGHS's QP then stops up to ~1e-7 short
+        # of the optimum (the fast path's feasible point proves it) whatever its tolerances.
         assert np.all(fast.distances2 <= definition.distances2 + 1e-10)
-        np.testing.assert_allclose(fast.distances2, definition.distances2, rtol=0, atol=1e-8)
+        if friction == 0.0 or friction >= 1e-3:
+            np.testing.assert_allclose(fast.distances2, definition.distances2, rtol=0, atol=1e-10)
         np.testing.assert_allclose(fast.points, definition.points, atol=1e-5)
         # The weights are a feasible representation of the closest point.
         assert np.all(fast.weights >= 0)
