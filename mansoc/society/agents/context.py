@@ -332,7 +332,7 @@ def frame_compliance_errors(
 
 
 def contacts_state(models: ConditioningModels, cs: ContactSystem, iteration: int) -> ContactsState:
-    f = cs.frame
+    p, n = contact_points(cs)  # from the sites where the kernels know the object
     return ContactsState(
         iteration=iteration,
         contacts=[
@@ -342,8 +342,8 @@ def contacts_state(models: ConditioningModels, cs: ContactSystem, iteration: int
                 fixed=models.fixed[i],
                 u=float(cs.u[i]),
                 v=float(cs.v[i]),
-                position=[float(x) for x in f.p[i]],
-                normal=[float(x) for x in f.n[i]],
+                position=[float(x) for x in p[i]],
+                normal=[float(x) for x in n[i]],
             )
             for i in range(len(cs))
         ],
