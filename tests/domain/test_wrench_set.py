@@ -108,7 +108,8 @@ def test_fast_path_equals_the_qp_definition(data: st.DataObject, sphere: bool) -
         assert np.all(fast.distances2 <= definition.distances2 + 1e-10)
         if friction == 0.0 or friction >= 1e-3:
             np.testing.assert_allclose(fast.distances2, definition.distances2, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(fast.points, definition.points, atol=1e-5)
+            # The closest point is unique: |p − p*|² is at most the distances' difference.
+            np.testing.assert_allclose(fast.points, definition.points, atol=1e-5)
         # The weights are a feasible representation of the closest point.
         assert np.all(fast.weights >= 0)
         assert np.all(fast.weights.sum(axis=2) <= 1 + 1e-12)
