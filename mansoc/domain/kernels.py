@@ -112,10 +112,11 @@ _SOURCES = ("_compiled.py", "nearest.py", "arm.py")
 the other two, and numba's disk cache watches only the file it caches for."""
 
 
-def _drop_stale_cache() -> None:
-    """Remove ``_compiled``'s numba cache when a source it compiles is newer than it: numba
-    would otherwise keep kernels that inline an old ``nearest.closest_point``."""
-    here = Path(__file__).resolve().parent
+def _drop_stale_cache(here: Path | None = None) -> None:
+    """Remove ``_compiled``'s numba cache (in ``here/__pycache__``, by default this package's)
+    when a source it compiles is newer than it: numba would otherwise keep kernels that inline
+    an old ``nearest.closest_point``."""
+    here = Path(__file__).resolve().parent if here is None else here
     cached = list((here / "__pycache__").glob("_compiled.*.nb[ic]"))
     if not cached:
         return

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -345,3 +346,28 @@ def test_task_report_is_the_evaluation() -> None:
             np.testing.assert_allclose(
                 report.residual_norms2, ev.residual_norms2, rtol=1e-12, atol=1e-24
             )
+
+
+def test_a_stale_kernel_cache_is_dropped(tmp_path: Path) -> None:
+    """numba's cache watches only ``_compiled.py``; a newer ``nearest.py`` or ``arm.py`` (whose
+    functions it compiles) must drop it, an older one must not."""
+    import os
+
+    from mansoc.domain.kernels import _SOURCES, _drop_stale_cache
+
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    for name in _SOURCES:
+        (tmp_path / name).write_text("")
+        os.utime(tmp_path / name, (1000, 1000))
+    files = [cache / "_compiled.f-1.py311.nbi", cache / "_compiled.f-1.py311.1.nbc"]
+    other = cache / "elsewhere.f-1.py311.nbi"
+    for f in (*files, other):
+        f.write_text("")
+        os.utime(f, (2000, 2000))
+    _drop_stale_cache(tmp_path)
+    assert all(f.exists() for f in files)  # up to date: kept
+    os.utime(tmp_path / "nearest.py", (3000, 3000))
+    _drop_stale_cache(tmp_path)
+    assert not any(f.exists() for f in files)
+    assert other.exists()  # another module's cache is not touched
