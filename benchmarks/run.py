@@ -1,10 +1,10 @@
 """`make bench`: every benchmark of issue 6 side by side with its baseline, medians and spreads.
 
 Writes the table to the terminal and to ``benchmarks/RESULTS.md`` (machine, date, each figure).
-Workspace model (DESIGN.md §3.5): a cold build of one finger's model at the default 6.35 mm bin
-(target < 10 s) against a cached load (target < 100 ms), each in a fresh temporary cache
-directory. The other groups are documented in their modules: ``conditioning``, ``runtime``,
-``io_bench``.
+Workspace model (docs/conventions.md, Workspace model): a cold build of one finger's model at
+the default 6.35 mm bin (target < 10 s) against a cached load (target < 100 ms), each in a fresh
+temporary cache directory. The other groups are documented in their modules:
+``conditioning``, ``runtime``, ``io_bench``.
 """
 
 from __future__ import annotations

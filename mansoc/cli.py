@@ -1,6 +1,6 @@
 """The ``mansoc`` command: parses arguments, calls experiment/io, maps errors to exit codes.
 
-Exit codes (DESIGN.md §6): 0 success, 2 bad input (one line naming the file or field, no
+Exit codes: 0 success, 2 bad input (one line naming the file or field, no
 traceback), 3 run aborted, 1 a bug (the traceback is printed).
 """
 

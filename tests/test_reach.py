@@ -1,5 +1,5 @@
 """The arm bounds the hand: at the edge of the PUMA 560's reach the planner keeps every hand
-frame one the arm executes (DESIGN.md §3.8), checked from the run's MCAP on real proxies."""
+frame one the arm executes (docs/conventions.md, PUMA 560), checked from the run's MCAP on real proxies."""
 
 from __future__ import annotations
 

@@ -71,7 +71,7 @@ def test_every_shipped_config_runs(runs: dict[str, RunResult], stem: str) -> Non
     for sw in on_disk["attention_switches"]:
         assert sw["latency_s"] >= 0
         assert sw["cause"]
-    # Every planned grasp with a hand is one the arm executes (DESIGN.md §3.8).
+    # Every planned grasp with a hand is one the arm executes (docs/conventions.md, PUMA 560).
     if s["hand_frame"] is not None:
         arm = s["arm"]
         assert arm["reaches"]

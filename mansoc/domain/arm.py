@@ -1,4 +1,6 @@
-"""The PUMA 560 arm (DESIGN.md §3.8): standard DH kinematics and analytic inverse kinematics.
+"""The PUMA 560 arm: standard DH kinematics and analytic inverse kinematics.
+
+Conventions: docs/conventions.md, PUMA 560.
 
 Parameters as in Corke's Robotics Toolbox model: ``d = (0.6718, 0, 0.15005, 0.4318, 0, 0)``,
 ``a = (0, 0.4318, 0.0203, 0, 0, 0)``, ``α = (90°, 0, −90°, 90°, −90°, 0)``, and its joint limits
@@ -262,9 +264,9 @@ class Puma560:
 
 @dataclass(frozen=True, eq=False)
 class ArmBound:
-    """The arm as it bounds the hand (DESIGN.md §3.8): the object in the world ``T_W_O``, the
-    hand on the flange ``T_6_H`` and the joint margin (rad) a reachable hand frame must keep.
-    A hand frame ``T_O_H`` is reachable when some IK solution of the flange pose
+    """The arm as it bounds the hand (docs/conventions.md, PUMA 560): the object in the world
+    ``T_W_O``, the hand on the flange ``T_6_H`` and the joint margin (rad) a reachable hand
+    frame must keep. A hand frame ``T_O_H`` is reachable when some IK solution of the flange pose
     ``T_W_O · T_O_H · T_6_H⁻¹`` keeps the margin from every joint limit."""
 
     arm: Puma560

@@ -301,8 +301,8 @@ def _snap(x: FloatArray) -> FloatArray:
 
 
 def _better(new: tuple[float, float], old: tuple[float, float]) -> bool:
-    """Lexicographic, with the tolerance of DESIGN.md §3.9: a lower error, or a tied error and
-    a lower tie-break."""
+    """Lexicographic, with the decisions' tolerance (docs/conventions.md, Decisions): a lower
+    error, or a tied error and a lower tie-break."""
     if improves(new[0], old[0]):
         return True
     return not improves(old[0], new[0]) and improves(new[1], old[1])

@@ -1,4 +1,6 @@
-"""Contact models and contact wrenches (DESIGN.md §3.2, the paper's Figure 2).
+"""Contact models and contact wrenches (the paper's Figure 2).
+
+Conventions: docs/conventions.md, Contacts and wrenches.
 
 A point contact with friction transmits a unit normal force ``F1 = n`` and, independently, the
 maximal forces ``F1 ± μ t1`` and ``F1 ± μ t2``: five force columns per contact. Each force ``f``

@@ -1,4 +1,4 @@
-"""Choices among candidates that do not depend on round-off (DESIGN.md §3.9).
+"""Choices among candidates that do not depend on round-off (docs/conventions.md, Decisions).
 
 Every choice the planner makes — a virtual displacement, a line-search step, a stall, a regrasp
 site, a partition — compares scores. Scores computed on another machine, BLAS build or kernel

@@ -1,4 +1,4 @@
-"""The Equilibrium Prerogative's mathematics: contact forces that hold a load (DESIGN.md §3.7).
+"""The Equilibrium Prerogative's mathematics: contact forces that hold a load (docs/scenarios.md).
 
 Given the contact wrench columns ``W`` (``6 × m·k``, unit normal force per column, torques
 scaled by ρ) and an external wrench ``w_ext`` on the object, find intensities ``c ≥ 0`` with

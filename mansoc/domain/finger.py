@@ -1,4 +1,4 @@
-"""The Utah/MIT finger (DESIGN.md §3.4, the paper's Finger Model).
+"""The Utah/MIT finger (docs/conventions.md, Finger, the paper's Finger Model).
 
 Four revolute joints in the finger's base frame F: abduction ``θ0`` about ``z_F``, then three
 parallel flexion joints ``θ1..θ3`` whose axes are perpendicular to the finger plane (spanned by

@@ -116,7 +116,7 @@ class ContactSystem:
 
     def task_scale(self, task: Task) -> float:
         """The task scale ``k*``: the largest ``k`` with ``k T`` in the wrench set for every
-        requirement ``T`` (DESIGN.md §3.3)."""
+        requirement ``T`` (docs/conventions.md, Task error)."""
         return task_scale(self.wrenches, task.requirements())
 
     def equilibrium(self, external: ArrayLike, min_normal: float = 0.0) -> EquilibriumResult:

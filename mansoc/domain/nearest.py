@@ -1,23 +1,23 @@
 """The closest point of the contacts' wrench set to a wrench: Wolfe's nearest-point algorithm.
 
-The wrench set ``C = Σ_j conv{0, w_j1, …, w_jm}`` (DESIGN.md §3.3) is a polytope whose vertices
-pick, for every contact, either no force or one of its columns; its support map in a direction
-``d`` is such a vertex, found contact by contact. The closest point of ``C`` to ``T`` is the
-min-norm point of ``C − T``, which Wolfe's algorithm (1976) finds from the support map alone: it
-keeps a *corral* of at most seven affinely independent vertices (in six dimensions) with
-positive weights whose affine hull's min-norm point is the current iterate; each major step adds
-the vertex the support map gives against the iterate, and minor steps drop vertices whose affine
-weight turns non-positive. It ends when no vertex improves on the iterate by more than a
-relative ``1e-15`` of the wrenches' squared size (the gap bounds the squared distance's error by
-twice that), when a major step no longer lowers the iterate's squared norm by that much (round-
-off can make it cycle among a face's vertices: at fig10's final grasp it did so for every one of
-the 200 steps allowed, 40 times the work), and at most ``MAX_MAJOR`` steps. The corral's weights
-give each column's weight ``λ``, the closest point's representation ``W λ*`` that the task
-error's gradient needs.
+The wrench set ``C = Σ_j conv{0, w_j1, …, w_jm}`` (docs/conventions.md, Task error) is a
+polytope whose vertices pick, for every contact, either no force or one of its columns; its
+support map in a direction ``d`` is such a vertex, found contact by contact. The closest point
+of ``C`` to ``T`` is the min-norm point of ``C − T``, which Wolfe's algorithm (1976) finds from
+the support map alone: it keeps a *corral* of at most seven affinely independent vertices (in
+six dimensions) with positive weights whose affine hull's min-norm point is the current iterate;
+each major step adds the vertex the support map gives against the iterate, and minor steps drop
+vertices whose affine weight turns non-positive. It ends when no vertex improves on the iterate
+by more than a relative ``1e-15`` of the wrenches' squared size (the gap bounds the squared
+distance's error by twice that), when a major step no longer lowers the iterate's squared norm
+by that much (round- off can make it cycle among a face's vertices: at fig10's final grasp it
+did so for every one of the 200 steps allowed, 40 times the work), and at most ``MAX_MAJOR``
+steps. The corral's weights give each column's weight ``λ``, the closest point's representation
+``W λ*`` that the task error's gradient needs.
 
-Determinism (DESIGN.md §3.9): the support map takes, per contact, the first column within
-``1e-12 |d| |w|`` of the best (none when the best is within that of zero), so a tie between
-symmetric columns is decided by their order, not by round-off.
+Determinism (docs/conventions.md, Decisions): the support map takes, per contact, the first
+column within ``1e-12 |d| |w|`` of the best (none when the best is within that of zero), so a
+tie between symmetric columns is decided by their order, not by round-off.
 
 :func:`closest_point` is written in plain scalar Python that numba compiles unchanged
 (:mod:`mansoc.domain._compiled`), so the numpy path and the compiled path run the same

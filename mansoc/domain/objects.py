@@ -1,4 +1,4 @@
-"""Objects as parametric surfaces (DESIGN.md §3.1).
+"""Objects as parametric surfaces (docs/conventions.md, Surfaces).
 
 Every shape maps surface coordinates ``(u, v)`` to a :class:`SurfaceFrame`: the point ``p``, the
 inward unit normal ``n``, the tangent frame ``t1 = ∂p/∂u`` normalised and ``t2`` completing it,

@@ -1,4 +1,4 @@
-"""Ferrari–Canny grasp quality (DESIGN.md §3.3).
+"""Ferrari–Canny grasp quality (docs/conventions.md, Task error).
 
 ``epsilon`` is the radius of the largest origin-centred ball inside the convex hull (Qhull, via
 ``scipy.spatial.ConvexHull``) of every contact's friction-pyramid edge wrenches — for a point

@@ -1,4 +1,6 @@
-"""The task, its requirement set and the task error (DESIGN.md §3.3, the Object Prerogative).
+"""The task, its requirement set and the task error (the Object Prerogative).
+
+Conventions: docs/conventions.md, Task error.
 
 A task gives robustness thresholds ``Ω_R`` (one per object axis) and an anticipated load ``Ω_T``
 (a wrench the contacts must be able to apply). Its requirement set is ``±Ω_Ri e_i`` for every

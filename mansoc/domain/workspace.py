@@ -1,4 +1,4 @@
-"""The finger workspace model: offline inverse kinematics (DESIGN.md §3.5).
+"""The finger workspace model: offline inverse kinematics (docs/conventions.md, Workspace model).
 
 For every bin of a regular 3-D grid over the finger's workspace (default bin 6.35 mm, the paper's
 0.25 in) the model stores the joint solution that maximises the weighted manipulability index

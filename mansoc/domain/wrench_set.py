@@ -1,4 +1,6 @@
-"""The contacts' wrench set and the task's distance to it (DESIGN.md §3.3, the default error).
+"""The contacts' wrench set and the task's distance to it (the default task error).
+
+Conventions: docs/conventions.md, Task error.
 
 The wrench set ``C = Σ_j conv{0, w_j1, …, w_jm}`` holds every wrench the contacts can apply to
 the object with at most unit normal force each, inside their friction pyramids (the L∞ grasp

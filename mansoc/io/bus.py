@@ -6,7 +6,7 @@ multicast and gossip scouting off, so nothing leaves the machine unless ``--list
 threads; :class:`AsyncBus` hands every sample to the event loop with
 ``loop.call_soon_threadsafe`` and closes what it declared, and the session, explicitly.
 
-Key expressions (DESIGN.md §5.1), under a configurable prefix (default ``mansoc``):
+Key expressions (docs/bus.md), under a configurable prefix (default ``mansoc``):
 
     <prefix>/run/<run>/bb/<key>      every blackboard write                 JSON
     <prefix>/run/<run>/agent/<name>  agent status                           JSON

@@ -143,7 +143,7 @@ def _task_error(w: np.ndarray, task: Task) -> float:
 
 
 def test_task_error_of_known_systems() -> None:
-    """DESIGN.md's examples under the paper's formula: antipodal contacts (rank 5, the SVD
+    """The known examples under the paper's formula: antipodal contacts (rank 5, the SVD
     path) 2.0; three at 120° (full rank, repeated singular values) anything in [0, 0.0359]
     as the basis within their span turns."""
     obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)

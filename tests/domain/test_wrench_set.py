@@ -30,7 +30,7 @@ def _system(u_deg: list[float], v: list[float] | None = None) -> ContactSystem:
 
 @pytest.mark.parametrize("compiled", [True, False])
 def test_known_values(compiled: bool) -> None:
-    """DESIGN.md §3.3: antipodal pair 2.0 and k* 0; three at 120° 0.1359 and k* 0.75 (about x
+    """docs/conventions.md, Task error: antipodal pair 2.0 and k* 0; three at 120° 0.1359 and k* 0.75 (about x
     the one-sided capability is only 0.866); one contact at +y under a load −y 9.6667."""
     with kernels.using(compiled):
         pair = _system([0, 180])
@@ -102,7 +102,7 @@ def test_fast_path_equals_the_qp_definition(data: st.DataObject, sphere: bool) -
         with kernels.using(compiled):
             fast = closest_points(cs.wrenches, reqs)
         # Never worse than the definition (its point is feasible, checked below), and held to
-        # it within 1e-10 both ways (DESIGN.md §3.3) — except where friction below 1e-3 makes
+        # it within 1e-10 both ways (docs/conventions.md, Task error) — except where friction below 1e-3 makes
         # each contact's columns parallel to within it: HiGHS's QP then stops up to ~1e-7 short
         # of the optimum (the fast path's feasible point proves it) whatever its tolerances.
         assert np.all(fast.distances2 <= definition.distances2 + 1e-10)

@@ -1,4 +1,4 @@
-"""The Actuation agent and its Equilibrium and Displacement Prerogatives (DESIGN.md §3.7).
+"""The Actuation agent and its Equilibrium and Displacement Prerogatives (docs/scenarios.md).
 
 The Actuation agent holds the object with the conditioned grasp and moves it: ``hold`` keeps it
 still against its weight for a number of control steps; ``rotate`` turns it about its own axis

@@ -1,4 +1,6 @@
-"""The Hand Prerogative: virtual displacements of the hand frame (DESIGN.md §3.6).
+"""The Hand Prerogative: virtual displacements of the hand frame.
+
+The policy around it: docs/society.md, the Conditioning agent.
 
 Each request tries the twelve virtual displacements (± a step along and about each axis) and
 takes the best one that improves the current score while every finger still reaches its
