@@ -235,7 +235,7 @@ def arm_report(models: ConditioningModels, frame: Transform | None) -> dict[str,
     margin = arm.margin_of(frame)
     joints = arm.joints(frame)
     return {
-        "reaches": bool(arm.reaches(frame)),
+        "reaches": bool(margin >= arm.margin),  # what ArmBound.reaches decides
         "joint_margin_deg": math.degrees(margin) if math.isfinite(margin) else None,
         "required_margin_deg": math.degrees(arm.margin),
         "joints_deg": None if joints is None else [math.degrees(float(q)) for q in joints],

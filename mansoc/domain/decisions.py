@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ["ABS", "REL", "best_improving", "best_index", "improves", "tolerance"]
+__all__ = ["ABS", "REL", "best_improving", "best_index", "compare", "improves", "tolerance"]
 
 REL = 1e-9
 """Scores within this fraction of the larger magnitude are tied."""
@@ -31,6 +31,16 @@ def improves(new: float, old: float, *, maximize: bool = False) -> bool:
     if maximize:
         return new > old + tolerance(old)
     return new < old - tolerance(old)
+
+
+def compare(a: float, b: float, *, maximize: bool = False) -> int:
+    """A sort comparator: −1 when ``a`` is better than ``b`` beyond the tolerance, 1 when
+    worse, 0 when tied (a stable sort then keeps the given order)."""
+    if improves(a, b, maximize=maximize):
+        return -1
+    if improves(b, a, maximize=maximize):
+        return 1
+    return 0
 
 
 def best_index(scores: Sequence[float | None], *, maximize: bool = False) -> int | None:

@@ -144,10 +144,6 @@ class Hand:
 
     model: HandModel
     workspaces: Mapping[str, WorkspaceModel]
-    link_margin: float = 0.0
-    """How far every link must keep off the real object (m): the planner's virtual object is
-    inflated by this much for the links as well as the tips, so the guarded approach's last
-    millimetres along the normal bring no link onto the object."""
     # Arrays by finger-name sequence (see _cached).
     _mount_arrays: dict[tuple[str, ...], tuple[FloatArray, FloatArray]] = field(
         default_factory=dict, init=False, repr=False, compare=False
@@ -178,8 +174,8 @@ class Hand:
     ) -> FingerReach:
         """The Finger Prerogative for one contact: reach, joints and weighted index.
 
-        With ``surface`` (the real object), a posture whose links would come nearer the object
-        than :attr:`link_margin` does not count as reaching (``collides``).
+        With ``surface`` (the real object), a posture whose links would pass through the object
+        does not count as reaching (``collides``).
         """
         return self.reach_many(name, [hand_frame], as_vector(point_o)[None, :], surface)[0]
 
@@ -266,9 +262,9 @@ class Hand:
                 out.points[hits if every else np.asarray(rows)[hits]] = pts
                 if surface is not None:
                     if clearance is not None and known_surface[0] >= 0:
-                        collides[hits] = clearance[hits] < self.link_margin
+                        collides[hits] = clearance[hits] < 0
                     else:
-                        collides[hits] = self._clearance(pts, surface) < self.link_margin
+                        collides[hits] = self._clearance(pts, surface) < 0
             ok = reachable & ~collides
             out.reachable[sel] = ok
             out.joints[sel] = joints
@@ -309,7 +305,7 @@ class Hand:
                 samples=_LINK_SAMPLES,
             )
             reachable, clearance = out[1], out[6]
-            if not (reachable & ~(clearance < self.link_margin)).all():
+            if not (reachable & ~(clearance < 0)).all():
                 return False
         return True
 

@@ -99,3 +99,10 @@ def test_ik_is_complete_inside_the_limits() -> None:
     margins = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
     own = np.array([ARM.joint_margin(q) for q in qs])
     assert np.all(margins >= own - 1e-9)
+    # The vectorised numpy definition and the compiled scalar loop give the same margins.
+    from mansoc.domain import kernels
+
+    if kernels.enabled():
+        with kernels.using(False):
+            reference = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
+        np.testing.assert_allclose(margins, reference, rtol=0, atol=1e-12)

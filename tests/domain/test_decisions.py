@@ -60,3 +60,15 @@ def test_perturbing_every_score_by_round_off_keeps_the_choice(
     )
     if not near_boundary:
         assert best_index(perturbed) == k
+
+
+def test_compare_sorts_ties_in_the_given_order() -> None:
+    import functools
+
+    from mansoc.domain.decisions import compare
+
+    scores = [3.0, 1.0 + 1e-13, 2.0, 1.0]
+    order = sorted(range(4), key=functools.cmp_to_key(lambda a, b: compare(scores[a], scores[b])))
+    assert order == [1, 3, 2, 0]  # 1 and 3 tie: the first given stays first
+    assert compare(2.0, 1.0, maximize=True) == -1
+    assert compare(1.0, 1.0 + 1e-12) == 0

@@ -90,6 +90,17 @@ class FingerController:
         self._done.set()
 
     # -- commands ------------------------------------------------------------------------------
+    def joint_target(self, theta: FloatArray) -> FingerTarget:
+        """A coordinated joint-space move to ``theta`` (no stiffness, no guard)."""
+        return FingerTarget(
+            self.tip(theta),
+            self.spec.mount.apply_vector(np.array([1.0, 0.0, 0.0])),
+            np.zeros((3, 3)),
+            None,
+            False,
+            posture=theta,
+        )
+
     def command(self, target: FingerTarget) -> None:
         with self._lock:
             self.target = target
@@ -338,7 +349,9 @@ class HandProxy(Proxy):
                 and len(set(names)) == len(names),
                 f"fingers must be distinct names among {', '.join(self.fingers)}",
             )
-            return {"op": op, "timeout_s": timeout, "fingers": names}
+            # Open: every digit named to a nearly straight posture, a joint-space move.
+            opened = {name: OPEN_POSTURE.copy() for name in names}
+            return {"op": op, "timeout_s": timeout, "postures": opened}
         if op == "preshape":
             postures = command.get("postures")
             require(
@@ -441,32 +454,10 @@ class HandProxy(Proxy):
             surface, t_o_h = command["surface"], command["t_o_h"]
             self._object = (surface, t_o_h.inverse())  # kept as T_H_O
             return {"object": surface.shape_name}
-        if op == "open":
-            # Open: every digit moved in joint space to a nearly straight posture.
+        if op in ("open", "preshape"):
+            # Joint-space moves, unguarded (preshape postures come checked clear of the object).
             targets = {
-                name: FingerTarget(
-                    f.tip(OPEN_POSTURE),
-                    f.spec.mount.apply_vector(np.array([1.0, 0.0, 0.0])),
-                    np.zeros((3, 3)),
-                    None,
-                    False,
-                    posture=OPEN_POSTURE.copy(),
-                )
-                for name, f in self.fingers.items()
-                if name in command["fingers"]
-            }
-        elif op == "preshape":
-            # Preshape: joint-space moves to the given postures, unguarded (the runtime sends
-            # postures clear of the object).
-            targets = {
-                name: FingerTarget(
-                    self.fingers[name].tip(theta),
-                    self.fingers[name].spec.mount.apply_vector(np.array([1.0, 0.0, 0.0])),
-                    np.zeros((3, 3)),
-                    None,
-                    False,
-                    posture=theta,
-                )
+                name: self.fingers[name].joint_target(theta)
                 for name, theta in command["postures"].items()
             }
         else:

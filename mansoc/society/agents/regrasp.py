@@ -52,24 +52,17 @@ def _site_order(
     decisions tolerance keep the grid's order (the sort is stable)."""
     if a[0] != b[0]:
         return -1 if a[0] > b[0] else 1
-    if decisions.improves(a[1], b[1], maximize=True):
-        return -1
-    if decisions.improves(b[1], a[1], maximize=True):
-        return 1
-    return 0
+    return decisions.compare(a[1], b[1], maximize=True)
 
 
 def _worst_first(names: list[str], by_name: dict[str, FingerState]) -> list[str]:
     """``names`` ordered by weighted index, worst first; ties keep the given order."""
 
+    def index(name: str) -> float:
+        return by_name[name].index if name in by_name else 0.0
+
     def order(a: str, b: str) -> int:
-        ia = by_name[a].index if a in by_name else 0.0
-        ib = by_name[b].index if b in by_name else 0.0
-        if decisions.improves(ia, ib):
-            return -1
-        if decisions.improves(ib, ia):
-            return 1
-        return 0
+        return decisions.compare(index(a), index(b))
 
     return sorted(names, key=functools.cmp_to_key(order))
 
@@ -198,12 +191,10 @@ class RegraspAgent:
         by_name = {f.name: f for f in fingers.fingers}
         if violators:
             # The worst-conditioned violator; ties go to the first in the hand's finger order.
-            names = [f.name for f in fingers.fingers if f.name in {v.finger for v in violators}]
-            names += sorted({v.finger for v in violators if v.finger} - set(names))
-            finger = names[
-                decisions.best_index([by_name[n].index if n in by_name else 0.0 for n in names])
-                or 0
-            ]
+            violating = {v.finger for v in violators if v.finger}
+            names = [f.name for f in fingers.fingers if f.name in violating]
+            names += sorted(violating - set(names))
+            finger = _worst_first(names, by_name)[0]
             cause = "; ".join(v.describe() for v in violators if v.finger == finger)
             try:
                 return await self._replace(finger, cause, fingers, by_name)
