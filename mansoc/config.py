@@ -31,6 +31,7 @@ from pydantic import (
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import FingerSpec, HandModel
+from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.errors import ConfigError
 
 __all__ = [
@@ -74,6 +75,15 @@ class CylinderConfig(Strict):
     friction: NonNegativeFloat = Field(description="static coefficient of friction μ")
     torque_scale: PositiveFloat | None = Field(None, description="ρ; default: the radius")
 
+    def surface(self) -> Cylinder:
+        return Cylinder(self.radius, self.length)
+
+    def v_problem(self, v: float) -> str | None:
+        """What is wrong with a contact's starting ``v`` on this shape, or None."""
+        if self.length is not None and abs(v) > self.length / 2:
+            return "v lies beyond the cylinder's length"
+        return None
+
 
 class SphereConfig(Strict):
     """A sphere centred on the object frame's origin."""
@@ -82,6 +92,15 @@ class SphereConfig(Strict):
     radius: PositiveFloat
     friction: NonNegativeFloat
     torque_scale: PositiveFloat | None = None
+
+    def surface(self) -> Sphere:
+        return Sphere(self.radius)
+
+    def v_problem(self, v: float) -> str | None:
+        """What is wrong with a contact's starting ``v`` (latitude) on this shape, or None."""
+        if abs(v) > math.pi / 2 + 1e-12:
+            return "sphere latitude must be within ±90°"
+        return None
 
 
 ObjectConfig = Annotated[CylinderConfig | SphereConfig, Field(discriminator="shape")]
@@ -269,21 +288,15 @@ class ExperimentConfig(Strict):
         twice = sorted({f for f in fingers if fingers.count(f) > 1})
         if twice:
             raise ValueError(f"a finger makes one contact; used more than once: {', '.join(twice)}")
-        if isinstance(self.object, SphereConfig):
-            for c in self.contacts:
-                v = c.start.uv[1]
-                if abs(v) > math.pi / 2 + 1e-12:
-                    raise ValueError(f"contact {c.name}: sphere latitude must be within ±90°")
+        for c in self.contacts:
+            problem = self.object.v_problem(c.start.uv[1])
+            if problem is not None:
+                raise ValueError(f"contact {c.name}: {problem}")
         if self.actuation is not None and self.hand is None:
             raise ValueError("actuation needs a hand")
         rotate = self.actuation is not None and self.actuation.motion == "rotate"
         if rotate and self.actuation is not None and self.actuation.angle_deg == 0:
             raise ValueError("actuation: rotate needs a non-zero angle_deg")
-        if isinstance(self.object, CylinderConfig) and self.object.length is not None:
-            half = self.object.length / 2
-            for c in self.contacts:
-                if abs(c.start.uv[1]) > half:
-                    raise ValueError(f"contact {c.name}: v lies beyond the cylinder's length")
         return self
 
 

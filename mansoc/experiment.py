@@ -28,7 +28,6 @@ import numpy as np
 
 from mansoc import __version__
 from mansoc.config import (
-    CylinderConfig,
     ExperimentConfig,
     hand_model_path,
     load_experiment,
@@ -40,7 +39,6 @@ from mansoc.domain.conditioning import task_report
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand
-from mansoc.domain.objects import Cylinder, Sphere, Surface
 from mansoc.domain.partition import holding_subsets
 from mansoc.domain.task import Task
 from mansoc.domain.workspace import WorkspaceModel
@@ -134,18 +132,11 @@ class Experiment:
         return [reaches[i] for i in sorted(reaches)]
 
 
-def _surface(cfg: ExperimentConfig) -> Surface:
-    o = cfg.object
-    if isinstance(o, CylinderConfig):
-        return Cylinder(o.radius, o.length)
-    return Sphere(o.radius)
-
-
 def load(path: Path | str, *, progress: bool = True) -> Experiment:
     """Load an experiment file and build its models. ConfigError on any bad input."""
     p = Path(path)
     cfg = load_experiment(p)
-    surface = _surface(cfg)
+    surface = cfg.object.surface()
     obj = GraspObject.with_friction(surface, cfg.object.friction, cfg.object.torque_scale)
     task = Task(np.array(cfg.task.robustness), np.array(cfg.task.load), cfg.task.error)
     u, v = zip(*(c.start.uv for c in cfg.contacts), strict=True)
@@ -785,7 +776,7 @@ def run(
     if exp.hand is not None:
         ps = exp.hand.model.palm_size
         palm = (float(ps[0]), float(ps[1]), float(ps[2]))
-    scene = SceneBuilder(exp.obj.surface, exp.config.object.friction, palm)
+    scene = SceneBuilder(exp.obj.surface, exp.obj.contact_model.friction, palm)
     with Recorder(mcap_path, metadata=metadata) as recorder:
         journal = Journal(recorder, scene)
         if opts.on_event is not None:

@@ -43,6 +43,12 @@ def _dh(theta: float, d: float, a: float, alpha: float) -> FloatArray:
     )
 
 
+def _margins_compiled(arm: Puma560, rotations: ArrayLike, origins: ArrayLike, /) -> FloatArray:
+    rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+    org = np.asarray(origins, dtype=float).reshape(-1, 3)
+    return kernels.reach_margins(rot, org, arm.d, arm.a, arm.alpha, arm.qlim)
+
+
 @dataclass(frozen=True, eq=False)
 class Puma560:
     """PUMA 560 with standard DH parameters; angles in radians, lengths in metres."""
@@ -188,6 +194,7 @@ class Puma560:
             )
         return q
 
+    @kernels.fast_path(_margins_compiled)
     def reach_margins(self, rotations: ArrayLike, origins: ArrayLike) -> FloatArray:
         """The largest joint margin (rad) any solution keeps for each of ``F`` flange poses
         (rotations ``(F, 3, 3)``, origins ``(F, 3)``): the eight branches of :meth:`ik_all`,
@@ -196,8 +203,6 @@ class Puma560:
         :func:`reach_margins_loop` where the kernels are in use."""
         rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
         org = np.asarray(origins, dtype=float).reshape(-1, 3)
-        if kernels.enabled():
-            return kernels.reach_margins(rot, org, self.d, self.a, self.alpha, self.qlim)
         d1, d3, d4 = float(self.d[0]), float(self.d[2]), float(self.d[3])
         a2, a3 = float(self.a[1]), float(self.a[2])
         px, py, pz = org[:, 0], org[:, 1], org[:, 2] - d1

@@ -16,13 +16,13 @@ compared lexicographically — the error, then ``Σ_T |T − Π_C(T)|`` — with
 vanishes, or is round-off at a plateau's edge) the tie-break's gradient is searched next. When
 neither helps, the prerogative has stalled — the paper's local minimum — and says so.
 
-**Hand Prerogative** (:func:`hand_displacements`, :func:`compliance_errors`). The hand frame is
-moved by virtual displacements of ± a step along each of the six axes. Before the object
-converges, candidates are scored by the fingers' weighted indices; after, by the task error of
-the contact system as the fingers can apply it: each contact column ``f`` is scaled by the
-finger's weighted velocity-ellipsoid radius along ``f`` (``W / sqrt(f̂ᵀ (J Jᵀ)⁻¹ f̂)``, normalised by
-the finger's reach), i.e. the weighted PCAs applied to the object through the local normal and
-about the object's centre.
+**Hand Prerogative** (:func:`hand_displacements`). The hand frame is moved by virtual
+displacements of ± a step along each of the six axes. Before the object converges, candidates
+are scored by the fingers' weighted indices; after, by the compliance task error
+(:mod:`mansoc.domain.compliance`).
+
+Each function here has one numpy definition; where the compiled kernels know the object, a fast
+path from the sites alone (:func:`mansoc.domain.kernels.fast_path` decides which runs).
 """
 
 from __future__ import annotations
@@ -35,24 +35,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mansoc.domain import kernels
-from mansoc.domain.contact import (
-    RANK_TOLERANCE,
-    Frictionless,
-    PointContactWithFriction,
-    wrench_matrix,
-)
+from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
 from mansoc.domain.decisions import improves
 from mansoc.domain.geometry import Transform, axis_rotation
-from mansoc.domain.grasp import ContactSystem, GraspObject
-from mansoc.domain.objects import Cylinder, Sphere
-from mansoc.domain.task import Task, column_max, evaluate_task, task_errors
+from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.task import Task, column_max, evaluate_task
 from mansoc.domain.wrench_set import closest_points, distance_gradient
 
 __all__ = [
     "DISPLACEMENT_LABELS",
     "Migration",
     "TaskReport",
-    "compliance_errors",
     "contact_points",
     "displacement_arrays",
     "error_gradient",
@@ -80,39 +73,58 @@ class Migration:
     limited: bool  # the accept check (reach) cut the step short at least once
 
 
+def _gradient_compiled(
+    cs: ContactSystem, task: Task, free: Sequence[bool], *, spread: bool = False
+) -> FloatArray | kernels.Declined:
+    reqs = task.requirements()
+    idx = np.array([i for i, f in enumerate(free) if f], dtype=np.intp)
+    if len(cs) == 0 or reqs.shape[0] == 0 or not idx.size:
+        return kernels.DECLINED
+    sites = kernels.site_model(cs.obj)
+    if sites is not None:  # the wrench systems from the sites, without frames
+        w, dwu, dwv = kernels.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
+    else:
+        w = np.asarray(cs.wrenches, dtype=float)
+        dwu, dwv = cs.wrench_derivatives
+    if task.distance:
+        return kernels.distance_gradient(w, dwu, dwv, idx, reqs, spread=spread)
+    return kernels.error_gradient(w, dwu, dwv, idx, reqs, RANK_TOLERANCE)
+
+
+@kernels.fast_path(_gradient_compiled)
 def error_gradient(
     cs: ContactSystem, task: Task, free: Sequence[bool], *, spread: bool = False
 ) -> FloatArray:
     """``∂error/∂(u_i, v_i)`` ``(k, 2)`` through the derivative wrench model (0 for fixed).
 
     The distance error's is the envelope theorem's (:func:`wrench_set.distance_gradient`); with
-    ``spread``, its tie-break's ``Σ_T |T − Π_C(T)|``. The paper's is analytic, in time linear in
-    the number of contacts: moving contact ``c`` by ``dq`` changes its columns by ``∂W_c/∂q
-    dq``, hence ``G = W Wᵀ`` by the 6 × 6 ``dG = D Wcᵀ + Wc Dᵀ``; the basis vectors follow
-    first-order eigenvector perturbation ``db_i = Σ_j u_j (u_jᵀ dG u_i) / (λ_i − λ_j)``; each
-    capability changes through its direction (its subgradient, the sum of the active columns)
-    and through contact ``c``'s own active column; ``min(cap, |T·b|)`` takes the derivative of
-    whichever side is smaller. Agrees with central differences of the defined error
-    (:func:`error_gradient_fd`) away from the kinks of the max/min terms.
+    ``spread``, its tie-break's ``Σ_T |T − Π_C(T)|``. The paper's is :func:`_paper_gradient`.
+    Agrees with central differences of the defined error (:func:`error_gradient_fd`) away from
+    the kinks of the max/min terms.
     """
     k = len(cs)
-    grad = np.zeros((k, 2))
     reqs = task.requirements()
     idx = [i for i, f in enumerate(free) if f]
     if k == 0 or reqs.shape[0] == 0 or not idx:
-        return grad
-    sites = _site_model(cs.obj)
-    if sites is not None:  # the wrench systems from the sites, without frames
-        w, dwu, dwv = kernels.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
-    else:
-        w = np.asarray(cs.wrenches, dtype=float)  # (k, 6, m)
-        dwu, dwv = cs.wrench_derivatives
+        return np.zeros((k, 2))
+    w = np.asarray(cs.wrenches, dtype=float)  # (k, 6, m)
+    dwu, dwv = cs.wrench_derivatives
     if task.distance:
-        if kernels.enabled():
-            return kernels.distance_gradient(w, dwu, dwv, np.array(idx), reqs, spread=spread)
         return distance_gradient(closest_points(w, reqs), dwu, dwv, free, spread=spread)
-    if kernels.enabled():
-        return kernels.error_gradient(w, dwu, dwv, np.array(idx), reqs, RANK_TOLERANCE)
+    return _paper_gradient(w, dwu, dwv, np.array(idx), reqs)
+
+
+def _paper_gradient(
+    w: FloatArray, dwu: FloatArray, dwv: FloatArray, cs_idx: NDArray[np.intp], reqs: FloatArray
+) -> FloatArray:
+    """The paper's error's gradient, analytic, in time linear in the number of contacts:
+    moving contact ``c`` by ``dq`` changes its columns by ``∂W_c/∂q dq``, hence ``G = W Wᵀ`` by
+    the 6 × 6 ``dG = D Wcᵀ + Wc Dᵀ``; the basis vectors follow first-order eigenvector
+    perturbation ``db_i = Σ_j u_j (u_jᵀ dG u_i) / (λ_i − λ_j)``; each capability changes through
+    its direction (its subgradient, the sum of the active columns) and through contact ``c``'s
+    own active column; ``min(cap, |T·b|)`` takes the derivative of whichever side is smaller."""
+    k = w.shape[0]
+    grad = np.zeros((k, 2))
     a = wrench_matrix(w)
     u, sv, _ = np.linalg.svd(a, full_matrices=True)  # u: (6, 6)
     if sv.size == 0 or sv[0] <= 0:
@@ -140,7 +152,6 @@ def error_gradient(
     chosen = wt[np.arange(k)[None, None, :], kstar]  # (R, r, k, 6)
     subgrad = (active[..., None, :].astype(float) @ chosen)[..., 0, :]  # (R, r, 6)
     # All perturbations at once: contact c, coordinate q.
-    cs_idx = np.array(idx)
     d = np.stack([dwu[cs_idx], dwv[cs_idx]], axis=1)  # (n, 2, 6, m)
     wc = w[cs_idx][:, None]  # (n, 1, 6, m)
     dg = d @ np.swapaxes(wc, -1, -2)
@@ -185,52 +196,34 @@ def error_gradient_fd(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Fl
     return grad
 
 
+def _sites_compiled(
+    cs: ContactSystem,
+) -> tuple[FloatArray, FloatArray, FloatArray] | kernels.Declined:
+    sites = kernels.site_model(cs.obj)
+    if sites is None:
+        return kernels.DECLINED
+    return kernels.surface_sites(sites, cs.u, cs.v)
+
+
+@kernels.fast_path(_sites_compiled)
+def contact_sites(cs: ContactSystem) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The contacts' points and inward normals ``(k, 3)`` and ``|∂p/∂u|``, ``|∂p/∂v|``
+    ``(k, 2)`` (from the sites alone where the kernels know the object: no frames built)."""
+    f = cs.frame
+    metric = np.stack([np.linalg.norm(f.p_u, axis=-1), np.linalg.norm(f.p_v, axis=-1)], axis=-1)
+    return f.p, f.n, metric
+
+
 def _arc_metric(cs: ContactSystem) -> FloatArray:
     """``|∂p/∂u|`` and ``|∂p/∂v|`` per contact ``(k, 2)``, floored away from zero (poles)."""
     scale = cs.obj.surface.characteristic_radius
-    sites = _site_model(cs.obj) if "frame" not in cs.__dict__ else None
-    if sites is not None:  # not worked out yet: from the sites, without the frame
-        m = kernels.surface_sites(sites, cs.u, cs.v)[2]
-    else:
-        f = cs.frame
-        m = np.stack([np.linalg.norm(f.p_u, axis=-1), np.linalg.norm(f.p_v, axis=-1)], axis=-1)
-    return np.asarray(np.maximum(m, 1e-6 * scale), dtype=float)
+    return np.asarray(np.maximum(contact_sites(cs)[2], 1e-6 * scale), dtype=float)
 
 
 def contact_points(cs: ContactSystem) -> tuple[FloatArray, FloatArray]:
-    """The contacts' points and inward normals ``(k, 3)`` — from the sites when the object is
-    one the kernels know and the frames are not worked out yet, else from the frames."""
-    sites = _site_model(cs.obj) if "frame" not in cs.__dict__ else None
-    if sites is not None:
-        p, n, _ = kernels.surface_sites(sites, cs.u, cs.v)
-        return p, n
-    return cs.frame.p, cs.frame.n
-
-
-def _site_model(obj: GraspObject) -> kernels.SiteModel | None:
-    """``obj`` as the site kernels know it (a cylinder or a sphere, point contacts with or
-    without friction), or None; None too when the kernels are off."""
-    if not kernels.enabled():
-        return None
-    return _known_sites(obj)
-
-
-@functools.lru_cache(maxsize=32)  # by identity (GraspObject is eq=False); asked many times a step
-def _known_sites(obj: GraspObject) -> kernels.SiteModel | None:
-    surface, model = obj.surface, obj.contact_model
-    if isinstance(surface, Cylinder):
-        kind, radius = 0, surface.radius
-    elif isinstance(surface, Sphere):
-        kind, radius = 1, surface.radius
-    else:
-        return None
-    if isinstance(model, PointContactWithFriction):
-        friction, columns = model.friction, 5
-    elif isinstance(model, Frictionless):
-        friction, columns = 0.0, 1
-    else:
-        return None
-    return kernels.SiteModel(kind, radius, friction, columns, obj.torque_scale, obj.center)
+    """The contacts' points and inward normals ``(k, 3)`` (:func:`contact_sites`)."""
+    p, n, _ = contact_sites(cs)
+    return p, n
 
 
 @dataclass(frozen=True)
@@ -243,48 +236,55 @@ class TaskReport:
     residual_norms2: FloatArray
 
 
-def task_report(cs: ContactSystem, task: Task) -> TaskReport:
-    """:class:`TaskReport` of ``cs``: compiled from its sites where the object is one the
-    kernels know and the span's basis is well set (the defined error to round-off, without
-    building frames or wrenches in numpy), ``evaluate_task`` otherwise."""
+def _report_compiled(cs: ContactSystem, task: Task) -> TaskReport | kernels.Declined:
     reqs = task.requirements()
-    sites = _site_model(cs.obj) if reqs.shape[0] and len(cs) else None
+    if not (reqs.shape[0] and len(cs)):
+        return kernels.DECLINED
+    sites = kernels.site_model(cs.obj)
     if sites is not None:
         if task.distance:
             return TaskReport(
                 *kernels.surface_distance_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
             )
         out = kernels.surface_task_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
-        if out is not None:
-            return TaskReport(*out)
-    elif task.distance and kernels.enabled() and reqs.shape[0] and len(cs):
+        return out if isinstance(out, kernels.Declined) else TaskReport(*out)
+    if task.distance:
         return TaskReport(*kernels.distance_evaluation(cs.wrenches, reqs, RANK_TOLERANCE))
+    return kernels.DECLINED
+
+
+@kernels.fast_path(_report_compiled)
+def task_report(cs: ContactSystem, task: Task) -> TaskReport:
+    """:class:`TaskReport` of ``cs`` (compiled from its sites where the kernels know the
+    object and, for the paper's error, the span's basis is well set)."""
     ev = cs.evaluate(task)
     return TaskReport(ev.error, ev.rank, ev.residual_norms2)
 
 
+def _scores_compiled(cs: ContactSystem, task: Task) -> tuple[float, float] | kernels.Declined:
+    reqs = task.requirements()
+    if not (reqs.shape[0] and len(cs)):
+        return kernels.DECLINED
+    sites = kernels.site_model(cs.obj)
+    if task.distance:
+        if sites is None:
+            return kernels.DECLINED
+        return kernels.surface_distance_error(sites, cs.u, cs.v, reqs)
+    if sites is not None:
+        return kernels.DECLINED  # task_report's fast path, from the sites
+    error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
+    return error if isinstance(error, kernels.Declined) else (error, 0.0)
+
+
+@kernels.fast_path(_scores_compiled)
 def _candidate_scores(cs: ContactSystem, task: Task) -> tuple[float, float]:
     """A line-search candidate's task error and tie-break (:func:`task_report`'s error; for the
-    distance error also ``Σ_T |T − Π_C(T)|``, else 0) — from the sites where the kernels know
-    the object, so a rejected candidate never builds its frames; for the paper's error compiled
-    from its numpy wrenches when their basis is well set."""
+    distance error also ``Σ_T |T − Π_C(T)|``, else 0) — compiled from the sites where the
+    kernels know the object, so a rejected candidate never builds its frames."""
     reqs = task.requirements()
     if task.distance and reqs.shape[0] and len(cs):
-        sites = _site_model(cs.obj)
-        if sites is not None:
-            return kernels.surface_distance_error(sites, cs.u, cs.v, reqs)
         near = closest_points(cs.wrenches, reqs)
         return near.error, near.spread
-    if (
-        not task.distance
-        and kernels.enabled()
-        and reqs.shape[0]
-        and len(cs)
-        and _site_model(cs.obj) is None
-    ):
-        error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
-        if error is not None:
-            return error, 0.0
     return task_report(cs, task).error, 0.0
 
 
@@ -399,29 +399,3 @@ def _shifts(step: float) -> FloatArray:
     shifts[rows, rows // 2] = np.tile([step, -step], 3)
     shifts.setflags(write=False)
     return shifts
-
-
-def compliance_errors(
-    cs: ContactSystem,
-    task: Task,
-    systems: int,
-    batch: NDArray[np.intp],
-    rows: NDArray[np.intp],
-    jjt: FloatArray,
-    factor: FloatArray,
-) -> FloatArray:
-    """Task errors of ``systems`` copies of the contact system as the fingers can apply it:
-    finger ``n`` acts in system ``batch[n]`` at contact ``rows[n]``, with ``J Jᵀ`` ``jjt[n]`` in
-    the object frame and ``W / reach`` ``factor[n]``; each of its contact's columns is scaled by
-    ``W / reach`` times the finger's velocity-ellipsoid radius along it (contacts without a
-    finger keep their full capability)."""
-    unit = cs.unit_forces  # (k, m, 3)
-    w = np.repeat(cs.wrenches[None], systems, axis=0)  # (B, k, 6, m)
-    if len(rows):
-        # The velocity ellipsoid's radius along each column, all fingers of all frames at once.
-        lam, vec = np.linalg.eigh(jjt)
-        lam = np.maximum(lam, 1e-16)
-        proj = unit[rows] @ vec  # (n, m, 3)
-        radius = 1.0 / np.sqrt(np.sum(proj**2 / lam[:, None, :], axis=-1))  # (n, m)
-        w[batch, rows] = w[batch, rows] * (factor[:, None] * radius)[:, None, :]
-    return task_errors(w, task)

@@ -54,6 +54,11 @@ class ContactModel(Protocol):
     def n_columns(self) -> int: ...
 
     @property
+    def friction(self) -> float:
+        """The coefficient of friction μ (0: frictionless)."""
+        ...
+
+    @property
     def edge_columns(self) -> tuple[int, ...]:
         """Columns spanning the friction cone's pyramid (used for Ferrari–Canny)."""
         ...
@@ -120,6 +125,10 @@ class Frictionless:
     @property
     def n_columns(self) -> int:
         return 1
+
+    @property
+    def friction(self) -> float:
+        return 0.0
 
     @property
     def edge_columns(self) -> tuple[int, ...]:

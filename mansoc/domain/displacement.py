@@ -74,6 +74,26 @@ def finger_rates(
     return _rates(finger, th, finger.jacobian(th), v, null_gain)
 
 
+def _follow_compiled(
+    finger: FingerModel, thetas: ArrayLike, targets: ArrayLike, null_gain: float = 0.0
+) -> tuple[FloatArray, FloatArray]:
+    return kernels.follow_contacts(
+        np.asarray(thetas, dtype=float).reshape(-1, 4),
+        np.asarray(targets, dtype=float).reshape(-1, 3),
+        links=finger.links,
+        abduction_offset=finger.abduction_offset,
+        joint_min=finger.joint_min,
+        joint_max=finger.joint_max,
+        joint_nominal=finger.joint_nominal,
+        null_gain=null_gain,
+        h=_GRADIENT_STEP,
+        flat=_FLAT_GRADIENT,
+        steps=_NEWTON_STEPS,
+        tol=_NEWTON_TOL,
+    )
+
+
+@kernels.fast_path(_follow_compiled)
 def follow_contacts(
     finger: FingerModel, thetas: ArrayLike, targets: ArrayLike, null_gain: float = 0.0
 ) -> tuple[FloatArray, FloatArray]:
@@ -82,21 +102,6 @@ def follow_contacts(
     Newton steps onto them. Returns the joints ``(N, 4)`` and residuals ``(N,)``."""
     th = np.asarray(thetas, dtype=float).reshape(-1, 4)
     goal = np.asarray(targets, dtype=float).reshape(-1, 3)
-    if kernels.enabled():
-        return kernels.follow_contacts(
-            th,
-            goal,
-            links=finger.links,
-            abduction_offset=finger.abduction_offset,
-            joint_min=finger.joint_min,
-            joint_max=finger.joint_max,
-            joint_nominal=finger.joint_nominal,
-            null_gain=null_gain,
-            h=_GRADIENT_STEP,
-            flat=_FLAT_GRADIENT,
-            steps=_NEWTON_STEPS,
-            tol=_NEWTON_TOL,
-        )
     tip, j = finger.tip_and_jacobian_many(th)
     th = finger.clip(th + _rates(finger, th, j, goal - tip, null_gain))
     return finger.refine_many(goal, th, steps=_NEWTON_STEPS, tol=_NEWTON_TOL)

@@ -9,7 +9,6 @@ contact: does the assigned finger reach it, with which joints, and how well cond
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
@@ -20,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from mansoc.domain import kernels
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform, as_vector
-from mansoc.domain.objects import Cylinder, Sphere, Surface
+from mansoc.domain.objects import Surface
 from mansoc.domain.workspace import WorkspaceModel
 
 __all__ = [
@@ -33,6 +32,7 @@ __all__ = [
     "HandModel",
     "Reaches",
     "approach_posture",
+    "reach_group",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -225,52 +225,25 @@ class Hand:
     ) -> Reaches:
         """:meth:`reach` for ``N`` rows at once: finger ``names[n]``, hand frame ``T_O_H`` as
         rotations ``(N, 3, 3)`` and origins ``(N, 3)``, object-frame point ``(N, 3)`` — the
-        Hand Prerogative's virtual displacements for all fingers, one pass per workspace model
-        the fingers share (compiled, or numpy: :mod:`mansoc.domain.kernels`)."""
+        Hand Prerogative's virtual displacements for all fingers, one :func:`reach_group` per
+        workspace model the fingers share."""
         out = Reaches.unreached(names)
-        compiled = kernels.enabled()
-        known_surface = _surface_arguments(surface) if compiled else (-1, 0.0, 0.0)
         for rows in self.kinematic_groups(names):
             every = len(rows) == len(names)
             sel = slice(None) if every else np.array(rows, dtype=np.intp)
             group = names if every else [names[n] for n in rows]
             rot, shift = self._bases(group, hand_rotations[sel], hand_origins[sel])
-            points = points_o[sel]
             model = self.model.finger(group[0]).model
-            workspace = self.workspaces[group[0]]
-            clearance = None
-            if compiled:
-                targets, reachable, joints, index, residual, pts, clearance = kernels.reach_rows(
-                    rot,
-                    shift,
-                    points,
-                    **workspace.kernel_arguments(model),
-                    surface=known_surface,
-                    samples=_LINK_SAMPLES,
-                )
-            else:
-                targets = _into(rot, shift, points)
-                reachable, joints, index, residual = workspace.solve_arrays(model, targets)
-            collides = np.zeros(len(rows), dtype=bool)
-            hits = np.flatnonzero(reachable)
-            if hits.size:
-                if compiled:
-                    pts = pts[hits]
-                else:
-                    local = model.joint_points(joints[hits])
-                    pts = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
-                out.points[hits if every else np.asarray(rows)[hits]] = pts
-                if surface is not None:
-                    if clearance is not None and known_surface[0] >= 0:
-                        collides[hits] = clearance[hits] < 0
-                    else:
-                        collides[hits] = self._clearance(pts, surface) < 0
-            ok = reachable & ~collides
+            g = reach_group(rot, shift, points_o[sel], self.workspaces[group[0]], model, surface)
+            hits = np.flatnonzero(g.reachable)
+            out.points[hits if every else np.asarray(rows)[hits]] = g.points[hits]
+            collides = g.clearance < 0
+            ok = g.reachable & ~collides
             out.reachable[sel] = ok
-            out.joints[sel] = joints
-            out.index[sel] = np.where(ok, index, 0.0)
-            out.residual[sel] = residual
-            out.targets[sel] = targets
+            out.joints[sel] = g.joints
+            out.index[sel] = np.where(ok, g.index, 0.0)
+            out.residual[sel] = g.residual
+            out.targets[sel] = g.targets
             out.collides[sel] = collides
         return out
 
@@ -284,41 +257,14 @@ class Hand:
         """Whether every finger ``names[n]`` reaches ``points_o[n]`` (object frame) from one
         hand frame without a link inside ``surface``: :meth:`reach_rows`' verdict, without its
         arrays, stopping at the first kinematic group that fails."""
-        known = _surface_arguments(surface)
-        if not kernels.enabled() or (surface is not None and known[0] < 0):
-            n = len(names)
-            rotations, origins = np.empty((n, 3, 3)), np.empty((n, 3))
-            rotations[:], origins[:] = hand_frame.rotation, hand_frame.translation
-            return bool(
-                self.reach_rows(names, rotations, origins, points_o, surface).reachable.all()
-            )
         for rows in self.kinematic_groups(names):
             group = [names[n] for n in rows]
             rot, shift = self._bases(group, hand_frame.rotation, hand_frame.translation)
             model = self.model.finger(group[0]).model
-            out = kernels.reach_rows(
-                rot,
-                shift,
-                points_o[rows],
-                **self.workspaces[group[0]].kernel_arguments(model),
-                surface=known,
-                samples=_LINK_SAMPLES,
-            )
-            reachable, clearance = out[1], out[6]
-            if not (reachable & ~(clearance < 0)).all():
+            g = reach_group(rot, shift, points_o[rows], self.workspaces[group[0]], model, surface)
+            if not (g.reachable & ~(g.clearance < 0)).all():
                 return False
         return True
-
-    @staticmethod
-    def _clearance(points: FloatArray, surface: Surface) -> FloatArray:
-        """Smallest signed distance of each finger's links ``(N, 5, 3)`` to ``surface``.
-
-        The links are sampled along their length; the last fifth of the distal link, which
-        meets the contact, is left out.
-        """
-        samples = _LINK_SAMPLES @ points  # (N, 28, 3)
-        d = surface.signed_distance(samples.reshape(-1, 3)).reshape(len(points), -1)
-        return np.asarray(d.min(axis=1), dtype=float)
 
     def link_clearance(
         self, name: str, hand_frame: Transform, joints: ArrayLike, surface: Surface
@@ -329,7 +275,7 @@ class Hand:
         meets the contact, is left out.
         """
         pts = self.finger_points(name, hand_frame, joints)
-        return float(self._clearance(pts[None], surface)[0])
+        return float(_link_clearance(pts[None], surface)[0])
 
     def index_field(self, name: str, hand_frame: Transform, point_o: ArrayLike) -> float:
         """The interpolated workspace index at an object-frame point (0 when unreachable)."""
@@ -431,16 +377,6 @@ def _cached(cache: dict[tuple[str, ...], _T], key: tuple[str, ...], build: Calla
     return known
 
 
-def _surface_arguments(surface: Surface | None) -> tuple[int, float, float]:
-    """A surface as the reach kernel's clearance knows it: (0, radius, half length — inf when
-    infinite) for a cylinder, (1, radius, 0) for a sphere, (-1, 0, 0) for any other."""
-    if isinstance(surface, Cylinder):
-        return 0, surface.radius, math.inf if surface.length is None else surface.length / 2
-    if isinstance(surface, Sphere):
-        return 1, surface.radius, 0.0
-    return -1, 0.0, 0.0
-
-
 def _link_samples() -> FloatArray:
     # Seven points along each of the four links (base → abduction axis → three phalanges), the
     # distal one to four fifths of its length, as weights on the five joint points: (28, 5).
@@ -455,6 +391,80 @@ def _link_samples() -> FloatArray:
 
 
 _LINK_SAMPLES = _link_samples()
+
+
+def _link_clearance(points: FloatArray, surface: Surface) -> FloatArray:
+    """Smallest signed distance of each finger's links ``(N, 5, 3)`` to ``surface``: the links
+    sampled along their length, the last fifth of the distal link, which meets the contact,
+    left out."""
+    samples = _LINK_SAMPLES @ points  # (N, 28, 3)
+    d = surface.signed_distance(samples.reshape(-1, 3)).reshape(len(points), -1)
+    return np.asarray(d.min(axis=1), dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class GroupReach:
+    """:func:`reach_group`'s answer for ``N`` rows: targets in the fingers' base frames
+    ``(N, 3)``, reachable, joints ``(N, 4)``, weighted index, residual, the joint points
+    ``(N, 5, 3)`` in the points' frame (where reachable) and the links' clearance to the
+    surface (inf where not reachable or without a surface)."""
+
+    targets: FloatArray
+    reachable: NDArray[np.bool_]
+    joints: FloatArray
+    index: FloatArray
+    residual: FloatArray
+    points: FloatArray
+    clearance: FloatArray
+
+
+def _group_compiled(
+    rot: FloatArray,
+    shift: FloatArray,
+    points: FloatArray,
+    workspace: WorkspaceModel,
+    model: FingerModel,
+    surface: Surface | None,
+) -> GroupReach:
+    shape = kernels.clearance_shape(surface)
+    targets, reachable, joints, index, residual, pts, clearance = kernels.reach_rows(
+        rot,
+        shift,
+        points,
+        **workspace.kernel_arguments(model),
+        surface=shape,
+        samples=_LINK_SAMPLES,
+    )
+    if surface is not None and shape[0] < 0:  # a shape the kernel does not know
+        hits = np.flatnonzero(reachable)
+        clearance = np.full(len(reachable), np.inf)
+        clearance[hits] = _link_clearance(pts[hits], surface)
+    return GroupReach(targets, reachable, joints, index, residual, pts, clearance)
+
+
+@kernels.fast_path(_group_compiled)
+def reach_group(
+    rot: FloatArray,
+    shift: FloatArray,
+    points: FloatArray,
+    workspace: WorkspaceModel,
+    model: FingerModel,
+    surface: Surface | None,
+) -> GroupReach:
+    """Points ``(N, 3)`` reached by fingers of one kinematic ``model`` (its ``workspace``)
+    from base frames ``(N, 3, 3)``, ``(N, 3)`` given in the points' frame, with the links'
+    clearance to ``surface``."""
+    targets = _into(rot, shift, points)
+    reachable, joints, index, residual = workspace.solve_arrays(model, targets)
+    pts = np.zeros((len(reachable), 5, 3))
+    clearance = np.full(len(reachable), np.inf)
+    hits = np.flatnonzero(reachable)
+    if hits.size:
+        local = model.joint_points(joints[hits])
+        pts[hits] = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
+        if surface is not None:
+            clearance[hits] = _link_clearance(pts[hits], surface)
+    return GroupReach(targets, reachable, joints, index, residual, pts, clearance)
 
 
 def _into(rot: FloatArray, shift: FloatArray, points: FloatArray) -> FloatArray:
@@ -509,7 +519,7 @@ def approach_posture(
             continue
         path = OPEN_POSTURE + alphas * (ik.joints - OPEN_POSTURE)
         pts = hand.finger_points_many([name] * samples, hand_frame, path)
-        links = Hand._clearance(pts, surface)
+        links = _link_clearance(pts, surface)
         tips = surface.signed_distance(pts[:, -1, :])
         if links[-1] < clearance or tips[-1] < clearance:
             continue

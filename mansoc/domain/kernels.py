@@ -37,32 +37,39 @@ records which path it took.
 
 from __future__ import annotations
 
+import enum
+import functools
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "DECLINED",
+    "Declined",
     "SiteModel",
     "SlotArrays",
     "backend",
+    "clearance_shape",
     "closest_points",
     "compliance_errors",
     "distance_evaluation",
     "distance_gradient",
     "enabled",
     "error_gradient",
+    "fast_path",
     "follow_contacts",
     "reach_margins",
     "reach_rows",
     "ready",
+    "site_model",
     "surface_distance_error",
     "surface_distance_evaluation",
     "surface_sites",
@@ -73,7 +80,13 @@ __all__ = [
     "warm",
 ]
 
+if TYPE_CHECKING:
+    from mansoc.domain.grasp import GraspObject
+    from mansoc.domain.objects import Surface
+
 FloatArray = NDArray[np.float64]
+P = ParamSpec("P")
+R = TypeVar("R")
 
 _ENV = "MANSOC_KERNELS"
 _module: ModuleType | None = None
@@ -93,6 +106,41 @@ def enabled() -> bool:
 def backend() -> str:
     """``"compiled"`` or ``"numpy"``: the path the hot loops take (for logs and summaries)."""
     return "compiled" if enabled() else "numpy"
+
+
+class Declined(enum.Enum):
+    """A fast path's answer where its kernels do not apply (an object they do not know, a span
+    whose basis is not well set): the numpy definition answers instead."""
+
+    DECLINED = enum.auto()
+
+
+DECLINED = Declined.DECLINED
+
+
+def fast_path(
+    compiled: Callable[P, R | Declined],
+) -> Callable[[Callable[P, R]], Callable[P, R]]:
+    """Give a numpy definition its compiled fast path: the one place that decides which runs.
+
+    The decorated function calls ``compiled`` when the kernels are in use and its definition
+    otherwise, or when ``compiled`` returns :data:`DECLINED`. The definition stays reachable as
+    ``.definition`` (tests hold the two equal).
+    """
+
+    def decorate(definition: Callable[P, R]) -> Callable[P, R]:
+        @functools.wraps(definition)
+        def chosen(*args: P.args, **kwargs: P.kwargs) -> R:
+            if enabled():
+                out = compiled(*args, **kwargs)
+                if not isinstance(out, Declined):
+                    return out
+            return definition(*args, **kwargs)
+
+        chosen.definition = definition  # type: ignore[attr-defined]
+        return chosen
+
+    return decorate
 
 
 @contextmanager
@@ -365,14 +413,14 @@ def error_gradient(
 
 def task_error(
     wrenches: FloatArray, requirements: FloatArray, rank_tolerance: float
-) -> float | None:
+) -> float | Declined:
     """The task error of wrenches ``(k, 6, m)`` when their span's basis is well set (the kept
-    singular values apart: the basis is unique up to signs, which the error ignores); None
-    otherwise, where the numpy definition must decide."""
+    singular values apart: the basis is unique up to signs, which the error ignores);
+    :data:`DECLINED` otherwise, where the numpy definition must decide."""
     error = float(
         _kernels().task_error_well_set(_arg(wrenches), _arg(requirements), float(rank_tolerance))
     )
-    return None if error != error else error
+    return DECLINED if error != error else error
 
 
 @dataclass(frozen=True, eq=False)
@@ -405,6 +453,38 @@ class SiteModel:
         )
 
 
+_SHAPES = {"cylinder": 0, "sphere": 1}  # the kernels' codes for the shapes they know
+_CONTACTS = {"point_with_friction": 5, "frictionless": 1}  # and their contact models' columns
+
+
+def clearance_shape(surface: Surface | None) -> tuple[int, float, float]:
+    """``surface`` as the reach kernel's link clearance takes it: (shape code, radius, half
+    length), the code -1 for none or a shape the kernels do not know."""
+    shape = None if surface is None else surface.kernel_shape
+    if shape is None or shape.name not in _SHAPES:
+        return -1, 0.0, 0.0
+    return _SHAPES[shape.name], shape.radius, shape.half_length
+
+
+@functools.lru_cache(maxsize=32)  # by identity (GraspObject is eq=False); asked many times a step
+def site_model(obj: GraspObject) -> SiteModel | None:
+    """``obj`` as the site kernels know it, or None (a shape or a contact model they do not
+    know): then the site fast paths decline."""
+    shape, model = obj.surface.kernel_shape, obj.contact_model
+    if shape is None or shape.name not in _SHAPES or model.name not in _CONTACTS:
+        return None
+    if _CONTACTS[model.name] != model.n_columns:
+        return None
+    return SiteModel(
+        _SHAPES[shape.name],
+        shape.radius,
+        model.friction,
+        model.n_columns,
+        obj.torque_scale,
+        obj.center,
+    )
+
+
 def surface_wrench_systems(
     model: SiteModel, u: FloatArray, v: FloatArray, *, derivatives: bool = False
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -428,14 +508,15 @@ def surface_task_evaluation(
     v: FloatArray,
     requirements: FloatArray,
     rank_tolerance: float,
-) -> tuple[float, int, FloatArray] | None:
+) -> tuple[float, int, FloatArray] | Declined:
     """The task error, rank and each requirement's ``|E(T)|²`` of the sites' wrenches, where
-    their span's basis is well set (as :func:`task_error`), in one call; None: numpy decides."""
+    their span's basis is well set (as :func:`task_error`), in one call; else
+    :data:`DECLINED`."""
     error, rank, norms = _kernels().surface_task_evaluation(
         *model.arguments(u, v), _arg(requirements), float(rank_tolerance)
     )
     if error != error:
-        return None
+        return DECLINED
     return float(error), int(rank), norms
 
 

@@ -13,15 +13,16 @@ cylinder's axis). ``inflated(clearance)`` gives the virtual object the planner w
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Literal, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mansoc.errors import ModelError
 
-__all__ = ["Cylinder", "Sphere", "Surface", "SurfaceFrame"]
+__all__ = ["SHAPES", "Cylinder", "KernelShape", "Sphere", "Surface", "SurfaceFrame", "surface_from"]
 
 FloatArray = NDArray[np.float64]
 
@@ -44,12 +45,31 @@ class SurfaceFrame:
     t2_v: FloatArray
 
 
+class KernelShape(NamedTuple):
+    """A surface as the compiled kernels know it (:mod:`mansoc.domain.kernels`): the shape's
+    name and its parameters."""
+
+    name: str
+    radius: float
+    half_length: float = 0.0  # a cylinder's; inf when infinite
+
+
 @runtime_checkable
 class Surface(Protocol):
     """The surface protocol every object shape implements."""
 
     @property
     def shape_name(self) -> str: ...
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """The shape's dimensions by name (m), as the hand proxy and the scene take them."""
+        ...
+
+    @property
+    def kernel_shape(self) -> KernelShape | None:
+        """How the compiled kernels know this shape; None: they do not (numpy serves)."""
+        ...
 
     @property
     def characteristic_radius(self) -> float: ...
@@ -105,6 +125,18 @@ class Cylinder:
     @property
     def characteristic_radius(self) -> float:
         return self.radius
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        out = {"radius": self.radius}
+        if self.length is not None:
+            out["length"] = self.length
+        return out
+
+    @property
+    def kernel_shape(self) -> KernelShape:
+        half = math.inf if self.length is None else self.length / 2
+        return KernelShape("cylinder", self.radius, half)
 
     def frame(self, u: ArrayLike, v: ArrayLike) -> SurfaceFrame:
         u_ = np.asarray(u, dtype=float)
@@ -166,6 +198,14 @@ class Sphere:
     def characteristic_radius(self) -> float:
         return self.radius
 
+    @property
+    def parameters(self) -> dict[str, float]:
+        return {"radius": self.radius}
+
+    @property
+    def kernel_shape(self) -> KernelShape:
+        return KernelShape("sphere", self.radius)
+
     def frame(self, u: ArrayLike, v: ArrayLike) -> SurfaceFrame:
         u_ = np.asarray(u, dtype=float)
         v_ = np.asarray(v, dtype=float)
@@ -203,3 +243,19 @@ class Sphere:
 
     def inflated(self, clearance: float) -> Sphere:
         return Sphere(self.radius + clearance)
+
+
+SHAPES: dict[str, Callable[..., Surface]] = {"cylinder": Cylinder, "sphere": Sphere}
+"""Every shape by its ``shape_name``; each takes its :attr:`Surface.parameters` as keywords."""
+
+
+def surface_from(shape: str, parameters: Mapping[str, float]) -> Surface:
+    """The surface of ``shape`` with ``parameters`` (ModelError for an unknown shape or bad
+    parameters)."""
+    make = SHAPES.get(shape)
+    if make is None:
+        raise ModelError(f"unknown shape {shape!r} (known: {', '.join(SHAPES)})")
+    try:
+        return make(**parameters)
+    except TypeError as exc:
+        raise ModelError(f"bad parameters for a {shape}: {exc}") from exc

@@ -87,18 +87,24 @@ def _columns(wrenches: ArrayLike) -> tuple[FloatArray, int, int]:
     return np.ascontiguousarray(np.moveaxis(w, 1, 0).reshape(6, k * m)), k, m
 
 
-def closest_points(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
-    """Each requirement's closest point of the wrench set of contact wrenches ``(k, 6, m)``."""
+def _closest_compiled(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
     reqs = np.asarray(requirements, dtype=float).reshape(-1, 6)
     w_mat, k, m = _columns(wrenches)
-    if kernels.enabled():
-        d2, points, weights = kernels.closest_points(w_mat, k, m, reqs)
-    else:
-        d2 = np.zeros(reqs.shape[0])
-        points = np.zeros((reqs.shape[0], 6))
-        weights = np.zeros((reqs.shape[0], k * m))
-        for t in range(reqs.shape[0]):
-            d2[t] = closest_point(w_mat, k, m, reqs[t], weights[t], points[t])
+    d2, points, weights = kernels.closest_points(w_mat, k, m, reqs)
+    return Closest(reqs, d2, points, weights.reshape(-1, k, m))
+
+
+@kernels.fast_path(_closest_compiled)
+def closest_points(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
+    """Each requirement's closest point of the wrench set of contact wrenches ``(k, 6, m)``
+    (:func:`mansoc.domain.nearest.closest_point`, compiled where the kernels are in use)."""
+    reqs = np.asarray(requirements, dtype=float).reshape(-1, 6)
+    w_mat, k, m = _columns(wrenches)
+    d2 = np.zeros(reqs.shape[0])
+    points = np.zeros((reqs.shape[0], 6))
+    weights = np.zeros((reqs.shape[0], k * m))
+    for t in range(reqs.shape[0]):
+        d2[t] = closest_point(w_mat, k, m, reqs[t], weights[t], points[t])
     return Closest(reqs, d2, points, weights.reshape(-1, k, m))
 
 
@@ -151,12 +157,21 @@ def closest_points_qp(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
         solved = _solve(model)
         if solved is None:  # a degenerate Gram HiGHS cycles on: the form with x = T − W λ
             solved = _solve_in_x(w_kept, owner, k, target)
-        lam = _polish(w_kept, owner, k, target, np.maximum(solved, 0.0))
+        lam = _feasible(_polish(w_kept, owner, k, target, np.maximum(solved, 0.0)), owner, k)
         weights[t, kept] = lam
         points[t] = w_kept @ lam
         x = target - points[t]
         d2[t] = float(x @ x)
     return Closest(reqs, d2, points, weights.reshape(-1, k, m))
+
+
+def _feasible(lam: FloatArray, owner: list[int], k: int) -> FloatArray:
+    """``lam`` made exactly feasible: a contact whose weights HiGHS left summing above 1 (by
+    its tolerance, ~1e-10 on degenerate systems) scaled back to 1 — an infeasible point could
+    score below the optimum, and the definition must bound every minimiser from above."""
+    own = np.asarray(owner)
+    sums = np.bincount(own, weights=lam, minlength=k)
+    return np.asarray(lam / np.maximum(sums, 1.0)[own], dtype=float)
 
 
 def _polish(

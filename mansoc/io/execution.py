@@ -22,7 +22,6 @@ from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import OPEN_POSTURE, Approach, approach_posture
-from mansoc.domain.objects import Cylinder
 from mansoc.domain.val2 import to_val
 from mansoc.io.hardware import CommandQueue, HardwareAborted
 from mansoc.society.agents.context import ConditioningModels, reach_all
@@ -63,15 +62,12 @@ def val_for_hand_frame(placement: Placement, hand_frame: Transform, speed: float
 
 def object_command(models: ConditioningModels, hand_frame: Transform) -> dict[str, Any]:
     surface = models.obj.surface
-    cmd: dict[str, Any] = {
+    return {
         "op": "object",
         "shape": surface.shape_name,
-        "radius": surface.characteristic_radius,
+        **surface.parameters,
         "hand_frame": hand_frame.to_json(),
     }
-    if isinstance(surface, Cylinder) and surface.length is not None:
-        cmd["length"] = surface.length
-    return cmd
 
 
 def approaches(

@@ -12,7 +12,7 @@ naming it and the contacts that hold the object meanwhile (``regrasp``).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +20,7 @@ import foxglove.messages as fm
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mansoc.domain.objects import Cylinder, Sphere, Surface
+from mansoc.domain.objects import Surface
 from mansoc.society.state import (
     ContactsState,
     EquilibriumState,
@@ -100,6 +100,27 @@ def _color(r: float, g: float, b: float, a: float = 1.0) -> fm.Color:
     return fm.Color(r=r, g=g, b=b, a=a)
 
 
+def _cylinder(dims: dict[str, float], color: fm.Color) -> dict[str, Any]:
+    d = 2 * dims["radius"]
+    size = _v((d, d, dims.get("length", _INFINITE_DRAW_LENGTH)))
+    prim = fm.CylinderPrimitive(
+        pose=_pose((0, 0, 0)), size=size, bottom_scale=1.0, top_scale=1.0, color=color
+    )
+    return {"cylinders": [prim]}
+
+
+def _sphere(dims: dict[str, float], color: fm.Color) -> dict[str, Any]:
+    size = _v([2 * dims["radius"]] * 3)
+    return {"spheres": [fm.SpherePrimitive(pose=_pose((0, 0, 0)), size=size, color=color)]}
+
+
+_OBJECT_PRIMITIVES: dict[str, Callable[[dict[str, float], fm.Color], dict[str, Any]]] = {
+    "cylinder": _cylinder,
+    "sphere": _sphere,
+}
+"""How each shape is drawn, from its :attr:`~mansoc.domain.objects.Surface.parameters`."""
+
+
 @dataclass(frozen=True)
 class SceneBuilder:
     """Builds scene messages for one object, friction coefficient and palm size."""
@@ -114,23 +135,14 @@ class SceneBuilder:
 
     def object_entity(self, t_ns: int) -> fm.SceneEntity:
         s = self.surface
-        grey = _color(0.6, 0.65, 0.7, 0.45)
-        if isinstance(s, Cylinder):
-            length = s.length or _INFINITE_DRAW_LENGTH
-            prim = fm.CylinderPrimitive(
-                pose=_pose((0, 0, 0)),
-                size=_v((2 * s.radius, 2 * s.radius, length)),
-                bottom_scale=1.0,
-                top_scale=1.0,
-                color=grey,
-            )
-            return fm.SceneEntity(
-                timestamp=self._timestamp(t_ns), frame_id="object", id="object", cylinders=[prim]
-            )
-        assert isinstance(s, Sphere)
-        prim_s = fm.SpherePrimitive(pose=_pose((0, 0, 0)), size=_v([2 * s.radius] * 3), color=grey)
+        draw = _OBJECT_PRIMITIVES.get(s.shape_name)
+        if draw is None:
+            raise ValueError(f"no scene primitive for a {s.shape_name}")
         return fm.SceneEntity(
-            timestamp=self._timestamp(t_ns), frame_id="object", id="object", spheres=[prim_s]
+            timestamp=self._timestamp(t_ns),
+            frame_id="object",
+            id="object",
+            **draw(s.parameters, _color(0.6, 0.65, 0.7, 0.45)),
         )
 
     def update(

@@ -135,7 +135,7 @@ def test_virtual_displacements_are_the_twelve_twists(
 
 
 def test_compliance_scales_each_fingered_contact_by_its_velocity_ellipsoid() -> None:
-    from mansoc.domain.conditioning import compliance_errors
+    from mansoc.domain.compliance import compliance_errors
     from mansoc.domain.task import task_errors
 
     cs = GraspObject.with_friction(Cylinder(0.05), 0.5).contacts(

@@ -11,7 +11,8 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from mansoc.domain import _compiled, kernels
-from mansoc.domain.conditioning import compliance_errors, displacement_arrays, hand_displacements
+from mansoc.domain.compliance import capacity_arrays, compliance_errors
+from mansoc.domain.conditioning import displacement_arrays, hand_displacements
 from mansoc.domain.contact import RANK_TOLERANCE
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform
@@ -114,14 +115,8 @@ def test_compliance_kernel_equals_the_numpy_definition(hand: Hand) -> None:
         task.requirements(),
         RANK_TOLERANCE,
     )
-    from mansoc.society.agents.context import ConditioningModels, capacity_arrays
-
-    models = ConditioningModels(
-        obj, task, cs, tuple(names), tuple(names), (False,) * 4, hand, None,
-        0.0, 1, 1e-9, 0.004, 0.002, 0.01, 1e-4, False,
-    )  # fmt: skip
     jjt, weight, reach = capacity_arrays(
-        models, np.repeat(rot, 4, axis=0), names * frames, joints.reshape(-1, 4)
+        hand, np.repeat(rot, 4, axis=0), names * frames, joints.reshape(-1, 4)
     )
     ref = compliance_errors(
         cs,
@@ -254,7 +249,7 @@ def test_follow_contacts_equals_the_numpy_definition(
 def test_candidate_task_error_equals_the_definition_or_defers(
     u: list[float], mu: float, seed: int
 ) -> None:
-    """Any rank: the kernel's error where the kept singular values are apart, else None (the
+    """Any rank: the kernel's error where the kept singular values are apart, else DECLINED (the
     numpy definition decides)."""
     obj = GraspObject.with_friction(Cylinder(0.0508), mu)
     v = np.random.default_rng(seed).uniform(-0.05, 0.05, len(u))
@@ -265,8 +260,8 @@ def test_candidate_task_error_equals_the_definition_or_defers(
     sv = np.linalg.svd(cs.matrix, compute_uv=False)
     kept = sv[sv > RANK_TOLERANCE * sv[0]]
     if np.all(np.diff(kept) < -1.1e-3 * sv[0]):  # apart: the kernel must answer
-        assert fast is not None
-    if fast is not None:
+        assert fast is not kernels.DECLINED
+    if fast is not kernels.DECLINED:
         assert fast == pytest.approx(ref, rel=1e-9, abs=1e-12)
 
 
@@ -276,9 +271,9 @@ def test_candidate_task_error_defers_where_singular_values_coincide() -> None:
     obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
     triple = obj.contacts(np.radians([0, 120, 240]), [0.0, 0.0, 0.0])
     task = Task(robustness=np.ones(6), load=np.zeros(6), error="paper")
-    assert kernels.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE) is None
+    assert kernels.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE) is kernels.DECLINED
     antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])  # four singular values of 1
-    assert kernels.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE) is None
+    assert kernels.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE) is kernels.DECLINED
     pair = obj.contacts([0.0, 2.5], [0.01, -0.02])  # rank 5, apart: the SVD path answers
     error = kernels.task_error(pair.wrenches, task.requirements(), RANK_TOLERANCE)
     assert error == pytest.approx(pair.evaluate(task).error, rel=1e-12)
@@ -296,7 +291,6 @@ def test_site_wrenches_equal_the_numpy_definition(
 ) -> None:
     """Wrenches and derivative wrenches from the sites alone, as the frames and the contact
     model give them, on both surfaces and both contact models."""
-    from mansoc.domain.conditioning import _site_model
     from mansoc.domain.contact import Frictionless
 
     surface = Sphere(0.05) if sphere else Cylinder(0.0508)
@@ -304,7 +298,7 @@ def test_site_wrenches_equal_the_numpy_definition(
     if frictionless:
         obj = dataclasses.replace(obj, contact_model=Frictionless())
     cs = obj.contacts(u, v[: len(u)])
-    sites = _site_model(obj)
+    sites = kernels.site_model(obj)
     assert sites is not None
     w, dwu, dwv = kernels.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
     ref_u, ref_v = cs.wrench_derivatives
@@ -318,7 +312,7 @@ def test_site_wrenches_equal_the_numpy_definition(
     np.testing.assert_allclose(metric, norms, rtol=0, atol=1e-15)
     task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]), error="paper")
     out = kernels.surface_task_evaluation(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
-    if out is not None:
+    if not isinstance(out, kernels.Declined):
         ev = cs.evaluate(task)
         assert out[0] == pytest.approx(ev.error, rel=1e-9, abs=1e-12)
         assert out[1] == ev.rank

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from mansoc.config import hand_model_path, load_hand_model
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import OPEN_POSTURE, FingerSpec, HandModel
-from mansoc.domain.objects import Cylinder, Sphere, Surface
+from mansoc.domain.objects import SHAPES, Surface, surface_from
 from mansoc.io.bus import BusConfig
 from mansoc.io.proxies.base import CommandError, Proxy, finite_vector, require
 
@@ -373,16 +373,14 @@ class HandProxy(Proxy):
             return {"op": op, "timeout_s": timeout, "postures": goals}
         if op == "object":
             shape = command.get("shape")
-            require(shape in ("cylinder", "sphere"), "shape must be 'cylinder' or 'sphere'")
-            radius = self._positive(command.get("radius"), "radius", 2.0)
-            surface: Surface
-            if shape == "cylinder":
-                length = command.get("length")
-                surface = Cylinder(
-                    radius, None if length is None else self._positive(length, "length", 10.0)
-                )
-            else:
-                surface = Sphere(radius)
+            require(
+                isinstance(shape, str) and shape in SHAPES,
+                f"shape must be one of {', '.join(map(repr, SHAPES))}",
+            )
+            dims = {"radius": self._positive(command.get("radius"), "radius", 2.0)}
+            if shape == "cylinder" and command.get("length") is not None:
+                dims["length"] = self._positive(command.get("length"), "length", 10.0)
+            surface = surface_from(str(shape), dims)
             return {
                 "op": "object",
                 "surface": surface,

@@ -213,7 +213,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         weight = self.mass * gravity_at(self.g0, angle)
         external = scaled_wrench(weight, np.zeros(3), m.obj.torque_scale)
         eq = grip.solve(external)
-        mu = float(getattr(m.obj.contact_model, "friction", 0.0))
+        mu = m.obj.contact_model.friction
         torques: dict[str, list[float]] = {}
         if eq.feasible and m.hand is not None:
             fingers: FingersState = self.bb.read("fingers")

@@ -14,10 +14,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from mansoc.domain import kernels
 from mansoc.domain.arm import ArmBound
-from mansoc.domain.conditioning import compliance_errors, contact_points
-from mansoc.domain.contact import RANK_TOLERANCE
+from mansoc.domain.compliance import hand_compliance_errors
+from mansoc.domain.conditioning import contact_points
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand, Reaches
@@ -27,7 +26,6 @@ from mansoc.society.state import ContactsState, ContactState, HandFrameState
 __all__ = [
     "ConditioningModels",
     "FrameReaches",
-    "capacity_arrays",
     "contacts_state",
     "frame_compliance_errors",
     "reach_all",
@@ -268,66 +266,23 @@ def reach_frame_arrays(
     return FrameReaches(rotations, origins, slots, reaches)
 
 
-def capacity_arrays(
-    models: ConditioningModels,
-    frame_rotations: FloatArray,
-    fingers: Sequence[str],
-    joints: FloatArray,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """For ``N`` fingers — hand frame rotation ``(N, 3, 3)``, name, joints ``(N, 4)`` — the
-    Jacobian's ``J Jᵀ`` in the object frame ``(N, 3, 3)``, the joint-limit weight ``W`` and the
-    finger's reach ``(N,)``, the Jacobians in one batch per kinematic model the fingers share."""
-    hand = models.hand
-    assert hand is not None
-    n = len(fingers)
-    mount_rot = np.array([hand.model.finger(name).mount.rotation for name in fingers])
-    rot = frame_rotations @ mount_rot
-    jac = np.empty((n, 3, 4))
-    weight = np.empty(n)
-    reach = np.empty(n)
-    for rows in hand.kinematic_groups(fingers):
-        model = hand.model.finger(fingers[rows[0]]).model
-        jac[rows] = model.tip_and_jacobian_many(joints[rows])[1]
-        weight[rows] = model.joint_limit_weight(joints[rows])
-        reach[rows] = model.reach
-    jjt = rot @ (jac @ np.swapaxes(jac, 1, 2)) @ np.swapaxes(rot, 1, 2)
-    return jjt, weight, reach
-
-
 def frame_compliance_errors(
     models: ConditioningModels, batch: FrameReaches, cs: ContactSystem, live: NDArray[np.intp]
 ) -> FloatArray:
-    """The compliance task error (:func:`mansoc.domain.conditioning.compliance_errors`) of
+    """The compliance task error (:func:`mansoc.domain.compliance.hand_compliance_errors`) of
     each frame ``live`` of ``batch``, whose fingers all reach: one batch for all of them."""
     hand = models.hand
     assert hand is not None
     n = len(batch.contacts)
     sel = (live[:, None] * n + np.arange(n)).ravel()  # the live frames' rows
-    frame_rot = batch.rotations[live]
-    if kernels.enabled():
-        return kernels.compliance_errors(
-            frame_rot,
-            batch.reaches.joints[sel].reshape(live.size, n, 4),
-            np.array(batch.contacts, dtype=np.intp),
-            hand.slot_arrays(batch.reaches.fingers[:n]),
-            cs.unit_forces,
-            cs.wrenches,
-            models.task.requirements(),
-            RANK_TOLERANCE,
-            distance=models.task.distance,
-        )
-    names = [batch.reaches.fingers[r] for r in sel]
-    jjt, weight, reach = capacity_arrays(
-        models, np.repeat(frame_rot, n, axis=0), names, batch.reaches.joints[sel]
-    )
-    return compliance_errors(
+    return hand_compliance_errors(
+        hand,
         cs,
         models.task,
-        live.size,
-        np.repeat(np.arange(live.size), n),
-        np.tile(np.array(batch.contacts, dtype=np.intp), live.size),
-        jjt,
-        weight / reach,
+        batch.rotations[live],
+        batch.reaches.joints[sel].reshape(live.size, n, 4),
+        np.array(batch.contacts, dtype=np.intp),
+        batch.reaches.fingers[:n],
     )
 
 

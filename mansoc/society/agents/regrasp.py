@@ -274,7 +274,7 @@ class RegraspAgent:
             held,
             hold.equilibrium,
             cs.frame.n[list(hold.contacts)],
-            float(getattr(m.obj.contact_model, "friction", 0.0)),
+            m.obj.contact_model.friction,
         )
         number = len(self.replacements) + 1
         before = by_name[finger].index if finger in by_name else 0.0
