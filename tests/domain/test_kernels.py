@@ -271,9 +271,14 @@ def test_candidate_task_error_defers_where_singular_values_coincide() -> None:
     obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
     triple = obj.contacts(np.radians([0, 120, 240]), [0.0, 0.0, 0.0])
     task = Task(robustness=np.ones(6), load=np.zeros(6), error="paper")
-    assert kernels.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE) is kernels.DECLINED
+    assert (
+        kernels.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE) is kernels.DECLINED
+    )
     antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])  # four singular values of 1
-    assert kernels.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE) is kernels.DECLINED
+    assert (
+        kernels.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE)
+        is kernels.DECLINED
+    )
     pair = obj.contacts([0.0, 2.5], [0.01, -0.02])  # rank 5, apart: the SVD path answers
     error = kernels.task_error(pair.wrenches, task.requirements(), RANK_TOLERANCE)
     assert error == pytest.approx(pair.evaluate(task).error, rel=1e-12)

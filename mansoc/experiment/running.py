@@ -1,0 +1,192 @@
+"""``mansoc run``: a society with its journal (MCAP), its hardware session and its summary.
+
+:func:`run` records the experiment into ``run.mcap`` (the journal is the blackboard's, the
+agents' and the scheduler's sink), opens the hardware session unless the run has none, runs the
+society under its :class:`~mansoc.society.agents.phases.PhaseAgent`, and writes
+``summary.json`` (sent on the bus too, while it is still open) and ``figure.png``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from mansoc import __version__
+from mansoc.domain import kernels
+from mansoc.experiment.loading import Experiment
+from mansoc.experiment.report import RunRecord, summary
+from mansoc.experiment.session import HardwareSession
+from mansoc.experiment.wiring import build_society, steady_heap
+from mansoc.io.journal import BATCH, PLANNING_BATCH, Journal
+from mansoc.io.recorder import Recorder
+from mansoc.io.scene import SceneBuilder
+from mansoc.society.scheduler import Scheduler
+
+__all__ = ["RunOptions", "RunResult", "default_out_dir", "run"]
+
+
+@dataclass
+class RunResult:
+    """What ``run`` produced: the summary and where the files are."""
+
+    summary: dict[str, Any]
+    out_dir: Path
+    mcap: Path
+    summary_path: Path
+    figure: Path | None
+
+    @property
+    def exit_code(self) -> int:
+        status = self.summary["status"]
+        if status in ("satisfied", "converged", "iteration_limit", "completed"):
+            return 0
+        return 3 if status == "aborted" else 1
+
+
+@dataclass
+class RunOptions:
+    """How to run: hardware mode, bus endpoints and prefix, run id, outputs."""
+
+    hardware: str | None = None  # None: the config's choice
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    prefix: str = "mansoc"
+    run_id: str | None = None
+    figure: bool = True
+    proxy_wait_s: float = 20.0
+    on_event: Callable[[str, dict[str, Any]], None] | None = None
+
+
+def default_out_dir(config_path: Path) -> Path:
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{config_path.stem}-{stamp}"
+
+
+def _batching(journal: Journal) -> Callable[[str], None]:
+    """Planning records batched, and flushed into the planning time when it ends: what follows
+    may be a control loop."""
+
+    def on_phase(phase: str) -> None:
+        if phase == "conditioning":
+            journal.batch_size = PLANNING_BATCH
+        elif phase == "conditioned":
+            journal.flush()
+            journal.batch_size = BATCH
+
+    return on_phase
+
+
+async def _society(
+    exp: Experiment,
+    journal: Journal,
+    options: RunOptions,
+    run_id: str,
+    hardware: str,
+    out: Path,
+    finish: Callable[[RunRecord], None],
+) -> None:
+    scheduler = Scheduler(on_switch=journal.attention)
+    society = build_society(
+        exp,
+        scheduler,
+        journal.agent,
+        journal.blackboard,
+        log=journal.log,
+        on_phase=_batching(journal),
+    )
+    society.helpers.append(("recorder-flush", journal.recorder.flush_periodically()))
+    phases = society.phases
+    session: HardwareSession | None = None
+    try:
+        if hardware != "none":
+            session = await HardwareSession.open(
+                hardware,
+                listen=options.listen,
+                connect=options.connect,
+                prefix=options.prefix,
+                run_id=run_id,
+                journal=journal,
+                board=society.board,
+                phases=phases,
+                out=out,
+                wait_s=options.proxy_wait_s,
+            )
+            society.helpers.append(("watchdog", session.link.watchdog()))
+            society.attach_hand(exp, session.queue)
+            if exp.config.execution.states == "intermediate" and society.cond.hand is not None:
+                society.helpers.append(
+                    ("intermediate", session.send_intermediate(exp, society.board))
+                )
+            phases.executor = session.executor(exp, society.cond)
+        sup = await phases.run(society.helpers)
+        finish(RunRecord(society.cond, phases, scheduler, sup, society.board, session))
+    finally:
+        if session is not None:
+            await session.close()
+
+
+def run(
+    exp: Experiment, out_dir: Path | None = None, options: RunOptions | None = None
+) -> RunResult:
+    """Condition the grasp of ``exp`` (and execute it on the proxies), writing run.mcap,
+    summary.json and figure.png to ``out_dir``."""
+    opts = options or RunOptions()
+    exp = dataclasses.replace(exp, models=exp.models.fresh())  # nothing remembered from before
+    hardware = opts.hardware or exp.config.hardware
+    if exp.hand is None:
+        hardware = "none"  # nothing for a hand or an arm to do
+    out = out_dir or default_out_dir(exp.path)
+    out.mkdir(parents=True, exist_ok=True)
+    run_id = opts.run_id or f"{exp.config.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    mcap_path = out / "run.mcap"
+    metadata = {
+        "experiment": {
+            "name": exp.config.name,
+            "path": str(exp.path),
+            "yaml": exp.path.read_text(encoding="utf-8"),
+        },
+        "mansoc": {"version": __version__, "run_id": run_id, "hardware": hardware},
+    }
+    error_initial = exp.contacts.evaluate(exp.task).error
+    kernels.ready()  # process set-up, not the run's time
+    t_start = time.perf_counter()
+    palm = None
+    if exp.hand is not None:
+        ps = exp.hand.model.palm_size
+        palm = (float(ps[0]), float(ps[1]), float(ps[2]))
+    scene = SceneBuilder(exp.obj.surface, exp.obj.contact_model.friction, palm)
+    with Recorder(mcap_path, metadata=metadata) as recorder:
+        journal = Journal(recorder, scene)
+        if opts.on_event is not None:
+            journal.subscribe(opts.on_event)
+        journal.log("info", "experiment", f"run {run_id} of {exp.config.name} started")
+        result: dict[str, Any] = {}
+
+        def finish(record: RunRecord) -> None:
+            journal.flush()  # the final state drawn before the messages are counted
+            sup = record.sup
+            if sup.status == "failed" and record.phases.aborted is None:
+                journal.log("error", sup.agent or "?", sup.error or "failed", sup.traceback)
+            result.update(summary(exp, record, error_initial, t_start))
+            result["run_id"] = run_id
+            result["messages_logged"] = recorder.messages + 1
+            journal.summary(result)
+
+        with steady_heap():
+            asyncio.run(_society(exp, journal, opts, run_id, hardware, out, finish))
+    summary_path = out / "summary.json"
+    summary_path.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    fig_path: Path | None = None
+    if opts.figure:
+        from mansoc.io.plots import plot_run
+
+        fig_path = out / "figure.png"
+        plot_run(mcap_path, fig_path)
+    return RunResult(result, out, mcap_path, summary_path, fig_path)

@@ -1,0 +1,184 @@
+"""The hardware session of a run: the bus, the proxies, their link and the command queue.
+
+:meth:`HardwareSession.open` opens the bus (listening on a free loopback port unless told
+where), announces the run's liveliness, bridges the journal to the bus, starts the link to the
+proxies (spawning them when ``embedded``) and waits until both are alive. Sensed states become
+``hw_arm``/``hw_hand`` blackboard writes; a proxy lost mid-run halts the command queue and
+reports the fault to the run's :class:`~mansoc.society.agents.phases.PhaseAgent`. The session
+executes the conditioned grasp for that agent (:meth:`HardwareSession.executor`) and, with
+``execution.states: intermediate``, sends every planned hand frame to the arm as it is written.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mansoc.domain.geometry import Transform
+from mansoc.experiment.loading import Experiment, placement
+from mansoc.io.bridge import BusBridge
+from mansoc.io.bus import AsyncBus, BusConfig, BusError, free_port
+from mansoc.io.execution import execute_grasp, val_for_hand_frame
+from mansoc.io.hardware import (
+    CommandQueue,
+    HardwareAborted,
+    HardwareLink,
+    spawn_proxies,
+    stop_processes,
+)
+from mansoc.io.journal import Journal
+from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
+from mansoc.society.agents.phases import Executor, PhaseAgent
+from mansoc.society.blackboard import Blackboard
+from mansoc.society.state import SensedState
+
+__all__ = ["HardwareSession"]
+
+_CORE = ("device", "seq", "t", "busy", "rejected", "executed")
+
+
+@dataclass
+class HardwareSession:
+    """One run's connection to its proxies (see the module doc)."""
+
+    mode: str
+    endpoints: list[str]
+    bus: AsyncBus
+    link: HardwareLink
+    queue: CommandQueue
+    procs: list[subprocess.Popen[bytes]]
+    execution: dict[str, Any] | None = None
+    proxy_status: dict[str, dict[str, Any]] = field(default_factory=dict)
+    finished: bool = False
+
+    @classmethod
+    async def open(
+        cls,
+        mode: str,
+        *,
+        listen: tuple[str, ...],
+        connect: tuple[str, ...],
+        prefix: str,
+        run_id: str,
+        journal: Journal,
+        board: Blackboard,
+        phases: PhaseAgent,
+        out: Path,
+        wait_s: float,
+    ) -> HardwareSession:
+        """Open the bus and the link, spawn the proxies (``embedded``) and wait for them; a
+        proxy that never comes up refuses the run (``phases.refuse``), with the reason logged."""
+        if not listen and (mode == "embedded" or not connect):
+            listen = (f"tcp/127.0.0.1:{free_port()}",)
+        bus = AsyncBus.open(BusConfig(listen=listen, connect=connect, prefix=prefix))
+        bus.token(bus.keys.run_alive(run_id))
+        journal.subscribe(BusBridge(bus, run_id))
+        queue = CommandQueue(bus, journal)
+        hw_view = board.view("hardware", writes={"hw_arm", "hw_hand"})
+        session: list[HardwareSession] = []
+
+        def on_state(device: str, payload: dict[str, Any]) -> None:
+            hw_view.write(
+                f"hw_{device}",
+                SensedState(
+                    device=device,
+                    seq=int(payload.get("seq", 0)),
+                    t=float(payload.get("t", 0.0)),
+                    busy=bool(payload.get("busy")),
+                    rejected=int(payload.get("rejected", 0)),
+                    executed=int(payload.get("executed", 0)),
+                    data={k: v for k, v in payload.items() if k not in _CORE},
+                ),
+            )
+
+        def on_lost(device: str, cause: str) -> None:
+            if session and session[0].finished:
+                return  # the run is over: proxies stopping now are not a fault
+            reason = f"{device} proxy lost ({cause})"
+            if phases.aborted is None:
+                journal.log("error", f"hw/{device}", reason)
+                queue.halt(reason)
+                phases.fault(reason)
+
+        link = HardwareLink(bus, journal, on_lost=on_lost, on_state=on_state)
+        link.start()
+        procs = spawn_proxies(listen[0], prefix, out) if mode == "embedded" else []
+        session.append(cls(mode, list(listen or connect), bus, link, queue, procs))
+        try:
+            await link.wait_alive(wait_s)
+            journal.log("info", "hardware", f"proxies alive ({mode}): {', '.join(link.devices)}")
+        except BusError as exc:
+            phases.refuse(str(exc))
+            journal.log("error", "hardware", str(exc))
+        return session[0]
+
+    def executor(self, exp: Experiment, cond: ConditioningAgent) -> Executor:
+        """Execute the conditioned grasp of ``cond`` on the proxies; then ask each proxy for its
+        own account (not a sampled state) for the summary."""
+
+        async def execute(outcome: ConditioningOutcome) -> bool:
+            assert cond.hand is not None
+            cfg = exp.config.execution
+            self.execution = await execute_grasp(
+                self.queue,
+                exp.models,
+                cond.object.cs,
+                cond.hand.frame,
+                placement(exp),
+                stiffness=cfg.stiffness,
+                guarded=cfg.guarded,
+                timeout_s=cfg.timeout_s,
+            )
+            for device in ("arm", "hand"):
+                reply = await self.queue.submit(device, {"op": "status"}, timeout=5.0)
+                if reply.get("ok"):
+                    self.proxy_status[device] = reply["state"]
+            return bool(self.execution["ok"])
+
+        return execute
+
+    async def send_intermediate(self, exp: Experiment, board: Blackboard) -> None:
+        """Send each new hand frame to the arm as it is planned (latest first; planning never
+        waits)."""
+        view = board.view("intermediate", reads={"hand_frame"})
+        where = placement(exp)
+        while True:
+            await view.changed(["hand_frame"])
+            hf = view.read("hand_frame")
+            frame = Transform.from_quaternion(hf.quaternion_xyzw, hf.position)
+            try:
+                cmd = {"op": "move", "val": val_for_hand_frame(where, frame)}
+                await self.queue.submit("arm", cmd)
+            except HardwareAborted:
+                return
+
+    def summary(self) -> dict[str, Any]:
+        """The summary's ``hardware`` block."""
+        link = self.link
+        return {
+            "mode": self.mode,
+            "endpoints": self.endpoints,
+            "lost": dict(link.lost),
+            "proxies": {
+                d: {
+                    k: self.proxy_status.get(d, link.states[d]).get(k)
+                    for k in ("seq", "received", "rejected", "executed", "failed")
+                }
+                for d in link.devices
+                if d in link.states
+            },
+            "execution": None
+            if self.execution is None
+            else {k: v for k, v in self.execution.items() if k != "steps"},
+        }
+
+    async def close(self) -> None:
+        """The run is over: stop the proxies we spawned and close the bus."""
+        self.finished = True
+        self.link.closing()
+        if self.procs:
+            await asyncio.to_thread(stop_processes, self.procs)
+        self.bus.close()

@@ -1,0 +1,271 @@
+"""The society of one experiment: the blackboard, the agents and their serving tasks.
+
+:func:`build_society` defines every blackboard key, writes the task, and makes the Conditioning
+agent with its Object, Hand and Finger Prerogatives and — when the task asks for actuation — the
+Actuation agent with its Equilibrium and Displacement Prerogatives, the envelope watch and the
+regrasp agent, all under one :class:`~mansoc.society.agents.phases.PhaseAgent`.
+:func:`condition` runs the Conditioning agent alone, with nothing recorded (scripts,
+benchmarks); :func:`steady_heap` keeps the cyclic collector out of a run's way.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import gc
+from collections.abc import Callable, Coroutine, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mansoc.domain import kernels
+from mansoc.domain.geometry import Transform
+from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.partition import holding_subsets
+from mansoc.experiment.loading import Experiment
+from mansoc.io.execution import QueueHandPort
+from mansoc.io.hardware import CommandQueue
+from mansoc.society.agent import StatusSink
+from mansoc.society.agents.actuation import (
+    ActuationAgent,
+    DisplacementPrerogative,
+    EquilibriumPrerogative,
+)
+from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
+from mansoc.society.agents.context import ConditioningModels
+from mansoc.society.agents.finger import FingerPrerogative
+from mansoc.society.agents.hand import HandPrerogative
+from mansoc.society.agents.object import ObjectPrerogative
+from mansoc.society.agents.phases import Log, Motion, PhaseAgent
+from mansoc.society.agents.regrasp import RegraspAgent
+from mansoc.society.blackboard import Blackboard, Entry
+from mansoc.society.envelope import Envelope, EnvelopeWatch
+from mansoc.society.scheduler import Scheduler, supervise
+from mansoc.society.state import KEYS, TaskState
+
+__all__ = ["Society", "build_society", "condition", "steady_heap"]
+
+Helpers = list[tuple[str, Coroutine[Any, Any, Any]]]
+
+
+@dataclass
+class Society:
+    """One experiment's blackboard and agents, and the tasks that serve them."""
+
+    board: Blackboard
+    scheduler: Scheduler
+    cond: ConditioningAgent
+    phases: PhaseAgent
+    actuation: ActuationAgent | None = None
+    regrasp: RegraspAgent | None = None
+    helpers: Helpers = field(default_factory=list)
+
+    def attach_hand(self, exp: Experiment, queue: CommandQueue) -> None:
+        """Let Actuation and the regrasp agent command the hand through ``queue``."""
+        if self.actuation is None or self.regrasp is None:
+            return
+        port = QueueHandPort(queue, exp.config.execution.stiffness, exp.config.execution.timeout_s)
+        self.regrasp.port = port
+        self.actuation.track = _tracker(exp, self.board, port)
+
+
+def build_society(
+    exp: Experiment,
+    scheduler: Scheduler,
+    sink: StatusSink | None = None,
+    board_sink: Callable[[Entry], None] | None = None,
+    *,
+    actuation: bool = True,
+    log: Log | None = None,
+    on_phase: Callable[[str], None] | None = None,
+) -> Society:
+    """The society of ``exp`` (see the module doc); ``board_sink`` sees every write, the first
+    ones included; without ``actuation``, Conditioning alone."""
+    models = exp.models
+    board = Blackboard()
+    for key, value_type in KEYS.items():
+        board.define(key, value_type)
+    if board_sink is not None:
+        board.add_sink(board_sink)
+    board.view("experiment", writes={"task"}).write(
+        "task",
+        TaskState(
+            robustness=[float(x) for x in exp.task.robustness],
+            load=[float(x) for x in exp.task.load],
+            labels=exp.task.requirement_labels(),
+        ),
+    )
+    obj = ObjectPrerogative(board, scheduler, models, status_sink=sink)
+    hand = HandPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
+    finger = FingerPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
+    cond = ConditioningAgent(board, scheduler, models, obj, hand, finger, status_sink=sink)
+    helpers: Helpers = [("object", obj.serve())]
+    if hand is not None and finger is not None:
+        helpers += [("hand", hand.serve()), ("finger", finger.serve())]
+    phases = PhaseAgent(scheduler, cond, log=log, on_phase=on_phase)
+    society = Society(board, scheduler, cond, phases, helpers=helpers)
+    if actuation and exp.config.actuation is not None:
+        _add_actuation(society, exp, sink)
+    return society
+
+
+def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -> None:
+    """The Actuation agent, its prerogatives, the envelope watch and the regrasp agent."""
+    cfg = exp.config.actuation
+    assert cfg is not None
+    board, scheduler, models = society.board, society.scheduler, exp.models
+    env = cfg.envelope
+    watch = EnvelopeWatch(
+        Envelope(env.min_index, env.min_joint_weight, env.max_error, env.min_epsilon), scheduler
+    )
+    gravity = np.array(cfg.gravity, dtype=float)
+    displacement = DisplacementPrerogative(board, scheduler, models, status_sink=sink)
+    watch.weights = displacement.weights
+    if env.partitionable:
+        watch.irreplaceable = _irreplaceable_check(board, models, cfg.min_grip)
+    board.add_sink(watch)
+    equilibrium = EquilibriumPrerogative(
+        board, scheduler, models, cfg.mass, gravity, cfg.min_grip, status_sink=sink
+    )
+    society.actuation = ActuationAgent(
+        board,
+        scheduler,
+        motion=cfg.motion,
+        angle_deg=cfg.angle_deg,
+        step_deg=cfg.step_deg,
+        hold_steps=cfg.steps,
+        displacement=displacement,
+        equilibrium=equilibrium,
+        status_sink=sink,
+    )
+    society.regrasp = RegraspAgent(
+        board,
+        scheduler,
+        models,
+        watch,
+        cfg.mass,
+        gravity,
+        cfg.min_grip,
+        cfg.max_regrasps,
+        status_sink=sink,
+    )
+    society.helpers += [
+        ("displacement", displacement.serve()),
+        ("equilibrium", equilibrium.serve()),
+        ("regrasp", society.regrasp.run()),
+    ]
+    phases = society.phases
+    phases.actuation, phases.regrasp = society.actuation, society.regrasp
+    phases.motion = Motion(cfg.motion, cfg.angle_deg)
+
+
+def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callable[[], Any]:
+    """Send the fingers' current sites (hand frame) to the hand: the contacts being followed."""
+    hand = exp.hand
+    assert hand is not None
+    view = board.view("tracking", reads={"fingers", "hand_frame"})
+
+    async def track() -> None:
+        fingers, frame_entry = view.entry("fingers"), view.entry("hand_frame")
+        if fingers is None or frame_entry is None:
+            return
+        frame = Transform.from_quaternion(
+            frame_entry.value.quaternion_xyzw, frame_entry.value.position
+        )
+        to_hand = frame.inverse()
+        goals = []
+        for f in fingers.value.fingers:
+            if f.joints is None or f.tip is None:
+                continue
+            spec = hand.model.finger(f.name)
+            distal = spec.mount.apply_vector(spec.model.distal_direction(np.array(f.joints)))
+            goals.append((f.name, to_hand.apply(np.array(f.tip)), distal))
+        await port.track(goals)
+
+    return track
+
+
+def _irreplaceable_check(
+    board: Blackboard, models: ConditioningModels, min_grip: float
+) -> Callable[[], list[str]]:
+    """Contacts that no subset of the others could stand in for, at the latest equilibrium."""
+    cache: dict[tuple[int, int], list[str]] = {}
+    view = board.view("envelope", reads={"contacts", "equilibrium"})
+
+    def check() -> list[str]:
+        contacts, eq = view.entry("contacts"), view.entry("equilibrium")
+        if contacts is None or eq is None:
+            return []
+        key = (contacts.version, eq.version)
+        if key not in cache:
+            cs = models.contacts_from(contacts.value)
+            external = np.array(eq.value.external)
+            cache.clear()
+            cache[key] = [
+                c.name
+                for j, c in enumerate(contacts.value.contacts)
+                if c.finger is not None
+                and not holding_subsets(
+                    cs,
+                    models.task,
+                    external,
+                    min_normal=min_grip,
+                    tolerance=models.tolerance,
+                    without=[j],
+                    sizes=(len(cs) - 1,),
+                )
+            ]
+        return cache[key]
+
+    return check
+
+
+def condition(
+    exp: Experiment, on_write: Callable[[Entry], None] | None = None
+) -> tuple[ConditioningOutcome, ContactSystem]:
+    """Run the Conditioning agent alone to its outcome, nothing recorded (no journal, no bus).
+
+    For scripts and benchmarks (``on_write`` sees every blackboard write); ``run`` is the
+    same society with its journal, hardware and actuation.
+    """
+    kernels.ready()
+    scheduler = Scheduler()
+    exp = dataclasses.replace(exp, models=exp.models.fresh())  # every run starts cold
+    society = build_society(exp, scheduler, board_sink=on_write, actuation=False)
+    cond = society.cond
+    out: list[ConditioningOutcome] = []
+
+    async def main() -> None:
+        scheduler.grant("conditioning", "conditioning alone")
+        out.append(await cond.run())
+
+    with steady_heap():
+        sup = asyncio.run(supervise(("conditioning", main()), society.helpers))
+    if sup.exception is not None:
+        raise sup.exception
+    return out[0], cond.object.cs
+
+
+_frozen = [0]
+
+
+@contextmanager
+def steady_heap() -> Iterator[None]:
+    """Run a society with the objects alive before it out of the cyclic collector's way.
+
+    Some 150 000 objects (modules — numba's and scipy's most — models, configs) exist before a
+    run; a full collection over them cost ~10 ms and came mid-iteration, every few runs a
+    100 ms stall. They are frozen (``gc.freeze``) for the run and unfrozen after it, so nothing
+    the caller keeps stays exempt; what the run allocates is collected as usual.
+    """
+    if _frozen[0] == 0:
+        gc.freeze()
+    _frozen[0] += 1
+    try:
+        yield
+    finally:
+        _frozen[0] -= 1
+        if _frozen[0] == 0:
+            gc.unfreeze()
