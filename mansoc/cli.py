@@ -13,7 +13,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from mansoc import __version__
 from mansoc.errors import ConfigError, MansocError
@@ -166,15 +166,15 @@ def _cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="mansoc",
-        description="The Manipulation Society: grasp conditioning as a society of agents.",
-    )
-    parser.add_argument("--version", action="version", version=f"mansoc {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
+def _bus_options(p: argparse.ArgumentParser, *, connect_first: bool = False) -> None:
+    listen = ("--listen", "zenoh endpoint to listen on")
+    connect = ("--connect", "zenoh endpoint to connect to")
+    for flag, text in (connect, listen) if connect_first else (listen, connect):
+        p.add_argument(flag, metavar="EP", action="append", help=text)
+    p.add_argument("--prefix", default="mansoc", help="key expression prefix (default mansoc)")
 
+
+def _add_planning(sub: Any) -> None:
     p = sub.add_parser("evaluate", help="evaluate a config's starting contact set (JSON)")
     p.add_argument("config", type=Path, metavar="CONFIG")
     p.add_argument("--pretty", action="store_true", help="indent the JSON")
@@ -194,14 +194,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--hardware", choices=("embedded", "external", "none"), help="override the config"
     )
-    p.add_argument("--listen", metavar="EP", action="append", help="zenoh endpoint to listen on")
-    p.add_argument("--connect", metavar="EP", action="append", help="zenoh endpoint to connect to")
-    p.add_argument("--prefix", default="mansoc", help="key expression prefix (default mansoc)")
+    _bus_options(p)
     p.add_argument("--run-id", help="the run's id on the bus (default <name>-<time>)")
     p.add_argument("--no-figure", action="store_true", help="skip figure.png")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, live view or table")
     p.set_defaults(func=_cmd_run)
 
+
+def _add_reading(sub: Any) -> None:
     p = sub.add_parser("replay", help="a run's story from its MCAP file; --publish; --recover")
     p.add_argument("mcap", type=Path, metavar="RUN.mcap")
     p.add_argument("--json", action="store_true", help="the story as JSON")
@@ -209,18 +209,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
     p.add_argument("--run-id", help="run id on the bus (default replay-<original id>)")
     p.add_argument("--delay", type=float, default=1.0, help="seconds to wait before publishing")
-    p.add_argument("--listen", metavar="EP", action="append", help="zenoh endpoint to listen on")
-    p.add_argument("--connect", metavar="EP", action="append", help="zenoh endpoint to connect to")
-    p.add_argument("--prefix", default="mansoc", help="key expression prefix (default mansoc)")
+    _bus_options(p)
     p.add_argument("--recover", action="store_true", help="rebuild a readable file: -o FIXED.mcap")
     p.add_argument("-o", "--output", type=Path, metavar="FIXED.mcap")
     p.set_defaults(func=_cmd_replay)
 
     p = sub.add_parser("monitor", help="watch a run (live or replayed) on the bus")
-    p.add_argument("--connect", metavar="EP", action="append", help="zenoh endpoint to connect to")
-    p.add_argument("--listen", metavar="EP", action="append", help="zenoh endpoint to listen on")
+    _bus_options(p, connect_first=True)
     p.add_argument("--run", metavar="ID", help="only this run (default: every run)")
-    p.add_argument("--prefix", default="mansoc", help="key expression prefix (default mansoc)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument(
         "--until-summary", action="store_true", help="stop when the run's summary arrives"
@@ -232,11 +228,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.png")
     p.set_defaults(func=_cmd_plot)
 
+
+def _add_proxy(sub: Any) -> None:
     p = sub.add_parser("proxy", help="run a hardware proxy process (PUMA 560 arm, Utah/MIT hand)")
     p.add_argument("device", choices=("arm", "hand"))
-    p.add_argument("--listen", metavar="EP", action="append", help="zenoh endpoint to listen on")
-    p.add_argument("--connect", metavar="EP", action="append", help="zenoh endpoint to connect to")
-    p.add_argument("--prefix", default="mansoc", help="key expression prefix (default mansoc)")
+    _bus_options(p)
     p.add_argument("--rate", type=float, default=50.0, help="state publishing rate, Hz")
     p.add_argument("--hand-model", default="utah_mit", help="hand model name or file (hand only)")
     p.add_argument(
@@ -250,6 +246,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_proxy)
 
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="mansoc",
+        description="The Manipulation Society: grasp conditioning as a society of agents.",
+    )
+    parser.add_argument("--version", action="version", version=f"mansoc {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    _add_planning(sub)
+    _add_reading(sub)
+    _add_proxy(sub)
     p = sub.add_parser("schema", help="print the experiment JSON Schema")
     p.set_defaults(func=_cmd_schema)
     return parser

@@ -7,6 +7,7 @@ its docstring; the tests hold the two equal to round-off.
 from __future__ import annotations
 
 import math
+import sys
 
 import numba
 import numpy as np
@@ -1012,3 +1013,40 @@ def distance_gradient(w, dwu, dwv, free, requirements, spread):  # type: ignore[
                     acc += lam * s
                 grad[c, q] += coef * acc
     return grad
+
+
+def warm() -> None:
+    """Compile (or load from the disk cache) every kernel: each called once on small inputs."""
+    k = sys.modules[__name__]
+    eye = np.eye(3)[None]
+    grid = np.ones((3, 3, 3))
+    posture = np.array([0.0, 0.6, 0.9, 0.8])
+    limits = (np.full(4, -2.0), np.full(4, 2.0), np.zeros(4))
+    k.reach_rows(
+        eye, np.zeros((1, 3)), np.full((1, 3), 0.05), np.zeros(3), 0.01, grid,
+        np.broadcast_to(posture, (3, 3, 3, 4)).copy(), 1.0, np.full(3, 0.04), 0.01,
+        *limits, 8, 1e-6, 0, 0.05, np.inf, np.ones((2, 5)) / 5,
+    )  # fmt: skip
+    k.compliance_errors(
+        eye, eye, posture[None, None], np.full((1, 3), 0.04), np.full(1, 0.01),
+        limits[0][None], limits[1][None], limits[2][None], np.ones(1), np.zeros(1, np.intp),
+        np.tile(np.eye(3)[None, :2], (1, 1, 1)), np.ones((1, 6, 2)), np.eye(6), 1e-9, True,
+    )  # fmt: skip
+    w = np.ones((1, 6, 2))
+    k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
+    k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
+    k.distance_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), True)
+    k.closest_points(np.ones((6, 2)), 1, 2, np.eye(6))
+    dh = np.ones(6)
+    k.reach_margins(eye, np.ones((1, 3)), dh, dh, dh, np.ones((6, 2)), np.zeros(1))
+    k.distance_evaluation(w, np.eye(6), 1e-9)
+    site = np.zeros(1)
+    k.surface_distance_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
+    k.surface_distance_error(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6))
+    k.surface_task_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
+    k.surface_wrench_systems(1, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), True)
+    k.surface_sites(0, 0.05, site, site)
+    k.follow_contacts(
+        posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
+        0.01, 1e-6, 1e-12, 12, 1e-8,
+    )  # fmt: skip

@@ -11,6 +11,8 @@ place, then Newton steps onto it.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -74,17 +76,18 @@ def finger_rates(
     return _rates(finger, th, finger.jacobian(th), v, null_gain)
 
 
+@functools.lru_cache(maxsize=16)
+def _finger_arrays(finger: FingerModel) -> kernels.FingerArrays:
+    return kernels.FingerArrays.of(finger)
+
+
 def _follow_compiled(
     finger: FingerModel, thetas: ArrayLike, targets: ArrayLike, null_gain: float = 0.0
 ) -> tuple[FloatArray, FloatArray]:
     return kernels.follow_contacts(
         np.asarray(thetas, dtype=float).reshape(-1, 4),
         np.asarray(targets, dtype=float).reshape(-1, 3),
-        links=finger.links,
-        abduction_offset=finger.abduction_offset,
-        joint_min=finger.joint_min,
-        joint_max=finger.joint_max,
-        joint_nominal=finger.joint_nominal,
+        _finger_arrays(finger),
         null_gain=null_gain,
         h=_GRADIENT_STEP,
         flat=_FLAT_GRADIENT,

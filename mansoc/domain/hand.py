@@ -20,19 +20,15 @@ from mansoc.domain import kernels
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform, as_vector
 from mansoc.domain.objects import Surface
+from mansoc.domain.reach import into_frames, links_clearance, reach_group
 from mansoc.domain.workspace import WorkspaceModel
 
 __all__ = [
-    "OPEN_POSTURE",
-    "STANDOFFS",
-    "Approach",
     "FingerReach",
     "FingerSpec",
     "Hand",
     "HandModel",
     "Reaches",
-    "approach_posture",
-    "reach_group",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -275,7 +271,7 @@ class Hand:
         meets the contact, is left out.
         """
         pts = self.finger_points(name, hand_frame, joints)
-        return float(_link_clearance(pts[None], surface)[0])
+        return float(links_clearance(pts[None], surface)[0])
 
     def index_field(self, name: str, hand_frame: Transform, point_o: ArrayLike) -> float:
         """The interpolated workspace index at an object-frame point (0 when unreachable)."""
@@ -360,7 +356,7 @@ class Hand:
     ) -> FloatArray:
         """Object-frame points ``(n, 3)``, each in its finger's base frame."""
         rot, shift = self.finger_bases(names, hand_frame)
-        return _into(rot, shift, np.asarray(points_o, dtype=float))
+        return into_frames(rot, shift, np.asarray(points_o, dtype=float))
 
 
 _T = TypeVar("_T")
@@ -375,155 +371,3 @@ def _cached(cache: dict[tuple[str, ...], _T], key: tuple[str, ...], build: Calla
             cache.clear()
         known = cache[key] = build()
     return known
-
-
-def _link_samples() -> FloatArray:
-    # Seven points along each of the four links (base → abduction axis → three phalanges), the
-    # distal one to four fifths of its length, as weights on the five joint points: (28, 5).
-    weights = np.zeros((4, 7, 5))
-    for link in range(4):
-        a = np.linspace(0.0, 0.8 if link == 3 else 1.0, 7)
-        weights[link, :, link] = 1.0 - a
-        weights[link, :, link + 1] = a
-    out = weights.reshape(28, 5)
-    out.setflags(write=False)
-    return out
-
-
-_LINK_SAMPLES = _link_samples()
-
-
-def _link_clearance(points: FloatArray, surface: Surface) -> FloatArray:
-    """Smallest signed distance of each finger's links ``(N, 5, 3)`` to ``surface``: the links
-    sampled along their length, the last fifth of the distal link, which meets the contact,
-    left out."""
-    samples = _LINK_SAMPLES @ points  # (N, 28, 3)
-    d = surface.signed_distance(samples.reshape(-1, 3)).reshape(len(points), -1)
-    return np.asarray(d.min(axis=1), dtype=float)
-
-
-@dataclass(frozen=True, eq=False)
-class GroupReach:
-    """:func:`reach_group`'s answer for ``N`` rows: targets in the fingers' base frames
-    ``(N, 3)``, reachable, joints ``(N, 4)``, weighted index, residual, the joint points
-    ``(N, 5, 3)`` in the points' frame (where reachable) and the links' clearance to the
-    surface (inf where not reachable or without a surface)."""
-
-    targets: FloatArray
-    reachable: NDArray[np.bool_]
-    joints: FloatArray
-    index: FloatArray
-    residual: FloatArray
-    points: FloatArray
-    clearance: FloatArray
-
-
-def _group_compiled(
-    rot: FloatArray,
-    shift: FloatArray,
-    points: FloatArray,
-    workspace: WorkspaceModel,
-    model: FingerModel,
-    surface: Surface | None,
-) -> GroupReach:
-    shape = kernels.clearance_shape(surface)
-    targets, reachable, joints, index, residual, pts, clearance = kernels.reach_rows(
-        rot,
-        shift,
-        points,
-        **workspace.kernel_arguments(model),
-        surface=shape,
-        samples=_LINK_SAMPLES,
-    )
-    if surface is not None and shape[0] < 0:  # a shape the kernel does not know
-        hits = np.flatnonzero(reachable)
-        clearance = np.full(len(reachable), np.inf)
-        clearance[hits] = _link_clearance(pts[hits], surface)
-    return GroupReach(targets, reachable, joints, index, residual, pts, clearance)
-
-
-@kernels.fast_path(_group_compiled)
-def reach_group(
-    rot: FloatArray,
-    shift: FloatArray,
-    points: FloatArray,
-    workspace: WorkspaceModel,
-    model: FingerModel,
-    surface: Surface | None,
-) -> GroupReach:
-    """Points ``(N, 3)`` reached by fingers of one kinematic ``model`` (its ``workspace``)
-    from base frames ``(N, 3, 3)``, ``(N, 3)`` given in the points' frame, with the links'
-    clearance to ``surface``."""
-    targets = _into(rot, shift, points)
-    reachable, joints, index, residual = workspace.solve_arrays(model, targets)
-    pts = np.zeros((len(reachable), 5, 3))
-    clearance = np.full(len(reachable), np.inf)
-    hits = np.flatnonzero(reachable)
-    if hits.size:
-        local = model.joint_points(joints[hits])
-        pts[hits] = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
-        if surface is not None:
-            clearance[hits] = _link_clearance(pts[hits], surface)
-    return GroupReach(targets, reachable, joints, index, residual, pts, clearance)
-
-
-def _into(rot: FloatArray, shift: FloatArray, points: FloatArray) -> FloatArray:
-    """Points ``(n, 3)`` into frames ``(R, t)`` ``(n, 3, 3)``, ``(n, 3)``: ``Rᵀ (p − t)``."""
-    return np.asarray(np.einsum("nji,nj->ni", rot, points.reshape(-1, 3) - shift))
-
-
-OPEN_POSTURE = np.array([0.0, 0.0, 0.05, 0.05])
-"""The hand's open posture: every digit nearly straight (not exactly: singular)."""
-
-STANDOFFS = (0.03, 0.025, 0.02, 0.015, 0.01, 0.005)
-"""Pre-grasp distances out along the contact normal (m), tried farthest first."""
-
-
-@dataclass(frozen=True)
-class Approach:
-    """How a finger comes at its contact: a joint-space move from ``OPEN_POSTURE`` to
-    ``posture``, whose tip is ``standoff`` metres out along the normal, then a Cartesian move
-    in along the normal."""
-
-    standoff: float
-    posture: FloatArray
-
-
-def approach_posture(
-    hand: Hand,
-    name: str,
-    hand_frame: Transform,
-    joints: ArrayLike,
-    normal: ArrayLike,
-    surface: Surface,
-    *,
-    clearance: float,
-    samples: int = 24,
-) -> Approach | None:
-    """The farthest of :data:`STANDOFFS` from which finger ``name`` comes at its planned
-    contact (``joints``; ``normal`` the contact's inward normal, the approach direction, in
-    the object frame): the posture
-    there reaches it (Newton steps from ``joints``) with every link and the tip at least
-    ``clearance`` off ``surface``, and the straight joint-space path to it from the open
-    posture never touches the surface. None when no standoff qualifies."""
-    spec = hand.model.finger(name)
-    model = spec.model
-    q_site = np.asarray(joints, dtype=float)
-    n = as_vector(normal)
-    tip_o = hand.finger_points(name, hand_frame, q_site)[-1]
-    to_finger = (hand_frame @ spec.mount).inverse()
-    alphas = np.linspace(0.0, 1.0, samples)[:, None]
-    for d in STANDOFFS:
-        ik = model.refine(to_finger.apply(tip_o - d * n), q_site, steps=30)
-        if not ik.converged:
-            continue
-        path = OPEN_POSTURE + alphas * (ik.joints - OPEN_POSTURE)
-        pts = hand.finger_points_many([name] * samples, hand_frame, path)
-        links = _link_clearance(pts, surface)
-        tips = surface.signed_distance(pts[:, -1, :])
-        if links[-1] < clearance or tips[-1] < clearance:
-            continue
-        if (links <= 0).any() or (tips <= 0).any():
-            continue
-        return Approach(d, ik.joints)
-    return None

@@ -26,12 +26,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import RegularGridInterpolator
 
+from mansoc.domain import kernels
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import as_vector
 
@@ -204,7 +204,7 @@ class WorkspaceModel:
     index: FloatArray
     joints: FloatArray
     _interp: RegularGridInterpolator = field(init=False, repr=False)
-    _kernel_arguments: dict[FingerModel, dict[str, Any]] = field(
+    _kernel_arguments: dict[FingerModel, kernels.ReachArrays] = field(
         init=False, repr=False, default_factory=dict
     )
 
@@ -298,23 +298,19 @@ class WorkspaceModel:
         reachable = ok & (residual <= tol) & (index > 0)
         return reachable, joints, np.where(reachable, index, 0.0), residual
 
-    def kernel_arguments(self, finger: FingerModel) -> dict[str, Any]:
+    def kernel_arguments(self, finger: FingerModel) -> kernels.ReachArrays:
         """What :func:`mansoc.domain.kernels.reach_rows` needs of this model and ``finger``
         (writable copies, made once: the kernels take one array type)."""
         known = self._kernel_arguments.get(finger)
         if known is None:
-            known = {
-                "origin": np.array(self.origin),
-                "bin_size": self.bin_size,
-                "grid_index": self._grid_index,
-                "grid_joints": self._grid_joints,
-                "max_index": self._max_index,
-                "links": np.array(finger.links),
-                "abduction_offset": finger.abduction_offset,
-                "joint_min": np.array(finger.joint_min),
-                "joint_max": np.array(finger.joint_max),
-                "joint_nominal": np.array(finger.joint_nominal),
-            }
+            known = kernels.ReachArrays(
+                np.array(self.origin),
+                self.bin_size,
+                self._grid_index,
+                self._grid_joints,
+                self._max_index,
+                kernels.FingerArrays.of(finger),
+            )
             self._kernel_arguments[finger] = known
         return known
 

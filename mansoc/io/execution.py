@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from mansoc.domain.approach import OPEN_POSTURE, Approach, approach_posture
 from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
-from mansoc.domain.hand import OPEN_POSTURE, Approach, approach_posture
 from mansoc.domain.val2 import to_val
 from mansoc.io.hardware import CommandQueue, HardwareAborted
 from mansoc.society.agents.context import ConditioningModels, reach_all
@@ -73,7 +73,7 @@ def object_command(models: ConditioningModels, hand_frame: Transform) -> dict[st
 def approaches(
     models: ConditioningModels, cs: ContactSystem, hand_frame: Transform
 ) -> dict[str, Approach | None]:
-    """Each finger's :func:`~mansoc.domain.hand.approach_posture` to its planned contact."""
+    """Each finger's :func:`~mansoc.domain.approach.approach_posture` to its planned contact."""
     hand = models.hand
     assert hand is not None
     return {

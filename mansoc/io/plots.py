@@ -55,14 +55,8 @@ def _draw_fingers(
 def plot_run(mcap_path: Path, out: Path) -> Path:
     """Write the figure of the run in ``mcap_path`` to ``out`` (PNG)."""
     log = read_run(mcap_path)
-    shape, radius, length = _object_outline(log)
     tracks = _tracks(log)
-    hand = np.array([h["position"] for h in log.values("hand_frame")]).reshape(-1, 3)
-    fingers = log.values("fingers")
-    errors = log.values("task_error")
-
-    actuation = log.values("actuation")
-    if actuation:
+    if log.values("actuation"):
         fig = plt.figure(figsize=(11, 12))
         grid = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.7])
         top, side = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
@@ -71,6 +65,25 @@ def plot_run(mcap_path: Path, out: Path) -> Path:
     else:
         fig, axes = plt.subplots(2, 2, figsize=(11, 9))
         (top, side), (surf, err) = axes
+    _plot_views(top, side, log, tracks)
+    _plot_surface(surf, tracks)
+    _plot_errors(err, log)
+    name = log.metadata.get("experiment", {}).get("name", mcap_path.stem)
+    st = story(log)
+    fig.suptitle(f"{name}: {st['status']}")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _plot_views(top: Any, side: Any, log: RunLog, tracks: dict[str, np.ndarray]) -> None:
+    """The object, the contacts' tracks, the hand frame's path and the fingers, from above
+    and from the side."""
+    shape, radius, length = _object_outline(log)
+    hand = np.array([h["position"] for h in log.values("hand_frame")]).reshape(-1, 3)
+    fingers = log.values("fingers")
     for ax, dims, title in ((top, (0, 1), "top view (x, y)"), (side, (0, 2), "side view (x, z)")):
         if (shape == "cylinder" and dims == (0, 1)) or shape == "sphere":
             ax.add_patch(Circle((0, 0), radius, color="0.8", zorder=0))
@@ -92,6 +105,8 @@ def plot_run(mcap_path: Path, out: Path) -> Path:
         ax.grid(alpha=0.3)
     top.legend(loc="best", fontsize=8)
 
+
+def _plot_surface(surf: Any, tracks: dict[str, np.ndarray]) -> None:
     for name, tr in tracks.items():
         surf.plot(np.degrees(tr[:, 3]), tr[:, 4], "-", label=name)
         surf.plot(np.degrees(tr[-1, 3]), tr[-1, 4], "o", color="k", ms=4)
@@ -100,6 +115,11 @@ def plot_run(mcap_path: Path, out: Path) -> Path:
     surf.set_title("contact trajectories over the surface")
     surf.grid(alpha=0.3)
 
+
+def _plot_errors(err: Any, log: RunLog) -> None:
+    """The task error per iteration, the object's convergence, and each finger's index."""
+    errors = log.values("task_error")
+    fingers = log.values("fingers")
     if errors:
         it = [e["iteration"] for e in errors]
         val = [e["error"] for e in errors]
@@ -127,15 +147,6 @@ def plot_run(mcap_path: Path, out: Path) -> Path:
             idx.plot(*zip(*pts, strict=True), "-", lw=1, label=f"{n} index")
         idx.set_ylabel("weighted index")
         idx.legend(loc="center right", fontsize=8)
-
-    name = log.metadata.get("experiment", {}).get("name", mcap_path.stem)
-    st = story(log)
-    fig.suptitle(f"{name}: {st['status']}")
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
 
 
 def _plot_actuation(ax: Any, log: RunLog) -> None:

@@ -159,143 +159,23 @@ class SceneBuilder:
         if "object" not in self._made:
             self._made["object"] = self.object_entity(t_ns)
         entities = [self._made["object"]]
-        lifting = regrasp.finger if regrasp is not None and regrasp.phase == "lift" else None
-        made = self._made.get("contacts")
-        if contacts is not None and made is not None and made[0] is contacts:
+        if contacts is not None:
+            made = self._made.get("contacts")
+            if made is None or made[0] is not contacts:
+                made = self._made["contacts"] = (
+                    contacts,
+                    _contact_entities(contacts, self.friction, ts),
+                )
             entities.extend(made[1])
-        elif contacts is not None:
-            spheres, arrows, cones = [], [], []
-            for c in contacts.contacts:
-                p, n = c.position, c.normal
-                colour = _color(0.9, 0.5, 0.1) if c.fixed else _color(0.1, 0.6, 0.9)
-                spheres.append(
-                    fm.SpherePrimitive(pose=_pose(p), size=_v([0.006] * 3), color=colour)
-                )
-                # The unit normal force the contact applies, drawn outside the surface.
-                arrows.append(
-                    fm.ArrowPrimitive(
-                        pose=_pose(_along(p, n, -_ARROW_LENGTH), _q(_aligned((1, 0, 0), n))),
-                        shaft_length=0.7 * _ARROW_LENGTH,
-                        shaft_diameter=0.002,
-                        head_length=0.3 * _ARROW_LENGTH,
-                        head_diameter=0.005,
-                        color=_color(0.85, 0.15, 0.15),
-                    )
-                )
-                # Cylinder z runs bottom (scale 0: the apex) to top; apex at p, opening along −n.
-                width = 2 * self.friction * _CONE_HEIGHT
-                cones.append(
-                    fm.CylinderPrimitive(
-                        pose=_pose(
-                            _along(p, n, -0.5 * _CONE_HEIGHT),
-                            _q(_aligned((0, 0, 1), [-x for x in n])),
-                        ),
-                        size=_v((width, width, _CONE_HEIGHT)),
-                        bottom_scale=0.0,
-                        top_scale=1.0,
-                        color=_color(0.2, 0.8, 0.3, 0.35),
-                    )
-                )
-            entities.append(
-                fm.SceneEntity(
-                    timestamp=ts, frame_id="object", id="contacts", spheres=spheres, arrows=arrows
-                )
-            )
-            entities.append(
-                fm.SceneEntity(
-                    timestamp=ts, frame_id="object", id="friction_cones", cylinders=cones
-                )
-            )
-            self._made["contacts"] = (contacts, entities[-2:])
         if fingers is not None:
-            lines: list[fm.LinePrimitive] = []
-            joints: list[fm.SpherePrimitive] = []
-            for f in fingers.fingers:
-                if f.points is None:
-                    continue
-                colour = _color(0.3, 0.3, 0.35) if f.reachable else _color(0.9, 0.1, 0.1)
-                if f.name == lifting:
-                    colour = _color(1.0, 0.7, 0.0)
-                lines.append(
-                    fm.LinePrimitive(
-                        type=fm.LinePrimitiveLineType.LineStrip,
-                        pose=_pose((0, 0, 0)),
-                        thickness=0.006,
-                        points=[_pt(p) for p in f.points],
-                        color=colour,
-                    )
-                )
-                joints.extend(
-                    fm.SpherePrimitive(pose=_pose(p), size=_v([0.009] * 3), color=colour)
-                    for p in f.points[1:-1]
-                )
-            entities.append(
-                fm.SceneEntity(
-                    timestamp=ts, frame_id="object", id="fingers", lines=lines, spheres=joints
-                )
-            )
+            lifting = regrasp.finger if regrasp is not None and regrasp.phase == "lift" else None
+            entities.append(_finger_entity(fingers, lifting, ts))
         if equilibrium is not None and equilibrium.feasible and contacts is not None:
-            at = {c.name: np.array(c.position) for c in contacts.contacts}
-            grips = []
-            for grip in equilibrium.contacts:
-                force = np.array(grip.force)
-                size = float(np.linalg.norm(force))
-                if grip.name not in at or size < 1e-9:
-                    continue
-                length = _FORCE_SCALE * size  # drawn ending at the contact, pushing on it
-                grips.append(
-                    fm.ArrowPrimitive(
-                        pose=_pose(at[grip.name] - length * force / size, _align((1, 0, 0), force)),
-                        shaft_length=0.8 * length,
-                        shaft_diameter=0.002,
-                        head_length=0.2 * length,
-                        head_diameter=0.005,
-                        color=_color(0.6, 0.2, 0.8),
-                    )
-                )
-            entities.append(
-                fm.SceneEntity(timestamp=ts, frame_id="object", id="grip_forces", arrows=grips)
-            )
+            entities.append(_grip_entity(equilibrium, contacts, ts))
         if regrasp is not None:
-            text = (
-                f"regrasp {regrasp.number}: {regrasp.finger} lifted, held by "
-                f"{', '.join(regrasp.held)}"
-                if regrasp.phase == "lift"
-                else f"regrasp {regrasp.number}: {regrasp.finger} placed again"
-            )
-            entities.append(
-                fm.SceneEntity(
-                    timestamp=ts,
-                    frame_id="object",
-                    id="regrasp",
-                    texts=[
-                        fm.TextPrimitive(
-                            pose=_pose((0.0, 0.0, 0.12)),
-                            billboard=True,
-                            font_size=14.0,
-                            scale_invariant=True,
-                            color=_color(1.0, 0.7, 0.0),
-                            text=text,
-                        )
-                    ],
-                )
-            )
+            entities.append(_regrasp_entity(regrasp, ts))
         if self.palm_size is not None:
-            length, width, thick = self.palm_size
-            entities.append(
-                fm.SceneEntity(
-                    timestamp=ts,
-                    frame_id="hand",
-                    id="palm",
-                    cubes=[
-                        fm.CubePrimitive(
-                            pose=_pose((length / 2 - 0.01, 0, -thick / 2)),
-                            size=_v((length, width, thick)),
-                            color=_color(0.5, 0.45, 0.4, 0.8),
-                        )
-                    ],
-                )
-            )
+            entities.append(_palm_entity(self.palm_size, ts))
         return fm.SceneUpdate(entities=entities)
 
     def transforms(self, t_ns: int, hand: HandFrameState | None) -> fm.FrameTransforms:
@@ -320,3 +200,125 @@ class SceneBuilder:
                 )
             )
         return fm.FrameTransforms(transforms=tfs)
+
+
+def _contact_entities(
+    contacts: ContactsState, friction: float, ts: fm.Timestamp
+) -> list[fm.SceneEntity]:
+    """Each contact's point, the unit normal force it applies and its friction cone."""
+    spheres, arrows, cones = [], [], []
+    for c in contacts.contacts:
+        p, n = c.position, c.normal
+        colour = _color(0.9, 0.5, 0.1) if c.fixed else _color(0.1, 0.6, 0.9)
+        spheres.append(fm.SpherePrimitive(pose=_pose(p), size=_v([0.006] * 3), color=colour))
+        # The unit normal force the contact applies, drawn outside the surface.
+        arrows.append(
+            fm.ArrowPrimitive(
+                pose=_pose(_along(p, n, -_ARROW_LENGTH), _q(_aligned((1, 0, 0), n))),
+                shaft_length=0.7 * _ARROW_LENGTH,
+                shaft_diameter=0.002,
+                head_length=0.3 * _ARROW_LENGTH,
+                head_diameter=0.005,
+                color=_color(0.85, 0.15, 0.15),
+            )
+        )
+        # Cylinder z runs bottom (scale 0: the apex) to top; apex at p, opening along −n.
+        width = 2 * friction * _CONE_HEIGHT
+        cones.append(
+            fm.CylinderPrimitive(
+                pose=_pose(
+                    _along(p, n, -0.5 * _CONE_HEIGHT), _q(_aligned((0, 0, 1), [-x for x in n]))
+                ),
+                size=_v((width, width, _CONE_HEIGHT)),
+                bottom_scale=0.0,
+                top_scale=1.0,
+                color=_color(0.2, 0.8, 0.3, 0.35),
+            )
+        )
+    return [
+        fm.SceneEntity(
+            timestamp=ts, frame_id="object", id="contacts", spheres=spheres, arrows=arrows
+        ),
+        fm.SceneEntity(timestamp=ts, frame_id="object", id="friction_cones", cylinders=cones),
+    ]
+
+
+def _finger_entity(fingers: FingersState, lifting: str | None, ts: fm.Timestamp) -> fm.SceneEntity:
+    """Each finger's links and joints (red where it does not reach, amber while lifted)."""
+    lines: list[fm.LinePrimitive] = []
+    joints: list[fm.SpherePrimitive] = []
+    for f in fingers.fingers:
+        if f.points is None:
+            continue
+        colour = _color(0.3, 0.3, 0.35) if f.reachable else _color(0.9, 0.1, 0.1)
+        if f.name == lifting:
+            colour = _color(1.0, 0.7, 0.0)
+        lines.append(
+            fm.LinePrimitive(
+                type=fm.LinePrimitiveLineType.LineStrip,
+                pose=_pose((0, 0, 0)),
+                thickness=0.006,
+                points=[_pt(p) for p in f.points],
+                color=colour,
+            )
+        )
+        joints.extend(
+            fm.SpherePrimitive(pose=_pose(p), size=_v([0.009] * 3), color=colour)
+            for p in f.points[1:-1]
+        )
+    return fm.SceneEntity(
+        timestamp=ts, frame_id="object", id="fingers", lines=lines, spheres=joints
+    )
+
+
+def _grip_entity(
+    equilibrium: EquilibriumState, contacts: ContactsState, ts: fm.Timestamp
+) -> fm.SceneEntity:
+    """The equilibrium's grip forces, each drawn ending at its contact, pushing on it."""
+    at = {c.name: np.array(c.position) for c in contacts.contacts}
+    grips = []
+    for grip in equilibrium.contacts:
+        force = np.array(grip.force)
+        size = float(np.linalg.norm(force))
+        if grip.name not in at or size < 1e-9:
+            continue
+        length = _FORCE_SCALE * size
+        grips.append(
+            fm.ArrowPrimitive(
+                pose=_pose(at[grip.name] - length * force / size, _align((1, 0, 0), force)),
+                shaft_length=0.8 * length,
+                shaft_diameter=0.002,
+                head_length=0.2 * length,
+                head_diameter=0.005,
+                color=_color(0.6, 0.2, 0.8),
+            )
+        )
+    return fm.SceneEntity(timestamp=ts, frame_id="object", id="grip_forces", arrows=grips)
+
+
+def _regrasp_entity(regrasp: RegraspState, ts: fm.Timestamp) -> fm.SceneEntity:
+    """What the regrasp agent is doing, as a label above the object."""
+    text = (
+        f"regrasp {regrasp.number}: {regrasp.finger} lifted, held by {', '.join(regrasp.held)}"
+        if regrasp.phase == "lift"
+        else f"regrasp {regrasp.number}: {regrasp.finger} placed again"
+    )
+    label = fm.TextPrimitive(
+        pose=_pose((0.0, 0.0, 0.12)),
+        billboard=True,
+        font_size=14.0,
+        scale_invariant=True,
+        color=_color(1.0, 0.7, 0.0),
+        text=text,
+    )
+    return fm.SceneEntity(timestamp=ts, frame_id="object", id="regrasp", texts=[label])
+
+
+def _palm_entity(palm_size: tuple[float, float, float], ts: fm.Timestamp) -> fm.SceneEntity:
+    length, width, thick = palm_size
+    palm = fm.CubePrimitive(
+        pose=_pose((length / 2 - 0.01, 0, -thick / 2)),
+        size=_v((length, width, thick)),
+        color=_color(0.5, 0.45, 0.4, 0.8),
+    )
+    return fm.SceneEntity(timestamp=ts, frame_id="hand", id="palm", cubes=[palm])

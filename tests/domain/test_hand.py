@@ -144,7 +144,7 @@ def test_approach_posture_stands_off_along_the_normal_clear_of_the_object(
     """fig10's hand frame: the approach posture puts the tip a standoff out along the normal,
     with the whole finger at least the clearance off the object and the straight joint-space
     path from the open posture touching nothing."""
-    from mansoc.domain.hand import OPEN_POSTURE, STANDOFFS, approach_posture
+    from mansoc.domain.approach import OPEN_POSTURE, STANDOFFS, approach_posture
     from mansoc.domain.objects import Cylinder
 
     frame = Transform.from_xyz_rpy((-0.085, -0.135, 0.0), (90, 0, 90), degrees=True)

@@ -352,7 +352,7 @@ def test_a_stale_kernel_cache_is_dropped(tmp_path: Path) -> None:
     functions it compiles) must drop it, an older one must not."""
     import os
 
-    from mansoc.domain.kernels import _SOURCES, _drop_stale_cache
+    from mansoc.domain._bindings import _SOURCES, _drop_stale_cache
 
     cache = tmp_path / "__pycache__"
     cache.mkdir()

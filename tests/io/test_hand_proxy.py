@@ -9,7 +9,8 @@ from mansoc.domain.geometry import Transform
 from mansoc.domain.objects import Sphere
 from mansoc.io.bus import BusConfig
 from mansoc.io.proxies.base import CommandError
-from mansoc.io.proxies.hand import FingerController, FingerTarget, HandProxy
+from mansoc.io.proxies.finger import FingerController, FingerTarget
+from mansoc.io.proxies.hand import HandProxy
 
 
 @pytest.fixture

@@ -21,7 +21,8 @@ from mansoc.config import hand_model_path, load_hand_model
 from mansoc.io.bus import BusConfig
 from mansoc.io.proxies.arm import ArmProxy
 from mansoc.io.proxies.base import CommandError
-from mansoc.io.proxies.hand import FingerTarget, HandProxy
+from mansoc.io.proxies.finger import FingerTarget
+from mansoc.io.proxies.hand import HandProxy
 from tests.strategies import json_values
 
 json_value = json_values()

@@ -23,17 +23,20 @@ from mansoc.domain.equilibrium import scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import FingerReach
-from mansoc.domain.partition import holding_subsets
+from mansoc.domain.partition import Hold, holding_subsets
 from mansoc.errors import MansocError
 from mansoc.society.agent import AgentStatus, StatusSink
 from mansoc.society.agents.actuation import contact_forces, gravity_at
 from mansoc.society.agents.context import ConditioningModels, contacts_state
+from mansoc.society.agents.sites import ranked_sites, replaceable_after, site_reaches
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import EnvelopeWatch
 from mansoc.society.ports import HandPort
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import (
     ActuationState,
+    ContactForce,
+    ContactsState,
     FingersState,
     FingerState,
     RegraspState,
@@ -41,18 +44,7 @@ from mansoc.society.state import (
 
 __all__ = ["RegraspAgent", "RegraspImpossible", "Replacement"]
 
-_SITE_STEP = math.radians(3.0)
 _CANDIDATES = 24  # feasible sites weighed per replacement, best conditioned first
-
-
-def _site_order(
-    a: tuple[int, float, float, float, FingerReach], b: tuple[int, float, float, float, FingerReach]
-) -> int:
-    """Candidate sites: more travel first, then the better index; indices tied within the
-    decisions tolerance keep the grid's order (the sort is stable)."""
-    if a[0] != b[0]:
-        return -1 if a[0] > b[0] else 1
-    return decisions.compare(a[1], b[1], maximize=True)
 
 
 def _worst_first(names: list[str], by_name: dict[str, FingerState]) -> list[str]:
@@ -65,21 +57,6 @@ def _worst_first(names: list[str], by_name: dict[str, FingerState]) -> list[str]
         return decisions.compare(index(a), index(b))
 
     return sorted(names, key=functools.cmp_to_key(order))
-
-
-def _travel(within: list[bool], direction: int) -> list[int]:
-    """For each site of a cyclic grid, how many further sites in ``direction`` stay within."""
-    n = len(within)
-    out = [0] * n
-    if direction == 0 or all(within):
-        return out
-    start = next(k for k in range(n) if not within[k])
-    run = 0
-    for step in range(n):
-        k = (start - direction * step) % n
-        run = run + 1 if within[k] else 0
-        out[k] = max(run - 1, 0)
-    return out
 
 
 class RegraspImpossible(MansocError):
@@ -254,28 +231,11 @@ class RegraspAgent:
         frees: int | None = None,
     ) -> str:
         m = self.models
-        hand = m.hand
-        assert hand is not None
         contacts = self.bb.read("contacts")
         cs = m.contacts_from(contacts)
         i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
         external, angle = self._external()
-        holds = holding_subsets(
-            cs, m.task, external, min_normal=self.min_grip, tolerance=m.tolerance, without=[i]
-        )
-        if not holds:
-            raise NothingHolds(
-                f"no subset of the other contacts can hold the object while {finger} is lifted"
-            )
-        largest = [h for h in holds if len(h.contacts) == len(holds[0].contacts)]
-        hold = largest[decisions.best_index([h.equilibrium.max_intensity for h in largest]) or 0]
-        held = tuple(contacts.contacts[j].name for j in hold.contacts)
-        held_forces = contact_forces(
-            held,
-            hold.equilibrium,
-            cs.frame.n[list(hold.contacts)],
-            m.obj.contact_model.friction,
-        )
+        hold, held, held_forces = self._holding(cs, i, finger, contacts, external)
         number = len(self.replacements) + 1
         before = by_name[finger].index if finger in by_name else 0.0
         from_uv = (float(cs.u[i]), float(cs.v[i]))
@@ -310,41 +270,7 @@ class RegraspAgent:
         if self.port is not None:
             await self.port.lift(finger)
         u_new, v_new, reach, _ = best
-        u_all, v_all = cs.u.copy(), cs.v.copy()
-        u_all[i], v_all[i] = u_new, v_new
-        moved = cs.moved(u_all, v_all)
-        self.bb.write("contacts", contacts_state(m, moved, contacts.iteration))
-        if self.port is not None:
-            spec = hand.model.finger(finger)
-            to_hand = frame.inverse()
-            f_new = m.obj.surface.frame(u_new, v_new)
-            contact = await self.port.place(
-                finger,
-                spec.mount.apply(spec.model.fk(reach.joints)),
-                spec.mount.apply_vector(spec.model.distal_direction(reach.joints)),
-                to_hand.apply_vector(f_new.n),
-            )
-            if contact != "tip":
-                raise RegraspImpossible(
-                    f"{finger} was placed but sensed no tip contact ({contact})"
-                )
-        pts = hand.finger_points(finger, frame, reach.joints)
-        new_state = FingerState(
-            name=finger,
-            contact=contacts.contacts[i].name,
-            reachable=True,
-            joints=[float(x) for x in reach.joints],
-            index=reach.index,
-            tip=[float(x) for x in pts[-1]],
-            points=[[float(x) for x in p] for p in pts],
-        )
-        self.bb.write(
-            "fingers",
-            FingersState(
-                iteration=fingers.iteration,
-                fingers=[new_state if f.name == finger else f for f in fingers.fingers],
-            ),
-        )
+        await self._place(finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers)
         self.bb.write(
             "regrasp",
             record(phase="place", to_uv=[float(u_new), float(v_new)], index_after=reach.index),
@@ -367,6 +293,85 @@ class RegraspAgent:
             f"index {before:.2e} → {reach.index:.2e}, held by {', '.join(held)}"
         )
 
+    def _holding(
+        self,
+        cs: ContactSystem,
+        i: int,
+        finger: str,
+        contacts: ContactsState,
+        external: np.ndarray,
+    ) -> tuple[Hold, tuple[str, ...], list[ContactForce]]:
+        """The subset that holds while contact ``i`` is lifted (the largest, then the least
+        intense), its contacts' names and its grip forces; NothingHolds if none does."""
+        m = self.models
+        holds = holding_subsets(
+            cs, m.task, external, min_normal=self.min_grip, tolerance=m.tolerance, without=[i]
+        )
+        if not holds:
+            raise NothingHolds(
+                f"no subset of the other contacts can hold the object while {finger} is lifted"
+            )
+        largest = [h for h in holds if len(h.contacts) == len(holds[0].contacts)]
+        hold = largest[decisions.best_index([h.equilibrium.max_intensity for h in largest]) or 0]
+        held = tuple(contacts.contacts[j].name for j in hold.contacts)
+        held_forces = contact_forces(
+            held,
+            hold.equilibrium,
+            cs.frame.n[list(hold.contacts)],
+            m.obj.contact_model.friction,
+        )
+        return hold, held, held_forces
+
+    async def _place(
+        self,
+        finger: str,
+        cs: ContactSystem,
+        i: int,
+        site: tuple[float, float],
+        reach: FingerReach,
+        frame: Transform,
+        contacts: ContactsState,
+        fingers: FingersState,
+    ) -> None:
+        """Put ``finger`` down at ``site``: the contacts and the fingers' states written, and
+        with a hand port, the finger placed and its tip contact sensed."""
+        m = self.models
+        hand = m.hand
+        assert hand is not None
+        u_all, v_all = cs.u.copy(), cs.v.copy()
+        u_all[i], v_all[i] = site
+        self.bb.write("contacts", contacts_state(m, cs.moved(u_all, v_all), contacts.iteration))
+        if self.port is not None:
+            spec = hand.model.finger(finger)
+            f_new = m.obj.surface.frame(*site)
+            contact = await self.port.place(
+                finger,
+                spec.mount.apply(spec.model.fk(reach.joints)),
+                spec.mount.apply_vector(spec.model.distal_direction(reach.joints)),
+                frame.inverse().apply_vector(f_new.n),
+            )
+            if contact != "tip":
+                raise RegraspImpossible(
+                    f"{finger} was placed but sensed no tip contact ({contact})"
+                )
+        pts = hand.finger_points(finger, frame, reach.joints)
+        new_state = FingerState(
+            name=finger,
+            contact=contacts.contacts[i].name,
+            reachable=True,
+            joints=[float(x) for x in reach.joints],
+            index=reach.index,
+            tip=[float(x) for x in pts[-1]],
+            points=[[float(x) for x in p] for p in pts],
+        )
+        self.bb.write(
+            "fingers",
+            FingersState(
+                iteration=fingers.iteration,
+                fingers=[new_state if f.name == finger else f for f in fingers.fingers],
+            ),
+        )
+
     async def _best_site(
         self,
         cs: ContactSystem,
@@ -382,35 +387,11 @@ class RegraspAgent:
         the whole set meets the task and holds (and, with ``frees``, after which some subset
         without that contact holds), the one after which most contacts stay replaceable, then
         with the most travel left in the direction of the turn, then the best conditioned."""
-        m = self.models
-        hand = m.hand
-        assert hand is not None
-        v0 = float(cs.v[i])
-        envelope = self.watch.config
-        grid = np.arange(-math.pi, math.pi, _SITE_STEP)
-        sites = m.obj.surface.frame(grid, np.full_like(grid, v0))
-        reaches = hand.reach_many(
-            finger, [frame] * len(grid), sites.p - m.clearance * sites.n, m.obj.surface
-        )
+        reaches = site_reaches(self.models, cs, i, finger, frame)
         await self.scheduler.checkpoint("conditioning")
-        model = hand.model.finger(finger).model
-        within: list[FingerReach | None] = [
-            r
-            if r.reachable
-            and r.index >= envelope.min_index
-            and float(model.joint_limit_weight(r.joints)) >= envelope.min_joint_weight
-            else None
-            for r in reaches
-        ]
-        travel = _travel([r is not None for r in within], self._direction())
-        candidates = [
-            (travel[k], r.index, float(grid[k]), v0, r)
-            for k, r in enumerate(within)
-            if r is not None
-        ]
-        # Longest travel in the direction of motion first, then the best conditioned (indices
-        # within the decisions tolerance are tied and keep the grid's order).
-        candidates.sort(key=functools.cmp_to_key(_site_order))
+        candidates = ranked_sites(
+            self.models, finger, reaches, self.watch.config, self._direction(), float(cs.v[i])
+        )
         best: tuple[int, int, float, float, float, FingerReach] | None = None
         feasible = 0
         for steps, index, u, v, r in candidates:
@@ -418,28 +399,12 @@ class RegraspAgent:
                 break
             u_all, v_all = cs.u.copy(), cs.v.copy()
             u_all[i], v_all[i] = u, v
-            moved = cs.moved(u_all, v_all)
-            if moved.evaluate(m.task).error > m.tolerance:
-                continue
-            eq = moved.equilibrium(external, min_normal=self.min_grip)
-            if not eq.feasible:
+            replaceable = replaceable_after(
+                self.models, cs.moved(u_all, v_all), external, self.min_grip
+            )
+            if replaceable is None:
                 continue
             feasible += 1
-            # Prepare for what comes next: prefer sites after which every contact can be
-            # replaced in turn (some subset without it holds), then the best conditioned.
-            replaceable = [
-                j
-                for j in range(len(moved))
-                if holding_subsets(
-                    moved,
-                    m.task,
-                    external,
-                    min_normal=self.min_grip,
-                    tolerance=m.tolerance,
-                    without=[j],
-                    sizes=(len(moved) - 1,),
-                )
-            ]
             if frees is not None and frees not in replaceable:
                 continue
             count = len(replaceable)

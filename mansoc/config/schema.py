@@ -1,22 +1,16 @@
-"""The experiment schema (pydantic) and the loading of experiment and hand-model YAML files.
+"""The experiment schema (pydantic): what an experiment YAML may say.
 
 The schema is strict: unknown keys, non-finite numbers, wrong lengths, duplicate names, unknown
-fingers or hand models are errors. Files are refused before any work starts when they are not
-UTF-8 text, too large to be a config, empty, not a YAML mapping, or repeat a key. Every failure
-is a :class:`~mansoc.errors.ConfigError` whose text is one line naming the file and the field.
-
-Angles may be given in degrees where the key ends in ``_deg``; everything is SI internally.
+fingers or hand models are errors. Angles may be given in degrees where the key ends in
+``_deg``; everything is SI internally.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
-import numpy as np
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -28,29 +22,25 @@ from pydantic import (
     model_validator,
 )
 
-from mansoc.domain.finger import FingerModel
+from mansoc.config.files import read_yaml_mapping, validation_error
 from mansoc.domain.geometry import Transform
-from mansoc.domain.hand import FingerSpec, HandModel
 from mansoc.domain.objects import Cylinder, Sphere
-from mansoc.errors import ConfigError
 
 __all__ = [
-    "MAX_CONFIG_BYTES",
     "ConditioningConfig",
     "ContactConfig",
+    "CylinderConfig",
     "ExperimentConfig",
     "HandConfig",
-    "HandFile",
+    "Name",
     "PoseConfig",
+    "SphereConfig",
+    "Strict",
     "TaskConfig",
-    "hand_model_path",
+    "Vector3",
+    "Vector4",
     "load_experiment",
-    "load_hand_model",
-    "read_yaml_mapping",
 ]
-
-MAX_CONFIG_BYTES = 1 << 20
-"""Files larger than this (1 MiB) are not configs."""
 
 Vector3 = Annotated[tuple[float, float, float], Field(description="three numbers")]
 Vector4 = Annotated[tuple[float, float, float, float], Field(description="four numbers")]
@@ -300,137 +290,6 @@ class ExperimentConfig(Strict):
         return self
 
 
-# -- hand model files ----------------------------------------------------------------------------
-class FingerKinematicsFile(Strict):
-    links: Vector3
-    abduction_offset: NonNegativeFloat = 0.0
-    joint_min_deg: Vector4
-    joint_max_deg: Vector4
-    joint_nominal_deg: Vector4
-
-    def model(self) -> FingerModel:
-        return FingerModel(
-            links=np.array(self.links),
-            abduction_offset=self.abduction_offset,
-            joint_min=np.radians(self.joint_min_deg),
-            joint_max=np.radians(self.joint_max_deg),
-            joint_nominal=np.radians(self.joint_nominal_deg),
-        )
-
-
-class FingerMountFile(Strict):
-    name: Name
-    mount: PoseConfig
-    kinematics: FingerKinematicsFile | None = None
-
-
-class HandFile(Strict):
-    """A hand model file such as ``configs/hands/utah_mit.yaml``."""
-
-    name: Name
-    description: str = ""
-    palm_size: Vector3
-    finger: FingerKinematicsFile
-    fingers: Annotated[list[FingerMountFile], Field(min_length=1, max_length=16)]
-
-    def model(self) -> HandModel:
-        specs = tuple(
-            FingerSpec(f.name, (f.kinematics or self.finger).model(), f.mount.transform())
-            for f in self.fingers
-        )
-        return HandModel(self.name, specs, np.array(self.palm_size))
-
-
-# -- loading -----------------------------------------------------------------------------------
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe loader that refuses repeated mapping keys instead of keeping the last."""
-
-
-def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode) -> dict[Hashable, Any]:
-    loader.flatten_mapping(node)
-    out: dict[Hashable, Any] = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        if key in out:
-            mark = key_node.start_mark
-            raise yaml.constructor.ConstructorError(
-                None, None, f"repeated key {key!r} (line {mark.line + 1})", mark
-            )
-        out[key] = loader.construct_object(value_node, deep=True)
-    return out
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-
-
-def read_yaml_mapping(path: Path) -> dict[str, Any]:
-    """Read a YAML file that must be a non-empty mapping; ConfigError otherwise."""
-    name = str(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_CONFIG_BYTES:
-            raise ConfigError(f"file is {size} bytes, too large to be a config", path=name)
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError("no such file", path=name) from None
-    except IsADirectoryError:
-        raise ConfigError("is a directory, not a file", path=name) from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read: {exc.strerror or exc}", path=name) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ConfigError("not UTF-8 text (binary file?)", path=name) from None
-    if "\x00" in text:
-        raise ConfigError("not a text file (contains NUL bytes)", path=name)
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = (exc.problem or exc.context or "invalid YAML").strip()
-        raise ConfigError(f"YAML syntax error at {where}{problem}", path=name) from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"YAML error: {str(exc).splitlines()[0]}", path=name) from None
-    if data is None:
-        raise ConfigError("empty file", path=name)
-    if not isinstance(data, dict):
-        raise ConfigError(f"top level must be a mapping, not {type(data).__name__}", path=name)
-    if not all(isinstance(k, str) for k in data):
-        raise ConfigError("top-level keys must be strings", path=name)
-    return data
-
-
-def _field_path(loc: tuple[int | str, ...]) -> str:
-    parts: list[str] = []
-    for item in loc:
-        if isinstance(item, int):
-            parts.append(f"[{item}]")
-        elif item in ("cylinder", "sphere") and parts:
-            continue  # discriminated-union tag, not a user-visible field
-        else:
-            name = str(item)
-            if not name.isprintable() or not name or any(c in name for c in " .[]"):
-                name = repr(name)  # an odd key still names itself on one line
-            parts.append(("." if parts else "") + name)
-    return "".join(parts) or "(top level)"
-
-
-def _validation_error(exc: ValidationError, path: str) -> ConfigError:
-    errors = exc.errors(include_url=False)
-    first = errors[0]
-    field = _field_path(tuple(first["loc"]))
-    msg = str(first["msg"]).replace("Value error, ", "")
-    if first["type"] == "extra_forbidden":
-        msg = "unknown key"
-    elif first["type"] == "missing":
-        msg = "required key is missing"
-    elif first["type"] == "finite_number":
-        msg = "must be a finite number"
-    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    return ConfigError(" ".join(msg.split()) + more, path=path, field=field)
-
-
 def load_experiment(path: Path | str) -> ExperimentConfig:
     """Load and validate an experiment file (the schema only; see ``experiment.load``)."""
     p = Path(path)
@@ -438,38 +297,4 @@ def load_experiment(path: Path | str) -> ExperimentConfig:
     try:
         return ExperimentConfig.model_validate(data)
     except ValidationError as exc:
-        raise _validation_error(exc, str(p)) from None
-
-
-def hand_model_path(model: str, config_path: Path | None = None) -> Path:
-    """Resolve a hand model name (or a path to a hand file) to a file.
-
-    Looked up in order: a path as given (relative to the config file), ``<config dir>/hands/``,
-    and the project's ``configs/hands/``.
-    """
-    candidates: list[Path] = []
-    base = config_path.parent if config_path is not None else Path.cwd()
-    if model.endswith((".yaml", ".yml")):
-        candidates.append(base / model)
-    else:
-        candidates.append(base / "hands" / f"{model}.yaml")
-        candidates.append(
-            Path(__file__).resolve().parent.parent / "configs" / "hands" / f"{model}.yaml"
-        )
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise ConfigError(
-        f"unknown hand model {model!r}", path=str(config_path or ""), field="hand.model"
-    )
-
-
-def load_hand_model(path: Path) -> HandModel:
-    """Load a hand model file; ConfigError naming the field on any problem."""
-    data = read_yaml_mapping(path)
-    try:
-        return HandFile.model_validate(data).model()
-    except ValidationError as exc:
-        raise _validation_error(exc, str(path)) from None
-    except ValueError as exc:
-        raise ConfigError(str(exc), path=str(path)) from None
+        raise validation_error(exc, str(p)) from None
