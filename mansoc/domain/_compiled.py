@@ -8,17 +8,31 @@ from __future__ import annotations
 
 import math
 import sys
+import types
+from collections.abc import Callable, Iterable
+from typing import Any
 
 import numba
 import numpy as np
 
-from mansoc.domain.arm import reach_margins_loop as _reach_margins_source
+from mansoc.domain import arm, nearest
 from mansoc.domain.nearest import MET
-from mansoc.domain.nearest import closest_point as _closest_point_source
 
 _jit = numba.njit(cache=True, error_model="numpy")
 
-reach_margins = _jit(_reach_margins_source)
+
+def _with_helpers(fn: Callable[..., Any], helpers: Iterable[str]) -> Any:
+    """``fn`` (plain scalar Python, the numpy path's own) compiled with the functions of its
+    module that it calls (``helpers``): copies of them all whose globals name the compiled
+    copies, so the plain functions stay plain."""
+    scope = dict(fn.__globals__)
+    for name in helpers:
+        f = scope[name]
+        scope[name] = _jit(types.FunctionType(f.__code__, scope, f.__name__, f.__defaults__))
+    return _jit(types.FunctionType(fn.__code__, scope, fn.__name__, fn.__defaults__))
+
+
+reach_margins = _with_helpers(arm.reach_margins_loop, arm.REACH_HELPERS)
 """``Puma560.reach_margins``: its scalar restatement ``arm.reach_margins_loop``, compiled."""
 
 
@@ -166,6 +180,57 @@ def _weight(th, jmin, jmax, jnom):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _seed_bin(p, origin, bin_size, grid_index, max_index):  # type: ignore[no-untyped-def]
+    """The workspace seed for point ``p``: the nearest reachable of the 27 bins around it, by
+    distance rounded to 1e-3 bins, ties by index; (-1, -1, -1) when none is reachable."""
+    sh0, sh1, sh2 = grid_index.shape
+    best, bi, bj, bk = np.inf, -1, -1, -1
+    c0 = int(np.rint((p[0] - origin[0]) / bin_size))
+    c1 = int(np.rint((p[1] - origin[1]) / bin_size))
+    c2 = int(np.rint((p[2] - origin[2]) / bin_size))
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            for dk in range(-1, 2):
+                i, j, m = c0 + di, c1 + dj, c2 + dk
+                if i < 0 or j < 0 or m < 0 or i >= sh0 or j >= sh1 or m >= sh2:
+                    continue
+                v = grid_index[i, j, m]
+                if not v > 0:
+                    continue
+                dx = origin[0] + i * bin_size - p[0]
+                dy = origin[1] + j * bin_size - p[1]
+                dz = origin[2] + m * bin_size - p[2]
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                key = np.round(d / bin_size, 3) * 1e4 - v / max_index
+                if key < best:
+                    best, bi, bj, bk = key, i, j, m
+    return bi, bj, bk
+
+
+@_jit
+def _joint_points_into(th, links, a0, rot, shift, local, out):  # type: ignore[no-untyped-def]
+    """The finger's five joint points at ``th`` ``(5, 3)`` into ``out``, through the frame
+    ``(rot, shift)`` (``FingerModel.joint_points``)."""
+    ca, sa = math.cos(th[0]), math.sin(th[0])
+    r, h, phi = a0, 0.0, 0.0
+    local[:, :] = 0.0
+    local[1, 0], local[1, 1] = r * ca, r * sa
+    for q in range(3):
+        phi += th[q + 1]
+        r += links[q] * math.cos(phi)
+        h += links[q] * math.sin(phi)
+        local[q + 2, 0], local[q + 2, 1], local[q + 2, 2] = r * ca, r * sa, h
+    for q in range(5):
+        for i in range(3):
+            out[q, i] = (
+                rot[i, 0] * local[q, 0]
+                + rot[i, 1] * local[q, 1]
+                + rot[i, 2] * local[q, 2]
+                + shift[i]
+            )
+
+
+@_jit
 def reach_rows(  # type: ignore[no-untyped-def]
     rot,
     shift,
@@ -205,7 +270,6 @@ def reach_rows(  # type: ignore[no-untyped-def]
     clearance = np.full(n, np.inf)
     tip, jac, a, e, y, z, low = _newton_scratch()
     local = np.empty((5, 3))
-    sh0, sh1, sh2 = grid_index.shape
     inner = tol * 0.1
     for k in range(n):
         p = targets[k]
@@ -217,26 +281,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
             )
         if not (np.isfinite(p[0]) and np.isfinite(p[1]) and np.isfinite(p[2])):
             continue
-        best, bi, bj, bk = np.inf, -1, -1, -1
-        c0 = int(np.rint((p[0] - origin[0]) / bin_size))
-        c1 = int(np.rint((p[1] - origin[1]) / bin_size))
-        c2 = int(np.rint((p[2] - origin[2]) / bin_size))
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                for dk in range(-1, 2):
-                    i, j, m = c0 + di, c1 + dj, c2 + dk
-                    if i < 0 or j < 0 or m < 0 or i >= sh0 or j >= sh1 or m >= sh2:
-                        continue
-                    v = grid_index[i, j, m]
-                    if not v > 0:
-                        continue
-                    dx = origin[0] + i * bin_size - p[0]
-                    dy = origin[1] + j * bin_size - p[1]
-                    dz = origin[2] + m * bin_size - p[2]
-                    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                    key = np.round(d / bin_size, 3) * 1e4 - v / max_index
-                    if key < best:
-                        best, bi, bj, bk = key, i, j, m
+        bi, bj, bk = _seed_bin(p, origin, bin_size, grid_index, max_index)
         if bi < 0:
             continue
         th = joints[k]
@@ -252,23 +297,7 @@ def reach_rows(  # type: ignore[no-untyped-def]
             continue
         reachable[k] = True
         index[k] = value
-        ca, sa = math.cos(th[0]), math.sin(th[0])
-        r, h, phi = a0, 0.0, 0.0
-        local[:, :] = 0.0
-        local[1, 0], local[1, 1] = r * ca, r * sa
-        for q in range(3):
-            phi += th[q + 1]
-            r += links[q] * math.cos(phi)
-            h += links[q] * math.sin(phi)
-            local[q + 2, 0], local[q + 2, 1], local[q + 2, 2] = r * ca, r * sa, h
-        for q in range(5):
-            for i in range(3):
-                joint_points[k, q, i] = (
-                    rot[k, i, 0] * local[q, 0]
-                    + rot[k, i, 1] * local[q, 1]
-                    + rot[k, i, 2] * local[q, 2]
-                    + shift[k, i]
-                )
+        _joint_points_into(th, links, a0, rot[k], shift[k], local, joint_points[k])
         if surface_kind >= 0:
             clearance[k] = _link_clearance(
                 joint_points[k], surface_kind, radius, half_length, samples
@@ -554,23 +583,8 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
     u, sv, _ = np.linalg.svd(a, full_matrices=True)
     if sv.shape[0] == 0 or not sv[0] > 0:
         return grad
-    lam = np.zeros(6)
-    keep = np.zeros(6, dtype=np.bool_)
-    for b in range(sv.shape[0]):
-        lam[b] = sv[b] * sv[b]
-        keep[b] = sv[b] > rank_tolerance * sv[0]
-    r = 0
-    for b in range(6):
-        if keep[b]:
-            r += 1
-    basis = np.empty((6, r))
-    lam_kept = np.empty(r)
-    j = 0
-    for b in range(6):
-        if keep[b]:
-            basis[:, j] = u[:, b]
-            lam_kept[j] = lam[b]
-            j += 1
+    lam, basis, lam_kept = _kept_basis(u, sv, rank_tolerance)
+    r = basis.shape[1]
     proj = np.zeros((nreq, r))
     for t in range(nreq):
         for b in range(r):
@@ -579,36 +593,7 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                 acc += requirements[t, i] * basis[i, b]
             proj[t, b] = acc
     sgn = np.sign(proj)
-    # Each column along each basis vector; a sign ±1 negates the sum exactly.
-    along = np.zeros((r, k, m))
-    for b in range(r):
-        for c in range(k):
-            for col in range(m):
-                acc = 0.0
-                for i in range(6):
-                    acc += basis[i, b] * w[c, i, col]
-                along[b, c, col] = acc
-    # Each contact's best column along each signed basis direction.
-    kstar = np.zeros((nreq, r, k), dtype=np.intp)
-    best = np.zeros((nreq, r, k))
-    cap = np.zeros((nreq, r))
-    subgrad = np.zeros((nreq, r, 6))
-    for t in range(nreq):
-        for b in range(r):
-            s_tb = sgn[t, b]
-            for c in range(k):
-                top = -np.inf
-                arg = 0
-                for col in range(m):
-                    x = s_tb * along[b, c, col] if s_tb != 0 else 0.0
-                    if x > top:
-                        top, arg = x, col
-                kstar[t, b, c] = arg
-                best[t, b, c] = top
-                if top > 0:
-                    cap[t, b] += top
-                    for i in range(6):
-                        subgrad[t, b, i] += w[c, i, arg]
+    kstar, best, cap, subgrad = _capabilities(w, basis, sgn)
     mag = np.minimum(cap, np.abs(proj))
     resid = np.empty((nreq, 6))
     for t in range(nreq):
@@ -617,39 +602,13 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
             for b in range(r):
                 acc -= sgn[t, b] * mag[t, b] * basis[i, b]
             resid[t, i] = acc
-    dg = np.empty((6, 6))
-    dgb = np.empty((6, r))
-    m_ = np.empty((6, r))
     db = np.empty((6, r))
     dmag = np.empty((nreq, r))
     for f in range(free.shape[0]):
         c = free[f]
         for q in range(2):
             d = dwu[c] if q == 0 else dwv[c]
-            for i in range(6):
-                for jj in range(6):
-                    acc = 0.0
-                    for col in range(m):
-                        acc += d[i, col] * w[c, jj, col]
-                    dg[i, jj] = acc
-            for i in range(6):
-                for jj in range(i, 6):
-                    s = dg[i, jj] + dg[jj, i]
-                    dg[i, jj] = s
-                    dg[jj, i] = s
-            # u_jᵀ dG u_i over (λ_i − λ_j), then db = u · coef.
-            _product_into(dg, basis, dgb)
-            for jj in range(6):
-                for b in range(r):
-                    denom = lam_kept[b] - lam[jj]
-                    if abs(denom) > 1e-12 * lam[0]:
-                        acc = 0.0
-                        for i in range(6):
-                            acc += u[i, jj] * dgb[i, b]
-                        m_[jj, b] = acc / denom
-                    else:
-                        m_[jj, b] = 0.0
-            _product_into(u, m_, db)
+            _basis_derivative(d, w[c], u, lam, basis, lam_kept, db)
             for t in range(nreq):
                 for b in range(r):
                     if cap[t, b] < abs(proj[t, b]):
@@ -677,6 +636,104 @@ def error_gradient(w, dwu, dwv, free, requirements, rank_tolerance):  # type: ig
                     total += dres * resid[t, i]
             grad[c, q] = 2.0 * total
     return grad
+
+
+@_jit
+def _kept_basis(u, sv, rank_tolerance):  # type: ignore[no-untyped-def]
+    """The squared singular values ``(6,)`` (0 past the rank), the kept left singular vectors
+    ``(6, r)`` (as ``wrench_basis``) and their squared singular values ``(r,)``."""
+    lam = np.zeros(6)
+    keep = np.zeros(6, dtype=np.bool_)
+    for b in range(sv.shape[0]):
+        lam[b] = sv[b] * sv[b]
+        keep[b] = sv[b] > rank_tolerance * sv[0]
+    r = 0
+    for b in range(6):
+        if keep[b]:
+            r += 1
+    basis = np.empty((6, r))
+    lam_kept = np.empty(r)
+    j = 0
+    for b in range(6):
+        if keep[b]:
+            basis[:, j] = u[:, b]
+            lam_kept[j] = lam[b]
+            j += 1
+    return lam, basis, lam_kept
+
+
+@_jit
+def _capabilities(w, basis, sgn):  # type: ignore[no-untyped-def]
+    """Each contact's best column along each signed basis direction ``(R, r, k)``, its
+    projection, the capabilities ``(R, r)`` (the positive projections' sum) and their
+    subgradients ``(R, r, 6)`` (the active columns' sum)."""
+    k, _, m = w.shape
+    nreq, r = sgn.shape
+    # Each column along each basis vector; a sign ±1 negates the sum exactly.
+    along = np.zeros((r, k, m))
+    for b in range(r):
+        for c in range(k):
+            for col in range(m):
+                acc = 0.0
+                for i in range(6):
+                    acc += basis[i, b] * w[c, i, col]
+                along[b, c, col] = acc
+    kstar = np.zeros((nreq, r, k), dtype=np.intp)
+    best = np.zeros((nreq, r, k))
+    cap = np.zeros((nreq, r))
+    subgrad = np.zeros((nreq, r, 6))
+    for t in range(nreq):
+        for b in range(r):
+            s_tb = sgn[t, b]
+            for c in range(k):
+                top = -np.inf
+                arg = 0
+                for col in range(m):
+                    x = s_tb * along[b, c, col] if s_tb != 0 else 0.0
+                    if x > top:
+                        top, arg = x, col
+                kstar[t, b, c] = arg
+                best[t, b, c] = top
+                if top > 0:
+                    cap[t, b] += top
+                    for i in range(6):
+                        subgrad[t, b, i] += w[c, i, arg]
+    return kstar, best, cap, subgrad
+
+
+@_jit
+def _basis_derivative(d, wc, u, lam, basis, lam_kept, db):  # type: ignore[no-untyped-def]
+    """``db`` ``(6, r)``: the kept basis vectors' first-order change as one contact's columns
+    ``wc`` ``(6, m)`` move by ``d``: ``dG = D Wcᵀ + Wc Dᵀ``, ``u_jᵀ dG u_i`` over
+    ``(λ_i − λ_j)``, then ``db = u · coef``."""
+    m = wc.shape[1]
+    r = basis.shape[1]
+    dg = np.empty((6, 6))
+    for i in range(6):
+        for jj in range(6):
+            acc = 0.0
+            for col in range(m):
+                acc += d[i, col] * wc[jj, col]
+            dg[i, jj] = acc
+    for i in range(6):
+        for jj in range(i, 6):
+            s = dg[i, jj] + dg[jj, i]
+            dg[i, jj] = s
+            dg[jj, i] = s
+    dgb = np.empty((6, r))
+    m_ = np.empty((6, r))
+    _product_into(dg, basis, dgb)
+    for jj in range(6):
+        for b in range(r):
+            denom = lam_kept[b] - lam[jj]
+            if abs(denom) > 1e-12 * lam[0]:
+                acc = 0.0
+                for i in range(6):
+                    acc += u[i, jj] * dgb[i, b]
+                m_[jj, b] = acc / denom
+            else:
+                m_[jj, b] = 0.0
+    _product_into(u, m_, db)
 
 
 @_jit
@@ -889,7 +946,7 @@ def surface_sites(kind, radius, u, v):  # type: ignore[no-untyped-def]
     return p, n, metric
 
 
-_closest_point = _jit(_closest_point_source)
+_closest_point = _with_helpers(nearest.closest_point, nearest.HELPERS)
 
 
 @_jit

@@ -24,7 +24,7 @@ from mansoc.domain import kernels
 from mansoc.domain.geometry import Transform
 from mansoc.errors import UnreachableError
 
-__all__ = ["ArmBound", "Puma560", "reach_margins_loop"]
+__all__ = ["REACH_HELPERS", "ArmBound", "Puma560", "reach_margins_loop"]
 
 FloatArray = NDArray[np.float64]
 
@@ -373,47 +373,72 @@ def reach_margins_loop(
                 psi = elbow * math.acos(min(1.0, max(-1.0, cpsi)))
                 q[2] = psi - beta
                 q[1] = math.atan2(pz, u) - math.atan2(l3 * math.sin(psi), a2 + l3 * math.cos(psi))
-                # R03: the DH rotations of joints 1–3, multiplied in order.
-                for i in range(3):
-                    for j in range(3):
-                        r03[i, j] = 1.0 if i == j else 0.0
-                for jt in range(3):
-                    ct, st = math.cos(q[jt]), math.sin(q[jt])
-                    ca, sa = math.cos(alpha[jt]), math.sin(alpha[jt])
-                    step[0, 0], step[0, 1], step[0, 2] = ct, -st * ca, st * sa
-                    step[1, 0], step[1, 1], step[1, 2] = st, ct * ca, -ct * sa
-                    step[2, 0], step[2, 1], step[2, 2] = 0.0, sa, ca
-                    for i in range(3):
-                        for j in range(3):
-                            s = 0.0
-                            for kk in range(3):
-                                s += r03[i, kk] * step[kk, j]
-                            tmp[i, j] = s
-                    for i in range(3):
-                        for j in range(3):
-                            r03[i, j] = tmp[i, j]
-                for i in range(3):
-                    for j in range(3):
-                        s = 0.0
-                        for kk in range(3):
-                            s += r03[kk, i] * rot[f, kk, j]
-                        r36[i, j] = s
+                _wrist_rotation(q, alpha, rot, f, r03, step, tmp, r36)
                 cb = min(1.0, max(-1.0, r36[2, 2]))
                 sb = math.hypot(r36[0, 2], r36[1, 2])
                 q[3] = math.atan2(sign * r36[1, 2], sign * r36[0, 2])
                 q[4] = -math.atan2(sign * sb, cb)
                 q[5] = math.atan2(sign * r36[2, 1], -sign * r36[2, 0])
-                margin = math.inf
-                for jt in range(6):
-                    lo, hi = qlim[jt, 0], qlim[jt, 1]
-                    first = lo + ((q[jt] - lo) % turn)
-                    if first > hi:
-                        m = -min(first - hi, lo + turn - first)
-                    else:
-                        m = min(first - lo, hi - first)
-                        second = first + turn
-                        if second <= hi:
-                            m = max(m, min(second - lo, hi - second))
-                    margin = min(margin, m)
+                margin = _joint_margin(q, qlim, turn)
                 best = max(best, margin)
         out[f] = best
+
+
+def _wrist_rotation(
+    q: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    rot: NDArray[np.float64],
+    f: int,
+    r03: NDArray[np.float64],
+    step: NDArray[np.float64],
+    tmp: NDArray[np.float64],
+    r36: NDArray[np.float64],
+) -> None:
+    """``R36 = R03ᵀ R`` of flange pose ``f`` into ``r36``: ``R03`` the DH rotations of joints
+    1–3 (``q[:3]``), multiplied in order."""
+    for i in range(3):
+        for j in range(3):
+            r03[i, j] = 1.0 if i == j else 0.0
+    for jt in range(3):
+        ct, st = math.cos(q[jt]), math.sin(q[jt])
+        ca, sa = math.cos(alpha[jt]), math.sin(alpha[jt])
+        step[0, 0], step[0, 1], step[0, 2] = ct, -st * ca, st * sa
+        step[1, 0], step[1, 1], step[1, 2] = st, ct * ca, -ct * sa
+        step[2, 0], step[2, 1], step[2, 2] = 0.0, sa, ca
+        for i in range(3):
+            for j in range(3):
+                s = 0.0
+                for kk in range(3):
+                    s += r03[i, kk] * step[kk, j]
+                tmp[i, j] = s
+        for i in range(3):
+            for j in range(3):
+                r03[i, j] = tmp[i, j]
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for kk in range(3):
+                s += r03[kk, i] * rot[f, kk, j]
+            r36[i, j] = s
+
+
+def _joint_margin(q: NDArray[np.float64], qlim: NDArray[np.float64], turn: float) -> float:
+    """The smallest margin to its limits of any joint of ``q``, each wrapped by 2π to its
+    best place in its range (negative: outside by that much)."""
+    margin = math.inf
+    for jt in range(6):
+        lo, hi = qlim[jt, 0], qlim[jt, 1]
+        first = lo + ((q[jt] - lo) % turn)
+        if first > hi:
+            m = -min(first - hi, lo + turn - first)
+        else:
+            m = min(first - lo, hi - first)
+            second = first + turn
+            if second <= hi:
+                m = max(m, min(second - lo, hi - second))
+        margin = min(margin, m)
+    return margin
+
+
+REACH_HELPERS = ("_wrist_rotation", "_joint_margin")
+"""The functions :func:`reach_margins_loop` calls: the compiled path compiles them with it."""

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["MAX_CORRAL", "MAX_MAJOR", "MET", "closest_point"]
+__all__ = ["HELPERS", "MAX_CORRAL", "MAX_MAJOR", "MET", "closest_point"]
 
 MET = 1e-6
 """A requirement this near the wrench set (a distance, scaled units) counts as met for the
@@ -47,6 +47,18 @@ MAX_CORRAL = 8
 _GAP = 1e-15
 _TIE = 1e-12
 _WEIGHT = 1e-13
+
+
+HELPERS = (
+    "_column_norms",
+    "_support",
+    "_known",
+    "_affine_minimum",
+    "_step_back",
+    "_minor_cycles",
+    "_result",
+)
+"""The functions :func:`closest_point` calls: the compiled path compiles them with it."""
 
 
 def closest_point(
@@ -71,73 +83,25 @@ def closest_point(
     if tnorm2 == 0.0 or k == 0:
         return tnorm2
     colmax = np.zeros(k)
-    size2 = tnorm2
-    for j in range(k):
-        biggest = 0.0
-        for c in range(m):
-            s = 0.0
-            for i in range(6):
-                s += w_mat[i, j * m + c] * w_mat[i, j * m + c]
-            biggest = max(biggest, s)
-        colmax[j] = math.sqrt(biggest)
-        size2 += biggest
+    size2 = _column_norms(w_mat, k, m, colmax, tnorm2)
     pts = np.zeros((MAX_CORRAL, 6))  # corral points: vertex − target
     pick = np.full((MAX_CORRAL, k), -1, dtype=np.int64)  # each vertex's column per contact
     wts = np.zeros(MAX_CORRAL)
-    alpha = np.zeros(MAX_CORRAL)
     x = np.zeros(6)
     d = np.zeros(6)
     p = np.zeros(6)
     choice = np.full(k, -1, dtype=np.int64)
-    q = np.zeros((6, MAX_CORRAL))
-    r = np.zeros((MAX_CORRAL, MAX_CORRAL))
-    z = np.zeros(MAX_CORRAL)
-
-    # The first vertex: the support along the target.
-    for i in range(6):
+    scratch = (np.zeros((6, MAX_CORRAL)), np.zeros((MAX_CORRAL, MAX_CORRAL)), np.zeros(MAX_CORRAL))
+    alpha = np.zeros(MAX_CORRAL)
+    for i in range(6):  # the first vertex: the support along the target
         d[i] = target[i]
-    size = 1
-    first = True
-    stalled = False
+    size = 0
     last_xx = math.inf
     major = 0
-    while major < MAX_MAJOR and not stalled:
+    while major < MAX_MAJOR:
         major += 1
-        # Support map along d: per contact, none or the first column within the tie of the best.
-        dnorm = 0.0
-        for i in range(6):
-            dnorm += d[i] * d[i]
-        dnorm = math.sqrt(dnorm)
-        for i in range(6):
-            p[i] = -target[i]
-        for j in range(k):
-            tie = _TIE * dnorm * colmax[j]
-            best = -math.inf
-            for c in range(m):
-                s = 0.0
-                for i in range(6):
-                    s += d[i] * w_mat[i, j * m + c]
-                best = max(best, s)
-            choice[j] = -1
-            if best > tie:
-                for c in range(m):
-                    s = 0.0
-                    for i in range(6):
-                        s += d[i] * w_mat[i, j * m + c]
-                    if s >= best - tie:
-                        choice[j] = c
-                        break
-                for i in range(6):
-                    p[i] += w_mat[i, j * m + choice[j]]
-        if first:
-            for i in range(6):
-                pts[0, i] = p[i]
-                x[i] = p[i]
-            for j in range(k):
-                pick[0, j] = choice[j]
-            wts[0] = 1.0
-            first = False
-        else:
+        _support(w_mat, k, m, target, d, colmax, choice, p)
+        if size > 0:
             xx = 0.0
             xp = 0.0
             pp = 0.0
@@ -147,106 +111,23 @@ def closest_point(
                 pp += p[i] * p[i]
             if xx - xp <= _GAP * max(size2, pp):
                 break
-            known = False
-            for a in range(size):
-                same = True
-                for j in range(k):
-                    same = same and pick[a, j] == choice[j]
-                known = known or same
-            if known or size >= MAX_CORRAL:
+            if _known(pick, size, choice, k) or size >= MAX_CORRAL:
                 break  # round-off stagnation: the iterate stands
-            for i in range(6):
-                pts[size, i] = p[i]
-            for j in range(k):
-                pick[size, j] = choice[j]
-            wts[size] = 0.0
-            size += 1
-            # Minor cycles: the affine min-norm point of the corral, stepping back into the
-            # convex hull while some affine weight is not positive.
-            while True:
-                # Affine minimiser: x = s0 + D β, D = [s_a − s0], by Gram–Schmidt on D.
-                dims = size - 1
-                degenerate = False
-                for a in range(dims):
-                    for i in range(6):
-                        q[i, a] = pts[a + 1, i] - pts[0, i]
-                    for b in range(a):
-                        s = 0.0
-                        for i in range(6):
-                            s += q[i, b] * q[i, a]
-                        r[b, a] = s
-                        for i in range(6):
-                            q[i, a] -= s * q[i, b]
-                    s = 0.0
-                    for i in range(6):
-                        s += q[i, a] * q[i, a]
-                    s = math.sqrt(s)
-                    r[a, a] = s
-                    if not s > 1e-12 * math.sqrt(size2):
-                        degenerate = True
-                        break
-                    for i in range(6):
-                        q[i, a] /= s
-                if degenerate:
-                    # The newest point lies in the corral's affine hull to round-off.
-                    size -= 1
-                    stalled = True
-                    break
-                for a in range(dims):
-                    s = 0.0
-                    for i in range(6):
-                        s += q[i, a] * pts[0, i]
-                    z[a] = -s
-                for a in range(dims - 1, -1, -1):
-                    s = z[a]
-                    for b in range(a + 1, dims):
-                        s -= r[a, b] * alpha[b + 1]
-                    alpha[a + 1] = s / r[a, a]
-                total = 0.0
-                for a in range(1, size):
-                    total += alpha[a]
-                alpha[0] = 1.0 - total
-                positive = True
-                for a in range(size):
-                    positive = positive and alpha[a] > _WEIGHT
-                if positive:
-                    for a in range(size):
-                        wts[a] = alpha[a]
-                    break
-                # Step from wts toward alpha until a weight reaches zero, then drop the zeros.
-                theta = 1.0
-                for a in range(size):
-                    if alpha[a] <= _WEIGHT and wts[a] - alpha[a] > 0:
-                        theta = min(theta, wts[a] / (wts[a] - alpha[a]))
-                for a in range(size):
-                    wts[a] = (1.0 - theta) * wts[a] + theta * alpha[a]
-                keep = 0
-                for a in range(size):
-                    if wts[a] > _WEIGHT:
-                        for i in range(6):
-                            pts[keep, i] = pts[a, i]
-                        for j in range(k):
-                            pick[keep, j] = pick[a, j]
-                        wts[keep] = wts[a]
-                        keep += 1
-                if keep == 0:  # cannot happen in exact arithmetic; keep the best point
-                    keep = 1
-                    wts[0] = 1.0
-                total = 0.0
-                for a in range(keep):
-                    total += wts[a]
-                for a in range(keep):
-                    wts[a] /= total
-                size = keep
-                if size == 1:
-                    break
+        for i in range(6):
+            pts[size, i] = p[i]
+        for j in range(k):
+            pick[size, j] = choice[j]
+        wts[size] = 1.0 if size == 0 else 0.0
+        size += 1
+        if size > 1:
+            size, stalled = _minor_cycles(pts, pick, wts, alpha, scratch, size, size2, k)
             if stalled:
                 break
-            for i in range(6):
-                s = 0.0
-                for a in range(size):
-                    s += wts[a] * pts[a, i]
-                x[i] = s
+        for i in range(6):
+            s = 0.0
+            for a in range(size):
+                s += wts[a] * pts[a, i]
+            x[i] = s
         xx = 0.0
         for i in range(6):
             xx += x[i] * x[i]
@@ -257,6 +138,201 @@ def closest_point(
         last_xx = xx
         for i in range(6):
             d[i] = -x[i]
+    return _result(target, pts, pick, wts, size, k, m, weights, closest)
+
+
+def _column_norms(
+    w_mat: NDArray[np.float64], k: int, m: int, colmax: NDArray[np.float64], total: float
+) -> float:
+    """Each contact's largest column norm into ``colmax``; ``total`` plus their squares."""
+    for j in range(k):
+        biggest = 0.0
+        for c in range(m):
+            s = 0.0
+            for i in range(6):
+                s += w_mat[i, j * m + c] * w_mat[i, j * m + c]
+            biggest = max(biggest, s)
+        colmax[j] = math.sqrt(biggest)
+        total += biggest
+    return total
+
+
+def _support(
+    w_mat: NDArray[np.float64],
+    k: int,
+    m: int,
+    target: NDArray[np.float64],
+    d: NDArray[np.float64],
+    colmax: NDArray[np.float64],
+    choice: NDArray[np.int64],
+    p: NDArray[np.float64],
+) -> None:
+    """The support map along ``d``: per contact none or the first column within the tie of
+    the best, into ``choice`` (−1: none); ``p`` the vertex less the target."""
+    dnorm = 0.0
+    for i in range(6):
+        dnorm += d[i] * d[i]
+    dnorm = math.sqrt(dnorm)
+    for i in range(6):
+        p[i] = -target[i]
+    for j in range(k):
+        tie = _TIE * dnorm * colmax[j]
+        best = -math.inf
+        for c in range(m):
+            s = 0.0
+            for i in range(6):
+                s += d[i] * w_mat[i, j * m + c]
+            best = max(best, s)
+        choice[j] = -1
+        if best > tie:
+            for c in range(m):
+                s = 0.0
+                for i in range(6):
+                    s += d[i] * w_mat[i, j * m + c]
+                if s >= best - tie:
+                    choice[j] = c
+                    break
+            for i in range(6):
+                p[i] += w_mat[i, j * m + choice[j]]
+
+
+def _known(pick: NDArray[np.int64], size: int, choice: NDArray[np.int64], k: int) -> bool:
+    """Whether the vertex ``choice`` is already in the corral."""
+    known = False
+    for a in range(size):
+        same = True
+        for j in range(k):
+            same = same and pick[a, j] == choice[j]
+        known = known or same
+    return known
+
+
+def _minor_cycles(
+    pts: NDArray[np.float64],
+    pick: NDArray[np.int64],
+    wts: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    scratch: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+    size: int,
+    size2: float,
+    k: int,
+) -> tuple[int, bool]:
+    """Minor cycles: the affine min-norm point of the corral, stepping back into the convex
+    hull while some affine weight is not positive. The corral's new size, and whether it
+    stalled (the newest point in the corral's affine hull to round-off: dropped)."""
+    q, r, z = scratch
+    while True:
+        if not _affine_minimum(pts, size, size2, q, r, z, alpha):
+            return size - 1, True
+        positive = True
+        for a in range(size):
+            positive = positive and alpha[a] > _WEIGHT
+        if positive:
+            for a in range(size):
+                wts[a] = alpha[a]
+            return size, False
+        size = _step_back(pts, pick, wts, alpha, size, k)
+        if size == 1:
+            return size, False
+
+
+def _affine_minimum(
+    pts: NDArray[np.float64],
+    size: int,
+    size2: float,
+    q: NDArray[np.float64],
+    r: NDArray[np.float64],
+    z: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+) -> bool:
+    """The affine weights ``alpha`` of the corral's min-norm point, ``x = s0 + D β`` with
+    ``D = [s_a − s0]`` by Gram–Schmidt on ``D``; False where ``D`` is degenerate."""
+    dims = size - 1
+    for a in range(dims):
+        for i in range(6):
+            q[i, a] = pts[a + 1, i] - pts[0, i]
+        for b in range(a):
+            s = 0.0
+            for i in range(6):
+                s += q[i, b] * q[i, a]
+            r[b, a] = s
+            for i in range(6):
+                q[i, a] -= s * q[i, b]
+        s = 0.0
+        for i in range(6):
+            s += q[i, a] * q[i, a]
+        s = math.sqrt(s)
+        r[a, a] = s
+        if not s > 1e-12 * math.sqrt(size2):
+            return False
+        for i in range(6):
+            q[i, a] /= s
+    for a in range(dims):
+        s = 0.0
+        for i in range(6):
+            s += q[i, a] * pts[0, i]
+        z[a] = -s
+    for a in range(dims - 1, -1, -1):
+        s = z[a]
+        for b in range(a + 1, dims):
+            s -= r[a, b] * alpha[b + 1]
+        alpha[a + 1] = s / r[a, a]
+    total = 0.0
+    for a in range(1, size):
+        total += alpha[a]
+    alpha[0] = 1.0 - total
+    return True
+
+
+def _step_back(
+    pts: NDArray[np.float64],
+    pick: NDArray[np.int64],
+    wts: NDArray[np.float64],
+    alpha: NDArray[np.float64],
+    size: int,
+    k: int,
+) -> int:
+    """Step from ``wts`` toward ``alpha`` until a weight reaches zero, drop the zeros and
+    renormalise; the corral's new size."""
+    theta = 1.0
+    for a in range(size):
+        if alpha[a] <= _WEIGHT and wts[a] - alpha[a] > 0:
+            theta = min(theta, wts[a] / (wts[a] - alpha[a]))
+    for a in range(size):
+        wts[a] = (1.0 - theta) * wts[a] + theta * alpha[a]
+    keep = 0
+    for a in range(size):
+        if wts[a] > _WEIGHT:
+            for i in range(6):
+                pts[keep, i] = pts[a, i]
+            for j in range(k):
+                pick[keep, j] = pick[a, j]
+            wts[keep] = wts[a]
+            keep += 1
+    if keep == 0:  # cannot happen in exact arithmetic; keep the best point
+        keep = 1
+        wts[0] = 1.0
+    total = 0.0
+    for a in range(keep):
+        total += wts[a]
+    for a in range(keep):
+        wts[a] /= total
+    return keep
+
+
+def _result(
+    target: NDArray[np.float64],
+    pts: NDArray[np.float64],
+    pick: NDArray[np.int64],
+    wts: NDArray[np.float64],
+    size: int,
+    k: int,
+    m: int,
+    weights: NDArray[np.float64],
+    closest: NDArray[np.float64],
+) -> float:
+    """The corral's column weights into ``weights``, its point into ``closest``, and the
+    squared distance."""
     for a in range(size):
         for j in range(k):
             c = pick[a, j]
