@@ -33,7 +33,7 @@ from mansoc.io.journal import Journal
 from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
 from mansoc.society.agents.phases import Executor, PhaseAgent
 from mansoc.society.blackboard import Blackboard
-from mansoc.society.state import SensedState
+from mansoc.society.state import HAND_FRAME, SensedState
 
 __all__ = ["HardwareSession"]
 
@@ -147,7 +147,7 @@ class HardwareSession:
         where = placement(exp)
         while True:
             await view.changed(["hand_frame"])
-            hf = view.read("hand_frame")
+            hf = view.need(HAND_FRAME)
             frame = Transform.from_quaternion(hf.quaternion_xyzw, hf.position)
             try:
                 cmd = {"op": "move", "val": val_for_hand_frame(where, frame)}

@@ -43,7 +43,7 @@ from mansoc.society.agents.regrasp import RegraspAgent
 from mansoc.society.blackboard import Blackboard, Entry
 from mansoc.society.envelope import Envelope, EnvelopeWatch
 from mansoc.society.scheduler import Scheduler, supervise
-from mansoc.society.state import KEYS, TaskState
+from mansoc.society.state import CONTACTS, EQUILIBRIUM, FINGERS, HAND_FRAME, KEYS, TASK, TaskState
 
 __all__ = ["Society", "build_society", "condition", "steady_heap"]
 
@@ -90,7 +90,7 @@ def build_society(
     if board_sink is not None:
         board.add_sink(board_sink)
     board.view("experiment", writes={"task"}).write(
-        "task",
+        TASK,
         TaskState(
             robustness=[float(x) for x in exp.task.robustness],
             load=[float(x) for x in exp.task.load],
@@ -104,7 +104,7 @@ def build_society(
     helpers: Helpers = [("object", obj.serve())]
     if hand is not None and finger is not None:
         helpers += [("hand", hand.serve()), ("finger", finger.serve())]
-    phases = PhaseAgent(scheduler, cond, log=log, on_phase=on_phase)
+    phases = PhaseAgent(board, scheduler, cond, log=log, on_phase=on_phase, status_sink=sink)
     society = Society(board, scheduler, cond, phases, helpers=helpers)
     if actuation and exp.config.actuation is not None:
         _add_actuation(society, exp, sink)
@@ -168,7 +168,7 @@ def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callabl
     view = board.view("tracking", reads={"fingers", "hand_frame"})
 
     async def track() -> None:
-        fingers, frame_entry = view.entry("fingers"), view.entry("hand_frame")
+        fingers, frame_entry = view.entry(FINGERS), view.entry(HAND_FRAME)
         if fingers is None or frame_entry is None:
             return
         frame = Transform.from_quaternion(
@@ -195,7 +195,7 @@ def _irreplaceable_check(
     view = board.view("envelope", reads={"contacts", "equilibrium"})
 
     def check() -> list[str]:
-        contacts, eq = view.entry("contacts"), view.entry("equilibrium")
+        contacts, eq = view.entry(CONTACTS), view.entry(EQUILIBRIUM)
         if contacts is None or eq is None:
             return []
         key = (contacts.version, eq.version)

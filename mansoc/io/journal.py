@@ -23,7 +23,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel
 
@@ -31,7 +31,7 @@ from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
 from mansoc.society.agent import STATUS_PERIOD, AgentStatus
 from mansoc.society.blackboard import Entry
-from mansoc.society.scheduler import AttentionSwitch
+from mansoc.society.messages import AttentionSwitch, LogLevel, LogLine, message_schema
 from mansoc.society.state import KEYS, ContactsState, FingersState, HandFrameState
 
 __all__ = [
@@ -43,7 +43,7 @@ __all__ = [
     "entry_payload",
 ]
 
-Level = Literal["debug", "info", "warning", "error"]
+Level = LogLevel
 
 _META = {
     "t": {"type": "number", "description": "seconds since the run started (monotonic)"},
@@ -84,48 +84,9 @@ def _entry_schema(key: str) -> dict[str, Any]:
     }
 
 
-AGENT_SCHEMA: dict[str, Any] = {
-    "title": "mansoc.AgentStatus",
-    "type": "object",
-    "properties": {
-        "t": {"type": "number"},
-        "name": {"type": "string"},
-        "state": {"type": "string", "enum": ["idle", "working", "done", "failed"]},
-        "has_attention": {"type": "boolean"},
-        "steps": {"type": "integer", "minimum": 0},
-        "priority": {"type": "integer"},
-        "resources": {"type": "array", "items": {"type": "string"}},
-        "last_error": {"type": ["string", "null"]},
-    },
-    "required": ["t", "name", "state", "has_attention", "steps"],
-    "additionalProperties": False,
-}
-ATTENTION_SCHEMA: dict[str, Any] = {
-    "title": "mansoc.AttentionSwitch",
-    "type": "object",
-    "properties": {
-        "t": {"type": "number"},
-        "from": {"type": ["string", "null"]},
-        "to": {"type": ["string", "null"]},
-        "cause": {"type": "string"},
-        "latency_s": {"type": "number", "minimum": 0},
-    },
-    "required": ["t", "from", "to", "cause", "latency_s"],
-    "additionalProperties": False,
-}
-LOG_SCHEMA: dict[str, Any] = {
-    "title": "mansoc.Log",
-    "type": "object",
-    "properties": {
-        "t": {"type": "number"},
-        "level": {"type": "string", "enum": ["debug", "info", "warning", "error"]},
-        "source": {"type": "string"},
-        "message": {"type": "string"},
-        "traceback": {"type": ["string", "null"]},
-    },
-    "required": ["t", "level", "source", "message"],
-    "additionalProperties": False,
-}
+AGENT_SCHEMA = message_schema(AgentStatus, "mansoc.AgentStatus")
+ATTENTION_SCHEMA = message_schema(AttentionSwitch, "mansoc.AttentionSwitch")
+LOG_SCHEMA = message_schema(LogLine, "mansoc.Log")
 SUMMARY_SCHEMA: dict[str, Any] = {
     "title": "mansoc.Summary",
     "type": "object",
@@ -401,13 +362,10 @@ class Journal:
 
     def log(self, level: Level, source: str, message: str, traceback: str | None = None) -> None:
         self.drain()
-        payload = {
-            "t": self.now(),
-            "level": level,
-            "source": source,
-            "message": message,
-            "traceback": traceback,
-        }
+        line = LogLine(
+            t=self.now(), level=level, source=source, message=message, traceback=traceback
+        )
+        payload = line.to_json()
         self.recorder.write_json("/log", "mansoc.Log", LOG_SCHEMA, payload)
         self._tell("/log", payload)
 

@@ -17,54 +17,34 @@ import asyncio
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import ClassVar, Generic, TypeVar
 
 from mansoc.society.blackboard import AgentView, Blackboard
+from mansoc.society.messages import AgentState, AgentStatus
 from mansoc.society.scheduler import Scheduler
 
-__all__ = ["STATUS_PERIOD", "Agent", "AgentStatus", "StatusSink"]
+__all__ = ["STATUS_PERIOD", "Agent", "AgentBase", "AgentState", "AgentStatus", "StatusSink"]
 
 STATUS_PERIOD = 0.05  # s: a status that only counts more steps goes out at most at 20 Hz
 
 Req = TypeVar("Req")
 Res = TypeVar("Res")
 
-
-@dataclass(frozen=True)
-class AgentStatus:
-    """What an agent publishes about itself on ``/agent/<name>``."""
-
-    name: str
-    state: str  # idle | working | done | failed
-    has_attention: bool
-    steps: int
-    priority: int
-    resources: tuple[str, ...]
-    last_error: str | None
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "state": self.state,
-            "has_attention": self.has_attention,
-            "steps": self.steps,
-            "priority": self.priority,
-            "resources": list(self.resources),
-            "last_error": self.last_error,
-        }
-
-
 StatusSink = Callable[[AgentStatus], None]
 
 
-class Agent(ABC, Generic[Req, Res]):
-    """Base of every agent: name, priority, resources, reads/writes, a request inbox."""
+class AgentBase:
+    """Every agent's shape: a name, a priority, the resources it needs, its declared blackboard
+    access (``reads``, ``writes``: its view ``self.bb``), the attention it acts under
+    (``attention``; by default its own name), an :class:`AgentState`, a step count and its last
+    error — and its status, published on every change (:meth:`set_state`, :meth:`stepped`); a
+    status that only counts more steps goes out at most every ``STATUS_PERIOD``."""
 
     name: ClassVar[str]
     priority: ClassVar[int] = 0
     reads: ClassVar[frozenset[str]] = frozenset()
     writes: ClassVar[frozenset[str]] = frozenset()
+    attention: ClassVar[tuple[str, ...]] = ()  # the attention it acts under; () its own name
 
     def __init__(
         self,
@@ -78,24 +58,33 @@ class Agent(ABC, Generic[Req, Res]):
         self.scheduler = scheduler
         self.resources = resources
         self.steps = 0
-        self.state = "idle"
+        self.state = AgentState.IDLE
         self.last_error: str | None = None
         self._status_sink = status_sink
         self._status_sent: tuple[str, bool, str | None] | None = None  # beyond its count
         self._status_due = 0.0  # monotonic time after which a new count alone goes out
         self._status_timer: asyncio.TimerHandle | None = None
-        self._inbox: asyncio.Queue[tuple[Req, asyncio.Future[Res]]] = asyncio.Queue()
+
+    def has_attention(self) -> bool:
+        return any(self.scheduler.has_attention(a) for a in self.attention or (self.name,))
 
     def status(self) -> AgentStatus:
         return AgentStatus(
-            self.name,
-            self.state,
-            self.scheduler.has_attention(self.name),
-            self.steps,
-            self.priority,
-            self.resources,
-            self.last_error,
+            name=self.name,
+            state=self.state,
+            has_attention=self.has_attention(),
+            steps=self.steps,
+            priority=self.priority,
+            resources=self.resources,
+            last_error=self.last_error,
         )
+
+    def set_state(self, state: AgentState, error: str | None = None) -> None:
+        """Enter ``state`` (with ``error`` when it failed) and say so."""
+        self.state = state
+        if error is not None:
+            self.last_error = error
+        self.publish_status()
 
     def publish_status(self) -> None:
         """Send the status now."""
@@ -109,11 +98,11 @@ class Agent(ABC, Generic[Req, Res]):
         self._status_due = time.monotonic() + STATUS_PERIOD
         self._status_sink(status)
 
-    def _stepped(self) -> None:
+    def stepped(self) -> None:
         """After a step: the status at once if it says more than the count, else when due."""
         if self._status_sink is None:
             return
-        beyond = (self.state, self.scheduler.has_attention(self.name), self.last_error)
+        beyond = (self.state, self.has_attention(), self.last_error)
         if beyond != self._status_sent:
             self.publish_status()
         elif self._status_timer is None:  # else the timer already sends the latest
@@ -123,6 +112,26 @@ class Agent(ABC, Generic[Req, Res]):
             else:
                 loop = asyncio.get_running_loop()
                 self._status_timer = loop.call_later(wait, self.publish_status)
+
+    def flush_status(self) -> None:
+        """The last count, not left to a timer (the agent's task is ending)."""
+        if self._status_timer is not None:
+            self.publish_status()
+
+
+class Agent(AgentBase, ABC, Generic[Req, Res]):
+    """A prerogative: an agent that serves requests from the agent above it, one at a time."""
+
+    def __init__(
+        self,
+        board: Blackboard,
+        scheduler: Scheduler,
+        *,
+        resources: tuple[str, ...] = (),
+        status_sink: StatusSink | None = None,
+    ) -> None:
+        super().__init__(board, scheduler, resources=resources, status_sink=status_sink)
+        self._inbox: asyncio.Queue[tuple[Req, asyncio.Future[Res]]] = asyncio.Queue()
 
     async def ask(self, request: Req) -> Res:
         """Ask this agent for one step; resolves with its answer (or its exception)."""
@@ -136,27 +145,24 @@ class Agent(ABC, Generic[Req, Res]):
         try:
             while True:
                 request, fut = await self._inbox.get()
-                self.state = "working"
+                self.state = AgentState.WORKING
                 try:
                     result = await self.handle(request)
                 except asyncio.CancelledError:
                     fut.cancel()
                     raise
                 except Exception as exc:
-                    self.state = "failed"
-                    self.last_error = f"{type(exc).__name__}: {exc}"
-                    self.publish_status()
+                    self.set_state(AgentState.FAILED, f"{type(exc).__name__}: {exc}")
                     if not fut.done():
                         fut.set_exception(exc)
                     raise
                 self.steps += 1
-                self.state = "idle"
+                self.state = AgentState.IDLE
                 if not fut.done():
                     fut.set_result(result)
-                self._stepped()
+                self.stepped()
         finally:
-            if self._status_timer is not None:  # the last count, not left to a timer
-                self.publish_status()
+            self.flush_status()
 
     @abstractmethod
     async def handle(self, request: Req) -> Res:

@@ -18,7 +18,7 @@ import asyncio
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Generic, TypeVar, overload
 
 from mansoc.errors import MansocError
 
@@ -28,8 +28,11 @@ __all__ = [
     "BlackboardError",
     "BlackboardPermissionError",
     "Entry",
+    "Key",
     "Sink",
 ]
+
+T = TypeVar("T")
 
 
 class BlackboardError(MansocError):
@@ -132,6 +135,22 @@ class Blackboard:
         return entry
 
 
+@dataclass(frozen=True)
+class Key(Generic[T]):
+    """A blackboard key with the type of its value: ``view.read(KEY)`` is a ``T`` (or None
+    before the first write) to the type checker too; a key's name is accepted as well."""
+
+    name: str
+    type: type[T]
+
+    def __str__(self) -> str:
+        return self.name
+
+
+def _name(key: Key[Any] | str) -> str:
+    return key.name if isinstance(key, Key) else key
+
+
 class AgentView:
     """One agent's declared access to the blackboard."""
 
@@ -148,20 +167,43 @@ class AgentView:
         if key not in self.reads:
             raise BlackboardPermissionError(f"{self.agent} may not read {key!r}")
 
-    def read(self, key: str) -> Any:
+    @overload
+    def read(self, key: Key[T]) -> T | None: ...
+
+    @overload
+    def read(self, key: str) -> Any: ...
+
+    def read(self, key: Key[Any] | str) -> Any:
         """The current value of ``key`` (``None`` if never written); marks it seen."""
+        key = _name(key)
         self._check_read(key)
         e = self._board.entry(key)
         self._seen[key] = 0 if e is None else e.version
         return None if e is None else e.value
 
-    def entry(self, key: str) -> Entry | None:
+    def need(self, key: Key[T]) -> T:
+        """The current value of ``key``, which must have been written (BlackboardError if
+        not); marks it seen."""
+        value = self.read(key)
+        if value is None:
+            raise BlackboardError(f"{self.agent} needs {key.name!r}, which has not been written")
+        return value
+
+    def entry(self, key: Key[Any] | str) -> Entry | None:
+        key = _name(key)
         self._check_read(key)
         e = self._board.entry(key)
         self._seen[key] = 0 if e is None else e.version
         return e
 
-    def write(self, key: str, value: Any) -> Entry:
+    @overload
+    def write(self, key: Key[T], value: T) -> Entry: ...
+
+    @overload
+    def write(self, key: str, value: Any) -> Entry: ...
+
+    def write(self, key: Key[Any] | str, value: Any) -> Entry:
+        key = _name(key)
         if key not in self.writes:
             raise BlackboardPermissionError(f"{self.agent} may not write {key!r}")
         entry = self._board._write(self.agent, key, value)

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mansoc.errors import MansocError
+from mansoc.society.messages import AttentionSwitch
 
 __all__ = [
     "AttentionSwitch",
@@ -37,26 +38,6 @@ __all__ = [
 
 class Preempted(MansocError):
     """Raised at a checkpoint in an agent whose attention was revoked."""
-
-
-@dataclass(frozen=True)
-class AttentionSwitch:
-    """One change of attention: from whom, to whom, why, and how long it took to take effect."""
-
-    t: float  # seconds since the scheduler's start
-    from_agent: str | None
-    to_agent: str | None
-    cause: str
-    latency_s: float
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "t": self.t,
-            "from": self.from_agent,
-            "to": self.to_agent,
-            "cause": self.cause,
-            "latency_s": self.latency_s,
-        }
 
 
 @dataclass
@@ -102,7 +83,11 @@ class Scheduler:
             return
         now = self.clock()
         switch = AttentionSwitch(
-            p.t_request - self._t0, p.from_agent, p.to_agent, p.cause, now - p.t_request
+            t=p.t_request - self._t0,
+            from_agent=p.from_agent,
+            to_agent=p.to_agent,
+            cause=p.cause,
+            latency_s=now - p.t_request,
         )
         self._pending = None
         self.switches.append(switch)

@@ -12,8 +12,23 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict
 
+from mansoc.society.blackboard import Key
+
 __all__ = [
+    "ACTUATION",
+    "CONDITIONING",
+    "CONTACTS",
+    "EQUILIBRIUM",
+    "FINGERS",
+    "HAND_FRAME",
+    "HAND_SCORE",
+    "HW_ARM",
+    "HW_HAND",
     "KEYS",
+    "PHASE",
+    "REGRASP",
+    "TASK",
+    "TASK_ERROR",
     "ActuationState",
     "ConditioningState",
     "ContactForce",
@@ -191,19 +206,37 @@ class RegraspState(State):
     index_after: float | None
 
 
+TASK = Key("task", TaskState)
+CONTACTS = Key("contacts", ContactsState)
+TASK_ERROR = Key("task_error", TaskErrorState)
+HAND_FRAME = Key("hand_frame", HandFrameState)
+HAND_SCORE = Key("hand_score", HandScoreState)
+FINGERS = Key("fingers", FingersState)
+PHASE = Key("phase", PhaseState)
+CONDITIONING = Key("conditioning", ConditioningState)
+HW_ARM = Key("hw_arm", SensedState)
+HW_HAND = Key("hw_hand", SensedState)
+ACTUATION = Key("actuation", ActuationState)
+EQUILIBRIUM = Key("equilibrium", EquilibriumState)
+REGRASP = Key("regrasp", RegraspState)
+
 KEYS: dict[str, type[State]] = {
-    "task": TaskState,
-    "contacts": ContactsState,
-    "task_error": TaskErrorState,
-    "hand_frame": HandFrameState,
-    "hand_score": HandScoreState,
-    "fingers": FingersState,
-    "phase": PhaseState,
-    "conditioning": ConditioningState,
-    "hw_arm": SensedState,
-    "hw_hand": SensedState,
-    "actuation": ActuationState,
-    "equilibrium": EquilibriumState,
-    "regrasp": RegraspState,
+    k.name: k.type
+    for k in (
+        TASK,
+        CONTACTS,
+        TASK_ERROR,
+        HAND_FRAME,
+        HAND_SCORE,
+        FINGERS,
+        PHASE,
+        CONDITIONING,
+        HW_ARM,
+        HW_HAND,
+        ACTUATION,
+        EQUILIBRIUM,
+        REGRASP,
+    )
 }
-"""Every blackboard key of a conditioning run and the type it holds."""
+"""Every blackboard key of a conditioning run and the type it holds (each also as a typed
+:class:`~mansoc.society.blackboard.Key` constant: ``view.read(FINGERS)`` is a ``FingersState``)."""

@@ -85,7 +85,15 @@ async def test_agent_statuses_that_only_count_steps_are_coalesced(tmp_path: Path
     failure goes out at once, and nothing is left pending after flush()."""
 
     def status(steps: int, state: str = "idle", error: str | None = None) -> AgentStatus:
-        return AgentStatus("hand", state, False, steps, 1, ("hand_frame",), error)
+        return AgentStatus(
+            name="hand",
+            state=state,
+            has_attention=False,
+            steps=steps,
+            priority=1,
+            resources=("hand_frame",),
+            last_error=error,
+        )
 
     path = tmp_path / "a.mcap"
     with Recorder(path) as rec:
@@ -109,7 +117,9 @@ async def test_a_coalesced_status_goes_out_by_itself_after_the_period(tmp_path: 
     with Recorder(path) as rec:
         journal = Journal(rec, SceneBuilder(Cylinder(0.05), 0.5, None))
         for k in (1, 2, 3):
-            journal.agent(AgentStatus("finger", "idle", False, k, 0, (), None))
+            journal.agent(
+                AgentStatus(name="finger", state="idle", has_attention=False, steps=k, priority=0)
+            )
         await asyncio.sleep(3 * AGENT_PERIOD)
     assert [m.data["steps"] for m in read_run(path).topic("/agent/finger")] == [1, 3]
 

@@ -32,11 +32,16 @@ from mansoc.domain.equilibrium import (
 )
 from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
-from mansoc.society.agent import Agent, AgentStatus, StatusSink
+from mansoc.society.agent import Agent, AgentBase, AgentState, StatusSink
 from mansoc.society.agents.context import ConditioningModels
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Preempted, Scheduler
 from mansoc.society.state import (
+    ACTUATION,
+    CONTACTS,
+    EQUILIBRIUM,
+    FINGERS,
+    HAND_FRAME,
     ActuationState,
     ContactForce,
     ContactsState,
@@ -115,9 +120,9 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         step, dphi = request
         hand = self.models.hand
         assert hand is not None
-        contacts: ContactsState = self.bb.read("contacts")
-        fingers: FingersState = self.bb.read("fingers")
-        frame = self.models.frame_of(self.bb.read("hand_frame"))
+        contacts: ContactsState = self.bb.need(CONTACTS)
+        fingers: FingersState = self.bb.need(FINGERS)
+        frame = self.models.frame_of(self.bb.need(HAND_FRAME))
         new_frame = Transform.about_axis(2, -dphi) @ frame
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
         moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
@@ -163,8 +168,8 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
             )
         written = frame_state(new_frame, step, "object turned")
         self.models.frame_written(written, new_frame)
-        self.bb.write("hand_frame", written)
-        self.bb.write("fingers", FingersState(iteration=step, fingers=out))
+        self.bb.write(HAND_FRAME, written)
+        self.bb.write(FINGERS, FingersState(iteration=step, fingers=out))
         return DisplacementResult(reachable, indices, dict(self.weights))
 
 
@@ -206,8 +211,8 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
 
     async def handle(self, request: int) -> EquilibriumState:
         m = self.models
-        contacts: ContactsState = self.bb.read("contacts")
-        act: ActuationState | None = self.bb.read("actuation")
+        contacts: ContactsState = self.bb.need(CONTACTS)
+        act: ActuationState | None = self.bb.read(ACTUATION)
         angle = math.radians(act.angle_deg) if act is not None else 0.0
         cs, grip = self.grip_for(contacts)
         weight = self.mass * gravity_at(self.g0, angle)
@@ -216,8 +221,8 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         mu = m.obj.contact_model.friction
         torques: dict[str, list[float]] = {}
         if eq.feasible and m.hand is not None:
-            fingers: FingersState = self.bb.read("fingers")
-            frame = m.frame_of(self.bb.read("hand_frame"))
+            fingers: FingersState = self.bb.need(FINGERS)
+            frame = m.frame_of(self.bb.need(HAND_FRAME))
             joints = {f.name: f.joints for f in fingers.fingers if f.joints is not None}
             held = [(i, c.finger) for i, c in enumerate(contacts.contacts) if c.finger in joints]
             rots, _ = m.hand.finger_bases([name for _, name in held], frame)
@@ -233,7 +238,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
             contacts=contact_forces([c.name for c in contacts.contacts], eq, cs.frame.n, mu),
             torques=torques,
         )
-        self.bb.write("equilibrium", state)
+        self.bb.write(EQUILIBRIUM, state)
         return state
 
 
@@ -245,7 +250,7 @@ class ActuationOutcome:
     angle_deg: float
 
 
-class ActuationAgent:
+class ActuationAgent(AgentBase):
     """Indulged until the envelope is violated; resumes when Conditioning hands back."""
 
     name = "actuation"
@@ -266,35 +271,18 @@ class ActuationAgent:
         equilibrium: EquilibriumPrerogative,
         status_sink: StatusSink | None = None,
     ) -> None:
-        self.bb = board.view(self.name, reads=self.reads, writes=self.writes)
-        self.scheduler = scheduler
+        super().__init__(board, scheduler, resources=("hand", "arm"), status_sink=status_sink)
         self.motion = motion
         self.target = angle_deg if motion == "rotate" else 0.0
         self.step_deg = math.copysign(step_deg, self.target) if self.target else 0.0
         self.hold_steps = hold_steps
         self.displacement = displacement
         self.equilibrium = equilibrium
-        self.steps = 0
         self.angle_deg = 0.0
         self.preemptions = 0
-        self._status_sink = status_sink
         # With hardware: sends the fingers' new sites to the hand every ``track_every`` steps.
         self.track: Callable[[], Awaitable[None]] | None = None
         self.track_every = 5
-
-    def _status(self, state: str) -> None:
-        if self._status_sink is not None:
-            self._status_sink(
-                AgentStatus(
-                    self.name,
-                    state,
-                    self.scheduler.has_attention(self.name),
-                    self.steps,
-                    self.priority,
-                    ("hand", "arm"),
-                    None,
-                )
-            )
 
     def _done(self) -> bool:
         if self.motion == "rotate":
@@ -303,7 +291,7 @@ class ActuationAgent:
 
     def _command(self, joints: dict[str, list[float]]) -> None:
         self.bb.write(
-            "actuation",
+            ACTUATION,
             ActuationState(
                 step=self.steps,
                 motion=self.motion,
@@ -316,7 +304,7 @@ class ActuationAgent:
     async def run(self) -> ActuationOutcome:
         while not self._done():
             await self.scheduler.attention(self.name)
-            self._status("working")
+            self.set_state(AgentState.WORKING)
             try:
                 while not self._done():
                     await self.scheduler.checkpoint(self.name)
@@ -324,7 +312,7 @@ class ActuationAgent:
                     remaining = self.target - self.angle_deg
                     dphi = self.step_deg if abs(self.step_deg) <= abs(remaining) else remaining
                     self.angle_deg += dphi
-                    fingers: FingersState = self.bb.read("fingers")
+                    fingers: FingersState = self.bb.need(FINGERS)
                     self._command({f.name: f.joints for f in fingers.fingers if f.joints})
                     await self.displacement.ask((self.steps, math.radians(dphi)))
                     # The grip for this step's state is worked out even if the step has just
@@ -337,9 +325,9 @@ class ActuationAgent:
                         await self.track()
             except Preempted:
                 self.preemptions += 1
-                self._status("preempted")
+                self.set_state(AgentState.PREEMPTED)
                 continue
-        self._status("done")
+        self.set_state(AgentState.DONE)
         what = (
             f"rotated the object by {self.angle_deg:.1f}°"
             if self.motion == "rotate"

@@ -19,14 +19,14 @@ import time
 from dataclasses import dataclass
 from typing import Literal
 
-from mansoc.society.agent import AgentStatus, StatusSink
+from mansoc.society.agent import AgentBase, AgentState, StatusSink
 from mansoc.society.agents.context import ConditioningModels
 from mansoc.society.agents.finger import FingerPrerogative
 from mansoc.society.agents.hand import HandPrerogative, HandRequest
 from mansoc.society.agents.object import ObjectPrerogative
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
-from mansoc.society.state import ConditioningState, PhaseState
+from mansoc.society.state import CONDITIONING, PHASE, ConditioningState, PhaseState
 
 __all__ = ["ConditioningAgent", "ConditioningOutcome"]
 
@@ -43,7 +43,7 @@ class ConditioningOutcome:
     wall_s: float  # from taking the attention to the outcome
 
 
-class ConditioningAgent:
+class ConditioningAgent(AgentBase):
     """The agent above the Object, Hand and Finger Prerogatives."""
 
     name = "conditioning"
@@ -61,43 +61,29 @@ class ConditioningAgent:
         finger_agent: FingerPrerogative | None,
         status_sink: StatusSink | None = None,
     ) -> None:
-        self.bb = board.view(self.name, reads=self.reads, writes=self.writes)
-        self.scheduler = scheduler
+        super().__init__(board, scheduler, resources=("attention",), status_sink=status_sink)
         self.models = models
         self.object = object_agent
         self.hand = hand_agent
         self.finger = finger_agent
-        self.iterations = 0
         self.outcome: ConditioningOutcome | None = None
-        self._status_sink = status_sink
-        self.state = "idle"
         self.started: float | None = None  # perf_counter when it took the attention
 
-    def publish_status(self) -> None:
-        if self._status_sink is not None:
-            self._status_sink(
-                AgentStatus(
-                    self.name,
-                    self.state,
-                    self.scheduler.has_attention(self.name),
-                    self.iterations,
-                    self.priority,
-                    ("attention",),
-                    None,
-                )
-            )
+    @property
+    def iterations(self) -> int:
+        """The planning iterations so far (its step count)."""
+        return self.steps
 
     def _phase(self, iteration: int, phase: PhaseName, reason: str) -> None:
-        self.bb.write("phase", PhaseState(iteration=iteration, phase=phase, reason=reason))
+        self.bb.write(PHASE, PhaseState(iteration=iteration, phase=phase, reason=reason))
 
     async def run(self) -> ConditioningOutcome:
         await self.scheduler.attention(self.name)
         self.started = time.perf_counter()
-        self.state = "working"
-        self.publish_status()
+        self.set_state(AgentState.WORKING)
         m = self.models
         self.bb.write(
-            "conditioning", ConditioningState(iteration=0, status="running", reason="started")
+            CONDITIONING, ConditioningState(iteration=0, status="running", reason="started")
         )
         if self.finger is not None:
             await self.finger.ask(0)
@@ -113,10 +99,9 @@ class ConditioningAgent:
         it = 0
         while it < m.max_iterations:
             it += 1
-            self.iterations = it
+            self.steps = it
             await self.scheduler.checkpoint(self.name)
-            if it % 10 == 0:
-                self.publish_status()
+            self.stepped()
             obj_improved = obj_limited = False
             if not object_converged:
                 res = await self.object.ask(it)
@@ -162,10 +147,9 @@ class ConditioningAgent:
         else:
             status = "iteration_limit"
         self._phase(it, "done", reason)
-        self.bb.write("conditioning", ConditioningState(iteration=it, status=status, reason=reason))
+        self.bb.write(CONDITIONING, ConditioningState(iteration=it, status=status, reason=reason))
         wall_s = time.perf_counter() - self.started
         self.outcome = ConditioningOutcome(status, reason, it, converged_at, wall_s)
-        self.state = "done"
         self.scheduler.grant(None, f"conditioning {status}")
-        self.publish_status()
+        self.set_state(AgentState.DONE)
         return self.outcome

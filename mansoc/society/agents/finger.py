@@ -11,7 +11,15 @@ from mansoc.society.agent import Agent
 from mansoc.society.agents.context import ConditioningModels, reach_all
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
-from mansoc.society.state import ContactsState, FingersState, FingerState, HandFrameState
+from mansoc.society.state import (
+    CONTACTS,
+    FINGERS,
+    HAND_FRAME,
+    ContactsState,
+    FingersState,
+    FingerState,
+    HandFrameState,
+)
 
 __all__ = ["FingerPrerogative"]
 
@@ -32,11 +40,11 @@ class FingerPrerogative(Agent[int, FingersState]):
         self.models = models
 
     async def handle(self, request: int) -> FingersState:
-        contacts: ContactsState | None = self.bb.read("contacts")
-        frame_state: HandFrameState | None = self.bb.read("hand_frame")
+        contacts: ContactsState | None = self.bb.read(CONTACTS)
+        frame_state: HandFrameState | None = self.bb.read(HAND_FRAME)
         if contacts is None or frame_state is None or self.models.hand is None:
             state = FingersState(iteration=request, fingers=[])
-            self.bb.write("fingers", state)
+            self.bb.write(FINGERS, state)
             return state
         frame = self.models.frame_of(frame_state)
         cs = self.models.contacts_from(contacts)
@@ -55,5 +63,5 @@ class FingerPrerogative(Agent[int, FingersState]):
                 )
             )
         state = FingersState(iteration=request, fingers=fingers)
-        self.bb.write("fingers", state)
+        self.bb.write(FINGERS, state)
         return state

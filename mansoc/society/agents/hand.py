@@ -37,7 +37,7 @@ from mansoc.society.agents.context import (
 )
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
-from mansoc.society.state import HandFrameState, HandScoreState
+from mansoc.society.state import CONTACTS, HAND_FRAME, HAND_SCORE, HandFrameState, HandScoreState
 
 __all__ = ["HandPrerogative", "HandRequest", "HandResult"]
 
@@ -102,10 +102,10 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         # Readers work with this transform, not its quaternion round trip (as the actuation
         # agents do).
         self.models.frame_written(state, self.frame)
-        self.bb.write("hand_frame", state)
+        self.bb.write(HAND_FRAME, state)
 
     def _contacts(self) -> ContactSystem:
-        return self.models.contacts_from(self.bb.read("contacts"))
+        return self.models.contacts_from(self.bb.read(CONTACTS))
 
     def score(self, frame: Transform, cs: ContactSystem, phase: Phase) -> float | None:
         """Higher is better; ``None`` when a finger cannot reach its contact."""
@@ -211,7 +211,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     def _write_score(self, request: HandRequest, score: float, *, stalled: bool) -> None:
         self.bb.write(
-            "hand_score",
+            HAND_SCORE,
             HandScoreState(
                 iteration=request.iteration,
                 phase=request.phase,

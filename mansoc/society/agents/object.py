@@ -18,7 +18,7 @@ from mansoc.society.agent import Agent
 from mansoc.society.agents.context import ConditioningModels, contacts_state, reach_every
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
-from mansoc.society.state import HandFrameState, TaskErrorState
+from mansoc.society.state import CONTACTS, HAND_FRAME, TASK_ERROR, HandFrameState, TaskErrorState
 
 __all__ = ["MigrationResult", "ObjectPrerogative"]
 
@@ -51,9 +51,9 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
     ) -> float:
         """Write the contacts and their task error; the error written."""
         ev = task_report(self.cs, self.models.task)
-        self.bb.write("contacts", contacts_state(self.models, self.cs, iteration))
+        self.bb.write(CONTACTS, contacts_state(self.models, self.cs, iteration))
         self.bb.write(
-            "task_error",
+            TASK_ERROR,
             TaskErrorState(
                 iteration=iteration,
                 error=ev.error,
@@ -69,7 +69,7 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
         return ev.error
 
     def _hand_frame(self) -> Transform | None:
-        state: HandFrameState | None = self.bb.read("hand_frame")
+        state: HandFrameState | None = self.bb.read(HAND_FRAME)
         if state is None:
             return self.models.hand_frame
         return self.models.frame_of(state)

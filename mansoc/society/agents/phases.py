@@ -18,20 +18,22 @@ from __future__ import annotations
 import time
 from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 from mansoc.errors import MansocError
+from mansoc.society.agent import AgentBase, AgentState, StatusSink
 from mansoc.society.agents.actuation import ActuationAgent, ActuationOutcome
 from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
 from mansoc.society.agents.regrasp import RegraspAgent, RegraspImpossible, Replacement
+from mansoc.society.blackboard import Blackboard
+from mansoc.society.messages import LogLevel
 from mansoc.society.scheduler import Scheduler, SupervisorResult, supervise
 
-__all__ = ["EXECUTABLE", "Motion", "PhaseAgent", "SafeHalt"]
+__all__ = ["EXECUTABLE", "Log", "Motion", "PhaseAgent", "SafeHalt"]
 
 EXECUTABLE = frozenset({"satisfied", "converged", "iteration_limit"})
 """Conditioning outcomes whose grasp is executed."""
 
-LogLevel = Literal["debug", "info", "warning", "error"]
 Log = Callable[[LogLevel, str, str], None]  # level, source, text
 Executor = Callable[[ConditioningOutcome], Awaitable[bool]]  # True: the grasp was executed
 Helpers = list[tuple[str, Coroutine[Any, Any, Any]]]
@@ -52,13 +54,16 @@ class Motion:
         return self.motion + (f" {self.angle_deg:g}°" if self.motion == "rotate" else "")
 
 
-class PhaseAgent:
+class PhaseAgent(AgentBase):
     """Conditioning → execution → Actuation, and the halt (see the module doc)."""
 
     name = "phases"
+    priority = 4
+    attention = ("execution", "halt")
 
     def __init__(
         self,
+        board: Blackboard,
         scheduler: Scheduler,
         conditioning: ConditioningAgent,
         *,
@@ -67,8 +72,9 @@ class PhaseAgent:
         motion: Motion | None = None,
         log: Log | None = None,
         on_phase: Callable[[str], None] | None = None,
+        status_sink: StatusSink | None = None,
     ) -> None:
-        self.scheduler = scheduler
+        super().__init__(board, scheduler, resources=("attention",), status_sink=status_sink)
         self.conditioning = conditioning
         self.actuation = actuation
         self.regrasp = regrasp
@@ -106,6 +112,7 @@ class PhaseAgent:
             return SupervisorResult("ok")
         self.scheduler.grant("conditioning", "run started: conditioning the grasp")
         self._t0 = time.perf_counter()
+        self.set_state(AgentState.WORKING)
         sup = await supervise(("conditioning", self._phases()), [*helpers, ("halt", self._halt())])
         if self.scheduler.holder == "halt":  # the society may end before the halt starts
             self.scheduler.settle()
@@ -119,6 +126,7 @@ class PhaseAgent:
         if isinstance(sup.exception, RegraspImpossible) and self.aborted is None:
             self.aborted = f"regrasp impossible: {sup.exception}"
             self._log("error", "regrasp", self.aborted)
+        self.set_state(AgentState.DONE, self.aborted)
         return sup
 
     async def _phases(self) -> None:
@@ -150,11 +158,15 @@ class PhaseAgent:
             return
         self.scheduler.grant("execution", f"conditioning {outcome.status}: executing the grasp")
         await self.scheduler.attention("execution")
+        self.stepped()
         ok = await self.executor(outcome)
+        self.steps += 1
         self.scheduler.grant(None, "grasp executed" if ok else "execution failed")
+        self.stepped()
 
     async def _halt(self) -> None:
         await self.scheduler.attention("halt")
+        self.set_state(AgentState.DONE, self.aborted)
         self._logged_halt()
         # Ends the society: an agent waiting for an attention it will never get again
         # (Actuation, preempted) would otherwise wait for ever.

@@ -14,7 +14,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import FingerReach
 from mansoc.domain.partition import Hold, holding_subsets
 from mansoc.errors import MansocError
-from mansoc.society.agent import AgentStatus, StatusSink
+from mansoc.society.agent import AgentBase, AgentState, StatusSink
 from mansoc.society.agents.actuation import contact_forces, gravity_at
 from mansoc.society.agents.context import ConditioningModels, contacts_state
 from mansoc.society.agents.sites import ranked_sites, replaceable_after, site_reaches
@@ -34,6 +34,11 @@ from mansoc.society.envelope import EnvelopeWatch
 from mansoc.society.ports import HandPort
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import (
+    ACTUATION,
+    CONTACTS,
+    FINGERS,
+    HAND_FRAME,
+    REGRASP,
     ActuationState,
     ContactForce,
     ContactsState,
@@ -93,44 +98,37 @@ class Replacement:
         }
 
 
-@dataclass
-class RegraspAgent:
+class RegraspAgent(AgentBase):
     """The Conditioning agent's work while Actuation is interrupted."""
 
-    board: Blackboard
-    scheduler: Scheduler
-    models: ConditioningModels
-    watch: EnvelopeWatch
-    mass: float
-    gravity: np.ndarray
-    min_grip: float
-    max_regrasps: int
-    status_sink: StatusSink | None = None
-    replacements: list[Replacement] = field(default_factory=list)
-    name: str = "regrasp"
-    port: HandPort | None = None  # with hardware: the hand lifts and places the finger
-    _armed: asyncio.Event = field(default_factory=asyncio.Event)
+    name = "regrasp"
+    priority = 3
+    reads = frozenset({"contacts", "hand_frame", "fingers", "actuation"})
+    writes = frozenset({"contacts", "fingers", "regrasp"})
+    attention = ("conditioning",)
 
-    def __post_init__(self) -> None:
-        self.bb = self.board.view(
-            self.name,
-            reads={"contacts", "hand_frame", "fingers", "actuation"},
-            writes={"contacts", "fingers", "regrasp"},
-        )
-
-    def _status(self, state: str, error: str | None = None) -> None:
-        if self.status_sink is not None:
-            self.status_sink(
-                AgentStatus(
-                    self.name,
-                    state,
-                    self.scheduler.has_attention("conditioning"),
-                    len(self.replacements),
-                    3,
-                    ("fingers",),
-                    error,
-                )
-            )
+    def __init__(
+        self,
+        board: Blackboard,
+        scheduler: Scheduler,
+        models: ConditioningModels,
+        watch: EnvelopeWatch,
+        mass: float,
+        gravity: np.ndarray,
+        min_grip: float,
+        max_regrasps: int,
+        status_sink: StatusSink | None = None,
+    ) -> None:
+        super().__init__(board, scheduler, resources=("fingers",), status_sink=status_sink)
+        self.models = models
+        self.watch = watch
+        self.mass = mass
+        self.gravity = gravity
+        self.min_grip = min_grip
+        self.max_regrasps = max_regrasps
+        self.replacements: list[Replacement] = []
+        self.port: HandPort | None = None  # with hardware: the hand lifts and places the finger
+        self._armed = asyncio.Event()
 
     def arm(self) -> None:
         """Actuation is about to start: from now on the conditioning attention is this agent's."""
@@ -140,17 +138,18 @@ class RegraspAgent:
         await self._armed.wait()
         while True:
             await self.scheduler.attention("conditioning")
-            self._status("working")
+            self.set_state(AgentState.WORKING)
             try:
                 cause = await self.replace_one()
             except RegraspImpossible as exc:
-                self._status("failed", str(exc))
+                self.set_state(AgentState.FAILED, str(exc))
                 raise
-            self._status("idle")
+            self.steps = len(self.replacements)
+            self.set_state(AgentState.IDLE)
             self.scheduler.grant("actuation", cause)
 
     def _external(self) -> tuple[np.ndarray, float]:
-        act: ActuationState | None = self.bb.read("actuation")
+        act: ActuationState | None = self.bb.read(ACTUATION)
         angle = math.radians(act.angle_deg) if act is not None else 0.0
         weight = self.mass * gravity_at(self.gravity, angle)
         return scaled_wrench(weight, np.zeros(3), self.models.obj.torque_scale), (
@@ -164,7 +163,7 @@ class RegraspAgent:
         if len(self.replacements) >= self.max_regrasps:
             raise RegraspImpossible(f"more than {self.max_regrasps} finger replacements needed")
         violators = [v for v in self.watch.violations if v.finger is not None]
-        fingers: FingersState = self.bb.read("fingers")
+        fingers: FingersState = self.bb.need(FINGERS)
         by_name = {f.name: f for f in fingers.fingers}
         if violators:
             # The worst-conditioned violator; ties go to the first in the hand's finger order.
@@ -184,7 +183,7 @@ class RegraspAgent:
                 for v in self.watch.violations
                 if v.what.startswith("partition")
             }
-            contacts = self.bb.read("contacts")
+            contacts = self.bb.need(CONTACTS)
             movable = [c.finger for c in contacts.contacts if c.finger and c.name not in blocked]
             cause = "; ".join(v.describe() for v in self.watch.violations)
             need = len(contacts.contacts) - len(blocked) + 1  # replaceable after the move
@@ -204,9 +203,9 @@ class RegraspAgent:
     async def _make_way(self, finger: str, cause: str, stuck: RegraspImpossible) -> str:
         """``finger`` cannot be lifted now: first move another finger to a site after which a
         subset without ``finger`` holds, then replace ``finger``."""
-        contacts = self.bb.read("contacts")
+        contacts = self.bb.need(CONTACTS)
         i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
-        fingers: FingersState = self.bb.read("fingers")
+        fingers: FingersState = self.bb.need(FINGERS)
         by_name = {f.name: f for f in fingers.fingers}
         others = [c.finger for c in contacts.contacts if c.finger and c.finger != finger]
         for other in _worst_first(others, by_name):
@@ -216,7 +215,7 @@ class RegraspAgent:
                 )
             except RegraspImpossible:
                 continue
-            fingers = self.bb.read("fingers")
+            fingers = self.bb.need(FINGERS)
             return await self._replace(finger, cause, fingers, {f.name: f for f in fingers.fingers})
         raise stuck
 
@@ -231,7 +230,7 @@ class RegraspAgent:
         frees: int | None = None,
     ) -> str:
         m = self.models
-        contacts = self.bb.read("contacts")
+        contacts = self.bb.need(CONTACTS)
         cs = m.contacts_from(contacts)
         i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
         external, angle = self._external()
@@ -259,20 +258,20 @@ class RegraspAgent:
 
         # Where it will go is planned before anything is lifted: a finger is only let go once
         # there is a site to put it back.
-        frame = self.models.frame_of(self.bb.read("hand_frame"))
+        frame = self.models.frame_of(self.bb.need(HAND_FRAME))
         best = await self._best_site(
             cs, i, finger, frame, external, min_replaceable=min_replaceable, frees=frees
         )
         if best is None:
             raise RegraspImpossible(f"no site on the surface where {finger} can be placed again")
-        self.bb.write("regrasp", record(phase="lift", to_uv=None, index_after=None))
+        self.bb.write(REGRASP, record(phase="lift", to_uv=None, index_after=None))
         await self.scheduler.checkpoint("conditioning")
         if self.port is not None:
             await self.port.lift(finger)
         u_new, v_new, reach, _ = best
         await self._place(finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers)
         self.bb.write(
-            "regrasp",
+            REGRASP,
             record(phase="place", to_uv=[float(u_new), float(v_new)], index_after=reach.index),
         )
         self.replacements.append(
@@ -340,7 +339,7 @@ class RegraspAgent:
         assert hand is not None
         u_all, v_all = cs.u.copy(), cs.v.copy()
         u_all[i], v_all[i] = site
-        self.bb.write("contacts", contacts_state(m, cs.moved(u_all, v_all), contacts.iteration))
+        self.bb.write(CONTACTS, contacts_state(m, cs.moved(u_all, v_all), contacts.iteration))
         if self.port is not None:
             spec = hand.model.finger(finger)
             f_new = m.obj.surface.frame(*site)
@@ -365,7 +364,7 @@ class RegraspAgent:
             points=[[float(x) for x in p] for p in pts],
         )
         self.bb.write(
-            "fingers",
+            FINGERS,
             FingersState(
                 iteration=fingers.iteration,
                 fingers=[new_state if f.name == finger else f for f in fingers.fingers],
@@ -423,7 +422,7 @@ class RegraspAgent:
 
     def _direction(self) -> int:
         """+1 or −1: the way sites travel through a finger's workspace as the object turns."""
-        act: ActuationState | None = self.bb.read("actuation")
+        act: ActuationState | None = self.bb.read(ACTUATION)
         if act is None or act.motion != "rotate" or act.target_deg == 0:
             return 0
         return 1 if act.target_deg > 0 else -1
