@@ -22,7 +22,12 @@ from mansoc.domain.grasp import ContactSystem
 from mansoc.experiment.loading import Experiment
 from mansoc.experiment.session import HardwareSession
 from mansoc.society.agents.conditioning import ConditioningAgent
-from mansoc.society.agents.context import ConditioningModels, contacts_state, reach_all
+from mansoc.society.agents.context import (
+    ConditioningMemo,
+    ConditioningModels,
+    contacts_state,
+    reach_all,
+)
 from mansoc.society.agents.phases import PhaseAgent
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler, SupervisorResult
@@ -102,6 +107,7 @@ class RunRecord:
     scheduler: Scheduler
     sup: SupervisorResult
     board: Blackboard
+    memo: ConditioningMemo
     session: HardwareSession | None
 
 
@@ -129,7 +135,7 @@ def summary(
     outcome = cond.outcome
     status, reason = _status(run)
     frame = cond.hand.frame if cond.hand is not None else None
-    reaches = reach_all(cond.models, frame, cs) if frame is not None else {}
+    reaches = reach_all(cond.models, frame, cs, memo=run.memo) if frame is not None else {}
     return {
         "name": exp.config.name,
         "config": str(exp.path),

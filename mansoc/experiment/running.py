@@ -9,7 +9,6 @@ society under its :class:`~mansoc.society.agents.phases.PhaseAgent`, and writes
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -124,9 +123,11 @@ async def _society(
                 society.helpers.append(
                     ("intermediate", session.send_intermediate(exp, society.board))
                 )
-            phases.executor = session.executor(exp, society.cond)
+            phases.executor = session.executor(exp, society.cond, society.memo)
         sup = await phases.run(society.helpers)
-        finish(RunRecord(society.cond, phases, scheduler, sup, society.board, session))
+        finish(
+            RunRecord(society.cond, phases, scheduler, sup, society.board, society.memo, session)
+        )
     finally:
         if session is not None:
             await session.close()
@@ -138,7 +139,6 @@ def run(
     """Condition the grasp of ``exp`` (and execute it on the proxies), writing run.mcap,
     summary.json and figure.png to ``out_dir``."""
     opts = options or RunOptions()
-    exp = dataclasses.replace(exp, models=exp.models.fresh())  # nothing remembered from before
     hardware = opts.hardware or exp.config.hardware
     if exp.hand is None:
         hardware = "none"  # nothing for a hand or an arm to do

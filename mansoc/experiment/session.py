@@ -31,6 +31,7 @@ from mansoc.io.hardware import (
 )
 from mansoc.io.journal import Journal
 from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
+from mansoc.society.agents.context import ConditioningMemo
 from mansoc.society.agents.phases import Executor, PhaseAgent
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.state import HAND_FRAME, SensedState
@@ -115,7 +116,9 @@ class HardwareSession:
             journal.log("error", "hardware", str(exc))
         return session[0]
 
-    def executor(self, exp: Experiment, cond: ConditioningAgent) -> Executor:
+    def executor(
+        self, exp: Experiment, cond: ConditioningAgent, memo: ConditioningMemo
+    ) -> Executor:
         """Execute the conditioned grasp of ``cond`` on the proxies; then ask each proxy for its
         own account (not a sampled state) for the summary."""
 
@@ -131,6 +134,7 @@ class HardwareSession:
                 stiffness=cfg.stiffness,
                 guarded=cfg.guarded,
                 timeout_s=cfg.timeout_s,
+                memo=memo,
             )
             for device in ("arm", "hand"):
                 reply = await self.queue.submit(device, {"op": "status"}, timeout=5.0)

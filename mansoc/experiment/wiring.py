@@ -11,7 +11,6 @@ benchmarks); :func:`steady_heap` keeps the cyclic collector out of a run's way.
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import gc
 from collections.abc import Callable, Coroutine, Iterator
 from contextlib import contextmanager
@@ -34,7 +33,7 @@ from mansoc.society.agents.actuation import (
     EquilibriumPrerogative,
 )
 from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
-from mansoc.society.agents.context import ConditioningModels
+from mansoc.society.agents.context import ConditioningMemo, ConditioningModels
 from mansoc.society.agents.finger import FingerPrerogative
 from mansoc.society.agents.hand import HandPrerogative
 from mansoc.society.agents.object import ObjectPrerogative
@@ -58,6 +57,7 @@ class Society:
     scheduler: Scheduler
     cond: ConditioningAgent
     phases: PhaseAgent
+    memo: ConditioningMemo
     actuation: ActuationAgent | None = None
     regrasp: RegraspAgent | None = None
     helpers: Helpers = field(default_factory=list)
@@ -97,15 +97,18 @@ def build_society(
             labels=exp.task.requirement_labels(),
         ),
     )
-    obj = ObjectPrerogative(board, scheduler, models, status_sink=sink)
-    hand = HandPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
-    finger = FingerPrerogative(board, scheduler, models, status_sink=sink) if exp.hand else None
+    memo = ConditioningMemo()  # the run's: what its agents work out once and share
+    obj = ObjectPrerogative(board, scheduler, models, memo, status_sink=sink)
+    hand = HandPrerogative(board, scheduler, models, memo, status_sink=sink) if exp.hand else None
+    finger = (
+        FingerPrerogative(board, scheduler, models, memo, status_sink=sink) if exp.hand else None
+    )
     cond = ConditioningAgent(board, scheduler, models, obj, hand, finger, status_sink=sink)
     helpers: Helpers = [("object", obj.serve())]
     if hand is not None and finger is not None:
         helpers += [("hand", hand.serve()), ("finger", finger.serve())]
     phases = PhaseAgent(board, scheduler, cond, log=log, on_phase=on_phase, status_sink=sink)
-    society = Society(board, scheduler, cond, phases, helpers=helpers)
+    society = Society(board, scheduler, cond, phases, memo, helpers=helpers)
     if actuation and exp.config.actuation is not None:
         _add_actuation(society, exp, sink)
     return society
@@ -121,13 +124,14 @@ def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -
         Envelope(env.min_index, env.min_joint_weight, env.max_error, env.min_epsilon), scheduler
     )
     gravity = np.array(cfg.gravity, dtype=float)
-    displacement = DisplacementPrerogative(board, scheduler, models, status_sink=sink)
+    memo = society.memo
+    displacement = DisplacementPrerogative(board, scheduler, models, memo, status_sink=sink)
     watch.weights = displacement.weights
     if env.partitionable:
-        watch.irreplaceable = _irreplaceable_check(board, models, cfg.min_grip)
+        watch.irreplaceable = _irreplaceable_check(board, models, memo, cfg.min_grip)
     board.add_sink(watch)
     equilibrium = EquilibriumPrerogative(
-        board, scheduler, models, cfg.mass, gravity, cfg.min_grip, status_sink=sink
+        board, scheduler, models, cfg.mass, gravity, cfg.min_grip, memo, status_sink=sink
     )
     society.actuation = ActuationAgent(
         board,
@@ -150,6 +154,7 @@ def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -
         cfg.min_grip,
         cfg.max_regrasps,
         status_sink=sink,
+        memo=memo,
     )
     society.helpers += [
         ("displacement", displacement.serve()),
@@ -188,7 +193,7 @@ def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callabl
 
 
 def _irreplaceable_check(
-    board: Blackboard, models: ConditioningModels, min_grip: float
+    board: Blackboard, models: ConditioningModels, memo: ConditioningMemo, min_grip: float
 ) -> Callable[[], list[str]]:
     """Contacts that no subset of the others could stand in for, at the latest equilibrium."""
     cache: dict[tuple[int, int], list[str]] = {}
@@ -200,7 +205,7 @@ def _irreplaceable_check(
             return []
         key = (contacts.version, eq.version)
         if key not in cache:
-            cs = models.contacts_from(contacts.value)
+            cs = memo.contacts_from(models, contacts.value)
             external = np.array(eq.value.external)
             cache.clear()
             cache[key] = [
@@ -232,7 +237,6 @@ def condition(
     """
     kernels.ready()
     scheduler = Scheduler()
-    exp = dataclasses.replace(exp, models=exp.models.fresh())  # every run starts cold
     society = build_society(exp, scheduler, board_sink=on_write, actuation=False)
     cond = society.cond
     out: list[ConditioningOutcome] = []

@@ -24,7 +24,7 @@ from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.val2 import to_val
 from mansoc.io.hardware import CommandQueue, HardwareAborted
-from mansoc.society.agents.context import ConditioningModels, reach_all
+from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, reach_all
 
 __all__ = [
     "Placement",
@@ -71,7 +71,10 @@ def object_command(models: ConditioningModels, hand_frame: Transform) -> dict[st
 
 
 def approaches(
-    models: ConditioningModels, cs: ContactSystem, hand_frame: Transform
+    models: ConditioningModels,
+    cs: ContactSystem,
+    hand_frame: Transform,
+    memo: ConditioningMemo | None = None,
 ) -> dict[str, Approach | None]:
     """Each finger's :func:`~mansoc.domain.approach.approach_posture` to its planned contact."""
     hand = models.hand
@@ -86,7 +89,7 @@ def approaches(
             models.obj.surface,
             clearance=models.clearance,
         )
-        for i, r in sorted(reach_all(models, hand_frame, cs).items())
+        for i, r in sorted(reach_all(models, hand_frame, cs, memo=memo).items())
     }
 
 
@@ -109,12 +112,13 @@ def grasp_command(
     guarded: bool,
     timeout_s: float,
     plans: dict[str, Approach | None] | None = None,
+    memo: ConditioningMemo | None = None,
 ) -> dict[str, Any]:
     hand = models.hand
     assert hand is not None
     to_hand = hand_frame.inverse()
     fingers = []
-    for i, r in sorted(reach_all(models, hand_frame, cs).items()):
+    for i, r in sorted(reach_all(models, hand_frame, cs, memo=memo).items()):
         spec = hand.model.finger(r.finger)
         site = spec.mount.apply(spec.model.fk(r.joints))
         distal = spec.mount.apply_vector(spec.model.distal_direction(r.joints))
@@ -144,10 +148,12 @@ async def execute_grasp(
     stiffness: float,
     guarded: bool,
     timeout_s: float,
+    memo: ConditioningMemo | None = None,
 ) -> dict[str, Any]:
-    """Run the conditioned state on the proxies; the replies, and whether every step went well."""
+    """Run the conditioned state on the proxies (the fingers' reaches the run's ``memo``
+    remembers); the replies, and whether every step went well."""
     steps: dict[str, Any] = {}
-    plans = approaches(models, cs, hand_frame)
+    plans = approaches(models, cs, hand_frame, memo)
     plan: list[tuple[str, str, dict[str, Any]]] = [
         ("hand", "open", {"op": "open", "timeout_s": timeout_s}),
         ("arm", "move", {"op": "move", "val": val_for_hand_frame(placement, hand_frame)}),
@@ -164,6 +170,7 @@ async def execute_grasp(
                 guarded=guarded,
                 timeout_s=timeout_s,
                 plans=plans,
+                memo=memo,
             ),
         ),
     ]

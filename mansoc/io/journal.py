@@ -27,6 +27,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from mansoc.io.proxies.commands import command_schema, reply_schema
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
 from mansoc.society.agent import STATUS_PERIOD, AgentStatus
@@ -125,22 +126,8 @@ SUMMARY_SCHEMA: dict[str, Any] = {
 }
 
 HW_SCHEMAS: dict[str, dict[str, Any]] = {
-    "cmd": {
-        "title": "mansoc.hw.Command",
-        "type": "object",
-        "properties": {"op": {"type": "string"}},
-        "required": ["op"],
-    },
-    "reply": {
-        "title": "mansoc.hw.Reply",
-        "type": "object",
-        "properties": {
-            "ok": {"type": "boolean"},
-            "op": {"type": "string"},
-            "error": {"type": "string"},
-        },
-        "required": ["ok"],
-    },
+    "cmd": command_schema(),
+    "reply": reply_schema(),
     "state": {
         "title": "mansoc.hw.State",
         "type": "object",

@@ -121,14 +121,17 @@ _OBJECT_PRIMITIVES: dict[str, Callable[[dict[str, float], fm.Color], dict[str, A
 """How each shape is drawn, from its :attr:`~mansoc.domain.objects.Surface.parameters`."""
 
 
-@dataclass(frozen=True)
+@dataclass(eq=False)
 class SceneBuilder:
-    """Builds scene messages for one object, friction coefficient and palm size."""
+    """Builds one run's scene messages for its object, friction coefficient and palm size.
+
+    Made per run (not a model): it remembers the entities it has drawn — the object once, the
+    contacts until the ``contacts`` entry changes — and stamps them when they were drawn."""
 
     surface: Surface
     friction: float
     palm_size: tuple[float, float, float] | None = None
-    _made: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    drawn: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def _timestamp(self, t_ns: int) -> fm.Timestamp:
         return fm.Timestamp(sec=t_ns // 1_000_000_000, nsec=t_ns % 1_000_000_000)
@@ -156,13 +159,13 @@ class SceneBuilder:
         ts = self._timestamp(t_ns)
         # The object never changes and the contacts seldom (the hand moves far more often):
         # their entities are built once, stamped when they were.
-        if "object" not in self._made:
-            self._made["object"] = self.object_entity(t_ns)
-        entities = [self._made["object"]]
+        if "object" not in self.drawn:
+            self.drawn["object"] = self.object_entity(t_ns)
+        entities = [self.drawn["object"]]
         if contacts is not None:
-            made = self._made.get("contacts")
+            made = self.drawn.get("contacts")
             if made is None or made[0] is not contacts:
-                made = self._made["contacts"] = (
+                made = self.drawn["contacts"] = (
                     contacts,
                     _contact_entities(contacts, self.friction, ts),
                 )

@@ -125,7 +125,9 @@ def test_proximal_contact_stiffens_the_proximal_joints_and_curls_the_distal(
         ({"op": "preshape", "postures": {"index": [0, 0, 0, 2.0]}}, "joint limits"),
         ({"op": "preshape", "postures": {"pinky": [0, 0, 0, 0]}}, "unknown finger"),
         ({"op": "preshape", "postures": {"index": [0, 0, 0]}}, "postures.index"),
-        ({"op": "preshape", "postures": []}, "postures must map"),
+        ({"op": "preshape", "postures": []}, "postures: Input should be a valid dictionary"),
+        ({"op": "grasp", "fingers": [{"name": "index", "site": [0.1, "a", 0]}]}, r"site\[1\]"),
+        ({"op": "open", "timeout_s": True}, "timeout_s"),
         (
             {
                 "op": "grasp",

@@ -22,6 +22,7 @@ from mansoc.domain.val2 import Move, SetLocation, Speed, parse_val, trans_to_mat
 from mansoc.errors import UnreachableError, ValSyntaxError
 from mansoc.io.bus import BusConfig
 from mansoc.io.proxies.base import CommandError, Proxy, require
+from mansoc.io.proxies.commands import MoveCommand, StatusCommand, parse_command
 
 __all__ = ["MAX_JOINT_SPEED", "ArmProxy"]
 
@@ -42,17 +43,12 @@ class ArmProxy(Proxy):
         self._qlock = threading.Lock()
 
     def validate(self, command: dict[str, Any]) -> dict[str, Any]:
-        op = command["op"]
-        require(op in ("move", "status"), f"unknown op {op!r} (the arm takes 'move' and 'status')")
-        extra = set(command) - {"op", "val"}
-        require(not extra, f"unknown fields: {', '.join(sorted(extra))}")
-        if op == "status":
+        cmd = parse_command("arm", command)
+        if isinstance(cmd, StatusCommand):
             return {"op": "status"}
-        text = command.get("val")
-        if not isinstance(text, str):
-            raise CommandError("'val' must be VAL II text")
+        assert isinstance(cmd, MoveCommand)
         try:
-            program = parse_val(text)
+            program = parse_val(cmd.val)
         except ValSyntaxError as exc:
             raise CommandError(f"VAL II: {exc}") from None
         moves = [c for c in program if isinstance(c, Move)]

@@ -26,16 +26,12 @@ from typing import Any
 
 import zenoh
 
-from mansoc.errors import MansocError
 from mansoc.io.bus import JSON, BusConfig, Keys, encode, open_session
+from mansoc.io.proxies.commands import CommandError
 
 __all__ = ["CommandError", "Proxy", "finite_vector", "require"]
 
 MAX_COMMAND_BYTES = 64 * 1024
-
-
-class CommandError(MansocError):
-    """A command that fails validation or cannot be executed; the reply's error text."""
 
 
 def require(cond: bool, message: str) -> None:

@@ -28,7 +28,17 @@ from mansoc.domain.hand import HandModel
 from mansoc.domain.objects import SHAPES, Surface, surface_from
 from mansoc.errors import ModelError
 from mansoc.io.bus import BusConfig
-from mansoc.io.proxies.base import CommandError, Proxy, finite_vector, require
+from mansoc.io.proxies.base import CommandError, Proxy, require
+from mansoc.io.proxies.commands import (
+    FingerCommand,
+    GraspCommand,
+    ObjectCommand,
+    OpenCommand,
+    PoseCommand,
+    PreshapeCommand,
+    StatusCommand,
+    parse_command,
+)
 from mansoc.io.proxies.finger import (
     MAX_STIFFNESS,
     PREGRASP,
@@ -68,74 +78,43 @@ class HandProxy(Proxy):
             f.stop()
 
     # -- validation ------------------------------------------------------------------------------
-    def _pose(self, value: Any) -> Transform:
-        require(isinstance(value, dict), "hand_frame must be {position, quaternion_xyzw}")
-        pos = finite_vector(value.get("position"), 3, "hand_frame.position")
-        quat = finite_vector(value.get("quaternion_xyzw"), 4, "hand_frame.quaternion_xyzw")
-        norm = float(np.linalg.norm(quat))
-        require(abs(norm - 1.0) < 1e-3, "hand_frame.quaternion_xyzw must be a unit quaternion")
-        return Transform.from_quaternion(np.array(quat) / norm, pos)
-
-    def _positive(self, value: Any, what: str, upper: float) -> float:
-        require(
-            isinstance(value, int | float) and not isinstance(value, bool),
-            f"{what} must be a number",
-        )
-        v = float(value)
-        require(np.isfinite(v) and 0 < v <= upper, f"{what} must be in (0, {upper}]")
-        return v
-
     def validate(self, command: dict[str, Any]) -> dict[str, Any]:
-        op = command["op"]
-        allowed = {
-            "status": {"op"},
-            "open": {"op", "timeout_s", "fingers"},
-            "preshape": {"op", "timeout_s", "postures"},
-            "object": {"op", "shape", "radius", "length", "hand_frame"},
-            "grasp": {"op", "fingers", "guarded", "timeout_s"},
-        }
-        require(op in allowed, f"unknown op {op!r} (the hand takes {', '.join(sorted(allowed))})")
-        extra = set(command) - allowed[op]
-        require(not extra, f"unknown fields: {', '.join(sorted(extra))}")
-        timeout = self._positive(command.get("timeout_s", 5.0), "timeout_s", 30.0)
-        if op == "status":
-            return {"op": op, "timeout_s": timeout}
-        if op == "open":
-            return {"op": op, "timeout_s": timeout, "postures": self._opened(command)}
-        if op == "preshape":
-            return {"op": op, "timeout_s": timeout, "postures": self._postures(command)}
-        if op == "object":
-            return {
-                "op": "object",
-                "surface": self._surface(command),
-                "t_o_h": self._pose(command.get("hand_frame")),
-            }
-        return {"op": "grasp", "targets": self._targets(command), "timeout_s": timeout}
+        """The command's shape (:mod:`mansoc.io.proxies.commands`), then what the shape cannot
+        say: fingers this hand has, postures within their limits, sites inside the fingers'
+        workspaces, symmetric bounded stiffness, a unit quaternion, a known shape."""
+        cmd = parse_command("hand", command)
+        if isinstance(cmd, StatusCommand):
+            return {"op": "status"}
+        if isinstance(cmd, OpenCommand):
+            return {"op": "open", "timeout_s": cmd.timeout_s, "postures": self._opened(cmd)}
+        if isinstance(cmd, PreshapeCommand):
+            return {"op": "preshape", "timeout_s": cmd.timeout_s, "postures": self._postures(cmd)}
+        if isinstance(cmd, ObjectCommand):
+            return {"op": "object", "surface": self._surface(cmd), "t_o_h": _pose(cmd.hand_frame)}
+        assert isinstance(cmd, GraspCommand)
+        return {"op": "grasp", "targets": self._targets(cmd), "timeout_s": cmd.timeout_s}
 
-    def _opened(self, command: dict[str, Any]) -> dict[str, FloatArray]:
+    def _opened(self, cmd: OpenCommand) -> dict[str, FloatArray]:
         """Open: every digit named to a nearly straight posture, a joint-space move."""
-        names = command.get("fingers", list(self.fingers))
+        names = list(self.fingers) if cmd.fingers is None else cmd.fingers
         require(
-            isinstance(names, list)
-            and 0 < len(names) <= len(self.fingers)
-            and all(isinstance(n, str) and n in self.fingers for n in names)
+            len(names) <= len(self.fingers)
+            and all(n in self.fingers for n in names)
             and len(set(names)) == len(names),
             f"fingers must be distinct names among {', '.join(self.fingers)}",
         )
         return {name: OPEN_POSTURE.copy() for name in names}
 
-    def _postures(self, command: dict[str, Any]) -> dict[str, FloatArray]:
-        postures = command.get("postures")
+    def _postures(self, cmd: PreshapeCommand) -> dict[str, FloatArray]:
         require(
-            isinstance(postures, dict) and 0 < len(postures) <= len(self.fingers),
+            len(cmd.postures) <= len(self.fingers),
             f"postures must map 1 to {len(self.fingers)} finger names to joint vectors (rad)",
         )
-        assert isinstance(postures, dict)
         goals: dict[str, FloatArray] = {}
-        for name, q in postures.items():
+        for name, q in cmd.postures.items():
             require(name in self.fingers, f"postures: unknown finger {name!r}")
             model = self.model.finger(name).model
-            theta = np.array(finite_vector(q, 4, f"postures.{name}"))
+            theta = np.array(q)
             require(
                 bool(np.all(theta >= model.joint_min - 1e-9))
                 and bool(np.all(theta <= model.joint_max + 1e-9)),
@@ -144,87 +123,54 @@ class HandProxy(Proxy):
             goals[name] = model.clip(theta)
         return goals
 
-    def _surface(self, command: dict[str, Any]) -> Surface:
-        shape = command.get("shape")
-        require(
-            isinstance(shape, str) and shape in SHAPES,
-            f"shape must be one of {', '.join(map(repr, SHAPES))}",
-        )
-        dims = {"radius": self._positive(command.get("radius"), "radius", 2.0)}
-        if command.get("length") is not None:
-            dims["length"] = self._positive(command.get("length"), "length", 10.0)
+    def _surface(self, cmd: ObjectCommand) -> Surface:
+        require(cmd.shape in SHAPES, f"shape must be one of {', '.join(map(repr, SHAPES))}")
+        dims = {"radius": cmd.radius}
+        if cmd.length is not None:
+            dims["length"] = cmd.length
         try:
-            return surface_from(str(shape), dims)
+            return surface_from(cmd.shape, dims)
         except ModelError as exc:
             raise CommandError(str(exc)) from exc
 
-    def _targets(self, command: dict[str, Any]) -> dict[str, FingerTarget]:
-        fingers = command.get("fingers")
+    def _targets(self, cmd: GraspCommand) -> dict[str, FingerTarget]:
         require(
-            isinstance(fingers, list) and 0 < len(fingers) <= len(self.fingers),
+            len(cmd.fingers) <= len(self.fingers),
             f"fingers must be a list of 1 to {len(self.fingers)} finger commands",
         )
-        assert isinstance(fingers, list)
-        guarded = command.get("guarded", True)
-        require(isinstance(guarded, bool), "guarded must be true or false")
         targets: dict[str, FingerTarget] = {}
-        for i, f in enumerate(fingers):
-            name, target = self._target(f, f"fingers[{i}]", bool(guarded))
-            require(name not in targets, f"fingers[{i}]: finger {name} commanded twice")
-            targets[name] = target
+        for i, f in enumerate(cmd.fingers):
+            where = f"fingers[{i}]"
+            require(
+                f.name in self.fingers, f"{where}.name must be one of {', '.join(self.fingers)}"
+            )
+            require(f.name not in targets, f"{where}: finger {f.name} commanded twice")
+            targets[f.name] = self._target(f, where, cmd.guarded)
         return targets
 
-    def _target(self, f: Any, where: str, guarded: bool) -> tuple[str, FingerTarget]:
-        require(isinstance(f, dict), f"{where} must be an object")
-        extra = set(f) - {"name", "site", "distal", "stiffness", "approach", "standoff"}
-        require(not extra, f"{where}: unknown fields: {', '.join(sorted(extra))}")
-        name = f.get("name")
-        require(
-            isinstance(name, str) and name in self.fingers,
-            f"{where}.name must be one of {', '.join(self.fingers)}",
-        )
-        assert isinstance(name, str)
-        site = np.array(finite_vector(f.get("site"), 3, f"{where}.site"))
+    def _target(self, f: FingerCommand, where: str, guarded: bool) -> FingerTarget:
+        site = np.array(f.site)
         require(float(np.linalg.norm(site)) < 1.0, f"{where}.site is beyond the hand's reach")
-        distal = np.array(finite_vector(f.get("distal", [1.0, 0.0, 0.0]), 3, f"{where}.distal"))
+        distal = np.array(f.distal)
         require(float(np.linalg.norm(distal)) > 1e-6, f"{where}.distal must not be zero")
-        k = self._stiffness(
-            f.get("stiffness", [[200.0, 0, 0], [0, 200.0, 0], [0, 0, 200.0]]), where
-        )
-        approach = None
-        if f.get("approach") is not None:
-            a = np.array(finite_vector(f["approach"], 3, f"{where}.approach"))
-            require(float(np.linalg.norm(a)) > 1e-6, f"{where}.approach must not be zero")
-            approach = a / np.linalg.norm(a)
-        spec = self.model.finger(name)
-        local = spec.mount.inverse().apply(site)
-        if float(np.linalg.norm(local)) > spec.model.reach + 1e-9:
-            raise CommandError(f"{where}.site is outside finger {name}'s workspace")
-        standoff = PREGRASP
-        if f.get("standoff") is not None:
-            standoff = f["standoff"]
-            require(
-                isinstance(standoff, (int, float))
-                and not isinstance(standoff, bool)
-                and 0.0 <= standoff <= 0.1,
-                f"{where}.standoff must be a distance in [0, 0.1] m",
-            )
-            standoff = float(standoff)
-        via = None if approach is None or standoff == 0 else site - standoff * approach
-        return name, FingerTarget(
-            site, distal / np.linalg.norm(distal), k, approach, guarded, via=via
-        )
-
-    def _stiffness(self, k_rows: Any, where: str) -> FloatArray:
-        require(isinstance(k_rows, list) and len(k_rows) == 3, f"{where}.stiffness must be 3x3")
-        k = np.array([finite_vector(row, 3, f"{where}.stiffness row") for row in k_rows])
+        k = np.array(f.stiffness)
         require(np.allclose(k, k.T, atol=1e-9), f"{where}.stiffness must be symmetric")
         eig = np.linalg.eigvalsh(k)
         require(
             eig.min() >= 0 and eig.max() <= MAX_STIFFNESS,
             f"{where}.stiffness eigenvalues must be within [0, {MAX_STIFFNESS:g}] N/m",
         )
-        return k
+        approach = None
+        if f.approach is not None:
+            a = np.array(f.approach)
+            require(float(np.linalg.norm(a)) > 1e-6, f"{where}.approach must not be zero")
+            approach = a / np.linalg.norm(a)
+        spec = self.model.finger(f.name)
+        if float(np.linalg.norm(spec.mount.inverse().apply(site))) > spec.model.reach + 1e-9:
+            raise CommandError(f"{where}.site is outside finger {f.name}'s workspace")
+        standoff = PREGRASP if f.standoff is None else f.standoff
+        via = None if approach is None or standoff == 0 else site - standoff * approach
+        return FingerTarget(site, distal / np.linalg.norm(distal), k, approach, guarded, via=via)
 
     # -- execution -------------------------------------------------------------------------------
     def execute(self, command: dict[str, Any]) -> dict[str, Any]:
@@ -255,3 +201,10 @@ class HandProxy(Proxy):
             "fingers": [f.report() for f in self.fingers.values()],
             "object": None if self._object is None else self._object[0].shape_name,
         }
+
+
+def _pose(pose: PoseCommand) -> Transform:
+    quat = np.array(pose.quaternion_xyzw)
+    norm = float(np.linalg.norm(quat))
+    require(abs(norm - 1.0) < 1e-3, "hand_frame.quaternion_xyzw must be a unit quaternion")
+    return Transform.from_quaternion(quat / norm, pose.position)

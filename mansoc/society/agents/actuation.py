@@ -33,7 +33,7 @@ from mansoc.domain.equilibrium import (
 from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent, AgentBase, AgentState, StatusSink
-from mansoc.society.agents.context import ConditioningModels
+from mansoc.society.agents.context import ConditioningMemo, ConditioningModels
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Preempted, Scheduler
 from mansoc.society.state import (
@@ -110,10 +110,16 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
     null_gain = 0.02  # rad of self-motion per step toward a better index, at most
 
     def __init__(
-        self, board: Blackboard, scheduler: Scheduler, models: ConditioningModels, **kwargs: object
+        self,
+        board: Blackboard,
+        scheduler: Scheduler,
+        models: ConditioningModels,
+        memo: ConditioningMemo | None = None,
+        **kwargs: object,
     ) -> None:
         super().__init__(board, scheduler, resources=("fingers",), **kwargs)  # type: ignore[arg-type]
         self.models = models
+        self.memo = memo if memo is not None else ConditioningMemo()
         self.weights: dict[str, float] = {}
 
     async def handle(self, request: tuple[int, float]) -> DisplacementResult:
@@ -122,7 +128,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         assert hand is not None
         contacts: ContactsState = self.bb.need(CONTACTS)
         fingers: FingersState = self.bb.need(FINGERS)
-        frame = self.models.frame_of(self.bb.need(HAND_FRAME))
+        frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
         new_frame = Transform.about_axis(2, -dphi) @ frame
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
         moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
@@ -167,7 +173,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
                 )
             )
         written = frame_state(new_frame, step, "object turned")
-        self.models.frame_written(written, new_frame)
+        self.memo.frame_written(written, new_frame)
         self.bb.write(HAND_FRAME, written)
         self.bb.write(FINGERS, FingersState(iteration=step, fingers=out))
         return DisplacementResult(reachable, indices, dict(self.weights))
@@ -189,10 +195,12 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         mass: float,
         gravity: np.ndarray,
         min_grip: float,
+        memo: ConditioningMemo | None = None,
         **kwargs: object,
     ) -> None:
         super().__init__(board, scheduler, **kwargs)  # type: ignore[arg-type]
         self.models = models
+        self.memo = memo if memo is not None else ConditioningMemo()
         self.mass = mass
         self.g0 = np.asarray(gravity, dtype=float)
         self.min_grip = min_grip
@@ -202,7 +210,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         """The contact system and its warm-started grip LP, rebuilt only when a contact moves."""
         key = tuple((c.u, c.v) for c in contacts.contacts)
         if self._grip is None or self._grip[0] != key:
-            cs = self.models.contacts_from(contacts)
+            cs = self.memo.contacts_from(self.models, contacts)
             program = GripProgram.build(
                 cs.wrenches, cs.obj.contact_model.forces(cs.frame), cs.frame.n, self.min_grip
             )
@@ -222,7 +230,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         torques: dict[str, list[float]] = {}
         if eq.feasible and m.hand is not None:
             fingers: FingersState = self.bb.need(FINGERS)
-            frame = m.frame_of(self.bb.need(HAND_FRAME))
+            frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
             joints = {f.name: f.joints for f in fingers.fingers if f.joints is not None}
             held = [(i, c.finger) for i, c in enumerate(contacts.contacts) if c.finger in joints]
             rots, _ = m.hand.finger_bases([name for _, name in held], frame)

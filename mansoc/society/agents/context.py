@@ -1,7 +1,11 @@
 """What the conditioning agents know of the world: the models, and the questions they share.
 
 The :class:`ConditioningModels` bundle is built once by the experiment (the composition root)
-and handed to every agent; it is immutable. :func:`reach_all` is the Finger Prerogative's
+and handed to every agent; it is immutable, and holds nothing a run works out. What a run works
+out once and asks again — the transform each ``hand_frame`` entry stands for, the contact system
+of each ``contacts`` entry, the fingers' reaches of recent states — is its
+:class:`ConditioningMemo`, made by the run and passed explicitly to the agents that share it (as
+pinocchio separates a model from its data). :func:`reach_all` is the Finger Prerogative's
 knowledge — whether each finger reaches its contact for a hypothetical hand frame and contact
 system — which the Object and Hand Prerogatives consult when they weigh hypothetical states.
 """
@@ -9,7 +13,7 @@ system — which the Object and Hand Prerogatives consult when they weigh hypoth
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +28,7 @@ from mansoc.domain.task import Task
 from mansoc.society.state import ContactsState, ContactState, HandFrameState
 
 __all__ = [
+    "ConditioningMemo",
     "ConditioningModels",
     "FrameReaches",
     "contacts_state",
@@ -32,7 +37,6 @@ __all__ = [
     "reach_every",
     "reach_frame_arrays",
     "reach_frames",
-    "remember_reach",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -60,33 +64,45 @@ class ConditioningModels:
     hand_pattern_moves: bool
     # The arm that carries the hand: a hand frame it cannot reach is no candidate.
     arm: ArmBound | None = None
-    # Reaches already worked out, by (hand frame, contact sites): the Hand Prerogative scores
-    # the frame it moves to, and the Finger Prerogative and the next request ask again.
-    _reaches: dict[bytes, dict[int, FingerReach]] = field(
-        default_factory=dict, repr=False, compare=False
+
+    @property
+    def free(self) -> tuple[bool, ...]:
+        return tuple(not f for f in self.fixed)
+
+    def contacts_of(self, state: ContactsState | None) -> ContactSystem:
+        """The contact system a ``contacts`` entry describes (the start if there is none)."""
+        if state is None:
+            return self.start
+        return self.obj.contacts(
+            np.array([c.u for c in state.contacts]), np.array([c.v for c in state.contacts])
+        )
+
+
+_MEMO_SIZE = 64
+_RECENT = 4
+
+
+@dataclass(eq=False)
+class ConditioningMemo:
+    """What one run works out once and asks again, shared by its agents (see the module doc)."""
+
+    # Reaches by (hand frame, contact sites), rounded: the Hand Prerogative scores the frame it
+    # moves to, and the Finger Prerogative and the next request ask again.
+    reaches: dict[bytes, dict[int, FingerReach]] = field(default_factory=dict)
+    # The last few reaches by the very frame and contact system objects (the agents share them
+    # by entry), before the rounded key is worked out.
+    recent: list[tuple[Transform, ContactSystem, dict[int, FingerReach]]] = field(
+        default_factory=list
     )
     # The hand frame each recent ``hand_frame`` entry stands for, by the entry (entries are
     # immutable, so identity will do): the writer's own transform, not a quaternion round trip.
-    _frames: list[tuple[HandFrameState, Transform]] = field(
-        default_factory=list, repr=False, compare=False
-    )
-    # The last few remembered reaches by the very frame and contact system objects (the
-    # agents share them by entry), before the rounded key is worked out.
-    _recent: list[tuple[Transform, ContactSystem, dict[int, FingerReach]]] = field(
-        default_factory=list, repr=False, compare=False
-    )
+    frames: list[tuple[HandFrameState, Transform]] = field(default_factory=list)
     # Likewise the contact system of each recent ``contacts`` entry.
-    _systems: list[tuple[ContactsState, ContactSystem]] = field(
-        default_factory=list, repr=False, compare=False
-    )
-
-    def fresh(self) -> ConditioningModels:
-        """The same models with nothing remembered (a new run's)."""
-        return replace(self, _reaches={}, _frames=[], _recent=[], _systems=[])
+    systems: list[tuple[ContactsState, ContactSystem]] = field(default_factory=list)
 
     def frame_of(self, state: HandFrameState) -> Transform:
         """The transform a ``hand_frame`` entry describes."""
-        for known, frame in self._frames:
+        for known, frame in self.frames:
             if known is state:
                 return frame
         frame = Transform.from_quaternion(state.quaternion_xyzw, state.position)
@@ -95,27 +111,41 @@ class ConditioningModels:
 
     def frame_written(self, state: HandFrameState, frame: Transform) -> None:
         """Remember that ``state`` (about to be written) describes ``frame``."""
-        self._frames.insert(0, (state, frame))
-        del self._frames[4:]
+        self.frames.insert(0, (state, frame))
+        del self.frames[_RECENT:]
 
-    @property
-    def free(self) -> tuple[bool, ...]:
-        return tuple(not f for f in self.fixed)
-
-    def contacts_from(self, state: ContactsState | None) -> ContactSystem:
-        """The contact system a ``contacts`` entry describes (the start if there is none); the
-        same object for the same entry, so its frames and wrenches are worked out once."""
+    def contacts_from(
+        self, models: ConditioningModels, state: ContactsState | None
+    ) -> ContactSystem:
+        """:meth:`ConditioningModels.contacts_of`, the same object for the same entry, so its
+        frames and wrenches are worked out once."""
         if state is None:
-            return self.start
-        for known, cs in self._systems:
+            return models.start
+        for known, cs in self.systems:
             if known is state:
                 return cs
-        cs = self.obj.contacts(
-            np.array([c.u for c in state.contacts]), np.array([c.v for c in state.contacts])
-        )
-        self._systems.insert(0, (state, cs))
-        del self._systems[4:]
+        cs = models.contacts_of(state)
+        self.systems.insert(0, (state, cs))
+        del self.systems[_RECENT:]
         return cs
+
+    def recall(self, frame: Transform, cs: ContactSystem) -> dict[int, FingerReach] | None:
+        """The reaches remembered for ``frame`` and ``cs``, or None."""
+        for f, c, recent in self.recent:
+            if f is frame and c is cs:
+                return dict(recent)
+        known = self.reaches.get(_reach_key(frame, cs))
+        return None if known is None else dict(known)
+
+    def remember(
+        self, frame: Transform, cs: ContactSystem, reaches: dict[int, FingerReach]
+    ) -> None:
+        """Keep a frame's reaches for the next :func:`reach_all` of the same state."""
+        if len(self.reaches) >= _MEMO_SIZE:
+            self.reaches.pop(next(iter(self.reaches)))  # the oldest
+        self.reaches[_reach_key(frame, cs)] = dict(reaches)
+        self.recent.insert(0, (frame, cs, dict(reaches)))
+        del self.recent[_RECENT:]
 
 
 def reach_all(
@@ -123,18 +153,17 @@ def reach_all(
     frame: Transform,
     cs: ContactSystem,
     only: tuple[int, ...] | None = None,
+    memo: ConditioningMemo | None = None,
 ) -> dict[int, FingerReach]:
-    """Each finger's reach of its contact (on the virtual object), keyed by contact index."""
+    """Each finger's reach of its contact (on the virtual object), keyed by contact index;
+    with ``memo``, remembered for the run (all of them only)."""
     hand = models.hand
     if hand is None:
         return {}
-    if only is None:
-        for f, c, recent in models._recent:
-            if f is frame and c is cs:
-                return dict(recent)
-        known = models._reaches.get(_reach_key(frame, cs))
+    if only is None and memo is not None:
+        known = memo.recall(frame, cs)
         if known is not None:
-            return dict(known)
+            return known
     targets = cs.frame.p - models.clearance * cs.frame.n
     which = [
         (i, finger)
@@ -145,8 +174,8 @@ def reach_all(
         [(finger, frame, targets[i]) for i, finger in which], models.obj.surface
     )
     out = {i: r for (i, _), r in zip(which, reaches, strict=True)}
-    if only is None:
-        remember_reach(models, frame, cs, out)
+    if only is None and memo is not None:
+        memo.remember(frame, cs, out)
     return out
 
 
@@ -166,25 +195,10 @@ def reach_every(
     return hand.all_reach(names, frame, targets, models.obj.surface)
 
 
-_MEMO_SIZE = 64
-
-
 def _reach_key(frame: Transform, cs: ContactSystem) -> bytes:
     # Rounded: the frame read back from the blackboard (quaternion, position) differs from the
     # Hand Prerogative's own by round-off only.
     return np.round(np.concatenate([frame.matrix.ravel(), cs.u, cs.v]), 12).tobytes()
-
-
-def remember_reach(
-    models: ConditioningModels, frame: Transform, cs: ContactSystem, reaches: dict[int, FingerReach]
-) -> None:
-    """Keep a frame's reaches for the next :func:`reach_all` of the same state."""
-    memo = models._reaches
-    if len(memo) >= _MEMO_SIZE:
-        memo.pop(next(iter(memo)))  # the oldest
-    memo[_reach_key(frame, cs)] = dict(reaches)
-    models._recent.insert(0, (frame, cs, dict(reaches)))
-    del models._recent[4:]
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,7 +8,7 @@ model's stored solution refined by Newton steps), with which joints, and its wei
 from __future__ import annotations
 
 from mansoc.society.agent import Agent
-from mansoc.society.agents.context import ConditioningModels, reach_all
+from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, reach_all
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import (
@@ -33,11 +33,17 @@ class FingerPrerogative(Agent[int, FingersState]):
     writes = frozenset({"fingers"})
 
     def __init__(
-        self, board: Blackboard, scheduler: Scheduler, models: ConditioningModels, **kwargs: object
+        self,
+        board: Blackboard,
+        scheduler: Scheduler,
+        models: ConditioningModels,
+        memo: ConditioningMemo | None = None,
+        **kwargs: object,
     ) -> None:
         resources = tuple(f"finger:{f}" for f in models.fingers if f is not None)
         super().__init__(board, scheduler, resources=resources, **kwargs)  # type: ignore[arg-type]
         self.models = models
+        self.memo = memo if memo is not None else ConditioningMemo()
 
     async def handle(self, request: int) -> FingersState:
         contacts: ContactsState | None = self.bb.read(CONTACTS)
@@ -46,10 +52,10 @@ class FingerPrerogative(Agent[int, FingersState]):
             state = FingersState(iteration=request, fingers=[])
             self.bb.write(FINGERS, state)
             return state
-        frame = self.models.frame_of(frame_state)
-        cs = self.models.contacts_from(contacts)
+        frame = self.memo.frame_of(frame_state)
+        cs = self.memo.contacts_from(self.models, contacts)
         fingers = []
-        for i, r in sorted(reach_all(self.models, frame, cs).items()):
+        for i, r in sorted(reach_all(self.models, frame, cs, memo=self.memo).items()):
             pts = r.points  # the joint points the reach found (None: it does not reach)
             fingers.append(
                 FingerState(

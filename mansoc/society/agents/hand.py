@@ -28,12 +28,12 @@ from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent
 from mansoc.society.agents.context import (
+    ConditioningMemo,
     ConditioningModels,
     FrameReaches,
     frame_compliance_errors,
     reach_frame_arrays,
     reach_frames,
-    remember_reach,
 )
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
@@ -80,12 +80,18 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
     writes = frozenset({"hand_frame", "hand_score"})
 
     def __init__(
-        self, board: Blackboard, scheduler: Scheduler, models: ConditioningModels, **kwargs: object
+        self,
+        board: Blackboard,
+        scheduler: Scheduler,
+        models: ConditioningModels,
+        memo: ConditioningMemo | None = None,
+        **kwargs: object,
     ) -> None:
         super().__init__(board, scheduler, resources=("hand_frame",), **kwargs)  # type: ignore[arg-type]
         if models.hand_frame is None:
             raise ValueError("the Hand Prerogative needs a hand frame")
         self.models = models
+        self.memo = memo if memo is not None else ConditioningMemo()
         self.frame: Transform = models.hand_frame
         self.translation_step = models.hand_step
         self.rotation_step = models.hand_rotation_step
@@ -101,11 +107,11 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
         )
         # Readers work with this transform, not its quaternion round trip (as the actuation
         # agents do).
-        self.models.frame_written(state, self.frame)
+        self.memo.frame_written(state, self.frame)
         self.bb.write(HAND_FRAME, state)
 
     def _contacts(self) -> ContactSystem:
-        return self.models.contacts_from(self.bb.read(CONTACTS))
+        return self.memo.contacts_from(self.models, self.bb.read(CONTACTS))
 
     def score(self, frame: Transform, cs: ContactSystem, phase: Phase) -> float | None:
         """Higher is better; ``None`` when a finger cannot reach its contact."""
@@ -161,7 +167,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
             if best is not None:
                 self.frame = best[2]
                 # The Finger Prerogative asks next about the frame taken.
-                remember_reach(self.models, best[2], cs, best[3].of(best[4]))
+                self.memo.remember(best[2], cs, best[3].of(best[4]))
                 self._current = (key, best[0])
                 self._write_frame(request.iteration, best[1])
                 self._write_score(request, best[0], stalled=False)

@@ -15,7 +15,12 @@ from mansoc.domain.conditioning import migrate, task_report
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent
-from mansoc.society.agents.context import ConditioningModels, contacts_state, reach_every
+from mansoc.society.agents.context import (
+    ConditioningMemo,
+    ConditioningModels,
+    contacts_state,
+    reach_every,
+)
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import CONTACTS, HAND_FRAME, TASK_ERROR, HandFrameState, TaskErrorState
@@ -39,10 +44,16 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
     writes = frozenset({"contacts", "task_error"})
 
     def __init__(
-        self, board: Blackboard, scheduler: Scheduler, models: ConditioningModels, **kwargs: object
+        self,
+        board: Blackboard,
+        scheduler: Scheduler,
+        models: ConditioningModels,
+        memo: ConditioningMemo | None = None,
+        **kwargs: object,
     ) -> None:
         super().__init__(board, scheduler, resources=("contacts",), **kwargs)  # type: ignore[arg-type]
         self.models = models
+        self.memo = memo if memo is not None else ConditioningMemo()
         self.cs: ContactSystem = models.start
         self.error = self._write(0, 0.0, 0.0, stalled=False, limited=False)
 
@@ -72,7 +83,7 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
         state: HandFrameState | None = self.bb.read(HAND_FRAME)
         if state is None:
             return self.models.hand_frame
-        return self.models.frame_of(state)
+        return self.memo.frame_of(state)
 
     async def handle(self, request: int) -> MigrationResult:
         iteration = request

@@ -27,7 +27,7 @@ from mansoc.domain.partition import Hold, holding_subsets
 from mansoc.errors import MansocError
 from mansoc.society.agent import AgentBase, AgentState, StatusSink
 from mansoc.society.agents.actuation import contact_forces, gravity_at
-from mansoc.society.agents.context import ConditioningModels, contacts_state
+from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, contacts_state
 from mansoc.society.agents.sites import ranked_sites, replaceable_after, site_reaches
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import EnvelopeWatch
@@ -118,9 +118,11 @@ class RegraspAgent(AgentBase):
         min_grip: float,
         max_regrasps: int,
         status_sink: StatusSink | None = None,
+        memo: ConditioningMemo | None = None,
     ) -> None:
         super().__init__(board, scheduler, resources=("fingers",), status_sink=status_sink)
         self.models = models
+        self.memo = memo if memo is not None else ConditioningMemo()
         self.watch = watch
         self.mass = mass
         self.gravity = gravity
@@ -231,7 +233,7 @@ class RegraspAgent(AgentBase):
     ) -> str:
         m = self.models
         contacts = self.bb.need(CONTACTS)
-        cs = m.contacts_from(contacts)
+        cs = self.memo.contacts_from(m, contacts)
         i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
         external, angle = self._external()
         hold, held, held_forces = self._holding(cs, i, finger, contacts, external)
@@ -258,7 +260,7 @@ class RegraspAgent(AgentBase):
 
         # Where it will go is planned before anything is lifted: a finger is only let go once
         # there is a site to put it back.
-        frame = self.models.frame_of(self.bb.need(HAND_FRAME))
+        frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
         best = await self._best_site(
             cs, i, finger, frame, external, min_replaceable=min_replaceable, frees=frees
         )

@@ -1,0 +1,195 @@
+"""The proxies' commands and replies, as pydantic models: one source for their shape.
+
+Each device's commands are a union discriminated by ``op``. A proxy parses every command it
+receives with :func:`parse_command` — types, lengths, finiteness, ranges, no unknown field — and
+then checks what the shape cannot say (a finger the hand has, a site inside its workspace, a
+symmetric stiffness, a unit quaternion). The journal records commands and replies under the
+JSON Schemas derived from the same models (:func:`command_schema`, :func:`reply_schema`), and
+docs/bus.md describes them.
+
+A bad command becomes a :class:`CommandError` whose text is one line
+naming the field — the error reply; the proxy carries on.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+
+from mansoc.errors import MansocError
+
+__all__ = [
+    "ARM_OPS",
+    "HAND_OPS",
+    "ArmCommand",
+    "CommandError",
+    "FingerCommand",
+    "GraspCommand",
+    "HandCommand",
+    "MoveCommand",
+    "ObjectCommand",
+    "OpenCommand",
+    "PoseCommand",
+    "PreshapeCommand",
+    "Reply",
+    "StatusCommand",
+    "command_schema",
+    "parse_command",
+    "reply_schema",
+]
+
+
+class CommandError(MansocError):
+    """A command that fails validation or cannot be executed; the reply's error text."""
+
+
+Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vector4 = Annotated[list[float], Field(min_length=4, max_length=4)]
+Timeout = Annotated[float, Field(gt=0, le=30.0, description="seconds the command may take")]
+_IDENTITY_STIFFNESS = [[200.0, 0.0, 0.0], [0.0, 200.0, 0.0], [0.0, 0.0, 200.0]]
+
+
+class _Shape(BaseModel):
+    # Strict: a number is a number (not a string, not a bool); JSON's NaN and Infinity refused.
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
+
+
+class StatusCommand(_Shape):
+    """The proxy's own account of itself (answered at once, never queued)."""
+
+    op: Literal["status"]
+
+
+class MoveCommand(_Shape):
+    """The arm: run a VAL II program (its MOVEs planned before any is executed)."""
+
+    op: Literal["move"]
+    val: str = Field(description="VAL II text")
+
+
+class OpenCommand(_Shape):
+    """The hand: every finger named (default all) back to the open posture, in joint space."""
+
+    op: Literal["open"]
+    timeout_s: Timeout = 5.0
+    fingers: Annotated[list[str], Field(min_length=1)] | None = None
+
+
+class PreshapeCommand(_Shape):
+    """The hand: joint-space moves to ``postures`` (finger name → joints, rad)."""
+
+    op: Literal["preshape"]
+    timeout_s: Timeout = 5.0
+    postures: Annotated[dict[str, Vector4], Field(min_length=1)]
+
+
+class PoseCommand(_Shape):
+    position: Vector3
+    quaternion_xyzw: Vector4
+
+
+class ObjectCommand(_Shape):
+    """The hand: the object's geometry and where it sits (``hand_frame`` = T_O_H)."""
+
+    op: Literal["object"]
+    shape: str
+    radius: Annotated[float, Field(gt=0, le=2.0)]
+    length: Annotated[float, Field(gt=0, le=10.0)] | None = None
+    hand_frame: PoseCommand
+
+
+class FingerCommand(_Shape):
+    """One finger of a grasp: its site and distal direction (hand frame), its stiffness (N/m),
+    the approach direction and the pre-grasp stand-off (m)."""
+
+    name: str
+    site: Vector3
+    distal: Vector3 = Field(default_factory=lambda: [1.0, 0.0, 0.0])
+    stiffness: Annotated[list[Vector3], Field(min_length=3, max_length=3)] = Field(
+        default_factory=lambda: [list(row) for row in _IDENTITY_STIFFNESS]
+    )
+    approach: Vector3 | None = None
+    standoff: Annotated[float, Field(ge=0.0, le=0.1)] | None = None
+
+
+class GraspCommand(_Shape):
+    """The hand: each finger to its site, guarded (stopping on contact) by default."""
+
+    op: Literal["grasp"]
+    fingers: Annotated[list[FingerCommand], Field(min_length=1)]
+    guarded: bool = True
+    timeout_s: Timeout = 5.0
+
+
+ArmCommand = Annotated[StatusCommand | MoveCommand, Field(discriminator="op")]
+HandCommand = Annotated[
+    StatusCommand | OpenCommand | PreshapeCommand | ObjectCommand | GraspCommand,
+    Field(discriminator="op"),
+]
+ARM_OPS = ("move", "status")
+HAND_OPS = ("grasp", "object", "open", "preshape", "status")
+
+
+class Reply(BaseModel):
+    """A proxy's reply: ``ok``, the ``op`` it answers, the ``error`` when not ok, and the
+    command's results (fields of their own)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    ok: bool
+    op: str | None = None
+    error: str | None = None
+
+
+@functools.cache
+def _adapter(device: str) -> TypeAdapter[Any]:
+    return TypeAdapter(HandCommand if device == "hand" else ArmCommand)
+
+
+def _where(loc: tuple[int | str, ...]) -> str:
+    out = ""
+    for item in loc[1:]:  # the first is the union's tag
+        out += f"[{item}]" if isinstance(item, int) else (f".{item}" if out else str(item))
+    return out
+
+
+def parse_command(device: str, data: dict[str, Any]) -> Any:
+    """``data`` as the device's command model; CommandError, one line naming the field."""
+    ops = HAND_OPS if device == "hand" else ARM_OPS
+    op = data.get("op")
+    if op not in ops:
+        raise CommandError(f"unknown op {op!r} (the {device} takes {', '.join(ops)})")
+    try:
+        return _adapter(device).validate_python(data)
+    except ValidationError as exc:
+        first = exc.errors(include_url=False)[0]
+        where = _where(tuple(first["loc"]))
+        what = "unknown field" if first["type"] == "extra_forbidden" else first["msg"]
+        more = len(exc.errors()) - 1
+        tail = f" (and {more} more)" if more else ""
+        raise CommandError(f"{where}: {what}{tail}" if where else f"{what}{tail}") from None
+
+
+@functools.cache
+def command_schema(title: str = "mansoc.hw.Command") -> dict[str, Any]:
+    """The JSON Schema of every device's commands."""
+    union = TypeAdapter(
+        Annotated[
+            StatusCommand
+            | MoveCommand
+            | OpenCommand
+            | PreshapeCommand
+            | ObjectCommand
+            | GraspCommand,
+            Field(discriminator="op"),
+        ]
+    )
+    return {"title": title, **union.json_schema()}
+
+
+@functools.cache
+def reply_schema(title: str = "mansoc.hw.Reply") -> dict[str, Any]:
+    """The JSON Schema of the proxies' replies."""
+    return {**Reply.model_json_schema(), "title": title}
