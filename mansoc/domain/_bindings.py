@@ -3,15 +3,13 @@
 :mod:`mansoc.domain._compiled` holds the kernels (numba); this module loads it (dropping a stale
 disk cache first), passes each kernel one array type per argument (C order, float64, writable,
 so the kernels compiled ahead of time are the ones called), and gives the argument structures
-the kernels take (:class:`SiteModel`, :class:`SlotArrays`). Which path runs is not decided here:
+the kernels take (:mod:`mansoc.domain.kernel_args`). Which path runs is not decided here:
 :mod:`mansoc.domain.kernels` decides, and the domain's fast paths call these.
 """
 
 from __future__ import annotations
 
-import enum
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -19,13 +17,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from mansoc.domain.kernel_args import FingerArrays, ReachArrays, SiteModel, SlotArrays, arg
+from mansoc.domain.kernels import DECLINED, Declined
+
 __all__ = [
-    "DECLINED",
-    "Declined",
-    "FingerArrays",
-    "ReachArrays",
-    "SiteModel",
-    "SlotArrays",
     "closest_points",
     "compliance_errors",
     "distance_evaluation",
@@ -47,17 +42,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 _module: ModuleType | None = None
-
-
-class Declined(enum.Enum):
-    """A fast path's answer where its kernels do not apply (an object they do not know, a span
-    whose basis is not well set): the numpy definition answers instead."""
-
-    DECLINED = enum.auto()
-
-
-DECLINED = Declined.DECLINED
-
 
 _SOURCES = ("_compiled.py", "nearest.py", "arm.py")
 """The files the compiled kernels' source comes from: ``_compiled`` jits functions defined in
@@ -102,81 +86,6 @@ def _kernels() -> Any:
     return module
 
 
-@dataclass(frozen=True, eq=False)
-class SlotArrays:
-    """The mounts and kinematics of ``S`` fingers as the kernels take them: rotations
-    ``(S, 3, 3)``, links ``(S, 3)``, abduction offsets, joint ranges and nominal postures
-    ``(S, 4)``, reaches ``(S,)``."""
-
-    mount_rotation: FloatArray
-    links: FloatArray
-    abduction_offset: FloatArray
-    joint_min: FloatArray
-    joint_max: FloatArray
-    joint_nominal: FloatArray
-    reach: FloatArray
-
-    def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            object.__setattr__(self, name, _arg(getattr(self, name)))
-
-
-def _arg(a: Any, dtype: type[np.generic] = np.float64) -> Any:
-    # One array type per argument (C order, ``dtype``, writable), so that the kernels compiled
-    # ahead of time are the ones called; a read-only input is copied (they are small).
-    if type(a) is np.ndarray and a.dtype == dtype and a.flags.c_contiguous:
-        return a if a.flags.writeable else a.copy()  # copy(): a fifth of np.require's cost
-    return np.require(a, dtype, ["C", "W"])
-
-
-@dataclass(frozen=True, eq=False)
-class FingerArrays:
-    """One finger kinematic model as the kernels take it: links ``(3,)``, the abduction
-    offset, joint ranges and nominal posture ``(4,)``."""
-
-    links: FloatArray
-    abduction_offset: float
-    joint_min: FloatArray
-    joint_max: FloatArray
-    joint_nominal: FloatArray
-
-    @classmethod
-    def of(cls, finger: Any) -> FingerArrays:  # a FingerModel
-        return cls(
-            _arg(np.array(finger.links)),
-            float(finger.abduction_offset),
-            _arg(np.array(finger.joint_min)),
-            _arg(np.array(finger.joint_max)),
-            _arg(np.array(finger.joint_nominal)),
-        )
-
-    def arguments(self) -> tuple[Any, ...]:
-        return (
-            self.links,
-            self.abduction_offset,
-            self.joint_min,
-            self.joint_max,
-            self.joint_nominal,
-        )
-
-
-@dataclass(frozen=True, eq=False)
-class ReachArrays:
-    """A workspace model's grid (origin, bin size, index and joint seeds, largest index) and
-    its finger's kinematics, as the reach kernel takes them."""
-
-    origin: FloatArray
-    bin_size: float
-    grid_index: FloatArray
-    grid_joints: FloatArray
-    max_index: float
-    finger: FingerArrays
-
-    def arguments(self) -> tuple[Any, ...]:
-        grid = (self.origin, self.bin_size, self.grid_index, self.grid_joints, self.max_index)
-        return (*grid, *self.finger.arguments())
-
-
 def reach_rows(
     rot: FloatArray,
     shift: FloatArray,
@@ -199,16 +108,16 @@ def reach_rows(
     if samples is None:
         kind, samples = -1, _NO_SAMPLES
     out = _kernels().reach_rows(
-        _arg(rot),
-        _arg(shift),
-        _arg(points),
+        arg(rot),
+        arg(shift),
+        arg(points),
         *model.arguments(),
         int(steps),
         float(tol),
         int(kind),
         float(radius),
         float(half_length),
-        _arg(samples),
+        arg(samples),
     )
     return tuple(out)
 
@@ -233,19 +142,19 @@ def compliance_errors(
     ``contact[s]``) on a contact system's wrenches ``(k, 6, m)`` and unit forces
     ``(k, m, 3)``: the distance error, or the paper's without ``distance``."""
     out = _kernels().compliance_errors(
-        _arg(frame_rot),
+        arg(frame_rot),
         slots.mount_rotation,
-        _arg(joints),
+        arg(joints),
         slots.links,
         slots.abduction_offset,
         slots.joint_min,
         slots.joint_max,
         slots.joint_nominal,
         slots.reach,
-        _arg(contact, np.intp),
-        _arg(unit_forces),
-        _arg(wrenches),
-        _arg(requirements),
+        arg(contact, np.intp),
+        arg(unit_forces),
+        arg(wrenches),
+        arg(requirements),
         float(rank_tolerance),
         bool(distance),
     )
@@ -262,9 +171,9 @@ def reach_margins(
 ) -> FloatArray:
     """``Puma560.reach_margins`` of flange poses (rotations ``(F, 3, 3)``, origins ``(F, 3)``)
     for DH ``d``, ``a``, ``alpha`` and joint limits ``qlim`` ``(6, 2)``."""
-    rot, org = _arg(rotations), _arg(origins)
+    rot, org = arg(rotations), arg(origins)
     out = np.empty(rot.shape[0])
-    _kernels().reach_margins(rot, org, _arg(d), _arg(a), _arg(alpha), _arg(qlim), out)
+    _kernels().reach_margins(rot, org, arg(d), arg(a), arg(alpha), arg(qlim), out)
     return out
 
 
@@ -273,7 +182,7 @@ def closest_points(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``wrench_set.closest_points`` of ``W`` ``(6, k·m)``: squared distances ``(R,)``,
     closest points ``(R, 6)`` and column weights ``(R, k·m)``."""
-    d2, points, weights = _kernels().closest_points(_arg(w_mat), int(k), int(m), _arg(requirements))
+    d2, points, weights = _kernels().closest_points(arg(w_mat), int(k), int(m), arg(requirements))
     return d2, points, weights
 
 
@@ -290,7 +199,7 @@ def distance_gradient(
     (``wrench_set.distance_gradient`` of ``closest_points``); with ``spread``, the gradient of
     the tie-break ``Σ_T |T − Π_C(T)|``."""
     out = _kernels().distance_gradient(
-        _arg(wrenches), _arg(du), _arg(dv), _arg(free, np.intp), _arg(requirements), bool(spread)
+        arg(wrenches), arg(du), arg(dv), arg(free, np.intp), arg(requirements), bool(spread)
     )
     return np.asarray(out, dtype=float)
 
@@ -301,7 +210,7 @@ def distance_evaluation(
     """The distance error of wrenches ``(k, 6, m)``, their rank and each requirement's
     squared distance."""
     error, rank, d2 = _kernels().distance_evaluation(
-        _arg(wrenches), _arg(requirements), float(rank_tolerance)
+        arg(wrenches), arg(requirements), float(rank_tolerance)
     )
     return float(error), int(rank), d2
 
@@ -311,7 +220,7 @@ def surface_distance_evaluation(
 ) -> tuple[float, int, FloatArray]:
     """:func:`distance_evaluation` of sites ``(u, v)``, their wrenches built in the kernel."""
     error, rank, d2 = _kernels().surface_distance_evaluation(
-        *model.arguments(u, v), _arg(requirements), float(rank_tolerance)
+        *model.arguments(u, v), arg(requirements), float(rank_tolerance)
     )
     return float(error), int(rank), d2
 
@@ -321,7 +230,7 @@ def surface_distance_error(
 ) -> tuple[float, float]:
     """The distance error of sites ``(u, v)`` and its tie-break ``Σ_T |T − Π_C(T)|`` (a
     line-search candidate's)."""
-    error, spread = _kernels().surface_distance_error(*model.arguments(u, v), _arg(requirements))
+    error, spread = _kernels().surface_distance_error(*model.arguments(u, v), arg(requirements))
     return float(error), float(spread)
 
 
@@ -336,11 +245,11 @@ def error_gradient(
     """The task error's gradient ``(k, 2)`` in the free contacts' ``(u, v)`` from wrenches
     ``(k, 6, m)`` and derivative wrenches ``∂w/∂u``, ``∂w/∂v`` (0 for the others)."""
     out = _kernels().error_gradient(
-        _arg(wrenches),
-        _arg(du),
-        _arg(dv),
-        _arg(free, np.intp),
-        _arg(requirements),
+        arg(wrenches),
+        arg(du),
+        arg(dv),
+        arg(free, np.intp),
+        arg(requirements),
         float(rank_tolerance),
     )
     return np.asarray(out, dtype=float)
@@ -353,31 +262,9 @@ def task_error(
     singular values apart: the basis is unique up to signs, which the error ignores);
     :data:`DECLINED` otherwise, where the numpy definition must decide."""
     error = float(
-        _kernels().task_error_well_set(_arg(wrenches), _arg(requirements), float(rank_tolerance))
+        _kernels().task_error_well_set(arg(wrenches), arg(requirements), float(rank_tolerance))
     )
     return DECLINED if error != error else error
-
-
-@dataclass(frozen=True, eq=False)
-class SiteModel:
-    """An object as the site kernels know it: a cylinder about z (``kind`` 0) or a sphere (1)
-    of ``radius``, point contacts with friction (``columns`` 5) or without (1), the torque
-    scale ρ and the centre the torques are taken about."""
-
-    kind: int
-    radius: float
-    friction: float
-    columns: int
-    torque_scale: float
-    center: FloatArray
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _arg(self.center))
-
-    def arguments(self, u: FloatArray, v: FloatArray) -> tuple[Any, ...]:
-        """The site kernels' leading arguments for sites ``(u, v)``."""
-        head = (self.kind, self.radius, _arg(u), _arg(v))
-        return (*head, self.friction, self.columns, self.torque_scale, self.center)
 
 
 def surface_wrench_systems(
@@ -393,7 +280,7 @@ def surface_sites(
     model: SiteModel, u: FloatArray, v: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The sites' points and inward normals ``(k, 3)`` and ``|∂p/∂u|``, ``|∂p/∂v|`` ``(k, 2)``."""
-    p, n, metric = _kernels().surface_sites(model.kind, model.radius, _arg(u), _arg(v))
+    p, n, metric = _kernels().surface_sites(model.kind, model.radius, arg(u), arg(v))
     return p, n, metric
 
 
@@ -408,7 +295,7 @@ def surface_task_evaluation(
     their span's basis is well set (as :func:`task_error`), in one call; else
     :data:`DECLINED`."""
     error, rank, norms = _kernels().surface_task_evaluation(
-        *model.arguments(u, v), _arg(requirements), float(rank_tolerance)
+        *model.arguments(u, v), arg(requirements), float(rank_tolerance)
     )
     if error != error:
         return DECLINED
@@ -429,8 +316,8 @@ def follow_contacts(
     """One control step of ``N`` fingers of one kinematic model: joints ``(N, 4)`` and
     residuals ``(N,)`` from postures ``(N, 4)`` toward fingertip targets ``(N, 3)``."""
     joints, residual = _kernels().follow_contacts(
-        _arg(thetas),
-        _arg(targets),
+        arg(thetas),
+        arg(targets),
         *finger.arguments(),
         float(null_gain),
         float(h),

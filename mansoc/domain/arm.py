@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mansoc.domain import kernels
+from mansoc.domain import _bindings, kernels
 from mansoc.domain.geometry import Transform
 from mansoc.errors import UnreachableError
 
@@ -46,7 +46,7 @@ def _dh(theta: float, d: float, a: float, alpha: float) -> FloatArray:
 def _margins_compiled(arm: Puma560, rotations: ArrayLike, origins: ArrayLike, /) -> FloatArray:
     rot = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
     org = np.asarray(origins, dtype=float).reshape(-1, 3)
-    return kernels.reach_margins(rot, org, arm.d, arm.a, arm.alpha, arm.qlim)
+    return _bindings.reach_margins(rot, org, arm.d, arm.a, arm.alpha, arm.qlim)
 
 
 @dataclass(frozen=True, eq=False)

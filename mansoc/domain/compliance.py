@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from mansoc.domain import kernels
+from mansoc.domain import _bindings, kernels
 from mansoc.domain.contact import RANK_TOLERANCE
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import Hand
@@ -82,7 +82,7 @@ def _compiled(
     contacts: NDArray[np.intp],
     fingers: Sequence[str],
 ) -> FloatArray:
-    return kernels.compliance_errors(
+    return _bindings.compliance_errors(
         rotations,
         joints,
         contacts,

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from mansoc.domain import kernels
+from mansoc.domain import _bindings, kernel_args, kernels
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
 from mansoc.domain.decisions import improves
 from mansoc.domain.geometry import Transform, axis_rotation
@@ -80,15 +80,15 @@ def _gradient_compiled(
     idx = np.array([i for i, f in enumerate(free) if f], dtype=np.intp)
     if len(cs) == 0 or reqs.shape[0] == 0 or not idx.size:
         return kernels.DECLINED
-    sites = kernels.site_model(cs.obj)
+    sites = kernel_args.site_model(cs.obj)
     if sites is not None:  # the wrench systems from the sites, without frames
-        w, dwu, dwv = kernels.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
+        w, dwu, dwv = _bindings.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
     else:
         w = np.asarray(cs.wrenches, dtype=float)
         dwu, dwv = cs.wrench_derivatives
     if task.distance:
-        return kernels.distance_gradient(w, dwu, dwv, idx, reqs, spread=spread)
-    return kernels.error_gradient(w, dwu, dwv, idx, reqs, RANK_TOLERANCE)
+        return _bindings.distance_gradient(w, dwu, dwv, idx, reqs, spread=spread)
+    return _bindings.error_gradient(w, dwu, dwv, idx, reqs, RANK_TOLERANCE)
 
 
 @kernels.fast_path(_gradient_compiled)
@@ -199,10 +199,10 @@ def error_gradient_fd(cs: ContactSystem, task: Task, free: Sequence[bool]) -> Fl
 def _sites_compiled(
     cs: ContactSystem,
 ) -> tuple[FloatArray, FloatArray, FloatArray] | kernels.Declined:
-    sites = kernels.site_model(cs.obj)
+    sites = kernel_args.site_model(cs.obj)
     if sites is None:
         return kernels.DECLINED
-    return kernels.surface_sites(sites, cs.u, cs.v)
+    return _bindings.surface_sites(sites, cs.u, cs.v)
 
 
 @kernels.fast_path(_sites_compiled)
@@ -240,16 +240,16 @@ def _report_compiled(cs: ContactSystem, task: Task) -> TaskReport | kernels.Decl
     reqs = task.requirements()
     if not (reqs.shape[0] and len(cs)):
         return kernels.DECLINED
-    sites = kernels.site_model(cs.obj)
+    sites = kernel_args.site_model(cs.obj)
     if sites is not None:
         if task.distance:
             return TaskReport(
-                *kernels.surface_distance_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
+                *_bindings.surface_distance_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
             )
-        out = kernels.surface_task_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
+        out = _bindings.surface_task_evaluation(sites, cs.u, cs.v, reqs, RANK_TOLERANCE)
         return out if isinstance(out, kernels.Declined) else TaskReport(*out)
     if task.distance:
-        return TaskReport(*kernels.distance_evaluation(cs.wrenches, reqs, RANK_TOLERANCE))
+        return TaskReport(*_bindings.distance_evaluation(cs.wrenches, reqs, RANK_TOLERANCE))
     return kernels.DECLINED
 
 
@@ -265,14 +265,14 @@ def _scores_compiled(cs: ContactSystem, task: Task) -> tuple[float, float] | ker
     reqs = task.requirements()
     if not (reqs.shape[0] and len(cs)):
         return kernels.DECLINED
-    sites = kernels.site_model(cs.obj)
+    sites = kernel_args.site_model(cs.obj)
     if task.distance:
         if sites is None:
             return kernels.DECLINED
-        return kernels.surface_distance_error(sites, cs.u, cs.v, reqs)
+        return _bindings.surface_distance_error(sites, cs.u, cs.v, reqs)
     if sites is not None:
         return kernels.DECLINED  # task_report's fast path, from the sites
-    error = kernels.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
+    error = _bindings.task_error(cs.wrenches, reqs, RANK_TOLERANCE)
     return error if isinstance(error, kernels.Declined) else (error, 0.0)
 
 

@@ -16,7 +16,7 @@ import functools
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mansoc.domain import kernels
+from mansoc.domain import _bindings, kernel_args, kernels
 from mansoc.domain.finger import FingerModel, IKResult
 
 __all__ = ["finger_rates", "follow_contact", "follow_contacts", "index_gradient"]
@@ -77,14 +77,14 @@ def finger_rates(
 
 
 @functools.lru_cache(maxsize=16)
-def _finger_arrays(finger: FingerModel) -> kernels.FingerArrays:
-    return kernels.FingerArrays.of(finger)
+def _finger_arrays(finger: FingerModel) -> kernel_args.FingerArrays:
+    return kernel_args.FingerArrays.of(finger)
 
 
 def _follow_compiled(
     finger: FingerModel, thetas: ArrayLike, targets: ArrayLike, null_gain: float = 0.0
 ) -> tuple[FloatArray, FloatArray]:
-    return kernels.follow_contacts(
+    return _bindings.follow_contacts(
         np.asarray(thetas, dtype=float).reshape(-1, 4),
         np.asarray(targets, dtype=float).reshape(-1, 3),
         _finger_arrays(finger),

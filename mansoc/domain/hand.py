@@ -16,7 +16,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mansoc.domain import kernels
+from mansoc.domain import kernel_args
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform, as_vector
 from mansoc.domain.objects import Surface
@@ -144,7 +144,7 @@ class Hand:
     _mount_arrays: dict[tuple[str, ...], tuple[FloatArray, FloatArray]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
-    _slot_arrays: dict[tuple[str, ...], kernels.SlotArrays] = field(
+    _slot_arrays: dict[tuple[str, ...], kernel_args.SlotArrays] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
     _groups: dict[tuple[str, ...], list[list[int]]] = field(
@@ -334,12 +334,12 @@ class Hand:
 
         return _cached(self._mount_arrays, tuple(names), build)
 
-    def slot_arrays(self, names: Sequence[str]) -> kernels.SlotArrays:
+    def slot_arrays(self, names: Sequence[str]) -> kernel_args.SlotArrays:
         """The mounts and kinematics of ``names``, as the compiled kernels take them."""
 
-        def build() -> kernels.SlotArrays:
+        def build() -> kernel_args.SlotArrays:
             specs = [self.model.finger(name) for name in names]
-            return kernels.SlotArrays(
+            return kernel_args.SlotArrays(
                 np.array([spec.mount.rotation for spec in specs]),
                 np.array([spec.model.links for spec in specs]),
                 np.array([spec.model.abduction_offset for spec in specs]),

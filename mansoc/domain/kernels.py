@@ -15,7 +15,7 @@ and the Displacement Prerogative's control step (``displacement.follow_contacts`
 kernels are in use (:func:`enabled`); a fast path returns :data:`DECLINED` where its kernel does
 not apply (a shape the kernels do not know, a span whose basis is not well set), and the
 definition answers. Shapes describe themselves (``Surface.kernel_shape``); the kernels' codes for
-them are here (:func:`site_model`, :func:`clearance_shape`).
+them, and the argument structures, are :mod:`mansoc.domain.kernel_args`.
 
 The numpy functions stay the definition: every kernel is tested equal to its numpy counterpart
 to round-off. The one intended difference: the weighted index is ``W³ √det(J Jᵀ)`` in the
@@ -32,71 +32,15 @@ records which path it took.
 
 from __future__ import annotations
 
+import enum
 import functools
 import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, ParamSpec, TypeVar
+from types import ModuleType
+from typing import ParamSpec, TypeVar
 
-from mansoc.domain._bindings import (
-    DECLINED,
-    Declined,
-    FingerArrays,
-    ReachArrays,
-    SiteModel,
-    SlotArrays,
-    closest_points,
-    compliance_errors,
-    distance_evaluation,
-    distance_gradient,
-    error_gradient,
-    follow_contacts,
-    load,
-    reach_margins,
-    reach_rows,
-    surface_distance_error,
-    surface_distance_evaluation,
-    surface_sites,
-    surface_task_evaluation,
-    surface_wrench_systems,
-    task_error,
-    warm,
-)
-
-__all__ = [
-    "DECLINED",
-    "Declined",
-    "FingerArrays",
-    "ReachArrays",
-    "SiteModel",
-    "SlotArrays",
-    "backend",
-    "clearance_shape",
-    "closest_points",
-    "compliance_errors",
-    "distance_evaluation",
-    "distance_gradient",
-    "enabled",
-    "error_gradient",
-    "fast_path",
-    "follow_contacts",
-    "reach_margins",
-    "reach_rows",
-    "ready",
-    "site_model",
-    "surface_distance_error",
-    "surface_distance_evaluation",
-    "surface_sites",
-    "surface_task_evaluation",
-    "surface_wrench_systems",
-    "task_error",
-    "using",
-    "warm",
-]
-
-if TYPE_CHECKING:
-    from mansoc.domain.grasp import GraspObject
-    from mansoc.domain.objects import Surface
+__all__ = ["DECLINED", "Declined", "backend", "enabled", "fast_path", "ready", "using"]
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -106,18 +50,35 @@ _choice: bool | None = None  # None: decide from the environment on first use
 _ready = False  # the kernels have been loaded (ready())
 
 
+def _bindings() -> ModuleType:
+    # Imported on first use: the bindings import this module (for DECLINED).
+    from mansoc.domain import _bindings
+
+    return _bindings
+
+
 def enabled() -> bool:
     """Whether the compiled kernels are in use (numba importable, not switched off)."""
     global _choice
     if _choice is None:
         wanted = os.environ.get(_ENV, "compiled").strip().lower() != "numpy"
-        _choice = wanted and load() is not None
+        _choice = wanted and _bindings().load() is not None
     return _choice
 
 
 def backend() -> str:
     """``"compiled"`` or ``"numpy"``: the path the hot loops take (for logs and summaries)."""
     return "compiled" if enabled() else "numpy"
+
+
+class Declined(enum.Enum):
+    """A fast path's answer where its kernels do not apply (an object they do not know, a span
+    whose basis is not well set): the numpy definition answers instead."""
+
+    DECLINED = enum.auto()
+
+
+DECLINED = Declined.DECLINED
 
 
 def fast_path(
@@ -150,43 +111,11 @@ def using(compiled: bool) -> Iterator[None]:
     """Force the compiled (if available) or the numpy path inside the block (tests, benchmarks)."""
     global _choice
     before = _choice
-    _choice = compiled and load() is not None
+    _choice = compiled and _bindings().load() is not None
     try:
         yield
     finally:
         _choice = before
-
-
-_SHAPES = {"cylinder": 0, "sphere": 1}  # the kernels' codes for the shapes they know
-_CONTACTS = {"point_with_friction": 5, "frictionless": 1}  # and their contact models' columns
-
-
-def clearance_shape(surface: Surface | None) -> tuple[int, float, float]:
-    """``surface`` as the reach kernel's link clearance takes it: (shape code, radius, half
-    length), the code -1 for none or a shape the kernels do not know."""
-    shape = None if surface is None else surface.kernel_shape
-    if shape is None or shape.name not in _SHAPES:
-        return -1, 0.0, 0.0
-    return _SHAPES[shape.name], shape.radius, shape.half_length
-
-
-@functools.lru_cache(maxsize=32)  # by identity (GraspObject is eq=False); asked many times a step
-def site_model(obj: GraspObject) -> SiteModel | None:
-    """``obj`` as the site kernels know it, or None (a shape or a contact model they do not
-    know): then the site fast paths decline."""
-    shape, model = obj.surface.kernel_shape, obj.contact_model
-    if shape is None or shape.name not in _SHAPES or model.name not in _CONTACTS:
-        return None
-    if _CONTACTS[model.name] != model.n_columns:
-        return None
-    return SiteModel(
-        _SHAPES[shape.name],
-        shape.radius,
-        model.friction,
-        model.n_columns,
-        obj.torque_scale,
-        obj.center,
-    )
 
 
 def ready() -> None:
@@ -194,12 +123,12 @@ def ready() -> None:
     the first planning step does not pay for it (~0.4 s); once per process."""
     global _ready
     if not _ready and enabled():
-        warm()
+        _bindings().warm()
     _ready = True
 
 
 if __name__ == "__main__":
-    if load() is None:
+    if _bindings().load() is None:
         print("numba is unavailable: the numpy path will be used")
     else:
-        print(f"compiled kernels ready in {warm():.1f} s")
+        print(f"compiled kernels ready in {_bindings().warm():.1f} s")

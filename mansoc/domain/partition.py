@@ -19,7 +19,12 @@ from mansoc.domain.equilibrium import EquilibriumResult
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.task import Task
 
-__all__ = ["Hold", "holding_subsets", "subset_holds"]
+__all__ = [
+    "Hold",
+    "holding_subsets",
+    "replaceable",
+    "subset_holds",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,3 +94,29 @@ def holding_subsets(
             if hold is not None:
                 out.append(hold)
     return out
+
+
+def replaceable(
+    cs: ContactSystem,
+    task: Task,
+    external: ArrayLike,
+    *,
+    min_normal: float,
+    tolerance: float,
+    among: Sequence[int] | None = None,
+) -> list[int]:
+    """The contacts (of ``among``; all by default) that could each be lifted in turn: for each,
+    some subset of all the others holds the object alone."""
+    return [
+        j
+        for j in (range(len(cs)) if among is None else among)
+        if holding_subsets(
+            cs,
+            task,
+            external,
+            min_normal=min_normal,
+            tolerance=tolerance,
+            without=[j],
+            sizes=(len(cs) - 1,),
+        )
+    ]

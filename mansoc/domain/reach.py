@@ -4,7 +4,7 @@
 seeding the inverse kinematics), whether each point is reached from each base frame, with the
 joints, the weighted index, the joint points and the links' clearance to the object surface — the
 link samples leave out the distal link's last fifth, which meets the contact. The numpy
-definition is compiled (``kernels.reach_rows``) where the kernels are in use; a shape the kernel
+definition is compiled (``_bindings.reach_rows``) where the kernels are in use; a shape the kernel
 does not know gets its clearance from the surface's own ``signed_distance``.
 """
 
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from mansoc.domain import kernels
+from mansoc.domain import _bindings, kernel_args, kernels
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.objects import Surface
 from mansoc.domain.workspace import WorkspaceModel
@@ -74,8 +74,8 @@ def _group_compiled(
     model: FingerModel,
     surface: Surface | None,
 ) -> GroupReach:
-    shape = kernels.clearance_shape(surface)
-    targets, reachable, joints, index, residual, pts, clearance = kernels.reach_rows(
+    shape = kernel_args.clearance_shape(surface)
+    targets, reachable, joints, index, residual, pts, clearance = _bindings.reach_rows(
         rot,
         shift,
         points,

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import RegularGridInterpolator
 
-from mansoc.domain import kernels
+from mansoc.domain import kernel_args
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import as_vector
 
@@ -204,7 +204,7 @@ class WorkspaceModel:
     index: FloatArray
     joints: FloatArray
     _interp: RegularGridInterpolator = field(init=False, repr=False)
-    _kernel_arguments: dict[FingerModel, kernels.ReachArrays] = field(
+    _kernel_arguments: dict[FingerModel, kernel_args.ReachArrays] = field(
         init=False, repr=False, default_factory=dict
     )
 
@@ -298,18 +298,18 @@ class WorkspaceModel:
         reachable = ok & (residual <= tol) & (index > 0)
         return reachable, joints, np.where(reachable, index, 0.0), residual
 
-    def kernel_arguments(self, finger: FingerModel) -> kernels.ReachArrays:
-        """What :func:`mansoc.domain.kernels.reach_rows` needs of this model and ``finger``
+    def kernel_arguments(self, finger: FingerModel) -> kernel_args.ReachArrays:
+        """What :func:`mansoc.domain._bindings.reach_rows` needs of this model and ``finger``
         (writable copies, made once: the kernels take one array type)."""
         known = self._kernel_arguments.get(finger)
         if known is None:
-            known = kernels.ReachArrays(
+            known = kernel_args.ReachArrays(
                 np.array(self.origin),
                 self.bin_size,
                 self._grid_index,
                 self._grid_joints,
                 self._max_index,
-                kernels.FingerArrays.of(finger),
+                kernel_args.FingerArrays.of(finger),
             )
             self._kernel_arguments[finger] = known
         return known

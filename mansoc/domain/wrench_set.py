@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linprog
 from scipy.sparse import coo_array
 
-from mansoc.domain import kernels
+from mansoc.domain import _bindings, kernels
 from mansoc.domain.nearest import MET, closest_point
 
 __all__ = [
@@ -90,7 +90,7 @@ def _columns(wrenches: ArrayLike) -> tuple[FloatArray, int, int]:
 def _closest_compiled(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
     reqs = np.asarray(requirements, dtype=float).reshape(-1, 6)
     w_mat, k, m = _columns(wrenches)
-    d2, points, weights = kernels.closest_points(w_mat, k, m, reqs)
+    d2, points, weights = _bindings.closest_points(w_mat, k, m, reqs)
     return Closest(reqs, d2, points, weights.reshape(-1, k, m))
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from mansoc.domain import kernels
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
-from mansoc.domain.partition import holding_subsets
+from mansoc.domain.partition import replaceable
 from mansoc.experiment.loading import Experiment
 from mansoc.io.execution import QueueHandPort
 from mansoc.io.hardware import CommandQueue
@@ -208,20 +208,19 @@ def _irreplaceable_check(
             cs = memo.contacts_from(models, contacts.value)
             external = np.array(eq.value.external)
             cache.clear()
-            cache[key] = [
-                c.name
-                for j, c in enumerate(contacts.value.contacts)
-                if c.finger is not None
-                and not holding_subsets(
+            named = contacts.value.contacts
+            fingered = [j for j, c in enumerate(named) if c.finger is not None]
+            ok = set(
+                replaceable(
                     cs,
                     models.task,
                     external,
                     min_normal=min_grip,
                     tolerance=models.tolerance,
-                    without=[j],
-                    sizes=(len(cs) - 1,),
+                    among=fingered,
                 )
-            ]
+            )
+            cache[key] = [named[j].name for j in fingered if j not in ok]
         return cache[key]
 
     return check

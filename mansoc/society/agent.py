@@ -14,6 +14,7 @@ statuses a second for a sink that could show twenty.
 from __future__ import annotations
 
 import asyncio
+import functools
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -122,16 +123,9 @@ class AgentBase:
 class Agent(AgentBase, ABC, Generic[Req, Res]):
     """A prerogative: an agent that serves requests from the agent above it, one at a time."""
 
-    def __init__(
-        self,
-        board: Blackboard,
-        scheduler: Scheduler,
-        *,
-        resources: tuple[str, ...] = (),
-        status_sink: StatusSink | None = None,
-    ) -> None:
-        super().__init__(board, scheduler, resources=resources, status_sink=status_sink)
-        self._inbox: asyncio.Queue[tuple[Req, asyncio.Future[Res]]] = asyncio.Queue()
+    @functools.cached_property
+    def _inbox(self) -> asyncio.Queue[tuple[Req, asyncio.Future[Res]]]:
+        return asyncio.Queue()
 
     async def ask(self, request: Req) -> Res:
         """Ask this agent for one step; resolves with its answer (or its exception)."""

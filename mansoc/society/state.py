@@ -221,22 +221,7 @@ EQUILIBRIUM = Key("equilibrium", EquilibriumState)
 REGRASP = Key("regrasp", RegraspState)
 
 KEYS: dict[str, type[State]] = {
-    k.name: k.type
-    for k in (
-        TASK,
-        CONTACTS,
-        TASK_ERROR,
-        HAND_FRAME,
-        HAND_SCORE,
-        FINGERS,
-        PHASE,
-        CONDITIONING,
-        HW_ARM,
-        HW_HAND,
-        ACTUATION,
-        EQUILIBRIUM,
-        REGRASP,
-    )
+    k.name: k.type for k in list(globals().values()) if isinstance(k, Key)
 }
 """Every blackboard key of a conditioning run and the type it holds (each also as a typed
 :class:`~mansoc.society.blackboard.Key` constant: ``view.read(FINGERS)`` is a ``FingersState``)."""

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from mansoc.domain import _compiled, kernels
+from mansoc.domain import _bindings, _compiled, kernel_args, kernels
 from mansoc.domain.compliance import capacity_arrays, compliance_errors
 from mansoc.domain.conditioning import displacement_arrays, hand_displacements
 from mansoc.domain.contact import RANK_TOLERANCE
@@ -105,7 +105,7 @@ def test_compliance_kernel_equals_the_numpy_definition(hand: Hand) -> None:
     joints[0, 1] = [0.0, 0.0, 0.0, 0.0]  # a singular finger: the eigen-decomposition path
     rot = np.array([Transform.from_xyz_rpy((0, 0, 0), rng.normal(0, 1, 3)).rotation] * frames)
     slots = hand.slot_arrays(names)
-    fast = kernels.compliance_errors(
+    fast = _bindings.compliance_errors(
         rot,
         joints,
         np.arange(4, dtype=np.intp),
@@ -255,7 +255,7 @@ def test_candidate_task_error_equals_the_definition_or_defers(
     v = np.random.default_rng(seed).uniform(-0.05, 0.05, len(u))
     cs = obj.contacts(u, v)
     task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]), error="paper")
-    fast = kernels.task_error(cs.wrenches, task.requirements(), RANK_TOLERANCE)
+    fast = _bindings.task_error(cs.wrenches, task.requirements(), RANK_TOLERANCE)
     ref = cs.evaluate(task).error
     sv = np.linalg.svd(cs.matrix, compute_uv=False)
     kept = sv[sv > RANK_TOLERANCE * sv[0]]
@@ -272,15 +272,16 @@ def test_candidate_task_error_defers_where_singular_values_coincide() -> None:
     triple = obj.contacts(np.radians([0, 120, 240]), [0.0, 0.0, 0.0])
     task = Task(robustness=np.ones(6), load=np.zeros(6), error="paper")
     assert (
-        kernels.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE) is kernels.DECLINED
+        _bindings.task_error(triple.wrenches, task.requirements(), RANK_TOLERANCE)
+        is kernels.DECLINED
     )
     antipodal = obj.contacts([0.0, np.pi], [0.0, 0.0])  # four singular values of 1
     assert (
-        kernels.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE)
+        _bindings.task_error(antipodal.wrenches, task.requirements(), RANK_TOLERANCE)
         is kernels.DECLINED
     )
     pair = obj.contacts([0.0, 2.5], [0.01, -0.02])  # rank 5, apart: the SVD path answers
-    error = kernels.task_error(pair.wrenches, task.requirements(), RANK_TOLERANCE)
+    error = _bindings.task_error(pair.wrenches, task.requirements(), RANK_TOLERANCE)
     assert error == pytest.approx(pair.evaluate(task).error, rel=1e-12)
 
 
@@ -303,20 +304,20 @@ def test_site_wrenches_equal_the_numpy_definition(
     if frictionless:
         obj = dataclasses.replace(obj, contact_model=Frictionless())
     cs = obj.contacts(u, v[: len(u)])
-    sites = kernels.site_model(obj)
+    sites = kernel_args.site_model(obj)
     assert sites is not None
-    w, dwu, dwv = kernels.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
+    w, dwu, dwv = _bindings.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
     ref_u, ref_v = cs.wrench_derivatives
     for fast, ref in ((w, cs.wrenches), (dwu, ref_u), (dwv, ref_v)):
         np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
-    points, normals, metric = kernels.surface_sites(sites, cs.u, cs.v)
+    points, normals, metric = _bindings.surface_sites(sites, cs.u, cs.v)
     f = cs.frame
     np.testing.assert_allclose(points, f.p, rtol=0, atol=1e-15)
     np.testing.assert_allclose(normals, f.n, rtol=0, atol=1e-15)
     norms = np.stack([np.linalg.norm(f.p_u, axis=-1), np.linalg.norm(f.p_v, axis=-1)], axis=-1)
     np.testing.assert_allclose(metric, norms, rtol=0, atol=1e-15)
     task = Task(robustness=np.ones(6), load=np.array([0, -1.0, 0, 0, 0, 0]), error="paper")
-    out = kernels.surface_task_evaluation(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
+    out = _bindings.surface_task_evaluation(sites, cs.u, cs.v, task.requirements(), RANK_TOLERANCE)
     if not isinstance(out, kernels.Declined):
         ev = cs.evaluate(task)
         assert out[0] == pytest.approx(ev.error, rel=1e-9, abs=1e-12)

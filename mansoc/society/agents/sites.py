@@ -21,7 +21,7 @@ from mansoc.domain import decisions
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import FingerReach
-from mansoc.domain.partition import holding_subsets
+from mansoc.domain.partition import replaceable
 from mansoc.society.agents.context import ConditioningModels
 from mansoc.society.envelope import Envelope
 
@@ -107,16 +107,6 @@ def replaceable_after(
         return None
     if not moved.equilibrium(external, min_normal=min_grip).feasible:
         return None
-    return [
-        j
-        for j in range(len(moved))
-        if holding_subsets(
-            moved,
-            models.task,
-            external,
-            min_normal=min_grip,
-            tolerance=models.tolerance,
-            without=[j],
-            sizes=(len(moved) - 1,),
-        )
-    ]
+    return replaceable(
+        moved, models.task, external, min_normal=min_grip, tolerance=models.tolerance
+    )
