@@ -19,6 +19,7 @@ from mansoc import __version__
 from mansoc.errors import ConfigError, MansocError
 
 if TYPE_CHECKING:
+    from mansoc.experiment import Experiment, RunResult
     from mansoc.io.replay import RunLog
 
 __all__ = ["EXIT_ABORTED", "EXIT_BAD_INPUT", "EXIT_BUG", "EXIT_OK", "main"]
@@ -47,22 +48,30 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _endpoints(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The ``--listen`` and ``--connect`` endpoints, checked (ConfigError, exit 2)."""
+    from mansoc.io.checks import endpoint
+
+    listen = tuple(endpoint(e, listen=True, what="--listen") for e in args.listen or ())
+    connect = tuple(endpoint(e, listen=False, what="--connect") for e in args.connect or ())
+    return listen, connect
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    from mansoc.experiment import RunOptions, load, run
-    from mansoc.io.console import LiveView, print_summary
+    from mansoc.experiment import default_out_dir, load
+    from mansoc.io.checks import output_dir
+    from mansoc.io.console import print_summary
 
     exp = load(args.config, progress=not args.quiet)
-    with LiveView(exp.config.name) as live:
-        options = RunOptions(
-            hardware=args.hardware,
-            listen=tuple(args.listen or ()),
-            connect=tuple(args.connect or ()),
-            prefix=args.prefix,
-            run_id=args.run_id,
-            figure=not args.no_figure,
-            on_event=live if live.enabled else None,
-        )
-        result = run(exp, args.out, options)
+    out = output_dir(args.out or default_out_dir(exp.path))
+    listen, connect = _endpoints(args)
+    made = not out.exists()
+    try:
+        result = _run_live(args, exp, out, listen, connect)
+    except BaseException:
+        if made and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # nothing was written: no empty folder left behind
+        raise
     files = {"mcap": str(result.mcap), "summary": str(result.summary_path)}
     if result.figure is not None:
         files["figure"] = str(result.figure)
@@ -73,13 +82,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+def _run_live(
+    args: argparse.Namespace,
+    exp: Experiment,
+    out: Path,
+    listen: tuple[str, ...],
+    connect: tuple[str, ...],
+) -> RunResult:
+    from mansoc.experiment import RunOptions, run
+    from mansoc.io.console import LiveView
+
+    with LiveView(exp.config.name) as live:
+        options = RunOptions(
+            hardware=args.hardware,
+            listen=listen,
+            connect=connect,
+            prefix=args.prefix,
+            run_id=args.run_id,
+            figure=not args.no_figure,
+            on_event=live if live.enabled else None,
+        )
+        return run(exp, out, options)
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
+    from mansoc.io.checks import output_file
     from mansoc.io.console import print_story
     from mansoc.io.replay import read_run, recover, story
 
     if args.recover:
         if args.output is None:
             raise ConfigError("--recover needs -o FIXED.mcap")
+        output_file(args.output)
         count, complete = recover(args.mcap, args.output)
         state = "was complete" if complete else "was cut short"
         print(f"{args.output}: {count} messages recovered ({args.mcap} {state})")
@@ -101,9 +135,8 @@ def _publish_replay(args: argparse.Namespace, log: RunLog) -> int:
 
     if args.speed <= 0:
         raise ConfigError("--speed must be positive")
-    config = BusConfig(
-        listen=tuple(args.listen or ()), connect=tuple(args.connect or ()), prefix=args.prefix
-    )
+    listen, connect = _endpoints(args)
+    config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
     original = log.metadata.get("mansoc", {}).get("run_id", args.mcap.stem)
     run_id = args.run_id or f"replay-{original}"
     sent = publish_replay(log, config, run_id, speed=args.speed, delay=args.delay)
@@ -117,9 +150,8 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
     from mansoc.io.bus import BusConfig
     from mansoc.io.monitor import monitor
 
-    config = BusConfig(
-        listen=tuple(args.listen or ()), connect=tuple(args.connect or ()), prefix=args.prefix
-    )
+    listen, connect = _endpoints(args)
+    config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
     if not config.listen and not config.connect:
         raise ConfigError("monitor needs --connect (a runtime's or router's endpoint) or --listen")
     with contextlib.suppress(KeyboardInterrupt):
@@ -130,9 +162,10 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    from mansoc.io.checks import output_file
     from mansoc.io.plots import plot_run
 
-    out = plot_run(args.mcap, args.output)
+    out = plot_run(args.mcap, output_file(args.output))
     print(out)
     return EXIT_OK
 
@@ -140,8 +173,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 def _cmd_proxy(args: argparse.Namespace) -> int:
     from mansoc.io.bus import BusConfig
 
-    listen = tuple(args.listen or ())
-    connect = tuple(args.connect or ())
+    listen, connect = _endpoints(args)
     if not listen and not connect:
         raise ConfigError("a proxy needs --connect (the runtime's endpoint) or --listen")
     config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)

@@ -98,16 +98,26 @@ def _field_path(loc: tuple[int | str, ...]) -> str:
 
 
 def validation_error(exc: ValidationError, path: str) -> ConfigError:
-    """The first of pydantic's errors as a ConfigError naming the field (and how many more)."""
-    errors = exc.errors(include_url=False)
-    first = errors[0]
-    field = _field_path(tuple(first["loc"]))
-    msg = str(first["msg"]).replace("Value error, ", "")
-    if first["type"] == "extra_forbidden":
+    """The first of pydantic's errors as a ConfigError naming the field — an unknown key before
+    anything else (a misspelt required key is both, and the spelling is the news) — and what
+    the next one is, on the same line."""
+    errors = sorted(exc.errors(include_url=False), key=lambda e: e["type"] != "extra_forbidden")
+    field, msg = _describe(errors[0])
+    more = ""
+    if len(errors) > 1:
+        second_field, second = _describe(errors[1])
+        others = f" and {len(errors) - 2} more" if len(errors) > 2 else ""
+        more = f" (also {second_field}: {second}{others})"
+    return ConfigError(msg + more, path=path, field=field)
+
+
+def _describe(error: Any) -> tuple[str, str]:
+    field = _field_path(tuple(error["loc"]))
+    msg = str(error["msg"]).replace("Value error, ", "")
+    if error["type"] == "extra_forbidden":
         msg = "unknown key"
-    elif first["type"] == "missing":
+    elif error["type"] == "missing":
         msg = "required key is missing"
-    elif first["type"] == "finite_number":
+    elif error["type"] == "finite_number":
         msg = "must be a finite number"
-    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    return ConfigError(" ".join(msg.split()) + more, path=path, field=field)
+    return field, " ".join(msg.split())

@@ -75,6 +75,12 @@ def hand_model_path(model: str, config_path: Path | None = None) -> Path:
     for c in candidates:
         if c.is_file():
             return c
+    if model.endswith((".yaml", ".yml")):
+        raise ConfigError(
+            f"no hand model file {str(candidates[0])!r}",
+            path=str(config_path or ""),
+            field="hand.model",
+        )
     raise ConfigError(
         f"unknown hand model {model!r}", path=str(config_path or ""), field="hand.model"
     )

@@ -42,12 +42,16 @@ __all__ = [
     "load_experiment",
 ]
 
-Vector3 = Annotated[tuple[float, float, float], Field(description="three numbers")]
-Vector4 = Annotated[tuple[float, float, float, float], Field(description="four numbers")]
+# Bounds on every number, far beyond any real experiment: a value past them is a typo, and
+# would otherwise validate and then overflow (1e300 squared) deep inside the maths.
+Bounded = Annotated[float, Field(ge=-1e6, le=1e6)]
+Vector3 = Annotated[tuple[Bounded, Bounded, Bounded], Field(description="three numbers")]
+Vector4 = Annotated[tuple[Bounded, Bounded, Bounded, Bounded], Field(description="four numbers")]
 Wrench = Annotated[
-    tuple[float, float, float, float, float, float],
+    tuple[Bounded, Bounded, Bounded, Bounded, Bounded, Bounded],
     Field(description="six numbers: force x, y, z, torque x, y, z (object frame)"),
 ]
+Length = Annotated[float, Field(gt=0, le=10.0, description="metres")]
 Name = Annotated[str, Field(pattern=r"^[A-Za-z_][A-Za-z0-9_\-]{0,63}$")]
 
 
@@ -60,10 +64,10 @@ class CylinderConfig(Strict):
     """A circular cylinder about the object's z axis; no ``length`` means infinite."""
 
     shape: Literal["cylinder"]
-    radius: PositiveFloat
-    length: PositiveFloat | None = None
-    friction: NonNegativeFloat = Field(description="static coefficient of friction μ")
-    torque_scale: PositiveFloat | None = Field(None, description="ρ; default: the radius")
+    radius: Length
+    length: Annotated[float, Field(gt=0, le=100.0)] | None = None
+    friction: NonNegativeFloat = Field(le=10.0, description="static coefficient of friction μ")
+    torque_scale: Length | None = Field(None, description="ρ; default: the radius")
 
     def surface(self) -> Cylinder:
         return Cylinder(self.radius, self.length)
@@ -79,9 +83,9 @@ class SphereConfig(Strict):
     """A sphere centred on the object frame's origin."""
 
     shape: Literal["sphere"]
-    radius: PositiveFloat
-    friction: NonNegativeFloat
-    torque_scale: PositiveFloat | None = None
+    radius: Length
+    friction: NonNegativeFloat = Field(le=10.0)
+    torque_scale: Length | None = None
 
     def surface(self) -> Sphere:
         return Sphere(self.radius)
@@ -119,10 +123,10 @@ class TaskConfig(Strict):
 class SurfacePointConfig(Strict):
     """Surface coordinates: give ``u`` or ``u_deg``, and ``v`` or ``v_deg`` (default v = 0)."""
 
-    u: float | None = None
-    u_deg: float | None = None
-    v: float | None = None
-    v_deg: float | None = None
+    u: Annotated[float, Field(ge=-100.0, le=100.0)] | None = None
+    u_deg: Annotated[float, Field(ge=-3600.0, le=3600.0)] | None = None
+    v: Annotated[float, Field(ge=-100.0, le=100.0)] | None = None
+    v_deg: Annotated[float, Field(ge=-3600.0, le=3600.0)] | None = None
 
     @model_validator(mode="after")
     def _one_of_each(self) -> SurfacePointConfig:
@@ -166,21 +170,29 @@ class HandConfig(Strict):
     model: str = "utah_mit"
     frame: PoseConfig
     clearance: NonNegativeFloat = Field(
-        0.003, description="the virtual object is inflated by this much (m)"
+        0.003, le=0.1, description="the virtual object is inflated by this much (m)"
     )
-    workspace_bin: PositiveFloat = Field(0.00635, description="workspace model bin size (m)")
+    workspace_bin: PositiveFloat = Field(
+        0.00635, ge=0.001, le=0.1, description="workspace model bin size (m)"
+    )
 
 
 class ConditioningConfig(Strict):
     """Limits of the Conditioning agent's search."""
 
-    max_iterations: PositiveInt = 500
-    tolerance: NonNegativeFloat = 1e-9
-    object_step: PositiveFloat = Field(0.004, description="largest site travel per step (m)")
-    hand_step: PositiveFloat = Field(0.002, description="virtual displacement of the hand (m)")
-    hand_rotation_step_deg: PositiveFloat = Field(1.0, description="virtual rotation (degrees)")
+    max_iterations: PositiveInt = Field(500, le=1_000_000)
+    tolerance: NonNegativeFloat = Field(1e-9, le=1e6)
+    object_step: PositiveFloat = Field(
+        0.004, le=0.1, description="largest site travel per step (m)"
+    )
+    hand_step: PositiveFloat = Field(
+        0.002, le=0.1, description="virtual displacement of the hand (m)"
+    )
+    hand_rotation_step_deg: PositiveFloat = Field(
+        1.0, le=45.0, description="virtual rotation (degrees)"
+    )
     min_hand_step: PositiveFloat = Field(
-        0.00025, description="the hand's step is halved down to this before it stalls (m)"
+        0.00025, le=0.1, description="the hand's step is halved down to this before it stalls (m)"
     )
     hand_pattern_moves: bool = Field(
         False,
@@ -224,12 +236,14 @@ class ExecutionConfig(Strict):
 class EnvelopeConfig(Strict):
     """The task's conditioning envelope: Actuation is indulged while every bound holds."""
 
-    min_index: NonNegativeFloat = Field(1.5e-4, description="least weighted index of any finger")
+    min_index: NonNegativeFloat = Field(
+        1.5e-4, le=1.0, description="least weighted index of any finger"
+    )
     min_joint_weight: float = Field(
         0.05, ge=0.0, le=1.0, description="least raised-cosine joint-limit weight W of any finger"
     )
-    max_error: NonNegativeFloat = Field(1e-6, description="largest task error of the grasp")
-    min_epsilon: NonNegativeFloat = Field(0.0, description="least Ferrari–Canny epsilon")
+    max_error: NonNegativeFloat = Field(1e-6, le=1e6, description="largest task error of the grasp")
+    min_epsilon: NonNegativeFloat = Field(0.0, le=1e3, description="least Ferrari–Canny epsilon")
     partitionable: bool = Field(
         False, description="every contact must stay replaceable (some subset without it holds)"
     )
@@ -239,13 +253,17 @@ class ActuationConfig(Strict):
     """What the Actuation agent does with the conditioned grasp."""
 
     motion: Literal["hold", "rotate"] = "hold"
-    angle_deg: float = Field(0.0, description="rotate: the object about its z axis by this much")
+    angle_deg: float = Field(
+        0.0, ge=-3600.0, le=3600.0, description="rotate: the object about its z axis by this much"
+    )
     step_deg: PositiveFloat = Field(1.0, le=10.0, description="rotation per control step")
-    mass: NonNegativeFloat = Field(0.5, description="object mass (kg) for the gravity load")
+    mass: NonNegativeFloat = Field(0.5, le=1e4, description="object mass (kg) for the gravity load")
     gravity: Vector3 = Field(
         (0.0, 0.0, -9.81), description="gravity in the object frame at the start (m/s²)"
     )
-    min_grip: NonNegativeFloat = Field(1.0, description="least normal force per contact (N)")
+    min_grip: NonNegativeFloat = Field(
+        1.0, le=1e4, description="least normal force per contact (N)"
+    )
     steps: PositiveInt = Field(50, le=100000, description="hold: control steps to hold for")
     max_regrasps: PositiveInt = Field(20, le=1000)
     envelope: EnvelopeConfig = EnvelopeConfig()
