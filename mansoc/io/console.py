@@ -158,7 +158,11 @@ def print_story(story: dict[str, Any], console: Console | None = None) -> None:
         sw.add_column(col)
     for s in story["attention_switches"]:
         sw.add_row(
-            f"{s['t']:.3f}", str(s["from"]), str(s["to"]), s["cause"], f"{1e3 * s['latency_s']:.3f}"
+            f"{s['t']:.3f}",
+            s["from"] or "(nobody)",
+            s["to"] or "(nobody)",
+            s["cause"],
+            f"{1e3 * s['latency_s']:.3f}",
         )
     c.print(sw)
     final = Table(title="final state")

@@ -102,9 +102,10 @@ class MonitorState:
         parts: list[Any] = [head]
         if self.attention:
             a = self.attention
+            to, was = a.get("to") or "(nobody)", a.get("from") or "(nobody)"
             parts.append(
                 Text(
-                    f"attention: {a.get('to')} (from {a.get('from')}: {a.get('cause')}, "
+                    f"attention: {to} (from {was}: {a.get('cause')}, "
                     f"{1e3 * float(a.get('latency_s', 0)):.3f} ms)"
                 )
             )

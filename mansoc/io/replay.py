@@ -116,7 +116,8 @@ def read_run(path: Path) -> RunLog:
         ) as exc:
             # A file cut short (a killed run) ends anywhere, even inside a record's header.
             if not log.messages and not log.metadata:
-                raise ReplayError(f"{path}: not a readable MCAP file ({exc})") from None
+                why = str(exc) or ("empty file" if path.stat().st_size == 0 else type(exc).__name__)
+                raise ReplayError(f"{path}: not a readable MCAP file ({why})") from None
     return log
 
 

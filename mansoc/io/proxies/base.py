@@ -19,6 +19,7 @@ import math
 import os
 import queue
 import signal
+import sys
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -220,6 +221,13 @@ class Proxy(ABC):
                 target=self._publisher, args=(session,), name=f"{self.device}-state", daemon=True
             )
             publisher.start()
+            where = ", ".join([*self.config.listen, *self.config.connect])
+            print(
+                f"mansoc proxy {self.device}: serving {self.keys.hw(self.device, 'cmd')} on"
+                f" {where}; Ctrl-C stops",
+                file=sys.stderr,
+                flush=True,
+            )
             while not self._stop.wait(0.2):
                 if parent_pid is not None and os.getppid() != parent_pid:
                     self._stop.set()  # the state publisher stops now too
@@ -232,4 +240,10 @@ class Proxy(ABC):
         finally:
             self.stop_device()
             session.close()
+        print(
+            f"mansoc proxy {self.device}: stopped ({self.executed} commands executed,"
+            f" {self.rejected} rejected)",
+            file=sys.stderr,
+            flush=True,
+        )
         return 0
