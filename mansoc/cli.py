@@ -77,7 +77,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         files["figure"] = str(result.figure)
     if not args.quiet:
         print_summary(result.summary, files)
-    elif result.exit_code != 0:
+    if result.summary["status"] == "interrupted":
+        print(f"mansoc: {result.summary['reason']}: the files are in {out}", file=sys.stderr)
+    elif args.quiet and result.exit_code != 0:
         print(f"mansoc: {result.summary['status']}: {result.summary['reason']}", file=sys.stderr)
     return result.exit_code
 

@@ -116,6 +116,8 @@ def _status(run: RunRecord) -> tuple[str, str]:
     execution = run.session.execution if run.session is not None else None
     if phases.aborted is not None:
         return "aborted", phases.aborted
+    if phases.interrupted is not None:
+        return "interrupted", phases.interrupted
     if run.sup.status == "failed" or outcome is None:
         return "failed", f"agent {run.sup.agent} failed: {run.sup.error}"
     if execution is not None and not execution["ok"]:

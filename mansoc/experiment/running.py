@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -26,6 +27,7 @@ from mansoc.experiment.wiring import build_society, steady_heap
 from mansoc.io.journal import BATCH, PLANNING_BATCH, Journal
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
+from mansoc.society.agents.phases import PhaseAgent
 from mansoc.society.scheduler import Scheduler
 
 __all__ = ["RunOptions", "RunResult", "default_out_dir", "run"]
@@ -46,7 +48,7 @@ class RunResult:
         status = self.summary["status"]
         if status in ("satisfied", "converged", "iteration_limit", "completed"):
             return 0
-        return 3 if status == "aborted" else 1
+        return {"aborted": 3, "interrupted": 130}.get(status, 1)
 
 
 @dataclass
@@ -102,21 +104,26 @@ async def _society(
     )
     society.helpers.append(("recorder-flush", journal.recorder.flush_periodically()))
     phases = society.phases
-    session: HardwareSession | None = None
+    stops = _Stops(phases)
+    stops.install()
     try:
         if hardware != "none":
-            session = await HardwareSession.open(
-                hardware,
-                listen=options.listen,
-                connect=options.connect,
-                prefix=options.prefix,
-                run_id=run_id,
-                journal=journal,
-                board=society.board,
-                phases=phases,
-                out=out,
-                wait_s=options.proxy_wait_s,
+            stops.session = await stops.starting(
+                HardwareSession.open(
+                    hardware,
+                    listen=options.listen,
+                    connect=options.connect,
+                    prefix=options.prefix,
+                    run_id=run_id,
+                    journal=journal,
+                    board=society.board,
+                    phases=phases,
+                    out=out,
+                    wait_s=options.proxy_wait_s,
+                )
             )
+        session = stops.session
+        if session is not None:
             society.helpers.append(("watchdog", session.link.watchdog()))
             society.attach_hand(exp, session.queue)
             if exp.config.execution.states == "intermediate" and society.cond.hand is not None:
@@ -129,8 +136,52 @@ async def _society(
             RunRecord(society.cond, phases, scheduler, sup, society.board, society.memo, session)
         )
     finally:
-        if session is not None:
-            await session.close()
+        stops.remove()
+        if stops.session is not None:
+            await stops.session.close()
+
+
+class _Stops:
+    """SIGINT and SIGTERM stop the run cleanly: the hardware queue is halted, the phases end at
+    the halt (or never start), the summary says ``interrupted`` and the files are complete;
+    during start-up the hardware session being opened is cancelled, and closes what it
+    started."""
+
+    def __init__(self, phases: PhaseAgent) -> None:
+        self.phases = phases
+        self.session: HardwareSession | None = None
+        self._opening: asyncio.Future[HardwareSession] | None = None
+
+    def install(self) -> None:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, self._stop, sig)
+
+    def remove(self) -> None:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+
+    async def starting(
+        self, opening: Coroutine[Any, Any, HardwareSession]
+    ) -> HardwareSession | None:
+        """The session ``opening`` opens, or None when the user stopped the run meanwhile."""
+        self._opening = asyncio.ensure_future(opening)
+        try:
+            return await self._opening
+        except asyncio.CancelledError:
+            if self.phases.interrupted is None:
+                raise
+            return None
+        finally:
+            self._opening = None
+
+    def _stop(self, sig: signal.Signals) -> None:
+        reason = f"interrupted by {sig.name}"
+        if self.session is not None:
+            self.session.queue.halt(reason)
+        if self.phases.interrupt(reason) and self._opening is not None:
+            self._opening.cancel()
 
 
 def run(
@@ -172,7 +223,7 @@ def run(
         def finish(record: RunRecord) -> None:
             journal.flush()  # the final state drawn before the messages are counted
             sup = record.sup
-            if sup.status == "failed" and record.phases.aborted is None:
+            if sup.status == "failed" and record.phases.stopped is None:
                 journal.log("error", sup.agent or "?", sup.error or "failed", sup.traceback)
             result.update(summary(exp, record, error_initial, t_start))
             result["run_id"] = run_id

@@ -99,7 +99,7 @@ class HardwareSession:
             if session and session[0].finished:
                 return  # the run is over: proxies stopping now are not a fault
             reason = f"{device} proxy lost ({cause})"
-            if phases.aborted is None:
+            if phases.stopped is None:
                 journal.log("error", f"hw/{device}", reason)
                 queue.halt(reason)
                 phases.fault(reason)
@@ -114,6 +114,9 @@ class HardwareSession:
         except BusError as exc:
             phases.refuse(str(exc))
             journal.log("error", "hardware", str(exc))
+        except BaseException:  # cancelled (the user stopped the run): nothing left running
+            await asyncio.shield(session[0].close())
+            raise
         return session[0]
 
     def executor(

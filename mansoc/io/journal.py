@@ -94,7 +94,15 @@ SUMMARY_SCHEMA: dict[str, Any] = {
     "properties": {
         "status": {
             "type": "string",
-            "enum": ["satisfied", "converged", "iteration_limit", "completed", "aborted", "failed"],
+            "enum": [
+                "satisfied",
+                "converged",
+                "iteration_limit",
+                "completed",
+                "aborted",
+                "interrupted",
+                "failed",
+            ],
         },
         "reason": {"type": "string"},
         "iterations": {"type": "integer", "minimum": 0},

@@ -64,6 +64,11 @@ class RunLog:
         vals = self.values(key)
         return vals[-1] if vals else None
 
+    def last_topic(self, name: str) -> dict[str, Any] | None:
+        """The last message on topic ``name`` (``/summary``), or None."""
+        found = self.topic(name)
+        return found[-1].data if found else None
+
 
 def read_run(path: Path) -> RunLog:
     """Every message of ``path`` that can be read; ``complete`` when the file ended properly."""
@@ -141,8 +146,13 @@ def story(log: RunLog) -> dict[str, Any]:
         sw for sw in switches if str(sw.get("cause", "")).startswith("actuation completed: ")
     ]
     regrasp_failures = [f for f in failures if f.get("source") == "regrasp"]
-    if halts:
-        status, reason = "aborted", halts[0]["cause"]
+    summary = log.last_topic("/summary")
+    if summary is not None and summary.get("status"):
+        status, reason = summary["status"], summary.get("reason", "")  # the run's own verdict
+    elif halts:
+        cause = str(halts[0]["cause"])
+        status = "interrupted" if cause.startswith("interrupted") else "aborted"
+        reason = cause
     elif regrasp_failures:
         status, reason = "aborted", regrasp_failures[0]["message"]
     elif completed:

@@ -136,9 +136,13 @@ def _score(k: int) -> HandScoreState:
 
 
 @pytest.mark.parametrize("size", [BATCH, PLANNING_BATCH])
-async def test_blackboard_writes_are_batched_in_order(tmp_path: Path, size: int) -> None:
+async def test_blackboard_writes_are_batched_in_order(
+    tmp_path: Path, size: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """With a loop running, writes wait in the batch until a message of another kind, a full
-    batch, a flush or the close; the file holds them all, in the order they were made."""
+    batch, a flush or the close; the file holds them all, in the order they were made. (The
+    batch's age is out of play here: on a loaded machine 256 writes can span it.)"""
+    monkeypatch.setattr("mansoc.io.journal.BATCH_AGE", 3600.0)
     path = tmp_path / "batch.mcap"
     n = 5 + size + 2
     with Recorder(path) as rec:

@@ -83,6 +83,7 @@ class PhaseAgent(AgentBase):
         self._log = log or (lambda level, source, text: None)
         self._on_phase = on_phase or (lambda phase: None)
         self.aborted: str | None = None
+        self.interrupted: str | None = None  # stopped by the user (SIGINT, SIGTERM)
         self.conditioning_s = 0.0
         self.actuation_outcome: ActuationOutcome | None = None
         self.replacements: list[Replacement] = []
@@ -96,17 +97,34 @@ class PhaseAgent(AgentBase):
             self.aborted = reason
 
     def fault(self, reason: str) -> bool:
-        """A fault mid-run: the attention goes to the halt. True if it is the run's first."""
-        if self.aborted is not None:
+        """A fault mid-run: the attention goes to the halt. True if it is the run's first stop
+        (after the user's interrupt, a proxy going away is the stop's doing, not a fault)."""
+        if self.stopped is not None:
             return False
         self.aborted = reason
         self.scheduler.interrupt(reason, to="halt")
         return True
 
+    def interrupt(self, reason: str) -> bool:
+        """The user stops the run: the attention goes to the halt (before the society runs:
+        it never starts). True if it is the first stop (a fault or an earlier interrupt keeps
+        its own reason)."""
+        if self.stopped is not None:
+            return False
+        self.interrupted = reason
+        if self._t0 > 0.0:
+            self.scheduler.interrupt(reason, to="halt")
+        return True
+
+    @property
+    def stopped(self) -> str | None:
+        """Why the run was stopped before its phases ended (a fault or the user), or None."""
+        return self.aborted or self.interrupted
+
     async def run(self, helpers: Helpers) -> SupervisorResult:
         """Run the society: this agent's phases under the supervisor, with ``helpers`` (the
         prerogatives' serving tasks and the io's) alongside, until the phases end."""
-        if self.aborted is not None:
+        if self.stopped is not None:
             for _, coro in helpers:
                 coro.close()
             return SupervisorResult("ok")
@@ -123,10 +141,10 @@ class PhaseAgent(AgentBase):
             self.replacements = list(self.regrasp.replacements)
         if self.actuation is not None:
             self.preemptions = self.actuation.preemptions
-        if isinstance(sup.exception, RegraspImpossible) and self.aborted is None:
+        if isinstance(sup.exception, RegraspImpossible) and self.stopped is None:
             self.aborted = f"regrasp impossible: {sup.exception}"
             self._log("error", "regrasp", self.aborted)
-        self.set_state(AgentState.DONE, self.aborted)
+        self.set_state(AgentState.DONE, self.stopped)
         return sup
 
     async def _phases(self) -> None:
@@ -137,7 +155,7 @@ class PhaseAgent(AgentBase):
         # The Conditioning agent alone, from taking the attention (as outcome.wall_s)
         self.conditioning_s = time.perf_counter() - (cond.started or self._t0)
         await self._execute(outcome)
-        if self.actuation is None or self.aborted is not None:
+        if self.actuation is None or self.stopped is not None:
             return
         if outcome.status == "iteration_limit":
             self._log("warning", "actuation", "conditioning stopped at its limit")
@@ -166,13 +184,13 @@ class PhaseAgent(AgentBase):
 
     async def _halt(self) -> None:
         await self.scheduler.attention("halt")
-        self.set_state(AgentState.DONE, self.aborted)
+        self.set_state(AgentState.DONE, self.stopped)
         self._logged_halt()
         # Ends the society: an agent waiting for an attention it will never get again
         # (Actuation, preempted) would otherwise wait for ever.
-        raise SafeHalt(self.aborted or "halted")
+        raise SafeHalt(self.stopped or "halted")
 
     def _logged_halt(self) -> None:
         if not self._halt_logged:
             self._halt_logged = True
-            self._log("warning", "halt", f"safe halt, no further commands: {self.aborted}")
+            self._log("warning", "halt", f"safe halt, no further commands: {self.stopped}")

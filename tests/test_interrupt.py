@@ -1,0 +1,74 @@
+"""SIGINT and SIGTERM stop a run cleanly (the installed ``mansoc`` in a subprocess, real proxies):
+exit 130, ``summary.json`` says ``interrupted``, the MCAP is complete and replays as
+interrupted, one line on stderr says where the files are, no traceback, no process left."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from mansoc.io.replay import read_run, story
+from tests.conftest import CONFIGS
+from tests.io.processes import mansoc, proxies_of
+
+
+def _started(out: Path, timeout: float = 60.0) -> None:
+    """Wait until the run is under way: its MCAP holds the first agent statuses."""
+    mcap = out / "run.mcap"
+    deadline = time.monotonic() + timeout
+    while not (mcap.exists() and mcap.stat().st_size > 20_000):
+        assert time.monotonic() < deadline, "the run never started"
+        time.sleep(0.05)
+
+
+def _interrupted(out: Path, proc: object, sig: signal.Signals) -> dict[str, object]:
+    t0 = time.monotonic()
+    proc.send_signal(sig)  # type: ignore[attr-defined]
+    _, stderr = proc.communicate(timeout=30)  # type: ignore[attr-defined]
+    assert time.monotonic() - t0 < 5.0
+    assert proc.returncode == 130, stderr  # type: ignore[attr-defined]
+    assert "Traceback" not in stderr, stderr
+    assert "never retrieved" not in stderr, stderr
+    assert stderr.strip().splitlines() == [
+        f"mansoc: interrupted by {sig.name}: the files are in {out}"
+    ]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["reason"] == f"interrupted by {sig.name}"
+    log = read_run(out / "run.mcap")
+    assert log.complete
+    assert story(log)["status"] == "interrupted"
+    return summary
+
+
+@pytest.mark.slow
+def test_sigint_during_an_embedded_hold(cache_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "hold"
+    proc = mansoc(
+        "run", str(CONFIGS / "hold.yaml"), "--hardware", "embedded", "--out", str(out),
+        "-q", "--no-figure", cache=cache_dir,
+    )  # fmt: skip
+    _started(out)
+    summary = _interrupted(out, proc, signal.SIGINT)
+    endpoint = summary["hardware"]["endpoints"][0]  # type: ignore[index]
+    port = int(str(endpoint).rsplit(":", 1)[1])
+    deadline = time.monotonic() + 5
+    while proxies_of(port):
+        assert time.monotonic() < deadline, f"proxies left running: {proxies_of(port)}"
+        time.sleep(0.1)
+
+
+def test_sigterm_during_actuation(cache_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "rotate"
+    proc = mansoc(
+        "run", str(CONFIGS / "rotate.yaml"), "--out", str(out), "-q", "--no-figure",
+        cache=cache_dir,
+    )  # fmt: skip
+    _started(out)
+    time.sleep(0.5)
+    summary = _interrupted(out, proc, signal.SIGTERM)
+    assert summary["actuation"] is not None
