@@ -96,7 +96,7 @@ def print_summary(
     t.add_column("", style="bold")
     t.add_column("")
     t.add_row("status", f"{summary['status']} — {summary['reason']}")
-    t.add_row("iterations", str(summary["iterations"]))
+    t.add_row("iterations", f"{summary['iterations']} (conditioning)")
     t.add_row("task error", f"{_fmt(summary['error_initial'])} → {_fmt(summary['error_final'])}")
     t.add_row("rank / epsilon", f"{summary['rank_final']} / {_fmt(summary['epsilon_final'])}")
     t.add_row(
@@ -116,13 +116,19 @@ def print_summary(
             f"{act.get('motion')}: {done}, {act.get('preemptions') or 0} interrupts, "
             f"{len(reps)} finger replacements" + (f" ({fingers})" if fingers else ""),
         )
-    for ct in summary["contacts"]:
+    # The state the run ended in: after actuation, its final contacts and fingers.
+    final = (act or {}).get("final") or {}
+    contacts = (final.get("contacts") or {}).get("contacts") or summary["contacts"]
+    fingers = (final.get("fingers") or {}).get("fingers") or summary["fingers"]
+    when = " (after actuation)" if final.get("contacts") else ""
+    for ct in contacts:
         t.add_row(
             f"contact {ct['name']}",
             f"u {math.degrees(ct['u']):.2f}°  v {ct['v']:.4f}"
-            + (f"  ({ct['finger']})" if ct["finger"] else ""),
+            + (f"  ({ct['finger']})" if ct["finger"] else "")
+            + when,
         )
-    for f in summary["fingers"]:
+    for f in fingers:
         t.add_row(
             f"finger {f['name']}",
             f"{'reaches' if f['reachable'] else 'does not reach'}  index {f['index']:.3e}",

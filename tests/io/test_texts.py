@@ -61,3 +61,41 @@ def test_a_proxy_says_what_it_serves_and_that_it_stopped(cache_dir: Path) -> Non
     assert proxy.returncode == 0, rest
     assert "mansoc proxy arm: stopped" in rest
     assert "Traceback" not in rest
+
+
+def test_the_result_table_shows_the_state_the_run_ended_in() -> None:
+    """After actuation, the contacts and fingers the run ended with, not the planned ones."""
+    from mansoc.io.console import print_summary
+
+    planned = {"name": "c1", "finger": "index", "u": 0.0, "v": 0.0}
+    turned = {"name": "c1", "finger": "index", "u": 1.0, "v": 0.01}
+    finger = {"name": "index", "reachable": True, "index": 1e-4}
+    summary = {
+        "name": "x",
+        "status": "completed",
+        "reason": "rotated",
+        "iterations": 2,
+        "error_initial": 0.1,
+        "error_final": 0.0,
+        "rank_final": 6,
+        "epsilon_final": 0.1,
+        "wall_s": 1.0,
+        "conditioning_s": 0.1,
+        "contacts": [planned],
+        "fingers": [finger],
+        "actuation": {
+            "motion": "rotate",
+            "angle_deg": 90.0,
+            "target_deg": 90.0,
+            "preemptions": 1,
+            "replacements": [{"finger": "index"}],
+            "final": {"contacts": {"contacts": [turned]}, "fingers": {"fingers": [finger]}},
+        },
+    }
+    console = Console(record=True, width=160)
+    print_summary(summary, {}, console)
+    text = console.export_text()
+    assert "u 57.30°" in text  # 1 rad, after the turn
+    assert "u 0.00°" not in text
+    assert "(after actuation)" in text
+    assert "None" not in text
