@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -25,12 +26,12 @@ def _started(out: Path, timeout: float = 60.0) -> None:
         time.sleep(0.05)
 
 
-def _interrupted(out: Path, proc: object, sig: signal.Signals) -> dict[str, object]:
+def _interrupted(out: Path, proc: subprocess.Popen[str], sig: signal.Signals) -> dict[str, object]:
     t0 = time.monotonic()
-    proc.send_signal(sig)  # type: ignore[attr-defined]
-    _, stderr = proc.communicate(timeout=30)  # type: ignore[attr-defined]
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=30)
     assert time.monotonic() - t0 < 5.0
-    assert proc.returncode == 130, stderr  # type: ignore[attr-defined]
+    assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr, stderr
     assert "never retrieved" not in stderr, stderr
     assert stderr.strip().splitlines() == [

@@ -4,6 +4,7 @@ work starts, with nothing left behind (the installed ``mansoc`` in a subprocess)
 from __future__ import annotations
 
 import socket
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -15,11 +16,11 @@ FIG4 = str(CONFIGS / "fig4_single_contact.yaml")
 UNWRITABLE = Path("/proc")  # a pseudo file system: no file can be made in it, not even by root
 
 
-def _one_line(out: object, *needles: str) -> None:
-    assert out.returncode == 2, (out.stdout, out.stderr)  # type: ignore[attr-defined]
-    lines = out.stderr.strip().splitlines()  # type: ignore[attr-defined]
-    assert len(lines) == 1, out.stderr  # type: ignore[attr-defined]
-    assert "Traceback" not in out.stderr  # type: ignore[attr-defined]
+def _one_line(out: subprocess.CompletedProcess[str], *needles: str) -> None:
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert "Traceback" not in out.stderr
     for needle in needles:
         assert needle in lines[0], lines[0]
 

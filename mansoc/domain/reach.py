@@ -66,6 +66,17 @@ class GroupReach:
     clearance: FloatArray
 
 
+def _rows_clearance(
+    pts: FloatArray, reachable: NDArray[np.bool_], surface: Surface | None
+) -> FloatArray:
+    """Each reaching row's link clearance to ``surface`` (inf elsewhere, or without one)."""
+    clearance = np.full(len(reachable), np.inf)
+    hits = np.flatnonzero(reachable)
+    if surface is not None and hits.size:
+        clearance[hits] = links_clearance(pts[hits], surface)
+    return clearance
+
+
 def _group_compiled(
     rot: FloatArray,
     shift: FloatArray,
@@ -84,9 +95,7 @@ def _group_compiled(
         samples=_LINK_SAMPLES,
     )
     if surface is not None and shape[0] < 0:  # a shape the kernel does not know
-        hits = np.flatnonzero(reachable)
-        clearance = np.full(len(reachable), np.inf)
-        clearance[hits] = links_clearance(pts[hits], surface)
+        clearance = _rows_clearance(pts, reachable, surface)
     return GroupReach(targets, reachable, joints, index, residual, pts, clearance)
 
 
@@ -105,13 +114,11 @@ def reach_group(
     targets = into_frames(rot, shift, points)
     reachable, joints, index, residual = workspace.solve_arrays(model, targets)
     pts = np.zeros((len(reachable), 5, 3))
-    clearance = np.full(len(reachable), np.inf)
     hits = np.flatnonzero(reachable)
     if hits.size:
         local = model.joint_points(joints[hits])
         pts[hits] = np.einsum("nij,nkj->nki", rot[hits], local) + shift[hits][:, None]
-        if surface is not None:
-            clearance[hits] = links_clearance(pts[hits], surface)
+    clearance = _rows_clearance(pts, reachable, surface)
     return GroupReach(targets, reachable, joints, index, residual, pts, clearance)
 
 

@@ -44,7 +44,6 @@ __all__ = [
     "entry_payload",
 ]
 
-Level = LogLevel
 
 _META = {
     "t": {"type": "number", "description": "seconds since the run started (monotonic)"},
@@ -355,7 +354,7 @@ class Journal:
         self.recorder.write_json("/attention", "mansoc.AttentionSwitch", ATTENTION_SCHEMA, payload)
         self._tell("/attention", payload)
 
-    def log(self, level: Level, source: str, message: str, traceback: str | None = None) -> None:
+    def log(self, level: LogLevel, source: str, message: str, traceback: str | None = None) -> None:
         self.drain()
         line = LogLine(
             t=self.now(), level=level, source=source, message=message, traceback=traceback

@@ -15,7 +15,6 @@ the reply is sent when the command has finished.
 from __future__ import annotations
 
 import json
-import math
 import os
 import queue
 import signal
@@ -30,7 +29,7 @@ import zenoh
 from mansoc.io.bus import JSON, BusConfig, Keys, encode, open_session
 from mansoc.io.proxies.commands import CommandError
 
-__all__ = ["CommandError", "Proxy", "finite_vector", "require"]
+__all__ = ["CommandError", "Proxy", "require"]
 
 MAX_COMMAND_BYTES = 64 * 1024
 
@@ -38,19 +37,6 @@ MAX_COMMAND_BYTES = 64 * 1024
 def require(cond: bool, message: str) -> None:
     if not cond:
         raise CommandError(message)
-
-
-def finite_vector(value: Any, size: int, what: str) -> list[float]:
-    """``value`` as ``size`` finite floats, or a CommandError naming ``what``."""
-    require(
-        isinstance(value, list) and len(value) == size, f"{what} must be a list of {size} numbers"
-    )
-    out = []
-    for x in value:
-        require(isinstance(x, int | float) and not isinstance(x, bool), f"{what} must hold numbers")
-        require(math.isfinite(float(x)), f"{what} must be finite")
-        out.append(float(x))
-    return out
 
 
 class Proxy(ABC):

@@ -14,7 +14,7 @@ naming the field — the error reply; the proxy carries on.
 from __future__ import annotations
 
 import functools
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
@@ -123,13 +123,30 @@ class GraspCommand(_Shape):
     timeout_s: Timeout = 5.0
 
 
-ArmCommand = Annotated[StatusCommand | MoveCommand, Field(discriminator="op")]
-HandCommand = Annotated[
-    StatusCommand | OpenCommand | PreshapeCommand | ObjectCommand | GraspCommand,
-    Field(discriminator="op"),
-]
-ARM_OPS = ("move", "status")
-HAND_OPS = ("grasp", "object", "open", "preshape", "status")
+_ARM: tuple[type[_Shape], ...] = (StatusCommand, MoveCommand)
+_HAND: tuple[type[_Shape], ...] = (
+    StatusCommand,
+    OpenCommand,
+    PreshapeCommand,
+    ObjectCommand,
+    GraspCommand,
+)
+_DEVICES = {"arm": _ARM, "hand": _HAND}
+
+
+def _union(members: tuple[type[_Shape], ...]) -> Any:
+    """The members as one union discriminated by ``op``."""
+    return Annotated[Union[members], Field(discriminator="op")]  # noqa: UP007
+
+
+def _ops(members: tuple[type[_Shape], ...]) -> tuple[str, ...]:
+    return tuple(sorted(get_args(m.model_fields["op"].annotation)[0] for m in members))
+
+
+ArmCommand = _union(_ARM)
+HandCommand = _union(_HAND)
+ARM_OPS = _ops(_ARM)
+HAND_OPS = _ops(_HAND)
 
 
 class Reply(BaseModel):
@@ -145,7 +162,7 @@ class Reply(BaseModel):
 
 @functools.cache
 def _adapter(device: str) -> TypeAdapter[Any]:
-    return TypeAdapter(HandCommand if device == "hand" else ArmCommand)
+    return TypeAdapter(_union(_DEVICES[device]))
 
 
 def _where(loc: tuple[int | str, ...]) -> str:
@@ -157,7 +174,7 @@ def _where(loc: tuple[int | str, ...]) -> str:
 
 def parse_command(device: str, data: dict[str, Any]) -> Any:
     """``data`` as the device's command model; CommandError, one line naming the field."""
-    ops = HAND_OPS if device == "hand" else ARM_OPS
+    ops = _ops(_DEVICES[device])
     op = data.get("op")
     if op not in ops:
         raise CommandError(f"unknown op {op!r} (the {device} takes {', '.join(ops)})")
@@ -175,18 +192,8 @@ def parse_command(device: str, data: dict[str, Any]) -> Any:
 @functools.cache
 def command_schema(title: str = "mansoc.hw.Command") -> dict[str, Any]:
     """The JSON Schema of every device's commands."""
-    union = TypeAdapter(
-        Annotated[
-            StatusCommand
-            | MoveCommand
-            | OpenCommand
-            | PreshapeCommand
-            | ObjectCommand
-            | GraspCommand,
-            Field(discriminator="op"),
-        ]
-    )
-    return {"title": title, **union.json_schema()}
+    every = tuple(dict.fromkeys(_ARM + _HAND))
+    return {"title": title, **TypeAdapter(_union(every)).json_schema()}
 
 
 @functools.cache
