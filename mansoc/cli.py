@@ -141,8 +141,17 @@ def _publish_replay(args: argparse.Namespace, log: RunLog) -> int:
     config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
     original = log.metadata.get("mansoc", {}).get("run_id", args.mcap.stem)
     run_id = args.run_id or f"replay-{original}"
-    sent = publish_replay(log, config, run_id, speed=args.speed, delay=args.delay)
-    print(f"replayed {sent} messages as run {run_id}")
+    if not config.listen and not config.connect:
+        config = BusConfig.loopback(args.prefix)
+    done = publish_replay(log, config, run_id, speed=args.speed, delay=args.delay)
+    print(f"replayed {done.messages} messages as run {run_id}")
+    if not done.subscribed:
+        where = ", ".join(config.listen + config.connect)
+        print(
+            f"mansoc: nobody was subscribed to {args.prefix}/run/{run_id}/** on {where}"
+            " (start `mansoc monitor --listen EP` first, then replay with --connect EP)",
+            file=sys.stderr,
+        )
     return EXIT_OK
 
 
@@ -242,7 +251,9 @@ def _add_reading(sub: Any) -> None:
     p.add_argument("--publish", action="store_true", help="put the run back on the bus")
     p.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
     p.add_argument("--run-id", help="run id on the bus (default replay-<original id>)")
-    p.add_argument("--delay", type=float, default=1.0, help="seconds to wait before publishing")
+    p.add_argument(
+        "--delay", type=float, default=2.0, help="wait up to this long for a subscriber (s)"
+    )
     _bus_options(p)
     p.add_argument("--recover", action="store_true", help="rebuild a readable file: -o FIXED.mcap")
     p.add_argument("-o", "--output", type=Path, metavar="FIXED.mcap")

@@ -1,7 +1,9 @@
 """``mansoc run``: a society with its journal (MCAP), its hardware session and its summary.
 
 :func:`run` records the experiment into ``run.mcap`` (the journal is the blackboard's, the
-agents' and the scheduler's sink), opens the hardware session unless the run has none, runs the
+agents' and the scheduler's sink), opens the run's bus when it has hardware or is to be watched
+(``--listen``/``--connect``: a :class:`~mansoc.io.bridge.RunPublisher` puts the journal on it and
+answers late joiners), opens the hardware session unless the run has none, runs the
 society under its :class:`~mansoc.society.agents.phases.PhaseAgent`, and writes
 ``summary.json`` (sent on the bus too, while it is still open) and ``figure.png``.
 """
@@ -24,6 +26,8 @@ from mansoc.experiment.loading import Experiment
 from mansoc.experiment.report import RunRecord, summary
 from mansoc.experiment.session import HardwareSession
 from mansoc.experiment.wiring import build_society, steady_heap
+from mansoc.io.bridge import RunPublisher
+from mansoc.io.bus import AsyncBus, BusConfig, free_port
 from mansoc.io.journal import BATCH, PLANNING_BATCH, Journal
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
@@ -104,17 +108,20 @@ async def _society(
     )
     society.helpers.append(("recorder-flush", journal.recorder.flush_periodically()))
     phases = society.phases
+    bus, endpoints = _open_bus(options, hardware)
+    publisher = None
+    if bus is not None:
+        publisher = RunPublisher(bus.session, bus.keys, run_id)
+        journal.subscribe(publisher)
     stops = _Stops(phases)
     stops.install()
     try:
-        if hardware != "none":
+        if bus is not None and hardware != "none":
             stops.session = await stops.starting(
                 HardwareSession.open(
                     hardware,
-                    listen=options.listen,
-                    connect=options.connect,
-                    prefix=options.prefix,
-                    run_id=run_id,
+                    bus,
+                    endpoints,
                     journal=journal,
                     board=society.board,
                     phases=phases,
@@ -139,6 +146,23 @@ async def _society(
         stops.remove()
         if stops.session is not None:
             await stops.session.close()
+        if publisher is not None:
+            publisher.close()
+        if bus is not None:
+            bus.close()
+
+
+def _open_bus(options: RunOptions, hardware: str) -> tuple[AsyncBus | None, list[str]]:
+    """The run's bus, when it has hardware or is to be watched (``--listen``/``--connect``):
+    it listens on a free loopback port unless told where (always, for embedded proxies to
+    connect to). Its endpoints, the listening ones first."""
+    listen, connect = options.listen, options.connect
+    if hardware == "none" and not listen and not connect:
+        return None, []
+    if not listen and (hardware == "embedded" or not connect):
+        listen = (f"tcp/127.0.0.1:{free_port()}",)
+    bus = AsyncBus.open(BusConfig(listen=listen, connect=connect, prefix=options.prefix))
+    return bus, [*listen, *connect]
 
 
 class _Stops:

@@ -1,8 +1,7 @@
 """The hardware session of a run: the bus, the proxies, their link and the command queue.
 
-:meth:`HardwareSession.open` opens the bus (listening on a free loopback port unless told
-where), announces the run's liveliness, bridges the journal to the bus, starts the link to the
-proxies (spawning them when ``embedded``) and waits until both are alive. Sensed states become
+:meth:`HardwareSession.open` starts the link to the proxies over the run's bus (spawning them
+on its endpoint when ``embedded``) and waits until both are alive. Sensed states become
 ``hw_arm``/``hw_hand`` blackboard writes; a proxy lost mid-run halts the command queue and
 reports the fault to the run's :class:`~mansoc.society.agents.phases.PhaseAgent`. The session
 executes the conditioned grasp for that agent (:meth:`HardwareSession.executor`) and, with
@@ -19,8 +18,7 @@ from typing import Any
 
 from mansoc.domain.geometry import Transform
 from mansoc.experiment.loading import Experiment, placement
-from mansoc.io.bridge import BusBridge
-from mansoc.io.bus import AsyncBus, BusConfig, BusError, free_port
+from mansoc.io.bus import AsyncBus, BusError
 from mansoc.io.execution import execute_grasp, val_for_hand_frame
 from mansoc.io.hardware import (
     CommandQueue,
@@ -59,24 +57,18 @@ class HardwareSession:
     async def open(
         cls,
         mode: str,
+        bus: AsyncBus,
+        endpoints: list[str],
         *,
-        listen: tuple[str, ...],
-        connect: tuple[str, ...],
-        prefix: str,
-        run_id: str,
         journal: Journal,
         board: Blackboard,
         phases: PhaseAgent,
         out: Path,
         wait_s: float,
     ) -> HardwareSession:
-        """Open the bus and the link, spawn the proxies (``embedded``) and wait for them; a
-        proxy that never comes up refuses the run (``phases.refuse``), with the reason logged."""
-        if not listen and (mode == "embedded" or not connect):
-            listen = (f"tcp/127.0.0.1:{free_port()}",)
-        bus = AsyncBus.open(BusConfig(listen=listen, connect=connect, prefix=prefix))
-        bus.token(bus.keys.run_alive(run_id))
-        journal.subscribe(BusBridge(bus, run_id))
+        """Start the link on ``bus``, spawn the proxies (``embedded``, connecting to the first of
+        the bus's ``endpoints``) and wait for them; a proxy that never comes up refuses the run
+        (``phases.refuse``), with the reason logged."""
         queue = CommandQueue(bus, journal)
         hw_view = board.view("hardware", writes={"hw_arm", "hw_hand"})
         session: list[HardwareSession] = []
@@ -106,8 +98,8 @@ class HardwareSession:
 
         link = HardwareLink(bus, journal, on_lost=on_lost, on_state=on_state)
         link.start()
-        procs = spawn_proxies(listen[0], prefix, out) if mode == "embedded" else []
-        session.append(cls(mode, list(listen or connect), bus, link, queue, procs))
+        procs = spawn_proxies(endpoints[0], bus.keys.prefix, out) if mode == "embedded" else []
+        session.append(cls(mode, endpoints, bus, link, queue, procs))
         try:
             await link.wait_alive(wait_s)
             journal.log("info", "hardware", f"proxies alive ({mode}): {', '.join(link.devices)}")
@@ -183,9 +175,8 @@ class HardwareSession:
         }
 
     async def close(self) -> None:
-        """The run is over: stop the proxies we spawned and close the bus."""
+        """The run is over: stop the proxies we spawned (the run closes its bus)."""
         self.finished = True
         self.link.closing()
         if self.procs:
             await asyncio.to_thread(stop_processes, self.procs)
-        self.bus.close()

@@ -1,33 +1,110 @@
-"""The bus bridge: a run's journal, published live under ``<prefix>/run/<run>/...``.
+"""A run on the bus: its topics published live, its latest state for whoever joins late.
 
-Every blackboard write, agent status, attention switch, log line and the summary the journal
-writes to the MCAP file is also put on the bus, so any number of monitors can watch a run (or a
-replay) from other processes and machines. Hardware topics are not echoed: they are on the bus
-already, under ``<prefix>/hw/<device>/...``.
+:class:`RunPublisher` owns what a run (or a replay) declares on the bus: the liveliness token
+``<prefix>/run/<run>/alive``, one publisher per key under ``<prefix>/run/<run>/...``, and a
+queryable on ``<prefix>/run/<run>/**`` that answers with the latest payload of every key the
+query names. A monitor that joins mid-run subscribes first, then queries, and so shows the run's
+current iteration, agents and attention at once instead of waiting for them to change; plain
+zenoh tools get the same with a get on ``mansoc/run/**``.
+
+As a journal subscriber (``journal.subscribe(publisher)``) it puts every blackboard write, agent
+status, attention switch, log line and the summary on the bus. Hardware topics are not echoed:
+they are on the bus already, under ``<prefix>/hw/<device>/...``.
+
+Puts come from the event loop's thread (or a replay's), answers from zenoh's threads: the
+latest payloads are kept encoded, under a lock.
 """
 
 from __future__ import annotations
 
+import contextlib
+import threading
+import time
 from typing import Any
 
-from mansoc.io.bus import AsyncBus
+import zenoh
 
-__all__ = ["BusBridge"]
+from mansoc.io.bus import JSON, Keys, encode
+
+__all__ = ["RunPublisher"]
 
 
-class BusBridge:
-    """Journal subscriber that publishes to the bus."""
+class RunPublisher:
+    """A run's keys on the bus, with the latest of each answered to queries."""
 
-    def __init__(self, bus: AsyncBus, run_id: str) -> None:
-        self.bus = bus
+    def __init__(self, session: zenoh.Session, keys: Keys, run_id: str) -> None:
+        self.session = session
+        self.keys = keys
         self.run_id = run_id
         self.published = 0
+        self._latest: dict[str, bytes] = {}
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._lock = threading.Lock()
+        self._closed = False
+        # A key every run publishes (its summary), declared up front: whether anyone listens.
+        self._probe = session.declare_publisher(keys.summary(run_id), encoding=JSON)
+        self._publishers[keys.summary(run_id)] = self._probe
+        self._queryable = session.declare_queryable(keys.run(run_id, "**"), self._answer)
+        self._token = session.liveliness().declare_token(keys.run_alive(run_id))
 
     def key(self, topic: str) -> str:
-        return self.bus.keys.run(self.run_id, *topic.strip("/").split("/"))
+        """The bus key of a journal topic: ``/bb/contacts`` → ``<prefix>/run/<run>/bb/contacts``."""
+        return self.keys.run(self.run_id, *topic.strip("/").split("/"))
 
     def __call__(self, topic: str, payload: dict[str, Any]) -> None:
-        if topic.startswith("/hw/"):
-            return
-        self.bus.publish(self.key(topic), payload)
+        """A journal event: put on the bus (hardware topics excepted, see the module doc)."""
+        if not topic.startswith("/hw/"):
+            self.put(self.key(topic), payload)
+
+    def put(self, key: str, payload: Any) -> None:
+        """Publish ``payload`` (JSON) on ``key`` and keep it as that key's latest."""
+        data = encode(payload)
+        with self._lock:
+            if self._closed:
+                return
+            self._latest[key] = data
+            pub = self._publishers.get(key)
+            if pub is None:
+                pub = self.session.declare_publisher(key, encoding=JSON)
+                self._publishers[key] = pub
+        pub.put(data)
         self.published += 1
+
+    def subscribed(self) -> bool:
+        """Whether any subscriber matches the run's keys (its summary's key stands for all)."""
+        with contextlib.suppress(zenoh.ZError):
+            # A MatchingStatus at run time, whatever the stubs say (they type it bool).
+            status: Any = self._probe.matching_status
+            return bool(getattr(status, "matching", status))
+        return False
+
+    def wait_for_subscriber(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` seconds for a subscriber; whether one came."""
+        deadline = time.monotonic() + timeout
+        while not self.subscribed():
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+        return True
+
+    def _answer(self, query: zenoh.Query) -> None:
+        wanted = query.key_expr
+        with self._lock:
+            latest = list(self._latest.items())
+        for key, data in latest:
+            if zenoh.KeyExpr(key).intersects(wanted):
+                with contextlib.suppress(zenoh.ZError):
+                    query.reply(key, data, encoding=JSON)
+
+    def close(self) -> None:
+        """Undeclare the token, the queryable and the publishers (the session stays open)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            publishers = list(self._publishers.values())
+            self._publishers.clear()
+        entities: list[Any] = [self._token, self._queryable, *publishers]
+        for entity in entities:
+            with contextlib.suppress(Exception):
+                entity.undeclare()

@@ -13,6 +13,7 @@ Key expressions (docs/bus.md), under a configurable prefix (default ``mansoc``):
     <prefix>/run/<run>/attention     attention switches                     JSON
     <prefix>/run/<run>/summary       the run summary at the end             JSON
     <prefix>/run/<run>/alive         liveliness token of the runtime
+    <prefix>/run/<run>/**            queryable: the latest payload of each key above
     <prefix>/hw/<device>/cmd         queryable: a command in, a reply out   JSON
     <prefix>/hw/<device>/state       sensed state at a fixed rate           JSON
     <prefix>/hw/<device>/alive       liveliness token of the proxy
@@ -202,6 +203,30 @@ class AsyncBus:
 
         self._declared.append(
             self.session.liveliness().declare_subscriber(key_expr, handler, history=True)
+        )
+
+    def query(self, key_expr: str, callback: Callback, timeout: float = 2.0) -> None:
+        """Ask every queryable on ``key_expr``; ``callback(key, payload)`` on the loop for each
+        JSON reply (without waiting: the replies come as they come)."""
+        loop = self.loop
+
+        def handler(reply: zenoh.Reply) -> None:
+            sample = reply.ok
+            if sample is None:
+                return
+            try:
+                data = decode(sample.payload)
+            except (ValueError, UnicodeDecodeError):
+                return
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(callback, str(sample.key_expr), data)
+
+        self.session.get(
+            key_expr,
+            handler,
+            target=zenoh.QueryTarget.ALL,
+            consolidation=zenoh.ConsolidationMode.NONE,
+            timeout=timeout,
         )
 
     def token(self, key: str) -> None:

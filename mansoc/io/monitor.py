@@ -2,9 +2,15 @@
 
 It subscribes to ``<prefix>/run/<run>/**`` (every run when no id is given) and to the proxies'
 ``<prefix>/hw/*/state``, folds what arrives into a :class:`MonitorState` and redraws it with rich:
-the agents and their states, who has the attention, the task error over time (a sparkline),
-each finger's index, the contacts, the hardware state and rejected commands. On a terminal the
-view is live; otherwise (a pipe, a log) it prints the view once at the end.
+the run's iteration (and actuation step), the agents and their states, who has the attention, the
+task error over time (a sparkline), each finger's index, the contacts, the hardware state and
+rejected commands. On a terminal the view is live; otherwise (a pipe, a log) it prints the view
+once at the end.
+
+Joining late is the normal case: whenever a run's liveliness token appears (at once, for the runs
+already going), the monitor asks the run's queryable for the latest payload of every key and
+shows those it has not had live yet, so a monitor started mid-run shows where the run is within
+one round trip.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ from mansoc.io.bus import AsyncBus, BusConfig
 __all__ = ["MonitorState", "monitor"]
 
 _SPARK = "▁▂▃▄▅▆▇█"
+# Writers whose states count the conditioning's iterations (the actuation's count its steps).
+_CONDITIONING = frozenset({"conditioning", "object", "hand", "finger"})
 
 
 def _eps(value: float | None) -> str:
@@ -55,11 +63,18 @@ class MonitorState:
     contacts: list[dict[str, Any]] = field(default_factory=list)
     hardware: dict[str, dict[str, Any]] = field(default_factory=dict)
     summary: dict[str, Any] | None = None
+    iteration: int | None = None  # the conditioning's (a regrasp's starts again)
+    step: int | None = None  # the actuation's
+    regrasp: str | None = None  # the latest finger replacement
     messages: int = 0
+    seen: set[str] = field(default_factory=set)
 
-    def apply(self, key: str, payload: Any) -> None:
-        if not isinstance(payload, dict):
+    def apply(self, key: str, payload: Any, *, latest: bool = False) -> None:
+        """Fold one message in; ``latest`` (a queried latest value) only where nothing newer
+        has come live."""
+        if not isinstance(payload, dict) or (latest and key in self.seen):
             return
+        self.seen.add(key)
         self.messages += 1
         parts = key.split("/")
         if "hw" in parts and parts[-1] == "state":
@@ -78,6 +93,13 @@ class MonitorState:
         elif kind == "bb" and len(parts) >= 5:
             value = payload.get("value", {})
             name = parts[4]
+            if payload.get("writer") in _CONDITIONING and "iteration" in value:
+                it = int(value["iteration"])
+                self.iteration = max(self.iteration or 0, it) if latest else it
+            if name == "actuation":
+                self.step = int(value.get("step", 0))
+            elif name == "regrasp":
+                self.regrasp = f"{value.get('number')} ({value.get('phase')} {value.get('finger')})"
             if name == "task_error":
                 self.task_error = value
                 self.errors.append(float(value.get("error", math.nan)))
@@ -100,6 +122,13 @@ class MonitorState:
             f"  messages {self.messages}",
         )
         parts: list[Any] = [head]
+        if self.iteration is not None or self.step is not None:
+            where = f"iteration {self.iteration if self.iteration is not None else '-'}"
+            if self.step is not None:
+                where += f"  actuation step {self.step}"
+            if self.regrasp is not None:
+                where += f"  regrasp {self.regrasp}"
+            parts.append(Text(where))
         if self.attention:
             a = self.attention
             to, was = a.get("to") or "(nobody)", a.get("from") or "(nobody)"
@@ -191,9 +220,17 @@ async def monitor(
         if until_summary and state.summary is not None:
             done.set()
 
+    def on_latest(key: str, payload: Any) -> None:
+        state.apply(key, payload, latest=True)
+
+    def on_alive(key: str, alive: bool) -> None:
+        if alive:  # a run going (or just started): its latest state, then the live stream
+            bus.query(key.removesuffix("/alive") + "/**", on_latest)
+
     try:
         bus.subscribe(bus.keys.run(run or "*", "**"), on_sample)
         bus.subscribe(bus.keys.hw("*", "state"), on_sample)
+        bus.watch_liveliness(bus.keys.run_alive(run or "*"), on_alive)
         deadline = None if duration is None else time.monotonic() + duration
         live = Live(state.render(), console=out, auto_refresh=False) if out.is_terminal else None
         if live is not None:

@@ -21,6 +21,7 @@ from mcap.stream_reader import StreamReader
 from mansoc.errors import MansocError
 
 __all__ = [
+    "Published",
     "RecordedMessage",
     "RunLog",
     "publish_replay",
@@ -259,27 +260,31 @@ def publish_run(
     return len(msgs)
 
 
+@dataclass(frozen=True)
+class Published:
+    """What a replay put on the bus: how many messages, and whether anyone was subscribed."""
+
+    messages: int
+    subscribed: bool
+
+
 def publish_replay(
     log: RunLog, config: Any, run_id: str, *, speed: float = 1.0, delay: float = 1.0
-) -> int:
-    """Open a session per ``config`` (a BusConfig), announce the replayed run, publish it."""
-    import time as _time
-
-    from mansoc.io.bus import JSON, encode, open_session
+) -> Published:
+    """Open a session per ``config`` (a BusConfig), announce the replayed run, wait up to
+    ``delay`` seconds for a subscriber, and publish it (answering late joiners' queries as a
+    live run does)."""
+    from mansoc.io.bridge import RunPublisher
+    from mansoc.io.bus import Keys, open_session
 
     session = open_session(config)
-    token = None
+    publisher = None
     try:
-        token = session.liveliness().declare_token(f"{config.prefix}/run/{run_id}/alive")
-        _time.sleep(delay)  # let subscribers connect before the first message
-        return publish_run(
-            log,
-            lambda key, payload: session.put(key, encode(payload), encoding=JSON),
-            run_id,
-            prefix=config.prefix,
-            speed=speed,
-        )
+        publisher = RunPublisher(session, Keys(config.prefix), run_id)
+        early = publisher.wait_for_subscriber(delay)
+        sent = publish_run(log, publisher.put, run_id, prefix=config.prefix, speed=speed)
+        return Published(sent, early or publisher.subscribed())
     finally:
-        if token is not None:
-            token.undeclare()
+        if publisher is not None:
+            publisher.close()
         session.close()
