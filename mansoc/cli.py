@@ -20,6 +20,7 @@ from mansoc.errors import ConfigError, MansocError
 
 if TYPE_CHECKING:
     from mansoc.experiment import Experiment, RunResult
+    from mansoc.io.live import LiveView
     from mansoc.io.replay import RunLog
 
 __all__ = ["EXIT_ABORTED", "EXIT_BAD_INPUT", "EXIT_BUG", "EXIT_OK", "main"]
@@ -65,6 +66,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     exp = load(args.config, progress=not args.quiet)
     out = output_dir(args.out or default_out_dir(exp.path))
     listen, connect = _endpoints(args)
+    _live_options(args)
     made = not out.exists()
     try:
         result = _run_live(args, exp, out, listen, connect)
@@ -82,6 +84,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     elif args.quiet and result.exit_code != 0:
         print(f"mansoc: {result.summary['status']}: {result.summary['reason']}", file=sys.stderr)
     return result.exit_code
+
+
+def _live_options(args: argparse.Namespace) -> None:
+    """``--foxglove``, ``--viewer-wait`` and ``--pace`` checked (ConfigError, exit 2)."""
+    from mansoc.io.checks import server_port
+
+    if args.foxglove is not None:
+        server_port(args.foxglove, "127.0.0.1", "--foxglove")
+    if args.viewer_wait < 0:
+        raise ConfigError("--viewer-wait must not be negative")
+    if getattr(args, "pace", None) is not None and not 0 <= args.pace <= 10:
+        raise ConfigError("--pace must be from 0 to 10 seconds")
+
+
+def _announce(view: LiveView, wait: float) -> None:
+    waiting = f": waiting up to {wait:g} s for a viewer" if wait > 0 else ""
+    print(
+        f"mansoc: live view on {view.url} (Foxglove: open a connection, Foxglove WebSocket;"
+        f" layout docs/foxglove-layout.json){waiting}",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def _run_live(
@@ -103,6 +127,10 @@ def _run_live(
             run_id=args.run_id,
             figure=not args.no_figure,
             on_event=live if live.enabled else None,
+            foxglove=args.foxglove,
+            viewer_wait_s=args.viewer_wait,
+            pace=args.pace if args.pace is not None else (1 / 30 if args.foxglove else 0.0),
+            on_live=lambda view: _announce(view, args.viewer_wait),
         )
         return run(exp, out, options)
 
@@ -120,7 +148,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         state = "was complete" if complete else "was cut short"
         print(f"{args.output}: {count} messages recovered ({args.mcap} {state})")
         return EXIT_OK
+    _live_options(args)
     log = read_run(args.mcap)
+    if args.foxglove is not None:
+        return _serve_replay(args, log)
     if args.publish:
         return _publish_replay(args, log)
     st = story(log)
@@ -128,6 +159,24 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(json.dumps(st, indent=2))
     else:
         print_story(st)
+    return EXIT_OK
+
+
+def _serve_replay(args: argparse.Namespace, log: RunLog) -> int:
+    from mansoc.io.live import serve_replay
+
+    if args.speed <= 0:
+        raise ConfigError("--speed must be positive")
+    sent, came = serve_replay(
+        log,
+        args.foxglove,
+        speed=args.speed,
+        wait=args.viewer_wait,
+        on_ready=lambda view: _announce(view, args.viewer_wait),
+    )
+    print(f"served {sent} messages to the live view")
+    if not came:
+        print("mansoc: no viewer came to the live view", file=sys.stderr)
     return EXIT_OK
 
 
@@ -217,6 +266,24 @@ def _bus_options(p: argparse.ArgumentParser, *, connect_first: bool = False) -> 
     p.add_argument("--prefix", default="mansoc", help="key expression prefix (default mansoc)")
 
 
+def _live_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--foxglove",
+        type=int,
+        nargs="?",
+        const=8765,
+        metavar="PORT",
+        help="serve a live view to Foxglove on ws://localhost:PORT (default 8765)",
+    )
+    p.add_argument(
+        "--viewer-wait",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="with --foxglove: wait up to S seconds for a viewer before starting (default 30)",
+    )
+
+
 def _add_planning(sub: Any) -> None:
     p = sub.add_parser("evaluate", help="evaluate a config's starting contact set (JSON)")
     p.add_argument("config", type=Path, metavar="CONFIG")
@@ -239,6 +306,14 @@ def _add_planning(sub: Any) -> None:
     )
     _bus_options(p)
     p.add_argument("--run-id", help="the run's id on the bus (default <name>-<time>)")
+    _live_arguments(p)
+    p.add_argument(
+        "--pace",
+        type=float,
+        metavar="S",
+        help="at least S seconds per conditioning iteration and actuation step, so a viewer"
+        " can follow (default 1/30 with --foxglove, else 0)",
+    )
     p.add_argument("--no-figure", action="store_true", help="skip figure.png")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress, live view or table")
     p.set_defaults(func=_cmd_run)
@@ -255,6 +330,7 @@ def _add_reading(sub: Any) -> None:
         "--delay", type=float, default=2.0, help="wait up to this long for a subscriber (s)"
     )
     _bus_options(p)
+    _live_arguments(p)
     p.add_argument("--recover", action="store_true", help="rebuild a readable file: -o FIXED.mcap")
     p.add_argument("-o", "--output", type=Path, metavar="FIXED.mcap")
     p.set_defaults(func=_cmd_replay)

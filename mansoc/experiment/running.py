@@ -18,7 +18,7 @@ from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from mansoc import __version__
 from mansoc.domain import kernels
@@ -29,12 +29,15 @@ from mansoc.experiment.wiring import build_society, steady_heap
 from mansoc.io.bridge import RunPublisher
 from mansoc.io.bus import AsyncBus, BusConfig, free_port
 from mansoc.io.journal import BATCH, PLANNING_BATCH, Journal
+from mansoc.io.live import LiveView
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
 from mansoc.society.agents.phases import PhaseAgent
 from mansoc.society.scheduler import Scheduler
 
 __all__ = ["RunOptions", "RunResult", "default_out_dir", "run"]
+
+_T = TypeVar("_T")
 
 
 @dataclass
@@ -67,6 +70,11 @@ class RunOptions:
     figure: bool = True
     proxy_wait_s: float = 20.0
     on_event: Callable[[str, dict[str, Any]], None] | None = None
+    foxglove: int | None = None  # serve the live view to Foxglove on this port
+    foxglove_host: str = "127.0.0.1"
+    viewer_wait_s: float = 30.0  # with a live view: wait this long for a viewer before starting
+    pace: float = 0.0  # s per conditioning iteration and actuation step, at least
+    on_live: Callable[[LiveView], None] | None = None  # told when the live view is up
 
 
 def default_out_dir(config_path: Path) -> Path:
@@ -96,8 +104,9 @@ async def _society(
     hardware: str,
     out: Path,
     finish: Callable[[RunRecord], None],
+    live: LiveView | None,
 ) -> None:
-    scheduler = Scheduler(on_switch=journal.attention)
+    scheduler = Scheduler(on_switch=journal.attention, pace=options.pace)
     society = build_society(
         exp,
         scheduler,
@@ -116,7 +125,27 @@ async def _society(
     stops = _Stops(phases)
     stops.install()
     try:
-        if bus is not None and hardware != "none":
+        if live is not None:
+            loop = asyncio.get_running_loop()
+            journal.draw()  # /scene and /tf exist before a viewer looks for them
+
+            def redraw(_topic: str) -> None:  # on the server's thread: drawn on the loop's
+                loop.call_soon_threadsafe(journal.draw)
+
+            live.on_subscribe = redraw
+            if options.on_live is not None:
+                options.on_live(live)
+            if options.viewer_wait_s > 0:
+                came = await stops.starting(live.wait_for_viewer(options.viewer_wait_s))
+                if came is not None:
+                    journal.log(
+                        "info",
+                        "live",
+                        f"a viewer is watching {live.url}"
+                        if came
+                        else f"no viewer on {live.url} after {options.viewer_wait_s:g} s",
+                    )
+        if bus is not None and hardware != "none" and phases.interrupted is None:
             stops.session = await stops.starting(
                 HardwareSession.open(
                     hardware,
@@ -174,7 +203,7 @@ class _Stops:
     def __init__(self, phases: PhaseAgent) -> None:
         self.phases = phases
         self.session: HardwareSession | None = None
-        self._opening: asyncio.Future[HardwareSession] | None = None
+        self._opening: asyncio.Future[Any] | None = None  # a start-up step under way
 
     def install(self) -> None:
         loop = asyncio.get_running_loop()
@@ -186,13 +215,13 @@ class _Stops:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
 
-    async def starting(
-        self, opening: Coroutine[Any, Any, HardwareSession]
-    ) -> HardwareSession | None:
-        """The session ``opening`` opens, or None when the user stopped the run meanwhile."""
-        self._opening = asyncio.ensure_future(opening)
+    async def starting(self, opening: Coroutine[Any, Any, _T]) -> _T | None:
+        """What ``opening`` (a start-up step: the hardware session, the wait for a viewer)
+        gives, or None when the user stopped the run meanwhile."""
+        step: asyncio.Future[_T] = asyncio.ensure_future(opening)
+        self._opening = step
         try:
-            return await self._opening
+            return await step
         except asyncio.CancelledError:
             if self.phases.interrupted is None:
                 raise
@@ -254,8 +283,17 @@ def run(
             result["messages_logged"] = recorder.messages + 1
             journal.summary(result)
 
-        with steady_heap():
-            asyncio.run(_society(exp, journal, opts, run_id, hardware, out, finish))
+        live = None
+        if opts.foxglove is not None:
+            live = LiveView(
+                recorder.context, opts.foxglove, host=opts.foxglove_host, name=f"mansoc {run_id}"
+            )
+        try:
+            with steady_heap():
+                asyncio.run(_society(exp, journal, opts, run_id, hardware, out, finish, live))
+        finally:
+            if live is not None:
+                live.stop()
     summary_path = out / "summary.json"
     summary_path.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
     fig_path: Path | None = None

@@ -5,7 +5,8 @@ and exit code 2 (a :class:`~mansoc.errors.ConfigError` naming the argument), nev
 from deep inside a run, and nothing is left half-written. An output directory may exist (and is
 then written into) or not (it is made when the run starts); either way the nearest existing
 ancestor must be a writable directory. An endpoint is ``<protocol>/<address>``, zenoh's locator
-syntax; a TCP or UDP one to listen on must name a port from 1 to 65535 that is free now.
+syntax; a TCP or UDP one to listen on must name a port from 1 to 65535 that is free now, and
+so must the live view's WebSocket port.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from mansoc.errors import ConfigError
 
-__all__ = ["PROTOCOLS", "endpoint", "output_dir", "output_file"]
+__all__ = ["PROTOCOLS", "endpoint", "output_dir", "output_file", "server_port"]
 
 PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream", "unixpipe", "serial")
 """The locator protocols zenoh speaks."""
@@ -93,6 +94,14 @@ def endpoint(locator: str, *, listen: bool, what: str) -> str:
     if listen:
         _free(host, int(port_text), protocol, locator, what)
     return locator
+
+
+def server_port(port: int, host: str, what: str) -> int:
+    """``port`` checked as one a server (the live view's) can bind on ``host`` now."""
+    if not 0 < port < 65536:
+        raise ConfigError(f"{port}: give a port from 1 to 65535", field=what)
+    _free(host, port, "tcp", f"{host}:{port}", what)
+    return port
 
 
 def _free(host: str, port: int, protocol: str, locator: str, what: str) -> None:

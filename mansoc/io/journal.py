@@ -4,8 +4,8 @@ A :class:`Journal` is the one place the society's events leave the event loop's 
 blackboard writes, agent statuses, attention switches and log lines, and writes each to its MCAP
 topic (``/bb/<key>``, ``/agent/<name>``, ``/attention``, ``/log``, ``/summary``), redrawing the
 3-D scene (``/scene``, ``/tf``) when the contacts, the fingers, the hand frame, the grip or a
-regrasp change: at most every 20 ms with the latest state (every blackboard write is on its own
-topic anyway), every phase of a finger replacement, and the final state before the summary.
+regrasp change: at most every 33 ms (30 Hz) with the latest state (every blackboard write is on
+its own topic anyway), every phase of a finger replacement, and the final state before the summary.
 An agent's status that only counts one more step is coalesced the same way (at most every 50 ms
 per agent, the latest count, flushed before the summary); a change of state, attention or error
 goes out at once. Blackboard writes are encoded in batches (:meth:`Journal.drain`), written
@@ -164,7 +164,7 @@ BATCH = 16
 PLANNING_BATCH = 256
 BATCH_AGE = 0.05  # s
 
-SCENE_PERIOD = 0.05  # s: the 3-D scene is a view, redrawn at up to 20 Hz (every state is in /bb)
+SCENE_PERIOD = 1 / 30  # s: the 3-D scene is a view, redrawn at up to 30 Hz (all states are in /bb)
 # s: an agent's status that only counts another step goes out at most at 20 Hz, with the latest
 # count; any other change (state, attention, error) goes out at once.
 AGENT_PERIOD = STATUS_PERIOD  # the rate the agent base keeps to itself

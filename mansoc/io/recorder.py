@@ -80,7 +80,8 @@ class Recorder:
         chunk_size: int = 1024 * 1024,
     ) -> None:
         self.path = path
-        # A context of its own: the channels go to this file and to no other sink.
+        # A context of its own: the channels go to this file and to no other sink of the
+        # process (a run's live view is added to this context, see io/live.py).
         self._context = foxglove.Context()
         # zstd at level 1 on one worker thread of the writer's own: the run's thread only
         # hands the bytes over (~1 µs a message, half of LZ4's in-line compression) and the
@@ -105,6 +106,12 @@ class Recorder:
         self._closed = False
         self._before_flush: list[Callable[[], None]] = []
         self._writer.flush()
+
+    @property
+    def context(self) -> foxglove.Context:
+        """The foxglove context every channel of the run logs into (the file is one sink of
+        it; a live view's server can be another)."""
+        return self._context
 
     def before_flush(self, fn: Callable[[], None]) -> None:
         """Call ``fn`` before every flush and before closing (a writer that holds messages

@@ -56,7 +56,9 @@ class Scheduler:
     clock: Callable[[], float] = time.perf_counter
     holder: str | None = None
     switches: list[AttentionSwitch] = field(default_factory=list)
+    pace: float = 0.0  # s: the least time from one step to the next (0: as fast as it goes)
     _t0: float = field(default=0.0, init=False)
+    _next_step: float = field(default=0.0, init=False)
     _pending: _Pending | None = field(default=None, init=False)
     _changed: asyncio.Event | None = field(default=None, init=False)
 
@@ -118,6 +120,20 @@ class Scheduler:
     async def checkpoint(self, name: str) -> None:
         """A preemption point: yield to the loop, then raise Preempted if attention was lost."""
         await asyncio.sleep(0)
+        if self.holder != name:
+            raise Preempted(f"{name} lost the attention")
+
+    async def step(self, name: str) -> None:
+        """The preemption point at the start of an iteration or a control step; with ``pace``
+        the step starts no sooner than ``pace`` seconds after the one before, so a viewer can
+        follow every state (the states themselves do not change)."""
+        if self.pace <= 0:
+            await self.checkpoint(name)
+            return
+        now = self.clock()
+        wait = self._next_step - now
+        self._next_step = max(now, self._next_step) + self.pace
+        await asyncio.sleep(max(0.0, wait))
         if self.holder != name:
             raise Preempted(f"{name} lost the attention")
 

@@ -315,7 +315,7 @@ class ActuationAgent(AgentBase):
             self.set_state(AgentState.WORKING)
             try:
                 while not self._done():
-                    await self.scheduler.checkpoint(self.name)
+                    await self.scheduler.step(self.name)
                     self.steps += 1
                     remaining = self.target - self.angle_deg
                     dphi = self.step_deg if abs(self.step_deg) <= abs(remaining) else remaining

@@ -100,7 +100,7 @@ class ConditioningAgent(AgentBase):
         while it < m.max_iterations:
             it += 1
             self.steps = it
-            await self.scheduler.checkpoint(self.name)
+            await self.scheduler.step(self.name)
             self.stepped()
             obj_improved = obj_limited = False
             if not object_converged:
