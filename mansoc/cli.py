@@ -59,6 +59,16 @@ def _endpoints(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ..
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from mansoc import interrupts
+
+    interrupts.defer()  # before the heavy imports: a Ctrl-C from now on ends in clean files
+    try:
+        return _run_command(args)
+    finally:
+        interrupts.restore()
+
+
+def _run_command(args: argparse.Namespace) -> int:
     from mansoc.experiment import default_out_dir, load
     from mansoc.io.checks import output_dir
     from mansoc.io.console import print_summary

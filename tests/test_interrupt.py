@@ -73,3 +73,48 @@ def test_sigterm_during_actuation(cache_dir: Path, tmp_path: Path) -> None:
     time.sleep(0.5)
     summary = _interrupted(out, proc, signal.SIGTERM)
     assert summary["actuation"] is not None
+
+
+def _no_proxies_of(proc: subprocess.Popen[str]) -> None:
+    """No proxy that run ``proc`` started is left (each was given its pid)."""
+    deadline = time.monotonic() + 5
+    while True:
+        found = subprocess.run(
+            ["pgrep", "-f", f"mansoc.cli proxy .*--parent-pid {proc.pid}"],
+            capture_output=True,
+            text=True,
+            check=False,
+        ).stdout.split()
+        if not found:
+            return
+        assert time.monotonic() < deadline, f"proxies left running: {found}"
+        time.sleep(0.1)
+
+
+@pytest.mark.parametrize("at", [0.5, 2.0])
+@pytest.mark.parametrize("config", ["rotate", "fig10_four_fingers"])
+def test_sigint_early_in_an_embedded_run(
+    cache_dir: Path, tmp_path: Path, config: str, at: float
+) -> None:
+    """At 0.5 s Python is still importing, at 2 s the run is loading or starting its proxies:
+    the request is kept until the run can act on it, and the run stops before it begins."""
+    out = tmp_path / config
+    proc = mansoc(
+        "run", str(CONFIGS / f"{config}.yaml"), "--hardware", "embedded", "--out", str(out),
+        "-q", "--no-figure", cache=cache_dir,
+    )  # fmt: skip
+    time.sleep(at)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines() == [f"mansoc: interrupted by SIGINT: the files are in {out}"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert summary["iterations"] == 0  # stopped before it began
+    assert summary["actuation"] is None or not summary["actuation"]["steps"]
+    log = read_run(out / "run.mcap")
+    assert log.complete
+    assert story(log)["status"] == "interrupted"
+    _no_proxies_of(proc)

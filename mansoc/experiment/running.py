@@ -20,7 +20,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, TypeVar
 
-from mansoc import __version__
+from mansoc import __version__, interrupts
 from mansoc.domain import kernels
 from mansoc.experiment.loading import Experiment
 from mansoc.experiment.report import RunRecord, summary
@@ -135,7 +135,7 @@ async def _society(
             live.on_subscribe = redraw
             if options.on_live is not None:
                 options.on_live(live)
-            if options.viewer_wait_s > 0:
+            if options.viewer_wait_s > 0 and phases.interrupted is None:
                 came = await stops.starting(live.wait_for_viewer(options.viewer_wait_s))
                 if came is not None:
                     journal.log(
@@ -206,9 +206,14 @@ class _Stops:
         self._opening: asyncio.Future[Any] | None = None  # a start-up step under way
 
     def install(self) -> None:
+        """The loop's handlers in place of start-up's; a request that came during start-up
+        (``mansoc.interrupts``) stops the run now, before anything has started."""
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, self._stop, sig)
+        early = interrupts.pending()
+        if early is not None:
+            self._stop(early)
 
     def remove(self) -> None:
         loop = asyncio.get_running_loop()
