@@ -43,6 +43,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,37 +178,96 @@ def _feasible(lam: FloatArray, owner: list[int], k: int) -> FloatArray:
 def _polish(
     w_kept: FloatArray, owner: list[int], k: int, target: FloatArray, lam: FloatArray
 ) -> FloatArray:
-    """One exact step on HiGHS's active set: the least-squares KKT solution over the columns
-    it uses, with the contacts whose budget it exhausts held at 1 (minimum norm where the Gram
-    matrix is singular — repeated contacts). Kept when feasible and no worse; HiGHS's QP stops
-    up to ~1e-8 short on such degenerate systems."""
-    support = np.flatnonzero(lam > 1e-9 * max(1.0, float(lam.max())))
+    """Exact steps from HiGHS's point: :func:`_kkt_step` on its active set, then, while some
+    unused column would lower the objective (a negative reduced cost HiGHS's dual tolerance let
+    pass — nearly coincident contacts leave ~1e-8 there), that column joined to the set and
+    stepped to again (a primal active-set iteration). Every step is kept only when feasible and
+    no worse."""
+    own = np.asarray(owner)
+    lam = _kkt_step(w_kept, own, k, target, lam, np.flatnonzero(lam > 0))
+    for _ in range(4 * len(owner)):
+        column = _most_improving(w_kept, own, k, target, lam)
+        if column is None:
+            break
+        support = np.union1d(np.flatnonzero(lam > 0), [column])
+        stepped = _kkt_step(w_kept, own, k, target, lam, support)
+        if stepped is lam:
+            break
+        lam = stepped
+    return lam
+
+
+def _objective(w_kept: FloatArray, target: FloatArray, lam: FloatArray) -> float:
+    e = target - w_kept @ lam
+    return float(e @ e)
+
+
+def _most_improving(
+    w_kept: FloatArray, own: IntArray, k: int, target: FloatArray, lam: FloatArray
+) -> int | None:
+    """The unused column with the most negative reduced cost (a contact at its budget pays its
+    multiplier), or None at a KKT point."""
+    grad = 2.0 * w_kept.T @ (w_kept @ lam - target)
+    sums = np.bincount(own, weights=lam, minlength=k)
+    price = np.zeros(k)
+    for j in range(k):
+        used = (own == j) & (lam > 0)
+        if sums[j] > 1.0 - 1e-9 and used.any():
+            price[j] = max(0.0, -float(grad[used].min()))
+    reduced = grad + price[own]
+    reduced[lam > 0] = 0.0
+    scale = max(1.0, float(np.abs(grad).max()))
+    best = int(np.argmin(reduced))
+    return best if reduced[best] < -1e-13 * scale else None
+
+
+def _kkt_step(
+    w_kept: FloatArray,
+    own: IntArray,
+    k: int,
+    target: FloatArray,
+    lam: FloatArray,
+    support: IntArray,
+) -> FloatArray:
+    """Towards the least-squares solution over the ``support`` columns, with the contacts
+    whose budget is exhausted held at 1 (minimum norm where columns repeat): the whole way when
+    that is feasible, else as far as feasibility allows (the objective is convex along the
+    way). ``lam`` itself when no better. Solved on W itself, never on its Gram matrix, whose
+    condition is W's squared: nearly coincident contacts would be told apart no better than
+    HiGHS does."""
     if support.size == 0:
         return lam
-    own = np.asarray(owner)
     sums = np.bincount(own, weights=lam, minlength=k)
-    active = [j for j in range(k) if sums[j] > 1.0 - 1e-7]
-    ws = w_kept[:, support]
-    a = np.array([[1.0 if own[c] == j else 0.0 for c in support] for j in active])
-    n, r = support.size, len(active)
-    kkt = np.zeros((n + r, n + r))
-    kkt[:n, :n] = 2.0 * ws.T @ ws
-    if r:
-        kkt[:n, n:] = a.T
-        kkt[n:, :n] = a
-    rhs = np.concatenate([2.0 * ws.T @ target, np.ones(r)])
-    sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
-    out = np.zeros_like(lam)
-    out[support] = sol[:n]
-    if (out < -1e-13).any() or (np.bincount(own, weights=out, minlength=k) > 1.0 + 1e-12).any():
+    # A contact at its budget: its first support column takes 1 − Σ the others.
+    first: dict[int, int] = {}
+    for c in support:
+        j = int(own[c])
+        if sums[j] > 1.0 - 1e-7:
+            first.setdefault(j, int(c))
+    free = [int(c) for c in support if int(c) not in first.values()]
+    base = w_kept[:, list(first.values())].sum(axis=1)
+    cols = np.zeros((6, len(free)))
+    for i, c in enumerate(free):
+        held = first.get(int(own[c]))
+        cols[:, i] = w_kept[:, c] - (w_kept[:, held] if held is not None else 0.0)
+    z = np.linalg.lstsq(cols, target - base, rcond=None)[0]
+    goal = np.zeros_like(lam)
+    goal[free] = z
+    for j, c in first.items():
+        goal[c] = 1.0 - sum(goal[f] for f in free if int(own[f]) == j)
+    step = goal - lam
+    reach = 1.0
+    for c in np.flatnonzero(step < 0):  # λ ≥ 0
+        reach = min(reach, float(lam[c] / -step[c]))
+    grow = np.bincount(own, weights=step, minlength=k)
+    for jj in np.flatnonzero(grow > 1e-15):  # Σ λ ≤ 1 per contact (a held one stays at 1)
+        if int(jj) not in first:
+            reach = min(reach, float(max(0.0, 1.0 - sums[jj]) / grow[jj]))
+    out = np.maximum(lam + reach * step, 0.0)
+    out[np.abs(out) < 1e-15] = 0.0
+    if (np.bincount(own, weights=out, minlength=k) > 1.0 + 1e-12).any():
         return lam
-    out = np.maximum(out, 0.0)
-
-    def objective(x: FloatArray) -> float:
-        e = target - w_kept @ x
-        return float(e @ e)
-
-    return out if objective(out) <= objective(lam) else lam
+    return out if _objective(w_kept, target, out) < _objective(w_kept, target, lam) else lam
 
 
 def _solve(model: highspy.HighsModel) -> FloatArray | None:
@@ -290,30 +350,38 @@ def distance_gradient(
 
 def task_scale(wrenches: ArrayLike, requirements: ArrayLike) -> float:
     """The task scale ``k*``: the largest ``k ≥ 0`` with ``k T ∈ C`` for every requirement
-    ``T`` at once (``inf`` with no requirements). One LP: ``max k`` over ``k`` and every
-    requirement's weights ``λ_T ≥ 0`` with ``W λ_T = k T`` and each contact's ``Σ λ ≤ 1``."""
+    ``T`` at once (``inf`` with no requirements). Each requirement has weights of its own, so
+    ``k*`` is the least of each one's ``k_T`` (its largest multiple in C): one LP, ``max Σ k_T``
+    over ``k_T ≥ 0`` and every requirement's weights ``λ_T ≥ 0`` with ``W λ_T = k_T T/|T|``
+    and each contact's ``Σ λ ≤ 1``; ``k_T`` is then divided by ``|T|``. The unit directions
+    keep a requirement of any size (a load of 1e-65) a well-scaled row: HiGHS drops
+    coefficients below 1e-9, which would leave such a ``k`` unbounded."""
     reqs = np.asarray(requirements, dtype=float).reshape(-1, 6)
+    norms = np.linalg.norm(reqs, axis=1)
+    reqs, norms = reqs[norms > 0], norms[norms > 0]
     if reqs.shape[0] == 0:
         return float("inf")
     w_mat, k, m = _columns(wrenches)
     n, n_req = k * m, reqs.shape[0]
     if n == 0:
         return 0.0
-    # Rows 6t..6t+5: W λ_t − k T_t = 0; column 0 is k, then each requirement's n weights.
+    units = reqs / norms[:, None]
+    # Rows 6t..6t+5: W λ_t − k_t T_t/|T_t| = 0; columns 0..R−1 are the k_t, then each
+    # requirement's n weights.
     w_coo = coo_array(w_mat)
     rows = np.concatenate(
         [np.concatenate([t * 6 + w_coo.row, t * 6 + np.arange(6)]) for t in range(n_req)]
     )
     cols = np.concatenate(
-        [np.concatenate([1 + t * n + w_coo.col, np.zeros(6, dtype=int)]) for t in range(n_req)]
+        [np.concatenate([n_req + t * n + w_coo.col, np.full(6, t)]) for t in range(n_req)]
     )
-    vals = np.concatenate([np.concatenate([w_coo.data, -reqs[t]]) for t in range(n_req)])
-    a_eq = coo_array((vals, (rows, cols)), shape=(6 * n_req, 1 + n * n_req))
+    vals = np.concatenate([np.concatenate([w_coo.data, -units[t]]) for t in range(n_req)])
+    a_eq = coo_array((vals, (rows, cols)), shape=(6 * n_req, n_req + n * n_req))
     ub_rows = np.repeat(np.arange(k * n_req), m)
-    ub_cols = 1 + np.arange(n * n_req)
-    a_ub = coo_array((np.ones(n * n_req), (ub_rows, ub_cols)), shape=(k * n_req, 1 + n * n_req))
-    cost = np.zeros(1 + n * n_req)
-    cost[0] = -1.0
+    ub_cols = n_req + np.arange(n * n_req)
+    a_ub = coo_array((np.ones(n * n_req), (ub_rows, ub_cols)), shape=(k * n_req, n_req + n * n_req))
+    cost = np.zeros(n_req + n * n_req)
+    cost[:n_req] = -1.0
     res = linprog(  # type: ignore[call-overload]
         cost,
         A_ub=a_ub,
@@ -325,4 +393,4 @@ def task_scale(wrenches: ArrayLike, requirements: ArrayLike) -> float:
     )
     if res.status != 0:
         raise RuntimeError(f"the task-scale LP did not solve: {res.message}")
-    return max(0.0, float(res.x[0]))
+    return max(0.0, float(np.min(res.x[:n_req] / norms)))
