@@ -10,7 +10,7 @@ DEMO_CONFIG ?= configs/fig10_four_fingers.yaml
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test,sim]'
 	$(BIN)/python -m mansoc.domain.kernels
 	touch $(STAMP)
 

@@ -13,6 +13,12 @@
 #     the thumb is mounted at the palm's proximal end, pointing out of the palm (+z_H), curling
 #     toward the fingers (+x_H), so it opposes them.
 #
+#   - for physics (the MuJoCo hand proxy, `body:` below): links are capsules of 3 mm radius (the
+#     hand's default clearance, so a fingertip planned 3 mm out from the surface touches it),
+#     30/20/15 g proximal to distal; joint torques at most 2.0, 2.5, 1.5 and 1.0 N·m (abduction,
+#     proximal, medial, distal flexion: about 15 N at the fingertip of a straight finger, the
+#     order of the real hand's tendon-driven fingers), joint damping 0.02 N·m·s/rad.
+#
 # FRAMES. Hand frame H on the palm: x_H toward the fingers (distal), z_H out of the palm's
 # grasping side, y_H = z_H × x_H. A finger's base frame F has x_F along the extended finger and
 # z_F the side it curls toward. Lengths in metres, angles in degrees (keys ending in _deg).
@@ -34,3 +40,8 @@ fingers:
     mount: {position: [0.090, -0.030, 0.0], rpy_deg: [0, 0, 0]}
   - name: thumb
     mount: {position: [0.000, 0.000, 0.0], rpy_deg: [180, -90, 0]}
+body:
+  link_radius: 0.003
+  link_mass: [0.030, 0.020, 0.015]
+  joint_torque_max: [2.0, 2.5, 1.5, 1.0]
+  joint_damping: 0.02

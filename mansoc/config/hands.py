@@ -11,7 +11,7 @@ from pydantic import Field, NonNegativeFloat, ValidationError
 from mansoc.config.files import read_yaml_mapping, validation_error
 from mansoc.config.schema import Name, PoseConfig, Strict, Vector3, Vector4
 from mansoc.domain.finger import FingerModel
-from mansoc.domain.hand import FingerSpec, HandModel
+from mansoc.domain.hand import FingerSpec, HandBody, HandModel
 from mansoc.errors import ConfigError
 
 __all__ = ["HandFile", "hand_model_path", "load_hand_model"]
@@ -34,6 +34,23 @@ class FingerKinematicsFile(Strict):
         )
 
 
+class HandBodyFile(Strict):
+    """The hand's body for physics (``mansoc proxy hand --sim mujoco``)."""
+
+    link_radius: float = Field(0.003, gt=0, le=0.05, description="link capsule radius (m)")
+    link_mass: Vector3 = (0.030, 0.020, 0.015)
+    joint_torque_max: Vector4 = (2.0, 2.5, 1.5, 1.0)
+    joint_damping: NonNegativeFloat = Field(0.02, le=10.0)
+
+    def body(self) -> HandBody:
+        return HandBody(
+            self.link_radius,
+            self.link_mass,
+            self.joint_torque_max,
+            self.joint_damping,
+        )
+
+
 class FingerMountFile(Strict):
     name: Name
     mount: PoseConfig
@@ -48,13 +65,14 @@ class HandFile(Strict):
     palm_size: Vector3
     finger: FingerKinematicsFile
     fingers: Annotated[list[FingerMountFile], Field(min_length=1, max_length=16)]
+    body: HandBodyFile = HandBodyFile()
 
     def model(self) -> HandModel:
         specs = tuple(
             FingerSpec(f.name, (f.kinematics or self.finger).model(), f.mount.transform())
             for f in self.fingers
         )
-        return HandModel(self.name, specs, np.array(self.palm_size))
+        return HandModel(self.name, specs, np.array(self.palm_size), self.body.body())
 
 
 def hand_model_path(model: str, config_path: Path | None = None) -> Path:

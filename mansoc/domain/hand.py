@@ -27,6 +27,7 @@ __all__ = [
     "FingerReach",
     "FingerSpec",
     "Hand",
+    "HandBody",
     "HandModel",
     "Reaches",
 ]
@@ -43,13 +44,33 @@ class FingerSpec:
     mount: Transform
 
 
+@dataclass(frozen=True)
+class HandBody:
+    """What physics needs of the hand besides its kinematics (a simulated hand's links as
+    capsules): link radius and masses, joint torque limits and damping. The fingertip is the
+    distal capsule's end, so a fingertip point planned ``link_radius`` out from the surface
+    (the hand's clearance) touches it."""
+
+    link_radius: float = 0.003  # m
+    link_mass: tuple[float, float, float] = (0.030, 0.020, 0.015)  # kg, proximal to distal
+    joint_torque_max: tuple[float, float, float, float] = (2.0, 2.5, 1.5, 1.0)  # N·m
+    joint_damping: float = 0.02  # N·m·s/rad
+
+    def __post_init__(self) -> None:
+        values = (self.link_radius, *self.link_mass, *self.joint_torque_max)
+        if not all(np.isfinite(values)) or min(values) <= 0 or self.joint_damping < 0:
+            raise ValueError("hand body: radii, masses and torque limits must be positive")
+
+
 @dataclass(frozen=True, eq=False)
 class HandModel:
-    """A named set of fingers on a palm (palm size for drawing and collision, metres)."""
+    """A named set of fingers on a palm (palm size for drawing and collision, metres), and
+    the hand's body for physics."""
 
     name: str
     fingers: tuple[FingerSpec, ...]
     palm_size: FloatArray
+    body: HandBody = field(default_factory=HandBody)
 
     def __post_init__(self) -> None:
         names = [f.name for f in self.fingers]

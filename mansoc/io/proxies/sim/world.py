@@ -1,0 +1,354 @@
+"""A grasp scene in MuJoCo: the hand's fingers as Cartesian stiffness controllers, stepped in
+real time on a thread of its own, and what the hand senses.
+
+Each finger is driven as the paper's Cartesian stiffness controller: joint torques
+``τ = Jᵀ (K (x_cmd − x) − D ẋ + f) + b`` — ``J`` MuJoCo's fingertip Jacobian, ``K`` the
+commanded stiffness, ``f`` the commanded grip (the force the fingertip is to apply to the
+object), ``b`` the bias forces (gravity, Coriolis) the controller cancels — clipped to the
+hand's torque limits. The commanded point ``x_cmd`` moves to the target at a bounded speed, by
+way of a pre-grasp point when one is given; a guarded move then creeps along the approach until
+the fingertip senses the object. A joint-space move (opening, a preshape) is a joint PD along
+the straight line to its goal.
+
+Contact is sensed two ways, both reported: from MuJoCo's contact list (which link touches the
+object, where, with what normal force — a touch on the distal phalange's last 40 % is a
+fingertip contact) and, as the paper's hand does without taction, from the joint-torque residual
+``Jᵀ``-mapped back to a fingertip force (the tendon tensions a commanded posture does not
+explain). An unexpected contact on a proximal phalange is the paper's reflex: the finger stops
+(``blocked``), its proximal joints held where they are. The object starts in a fixture (a weld)
+and is released when the hand first takes its weight (:meth:`SimWorld.release`).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from mansoc.domain.geometry import Transform
+from mansoc.domain.hand import HandModel
+from mansoc.io.proxies.sim.mjcf import SimObject, scene_mjcf
+
+__all__ = ["SimTarget", "SimWorld"]
+
+FloatArray = NDArray[np.float64]
+
+CART_SPEED = 0.10  # m/s: the commanded point's top speed
+APPROACH_SPEED = 0.02  # m/s: a guarded creep
+MAX_APPROACH = 0.012  # m: how far a guarded move creeps past its site before it gives up
+JOINT_SPEED = 3.0  # rad/s
+JOINT_KP, JOINT_KD = 3.0, 0.08  # N·m/rad, N·m·s/rad
+CART_DAMPING = 2.0  # N·s/m
+CONVERGED = 0.0005  # m
+TOUCH = 0.05  # N: the least normal force that counts as a touch
+PAD = 0.4  # the distal phalange's last 40 %: a touch there is a fingertip contact
+
+
+@dataclass
+class SimTarget:
+    """One finger's command, in the world frame (the object's frame at the start)."""
+
+    site: FloatArray | None = None
+    stiffness: FloatArray = field(default_factory=lambda: np.zeros((3, 3)))
+    force: FloatArray = field(default_factory=lambda: np.zeros(3))
+    approach: FloatArray | None = None
+    guarded: bool = False
+    via: FloatArray | None = None
+    posture: FloatArray | None = None
+
+
+@dataclass
+class _Finger:
+    name: str
+    qpos: list[int]
+    dofs: list[int]
+    motors: list[int]
+    site: int
+    geoms: dict[int, int]  # geom id → link (1..3)
+    target: SimTarget | None = None
+    x_cmd: FloatArray | None = None
+    q_cmd: FloatArray | None = None
+    waypoint: int = 0  # 0: via, 1: site, 2: creeping
+    crept: float = 0.0
+    status: str = "idle"
+    contact: str = "none"
+    tension: float = 0.0
+    error: float = 0.0
+    done: threading.Event = field(default_factory=threading.Event)
+
+
+class SimWorld:
+    """The scene of one object and the hand (see the module doc)."""
+
+    def __init__(
+        self,
+        hand: HandModel,
+        obj: SimObject,
+        t_o_h: Transform,
+        *,
+        gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+        timestep: float = 0.001,
+        postures: dict[str, FloatArray] | None = None,
+    ) -> None:
+        self.hand, self.obj, self.t_o_h = hand, obj, t_o_h
+        self.model = mujoco.MjModel.from_xml_string(
+            scene_mjcf(hand, obj, t_o_h, gravity=gravity, timestep=timestep)
+        )
+        self.data = mujoco.MjData(self.model)
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._object = self.model.body("object").id
+        self._object_geom = self.model.geom("object").id
+        self.fingers: dict[str, _Finger] = {}
+        for spec in hand.fingers:
+            n = spec.name
+            joints = [self.model.joint(f"{n}_j{k}").id for k in range(4)]
+            self.fingers[n] = _Finger(
+                n,
+                [int(self.model.jnt_qposadr[j]) for j in joints],
+                [int(self.model.jnt_dofadr[j]) for j in joints],
+                [self.model.actuator(f"{n}_m{k}").id for k in range(4)],
+                self.model.site(f"{n}_tip").id,
+                {self.model.geom(f"{n}_link{k}").id: k for k in (1, 2, 3)},
+            )
+            theta = (postures or {}).get(n, spec.model.joint_nominal)
+            self.data.qpos[self.fingers[n].qpos] = theta
+            self.fingers[n].q_cmd = np.array(theta, dtype=float)
+            self.fingers[n].done.set()
+        mujoco.mj_forward(self.model, self.data)
+        self._jac = np.zeros((3, self.model.nv))
+        self.released = False
+        self.steps = 0
+
+    # -- commands -------------------------------------------------------------------------------
+    def command(self, name: str, target: SimTarget) -> None:
+        with self._lock:
+            f = self.fingers[name]
+            f.target, f.waypoint, f.crept = target, 0 if target.via is not None else 1, 0.0
+            f.status, f.contact, f.error = "moving", "none", 0.0
+            f.x_cmd = self.data.site_xpos[f.site].copy()
+            f.q_cmd = self.data.qpos[f.qpos].copy()
+            f.done.clear()
+
+    def wait(self, name: str, timeout: float) -> bool:
+        return self.fingers[name].done.wait(timeout)
+
+    def give_up(self, name: str) -> None:
+        with self._lock:
+            f = self.fingers[name]
+            if not f.done.is_set():
+                f.status = "timeout"
+                f.done.set()
+
+    def release(self) -> None:
+        """The fixture lets the object go: from now on the hand holds it."""
+        with self._lock:
+            self.data.eq_active[0] = 0
+            self.released = True
+
+    # -- running --------------------------------------------------------------------------------
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="mujoco", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2)
+
+    def _run(self) -> None:
+        dt = float(self.model.opt.timestep)
+        start = time.monotonic()
+        while not self._stop.is_set():
+            self.advance(10)
+            ahead = start + self.steps * dt - time.monotonic()
+            if ahead > 0:  # real time, not faster: it stands in for a hand
+                time.sleep(ahead)
+
+    def advance(self, steps: int) -> None:
+        """``steps`` control and physics steps (the thread's, or a test's own)."""
+        for _ in range(steps):
+            with self._lock:
+                self._control()
+                mujoco.mj_step(self.model, self.data)
+                self.steps += 1
+
+    # -- the controllers ------------------------------------------------------------------------
+    def _control(self) -> None:
+        dt = float(self.model.opt.timestep)
+        touches = self._touches()
+        for f in self.fingers.values():
+            q = self.data.qpos[f.qpos]
+            qd = self.data.qvel[f.dofs]
+            bias = self.data.qfrc_bias[f.dofs]
+            t = f.target
+            touch = touches.get(f.name)
+            if t is None or t.posture is not None:
+                goal = q if t is None or t.posture is None else t.posture
+                assert f.q_cmd is not None
+                f.q_cmd = f.q_cmd + np.clip(goal - f.q_cmd, -JOINT_SPEED * dt, JOINT_SPEED * dt)
+                tau = JOINT_KP * (f.q_cmd - q) - JOINT_KD * qd + bias
+                if t is not None and not f.done.is_set() and np.abs(goal - q).max() < 2e-3:
+                    self._finish(f, "converged", "none", 0.0)
+            else:
+                tau = self._cartesian(f, t, touch, dt) + bias
+            limits = np.array(self.hand.body.joint_torque_max)
+            self.data.ctrl[f.motors] = np.clip(tau, -limits, limits)
+            if touch is not None:
+                f.contact, f.tension = touch[0], touch[1]
+            elif f.done.is_set() and f.status in ("converged", "idle"):
+                f.contact, f.tension = "none", 0.0
+
+    def _cartesian(
+        self, f: _Finger, t: SimTarget, touch: tuple[str, float] | None, dt: float
+    ) -> FloatArray:
+        mujoco.mj_jacSite(self.model, self.data, self._jac, None, f.site)
+        jac = self._jac[:, f.dofs]
+        x = self.data.site_xpos[f.site]
+        assert f.x_cmd is not None
+        assert t.site is not None
+        if not f.done.is_set():
+            if touch is not None and touch[0] == "proximal" and t.guarded:
+                self._finish(f, "blocked", "proximal", touch[1])  # the reflex: stop there
+                f.x_cmd = x.copy()
+            elif f.waypoint < 2:
+                goal = t.via if f.waypoint == 0 and t.via is not None else t.site
+                f.x_cmd = _towards(f.x_cmd, goal, CART_SPEED * dt)
+                if float(np.linalg.norm(goal - x)) < (0.003 if f.waypoint == 0 else CONVERGED):
+                    f.waypoint += 1
+                    if f.waypoint == 2 and not (t.guarded and t.approach is not None):
+                        self._finish(f, "converged", "tip" if touch else "none", 0.0)
+                if touch is not None and touch[0] == "tip" and f.waypoint >= 1:
+                    self._finish(f, "contact", "tip", touch[1])
+            else:  # guarded creep along the approach until the fingertip senses the object
+                if touch is not None and touch[0] == "tip":
+                    self._finish(f, "contact", "tip", touch[1])
+                elif f.crept >= MAX_APPROACH:
+                    self._finish(f, "no_contact", "none", 0.0)
+                else:
+                    assert t.approach is not None
+                    f.x_cmd = f.x_cmd + APPROACH_SPEED * dt * t.approach
+                    f.crept += APPROACH_SPEED * dt
+        f.error = float(np.linalg.norm(f.x_cmd - x))
+        force = t.stiffness @ (f.x_cmd - x) - CART_DAMPING * (jac @ self.data.qvel[f.dofs])
+        if f.contact == "tip" or f.status == "contact":
+            force = force + t.force
+        return np.asarray(jac.T @ force, dtype=float)
+
+    def _finish(self, f: _Finger, status: str, contact: str, tension: float) -> None:
+        f.status, f.contact, f.tension = status, contact, tension
+        f.done.set()
+
+    def _touches(self) -> dict[str, tuple[str, float]]:
+        """Per finger, where it touches the object (``tip`` or ``proximal``) and the normal
+        force (N), from MuJoCo's contact list."""
+        out: dict[str, tuple[str, float]] = {}
+        wrench = np.zeros(6)
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            other = g2 if g1 == self._object_geom else g1 if g2 == self._object_geom else None
+            if other is None:
+                continue
+            for f in self.fingers.values():
+                link = f.geoms.get(other)
+                if link is None:
+                    continue
+                mujoco.mj_contactForce(self.model, self.data, i, wrench)
+                normal = float(wrench[0])
+                if normal < TOUCH:
+                    continue
+                where = "proximal"
+                if link == 3:
+                    tip = self.data.site_xpos[f.site]
+                    length = float(self.hand.finger(f.name).model.links[2])
+                    if float(np.linalg.norm(np.asarray(c.pos) - tip)) <= PAD * length + 0.004:
+                        where = "tip"
+                seen = out.get(f.name)
+                if seen is None or (where == "tip" and seen[0] != "tip"):
+                    out[f.name] = (where, normal)
+                elif where == seen[0]:
+                    out[f.name] = (where, seen[1] + normal)
+        return out
+
+    # -- what the hand senses -------------------------------------------------------------------
+    def object_pose(self) -> Transform:
+        """The object's pose in the world (its frame at the start)."""
+        with self._lock:
+            xyzw = np.roll(self.data.xquat[self._object], -1)
+            return Transform.from_quaternion(xyzw, self.data.xpos[self._object].copy())
+
+    def sensed(self) -> dict[str, Any]:
+        """Joints, each finger's sensed contact (point, normal, force) — from the contact list
+        and from the joint-torque residual — and the object's pose and twist."""
+        with self._lock:
+            d = self.data
+            contacts = self._contact_points()
+            fingers = []
+            to_hand = self.t_o_h.inverse()
+            for f in self.fingers.values():
+                mujoco.mj_jacSite(self.model, d, self._jac, None, f.site)
+                jac = self._jac[:, f.dofs]
+                residual = d.qfrc_constraint[f.dofs]  # what the contacts push back with
+                tendon = np.linalg.lstsq(jac.T, -residual, rcond=None)[0]
+                fingers.append(
+                    {
+                        "name": f.name,
+                        "joints": d.qpos[f.qpos].tolist(),
+                        "tip": to_hand.apply(d.site_xpos[f.site]).tolist(),
+                        "status": f.status,
+                        "contact": f.contact,
+                        "tension": f.tension,
+                        "error": f.error,
+                        "touch": contacts.get(f.name),
+                        "torque_residual_force": tendon.tolist(),
+                    }
+                )
+            quat = np.roll(d.xquat[self._object], -1)
+            twist = d.qvel[:6].tolist()  # the free joint's: linear (world), angular (body)
+            return {
+                "fingers": fingers,
+                "object_pose": {
+                    "position": d.xpos[self._object].tolist(),
+                    "quaternion_xyzw": quat.tolist(),
+                },
+                "object_twist": twist,
+                "released": self.released,
+                "sim_time": float(d.time),
+            }
+
+    def _contact_points(self) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        wrench = np.zeros(6)
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if self._object_geom not in (g1, g2):
+                continue
+            other = g2 if g1 == self._object_geom else g1
+            for f in self.fingers.values():
+                if other in f.geoms:
+                    mujoco.mj_contactForce(self.model, self.data, i, wrench)
+                    frame = np.asarray(c.frame).reshape(3, 3)  # rows: normal, tangents
+                    force = frame.T @ wrench[:3]  # world frame, on geom2
+                    on_object = force if g2 == self._object_geom else -force
+                    normal = frame[0] if g2 == self._object_geom else -frame[0]
+                    out[f.name] = {
+                        "point": np.asarray(c.pos).tolist(),
+                        "normal": normal.tolist(),
+                        "force": on_object.tolist(),
+                        "link": f.geoms[other],
+                    }
+        return out
+
+
+def _towards(x: FloatArray, goal: FloatArray, step: float) -> FloatArray:
+    gap = goal - x
+    dist = float(np.linalg.norm(gap))
+    return goal.copy() if dist <= step else x + gap * (step / dist)

@@ -1,0 +1,98 @@
+"""The MuJoCo scene: its fingers are the domain's fingers, and the hold grasp the planner makes
+holds the object under gravity with the grip forces the Equilibrium Prerogative planned."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from mansoc import experiment
+from mansoc.config import hand_model_path, load_hand_model
+from mansoc.domain.geometry import Transform
+from mansoc.io.proxies.sim.mjcf import SimObject
+from mansoc.io.proxies.sim.world import SimTarget, SimWorld
+from mansoc.io.replay import read_run
+from tests.conftest import CONFIGS
+
+pytestmark = pytest.mark.usefixtures("workspace")
+
+HAND = load_hand_model(hand_model_path("utah_mit"))
+FRAME = Transform.from_xyz_rpy((-0.12, -0.08, 0.0), (90, 0, 90), degrees=True)
+
+
+@given(st.lists(st.floats(0.0, 1.0), min_size=16, max_size=16))
+def test_fingertips_are_where_the_domain_puts_them(fractions: list[float]) -> None:
+    postures = {}
+    for i, spec in enumerate(HAND.fingers):
+        m = spec.model
+        postures[spec.name] = m.joint_min + np.array(fractions[4 * i : 4 * i + 4]) * (
+            m.joint_max - m.joint_min
+        )
+    world = SimWorld(HAND, SimObject("cylinder", 0.0508), FRAME, postures=postures)
+    for f in world.sensed()["fingers"]:
+        spec = HAND.finger(f["name"])
+        expected = spec.mount.apply(spec.model.fk(postures[f["name"]]))
+        np.testing.assert_allclose(f["tip"], expected, atol=1e-9)
+        np.testing.assert_allclose(f["joints"], postures[f["name"]], atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def hold_plan(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    exp = experiment.load(CONFIGS / "hold.yaml", progress=False)
+    out = tmp_path_factory.mktemp("hold")
+    r = experiment.run(exp, out, experiment.RunOptions(hardware="none", figure=False))
+    eq = read_run(Path(r.mcap)).last("equilibrium")
+    assert eq is not None
+    return {"summary": r.summary, "equilibrium": eq, "exp": exp}
+
+
+def test_the_hold_grasp_holds_for_ten_seconds(hold_plan: dict[str, object]) -> None:
+    summary: dict = hold_plan["summary"]  # type: ignore[assignment]
+    eq: dict = hold_plan["equilibrium"]  # type: ignore[assignment]
+    hf = summary["hand_frame"]
+    t_o_h = Transform.from_quaternion(hf["quaternion_xyzw"], hf["position"])
+    postures = {f["name"]: np.array(f["joints"]) for f in summary["fingers"]}
+    mu = 0.5
+    world = SimWorld(
+        HAND, SimObject("cylinder", 0.0508, mass=0.5, friction=mu), t_o_h, postures=postures
+    )
+    forces = {c["name"]: np.array(c["force"]) for c in eq["contacts"]}
+    by_finger = {c["finger"]: c["name"] for c in summary["contacts"]}
+    for name, contact in by_finger.items():
+        spec = HAND.finger(name)
+        site = t_o_h.apply(spec.mount.apply(spec.model.fk(postures[name])))
+        world.command(
+            name, SimTarget(site=site, stiffness=200.0 * np.eye(3), force=forces[contact])
+        )
+    world.advance(300)  # 0.3 s: the grip closes while the fixture holds the object
+    assert all(f["contact"] == "tip" for f in world.sensed()["fingers"])
+    world.release()
+    start = world.object_pose()
+    heights = []
+    for _ in range(100):  # 10 s of simulated time
+        world.advance(100)
+        heights.append(world.object_pose().translation[2] - start.translation[2])
+    end = world.object_pose()
+    drift = float(np.linalg.norm(end.translation - start.translation))
+    cos = (np.trace(end.rotation @ start.rotation.T) - 1) / 2
+    angle = float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    assert drift < 1e-3, drift
+    assert angle < 1.0, angle
+    assert min(heights) > -1e-3
+    sensed = world.sensed()
+    total = np.zeros(3)
+    for f in sensed["fingers"]:
+        touch = f["touch"]
+        assert touch is not None, f["name"]
+        force, normal = np.array(touch["force"]), np.array(touch["normal"])
+        fn = float(force @ normal)
+        ft = float(np.linalg.norm(force - fn * normal))
+        assert fn > 0
+        assert ft <= mu * fn * (1 + 1e-6) + 1e-9  # every sensed force inside its cone
+        total += force
+    # The fingers carry the weight: their forces on the object balance gravity.
+    np.testing.assert_allclose(total, [0.0, 0.0, 0.5 * 9.81], atol=0.05)
