@@ -141,6 +141,7 @@ def _run_live(
             viewer_wait_s=args.viewer_wait,
             pace=args.pace if args.pace is not None else (1 / 30 if args.foxglove else 0.0),
             on_live=lambda view: _announce(view, args.viewer_wait),
+            simulation=args.sim,
         )
         return run(exp, out, options)
 
@@ -253,12 +254,21 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
     if args.device == "arm":
         from mansoc.io.proxies.arm import ArmProxy
 
-        return ArmProxy(config, rate_hz=args.rate).serve(parent_pid=parent)
+        return ArmProxy(config, rate_hz=args.rate or 50.0).serve(parent_pid=parent)
     from mansoc.config import hand_model_path, load_hand_model
-    from mansoc.io.proxies.hand import HandProxy
 
     model = load_hand_model(hand_model_path(args.hand_model))
-    return HandProxy(config, model, rate_hz=args.rate).serve(parent_pid=parent)
+    if args.sim == "mujoco":
+        from mansoc.io.proxies.sim.hand import STATE_HZ, SimHandProxy
+
+        if args.sim_friction is not None and not 0 <= args.sim_friction <= 10:
+            raise ConfigError("--sim-friction must be from 0 to 10")
+        return SimHandProxy(
+            config, model, rate_hz=args.rate or STATE_HZ, sim_friction=args.sim_friction
+        ).serve(parent_pid=parent)
+    from mansoc.io.proxies.hand import HandProxy
+
+    return HandProxy(config, model, rate_hz=args.rate or 50.0).serve(parent_pid=parent)
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
@@ -314,6 +324,11 @@ def _add_planning(sub: Any) -> None:
     p.add_argument(
         "--hardware", choices=("embedded", "external", "none"), help="override the config"
     )
+    p.add_argument(
+        "--sim",
+        choices=("kinematic", "mujoco"),
+        help="the embedded hand proxy: kinematic or mujoco physics (overrides the config)",
+    )
     _bus_options(p)
     p.add_argument("--run-id", help="the run's id on the bus (default <name>-<time>)")
     _live_arguments(p)
@@ -364,8 +379,22 @@ def _add_proxy(sub: Any) -> None:
     p = sub.add_parser("proxy", help="run a hardware proxy process (PUMA 560 arm, Utah/MIT hand)")
     p.add_argument("device", choices=("arm", "hand"))
     _bus_options(p)
-    p.add_argument("--rate", type=float, default=50.0, help="state publishing rate, Hz")
+    p.add_argument(
+        "--rate", type=float, help="state publishing rate, Hz (50; 500 for a simulated hand)"
+    )
     p.add_argument("--hand-model", default="utah_mit", help="hand model name or file (hand only)")
+    p.add_argument(
+        "--sim",
+        choices=("kinematic", "mujoco"),
+        default="kinematic",
+        help="the hand: kinematic (moves to commanded postures) or mujoco (physics)",
+    )
+    p.add_argument(
+        "--sim-friction",
+        type=float,
+        metavar="MU",
+        help="with --sim mujoco: the friction the physics uses, whatever the object's μ",
+    )
     p.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the parent process dies"
     )

@@ -280,6 +280,18 @@ class ExperimentConfig(Strict):
     hand: HandConfig | None = None
     conditioning: ConditioningConfig = ConditioningConfig()
     hardware: Literal["embedded", "external", "none"] = "embedded"
+    simulation: Literal["kinematic", "mujoco"] = Field(
+        "kinematic",
+        description="the embedded hand proxy: kinematic (moves to commanded postures) or mujoco"
+        " (physics: the object really held)",
+    )
+    sim_friction: float | None = Field(
+        None,
+        ge=0.0,
+        le=10.0,
+        description="with simulation mujoco: the friction the physics uses, whatever the"
+        " object's μ the planner plans with",
+    )
     world: WorldConfig = WorldConfig()
     execution: ExecutionConfig = ExecutionConfig()
     actuation: ActuationConfig | None = None

@@ -75,6 +75,7 @@ class RunOptions:
     viewer_wait_s: float = 30.0  # with a live view: wait this long for a viewer before starting
     pace: float = 0.0  # s per conditioning iteration and actuation step, at least
     on_live: Callable[[LiveView], None] | None = None  # told when the live view is up
+    simulation: str | None = None  # the embedded hand: kinematic | mujoco (None: the config's)
 
 
 def default_out_dir(config_path: Path) -> Path:
@@ -156,6 +157,7 @@ async def _society(
                     phases=phases,
                     out=out,
                     wait_s=options.proxy_wait_s,
+                    hand_args=_hand_args(exp, options),
                 )
             )
         session = stops.session
@@ -179,6 +181,17 @@ async def _society(
             publisher.close()
         if bus is not None:
             bus.close()
+
+
+def _hand_args(exp: Experiment, options: RunOptions) -> tuple[str, ...]:
+    """The embedded hand proxy's options: which simulation, and its friction."""
+    sim = options.simulation or exp.config.simulation
+    if sim != "mujoco":
+        return ()
+    args: tuple[str, ...] = ("--sim", "mujoco")
+    if exp.config.sim_friction is not None:
+        args += ("--sim-friction", repr(exp.config.sim_friction))
+    return args
 
 
 def _open_bus(options: RunOptions, hardware: str) -> tuple[AsyncBus | None, list[str]]:

@@ -65,6 +65,7 @@ class HardwareSession:
         phases: PhaseAgent,
         out: Path,
         wait_s: float,
+        hand_args: tuple[str, ...] = (),
     ) -> HardwareSession:
         """Start the link on ``bus``, spawn the proxies (``embedded``, connecting to the first of
         the bus's ``endpoints``) and wait for them; a proxy that never comes up refuses the run
@@ -98,7 +99,11 @@ class HardwareSession:
 
         link = HardwareLink(bus, journal, on_lost=on_lost, on_state=on_state)
         link.start()
-        procs = spawn_proxies(endpoints[0], bus.keys.prefix, out) if mode == "embedded" else []
+        procs = (
+            spawn_proxies(endpoints[0], bus.keys.prefix, out, hand_args=hand_args)
+            if mode == "embedded"
+            else []
+        )
         session.append(cls(mode, endpoints, bus, link, queue, procs))
         try:
             await link.wait_alive(wait_s)
@@ -130,6 +135,7 @@ class HardwareSession:
                 guarded=cfg.guarded,
                 timeout_s=cfg.timeout_s,
                 memo=memo,
+                mass=None if exp.config.actuation is None else exp.config.actuation.mass,
             )
             for device in ("arm", "hand"):
                 reply = await self.queue.submit(device, {"op": "status"}, timeout=5.0)

@@ -170,7 +170,7 @@ def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callabl
     """Send the fingers' current sites (hand frame) to the hand: the contacts being followed."""
     hand = exp.hand
     assert hand is not None
-    view = board.view("tracking", reads={"fingers", "hand_frame"})
+    view = board.view("tracking", reads={"fingers", "hand_frame", "equilibrium"})
 
     async def track() -> None:
         fingers, frame_entry = view.entry(FINGERS), view.entry(HAND_FRAME)
@@ -180,13 +180,17 @@ def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callabl
             frame_entry.value.quaternion_xyzw, frame_entry.value.position
         )
         to_hand = frame.inverse()
+        eq = view.read(EQUILIBRIUM)
+        grips = {} if eq is None or not eq.feasible else {c.name: c.force for c in eq.contacts}
         goals = []
         for f in fingers.value.fingers:
             if f.joints is None or f.tip is None:
                 continue
             spec = hand.model.finger(f.name)
             distal = spec.mount.apply_vector(spec.model.distal_direction(np.array(f.joints)))
-            goals.append((f.name, to_hand.apply(np.array(f.tip)), distal))
+            grip = grips.get(f.contact)
+            force = None if grip is None else to_hand.apply_vector(np.array(grip))
+            goals.append((f.name, to_hand.apply(np.array(f.tip)), distal, force))
         await port.track(goals)
 
     return track

@@ -60,14 +60,22 @@ def val_for_hand_frame(placement: Placement, hand_frame: Transform, speed: float
     return to_val(placement.flange_pose(hand_frame).matrix, "grasp", speed=speed)
 
 
-def object_command(models: ConditioningModels, hand_frame: Transform) -> dict[str, Any]:
+def object_command(
+    models: ConditioningModels, hand_frame: Transform, mass: float | None = None
+) -> dict[str, Any]:
+    """The hand's ``object`` command: the shape, where the hand is, and what a simulated hand
+    needs besides (the friction μ planned with, the mass when the run knows it)."""
     surface = models.obj.surface
-    return {
+    cmd: dict[str, Any] = {
         "op": "object",
         "shape": surface.shape_name,
         **surface.parameters,
         "hand_frame": hand_frame.to_json(),
+        "friction": float(models.obj.contact_model.friction),
     }
+    if mass is not None:
+        cmd["mass"] = float(mass)
+    return cmd
 
 
 def approaches(
@@ -149,6 +157,7 @@ async def execute_grasp(
     guarded: bool,
     timeout_s: float,
     memo: ConditioningMemo | None = None,
+    mass: float | None = None,
 ) -> dict[str, Any]:
     """Run the conditioned state on the proxies (the fingers' reaches the run's ``memo``
     remembers); the replies, and whether every step went well."""
@@ -157,7 +166,7 @@ async def execute_grasp(
     plan: list[tuple[str, str, dict[str, Any]]] = [
         ("hand", "open", {"op": "open", "timeout_s": timeout_s}),
         ("arm", "move", {"op": "move", "val": val_for_hand_frame(placement, hand_frame)}),
-        ("hand", "object", object_command(models, hand_frame)),
+        ("hand", "object", object_command(models, hand_frame, mass)),
         ("hand", "preshape", preshape_command(plans, timeout_s=timeout_s)),
         (
             "hand",
@@ -216,8 +225,14 @@ class QueueHandPort:
             cmd["approach"] = [float(x) for x in approach]
         return cmd
 
-    async def track(self, goals: list[tuple[str, Any, Any]]) -> None:
-        fingers = [self._finger(name, site, distal) for name, site, distal in goals]
+    async def track(self, goals: list[tuple[str, Any, Any, Any | None]]) -> None:
+        """Each finger to its site (hand frame) with its grip (N, hand frame, or None)."""
+        fingers = []
+        for name, site, distal, force in goals:
+            cmd = self._finger(name, site, distal)
+            if force is not None:
+                cmd["force"] = [float(x) for x in force]
+            fingers.append(cmd)
         await self._hand(
             {"op": "grasp", "fingers": fingers, "guarded": False, "timeout_s": self.timeout_s}
         )

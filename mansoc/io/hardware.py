@@ -48,15 +48,22 @@ class HardwareAborted(MansocError):
 
 
 def spawn_proxies(
-    endpoint: str, prefix: str, log_dir: Path, devices: Sequence[str] = DEVICES
+    endpoint: str,
+    prefix: str,
+    log_dir: Path,
+    devices: Sequence[str] = DEVICES,
+    *,
+    hand_args: Sequence[str] = (),
 ) -> list[subprocess.Popen[bytes]]:
-    """Start one proxy process per device, connected to ``endpoint``.
+    """Start one proxy process per device, connected to ``endpoint`` (the hand's with
+    ``hand_args`` too, e.g. ``--sim mujoco``).
 
     Each proxy's output goes to ``log_dir/proxy-<device>.log`` (a pipe nobody reads could fill
     up and stall the proxy).
     """
     procs = []
     for device in devices:
+        extra = list(hand_args) if device == "hand" else []
         with (log_dir / f"proxy-{device}.log").open("wb") as log:
             procs.append(
                 subprocess.Popen(
@@ -72,6 +79,7 @@ def spawn_proxies(
                         prefix,
                         "--parent-pid",
                         str(os.getpid()),
+                        *extra,
                     ],
                     stdin=subprocess.DEVNULL,
                     stdout=log,

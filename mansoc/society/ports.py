@@ -18,8 +18,12 @@ FloatArray = NDArray[np.float64]
 
 
 class HandPort(Protocol):
-    async def track(self, goals: list[tuple[str, FloatArray, FloatArray]]) -> None:
-        """Move the named fingertips to new sites (hand frame), following held contacts."""
+    async def track(
+        self, goals: list[tuple[str, FloatArray, FloatArray, FloatArray | None]]
+    ) -> None:
+        """Move the named fingertips to new sites (hand frame), following held contacts, each
+        with its distal direction and its grip (the force to apply to the object, hand
+        frame, N; None: none planned)."""
         ...
 
     async def lift(self, finger: str) -> None:

@@ -263,12 +263,14 @@ def _malformed(rng: random.Random, device: str) -> bytes:
     return json.dumps(pick).encode()  # Python's json writes NaN; proxies must refuse it
 
 
-@pytest.mark.parametrize("device", ["arm", "hand"])
+@pytest.mark.parametrize(
+    ("device", "extra"), [("arm", ()), ("hand", ()), ("hand", ("--sim", "mujoco"))]
+)
 def test_a_thousand_bad_commands_are_all_refused(
-    cache_dir: Path, listener: tuple[zenoh.Session, str], device: str
+    cache_dir: Path, listener: tuple[zenoh.Session, str], device: str, extra: tuple[str, ...]
 ) -> None:
     session, ep = listener
-    proxy = mansoc("proxy", device, "--connect", ep, cache=cache_dir)
+    proxy = mansoc("proxy", device, "--connect", ep, *extra, cache=cache_dir)
     try:
         key = f"mansoc/hw/{device}/cmd"
         deadline = time.monotonic() + 20

@@ -98,6 +98,12 @@ class ObjectCommand(_Shape):
     radius: Annotated[float, Field(gt=0, le=2.0)]
     length: Annotated[float, Field(gt=0, le=10.0)] | None = None
     hand_frame: PoseCommand
+    mass: Annotated[float, Field(gt=0, le=1e4)] | None = Field(
+        None, description="kg (a simulated hand's object; a kinematic one ignores it)"
+    )
+    friction: Annotated[float, Field(ge=0, le=10.0)] | None = Field(
+        None, description="μ (a simulated hand's object; a kinematic one ignores it)"
+    )
 
 
 class FingerCommand(_Shape):
@@ -112,6 +118,11 @@ class FingerCommand(_Shape):
     )
     approach: Vector3 | None = None
     standoff: Annotated[float, Field(ge=0.0, le=0.1)] | None = None
+    force: Vector3 | None = Field(
+        None,
+        description="the grip (N, hand frame): the force the fingertip is to apply to the object"
+        " once it touches it",
+    )
 
 
 class GraspCommand(_Shape):

@@ -52,6 +52,7 @@ class FingerTarget:
     travelled: float = 0.0
     via: FloatArray | None = None  # pre-grasp point, outside the object along −approach
     posture: FloatArray | None = None  # a joint-space goal instead (opening the hand)
+    force: FloatArray | None = None  # the grip once in contact (N, hand frame; physics only)
 
 
 @dataclass

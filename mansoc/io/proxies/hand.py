@@ -49,6 +49,7 @@ from mansoc.io.proxies.finger import (
 __all__ = ["FingerController", "FingerTarget", "HandProxy"]
 
 FloatArray = NDArray[np.float64]
+MAX_GRIP = 100.0  # N: the largest grip a finger is asked for
 
 
 class HandProxy(Proxy):
@@ -90,7 +91,14 @@ class HandProxy(Proxy):
         if isinstance(cmd, PreshapeCommand):
             return {"op": "preshape", "timeout_s": cmd.timeout_s, "postures": self._postures(cmd)}
         if isinstance(cmd, ObjectCommand):
-            return {"op": "object", "surface": self._surface(cmd), "t_o_h": _pose(cmd.hand_frame)}
+            return {
+                "op": "object",
+                "surface": self._surface(cmd),
+                "t_o_h": _pose(cmd.hand_frame),
+                "length": cmd.length,
+                "mass": cmd.mass,
+                "friction": cmd.friction,
+            }
         assert isinstance(cmd, GraspCommand)
         return {"op": "grasp", "targets": self._targets(cmd), "timeout_s": cmd.timeout_s}
 
@@ -170,7 +178,15 @@ class HandProxy(Proxy):
             raise CommandError(f"{where}.site is outside finger {f.name}'s workspace")
         standoff = PREGRASP if f.standoff is None else f.standoff
         via = None if approach is None or standoff == 0 else site - standoff * approach
-        return FingerTarget(site, distal / np.linalg.norm(distal), k, approach, guarded, via=via)
+        force = None
+        if f.force is not None:
+            force = np.array(f.force)
+            require(
+                float(np.linalg.norm(force)) <= MAX_GRIP, f"{where}.force is over {MAX_GRIP:g} N"
+            )
+        return FingerTarget(
+            site, distal / np.linalg.norm(distal), k, approach, guarded, via=via, force=force
+        )
 
     # -- execution -------------------------------------------------------------------------------
     def execute(self, command: dict[str, Any]) -> dict[str, Any]:

@@ -79,6 +79,9 @@ class _Finger:
     contact: str = "none"
     tension: float = 0.0
     error: float = 0.0
+    gripping: bool = False  # it has touched the object under a grip: the grip stays on
+    last_site: FloatArray | None = None  # the site its last command gave
+    last_guarded: bool = False
     done: threading.Event = field(default_factory=threading.Event)
 
 
@@ -128,10 +131,31 @@ class SimWorld:
 
     # -- commands -------------------------------------------------------------------------------
     def command(self, name: str, target: SimTarget) -> None:
+        """A new target for finger ``name``. A finger that holds a contact follows a new site
+        by the change of site since its last command, from where it touches: the contact
+        stays where the guarded approach found it, rather than being dragged to the planned
+        point (a guarded approach's site is on the inflated object; the sites that follow are
+        the planned fingertips)."""
         with self._lock:
             f = self.fingers[name]
+            given = None if target.site is None else target.site.copy()
+            last, last_guarded = f.last_site, f.last_guarded
+            f.last_site, f.last_guarded = given, target.guarded
+            if (
+                f.contact == "tip"
+                and not target.guarded
+                and given is not None
+                and last is not None
+                and f.x_cmd is not None
+            ):
+                target.site = f.x_cmd + (0.0 if last_guarded else given - last)
+                f.target, f.waypoint, f.crept = target, 1, 0.0
+                f.status, f.error = "moving", 0.0
+                f.done.clear()
+                return
             f.target, f.waypoint, f.crept = target, 0 if target.via is not None else 1, 0.0
             f.status, f.contact, f.error = "moving", "none", 0.0
+            f.gripping = False
             f.x_cmd = self.data.site_xpos[f.site].copy()
             f.q_cmd = self.data.qpos[f.qpos].copy()
             f.done.clear()
@@ -237,7 +261,9 @@ class SimWorld:
                     f.crept += APPROACH_SPEED * dt
         f.error = float(np.linalg.norm(f.x_cmd - x))
         force = t.stiffness @ (f.x_cmd - x) - CART_DAMPING * (jac @ self.data.qvel[f.dofs])
-        if f.contact == "tip" or f.status == "contact":
+        if touch is not None and touch[0] == "tip":
+            f.gripping = True
+        if f.gripping:  # a flicker of the contact does not drop the grip
             force = force + t.force
         return np.asarray(jac.T @ force, dtype=float)
 

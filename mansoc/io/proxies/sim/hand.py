@@ -1,0 +1,177 @@
+"""``mansoc proxy hand --sim mujoco``: the hand proxy's commands, executed in physics.
+
+The same keys, commands, validation and replies as the kinematic hand proxy
+(:class:`~mansoc.io.proxies.hand.HandProxy`, docs/bus.md), so the runtime cannot tell which it
+talks to. ``object`` builds the scene (:class:`~mansoc.io.proxies.sim.world.SimWorld`): the
+object (its ``mass`` and ``friction`` from the command, or the proxy's defaults; ``sim_friction``
+overrides the friction the physics uses, to test a planner against a slipperier object than it
+planned for) in its fixture at the world origin, the palm at the command's hand frame, the
+fingers in the postures they had. ``open``/``preshape`` are joint-space moves; ``grasp`` sends
+each finger to its site (hand frame → world) with its stiffness and grip ``force``. The fixture
+lets the object go the first time a grasp commands a grip on at least two fingers that all
+touch it: from then on the hand holds it. The state (at the proxy's rate, 500 Hz by default)
+carries what the simulated hand senses: joints, each finger's contact (point, normal, force)
+and its joint-torque estimate, and the object's pose and twist.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from mansoc.domain.geometry import Transform
+from mansoc.domain.hand import HandModel
+from mansoc.io.bus import BusConfig
+from mansoc.io.proxies.base import CommandError
+from mansoc.io.proxies.finger import FingerTarget
+from mansoc.io.proxies.hand import HandProxy
+from mansoc.io.proxies.sim.mjcf import SimObject
+from mansoc.io.proxies.sim.world import SimTarget, SimWorld
+
+__all__ = ["SimHandProxy"]
+
+STATE_HZ = 500.0
+
+
+class SimHandProxy(HandProxy):
+    """The Utah/MIT hand in MuJoCo (see the module doc)."""
+
+    def __init__(
+        self,
+        config: BusConfig,
+        model: HandModel | None = None,
+        rate_hz: float = STATE_HZ,
+        *,
+        mass: float = 0.5,
+        friction: float = 0.5,
+        sim_friction: float | None = None,
+        gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+    ) -> None:
+        super().__init__(config, model, rate_hz)
+        self.defaults = {"mass": mass, "friction": friction}
+        self.sim_friction = sim_friction
+        self.gravity = gravity
+        self.world: SimWorld | None = None
+        self._world_lock = threading.Lock()
+        self._last_postures = {n: f.theta.copy() for n, f in self.fingers.items()}
+
+    def start_device(self) -> None:  # the scene starts with the first ``object``
+        pass
+
+    def stop_device(self) -> None:
+        with self._world_lock:
+            if self.world is not None:
+                self.world.stop()
+
+    # -- execution -------------------------------------------------------------------------------
+    def execute(self, command: dict[str, Any]) -> dict[str, Any]:
+        op = command["op"]
+        if op == "object":
+            return self._build(command)
+        world = self.world
+        if world is None and op in ("open", "preshape"):
+            # No scene yet: the hand is in the air, its postures taken at once.
+            self._last_postures.update(
+                {n: np.asarray(q, dtype=float) for n, q in command["postures"].items()}
+            )
+            for name, theta in command["postures"].items():
+                self.fingers[name].theta = np.asarray(theta, dtype=float)
+                self.fingers[name].status = "converged"
+            return {"fingers": [self.fingers[n].report() for n in command["postures"]]}
+        if world is None:
+            raise CommandError(f"{op}: no object yet (send op 'object' first)")
+        t_o_h = world.t_o_h
+        targets: dict[str, SimTarget] = {}
+        gripping: list[str] = []
+        if op in ("open", "preshape"):
+            for name, theta in command["postures"].items():
+                targets[name] = SimTarget(posture=np.asarray(theta, dtype=float))
+        else:
+            for name, t in command["targets"].items():
+                targets[name] = _in_world(t, t_o_h)
+                if t.force is not None and float(np.linalg.norm(t.force)) > 0:
+                    gripping.append(name)
+        for name, target in targets.items():
+            world.command(name, target)
+        deadline = time.monotonic() + command["timeout_s"]
+        for name in targets:
+            world.wait(name, max(0.0, deadline - time.monotonic()))
+        for name in targets:
+            world.give_up(name)
+        sensed = {f["name"]: f for f in world.sensed()["fingers"]}
+        if (
+            not world.released
+            and len(gripping) >= 2
+            and all(sensed[n]["contact"] == "tip" for n in gripping)
+        ):
+            world.release()
+        return {"fingers": [_report(sensed[name]) for name in targets]}
+
+    def _build(self, command: dict[str, Any]) -> dict[str, Any]:
+        surface = command["surface"]
+        dims = surface.parameters
+        friction = command["friction"] if command["friction"] is not None else None
+        obj = SimObject(
+            surface.shape_name,
+            float(dims["radius"]),
+            float(command["length"] or 0.3),
+            float(command["mass"] or self.defaults["mass"]),
+            float(
+                self.sim_friction
+                if self.sim_friction is not None
+                else friction
+                if friction is not None
+                else self.defaults["friction"]
+            ),
+        )
+        t_o_h: Transform = command["t_o_h"]
+        with self._world_lock:
+            if self.world is not None:
+                self._last_postures = {
+                    f["name"]: np.array(f["joints"]) for f in self.world.sensed()["fingers"]
+                }
+                self.world.stop()
+            self.world = SimWorld(self.model, obj, t_o_h, gravity=self.gravity,
+                                  postures=self._last_postures)  # fmt: skip
+            self.world.start()
+        return {"object": surface.shape_name, "simulation": "mujoco"}
+
+    def sensed(self) -> dict[str, Any]:
+        world = self.world
+        if world is None:
+            return {"fingers": [f.report() for f in self.fingers.values()], "object": None}
+        state = world.sensed()
+        return {
+            "fingers": [_report(f) for f in state["fingers"]],
+            "object": world.obj.shape,
+            "simulation": "mujoco",
+            "object_pose": state["object_pose"],
+            "object_twist": state["object_twist"],
+            "released": state["released"],
+            "sim_time": state["sim_time"],
+            "touch": {f["name"]: f["touch"] for f in state["fingers"]},
+            "torque_residual_force": {
+                f["name"]: f["torque_residual_force"] for f in state["fingers"]
+            },
+        }
+
+
+def _report(f: dict[str, Any]) -> dict[str, Any]:
+    """A finger's report in the kinematic proxy's shape."""
+    return {k: f[k] for k in ("name", "joints", "tip", "status", "contact", "tension", "error")}
+
+
+def _in_world(t: FingerTarget, t_o_h: Transform) -> SimTarget:
+    """A finger target in the hand frame, in the world (the object's starting frame)."""
+    rot = t_o_h.rotation
+    return SimTarget(
+        site=t_o_h.apply(t.site),
+        stiffness=rot @ t.stiffness @ rot.T,
+        force=np.zeros(3) if t.force is None else rot @ t.force,
+        approach=None if t.approach is None else rot @ t.approach,
+        guarded=t.guarded,
+        via=None if t.via is None else t_o_h.apply(t.via),
+    )

@@ -1,0 +1,62 @@
+"""The MuJoCo hand proxy with real processes: hold's grasp executed and held in physics, as
+the MCAP records what the simulated hand sensed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mansoc.io.replay import read_run
+from tests.conftest import CONFIGS
+from tests.io.processes import mansoc
+
+pytestmark = pytest.mark.usefixtures("workspace")
+
+
+def _hold_on_mujoco(tmp_path: Path, steps: int) -> Path:
+    cfg = (CONFIGS / "hold.yaml").read_text()
+    cfg = cfg.replace("steps: 100\n", f"steps: {steps}\n").replace(
+        "hardware: none", "hardware: embedded\nsimulation: mujoco"
+    )
+    assert "simulation: mujoco" in cfg
+    path = tmp_path / "hold_mujoco.yaml"
+    path.write_text(cfg)
+    return path
+
+
+@pytest.mark.slow
+def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    p = mansoc(
+        "run", str(_hold_on_mujoco(tmp_path, 700)), "--out", str(out), "-q", "--no-figure",
+        cache=cache_dir,
+    )  # fmt: skip
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    assert summary["hardware"]["execution"]["contacts_made"] == 4
+    log = read_run(out / "run.mcap")
+    states = [m.data for m in log.topic("/hw/hand/state")]
+    assert all(s.get("simulation") == "mujoco" for s in states if s.get("object"))
+    held = [s for s in states if s.get("released")]
+    assert held, "the fixture never let the object go"
+    start = held[0]
+    assert held[-1]["sim_time"] - start["sim_time"] >= 10.0  # held 10 s of simulated time
+    p0 = np.array(start["object_pose"]["position"])
+    q0 = np.array(start["object_pose"]["quaternion_xyzw"])
+    mu = 0.5
+    for s in held:
+        pose = s["object_pose"]
+        assert np.linalg.norm(np.array(pose["position"]) - p0) < 1e-3  # drift under 1 mm
+        turn = 2 * np.degrees(np.arccos(min(1.0, abs(float(np.dot(pose["quaternion_xyzw"], q0))))))
+        assert turn < 1.0
+        for name, touch in s["touch"].items():
+            assert touch is not None, f"{name} lost its contact at {s['sim_time']:.3f} s"
+            force, normal = np.array(touch["force"]), np.array(touch["normal"])
+            fn = float(force @ normal)
+            ft = float(np.linalg.norm(force - fn * normal))
+            assert ft <= mu * fn * 1.001 + 1e-6, (name, s["sim_time"], ft, fn)
