@@ -66,6 +66,9 @@ def test_hold_completes_with_forces_in_the_cones(hold: RunResult) -> None:
         np.testing.assert_allclose(forces.sum(axis=0), -weight, atol=1e-6)  # holds the weight
         for c in eq["contacts"]:
             assert cone_violation(c["force"], c["normal"], 0.5) <= 1e-9  # inside its cone
+            # ... and the default margin (10 % of μ) inside it: never on the cone's edge.
+            assert cone_violation(c["force"], c["normal"], 0.9 * 0.5) <= 1e-9
+            assert c["cone_margin"] >= 0.1 * 0.5 * c["normal_force"] - 1e-9
             assert c["normal_force"] >= 1.0 - 1e-9  # the minimum grip
         assert set(eq["torques"]) == {"index", "middle", "ring", "thumb"}
     switches = [sw["to"] for sw in s["attention_switches"]]

@@ -264,7 +264,20 @@ class ActuationConfig(Strict):
     min_grip: NonNegativeFloat = Field(
         1.0, le=1e4, description="least normal force per contact (N)"
     )
+    cone_margin: float = Field(
+        0.1,
+        ge=0.0,
+        lt=1.0,
+        description="every grip force stays this fraction of μ inside its friction cone"
+        " (|f_t| ≤ (1 − margin) μ f_n), so a planned grasp does not sit on a cone's edge",
+    )
     steps: PositiveInt = Field(50, le=100000, description="hold: control steps to hold for")
+    duration_s: PositiveFloat | None = Field(
+        None,
+        le=3600.0,
+        description="hold: for this long (s, from the first control step) instead of `steps` —"
+        " on a simulated or real hand, whose control steps take the hand's time",
+    )
     max_regrasps: PositiveInt = Field(20, le=1000)
     envelope: EnvelopeConfig = EnvelopeConfig()
 

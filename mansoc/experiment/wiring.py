@@ -131,7 +131,15 @@ def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -
         watch.irreplaceable = _irreplaceable_check(board, models, memo, cfg.min_grip)
     board.add_sink(watch)
     equilibrium = EquilibriumPrerogative(
-        board, scheduler, models, cfg.mass, gravity, cfg.min_grip, memo, status_sink=sink
+        board,
+        scheduler,
+        models,
+        cfg.mass,
+        gravity,
+        cfg.min_grip,
+        memo,
+        cone_margin=cfg.cone_margin,
+        status_sink=sink,
     )
     society.actuation = ActuationAgent(
         board,
@@ -143,6 +151,7 @@ def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -
         displacement=displacement,
         equilibrium=equilibrium,
         status_sink=sink,
+        hold_s=cfg.duration_s,
     )
     society.regrasp = RegraspAgent(
         board,

@@ -16,12 +16,13 @@ from tests.io.processes import mansoc
 pytestmark = pytest.mark.usefixtures("workspace")
 
 
-def _hold_on_mujoco(tmp_path: Path, steps: int) -> Path:
+def _hold_on_mujoco(tmp_path: Path, seconds: float) -> Path:
     cfg = (CONFIGS / "hold.yaml").read_text()
-    cfg = cfg.replace("steps: 100\n", f"steps: {steps}\n").replace(
+    cfg = cfg.replace("steps: 100\n", f"steps: 100\n  duration_s: {seconds}\n").replace(
         "hardware: none", "hardware: embedded\nsimulation: mujoco"
     )
     assert "simulation: mujoco" in cfg
+    assert "duration_s" in cfg
     path = tmp_path / "hold_mujoco.yaml"
     path.write_text(cfg)
     return path
@@ -31,7 +32,7 @@ def _hold_on_mujoco(tmp_path: Path, steps: int) -> Path:
 def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     p = mansoc(
-        "run", str(_hold_on_mujoco(tmp_path, 700)), "--out", str(out), "-q", "--no-figure",
+        "run", str(_hold_on_mujoco(tmp_path, 10.5)), "--out", str(out), "-q", "--no-figure",
         cache=cache_dir,
     )  # fmt: skip
     _, err = p.communicate(timeout=300)

@@ -17,11 +17,13 @@ The object turning by ``φ`` about its z axis is, in the object frame, the hand 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Awaitable, Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, is_dataclass, replace
 
 import numpy as np
 
+from mansoc.domain.contact import contact_wrenches
 from mansoc.domain.displacement import follow_contacts
 from mansoc.domain.equilibrium import (
     EquilibriumResult,
@@ -196,6 +198,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         gravity: np.ndarray,
         min_grip: float,
         memo: ConditioningMemo | None = None,
+        cone_margin: float = 0.0,
         **kwargs: object,
     ) -> None:
         super().__init__(board, scheduler, **kwargs)  # type: ignore[arg-type]
@@ -204,6 +207,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         self.mass = mass
         self.g0 = np.asarray(gravity, dtype=float)
         self.min_grip = min_grip
+        self.cone_margin = cone_margin  # fraction of μ every grip force keeps inside its cone
         self._grip: tuple[tuple[tuple[float, float], ...], ContactSystem, GripSolver] | None = None
 
     def grip_for(self, contacts: ContactsState) -> tuple[ContactSystem, GripSolver]:
@@ -211,9 +215,14 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         key = tuple((c.u, c.v) for c in contacts.contacts)
         if self._grip is None or self._grip[0] != key:
             cs = self.memo.contacts_from(self.models, contacts)
-            program = GripProgram.build(
-                cs.wrenches, cs.obj.contact_model.forces(cs.frame), cs.frame.n, self.min_grip
-            )
+            model = cs.obj.contact_model
+            wrenches, forces = cs.wrenches, model.forces(cs.frame)
+            if self.cone_margin > 0 and model.friction > 0 and is_dataclass(model):
+                # The grip from a narrower pyramid: every force stays a margin inside its cone.
+                inner = replace(model, friction=model.friction * (1.0 - self.cone_margin))
+                wrenches = contact_wrenches(cs.frame, inner, cs.obj.torque_scale, cs.obj.center)
+                forces = inner.forces(cs.frame)
+            program = GripProgram.build(wrenches, forces, cs.frame.n, self.min_grip)
             self._grip = (key, cs, GripSolver(program))
         return self._grip[1], self._grip[2]
 
@@ -278,12 +287,15 @@ class ActuationAgent(AgentBase):
         displacement: DisplacementPrerogative,
         equilibrium: EquilibriumPrerogative,
         status_sink: StatusSink | None = None,
+        hold_s: float | None = None,
     ) -> None:
         super().__init__(board, scheduler, resources=("hand", "arm"), status_sink=status_sink)
         self.motion = motion
         self.target = angle_deg if motion == "rotate" else 0.0
         self.step_deg = math.copysign(step_deg, self.target) if self.target else 0.0
         self.hold_steps = hold_steps
+        self.hold_s = hold_s  # hold: for this long (s) from the first step, instead of steps
+        self._held_since: float | None = None
         self.displacement = displacement
         self.equilibrium = equilibrium
         self.angle_deg = 0.0
@@ -295,6 +307,11 @@ class ActuationAgent(AgentBase):
     def _done(self) -> bool:
         if self.motion == "rotate":
             return abs(self.angle_deg) >= abs(self.target) - 1e-9
+        if self.hold_s is not None:
+            if self._held_since is None:
+                self._held_since = time.monotonic() if self.steps else None
+                return False
+            return time.monotonic() - self._held_since >= self.hold_s
         return self.steps >= self.hold_steps
 
     def _command(self, joints: dict[str, list[float]]) -> None:
