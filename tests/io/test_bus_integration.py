@@ -115,12 +115,12 @@ def test_embedded_run_executes_the_grasp_and_is_watched_live(
 
 
 def _kill_mid_run(
-    cache: Path, tmp_path: Path, how: signal.Signals
+    cache: Path, tmp_path: Path, how: signal.Signals, hand_args: tuple[str, ...] = ()
 ) -> tuple[subprocess.Popen[str], float, Path, list[subprocess.Popen[str]]]:
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     arm = mansoc("proxy", "arm", "--connect", ep, cache=cache)
-    hand = mansoc("proxy", "hand", "--connect", ep, cache=cache)
+    hand = mansoc("proxy", "hand", "--connect", ep, *hand_args, cache=cache)
     out = tmp_path / "run"
     run = mansoc(
         "run",
@@ -150,13 +150,17 @@ def _kill_mid_run(
 
 
 @pytest.mark.parametrize(
-    ("how", "cause"),
-    [(signal.SIGKILL, "liveliness token lost"), (signal.SIGSTOP, "heartbeat stale")],
+    ("how", "cause", "hand_args"),
+    [
+        (signal.SIGKILL, "liveliness token lost", ()),
+        (signal.SIGSTOP, "heartbeat stale", ()),
+        (signal.SIGKILL, "liveliness token lost", ("--sim", "mujoco")),
+    ],
 )
 def test_a_proxy_dying_mid_run_aborts_within_a_second(
-    cache_dir: Path, tmp_path: Path, how: signal.Signals, cause: str
+    cache_dir: Path, tmp_path: Path, how: signal.Signals, cause: str, hand_args: tuple[str, ...]
 ) -> None:
-    run, t_kill, out, proxies = _kill_mid_run(cache_dir, tmp_path, how)
+    run, t_kill, out, proxies = _kill_mid_run(cache_dir, tmp_path, how, hand_args)
     try:
         _, stderr = run.communicate(timeout=30)
     finally:
