@@ -4,7 +4,7 @@ Writes the table to the terminal and to ``benchmarks/RESULTS.md`` (machine, date
 Workspace model (docs/conventions.md, Workspace model): a cold build of one finger's model at
 the default 6.35 mm bin (target < 10 s) against a cached load (target < 100 ms), each in a fresh
 temporary cache directory. The other groups are documented in their modules:
-``conditioning``, ``runtime``, ``io_bench``.
+``conditioning``, ``runtime``, ``io_bench``, ``simulation``.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from benchmarks.runtime import (  # noqa: E402
     actuation_in_society,
     society_overhead,
 )
+from benchmarks.simulation import realtime_factor  # noqa: E402
 from mansoc.config import load_hand_model  # noqa: E402
 from mansoc.domain.workspace_cache import load_or_build  # noqa: E402
 
@@ -138,6 +139,7 @@ def main() -> None:
         ("runtime", society_overhead),
         ("actuation", lambda: actuation_cycle(ROOT)),
         ("actuation loop", lambda: actuation_in_society(ROOT)),
+        ("simulation", lambda: realtime_factor(ROOT)),
         ("bus", bus_round_trip),
         ("state stream", state_stream),
         ("logging", lambda: recorder_cost(ROOT)),
