@@ -457,25 +457,34 @@ def _plot_timeline(err: Any, log: RunLog, colours: Looks, timeline: list[Phase])
     _error_axes(err, [y for _, y in errors])
     fingers = [(d["value"], t) for t, d in _times(log, "/bb/fingers")]
     if fingers:
-        idx = _index_axes(err)
-        every: list[float] = []
-        for n, pts in _finger_series(fingers).items():
-            every += [y for _, y in pts]
-            for i, seg in enumerate(_split(pts, timeline)):
-                (line,) = idx.plot(
-                    seg[:, 0],
-                    seg[:, 1],
-                    lw=1,
-                    **_look(colours, n),
-                    label=f"index of {n}",
-                    gid=f"data:index:{n}",
-                )
-                if i == 0:
-                    handles.append(line)
-        _at_least(idx, "y", every, _flat_span(every))
+        _plot_by_phase(_index_axes(err), _finger_series(fingers), timeline, colours, "index",
+                       handles)  # fmt: skip
     err.set_xlabel("time since the run started (s)")
     err.set_title("task error and finger conditioning, by phase")
     err.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
+
+
+def _plot_by_phase(
+    ax: Any,
+    series: dict[str, list[tuple[float, float]]],
+    timeline: list[Phase],
+    colours: Looks,
+    quantity: str,
+    handles: list[Any],
+) -> None:
+    """Each named series, one line per phase it spans (its legend entry once), on ``ax``,
+    whose limits keep round-off flat."""
+    every: list[float] = []
+    for n, pts in series.items():
+        every += [y for _, y in pts]
+        for i, seg in enumerate(_split(pts, timeline)):
+            (line,) = ax.plot(
+                seg[:, 0], seg[:, 1], lw=1, **_look(colours, n), label=f"{quantity} of {n}",
+                gid=f"data:{quantity}:{n}",
+            )  # fmt: skip
+            if i == 0:
+                handles.append(line)
+    _at_least(ax, "y", every, _flat_span(every))
 
 
 def _plot_actuation(ax: Any, log: RunLog, colours: Looks, timeline: list[Phase]) -> None:
@@ -500,21 +509,7 @@ def _plot_actuation(ax: Any, log: RunLog, colours: Looks, timeline: list[Phase])
             if e["feasible"]:
                 for c in e["contacts"]:
                     series.setdefault(c["name"], []).append((t, float(c["normal_force"])))
-        every: list[float] = []
-        for n, pts in series.items():
-            every += [y for _, y in pts]
-            for i, seg in enumerate(_split(pts, timeline)):
-                (line,) = forces.plot(
-                    seg[:, 0],
-                    seg[:, 1],
-                    lw=1,
-                    **_look(colours, n),
-                    label=f"grip of {n}",
-                    gid=f"data:grip:{n}",
-                )
-                if i == 0:
-                    handles.append(line)
-        _at_least(forces, "y", every, _flat_span(every))
+        _plot_by_phase(forces, series, timeline, colours, "grip", handles)
         forces.set_ylabel("grip: normal force (N)")
     ax.set_title("actuation: object angle and grip forces, by phase")
     ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8, ncols=2)
