@@ -118,3 +118,35 @@ def test_sigint_early_in_an_embedded_run(
     assert log.complete
     assert story(log)["status"] == "interrupted"
     _no_proxies_of(proc)
+
+
+def test_sigint_during_actuation_of_an_embedded_rotate(cache_dir: Path, tmp_path: Path) -> None:
+    """Watched on the bus, the run is stopped at its first actuation step."""
+    import threading
+
+    from mansoc.io.bus import BusConfig, free_port, open_session
+
+    out = tmp_path / "rotate"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    proc = mansoc(
+        "run", str(CONFIGS / "rotate.yaml"), "--hardware", "embedded", "--out", str(out),
+        "-q", "--no-figure", "--listen", ep, cache=cache_dir,
+    )  # fmt: skip
+    acting = threading.Event()
+    deadline = time.monotonic() + 60
+    while True:  # a session that has met the run (its liveliness token answers)
+        watcher = open_session(BusConfig(connect=(ep,)))
+        if any(r.ok is not None for r in watcher.liveliness().get("mansoc/run/*/alive", timeout=1)):
+            break
+        watcher.close()
+        assert time.monotonic() < deadline, "the run never came up"
+        time.sleep(0.1)
+    sub = watcher.declare_subscriber("mansoc/run/*/bb/actuation", lambda _s: acting.set())
+    try:
+        assert acting.wait(90), "actuation never began"
+        summary = _interrupted(out, proc, signal.SIGINT)
+    finally:
+        sub.undeclare()
+        watcher.close()
+    assert summary["actuation"]["steps"] >= 1
+    _no_proxies_of(proc)

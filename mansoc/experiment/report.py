@@ -186,11 +186,14 @@ def _actuation(exp: Experiment, run: RunRecord) -> dict[str, Any] | None:
         if e is not None:
             final[key] = e.value.model_dump(mode="json")
     done = run.phases.actuation_outcome
+    agent = run.phases.actuation  # a run stopped mid-way: where the actuation had got to
+    angle = done.angle_deg if done else (agent.angle_deg if agent is not None else None)
+    steps = done.steps if done else (agent.steps if agent is not None else None)
     return {
         "motion": cfg.motion,
         "target_deg": cfg.angle_deg if cfg.motion == "rotate" else 0.0,
-        "angle_deg": done.angle_deg if done else None,
-        "steps": done.steps if done else None,
+        "angle_deg": angle,
+        "steps": steps,
         "preemptions": run.phases.preemptions,
         "replacements": [r.to_json() for r in run.phases.replacements],
         "final": final,
