@@ -168,6 +168,7 @@ def summary(
         ],
         "attention_switches": [s.to_json() for s in run.scheduler.switches],
         "hardware": run.session.summary() if run.session is not None else None,
+        "sensed": run.session.sensed_summary() if run.session is not None else None,
         "actuation": _actuation(exp, run),
         "messages_logged": 0,
         "kernels": kernels.backend(),

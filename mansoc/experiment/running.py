@@ -158,6 +158,8 @@ async def _society(
                     out=out,
                     wait_s=options.proxy_wait_s,
                     hand_args=_hand_args(exp, options),
+                    friction=float(exp.obj.contact_model.friction),
+                    gravity=_gravity(exp),
                 )
             )
         session = stops.session
@@ -181,6 +183,12 @@ async def _society(
             publisher.close()
         if bus is not None:
             bus.close()
+
+
+def _gravity(exp: Experiment) -> tuple[float, float, float]:
+    act = exp.config.actuation
+    g = (0.0, 0.0, -9.81) if act is None else act.gravity
+    return (float(g[0]), float(g[1]), float(g[2]))
 
 
 def _hand_args(exp: Experiment, options: RunOptions) -> tuple[str, ...]:

@@ -28,6 +28,7 @@ from mansoc.io.hardware import (
     stop_processes,
 )
 from mansoc.io.journal import Journal
+from mansoc.io.sensed import SensedObject
 from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
 from mansoc.society.agents.context import ConditioningMemo
 from mansoc.society.agents.phases import Executor, PhaseAgent
@@ -51,6 +52,7 @@ class HardwareSession:
     procs: list[subprocess.Popen[bytes]]
     execution: dict[str, Any] | None = None
     proxy_status: dict[str, dict[str, Any]] = field(default_factory=dict)
+    sensed: SensedObject | None = None  # a simulated hand's account of the object
     finished: bool = False
 
     @classmethod
@@ -66,15 +68,20 @@ class HardwareSession:
         out: Path,
         wait_s: float,
         hand_args: tuple[str, ...] = (),
+        friction: float | None = None,
+        gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
     ) -> HardwareSession:
         """Start the link on ``bus``, spawn the proxies (``embedded``, connecting to the first of
         the bus's ``endpoints``) and wait for them; a proxy that never comes up refuses the run
         (``phases.refuse``), with the reason logged."""
         queue = CommandQueue(bus, journal)
+        sensed = SensedObject(friction, gravity) if friction is not None else None
         hw_view = board.view("hardware", writes={"hw_arm", "hw_hand"})
         session: list[HardwareSession] = []
 
         def on_state(device: str, payload: dict[str, Any]) -> None:
+            if device == "hand" and session and session[0].sensed is not None:
+                session[0].sensed.update(payload)
             hw_view.write(
                 f"hw_{device}",
                 SensedState(
@@ -104,7 +111,7 @@ class HardwareSession:
             if mode == "embedded"
             else []
         )
-        session.append(cls(mode, endpoints, bus, link, queue, procs))
+        session.append(cls(mode, endpoints, bus, link, queue, procs, sensed=sensed))
         try:
             await link.wait_alive(wait_s)
             journal.log("info", "hardware", f"proxies alive ({mode}): {', '.join(link.devices)}")
@@ -124,7 +131,7 @@ class HardwareSession:
 
         async def execute(outcome: ConditioningOutcome) -> bool:
             assert cond.hand is not None
-            cfg = exp.config.execution
+            cfg, act = exp.config.execution, exp.config.actuation
             self.execution = await execute_grasp(
                 self.queue,
                 exp.models,
@@ -135,7 +142,8 @@ class HardwareSession:
                 guarded=cfg.guarded,
                 timeout_s=cfg.timeout_s,
                 memo=memo,
-                mass=None if exp.config.actuation is None else exp.config.actuation.mass,
+                mass=None if act is None else act.mass,
+                gravity=None if act is None else act.gravity,
             )
             for device in ("arm", "hand"):
                 reply = await self.queue.submit(device, {"op": "status"}, timeout=5.0)
@@ -179,6 +187,10 @@ class HardwareSession:
             if self.execution is None
             else {k: v for k, v in self.execution.items() if k != "steps"},
         }
+
+    def sensed_summary(self) -> dict[str, Any] | None:
+        """The summary's ``sensed`` block (null unless a simulated hand sensed the object)."""
+        return None if self.sensed is None else self.sensed.summary()
 
     async def close(self) -> None:
         """The run is over: stop the proxies we spawned (the run closes its bus)."""

@@ -61,7 +61,10 @@ def val_for_hand_frame(placement: Placement, hand_frame: Transform, speed: float
 
 
 def object_command(
-    models: ConditioningModels, hand_frame: Transform, mass: float | None = None
+    models: ConditioningModels,
+    hand_frame: Transform,
+    mass: float | None = None,
+    gravity: Any = None,
 ) -> dict[str, Any]:
     """The hand's ``object`` command: the shape, where the hand is, and what a simulated hand
     needs besides (the friction μ planned with, the mass when the run knows it)."""
@@ -75,6 +78,8 @@ def object_command(
     }
     if mass is not None:
         cmd["mass"] = float(mass)
+    if gravity is not None:
+        cmd["gravity"] = [float(g) for g in gravity]
     return cmd
 
 
@@ -158,6 +163,7 @@ async def execute_grasp(
     timeout_s: float,
     memo: ConditioningMemo | None = None,
     mass: float | None = None,
+    gravity: Any = None,
 ) -> dict[str, Any]:
     """Run the conditioned state on the proxies (the fingers' reaches the run's ``memo``
     remembers); the replies, and whether every step went well."""
@@ -166,7 +172,7 @@ async def execute_grasp(
     plan: list[tuple[str, str, dict[str, Any]]] = [
         ("hand", "open", {"op": "open", "timeout_s": timeout_s}),
         ("arm", "move", {"op": "move", "val": val_for_hand_frame(placement, hand_frame)}),
-        ("hand", "object", object_command(models, hand_frame, mass)),
+        ("hand", "object", object_command(models, hand_frame, mass, gravity)),
         ("hand", "preshape", preshape_command(plans, timeout_s=timeout_s)),
         (
             "hand",

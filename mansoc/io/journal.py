@@ -128,6 +128,25 @@ SUMMARY_SCHEMA: dict[str, Any] = {
         "fingers": {"type": "array"},
         "attention_switches": {"type": "array"},
         "messages_logged": {"type": "integer"},
+        "sensed": {
+            "type": ["object", "null"],
+            "description": "a simulated hand's account of the object, from its release",
+            "properties": {
+                "samples": {"type": "integer", "minimum": 1},
+                "object_drift_mm": {"type": "number", "minimum": 0},
+                "object_rotation_deg": {"type": "number"},
+                "height_loss_mm": {"type": "number"},
+                "dropped": {"type": "boolean"},
+                "max_cone_ratio": {"type": "number", "minimum": 0},
+            },
+            "required": [
+                "object_drift_mm",
+                "object_rotation_deg",
+                "height_loss_mm",
+                "dropped",
+                "max_cone_ratio",
+            ],
+        },
     },
     "required": ["status", "reason", "iterations", "error_initial", "error_final"],
 }

@@ -39,6 +39,12 @@ def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> No
     assert p.returncode == 0, err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "completed"
+    sensed = summary["sensed"]  # the summary's account agrees with the samples below
+    assert sensed["object_drift_mm"] < 1.0
+    assert abs(sensed["object_rotation_deg"]) < 1.0
+    assert sensed["height_loss_mm"] < 1.0
+    assert sensed["dropped"] is False
+    assert sensed["max_cone_ratio"] <= 1.001
     assert summary["hardware"]["execution"]["contacts_made"] == 4
     log = read_run(out / "run.mcap")
     states = [m.data for m in log.topic("/hw/hand/state")]

@@ -104,6 +104,9 @@ class ObjectCommand(_Shape):
     friction: Annotated[float, Field(ge=0, le=10.0)] | None = Field(
         None, description="μ (a simulated hand's object; a kinematic one ignores it)"
     )
+    gravity: Vector3 | None = Field(
+        None, description="m/s², object frame at the start (a simulated hand's world)"
+    )
 
 
 class FingerCommand(_Shape):

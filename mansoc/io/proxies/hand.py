@@ -98,6 +98,7 @@ class HandProxy(Proxy):
                 "length": cmd.length,
                 "mass": cmd.mass,
                 "friction": cmd.friction,
+                "gravity": None if cmd.gravity is None else tuple(cmd.gravity),
             }
         assert isinstance(cmd, GraspCommand)
         return {"op": "grasp", "targets": self._targets(cmd), "timeout_s": cmd.timeout_s}

@@ -134,7 +134,8 @@ class SimHandProxy(HandProxy):
                     f["name"]: np.array(f["joints"]) for f in self.world.sensed()["fingers"]
                 }
                 self.world.stop()
-            self.world = SimWorld(self.model, obj, t_o_h, gravity=self.gravity,
+            gravity = command.get("gravity") or self.gravity
+            self.world = SimWorld(self.model, obj, t_o_h, gravity=gravity,
                                   postures=self._last_postures)  # fmt: skip
             self.world.start()
         return {"object": surface.shape_name, "simulation": "mujoco"}
