@@ -247,6 +247,22 @@ class EnvelopeConfig(Strict):
     partitionable: bool = Field(
         False, description="every contact must stay replaceable (some subset without it holds)"
     )
+    max_slip_mm: PositiveFloat = Field(
+        2.0,
+        le=1000.0,
+        description="a sensed object (simulated hand) may move at most this far from where the"
+        " hand took it (mm)",
+    )
+    max_slip_speed_mm_s: PositiveFloat = Field(
+        10.0,
+        le=1e4,
+        description="a sensed object may move at most this fast (mm/s): the onset of a slip",
+    )
+    max_cone_ratio: PositiveFloat = Field(
+        1.0,
+        le=100.0,
+        description="a sensed contact force's |f_t| / (μ f_n) at most this (above 1 it slips)",
+    )
 
 
 class ActuationConfig(Strict):

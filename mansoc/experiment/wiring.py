@@ -121,7 +121,17 @@ def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -
     board, scheduler, models = society.board, society.scheduler, exp.models
     env = cfg.envelope
     watch = EnvelopeWatch(
-        Envelope(env.min_index, env.min_joint_weight, env.max_error, env.min_epsilon), scheduler
+        Envelope(
+            env.min_index,
+            env.min_joint_weight,
+            env.max_error,
+            env.min_epsilon,
+            max_slip=env.max_slip_mm / 1000.0,
+            max_slip_speed=env.max_slip_speed_mm_s / 1000.0,
+            max_cone_ratio=env.max_cone_ratio,
+            friction=float(models.obj.contact_model.friction),
+        ),
+        scheduler,
     )
     gravity = np.array(cfg.gravity, dtype=float)
     memo = society.memo

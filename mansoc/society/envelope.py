@@ -3,20 +3,29 @@
 "The Actuation agent is indulged until the system violates the task defined conditioning
 envelope, at which time, the Conditioning agent is recognized." The envelope bounds each
 finger's weighted index and joint-limit weight, the grasp's task error and epsilon, and requires
-an equilibrium for the current load. :class:`EnvelopeWatch` is a blackboard sink: on every write
-of ``fingers``, ``equilibrium`` or ``task_error`` while Actuation holds the attention it checks
-the envelope and, on a violation, interrupts — Actuation is preempted at its next await and the
-attention goes to Conditioning, the switch logged with the violation as its cause.
+an equilibrium for the current load. With a hand that senses the object (the MuJoCo hand's
+``hw_hand`` states), it also bounds what is sensed: the object may slip at most ``max_slip``
+(m) from where the hand took it, and no faster than ``max_slip_speed`` (m/s: a slip's onset);
+every sensed contact force must keep ``|f_t| ≤ max_cone_ratio · μ f_n``; every finger of the
+grasp must still touch the object. :class:`EnvelopeWatch` is a blackboard sink: on every write
+of ``fingers``, ``equilibrium``, ``task_error`` or ``hw_hand`` while Actuation holds the
+attention it checks the envelope and, on a violation, interrupts — Actuation is preempted at
+its next await and the attention goes to Conditioning, the switch logged with the violation as
+its cause. A sensed violation names no finger to replace: the regrasp agent then aborts
+safely, lifting nothing.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
 
 from mansoc.society.blackboard import Entry
 from mansoc.society.scheduler import Scheduler
-from mansoc.society.state import EquilibriumState, FingersState, TaskErrorState
+from mansoc.society.state import EquilibriumState, FingersState, SensedState, TaskErrorState
 
 __all__ = ["Envelope", "EnvelopeWatch", "Violation"]
 
@@ -29,6 +38,10 @@ class Envelope:
     min_joint_weight: float = 0.05
     max_error: float = 1e-6
     min_epsilon: float = 0.0
+    max_slip: float = 0.002  # m
+    max_slip_speed: float = 0.01  # m/s
+    max_cone_ratio: float = 1.0
+    friction: float = 0.0  # μ the sensed forces are held to (0: not checked)
 
 
 @dataclass(frozen=True)
@@ -59,6 +72,8 @@ class EnvelopeWatch:
     _fingers: FingersState | None = None
     _equilibrium: EquilibriumState | None = None
     _task: TaskErrorState | None = None
+    _sensed: dict[str, Any] | None = None
+    _taken: np.ndarray | None = None  # where the hand took the object (sensed)
 
     def check(self) -> list[Violation]:
         c = self.config
@@ -78,6 +93,7 @@ class EnvelopeWatch:
                 out.append(Violation(None, f"partition ({name} could not be replaced)", 0, 0))
         if self._equilibrium is not None and not self._equilibrium.feasible:
             out.append(Violation(None, "equilibrium (not in force closure for this load)", 0, 0))
+        out += self._sensed_violations()
         if self._task is not None:
             if self._task.error > c.max_error:
                 out.append(Violation(None, "task error", self._task.error, c.max_error))
@@ -85,8 +101,45 @@ class EnvelopeWatch:
                 out.append(Violation(None, "epsilon", self._task.epsilon, c.min_epsilon))
         return out
 
+    def _sensed_violations(self) -> list[Violation]:
+        state, c = self._sensed, self.config
+        if state is None or not state.get("released") or state.get("object_pose") is None:
+            return []
+        out: list[Violation] = []
+        position = np.asarray(state["object_pose"]["position"], dtype=float)
+        if self._taken is None:
+            self._taken = position
+        slip = float(np.linalg.norm(position - self._taken))
+        if slip > c.max_slip:
+            out.append(Violation(None, "sensed slip (mm)", 1e3 * slip, 1e3 * c.max_slip))
+        speed = float(np.linalg.norm(state.get("object_twist", [0.0] * 6)[:3]))
+        if speed > c.max_slip_speed:
+            out.append(
+                Violation(None, "sensed slip speed (mm/s)", 1e3 * speed, 1e3 * c.max_slip_speed)
+            )
+        for name, touch in (state.get("touch") or {}).items():
+            if touch is None:
+                out.append(Violation(None, f"sensed contact of {name} (lost)", 0.0, 1.0))
+                continue
+            if c.friction <= 0:
+                continue
+            force, normal = np.asarray(touch["force"]), np.asarray(touch["normal"])
+            fn = float(force @ normal)
+            ft = float(np.linalg.norm(force - fn * normal))
+            ratio = ft / (c.friction * fn) if fn > 1e-9 else float("inf")
+            if ratio > c.max_cone_ratio:
+                out.append(Violation(None, f"sensed cone ratio of {name}", ratio, c.max_cone_ratio))
+        return out
+
     def __call__(self, entry: Entry) -> None:
-        if entry.key == "fingers":
+        if entry.key == "hw_hand":
+            sensed: SensedState = entry.value
+            if "object_pose" not in sensed.data:
+                return
+            self._sensed = sensed.data
+            if not self._sensed.get("released"):
+                return
+        elif entry.key == "fingers":
             self._fingers = entry.value
         elif entry.key == "equilibrium":
             self._equilibrium = entry.value

@@ -67,3 +67,37 @@ def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> No
             fn = float(force @ normal)
             ft = float(np.linalg.norm(force - fn * normal))
             assert ft <= mu * fn * 1.001 + 1e-6, (name, s["sim_time"], ft, fn)
+
+
+@pytest.mark.slow
+def test_a_slip_trips_the_envelope_and_the_run_stops_safely(
+    cache_dir: Path, tmp_path: Path
+) -> None:
+    """Planned with μ 0.5, simulated with 0.3: the object starts to slide; the envelope trips on
+    the sensed slip within 50 ms, the attention goes to Conditioning with that cause, and the
+    run aborts (exit 3) with every finger still on the object — nothing is lifted, the object
+    is not dropped."""
+    cfg = _hold_on_mujoco(tmp_path, 10.5).read_text() + "sim_friction: 0.3\n"
+    path = tmp_path / "slippery.yaml"
+    path.write_text(cfg)
+    out = tmp_path / "run"
+    p = mansoc("run", str(path), "--out", str(out), "-q", "--no-figure", cache=cache_dir)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 3, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "aborted"
+    assert "sensed slip" in summary["reason"]
+    assert "none lifted" in summary["reason"]
+    log = read_run(out / "run.mcap")
+    trips = [m for m in log.topic("/attention") if "sensed slip" in (m.data.get("cause") or "")]
+    assert len(trips) == 1
+    assert trips[0].data["to"] == "conditioning"
+    held = [m for m in log.topic("/hw/hand/state") if m.data.get("released")]
+    # The onset: the first sample whose speed is past the hold's own (under 5 mm/s, even as
+    # the fixture lets go): the trip follows within 50 ms.
+    onset = next(m for m in held if np.linalg.norm(m.data["object_twist"][:3]) > 0.005)
+    assert (trips[0].log_time_ns - onset.log_time_ns) / 1e9 < 0.05
+    assert log.values("regrasp") == []  # no finger lifted
+    sensed = summary["sensed"]
+    assert sensed["dropped"] is False
+    assert sensed["height_loss_mm"] < 5.0

@@ -200,6 +200,13 @@ class RegraspAgent(AgentBase):
                 f"no finger replacement keeps the grasp partitionable ({cause})"
             )
         what = "; ".join(v.describe() for v in self.watch.violations) or "unknown"
+        if self.watch.violations and all(
+            v.what.startswith("sensed") for v in self.watch.violations
+        ):
+            raise RegraspImpossible(
+                f"the grasp is failing as sensed ({what}): stopped with every finger on the"
+                " object, none lifted"
+            )
         raise RegraspImpossible(f"the envelope was left with no finger to replace ({what})")
 
     async def _make_way(self, finger: str, cause: str, stuck: RegraspImpossible) -> str:

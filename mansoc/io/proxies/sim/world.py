@@ -190,7 +190,7 @@ class SimWorld:
         dt = float(self.model.opt.timestep)
         start = time.monotonic()
         while not self._stop.is_set():
-            self.advance(10)
+            self.advance(2)  # fresh for every state sample at 500 Hz
             ahead = start + self.steps * dt - time.monotonic()
             if ahead > 0:  # real time, not faster: it stands in for a hand
                 time.sleep(ahead)
