@@ -251,7 +251,7 @@ class Journal:
         if key == "regrasp":  # every phase of a replacement gets its own scene
             self._draw_pending = False
             self.draw()
-        elif key in _DRAWN:
+        elif key in _DRAWN or (key == "hw_hand" and "object_pose" in entry.value.data):
             self._draw_soon()
 
     def drain(self) -> None:
@@ -317,15 +317,18 @@ class Journal:
         contacts: ContactsState | None = self._latest.get("contacts")
         fingers: FingersState | None = self._latest.get("fingers")
         hand: HandFrameState | None = self._latest.get("hand_frame")
+        hw = self._latest.get("hw_hand")
+        sensed = hw.data if hw is not None and "object_pose" in hw.data else None
         scene = self.scene.update(
             t_ns,
             contacts,
             fingers,
             self._latest.get("equilibrium"),
             self._latest.get("regrasp"),
+            sensed,
         )
         self.recorder.write_message("/scene", scene, t_ns)
-        self.recorder.write_message("/tf", self.scene.transforms(t_ns, hand), t_ns)
+        self.recorder.write_message("/tf", self.scene.transforms(t_ns, hand, sensed), t_ns)
 
     def agent(self, status: AgentStatus) -> None:
         """Record an agent's status; one that only counts another step is coalesced (at most

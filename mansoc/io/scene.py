@@ -6,7 +6,11 @@ angle atan μ), and each finger as a line strip through its joints; the palm is 
 ``hand`` frame, which ``/tf`` places relative to ``object`` (and ``object`` in ``world``).
 Under actuation, the Equilibrium Prerogative's grip forces are arrows scaled by their size
 (``grip_forces``), and during a finger replacement the lifted finger is drawn amber with a label
-naming it and the contacts that hold the object meanwhile (``regrasp``).
+naming it and the contacts that hold the object meanwhile (``regrasp``). A hand that senses the
+object (the MuJoCo hand) adds what it sensed beside the plan: the object where it really is, in
+its own frame ``object_sensed`` (placed in ``world``, the object's starting frame), drawn as a
+wire outline, and each sensed contact force as a cyan arrow at the sensed contact point
+(``sensed``).
 """
 
 from __future__ import annotations
@@ -155,6 +159,7 @@ class SceneBuilder:
         fingers: FingersState | None,
         equilibrium: EquilibriumState | None = None,
         regrasp: RegraspState | None = None,
+        sensed: dict[str, Any] | None = None,
     ) -> fm.SceneUpdate:
         ts = self._timestamp(t_ns)
         # The object never changes and the contacts seldom (the hand moves far more often):
@@ -179,9 +184,46 @@ class SceneBuilder:
             entities.append(_regrasp_entity(regrasp, ts))
         if self.palm_size is not None:
             entities.append(_palm_entity(self.palm_size, ts))
+        if sensed is not None and sensed.get("object_pose") is not None:
+            entities.extend(self._sensed_entities(sensed, t_ns))
         return fm.SceneUpdate(entities=entities)
 
-    def transforms(self, t_ns: int, hand: HandFrameState | None) -> fm.FrameTransforms:
+    def _sensed_entities(self, sensed: dict[str, Any], t_ns: int) -> list[fm.SceneEntity]:
+        """The sensed object (its own frame) and the sensed contact forces (world frame)."""
+        ts = self._timestamp(t_ns)
+        draw = _OBJECT_PRIMITIVES[self.surface.shape_name]
+        body = fm.SceneEntity(
+            timestamp=ts,
+            frame_id="object_sensed",
+            id="object_sensed",
+            **draw(self.surface.parameters, _color(0.1, 0.8, 0.9, 0.2)),
+        )
+        arrows = []
+        for touch in (sensed.get("touch") or {}).values():
+            if touch is None:
+                continue
+            force = np.asarray(touch["force"], dtype=float)
+            size = float(np.linalg.norm(force))
+            if size < 1e-9:
+                continue
+            length = _FORCE_SCALE * size
+            at = np.asarray(touch["point"], dtype=float)
+            arrows.append(
+                fm.ArrowPrimitive(
+                    pose=_pose(at - length * force / size, _align((1, 0, 0), force)),
+                    shaft_length=0.8 * length,
+                    shaft_diameter=0.0015,
+                    head_length=0.2 * length,
+                    head_diameter=0.004,
+                    color=_color(0.1, 0.8, 0.9),
+                )
+            )
+        forces = fm.SceneEntity(timestamp=ts, frame_id="world", id="sensed", arrows=arrows)
+        return [body, forces]
+
+    def transforms(
+        self, t_ns: int, hand: HandFrameState | None, sensed: dict[str, Any] | None = None
+    ) -> fm.FrameTransforms:
         ts = self._timestamp(t_ns)
         tfs = [
             fm.FrameTransform(
@@ -200,6 +242,17 @@ class SceneBuilder:
                     child_frame_id="hand",
                     translation=_v(hand.position),
                     rotation=_q(hand.quaternion_xyzw),
+                )
+            )
+        pose = None if sensed is None else sensed.get("object_pose")
+        if pose is not None:
+            tfs.append(
+                fm.FrameTransform(
+                    timestamp=ts,
+                    parent_frame_id="world",
+                    child_frame_id="object_sensed",
+                    translation=_v(pose["position"]),
+                    rotation=_q(pose["quaternion_xyzw"]),
                 )
             )
         return fm.FrameTransforms(transforms=tfs)

@@ -28,6 +28,28 @@ def _hold_on_mujoco(tmp_path: Path, seconds: float) -> Path:
     return path
 
 
+def _sensed_drawn(mcap: Path) -> None:
+    """The 3-D scene shows what was sensed beside the plan: the sensed object's own frame in
+    /tf, and the sensed contact forces (four arrows) in /scene."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    frames: set[str] = set()
+    last_sensed = None
+    with mcap.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=["/scene", "/tf"]):
+            if channel.topic == "/tf":
+                frames |= {t.child_frame_id for t in msg.transforms}
+            else:
+                found = [e for e in msg.entities if e.id == "sensed"]
+                if found:
+                    last_sensed = found[0]
+    assert "object_sensed" in frames
+    assert last_sensed is not None
+    assert len(last_sensed.arrows) == 4
+
+
 @pytest.mark.slow
 def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
@@ -46,6 +68,7 @@ def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> No
     assert sensed["dropped"] is False
     assert sensed["max_cone_ratio"] <= 1.001
     assert summary["hardware"]["execution"]["contacts_made"] == 4
+    _sensed_drawn(out / "run.mcap")
     log = read_run(out / "run.mcap")
     states = [m.data for m in log.topic("/hw/hand/state")]
     assert all(s.get("simulation") == "mujoco" for s in states if s.get("object"))
