@@ -110,11 +110,13 @@ def build_society(
     phases = PhaseAgent(board, scheduler, cond, log=log, on_phase=on_phase, status_sink=sink)
     society = Society(board, scheduler, cond, phases, memo, helpers=helpers)
     if actuation and exp.config.actuation is not None:
-        _add_actuation(society, exp, sink)
+        _add_actuation(society, exp, sink, log)
     return society
 
 
-def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -> None:
+def _add_actuation(
+    society: Society, exp: Experiment, sink: StatusSink | None, log: Log | None = None
+) -> None:
     """The Actuation agent, its prerogatives, the envelope watch and the regrasp agent."""
     cfg = exp.config.actuation
     assert cfg is not None
@@ -132,6 +134,7 @@ def _add_actuation(society: Society, exp: Experiment, sink: StatusSink | None) -
             friction=float(models.obj.contact_model.friction),
         ),
         scheduler,
+        log=None if log is None else (lambda text: log("warning", "envelope", text)),
     )
     gravity = np.array(cfg.gravity, dtype=float)
     memo = society.memo

@@ -66,6 +66,8 @@ class EnvelopeWatch:
     scheduler: Scheduler
     # Optional: contacts that could not be replaced now (no subset without them holds).
     irreplaceable: Callable[[], list[str]] | None = None
+    # Optional: told of what was sensed when it trips the envelope (the run's /log).
+    log: Callable[[str], None] | None = None
     weights: dict[str, float] = field(default_factory=dict)  # finger → joint-limit weight W
     violations: list[Violation] = field(default_factory=list)
     checks: int = 0
@@ -154,4 +156,7 @@ class EnvelopeWatch:
         if found:
             self.violations = found
             cause = "envelope violated: " + "; ".join(v.describe() for v in found)
+            felt = [v for v in found if v.what.startswith("sensed")]
+            if felt and self.log is not None:
+                self.log("sensed: " + "; ".join(v.describe() for v in felt))
             self.scheduler.interrupt(cause, to="conditioning")

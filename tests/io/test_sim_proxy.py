@@ -121,6 +121,10 @@ def test_a_slip_trips_the_envelope_and_the_run_stops_safely(
     onset = next(m for m in held if np.linalg.norm(m.data["object_twist"][:3]) > 0.005)
     assert (trips[0].log_time_ns - onset.log_time_ns) / 1e9 < 0.05
     assert log.values("regrasp") == []  # no finger lifted
+    slips = [m.data for m in log.topic("/log") if m.data["message"].startswith("sensed: ")]
+    assert slips
+    assert slips[0]["level"] == "warning"
+    assert "slip" in slips[0]["message"]
     sensed = summary["sensed"]
     assert sensed["dropped"] is False
     assert sensed["height_loss_mm"] < 5.0
