@@ -225,37 +225,27 @@ class SceneBuilder:
         self, t_ns: int, hand: HandFrameState | None, sensed: dict[str, Any] | None = None
     ) -> fm.FrameTransforms:
         ts = self._timestamp(t_ns)
-        tfs = [
-            fm.FrameTransform(
-                timestamp=ts,
-                parent_frame_id="world",
-                child_frame_id="object",
-                translation=_v((0, 0, 0)),
-                rotation=fm.Quaternion(w=1.0),
-            )
-        ]
+        tfs = [_frame(ts, "world", "object", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))]
         if hand is not None:
-            tfs.append(
-                fm.FrameTransform(
-                    timestamp=ts,
-                    parent_frame_id="object",
-                    child_frame_id="hand",
-                    translation=_v(hand.position),
-                    rotation=_q(hand.quaternion_xyzw),
-                )
-            )
+            tfs.append(_frame(ts, "object", "hand", hand.position, hand.quaternion_xyzw))
         pose = None if sensed is None else sensed.get("object_pose")
         if pose is not None:
             tfs.append(
-                fm.FrameTransform(
-                    timestamp=ts,
-                    parent_frame_id="world",
-                    child_frame_id="object_sensed",
-                    translation=_v(pose["position"]),
-                    rotation=_q(pose["quaternion_xyzw"]),
-                )
+                _frame(ts, "world", "object_sensed", pose["position"], pose["quaternion_xyzw"])
             )
         return fm.FrameTransforms(transforms=tfs)
+
+
+def _frame(
+    ts: fm.Timestamp, parent: str, child: str, position: Vec, quaternion_xyzw: Vec
+) -> fm.FrameTransform:
+    return fm.FrameTransform(
+        timestamp=ts,
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=_v(position),
+        rotation=_q(quaternion_xyzw),
+    )
 
 
 def _contact_entities(
