@@ -160,6 +160,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f"{args.output}: {count} messages recovered ({args.mcap} {state})")
         return EXIT_OK
     _live_options(args)
+    if (args.foxglove is not None or args.publish) and args.speed <= 0:
+        raise ConfigError("--speed must be positive")
     log = read_run(args.mcap)
     if args.foxglove is not None:
         return _serve_replay(args, log)
@@ -176,8 +178,6 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _serve_replay(args: argparse.Namespace, log: RunLog) -> int:
     from mansoc.io.live import serve_replay
 
-    if args.speed <= 0:
-        raise ConfigError("--speed must be positive")
     sent, came = serve_replay(
         log,
         args.foxglove,
@@ -195,8 +195,6 @@ def _publish_replay(args: argparse.Namespace, log: RunLog) -> int:
     from mansoc.io.bus import BusConfig
     from mansoc.io.replay import publish_replay
 
-    if args.speed <= 0:
-        raise ConfigError("--speed must be positive")
     listen, connect = _endpoints(args)
     config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
     original = log.metadata.get("mansoc", {}).get("run_id", args.mcap.stem)

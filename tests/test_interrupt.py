@@ -14,7 +14,7 @@ import pytest
 
 from mansoc.io.replay import read_run, story
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc, proxies_of
+from tests.io.processes import mansoc_run, proxies_of
 
 
 def _started(out: Path, timeout: float = 60.0) -> None:
@@ -49,10 +49,7 @@ def _interrupted(out: Path, proc: subprocess.Popen[str], sig: signal.Signals) ->
 @pytest.mark.slow
 def test_sigint_during_an_embedded_hold(cache_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "hold"
-    proc = mansoc(
-        "run", str(CONFIGS / "hold.yaml"), "--hardware", "embedded", "--out", str(out),
-        "-q", "--no-figure", cache=cache_dir,
-    )  # fmt: skip
+    proc = mansoc_run(CONFIGS / "hold.yaml", out, "--hardware", "embedded", cache=cache_dir)
     _started(out)
     summary = _interrupted(out, proc, signal.SIGINT)
     endpoint = summary["hardware"]["endpoints"][0]  # type: ignore[index]
@@ -65,10 +62,7 @@ def test_sigint_during_an_embedded_hold(cache_dir: Path, tmp_path: Path) -> None
 
 def test_sigterm_during_actuation(cache_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "rotate"
-    proc = mansoc(
-        "run", str(CONFIGS / "rotate.yaml"), "--out", str(out), "-q", "--no-figure",
-        cache=cache_dir,
-    )  # fmt: skip
+    proc = mansoc_run(CONFIGS / "rotate.yaml", out, cache=cache_dir)
     _started(out)
     time.sleep(0.5)
     summary = _interrupted(out, proc, signal.SIGTERM)
@@ -99,10 +93,7 @@ def test_sigint_early_in_an_embedded_run(
     """At 0.5 s Python is still importing, at 2 s the run is loading or starting its proxies:
     the request is kept until the run can act on it, and the run stops before it begins."""
     out = tmp_path / config
-    proc = mansoc(
-        "run", str(CONFIGS / f"{config}.yaml"), "--hardware", "embedded", "--out", str(out),
-        "-q", "--no-figure", cache=cache_dir,
-    )  # fmt: skip
+    proc = mansoc_run(CONFIGS / f"{config}.yaml", out, "--hardware", "embedded", cache=cache_dir)
     time.sleep(at)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
@@ -128,10 +119,9 @@ def test_sigint_during_actuation_of_an_embedded_rotate(cache_dir: Path, tmp_path
 
     out = tmp_path / "rotate"
     ep = f"tcp/127.0.0.1:{free_port()}"
-    proc = mansoc(
-        "run", str(CONFIGS / "rotate.yaml"), "--hardware", "embedded", "--out", str(out),
-        "-q", "--no-figure", "--listen", ep, cache=cache_dir,
-    )  # fmt: skip
+    proc = mansoc_run(
+        CONFIGS / "rotate.yaml", out, "--hardware", "embedded", "--listen", ep, cache=cache_dir
+    )
     acting = threading.Event()
     deadline = time.monotonic() + 60
     while True:  # a session that has met the run (its liveliness token answers)

@@ -37,6 +37,7 @@ __all__ = [
     "EquilibriumResult",
     "GripProgram",
     "GripSolver",
+    "cone_ratios",
     "cone_violation",
     "cone_violations",
     "equilibrium_forces",
@@ -209,6 +210,18 @@ def cone_violations(forces: ArrayLike, normals: ArrayLike, friction: float) -> F
     fn = np.einsum("ki,ki->k", f, n)
     ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
     return np.asarray(ft - friction * fn, dtype=float)
+
+
+def cone_ratios(forces: ArrayLike, normals: ArrayLike, friction: float) -> FloatArray:
+    """``|f_t| / (μ f_n)`` of ``k`` contact forces ``(k, 3)`` (1 on the cone's edge, above 1
+    outside it; ``inf`` for a force that does not push or a frictionless contact)."""
+    f = np.asarray(forces, dtype=float).reshape(-1, 3)
+    n = np.asarray(normals, dtype=float).reshape(-1, 3)
+    fn = np.einsum("ki,ki->k", f, n)
+    ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
+    bound = friction * fn
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(bound > 1e-12, ft / np.where(bound > 1e-12, bound, 1.0), np.inf)
 
 
 def joint_torques(jacobian: ArrayLike, force_in_finger_frame: ArrayLike) -> FloatArray:

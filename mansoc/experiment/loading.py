@@ -27,7 +27,7 @@ from mansoc.errors import ConfigError
 from mansoc.io.execution import Placement
 from mansoc.society.agents.context import ConditioningModels, reach_all
 
-__all__ = ["Experiment", "load", "placement"]
+__all__ = ["Experiment", "gravity", "load", "placement"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,6 +158,13 @@ def _arm_bound(cfg: ExperimentConfig, start: Transform) -> ArmBound | None:
     if world.object is not None:
         return ArmBound(Puma560(), world.object.transform(), tool, margin)
     return ArmBound.at_ready(Puma560(), start, tool, margin)
+
+
+def gravity(exp: Experiment) -> tuple[float, float, float]:
+    """Gravity in the object's frame at the start (m/s²): the actuation's, or straight down
+    along −z. A simulated hand's world is that frame."""
+    g = (0.0, 0.0, -9.81) if exp.config.actuation is None else exp.config.actuation.gravity
+    return (float(g[0]), float(g[1]), float(g[2]))
 
 
 def placement(exp: Experiment) -> Placement:

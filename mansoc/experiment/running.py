@@ -22,7 +22,7 @@ from typing import Any, TypeVar
 
 from mansoc import __version__, interrupts
 from mansoc.domain import kernels
-from mansoc.experiment.loading import Experiment
+from mansoc.experiment.loading import Experiment, gravity
 from mansoc.experiment.report import RunRecord, summary
 from mansoc.experiment.session import HardwareSession
 from mansoc.experiment.wiring import build_society, steady_heap
@@ -32,6 +32,7 @@ from mansoc.io.journal import BATCH, PLANNING_BATCH, Journal
 from mansoc.io.live import LiveView
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
+from mansoc.io.sensed import SensedObject
 from mansoc.society.agents.phases import PhaseAgent
 from mansoc.society.scheduler import Scheduler
 
@@ -127,25 +128,7 @@ async def _society(
     stops.install()
     try:
         if live is not None:
-            loop = asyncio.get_running_loop()
-            journal.draw()  # /scene and /tf exist before a viewer looks for them
-
-            def redraw(_topic: str) -> None:  # on the server's thread: drawn on the loop's
-                loop.call_soon_threadsafe(journal.draw)
-
-            live.on_subscribe = redraw
-            if options.on_live is not None:
-                options.on_live(live)
-            if options.viewer_wait_s > 0 and phases.interrupted is None:
-                came = await stops.starting(live.wait_for_viewer(options.viewer_wait_s))
-                if came is not None:
-                    journal.log(
-                        "info",
-                        "live",
-                        f"a viewer is watching {live.url}"
-                        if came
-                        else f"no viewer on {live.url} after {options.viewer_wait_s:g} s",
-                    )
+            await _await_viewer(live, journal, options, stops)
         if bus is not None and hardware != "none" and phases.interrupted is None:
             stops.session = await stops.starting(
                 HardwareSession.open(
@@ -158,8 +141,7 @@ async def _society(
                     out=out,
                     wait_s=options.proxy_wait_s,
                     hand_args=_hand_args(exp, options),
-                    friction=float(exp.obj.contact_model.friction),
-                    gravity=_gravity(exp),
+                    sensed=SensedObject(float(exp.obj.contact_model.friction), gravity(exp)),
                 )
             )
         session = stops.session
@@ -185,10 +167,26 @@ async def _society(
             bus.close()
 
 
-def _gravity(exp: Experiment) -> tuple[float, float, float]:
-    act = exp.config.actuation
-    g = (0.0, 0.0, -9.81) if act is None else act.gravity
-    return (float(g[0]), float(g[1]), float(g[2]))
+async def _await_viewer(
+    live: LiveView, journal: Journal, options: RunOptions, stops: _Stops
+) -> None:
+    """Put the scene up for the live view (redrawn for each viewer that subscribes), and wait
+    for a viewer unless told not to or stopped meanwhile."""
+    loop = asyncio.get_running_loop()
+    journal.draw()  # /scene and /tf exist before a viewer looks for them
+
+    def redraw(_topic: str) -> None:  # on the server's thread: drawn on the loop's
+        loop.call_soon_threadsafe(journal.draw)
+
+    live.on_subscribe = redraw
+    if options.on_live is not None:
+        options.on_live(live)
+    if options.viewer_wait_s <= 0 or stops.phases.interrupted is not None:
+        return
+    came = await stops.starting(live.wait_for_viewer(options.viewer_wait_s))
+    if came is not None:
+        waited = f"no viewer on {live.url} after {options.viewer_wait_s:g} s"
+        journal.log("info", "live", f"a viewer is watching {live.url}" if came else waited)
 
 
 def _hand_args(exp: Experiment, options: RunOptions) -> tuple[str, ...]:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from mansoc.domain.geometry import Transform
-from mansoc.experiment.loading import Experiment, placement
+from mansoc.experiment.loading import Experiment, gravity, placement
 from mansoc.io.bus import AsyncBus, BusError
 from mansoc.io.execution import execute_grasp, val_for_hand_frame
 from mansoc.io.hardware import (
@@ -68,20 +68,18 @@ class HardwareSession:
         out: Path,
         wait_s: float,
         hand_args: tuple[str, ...] = (),
-        friction: float | None = None,
-        gravity: tuple[float, float, float] = (0.0, 0.0, -9.81),
+        sensed: SensedObject | None = None,
     ) -> HardwareSession:
         """Start the link on ``bus``, spawn the proxies (``embedded``, connecting to the first of
         the bus's ``endpoints``) and wait for them; a proxy that never comes up refuses the run
         (``phases.refuse``), with the reason logged."""
         queue = CommandQueue(bus, journal)
-        sensed = SensedObject(friction, gravity) if friction is not None else None
         hw_view = board.view("hardware", writes={"hw_arm", "hw_hand"})
         session: list[HardwareSession] = []
 
         def on_state(device: str, payload: dict[str, Any]) -> None:
-            if device == "hand" and session and session[0].sensed is not None:
-                session[0].sensed.update(payload)
+            if device == "hand" and sensed is not None:
+                sensed.update(payload)
             hw_view.write(
                 f"hw_{device}",
                 SensedState(
@@ -143,7 +141,7 @@ class HardwareSession:
                 timeout_s=cfg.timeout_s,
                 memo=memo,
                 mass=None if act is None else act.mass,
-                gravity=None if act is None else act.gravity,
+                gravity=gravity(exp),
             )
             for device in ("arm", "hand"):
                 reply = await self.queue.submit(device, {"op": "status"}, timeout=5.0)

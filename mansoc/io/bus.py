@@ -155,28 +155,19 @@ Callback = Callable[[str, Any], None]
 
 @dataclass
 class AsyncBus:
-    """A zenoh session used from asyncio: publishing, subscriptions and queries."""
+    """A zenoh session used from asyncio: subscriptions, liveliness and queries (a run
+    publishes through :class:`~mansoc.io.bridge.RunPublisher`)."""
 
     session: zenoh.Session
     keys: Keys
     loop: asyncio.AbstractEventLoop
     _declared: list[Any] = field(default_factory=list)
-    _publishers: dict[str, Any] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
     closed: bool = False
 
     @classmethod
     def open(cls, config: BusConfig, loop: asyncio.AbstractEventLoop | None = None) -> AsyncBus:
         return cls(open_session(config), Keys(config.prefix), loop or asyncio.get_running_loop())
-
-    def publish(self, key: str, payload: Any) -> None:
-        if self.closed:
-            return
-        pub = self._publishers.get(key)
-        if pub is None:
-            pub = self.session.declare_publisher(key, encoding=JSON)
-            self._publishers[key] = pub
-        pub.put(encode(payload))
 
     def subscribe(self, key_expr: str, callback: Callback) -> None:
         """``callback(key, payload)`` on the event loop for every JSON sample on ``key_expr``."""
@@ -229,9 +220,6 @@ class AsyncBus:
             timeout=timeout,
         )
 
-    def token(self, key: str) -> None:
-        self._declared.append(self.session.liveliness().declare_token(key))
-
     async def request(self, key: str, payload: Any, timeout: float = 10.0) -> dict[str, Any]:
         """A query answered asynchronously (the blocking wait runs in a worker thread)."""
         return await asyncio.to_thread(request_json, self.session, key, payload, timeout)
@@ -241,9 +229,8 @@ class AsyncBus:
             if self.closed:
                 return
             self.closed = True
-        for entity in [*self._publishers.values(), *reversed(self._declared)]:
+        for entity in reversed(self._declared):
             with contextlib.suppress(Exception):
                 entity.undeclare()
-        self._publishers.clear()
         self._declared.clear()
         self.session.close()

@@ -219,13 +219,15 @@ def serve_replay(
     of ``/scene`` first; returns how many messages were sent and whether a viewer came."""
     context = foxglove.Context()
     channels: dict[str, foxglove.Channel] = {}
+    encodings: dict[str, str] = {}
+    for m in log.messages:
+        encodings.setdefault(m.topic, m.encoding)
     for topic, (name, encoding, schema) in log.schemas.items():
-        first = next((m for m in log.messages if m.topic == topic), None)
-        if first is None:
+        if topic not in encodings:
             continue
         channels[topic] = foxglove.Channel(
             topic,
-            message_encoding=first.encoding,
+            message_encoding=encodings[topic],
             schema=foxglove.Schema(name=name, encoding=encoding, data=schema),
             context=context,
         )

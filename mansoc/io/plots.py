@@ -369,21 +369,7 @@ def _plot_conditioning(err: Any, log: RunLog, colours: Looks) -> None:
         if m.data.get("writer") in _CONDITIONING
     ]
     if fingers:
-        idx = _index_axes(err)
-        every: list[float] = []
-        for n, pts in _finger_series(fingers).items():
-            xs, ys = zip(*pts, strict=True)
-            every += ys
-            (line,) = idx.plot(
-                xs,
-                ys,
-                lw=1,
-                **_look(colours, n),
-                label=f"index of {n}",
-                gid=f"data:index:{n}",
-            )
-            handles.append(line)
-        _at_least(idx, "y", every, _flat_span(every))
+        _plot_series(_index_axes(err), _finger_series(fingers), None, colours, "index", handles)
     err.set_xlabel("conditioning iteration (count)")
     title = "task error and finger conditioning"
     executed = [p for p in phases(log) if p.name == "execution"]
@@ -399,8 +385,10 @@ def _times(log: RunLog, topic: str) -> list[tuple[float, dict[str, Any]]]:
     return [((m.log_time_ns - t_first) / 1e9, m.data) for m in log.topic(topic)]
 
 
-def _split(points: list[tuple[float, float]], timeline: list[Phase]) -> list[np.ndarray]:
-    """``points`` (t, y) cut into one run of points per phase."""
+def _split(points: list[tuple[float, float]], timeline: list[Phase] | None) -> list[np.ndarray]:
+    """``points`` (t, y) cut into one run of points per phase (no timeline: one run)."""
+    if timeline is None:
+        return [np.array(points)] if points else []
     runs: list[np.ndarray] = []
     for p in timeline:
         last = p is timeline[-1]
@@ -457,31 +445,34 @@ def _plot_timeline(err: Any, log: RunLog, colours: Looks, timeline: list[Phase])
     _error_axes(err, [y for _, y in errors])
     fingers = [(d["value"], t) for t, d in _times(log, "/bb/fingers")]
     if fingers:
-        _plot_by_phase(_index_axes(err), _finger_series(fingers), timeline, colours, "index",
-                       handles)  # fmt: skip
+        _plot_series(_index_axes(err), _finger_series(fingers), timeline, colours, "index", handles)
     err.set_xlabel("time since the run started (s)")
     err.set_title("task error and finger conditioning, by phase")
     err.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
 
 
-def _plot_by_phase(
+def _plot_series(
     ax: Any,
     series: dict[str, list[tuple[float, float]]],
-    timeline: list[Phase],
+    timeline: list[Phase] | None,
     colours: Looks,
     quantity: str,
     handles: list[Any],
 ) -> None:
-    """Each named series, one line per phase it spans (its legend entry once), on ``ax``,
-    whose limits keep round-off flat."""
+    """Each named series, one line per phase it spans (its legend entry once; no timeline:
+    one line), on ``ax``, whose limits keep round-off flat."""
     every: list[float] = []
     for n, pts in series.items():
         every += [y for _, y in pts]
         for i, seg in enumerate(_split(pts, timeline)):
             (line,) = ax.plot(
-                seg[:, 0], seg[:, 1], lw=1, **_look(colours, n), label=f"{quantity} of {n}",
+                seg[:, 0],
+                seg[:, 1],
+                lw=1,
+                **_look(colours, n),
+                label=f"{quantity} of {n}",
                 gid=f"data:{quantity}:{n}",
-            )  # fmt: skip
+            )
             if i == 0:
                 handles.append(line)
     _at_least(ax, "y", every, _flat_span(every))
@@ -509,7 +500,7 @@ def _plot_actuation(ax: Any, log: RunLog, colours: Looks, timeline: list[Phase])
             if e["feasible"]:
                 for c in e["contacts"]:
                     series.setdefault(c["name"], []).append((t, float(c["normal_force"])))
-        _plot_by_phase(forces, series, timeline, colours, "grip", handles)
+        _plot_series(forces, series, timeline, colours, "grip", handles)
         forces.set_ylabel("grip: normal force (N)")
     ax.set_title("actuation: object angle and grip forces, by phase")
     ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8, ncols=2)

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mansoc.domain.equilibrium import cone_ratios
+
 __all__ = ["DROP_M", "SensedObject"]
 
 DROP_M = 0.05  # m of height lost: the object is dropped
@@ -61,12 +63,13 @@ class SensedObject:
         self.turn += step
         self._last_angle = angle
         touches = [t for t in (state.get("touch") or {}).values() if t is not None]
-        for t in touches:
-            force, normal = np.asarray(t["force"]), np.asarray(t["normal"])
-            fn = float(force @ normal)
-            ft = float(np.linalg.norm(force - fn * normal))
-            if fn > 1e-9 and self.friction > 0:
-                self.max_cone_ratio = max(self.max_cone_ratio, ft / (self.friction * fn))
+        if touches and self.friction > 0:
+            ratios = cone_ratios(
+                [t["force"] for t in touches], [t["normal"] for t in touches], self.friction
+            )
+            finite = ratios[np.isfinite(ratios)]
+            if finite.size:
+                self.max_cone_ratio = max(self.max_cone_ratio, float(finite.max()))
         if self.height_loss > DROP_M or not touches:
             self.dropped = True
 

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from mansoc.domain.equilibrium import cone_ratios
 from mansoc.society.blackboard import Entry
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import EquilibriumState, FingersState, SensedState, TaskErrorState
@@ -119,18 +120,24 @@ class EnvelopeWatch:
             out.append(
                 Violation(None, "sensed slip speed (mm/s)", 1e3 * speed, 1e3 * c.max_slip_speed)
             )
-        for name, touch in (state.get("touch") or {}).items():
-            if touch is None:
-                out.append(Violation(None, f"sensed contact of {name} (lost)", 0.0, 1.0))
-                continue
-            if c.friction <= 0:
-                continue
-            force, normal = np.asarray(touch["force"]), np.asarray(touch["normal"])
-            fn = float(force @ normal)
-            ft = float(np.linalg.norm(force - fn * normal))
-            ratio = ft / (c.friction * fn) if fn > 1e-9 else float("inf")
-            if ratio > c.max_cone_ratio:
-                out.append(Violation(None, f"sensed cone ratio of {name}", ratio, c.max_cone_ratio))
+        touches = state.get("touch") or {}
+        held = {name: t for name, t in touches.items() if t is not None}
+        out += [
+            Violation(None, f"sensed contact of {name} (lost)", 0.0, 1.0)
+            for name, t in touches.items()
+            if t is None
+        ]
+        if held and c.friction > 0:
+            ratios = cone_ratios(
+                [t["force"] for t in held.values()],
+                [t["normal"] for t in held.values()],
+                c.friction,
+            )
+            out += [
+                Violation(None, f"sensed cone ratio of {name}", float(r), c.max_cone_ratio)
+                for name, r in zip(held, ratios, strict=True)
+                if r > c.max_cone_ratio
+            ]
         return out
 
     def __call__(self, entry: Entry) -> None:

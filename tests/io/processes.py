@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["kill_spawned", "mansoc", "proxies_of", "stop"]
+__all__ = ["kill_spawned", "mansoc", "mansoc_run", "proxies_of", "stop"]
 
 _SPAWNED: list[subprocess.Popen[str]] = []
 
@@ -30,6 +30,12 @@ def mansoc(*args: str, cache: Path, **kw: Any) -> subprocess.Popen[str]:
     )
     _SPAWNED.append(p)
     return p
+
+
+def mansoc_run(config: Path, out: Path, *extra: str, cache: Path) -> subprocess.Popen[str]:
+    """``mansoc run CONFIG --out OUT -q --no-figure EXTRA...``, quiet and figureless as the
+    tests read the files."""
+    return mansoc("run", str(config), "--out", str(out), "-q", "--no-figure", *extra, cache=cache)
 
 
 def kill_spawned() -> None:

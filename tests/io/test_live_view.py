@@ -15,11 +15,12 @@ from mansoc.io.bus import free_port
 from mansoc.io.replay import read_run
 from tests.conftest import CONFIGS
 from tests.io.foxglove_client import FoxgloveClient
-from tests.io.processes import mansoc
+from tests.io.processes import mansoc, mansoc_run
 
 pytestmark = pytest.mark.usefixtures("workspace")
 
 ROOT = Path(__file__).resolve().parents[2]
+FIG4 = CONFIGS / "fig4_single_contact.yaml"
 
 
 def _contact_points(scene: object) -> list[tuple[float, float, float]]:
@@ -30,10 +31,7 @@ def _contact_points(scene: object) -> list[tuple[float, float, float]]:
 def test_a_viewer_sees_the_contacts_move_while_fig4_runs(cache_dir: Path, tmp_path: Path) -> None:
     port = free_port()
     out = tmp_path / "run"
-    run = mansoc(
-        "run", str(CONFIGS / "fig4_single_contact.yaml"), "--out", str(out), "-q",
-        "--no-figure", "--foxglove", str(port), cache=cache_dir,
-    )  # fmt: skip
+    run = mansoc_run(FIG4, out, "--foxglove", str(port), cache=cache_dir)
     client = FoxgloveClient(f"ws://127.0.0.1:{port}")
     try:
         client.wait_for(["/scene", "/tf"])
@@ -99,8 +97,7 @@ def test_a_taken_port_is_one_line(cache_dir: Path, tmp_path: Path) -> None:
         s.bind(("127.0.0.1", 0))
         s.listen()
         port = s.getsockname()[1]
-        p = mansoc("run", str(CONFIGS / "fig4_single_contact.yaml"), "--out",
-                   str(tmp_path / "run"), "--foxglove", str(port), cache=cache_dir)  # fmt: skip
+        p = mansoc_run(FIG4, tmp_path / "run", "--foxglove", str(port), cache=cache_dir)
         _, err = p.communicate(timeout=60)
     assert p.returncode == 2
     assert err.strip().count("\n") == 0
@@ -112,8 +109,7 @@ def test_a_taken_port_is_one_line(cache_dir: Path, tmp_path: Path) -> None:
 def test_ctrl_c_while_waiting_for_a_viewer_is_a_clean_stop(cache_dir: Path, tmp_path: Path) -> None:
     port = free_port()
     out = tmp_path / "run"
-    run = mansoc("run", str(CONFIGS / "fig4_single_contact.yaml"), "--out", str(out), "-q",
-                 "--no-figure", "--foxglove", str(port), cache=cache_dir)  # fmt: skip
+    run = mansoc_run(FIG4, out, "--foxglove", str(port), cache=cache_dir)
     client = FoxgloveClient(f"ws://127.0.0.1:{port}")  # the server is up: the run is waiting
     client.close()
     time.sleep(0.3)

@@ -23,7 +23,7 @@ from mansoc.experiment import RunResult
 from mansoc.io.plots import draw_run, phases
 from mansoc.io.replay import read_run
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc
+from tests.io.processes import mansoc, mansoc_run
 
 pytestmark = pytest.mark.usefixtures("workspace")
 
@@ -159,7 +159,7 @@ def test_a_run_that_stops_short_is_titled_so(cache_dir: Path, tmp_path: Path) ->
     path = tmp_path / "short.yaml"
     path.write_text(cfg)
     out = tmp_path / "run"
-    p = mansoc("run", str(path), "--out", str(out), "-q", "--no-figure", cache=cache_dir)
+    p = mansoc_run(path, out, cache=cache_dir)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 0, err
     png = tmp_path / "short.png"

@@ -11,7 +11,7 @@ import pytest
 
 from mansoc.io.replay import read_run
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc
+from tests.io.processes import mansoc_run
 
 pytestmark = pytest.mark.usefixtures("workspace")
 
@@ -53,10 +53,7 @@ def _sensed_drawn(mcap: Path) -> None:
 @pytest.mark.slow
 def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    p = mansoc(
-        "run", str(_hold_on_mujoco(tmp_path, 10.5)), "--out", str(out), "-q", "--no-figure",
-        cache=cache_dir,
-    )  # fmt: skip
+    p = mansoc_run(_hold_on_mujoco(tmp_path, 10.5), out, cache=cache_dir)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
     summary = json.loads((out / "summary.json").read_text())
@@ -104,7 +101,7 @@ def test_a_slip_trips_the_envelope_and_the_run_stops_safely(
     path = tmp_path / "slippery.yaml"
     path.write_text(cfg)
     out = tmp_path / "run"
-    p = mansoc("run", str(path), "--out", str(out), "-q", "--no-figure", cache=cache_dir)
+    p = mansoc_run(path, out, cache=cache_dir)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 3, err
     summary = json.loads((out / "summary.json").read_text())

@@ -21,7 +21,7 @@ from mansoc.io.bridge import RunPublisher
 from mansoc.io.bus import BusConfig, Keys, free_port, open_session
 from mansoc.io.monitor import MonitorState
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc
+from tests.io.processes import mansoc, mansoc_run
 
 pytestmark = pytest.mark.usefixtures("workspace")
 
@@ -104,13 +104,9 @@ def test_a_run_without_hardware_is_on_the_bus_when_asked(
             keys.append(str(sample.key_expr))
 
     sub = session.declare_subscriber("mansoc/run/**", on_sample)
-    p = mansoc(
-        "run",
-        str(CONFIGS / "fig4_single_contact.yaml"),
-        "--out",
-        str(tmp_path / "run"),
-        "-q",
-        "--no-figure",
+    p = mansoc_run(
+        CONFIGS / "fig4_single_contact.yaml",
+        tmp_path / "run",
         "--connect",
         ep,
         "--run-id",
@@ -137,10 +133,7 @@ def _long_hold(tmp_path: Path) -> Path:
 
 def test_a_monitor_that_joins_late_shows_where_the_run_is(cache_dir: Path, tmp_path: Path) -> None:
     ep = f"tcp/127.0.0.1:{free_port()}"
-    run = mansoc(
-        "run", str(_long_hold(tmp_path)), "--out", str(tmp_path / "run"), "-q", "--no-figure",
-        "--listen", ep, cache=cache_dir,
-    )  # fmt: skip
+    run = mansoc_run(_long_hold(tmp_path), tmp_path / "run", "--listen", ep, cache=cache_dir)
     run_id = _wait_alive(ep)
     time.sleep(2.0)
     mon = mansoc("monitor", "--connect", ep, "--duration", "1", cache=cache_dir)

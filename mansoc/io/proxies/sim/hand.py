@@ -112,31 +112,27 @@ class SimHandProxy(HandProxy):
 
     def _build(self, command: dict[str, Any]) -> dict[str, Any]:
         surface = command["surface"]
-        dims = surface.parameters
-        friction = command["friction"] if command["friction"] is not None else None
+        friction = next(
+            mu
+            for mu in (self.sim_friction, command["friction"], self.defaults["friction"])
+            if mu is not None
+        )
         obj = SimObject(
             surface.shape_name,
-            float(dims["radius"]),
+            float(surface.parameters["radius"]),
             float(command["length"] or 0.3),
             float(command["mass"] or self.defaults["mass"]),
-            float(
-                self.sim_friction
-                if self.sim_friction is not None
-                else friction
-                if friction is not None
-                else self.defaults["friction"]
-            ),
+            float(friction),
         )
         t_o_h: Transform = command["t_o_h"]
         with self._world_lock:
             if self.world is not None:
-                self._last_postures = {
-                    f["name"]: np.array(f["joints"]) for f in self.world.sensed()["fingers"]
-                }
+                self._last_postures = self.world.postures()
                 self.world.stop()
             gravity = command.get("gravity") or self.gravity
-            self.world = SimWorld(self.model, obj, t_o_h, gravity=gravity,
-                                  postures=self._last_postures)  # fmt: skip
+            self.world = SimWorld(
+                self.model, obj, t_o_h, gravity=gravity, postures=self._last_postures
+            )
             self.world.start()
         return {"object": surface.shape_name, "simulation": "mujoco"}
 

@@ -62,6 +62,20 @@ class SimTarget:
     posture: FloatArray | None = None
 
 
+@dataclass(frozen=True)
+class _Touch:
+    """One contact of a finger link with the object (world frame; the normal into the
+    object, the force the finger applies to it)."""
+
+    finger: str
+    link: int
+    tip: bool
+    point: FloatArray
+    normal: FloatArray
+    force: FloatArray
+    normal_force: float
+
+
 @dataclass
 class _Finger:
     name: str
@@ -70,6 +84,7 @@ class _Finger:
     motors: list[int]
     site: int
     geoms: dict[int, int]  # geom id → link (1..3)
+    distal: float  # m, the distal phalange's length (its last PAD is the fingertip)
     target: SimTarget | None = None
     x_cmd: FloatArray | None = None
     q_cmd: FloatArray | None = None
@@ -119,12 +134,15 @@ class SimWorld:
                 [self.model.actuator(f"{n}_m{k}").id for k in range(4)],
                 self.model.site(f"{n}_tip").id,
                 {self.model.geom(f"{n}_link{k}").id: k for k in (1, 2, 3)},
+                float(spec.model.links[2]),
             )
             theta = (postures or {}).get(n, spec.model.joint_nominal)
             self.data.qpos[self.fingers[n].qpos] = theta
             self.fingers[n].q_cmd = np.array(theta, dtype=float)
             self.fingers[n].done.set()
         mujoco.mj_forward(self.model, self.data)
+        self._owner = {g: (f, link) for f in self.fingers.values() for g, link in f.geoms.items()}
+        self._limits = np.array(hand.body.joint_torque_max)
         self._jac = np.zeros((3, self.model.nv))
         self.released = False
         self.steps = 0
@@ -188,10 +206,10 @@ class SimWorld:
 
     def _run(self) -> None:
         dt = float(self.model.opt.timestep)
-        start = time.monotonic()
+        start, first = time.monotonic(), self.steps
         while not self._stop.is_set():
             self.advance(2)  # fresh for every state sample at 500 Hz
-            ahead = start + self.steps * dt - time.monotonic()
+            ahead = start + (self.steps - first) * dt - time.monotonic()
             if ahead > 0:  # real time, not faster: it stands in for a hand
                 time.sleep(ahead)
 
@@ -222,8 +240,7 @@ class SimWorld:
                     self._finish(f, "converged", "none", 0.0)
             else:
                 tau = self._cartesian(f, t, touch, dt) + bias
-            limits = np.array(self.hand.body.joint_torque_max)
-            self.data.ctrl[f.motors] = np.clip(tau, -limits, limits)
+            self.data.ctrl[f.motors] = np.clip(tau, -self._limits, self._limits)
             if touch is not None:
                 f.contact, f.tension = touch[0], touch[1]
             elif f.done.is_set() and f.status in ("converged", "idle"):
@@ -271,39 +288,62 @@ class SimWorld:
         f.status, f.contact, f.tension = status, contact, tension
         f.done.set()
 
-    def _touches(self) -> dict[str, tuple[str, float]]:
-        """Per finger, where it touches the object (``tip`` or ``proximal``) and the normal
-        force (N), from MuJoCo's contact list."""
-        out: dict[str, tuple[str, float]] = {}
+    def _object_contacts(self) -> list[_Touch]:
+        """Every contact of a finger link with the object, from MuJoCo's contact list."""
+        out: list[_Touch] = []
         wrench = np.zeros(6)
         for i in range(self.data.ncon):
             c = self.data.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            other = g2 if g1 == self._object_geom else g1 if g2 == self._object_geom else None
-            if other is None:
+            if self._object_geom not in (g1, g2):
                 continue
-            for f in self.fingers.values():
-                link = f.geoms.get(other)
-                if link is None:
-                    continue
-                mujoco.mj_contactForce(self.model, self.data, i, wrench)
-                normal = float(wrench[0])
-                if normal < TOUCH:
-                    continue
-                where = "proximal"
-                if link == 3:
-                    tip = self.data.site_xpos[f.site]
-                    length = float(self.hand.finger(f.name).model.links[2])
-                    if float(np.linalg.norm(np.asarray(c.pos) - tip)) <= PAD * length + 0.004:
-                        where = "tip"
-                seen = out.get(f.name)
-                if seen is None or (where == "tip" and seen[0] != "tip"):
-                    out[f.name] = (where, normal)
-                elif where == seen[0]:
-                    out[f.name] = (where, seen[1] + normal)
+            owner = self._owner.get(g2 if g1 == self._object_geom else g1)
+            if owner is None:
+                continue
+            mujoco.mj_contactForce(self.model, self.data, i, wrench)
+            frame = np.asarray(c.frame).reshape(3, 3)  # rows: normal (geom1 → geom2), tangents
+            sign = 1.0 if g2 == self._object_geom else -1.0  # on the object, into it
+            point = np.asarray(c.pos, dtype=float).copy()
+            f, link = owner
+            tip = (
+                link == 3
+                and float(np.linalg.norm(point - self.data.site_xpos[f.site]))
+                <= PAD * f.distal + 0.004
+            )
+            out.append(
+                _Touch(
+                    f.name,
+                    link,
+                    tip,
+                    point,
+                    sign * frame[0],
+                    sign * (frame.T @ wrench[:3]),
+                    float(wrench[0]),
+                )
+            )
+        return out
+
+    def _touches(self) -> dict[str, tuple[str, float]]:
+        """Per finger, where it touches the object (``tip`` or ``proximal``, a tip touch
+        first) and the normal force (N), summed over that kind of touch."""
+        out: dict[str, tuple[str, float]] = {}
+        for t in self._object_contacts():
+            if t.normal_force < TOUCH:
+                continue
+            where = "tip" if t.tip else "proximal"
+            seen = out.get(t.finger)
+            if seen is None or (where == "tip" and seen[0] != "tip"):
+                out[t.finger] = (where, t.normal_force)
+            elif where == seen[0]:
+                out[t.finger] = (where, seen[1] + t.normal_force)
         return out
 
     # -- what the hand senses -------------------------------------------------------------------
+    def postures(self) -> dict[str, FloatArray]:
+        """Each finger's joints now."""
+        with self._lock:
+            return {n: self.data.qpos[f.qpos].copy() for n, f in self.fingers.items()}
+
     def object_pose(self) -> Transform:
         """The object's pose in the world (its frame at the start)."""
         with self._lock:
@@ -315,7 +355,15 @@ class SimWorld:
         and from the joint-torque residual — and the object's pose and twist."""
         with self._lock:
             d = self.data
-            contacts = self._contact_points()
+            contacts = {
+                t.finger: {
+                    "point": t.point.tolist(),
+                    "normal": t.normal.tolist(),
+                    "force": t.force.tolist(),
+                    "link": t.link,
+                }
+                for t in self._object_contacts()
+            }
             fingers = []
             to_hand = self.t_o_h.inverse()
             for f in self.fingers.values():
@@ -348,30 +396,6 @@ class SimWorld:
                 "released": self.released,
                 "sim_time": float(d.time),
             }
-
-    def _contact_points(self) -> dict[str, dict[str, Any]]:
-        out: dict[str, dict[str, Any]] = {}
-        wrench = np.zeros(6)
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._object_geom not in (g1, g2):
-                continue
-            other = g2 if g1 == self._object_geom else g1
-            for f in self.fingers.values():
-                if other in f.geoms:
-                    mujoco.mj_contactForce(self.model, self.data, i, wrench)
-                    frame = np.asarray(c.frame).reshape(3, 3)  # rows: normal, tangents
-                    force = frame.T @ wrench[:3]  # world frame, on geom2
-                    on_object = force if g2 == self._object_geom else -force
-                    normal = frame[0] if g2 == self._object_geom else -frame[0]
-                    out[f.name] = {
-                        "point": np.asarray(c.pos).tolist(),
-                        "normal": normal.tolist(),
-                        "force": on_object.tolist(),
-                        "link": f.geoms[other],
-                    }
-        return out
 
 
 def _towards(x: FloatArray, goal: FloatArray, step: float) -> FloatArray:
