@@ -199,9 +199,11 @@ def test_rotate_forces_stay_in_their_cones_and_held_subsets_pass(rotate: RunResu
     from mansoc.domain.task import Task
     from mansoc.society.agents.actuation import gravity_at
 
-    mu, mass, g0 = 1.0, 0.5, np.array([0.0, 9.81, 0.0])
+    cfg = yaml.safe_load((CONFIGS / "rotate.yaml").read_text())
+    mu, mass, g0 = 1.0, 0.5, np.array(cfg["actuation"]["gravity"])
+    tolerance = cfg["conditioning"]["tolerance"]
     obj = GraspObject.with_friction(Cylinder(0.0508), mu)
-    error = yaml.safe_load((CONFIGS / "rotate.yaml").read_text())["task"].get("error", "distance")
+    error = cfg["task"].get("error", "distance")
     task = Task(np.array([0.0, 0.0, 0.2, 0.1, 0.1, 0.0]), np.zeros(6), error=error)
     log = read_run(rotate.mcap)
     commands = log.topic("/bb/actuation")
@@ -243,7 +245,7 @@ def test_rotate_forces_stay_in_their_cones_and_held_subsets_pass(rotate: RunResu
                 now = {c["name"]: (c["u"], c["v"]) for c in m.data["value"]["contacts"]}
                 assert all(now[c["name"]] == (c["u"], c["v"]) for c in held)
         cs = obj.contacts(np.array([c["u"] for c in held]), np.array([c["v"] for c in held]))
-        assert cs.evaluate(task).error <= 1e-9  # the robustness test
+        assert cs.evaluate(task).error <= tolerance  # the robustness test
         weight = weight_at(lift.log_time_ns)
         assert cs.equilibrium(scaled_wrench(weight, np.zeros(3), 0.0508), 0.5).feasible
         forces = np.array([c["force"] for c in r["held_forces"]])

@@ -231,6 +231,9 @@ class ExecutionConfig(Strict):
     stiffness: PositiveFloat = Field(200.0, le=2000.0, description="finger stiffness (N/m)")
     guarded: bool = True
     timeout_s: PositiveFloat = Field(10.0, le=120.0)
+    track_every: int = Field(
+        5, ge=1, le=100, description="actuation: send the fingers' sites every this many steps"
+    )
 
 
 class EnvelopeConfig(Strict):
@@ -262,6 +265,12 @@ class EnvelopeConfig(Strict):
         1.0,
         le=100.0,
         description="a sensed contact force's |f_t| / (μ f_n) at most this (above 1 it slips)",
+    )
+    max_contact_loss_ms: NonNegativeFloat = Field(
+        20.0,
+        le=1000.0,
+        description="a finger of the grasp may sense no contact for at most this long (ms): a"
+        " contact that flickers for a physics step is not lost",
     )
 
 

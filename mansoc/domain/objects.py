@@ -82,6 +82,11 @@ class Surface(Protocol):
 
     def signed_distance(self, points: ArrayLike) -> FloatArray: ...
 
+    def closest(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The surface coordinates (u, v) of the contact-bearing surface's closest point to
+        each of ``points`` (object frame, m)."""
+        ...
+
     def inflated(self, clearance: float) -> Surface: ...
 
 
@@ -172,6 +177,10 @@ class Cylinder:
         outside = np.hypot(np.maximum(radial, 0), np.maximum(axial, 0))
         return np.asarray(outside + np.minimum(np.maximum(radial, axial), 0), dtype=float)
 
+    def closest(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        p = np.asarray(points, dtype=float)
+        return self.clamp(np.arctan2(p[..., 1], p[..., 0]), p[..., 2])
+
     def inflated(self, clearance: float) -> Cylinder:
         length = None if self.length is None else self.length + 2 * clearance
         return Cylinder(self.radius + clearance, length)
@@ -240,6 +249,11 @@ class Sphere:
     def signed_distance(self, points: ArrayLike) -> FloatArray:
         p = np.asarray(points, dtype=float)
         return np.asarray(np.linalg.norm(p, axis=-1) - self.radius, dtype=float)
+
+    def closest(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        p = np.asarray(points, dtype=float)
+        lon = np.arctan2(p[..., 1], p[..., 0])
+        return self.clamp(lon, np.arctan2(p[..., 2], np.hypot(p[..., 0], p[..., 1])))
 
     def inflated(self, clearance: float) -> Sphere:
         return Sphere(self.radius + clearance)

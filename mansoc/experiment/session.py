@@ -143,6 +143,18 @@ class HardwareSession:
                 mass=None if act is None else act.mass,
                 gravity=gravity(exp),
             )
+            missed = [
+                f"{f['name']} ({f.get('contact')})"
+                for f in self.execution.get("fingers", [])
+                if f.get("contact") != "tip"
+            ]
+            if act is not None and self.execution["ok"] and missed:
+                # The object is not to be moved by a grasp some finger did not make.
+                self.execution.update(
+                    ok=False,
+                    failed_step="grasp",
+                    error="no fingertip contact sensed for " + ", ".join(missed),
+                )
             for device in ("arm", "hand"):
                 reply = await self.queue.submit(device, {"op": "status"}, timeout=5.0)
                 if reply.get("ok"):

@@ -39,6 +39,8 @@ from mansoc.society.agents.hand import HandPrerogative
 from mansoc.society.agents.object import ObjectPrerogative
 from mansoc.society.agents.phases import Log, Motion, PhaseAgent
 from mansoc.society.agents.regrasp import RegraspAgent
+from mansoc.society.agents.sensing import Sensing
+from mansoc.society.agents.tracking import fingertip_goals
 from mansoc.society.blackboard import Blackboard, Entry
 from mansoc.society.envelope import Envelope, EnvelopeWatch
 from mansoc.society.scheduler import Scheduler, supervise
@@ -69,6 +71,9 @@ class Society:
         port = QueueHandPort(queue, exp.config.execution.stiffness, exp.config.execution.timeout_s)
         self.regrasp.port = port
         self.actuation.track = _tracker(exp, self.board, port)
+        self.actuation.track_every = exp.config.execution.track_every
+        sensing = Sensing(self.board, exp.models, self.memo)
+        self.actuation.sensing = self.regrasp.sensing = sensing
 
 
 def build_society(
@@ -131,6 +136,7 @@ def _add_actuation(
             max_slip=env.max_slip_mm / 1000.0,
             max_slip_speed=env.max_slip_speed_mm_s / 1000.0,
             max_cone_ratio=env.max_cone_ratio,
+            max_contact_loss=env.max_contact_loss_ms / 1000.0,
             friction=float(models.obj.contact_model.friction),
         ),
         scheduler,
@@ -189,7 +195,8 @@ def _add_actuation(
 
 
 def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callable[[], Any]:
-    """Send the fingers' current sites (hand frame) to the hand: the contacts being followed."""
+    """Send the fingers' current sites (hand frame) to the hand, with the latest equilibrium's
+    grips: the contacts being followed."""
     hand = exp.hand
     assert hand is not None
     view = board.view("tracking", reads={"fingers", "hand_frame", "equilibrium"})
@@ -201,19 +208,9 @@ def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callabl
         frame = Transform.from_quaternion(
             frame_entry.value.quaternion_xyzw, frame_entry.value.position
         )
-        to_hand = frame.inverse()
         eq = view.read(EQUILIBRIUM)
         grips = {} if eq is None or not eq.feasible else {c.name: c.force for c in eq.contacts}
-        goals = []
-        for f in fingers.value.fingers:
-            if f.joints is None or f.tip is None:
-                continue
-            spec = hand.model.finger(f.name)
-            distal = spec.mount.apply_vector(spec.model.distal_direction(np.array(f.joints)))
-            grip = grips.get(f.contact)
-            force = None if grip is None else to_hand.apply_vector(np.array(grip))
-            goals.append((f.name, to_hand.apply(np.array(f.tip)), distal, force))
-        await port.track(goals)
+        await port.track(fingertip_goals(hand.model, fingers.value, frame, grips))
 
     return track
 

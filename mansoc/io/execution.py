@@ -13,6 +13,7 @@ clear of the object on the way; the grasp then comes in along the normal from th
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,6 +26,7 @@ from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.val2 import to_val
 from mansoc.io.hardware import CommandQueue, HardwareAborted
 from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, reach_all
+from mansoc.society.ports import FingertipGoal, Placed
 
 __all__ = [
     "Placement",
@@ -231,7 +233,7 @@ class QueueHandPort:
             cmd["approach"] = [float(x) for x in approach]
         return cmd
 
-    async def track(self, goals: list[tuple[str, Any, Any, Any | None]]) -> None:
+    async def track(self, goals: list[FingertipGoal]) -> None:
         """Each finger to its site (hand frame) with its grip (N, hand frame, or None)."""
         fingers = []
         for name, site, distal, force in goals:
@@ -243,16 +245,20 @@ class QueueHandPort:
             {"op": "grasp", "fingers": fingers, "guarded": False, "timeout_s": self.timeout_s}
         )
 
-    async def lift(self, finger: str) -> None:
-        await self._hand({"op": "open", "fingers": [finger], "timeout_s": self.timeout_s})
+    async def lift(self, finger: str, postures: Sequence[Any] = ()) -> None:
+        if not postures:
+            await self._hand({"op": "open", "fingers": [finger], "timeout_s": self.timeout_s})
+        for q in postures:
+            posture = {finger: [float(x) for x in q]}
+            await self._hand({"op": "preshape", "postures": posture, "timeout_s": self.timeout_s})
 
-    async def place(self, finger: str, site: Any, distal: Any, approach: Any) -> str:
+    async def place(
+        self, finger: str, site: Any, distal: Any, approach: Any, standoff: float | None = None
+    ) -> Placed:
+        cmd = self._finger(finger, site, distal, approach)
+        if standoff is not None:
+            cmd["standoff"] = float(standoff)
         reply = await self._hand(
-            {
-                "op": "grasp",
-                "fingers": [self._finger(finger, site, distal, approach)],
-                "guarded": True,
-                "timeout_s": self.timeout_s,
-            }
+            {"op": "grasp", "fingers": [cmd], "guarded": True, "timeout_s": self.timeout_s}
         )
-        return str(reply["fingers"][0].get("contact", "none"))
+        return dict(reply["fingers"][0])

@@ -7,12 +7,13 @@ an equilibrium for the current load. With a hand that senses the object (the MuJ
 ``hw_hand`` states), it also bounds what is sensed: the object may slip at most ``max_slip``
 (m) from where the hand took it, and no faster than ``max_slip_speed`` (m/s: a slip's onset);
 every sensed contact force must keep ``|f_t| ≤ max_cone_ratio · μ f_n``; every finger of the
-grasp must still touch the object. :class:`EnvelopeWatch` is a blackboard sink: on every write
-of ``fingers``, ``equilibrium``, ``task_error`` or ``hw_hand`` while Actuation holds the
-attention it checks the envelope and, on a violation, interrupts — Actuation is preempted at
-its next await and the attention goes to Conditioning, the switch logged with the violation as
-its cause. A sensed violation names no finger to replace: the regrasp agent then aborts
-safely, lifting nothing.
+grasp must still touch the object (a touch missing for less than ``max_contact_loss`` s of
+simulated time is a flicker of the contact, not a loss). :class:`EnvelopeWatch` is a
+blackboard sink: on every write of ``fingers``, ``equilibrium``, ``task_error`` or
+``hw_hand`` while Actuation holds the attention it checks the envelope and, on a violation,
+interrupts — Actuation is preempted at its next await and the attention goes to Conditioning,
+the switch logged with the violation as its cause. A sensed violation names no finger to
+replace: the regrasp agent then aborts safely, lifting nothing.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ class Envelope:
     max_slip: float = 0.002  # m
     max_slip_speed: float = 0.01  # m/s
     max_cone_ratio: float = 1.0
+    max_contact_loss: float = 0.02  # s a finger may sense no contact before it counts as lost
     friction: float = 0.0  # μ the sensed forces are held to (0: not checked)
 
 
@@ -77,6 +79,7 @@ class EnvelopeWatch:
     _task: TaskErrorState | None = None
     _sensed: dict[str, Any] | None = None
     _taken: np.ndarray | None = None  # where the hand took the object (sensed)
+    _untouched: dict[str, float] = field(default_factory=dict)  # finger → when it last let go
 
     def check(self) -> list[Violation]:
         c = self.config
@@ -122,11 +125,21 @@ class EnvelopeWatch:
             )
         touches = state.get("touch") or {}
         held = {name: t for name, t in touches.items() if t is not None}
-        out += [
-            Violation(None, f"sensed contact of {name} (lost)", 0.0, 1.0)
-            for name, t in touches.items()
-            if t is None
-        ]
+        now = float(state.get("sim_time", state.get("t", 0.0)))
+        for name, t in touches.items():
+            if t is not None:
+                self._untouched.pop(name, None)
+                continue
+            since = self._untouched.setdefault(name, now)
+            if now - since >= c.max_contact_loss:
+                out.append(
+                    Violation(
+                        None,
+                        f"sensed contact of {name} lost (ms)",
+                        1e3 * (now - since),
+                        1e3 * c.max_contact_loss,
+                    )
+                )
         if held and c.friction > 0:
             ratios = cone_ratios(
                 [t["force"] for t in held.values()],
@@ -157,6 +170,7 @@ class EnvelopeWatch:
         else:
             return
         if not self.scheduler.has_attention("actuation"):
+            self._untouched.clear()  # a finger lifted for a regrasp is not a contact lost
             return
         self.checks += 1
         found = self.check()

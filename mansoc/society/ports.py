@@ -7,31 +7,44 @@ Every call returns when the hand has done it (or raises when it could not).
 
 from __future__ import annotations
 
-from typing import Protocol
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["HandPort"]
+__all__ = ["FingertipGoal", "HandPort", "Placed"]
 
 FloatArray = NDArray[np.float64]
 
+FingertipGoal = tuple[str, FloatArray, FloatArray, FloatArray | None]
+"""A finger's name, its site and distal direction (hand frame) and its grip (N, hand frame;
+None: none planned)."""
+
+Placed = dict[str, Any]
+"""The hand's report of a placed finger: ``contact`` (e.g. 'tip'), ``joints`` (rad) and
+``tip`` (hand frame, m) as sensed."""
+
 
 class HandPort(Protocol):
-    async def track(
-        self, goals: list[tuple[str, FloatArray, FloatArray, FloatArray | None]]
-    ) -> None:
-        """Move the named fingertips to new sites (hand frame), following held contacts, each
-        with its distal direction and its grip (the force to apply to the object, hand
-        frame, N; None: none planned)."""
+    async def track(self, goals: list[FingertipGoal]) -> None:
+        """Move the named fingertips to new sites, following held contacts, each with its
+        grip."""
         ...
 
-    async def lift(self, finger: str) -> None:
-        """Take one finger off the object."""
+    async def lift(self, finger: str, postures: Sequence[FloatArray] = ()) -> None:
+        """Take one finger off the object: joint-space moves through ``postures`` in order
+        (none: the open posture)."""
         ...
 
     async def place(
-        self, finger: str, site: FloatArray, distal: FloatArray, approach: FloatArray
-    ) -> str:
-        """Put one finger back with a guarded move; returns the sensed contact (e.g. 'tip')."""
+        self,
+        finger: str,
+        site: FloatArray,
+        distal: FloatArray,
+        approach: FloatArray,
+        standoff: float | None = None,
+    ) -> Placed:
+        """Put one finger back with a guarded move along ``approach`` from ``standoff`` metres
+        out; returns what the hand sensed of it."""
         ...

@@ -20,6 +20,7 @@ import math
 import time
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, is_dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -138,7 +139,12 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         # Fingers of the same kinematics take their step in one batch.
         for members in hand.kinematic_groups([c.finger or "" for c in moving]):
             names = [moving[n].finger or "" for n in members]
-            targets = hand.to_fingers(names, new_frame, [moving[n].position for n in members])
+            # On the virtual object, as conditioning placed them: the tip's pad touches.
+            sites = [
+                np.array(moving[n].position) - self.models.clearance * np.array(moving[n].normal)
+                for n in members
+            ]
+            targets = hand.to_fingers(names, new_frame, sites)
             thetas = [joints[name] for name in names]
             model = hand.model.finger(names[0]).model
             rows, residuals = follow_contacts(model, thetas, targets, self.null_gain)
@@ -303,6 +309,9 @@ class ActuationAgent(AgentBase):
         # With hardware: sends the fingers' new sites to the hand every ``track_every`` steps.
         self.track: Callable[[], Awaitable[None]] | None = None
         self.track_every = 5
+        self._gripping = False
+        # With a hand that reports what it senses: the plan is rebased on it (Sensing).
+        self.sensing: Any = None
 
     def _done(self) -> bool:
         if self.motion == "rotate":
@@ -330,7 +339,19 @@ class ActuationAgent(AgentBase):
         while not self._done():
             await self.scheduler.attention(self.name)
             self.set_state(AgentState.WORKING)
+            if self.sensing is not None:
+                if not self._gripping:
+                    self.sensing.rebase(self.angle_deg)
+                turn = self.sensing.take_turn()
+                if turn is not None:  # the turn as the object made it, not as planned
+                    self.angle_deg = turn
             try:
+                if self.track is not None and not self._gripping:
+                    # The hand takes the load as planned before anything moves: a simulated
+                    # hand lets the object go from its fixture on this grip.
+                    await self.equilibrium.ask(self.steps)
+                    await self.track()
+                    self._gripping = True
                 while not self._done():
                     await self.scheduler.step(self.name)
                     self.steps += 1
@@ -352,6 +373,8 @@ class ActuationAgent(AgentBase):
                 self.preemptions += 1
                 self.set_state(AgentState.PREEMPTED)
                 continue
+        # Preempted by the last step: the replacement under way finishes before the end.
+        await self.scheduler.attention(self.name)
         self.set_state(AgentState.DONE)
         what = (
             f"rotated the object by {self.angle_deg:.1f}°"

@@ -12,6 +12,7 @@ system — which the Object and Hand Prerogatives consult when they weigh hypoth
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -24,6 +25,7 @@ from mansoc.domain.conditioning import contact_points
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand, Reaches
+from mansoc.domain.objects import Surface
 from mansoc.domain.task import Task
 from mansoc.society.state import ContactsState, ContactState, HandFrameState
 
@@ -68,6 +70,14 @@ class ConditioningModels:
     @property
     def free(self) -> tuple[bool, ...]:
         return tuple(not f for f in self.fixed)
+
+    @functools.cached_property
+    def virtual(self) -> Surface:
+        """The virtual object a finger's moves on the real hand are planned against: the
+        object inflated by the clearance (the links' thickness), so a finger replaced during a
+        regrasp, or coming at its contact, touches the real object with its fingertip alone.
+        (Conditioning keeps the paper's kinematic check, links off the real surface.)"""
+        return self.obj.surface.inflated(self.clearance)
 
     def contacts_of(self, state: ContactsState | None) -> ContactSystem:
         """The contact system a ``contacts`` entry describes (the start if there is none)."""

@@ -28,6 +28,7 @@ from mansoc.society.agents.regrasp import RegraspAgent, RegraspImpossible, Repla
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.messages import LogLevel
 from mansoc.society.scheduler import Scheduler, SupervisorResult, supervise
+from mansoc.society.state import CONTACTS, FINGERS
 
 __all__ = ["EXECUTABLE", "Log", "Motion", "PhaseAgent", "SafeHalt"]
 
@@ -59,6 +60,7 @@ class PhaseAgent(AgentBase):
 
     name = "phases"
     priority = 4
+    reads = frozenset({"contacts", "fingers"})
     attention = ("execution", "halt")
 
     def __init__(
@@ -154,8 +156,15 @@ class PhaseAgent(AgentBase):
         self._on_phase("conditioned")
         # The Conditioning agent alone, from taking the attention (as outcome.wall_s)
         self.conditioning_s = time.perf_counter() - (cond.started or self._t0)
-        await self._execute(outcome)
-        if self.actuation is None or self.stopped is not None:
+        executed = await self._execute(outcome)
+        if self.actuation is None or self.stopped is not None or not executed:
+            return
+        off = self._off_contact()
+        if off:
+            self.aborted = (
+                f"the conditioned grasp leaves {', '.join(off)} off its contact: not actuated"
+            )
+            self._log("error", "actuation", self.aborted)
             return
         if outcome.status == "iteration_limit":
             self._log("warning", "actuation", "conditioning stopped at its limit")
@@ -168,12 +177,21 @@ class PhaseAgent(AgentBase):
         )
         self.actuation_outcome = await self.actuation.run()
 
-    async def _execute(self, outcome: ConditioningOutcome) -> None:
+    def _off_contact(self) -> list[str]:
+        """The fingers of the grasp that do not reach their contacts."""
+        contacts, fingers = self.bb.read(CONTACTS), self.bb.read(FINGERS)
+        if contacts is None or fingers is None:
+            return []
+        on = {f.name for f in fingers.fingers if f.reachable and f.joints is not None}
+        return [c.finger for c in contacts.contacts if c.finger is not None and c.finger not in on]
+
+    async def _execute(self, outcome: ConditioningOutcome) -> bool:
+        """Execute the conditioned grasp (with an executor); whether it went well."""
         if self.executor is None or outcome.status not in EXECUTABLE:
-            return
+            return True
         if self.conditioning.hand is None:
             self._log("info", "execution", "no hand: nothing to execute")
-            return
+            return True
         self.scheduler.grant("execution", f"conditioning {outcome.status}: executing the grasp")
         await self.scheduler.attention("execution")
         self.stepped()
@@ -181,6 +199,7 @@ class PhaseAgent(AgentBase):
         self.steps += 1
         self.scheduler.grant(None, "grasp executed" if ok else "execution failed")
         self.stepped()
+        return ok
 
     async def _halt(self) -> None:
         await self.scheduler.attention("halt")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mansoc.domain import decisions
+from mansoc.domain.approach import ReplacementPath, replacement_path
 from mansoc.domain.equilibrium import scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
@@ -28,7 +29,9 @@ from mansoc.errors import MansocError
 from mansoc.society.agent import AgentBase, AgentState, StatusSink
 from mansoc.society.agents.actuation import contact_forces, gravity_at
 from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, contacts_state
+from mansoc.society.agents.sensing import Sensing
 from mansoc.society.agents.sites import ranked_sites, replaceable_after, site_reaches
+from mansoc.society.agents.tracking import fingertip_goals
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import EnvelopeWatch
 from mansoc.society.ports import HandPort
@@ -130,6 +133,7 @@ class RegraspAgent(AgentBase):
         self.max_regrasps = max_regrasps
         self.replacements: list[Replacement] = []
         self.port: HandPort | None = None  # with hardware: the hand lifts and places the finger
+        self.sensing: Sensing | None = None  # with hardware: the plan goes on from what it sensed
         self._armed = asyncio.Event()
 
     def arm(self) -> None:
@@ -239,6 +243,7 @@ class RegraspAgent(AgentBase):
         frees: int | None = None,
     ) -> str:
         m = self.models
+        assert m.hand is not None
         contacts = self.bb.need(CONTACTS)
         cs = self.memo.contacts_from(m, contacts)
         i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
@@ -275,13 +280,21 @@ class RegraspAgent(AgentBase):
             raise RegraspImpossible(f"no site on the surface where {finger} can be placed again")
         self.bb.write(REGRASP, record(phase="lift", to_uv=None, index_after=None))
         await self.scheduler.checkpoint("conditioning")
+        u_new, v_new, reach, _, path = best
         if self.port is not None:
-            await self.port.lift(finger)
-        u_new, v_new, reach, _ = best
-        await self._place(finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers)
+            # The held subset takes the load before the finger lets go.
+            grips = {c.name: c.force for c in held_forces}
+            await self.port.track(fingertip_goals(m.hand.model, fingers, frame, grips))
+            await self.port.lift(finger, path.postures)
+        site = await self._place(
+            finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers, path
+        )
+        u_new, v_new, index_after = site
+        if self.sensing is not None:
+            self.sensing.rebase(angle)
         self.bb.write(
             REGRASP,
-            record(phase="place", to_uv=[float(u_new), float(v_new)], index_after=reach.index),
+            record(phase="place", to_uv=[float(u_new), float(v_new)], index_after=index_after),
         )
         self.replacements.append(
             Replacement(
@@ -292,13 +305,13 @@ class RegraspAgent(AgentBase):
                 from_uv,
                 (float(u_new), float(v_new)),
                 before,
-                reach.index,
+                index_after,
                 angle,
             )
         )
         return (
             f"reconditioned: {finger} replaced at u {math.degrees(u_new):.1f}°, "
-            f"index {before:.2e} → {reach.index:.2e}, held by {', '.join(held)}"
+            f"index {before:.2e} → {index_after:.2e}, held by {', '.join(held)}"
         )
 
     def _holding(
@@ -340,35 +353,47 @@ class RegraspAgent(AgentBase):
         frame: Transform,
         contacts: ContactsState,
         fingers: FingersState,
-    ) -> None:
-        """Put ``finger`` down at ``site``: the contacts and the fingers' states written, and
-        with a hand port, the finger placed and its tip contact sensed."""
+        path: ReplacementPath,
+    ) -> tuple[float, float, float]:
+        """Put ``finger`` down at ``site`` and write the contacts and the fingers' states; with
+        a hand port, the finger is placed by a guarded move and the plan goes on from what was
+        sensed — the contact where the fingertip touched, the joints the hand reports.
+        Returns the contact's (u, v) and the finger's weighted index."""
         m = self.models
         hand = m.hand
         assert hand is not None
-        u_all, v_all = cs.u.copy(), cs.v.copy()
-        u_all[i], v_all[i] = site
-        self.bb.write(CONTACTS, contacts_state(m, cs.moved(u_all, v_all), contacts.iteration))
+        spec = hand.model.finger(finger)
+        joints = reach.joints
+        u_new, v_new = site
         if self.port is not None:
-            spec = hand.model.finger(finger)
             f_new = m.obj.surface.frame(*site)
-            contact = await self.port.place(
+            placed = await self.port.place(
                 finger,
                 spec.mount.apply(spec.model.fk(reach.joints)),
                 spec.mount.apply_vector(spec.model.distal_direction(reach.joints)),
                 frame.inverse().apply_vector(f_new.n),
+                path.standoff,
             )
+            contact = str(placed.get("contact", "none"))
             if contact != "tip":
                 raise RegraspImpossible(
                     f"{finger} was placed but sensed no tip contact ({contact})"
                 )
-        pts = hand.finger_points(finger, frame, reach.joints)
+            joints = np.asarray(placed["joints"], dtype=float)
+            tip = frame.apply(np.asarray(placed["tip"], dtype=float))
+            u_s, v_s = m.obj.surface.closest(tip)
+            u_new, v_new = float(u_s), float(v_s)
+        index = float(spec.model.weighted_index(joints[None, :])[0])
+        u_all, v_all = cs.u.copy(), cs.v.copy()
+        u_all[i], v_all[i] = u_new, v_new
+        self.bb.write(CONTACTS, contacts_state(m, cs.moved(u_all, v_all), contacts.iteration))
+        pts = hand.finger_points(finger, frame, joints)
         new_state = FingerState(
             name=finger,
             contact=contacts.contacts[i].name,
             reachable=True,
-            joints=[float(x) for x in reach.joints],
-            index=reach.index,
+            joints=[float(x) for x in joints],
+            index=index,
             tip=[float(x) for x in pts[-1]],
             points=[[float(x) for x in p] for p in pts],
         )
@@ -379,6 +404,7 @@ class RegraspAgent(AgentBase):
                 fingers=[new_state if f.name == finger else f for f in fingers.fingers],
             ),
         )
+        return u_new, v_new, index
 
     async def _best_site(
         self,
@@ -390,27 +416,43 @@ class RegraspAgent(AgentBase):
         *,
         min_replaceable: int = 0,
         frees: int | None = None,
-    ) -> tuple[float, float, FingerReach, int] | None:
+    ) -> tuple[float, float, FingerReach, int, ReplacementPath] | None:
         """Where to put the finger back: among the reachable sites inside the envelope where
         the whole set meets the task and holds (and, with ``frees``, after which some subset
-        without that contact holds), the one after which most contacts stay replaceable, then
-        with the most travel left in the direction of the turn, then the best conditioned."""
-        reaches = site_reaches(self.models, cs, i, finger, frame)
+        without that contact holds) and that the finger can get to round the object, the one
+        after which most contacts stay replaceable, then with the most travel left in the
+        direction of the turn, then the best conditioned."""
+        m = self.models
+        assert m.hand is not None
+        reaches = site_reaches(m, cs, i, finger, frame)
         await self.scheduler.checkpoint("conditioning")
         candidates = ranked_sites(
-            self.models, finger, reaches, self.watch.config, self._direction(), float(cs.v[i])
+            m, finger, reaches, self.watch.config, self._direction(), float(cs.v[i])
         )
-        best: tuple[int, int, float, float, float, FingerReach] | None = None
+        fingers: FingersState = self.bb.need(FINGERS)
+        now = next((f.joints for f in fingers.fingers if f.name == finger), None)
+        best: tuple[int, int, float, float, float, FingerReach, ReplacementPath] | None = None
         feasible = 0
         for steps, index, u, v, r in candidates:
             if feasible >= _CANDIDATES:
                 break
             u_all, v_all = cs.u.copy(), cs.v.copy()
             u_all[i], v_all[i] = u, v
-            replaceable = replaceable_after(
-                self.models, cs.moved(u_all, v_all), external, self.min_grip
-            )
+            replaceable = replaceable_after(m, cs.moved(u_all, v_all), external, self.min_grip)
             if replaceable is None:
+                continue
+            path = replacement_path(
+                m.hand,
+                finger,
+                frame,
+                now,
+                cs.frame.n[i],
+                r.joints,
+                m.obj.surface.frame(u, v).n,
+                m.obj.surface,
+                clearance=m.clearance,
+            )
+            if path is None:
                 continue
             feasible += 1
             if frees is not None and frees not in replaceable:
@@ -423,11 +465,11 @@ class RegraspAgent(AgentBase):
                     (count, steps) == best[:2] and decisions.improves(index, best[2], maximize=True)
                 )
             ):
-                best = (count, steps, index, u, v, r)
+                best = (count, steps, index, u, v, r, path)
             await self.scheduler.checkpoint("conditioning")
         if best is None or best[0] < min_replaceable:
             return None
-        return best[3], best[4], best[5], best[0]
+        return best[3], best[4], best[5], best[0], best[6]
 
     def _direction(self) -> int:
         """+1 or −1: the way sites travel through a finger's workspace as the object turns."""

@@ -65,7 +65,7 @@ def site_reaches(
     grid = np.arange(-math.pi, math.pi, SITE_STEP)
     sites = models.obj.surface.frame(grid, np.full_like(grid, float(cs.v[i])))
     return hand.reach_many(
-        finger, [frame] * len(grid), sites.p - models.clearance * sites.n, models.obj.surface
+        finger, [frame] * len(grid), sites.p - models.clearance * sites.n, models.virtual
     )
 
 

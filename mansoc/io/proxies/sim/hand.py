@@ -34,6 +34,7 @@ from mansoc.io.proxies.sim.world import SimTarget, SimWorld
 __all__ = ["SimHandProxy"]
 
 STATE_HZ = 500.0
+SETTLE_S = 0.1  # s of simulated time a first grip builds up before the fixture lets go
 
 
 class SimHandProxy(HandProxy):
@@ -107,6 +108,7 @@ class SimHandProxy(HandProxy):
             and len(gripping) >= 2
             and all(sensed[n]["contact"] == "tip" for n in gripping)
         ):
+            world.settle(SETTLE_S)  # the grip builds up while the fixture still holds
             world.release()
         return {"fingers": [_report(sensed[name]) for name in targets]}
 

@@ -14,9 +14,10 @@ Contact is sensed two ways, both reported: from MuJoCo's contact list (which lin
 object, where, with what normal force — a touch on the distal phalange's last 40 % is a
 fingertip contact) and, as the paper's hand does without taction, from the joint-torque residual
 ``Jᵀ``-mapped back to a fingertip force (the tendon tensions a commanded posture does not
-explain). An unexpected contact on a proximal phalange is the paper's reflex: the finger stops
-(``blocked``), its proximal joints held where they are. The object starts in a fixture (a weld)
-and is released when the hand first takes its weight (:meth:`SimWorld.release`).
+explain). An unexpected contact on a proximal phalange during a guarded move is the paper's
+reflex: the proximal joints are held where they are and the distal ones curl until the
+fingertip touches (``contact``) or they reach their limits (``blocked``). The object starts in a
+fixture (a weld) and is released when the hand first takes its weight (:meth:`SimWorld.release`).
 """
 
 from __future__ import annotations
@@ -40,12 +41,17 @@ FloatArray = NDArray[np.float64]
 
 CART_SPEED = 0.10  # m/s: the commanded point's top speed
 APPROACH_SPEED = 0.02  # m/s: a guarded creep
+FOLLOW_SPEED = 0.03  # m/s: a held contact's top speed (the object carried along)
+GRIP_RAMP = 0.05  # s: a held contact's grip changes over at least this long
 MAX_APPROACH = 0.012  # m: how far a guarded move creeps past its site before it gives up
+SLOW = 0.006  # m: a guarded move's last stretch to its site is at the creep's speed
 JOINT_SPEED = 3.0  # rad/s
+CURL_RATE = 1.0  # rad/s: the reflex's distal curl
 JOINT_KP, JOINT_KD = 3.0, 0.08  # N·m/rad, N·m·s/rad
 CART_DAMPING = 2.0  # N·s/m
 CONVERGED = 0.0005  # m
 TOUCH = 0.05  # N: the least normal force that counts as a touch
+SEATED = 0.3  # N: a guarded move ends once its fingertip presses this hard
 PAD = 0.4  # the distal phalange's last 40 %: a touch there is a fingertip contact
 
 
@@ -95,7 +101,11 @@ class _Finger:
     tension: float = 0.0
     error: float = 0.0
     gripping: bool = False  # it has touched the object under a grip: the grip stays on
-    last_site: FloatArray | None = None  # the site its last command gave
+    following: bool = False  # it follows a held contact: done when the commanded point arrives
+    curling: bool = False  # the reflex: proximal joints held, the distal ones curling
+    grip: FloatArray = field(default_factory=lambda: np.zeros(3))  # the grip applied now (N)
+    grip_from: FloatArray = field(default_factory=lambda: np.zeros(3))  # ... when commanded
+    path: tuple[FloatArray, float, float] | None = None  # a follow's start, start time, duration
     last_guarded: bool = False
     done: threading.Event = field(default_factory=threading.Event)
 
@@ -149,31 +159,32 @@ class SimWorld:
 
     # -- commands -------------------------------------------------------------------------------
     def command(self, name: str, target: SimTarget) -> None:
-        """A new target for finger ``name``. A finger that holds a contact follows a new site
-        by the change of site since its last command, from where it touches: the contact
-        stays where the guarded approach found it, rather than being dragged to the planned
-        point (a guarded approach's site is on the inflated object; the sites that follow are
-        the planned fingertips)."""
+        """A new target for finger ``name``. A finger that holds a contact follows the new
+        site with its grip (:meth:`_cartesian`), from where its set-point was — or, the first
+        time after a guarded approach, from where its tip touches (the runtime plans on from
+        the sensed contacts, so the sites it sends next start there)."""
         with self._lock:
             f = self.fingers[name]
-            given = None if target.site is None else target.site.copy()
-            last, last_guarded = f.last_site, f.last_guarded
-            f.last_site, f.last_guarded = given, target.guarded
-            if (
-                f.contact == "tip"
-                and not target.guarded
-                and given is not None
-                and last is not None
-                and f.x_cmd is not None
-            ):
-                target.site = f.x_cmd + (0.0 if last_guarded else given - last)
-                f.target, f.waypoint, f.crept = target, 1, 0.0
+            last_guarded = f.last_guarded
+            f.last_guarded = target.guarded
+            if f.contact == "tip" and not target.guarded and target.site is not None:
+                # After a guarded approach the set-point starts where the tip touches: the
+                # object then feels the planned grip, not the creep's overshoot as well.
+                base = self.data.site_xpos[f.site].copy()
+                if not last_guarded and f.x_cmd is not None:
+                    base = f.x_cmd
+                f.target, f.waypoint, f.crept, f.following = target, 1, 0.0, True
+                f.x_cmd = base.copy()
+                f.grip_from = f.grip.copy()
+                length = float(np.linalg.norm(target.site - base))
+                duration = max(length / FOLLOW_SPEED, GRIP_RAMP)
+                f.path = (base.copy(), float(self.data.time), duration)
                 f.status, f.error = "moving", 0.0
                 f.done.clear()
                 return
             f.target, f.waypoint, f.crept = target, 0 if target.via is not None else 1, 0.0
             f.status, f.contact, f.error = "moving", "none", 0.0
-            f.gripping = False
+            f.gripping = f.following = f.curling = False
             f.x_cmd = self.data.site_xpos[f.site].copy()
             f.q_cmd = self.data.qpos[f.qpos].copy()
             f.done.clear()
@@ -185,8 +196,17 @@ class SimWorld:
         with self._lock:
             f = self.fingers[name]
             if not f.done.is_set():
-                f.status = "timeout"
+                f.status = "blocked" if f.curling else "timeout"
+                f.curling = False
+                f.x_cmd = self.data.site_xpos[f.site].copy()
                 f.done.set()
+
+    def settle(self, seconds: float, timeout: float = 5.0) -> None:
+        """Wait until ``seconds`` of simulated time have gone by."""
+        until = self.steps + round(seconds / float(self.model.opt.timestep))
+        deadline = time.monotonic() + timeout
+        while self.steps < until and time.monotonic() < deadline:
+            time.sleep(0.002)
 
     def release(self) -> None:
         """The fixture lets the object go: from now on the hand holds it."""
@@ -231,7 +251,9 @@ class SimWorld:
             bias = self.data.qfrc_bias[f.dofs]
             t = f.target
             touch = touches.get(f.name)
-            if t is None or t.posture is not None:
+            if f.curling:
+                tau = self._curl(f, touch, dt) + bias
+            elif t is None or t.posture is not None:
                 goal = q if t is None or t.posture is None else t.posture
                 assert f.q_cmd is not None
                 f.q_cmd = f.q_cmd + np.clip(goal - f.q_cmd, -JOINT_SPEED * dt, JOINT_SPEED * dt)
@@ -256,19 +278,33 @@ class SimWorld:
         assert t.site is not None
         if not f.done.is_set():
             if touch is not None and touch[0] == "proximal" and t.guarded:
-                self._finish(f, "blocked", "proximal", touch[1])  # the reflex: stop there
+                # The reflex: stiffen the proximal joints where they are, curl the distal ones.
+                f.curling, f.contact = True, "proximal"
+                f.q_cmd = self.data.qpos[f.qpos].copy()
                 f.x_cmd = x.copy()
+            elif f.following and f.path is not None:
+                # The object is carried along: the set-point and the grip go from where they
+                # were to the command's together, done when both arrive.
+                start, _, _ = f.path
+                f.x_cmd = start + self._progress(f) * (t.site - start)
+                if self._progress(f) >= 1.0:
+                    self._finish(f, "contact" if touch else "converged", _kind(touch), 0.0)
             elif f.waypoint < 2:
                 goal = t.via if f.waypoint == 0 and t.via is not None else t.site
-                f.x_cmd = _towards(f.x_cmd, goal, CART_SPEED * dt)
+                near = f.waypoint == 1 and t.guarded and np.linalg.norm(goal - f.x_cmd) < SLOW
+                speed = APPROACH_SPEED if near else CART_SPEED  # no impact: it comes in slowly
+                f.x_cmd = _towards(f.x_cmd, goal, speed * dt)
                 if float(np.linalg.norm(goal - x)) < (0.003 if f.waypoint == 0 else CONVERGED):
                     f.waypoint += 1
                     if f.waypoint == 2 and not (t.guarded and t.approach is not None):
                         self._finish(f, "converged", "tip" if touch else "none", 0.0)
                 if touch is not None and touch[0] == "tip" and f.waypoint >= 1:
-                    self._finish(f, "contact", "tip", touch[1])
-            else:  # guarded creep along the approach until the fingertip senses the object
-                if touch is not None and touch[0] == "tip":
+                    if t.guarded and t.approach is not None and touch[1] < SEATED:
+                        f.waypoint = 2  # touching: creep on until it presses
+                    else:
+                        self._finish(f, "contact", "tip", touch[1])
+            else:  # guarded creep along the approach until the fingertip presses on the object
+                if touch is not None and touch[0] == "tip" and touch[1] >= SEATED:
                     self._finish(f, "contact", "tip", touch[1])
                 elif f.crept >= MAX_APPROACH:
                     self._finish(f, "no_contact", "none", 0.0)
@@ -281,8 +317,36 @@ class SimWorld:
         if touch is not None and touch[0] == "tip":
             f.gripping = True
         if f.gripping:  # a flicker of the contact does not drop the grip
-            force = force + t.force
+            f.grip = t.force
+            if f.following and f.path is not None:  # a followed contact's grip, not in a jump
+                f.grip = f.grip_from + self._progress(f) * (t.force - f.grip_from)
+            force = force + f.grip
+        else:
+            f.grip = np.zeros(3)
         return np.asarray(jac.T @ force, dtype=float)
+
+    def _curl(self, f: _Finger, touch: tuple[str, float] | None, dt: float) -> FloatArray:
+        """One step of the reflex: the distal joints flex on until the fingertip touches
+        (``contact``) or they reach their limits (``blocked``)."""
+        q = self.data.qpos[f.qpos]
+        assert f.q_cmd is not None
+        top = self.model.jnt_range[[self.model.dof_jntid[d] for d in f.dofs[2:]], 1]
+        f.q_cmd[2:] = np.minimum(f.q_cmd[2:] + CURL_RATE * dt, top)
+        if touch is not None and touch[0] == "tip":
+            f.curling = False
+            f.x_cmd = self.data.site_xpos[f.site].copy()
+            self._finish(f, "contact", "tip", touch[1])
+        elif np.all(f.q_cmd[2:] >= top) and np.all(q[2:] >= top - 0.02):
+            f.curling = False
+            f.x_cmd = self.data.site_xpos[f.site].copy()
+            self._finish(f, "blocked", "proximal", 0.0 if touch is None else touch[1])
+        return np.asarray(JOINT_KP * (f.q_cmd - q) - JOINT_KD * self.data.qvel[f.dofs], dtype=float)
+
+    def _progress(self, f: _Finger) -> float:
+        """How far a follow has gone, 0 to 1, by simulated time."""
+        assert f.path is not None
+        _, since, duration = f.path
+        return min(1.0, (float(self.data.time) - since) / duration)
 
     def _finish(self, f: _Finger, status: str, contact: str, tension: float) -> None:
         f.status, f.contact, f.tension = status, contact, tension
@@ -396,6 +460,10 @@ class SimWorld:
                 "released": self.released,
                 "sim_time": float(d.time),
             }
+
+
+def _kind(touch: tuple[str, float] | None) -> str:
+    return "none" if touch is None else touch[0]
 
 
 def _towards(x: FloatArray, goal: FloatArray, step: float) -> FloatArray:

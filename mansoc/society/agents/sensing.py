@@ -1,0 +1,130 @@
+"""Plans that start from what the hand sensed: when actuation starts and after each regrasp.
+
+A hand proxy reports in its state (the ``hw_hand`` entry) each finger's joints, fingertip
+(hand frame) and contact; a simulated hand also reports the object's pose in the world (the
+object frame at the start) and where each finger touches it (world frame). :class:`Sensing`
+turns that into the planner's state, so the plan goes on from where the hand and the object
+are rather than from where they were planned to be:
+
+- the hand frame relative to the object as sensed, ``T_O_H = T_W_O⁻¹ T_W_H`` — the palm stays
+  where the grasp was executed, ``T_W_H`` the hand frame of the plan at the start, when the
+  object frame was the world's;
+- each contact under its fingertip (the closest surface point of the sensed fingertip, in the
+  object frame), so that the contact's virtual point — out by the clearance along the normal,
+  where the plan puts the tip — is where the tip is;
+- each finger's joints as sensed (its fingertip, links and weighted index from them);
+- the object's turn about its own axis as sensed (unwrapped about the planned one), which
+  Actuation takes as its angle so that the turn is counted as the object made it.
+
+Without an object pose (the kinematic hand) the object is where the plan has it and only the
+fingers are read. Nothing here commands the hand; the planner's entries are rewritten under
+the ``sensing`` view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mansoc.domain.geometry import Transform
+from mansoc.society.agents.actuation import frame_state
+from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, contacts_state
+from mansoc.society.blackboard import AgentView, Blackboard
+from mansoc.society.state import (
+    CONTACTS,
+    FINGERS,
+    HAND_FRAME,
+    HW_HAND,
+    FingersState,
+    FingerState,
+)
+
+__all__ = ["Sensing"]
+
+
+@dataclass
+class Sensing:
+    """Rebases the plan on the hand's sensed state (see the module doc)."""
+
+    board: Blackboard
+    models: ConditioningModels
+    memo: ConditioningMemo
+    world_hand: Transform | None = None  # T_W_H: the hand frame when the object was unturned
+    turn_deg: float | None = None  # the object's sensed turn at the last rebase, until taken
+    rebases: int = 0
+    _view: AgentView = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._view = self.board.view(
+            "sensing",
+            reads={"hw_hand", "hand_frame", "contacts", "fingers"},
+            writes={"hand_frame", "contacts", "fingers"},
+        )
+
+    def take_turn(self) -> float | None:
+        """The sensed turn of the last rebase, once (None: nothing new was sensed)."""
+        turn, self.turn_deg = self.turn_deg, None
+        return turn
+
+    def rebase(self, angle_deg: float) -> bool:
+        """Rewrite the hand frame, the contacts and the fingers from the latest sensed state
+        (``angle_deg``: the object's planned turn); whether there was one to read."""
+        sensed = self._view.read(HW_HAND)
+        if sensed is None or not sensed.data.get("fingers"):
+            return False
+        data: dict[str, Any] = sensed.data
+        m, hand = self.models, self.models.hand
+        assert hand is not None
+        planned = self.memo.frame_of(self._view.need(HAND_FRAME))
+        if self.world_hand is None:
+            self.world_hand = Transform.about_axis(2, math.radians(angle_deg)) @ planned
+        pose = data.get("object_pose")
+        frame = planned
+        if pose is not None:
+            world_object = Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
+            frame = world_object.inverse() @ self.world_hand
+            r = world_object.rotation
+            turn = math.degrees(math.atan2(r[1, 0], r[0, 0]))
+            self.turn_deg = angle_deg + math.remainder(turn - angle_deg, 360.0)
+        contacts = self._view.need(CONTACTS)
+        fingers: FingersState = self._view.need(FINGERS)
+        cs = self.memo.contacts_from(m, contacts)
+        by_name = {f["name"]: f for f in data["fingers"]}
+        u, v = cs.u.copy(), cs.v.copy()
+        states: dict[str, FingerState] = {}
+        for i, c in enumerate(contacts.contacts):
+            f = by_name.get(c.finger or "")
+            if f is None or f.get("contact") != "tip" or f.get("joints") is None:
+                continue  # not touching with its tip: the plan keeps it where it was
+            # The contact under the fingertip: its virtual point (out by the clearance along
+            # the normal) is then where the tip is, so following it does not move the finger.
+            ui, vi = m.obj.surface.closest(frame.apply(np.asarray(f["tip"], dtype=float)))
+            u[i], v[i] = float(ui), float(vi)
+            joints = np.asarray(f["joints"], dtype=float)
+            model = hand.model.finger(f["name"]).model
+            pts = hand.finger_points(f["name"], frame, joints)
+            states[f["name"]] = FingerState(
+                name=f["name"],
+                contact=c.name,
+                reachable=True,
+                joints=[float(x) for x in joints],
+                index=float(model.weighted_index(joints[None, :])[0]),
+                tip=[float(x) for x in pts[-1]],
+                points=[[float(x) for x in p] for p in pts],
+            )
+        written = frame_state(frame, contacts.iteration, "sensed")
+        self.memo.frame_written(written, frame)
+        self._view.write(HAND_FRAME, written)
+        self._view.write(CONTACTS, contacts_state(m, cs.moved(u, v), contacts.iteration))
+        self._view.write(
+            FINGERS,
+            FingersState(
+                iteration=fingers.iteration,
+                fingers=[states.get(f.name, f) for f in fingers.fingers],
+            ),
+        )
+        self.rebases += 1
+        return True
