@@ -24,15 +24,17 @@ hand:
   model: utah_mit
   frame: {position: [-0.085, -0.135, 0.0], rpy_deg: [90, 0, 90]}
   clearance: 0.003
-conditioning: {max_iterations: 500, tolerance: 1.0e-6}
+conditioning: {max_iterations: 500, tolerance: 1.0e-4}
 actuation:
   motion: rotate
   angle_deg: 180
   step_deg: 1.0
   mass: 0.5
   gravity: [-4.146, 8.891, 0.0]  # 9.81 m/s² at 115° in the plane: the hand tilted 25°
-  min_grip: 0.5
+  min_grip: 2.0
+  cone_margin: 0.2
+  held_grip: 0.5
   max_regrasps: 40
-  envelope: {min_index: 1.5e-4, min_joint_weight: 0.05, max_error: 1.0e-6}
+  envelope: {max_slip_mm: 15, max_slip_speed_mm_s: 50, min_index: 1.5e-4, min_joint_weight: 0.05, max_error: 1.0e-4}
 execution: {stiffness: 1000, track_every: 1}  # stiff enough that a lagging turn does not run away (docs/scenarios.md)
 hardware: none

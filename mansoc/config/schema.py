@@ -289,6 +289,12 @@ class ActuationConfig(Strict):
     min_grip: NonNegativeFloat = Field(
         1.0, le=1e4, description="least normal force per contact (N)"
     )
+    held_grip: NonNegativeFloat | None = Field(
+        None,
+        le=1e4,
+        description="least normal force per contact of a subset holding the object while a"
+        " finger is replaced (N; default min_grip)",
+    )
     cone_margin: float = Field(
         0.1,
         ge=0.0,

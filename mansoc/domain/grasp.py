@@ -7,7 +7,7 @@ and epsilon are computed on demand from these, vectorised over the contacts.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, is_dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -119,14 +119,18 @@ class ContactSystem:
         requirement ``T`` (docs/conventions.md, Task error)."""
         return task_scale(self.wrenches, task.requirements())
 
-    def equilibrium(self, external: ArrayLike, min_normal: float = 0.0) -> EquilibriumResult:
-        """Grip forces holding the scaled external wrench (the Equilibrium Prerogative's LP)."""
+    def equilibrium(
+        self, external: ArrayLike, min_normal: float = 0.0, cone_margin: float = 0.0
+    ) -> EquilibriumResult:
+        """Grip forces holding the scaled external wrench (the Equilibrium Prerogative's LP);
+        with ``cone_margin``, every force at least that fraction of μ inside its cone."""
+        model = self.obj.contact_model
+        wrenches = self.wrenches
+        if cone_margin > 0 and model.friction > 0 and is_dataclass(model):
+            model = replace(model, friction=model.friction * (1.0 - cone_margin))
+            wrenches = contact_wrenches(self.frame, model, self.obj.torque_scale, self.obj.center)
         return equilibrium_forces(
-            self.wrenches,
-            self.obj.contact_model.forces(self.frame),
-            self.frame.n,
-            external,
-            min_normal=min_normal,
+            wrenches, model.forces(self.frame), self.frame.n, external, min_normal=min_normal
         )
 
     @cached_property

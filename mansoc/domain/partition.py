@@ -48,14 +48,16 @@ def subset_holds(
     *,
     min_normal: float,
     tolerance: float,
+    cone_margin: float = 0.0,
 ) -> Hold | None:
-    """The subset's :class:`Hold` if it passes the robustness test and holds the load."""
+    """The subset's :class:`Hold` if it passes the robustness test and holds the load (every
+    force ``cone_margin`` of μ inside its cone)."""
     idx = list(subset)
     sub = cs.moved(cs.u[idx], cs.v[idx])
     error = sub.evaluate(task).error
     if error > tolerance:
         return None
-    eq = sub.equilibrium(external, min_normal=min_normal)
+    eq = sub.equilibrium(external, min_normal=min_normal, cone_margin=cone_margin)
     if not eq.feasible:
         return None
     return Hold(tuple(idx), error, eq)
@@ -70,6 +72,7 @@ def holding_subsets(
     tolerance: float,
     without: Sequence[int] | None = None,
     sizes: Sequence[int] | None = None,
+    cone_margin: float = 0.0,
 ) -> list[Hold]:
     """Every proper subset (largest first) that can hold the object alone.
 
@@ -90,6 +93,7 @@ def holding_subsets(
                 np.asarray(external, dtype=float),
                 min_normal=min_normal,
                 tolerance=tolerance,
+                cone_margin=cone_margin,
             )
             if hold is not None:
                 out.append(hold)
@@ -104,6 +108,7 @@ def replaceable(
     min_normal: float,
     tolerance: float,
     among: Sequence[int] | None = None,
+    cone_margin: float = 0.0,
 ) -> list[int]:
     """The contacts (of ``among``; all by default) that could each be lifted in turn: for each,
     some subset of all the others holds the object alone."""
@@ -118,5 +123,6 @@ def replaceable(
             tolerance=tolerance,
             without=[j],
             sizes=(len(cs) - 1,),
+            cone_margin=cone_margin,
         )
     ]

@@ -147,7 +147,13 @@ def _add_actuation(
     displacement = DisplacementPrerogative(board, scheduler, models, memo, status_sink=sink)
     watch.weights = displacement.weights
     if env.partitionable:
-        watch.irreplaceable = _irreplaceable_check(board, models, memo, cfg.min_grip)
+        watch.irreplaceable = _irreplaceable_check(
+            board,
+            models,
+            memo,
+            cfg.min_grip if cfg.held_grip is None else cfg.held_grip,
+            cfg.cone_margin,
+        )
     board.add_sink(watch)
     equilibrium = EquilibriumPrerogative(
         board,
@@ -183,6 +189,8 @@ def _add_actuation(
         cfg.max_regrasps,
         status_sink=sink,
         memo=memo,
+        cone_margin=cfg.cone_margin,
+        held_grip=cfg.held_grip,
     )
     society.helpers += [
         ("displacement", displacement.serve()),
@@ -216,7 +224,11 @@ def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callabl
 
 
 def _irreplaceable_check(
-    board: Blackboard, models: ConditioningModels, memo: ConditioningMemo, min_grip: float
+    board: Blackboard,
+    models: ConditioningModels,
+    memo: ConditioningMemo,
+    min_grip: float,
+    cone_margin: float = 0.0,
 ) -> Callable[[], list[str]]:
     """Contacts that no subset of the others could stand in for, at the latest equilibrium."""
     cache: dict[tuple[int, int], list[str]] = {}
@@ -241,6 +253,7 @@ def _irreplaceable_check(
                     min_normal=min_grip,
                     tolerance=models.tolerance,
                     among=fingered,
+                    cone_margin=cone_margin,
                 )
             )
             cache[key] = [named[j].name for j in fingered if j not in ok]

@@ -53,6 +53,7 @@ from mansoc.society.state import (
 __all__ = ["RegraspAgent", "RegraspImpossible", "Replacement"]
 
 _CANDIDATES = 24  # feasible sites weighed per replacement, best conditioned first
+_MAKE_WAY_TRIES = 3  # fingers moved at most to make way for one that cannot be lifted
 
 
 def _worst_first(names: list[str], by_name: dict[str, FingerState]) -> list[str]:
@@ -122,6 +123,8 @@ class RegraspAgent(AgentBase):
         max_regrasps: int,
         status_sink: StatusSink | None = None,
         memo: ConditioningMemo | None = None,
+        cone_margin: float = 0.0,
+        held_grip: float | None = None,
     ) -> None:
         super().__init__(board, scheduler, resources=("fingers",), status_sink=status_sink)
         self.models = models
@@ -131,6 +134,8 @@ class RegraspAgent(AgentBase):
         self.gravity = gravity
         self.min_grip = min_grip
         self.max_regrasps = max_regrasps
+        self.cone_margin = cone_margin  # fraction of μ the held subsets' grips keep inside
+        self.held_grip = min_grip if held_grip is None else held_grip  # N, a held contact's least
         self.replacements: list[Replacement] = []
         self.port: HandPort | None = None  # with hardware: the hand lifts and places the finger
         self.sensing: Sensing | None = None  # with hardware: the plan goes on from what it sensed
@@ -215,21 +220,33 @@ class RegraspAgent(AgentBase):
 
     async def _make_way(self, finger: str, cause: str, stuck: RegraspImpossible) -> str:
         """``finger`` cannot be lifted now: first move another finger to a site after which a
-        subset without ``finger`` holds, then replace ``finger``."""
-        contacts = self.bb.need(CONTACTS)
-        i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
-        fingers: FingersState = self.bb.need(FINGERS)
-        by_name = {f.name: f for f in fingers.fingers}
-        others = [c.finger for c in contacts.contacts if c.finger and c.finger != finger]
-        for other in _worst_first(others, by_name):
-            try:
-                await self._replace(
-                    other, f"making way for {finger} ({cause})", fingers, by_name, frees=i
-                )
-            except RegraspImpossible:
-                continue
+        subset without ``finger`` holds, then replace ``finger``. With a hand that senses, the
+        finger moved lands a little off its planned site; if ``finger`` still cannot be
+        lifted from where it did land, another finger makes way (at most
+        :data:`_MAKE_WAY_TRIES` moves)."""
+        for _ in range(_MAKE_WAY_TRIES):
+            contacts = self.bb.need(CONTACTS)
+            i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
+            fingers: FingersState = self.bb.need(FINGERS)
+            by_name = {f.name: f for f in fingers.fingers}
+            others = [c.finger for c in contacts.contacts if c.finger and c.finger != finger]
+            for other in _worst_first(others, by_name):
+                try:
+                    await self._replace(
+                        other, f"making way for {finger} ({cause})", fingers, by_name, frees=i
+                    )
+                    break
+                except RegraspImpossible:
+                    continue
+            else:
+                raise stuck
             fingers = self.bb.need(FINGERS)
-            return await self._replace(finger, cause, fingers, {f.name: f for f in fingers.fingers})
+            try:
+                return await self._replace(
+                    finger, cause, fingers, {f.name: f for f in fingers.fingers}
+                )
+            except NothingHolds as exc:
+                stuck = exc
         raise stuck
 
     async def _replace(
@@ -326,7 +343,13 @@ class RegraspAgent(AgentBase):
         intense), its contacts' names and its grip forces; NothingHolds if none does."""
         m = self.models
         holds = holding_subsets(
-            cs, m.task, external, min_normal=self.min_grip, tolerance=m.tolerance, without=[i]
+            cs,
+            m.task,
+            external,
+            min_normal=self.held_grip,
+            tolerance=m.tolerance,
+            without=[i],
+            cone_margin=self.cone_margin,
         )
         if not holds:
             raise NothingHolds(
@@ -438,7 +461,14 @@ class RegraspAgent(AgentBase):
                 break
             u_all, v_all = cs.u.copy(), cs.v.copy()
             u_all[i], v_all[i] = u, v
-            replaceable = replaceable_after(m, cs.moved(u_all, v_all), external, self.min_grip)
+            replaceable = replaceable_after(
+                m,
+                cs.moved(u_all, v_all),
+                external,
+                self.min_grip,
+                self.cone_margin,
+                self.held_grip,
+            )
             if replaceable is None:
                 continue
             path = replacement_path(

@@ -99,14 +99,26 @@ def ranked_sites(
 
 
 def replaceable_after(
-    models: ConditioningModels, moved: ContactSystem, external: np.ndarray, min_grip: float
+    models: ConditioningModels,
+    moved: ContactSystem,
+    external: np.ndarray,
+    min_grip: float,
+    cone_margin: float = 0.0,
+    held_grip: float | None = None,
 ) -> list[int] | None:
-    """None where ``moved`` misses the task or cannot hold the load; else the contacts that
-    could each be replaced in turn (some subset without it holds)."""
+    """None where ``moved`` misses the task or cannot hold the load (``min_grip`` on every
+    contact); else the contacts that could each be replaced in turn (some subset without it
+    holds, ``held_grip`` on each of its contacts); every grip ``cone_margin`` of μ inside its
+    cone."""
     if moved.evaluate(models.task).error > models.tolerance:
         return None
-    if not moved.equilibrium(external, min_normal=min_grip).feasible:
+    if not moved.equilibrium(external, min_normal=min_grip, cone_margin=cone_margin).feasible:
         return None
     return replaceable(
-        moved, models.task, external, min_normal=min_grip, tolerance=models.tolerance
+        moved,
+        models.task,
+        external,
+        min_normal=min_grip if held_grip is None else held_grip,
+        tolerance=models.tolerance,
+        cone_margin=cone_margin,
     )

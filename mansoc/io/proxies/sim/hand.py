@@ -173,4 +173,5 @@ def _in_world(t: FingerTarget, t_o_h: Transform) -> SimTarget:
         approach=None if t.approach is None else rot @ t.approach,
         guarded=t.guarded,
         via=None if t.via is None else t_o_h.apply(t.via),
+        distal=rot @ t.distal,
     )

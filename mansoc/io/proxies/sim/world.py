@@ -49,6 +49,7 @@ JOINT_SPEED = 3.0  # rad/s
 CURL_RATE = 1.0  # rad/s: the reflex's distal curl
 JOINT_KP, JOINT_KD = 3.0, 0.08  # N·m/rad, N·m·s/rad
 CART_DAMPING = 2.0  # N·s/m
+NULL_GAIN, NULL_DAMPING = 0.2, 0.01  # N·m, N·m·s/rad: the self-motion toward the distal command
 CONVERGED = 0.0005  # m
 TOUCH = 0.05  # N: the least normal force that counts as a touch
 SEATED = 0.3  # N: a guarded move ends once its fingertip presses this hard
@@ -66,6 +67,7 @@ class SimTarget:
     guarded: bool = False
     via: FloatArray | None = None
     posture: FloatArray | None = None
+    distal: FloatArray | None = None  # the last phalange's commanded direction (world frame)
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,7 @@ class _Finger:
     site: int
     geoms: dict[int, int]  # geom id → link (1..3)
     distal: float  # m, the distal phalange's length (its last PAD is the fingertip)
+    base: FloatArray  # the finger base frame's rotation in the world
     target: SimTarget | None = None
     x_cmd: FloatArray | None = None
     q_cmd: FloatArray | None = None
@@ -145,6 +148,7 @@ class SimWorld:
                 self.model.site(f"{n}_tip").id,
                 {self.model.geom(f"{n}_link{k}").id: k for k in (1, 2, 3)},
                 float(spec.model.links[2]),
+                t_o_h.rotation @ spec.mount.rotation,
             )
             theta = (postures or {}).get(n, spec.model.joint_nominal)
             self.data.qpos[self.fingers[n].qpos] = theta
@@ -167,7 +171,9 @@ class SimWorld:
             f = self.fingers[name]
             last_guarded = f.last_guarded
             f.last_guarded = target.guarded
-            if f.contact == "tip" and not target.guarded and target.site is not None:
+            # Gripping: a flicker of the contact at this moment does not make it a new move.
+            holding = f.contact == "tip" or f.gripping
+            if holding and not target.guarded and target.site is not None:
                 # After a guarded approach the set-point starts where the tip touches: the
                 # object then feels the planned grip, not the creep's overshoot as well.
                 base = self.data.site_xpos[f.site].copy()
@@ -230,8 +236,9 @@ class SimWorld:
         while not self._stop.is_set():
             self.advance(2)  # fresh for every state sample at 500 Hz
             ahead = start + (self.steps - first) * dt - time.monotonic()
-            if ahead > 0:  # real time, not faster: it stands in for a hand
-                time.sleep(ahead)
+            # Real time, not faster: it stands in for a hand. Behind it, it still lets the
+            # state publisher and the commands take the lock between two steps.
+            time.sleep(max(ahead, 0.0))
 
     def advance(self, steps: int) -> None:
         """``steps`` control and physics steps (the thread's, or a test's own)."""
@@ -316,6 +323,7 @@ class SimWorld:
         force = t.stiffness @ (f.x_cmd - x) - CART_DAMPING * (jac @ self.data.qvel[f.dofs])
         if touch is not None and touch[0] == "tip":
             f.gripping = True
+        posture = self._posture(f, t)
         if f.gripping:  # a flicker of the contact does not drop the grip
             f.grip = t.force
             if f.following and f.path is not None:  # a followed contact's grip, not in a jump
@@ -323,7 +331,28 @@ class SimWorld:
             force = force + f.grip
         else:
             f.grip = np.zeros(3)
-        return np.asarray(jac.T @ force, dtype=float)
+        return np.asarray(jac.T @ force + posture(jac), dtype=float)
+
+    def _posture(self, f: _Finger, t: SimTarget) -> Any:
+        """The null-space term: the finger's self-motion turns its last phalange toward the
+        commanded direction (as the kinematic proxy's controller does), projected so that it
+        leaves the fingertip force alone."""
+        if t.distal is None:
+            return lambda jac: 0.0
+        q, qd = self.data.qpos[f.qpos], self.data.qvel[f.dofs]
+        c = f.base.T @ t.distal
+        phi = float(q[1:].sum())
+        g0 = np.array([-np.cos(phi) * np.sin(q[0]), np.cos(phi) * np.cos(q[0]), 0.0]) @ c
+        g1 = np.array([-np.sin(phi) * np.cos(q[0]), -np.sin(phi) * np.sin(q[0]), np.cos(phi)]) @ c
+        tau = NULL_GAIN * np.array([g0, g1, g1, g1]) - NULL_DAMPING * qd
+
+        def projected(jac: FloatArray) -> FloatArray:
+            gram = jac @ jac.T
+            if np.linalg.cond(gram) > 1e8:  # at a singular posture: no self-motion term
+                return np.zeros(4)
+            return np.asarray(tau - jac.T @ np.linalg.solve(gram, jac @ tau), dtype=float)
+
+        return projected
 
     def _curl(self, f: _Finger, touch: tuple[str, float] | None, dt: float) -> FloatArray:
         """One step of the reflex: the distal joints flex on until the fingertip touches
