@@ -267,7 +267,7 @@ class EnvelopeConfig(Strict):
         description="a sensed contact force's |f_t| / (μ f_n) at most this (above 1 it slips)",
     )
     max_contact_loss_ms: NonNegativeFloat = Field(
-        20.0,
+        50.0,
         le=1000.0,
         description="a finger of the grasp may sense no contact for at most this long (ms): a"
         " contact that flickers for a physics step is not lost",

@@ -43,7 +43,7 @@ class Envelope:
     max_slip: float = 0.002  # m
     max_slip_speed: float = 0.01  # m/s
     max_cone_ratio: float = 1.0
-    max_contact_loss: float = 0.02  # s a finger may sense no contact before it counts as lost
+    max_contact_loss: float = 0.05  # s a finger may sense no contact before it counts as lost
     friction: float = 0.0  # μ the sensed forces are held to (0: not checked)
 
 

@@ -134,17 +134,27 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
         new_frame = Transform.about_axis(2, -dphi) @ frame
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
+        tips = {f.name: f.tip for f in fingers.fingers if f.tip is not None}
         moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
         solved: dict[int, tuple[np.ndarray, bool, float, float]] = {}
         # Fingers of the same kinematics take their step in one batch.
         for members in hand.kinematic_groups([c.finger or "" for c in moving]):
             names = [moving[n].finger or "" for n in members]
-            # On the virtual object, as conditioning placed them: the tip's pad touches.
-            sites = [
-                np.array(moving[n].position) - self.models.clearance * np.array(moving[n].normal)
-                for n in members
-            ]
-            targets = hand.to_fingers(names, new_frame, sites)
+            # The contacts stay where they are on the object, so each fingertip stays where it
+            # is in the object frame: on the virtual object where conditioning placed it, or
+            # where the hand sensed it.
+            sites = [tips.get(moving[n].finger or "") for n in members]
+            targets = hand.to_fingers(
+                names,
+                new_frame,
+                [
+                    np.array(moving[n].position)
+                    - self.models.clearance * np.array(moving[n].normal)
+                    if site is None
+                    else np.array(site)
+                    for n, site in zip(members, sites, strict=True)
+                ],
+            )
             thetas = [joints[name] for name in names]
             model = hand.model.finger(names[0]).model
             rows, residuals = follow_contacts(model, thetas, targets, self.null_gain)

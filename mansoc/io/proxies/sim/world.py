@@ -109,7 +109,6 @@ class _Finger:
     grip: FloatArray = field(default_factory=lambda: np.zeros(3))  # the grip applied now (N)
     grip_from: FloatArray = field(default_factory=lambda: np.zeros(3))  # ... when commanded
     path: tuple[FloatArray, float, float] | None = None  # a follow's start, start time, duration
-    last_guarded: bool = False
     done: threading.Event = field(default_factory=threading.Event)
 
 
@@ -169,16 +168,12 @@ class SimWorld:
         the sensed contacts, so the sites it sends next start there)."""
         with self._lock:
             f = self.fingers[name]
-            last_guarded = f.last_guarded
-            f.last_guarded = target.guarded
             # Gripping: a flicker of the contact at this moment does not make it a new move.
             holding = f.contact == "tip" or f.gripping
             if holding and not target.guarded and target.site is not None:
-                # After a guarded approach the set-point starts where the tip touches: the
-                # object then feels the planned grip, not the creep's overshoot as well.
-                base = self.data.site_xpos[f.site].copy()
-                if not last_guarded and f.x_cmd is not None:
-                    base = f.x_cmd
+                # From where the set-point is: after a guarded move it presses the fingertip on
+                # by the seating force while the grip comes up.
+                base = self.data.site_xpos[f.site].copy() if f.x_cmd is None else f.x_cmd
                 f.target, f.waypoint, f.crept, f.following = target, 1, 0.0, True
                 f.x_cmd = base.copy()
                 f.grip_from = f.grip.copy()
