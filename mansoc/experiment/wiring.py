@@ -74,6 +74,7 @@ class Society:
         self.actuation.track_every = exp.config.execution.track_every
         sensing = Sensing(self.board, exp.models, self.memo)
         self.actuation.sensing = self.regrasp.sensing = sensing
+        self.actuation.displacement.nominal = sensing.nominal
 
 
 def build_society(

@@ -13,7 +13,9 @@ blackboard sink: on every write of ``fingers``, ``equilibrium``, ``task_error`` 
 ``hw_hand`` while Actuation holds the attention it checks the envelope and, on a violation,
 interrupts — Actuation is preempted at its next await and the attention goes to Conditioning,
 the switch logged with the violation as its cause. A sensed violation names no finger to
-replace: the regrasp agent then aborts safely, lifting nothing.
+replace: the regrasp agent then aborts safely, lifting nothing. While a finger is off for a
+regrasp, a sensed slip is kept in :attr:`EnvelopeWatch.slipping` for the regrasp agent, which
+stops there rather than place a finger on an object that is sliding away.
 """
 
 from __future__ import annotations
@@ -80,6 +82,7 @@ class EnvelopeWatch:
     _sensed: dict[str, Any] | None = None
     _taken: np.ndarray | None = None  # where the hand took the object (sensed)
     _untouched: dict[str, float] = field(default_factory=dict)  # finger → when it last let go
+    slipping: str | None = None  # a slip sensed while Actuation did not hold the attention
 
     def check(self) -> list[Violation]:
         c = self.config
@@ -171,6 +174,11 @@ class EnvelopeWatch:
             return
         if not self.scheduler.has_attention("actuation"):
             self._untouched.clear()  # a finger lifted for a regrasp is not a contact lost
+            if entry.key == "hw_hand" and self.slipping is None:
+                # While a finger is off, the object may still slip: the regrasp agent asks.
+                moving = [v for v in self._sensed_violations() if v.what.startswith("sensed slip")]
+                if moving:
+                    self.slipping = "; ".join(v.describe() for v in moving)
             return
         self.checks += 1
         found = self.check()

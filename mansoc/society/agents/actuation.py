@@ -108,9 +108,10 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
 
     name = "displacement"
     priority = 2
-    reads = frozenset({"contacts", "hand_frame", "fingers"})
+    reads = frozenset({"contacts", "hand_frame", "fingers", "actuation"})
     writes = frozenset({"hand_frame", "fingers"})
     null_gain = 0.02  # rad of self-motion per step toward a better index, at most
+    recentre_step = 0.0002  # m the object is carried back toward its place, at most, per step
 
     def __init__(
         self,
@@ -124,6 +125,24 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         self.models = models
         self.memo = memo if memo is not None else ConditioningMemo()
         self.weights: dict[str, float] = {}
+        # With a hand that senses the object: where the hand frame would be had the object not
+        # drifted (the turn in degrees → T_O_H); each step moves the object back toward it.
+        self.nominal: Callable[[float], Transform | None] | None = None
+
+    def _recentred(self, frame: Transform) -> Transform:
+        """``frame`` with its origin moved at most :attr:`recentre_step` toward the nominal
+        one: the fingers carry the drifted object back as they turn it."""
+        assert self.nominal is not None
+        act: ActuationState | None = self.bb.read(ACTUATION)
+        nominal = self.nominal(0.0 if act is None else act.angle_deg)
+        if nominal is None:
+            return frame
+        gap = nominal.translation - frame.translation
+        dist = float(np.linalg.norm(gap))
+        if dist <= 1e-12:
+            return frame
+        move = gap * min(1.0, self.recentre_step / dist)
+        return Transform.unchecked(frame.rotation, frame.translation + move)
 
     async def handle(self, request: tuple[int, float]) -> DisplacementResult:
         step, dphi = request
@@ -133,6 +152,8 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         fingers: FingersState = self.bb.need(FINGERS)
         frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
         new_frame = Transform.about_axis(2, -dphi) @ frame
+        if self.nominal is not None:
+            new_frame = self._recentred(new_frame)
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
         tips = {f.name: f.tip for f in fingers.fingers if f.tip is not None}
         moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]

@@ -303,10 +303,12 @@ class RegraspAgent(AgentBase):
             grips = {c.name: c.force for c in held_forces}
             await self.port.track(fingertip_goals(m.hand.model, fingers, frame, grips))
             await self.port.lift(finger, path.postures)
+            self._still_held(finger)
         site = await self._place(
             finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers, path
         )
         u_new, v_new, index_after = site
+        self._still_held(finger)
         if self.sensing is not None:
             self.sensing.rebase(angle)
         self.bb.write(
@@ -330,6 +332,13 @@ class RegraspAgent(AgentBase):
             f"reconditioned: {finger} replaced at u {math.degrees(u_new):.1f}°, "
             f"index {before:.2e} → {index_after:.2e}, held by {', '.join(held)}"
         )
+
+    def _still_held(self, finger: str) -> None:
+        """Stop if the hand sensed the object slipping while ``finger`` was off."""
+        if self.watch.slipping is not None:
+            raise RegraspImpossible(
+                f"the object slipped while {finger} was being replaced ({self.watch.slipping})"
+            )
 
     def _holding(
         self,

@@ -64,6 +64,13 @@ class Sensing:
             writes={"hand_frame", "contacts", "fingers"},
         )
 
+    def nominal(self, angle_deg: float) -> Transform | None:
+        """The hand frame relative to the object had it turned ``angle_deg`` about its axis
+        without drifting: ``Rz(−φ) T_W_H`` (None before the first rebase)."""
+        if self.world_hand is None:
+            return None
+        return Transform.about_axis(2, -math.radians(angle_deg)) @ self.world_hand
+
     def take_turn(self) -> float | None:
         """The sensed turn of the last rebase, once (None: nothing new was sensed)."""
         turn, self.turn_deg = self.turn_deg, None

@@ -9,9 +9,12 @@ radius from one axis to the next; the site ``<finger>_tip`` is the kinematic fin
 distal capsule's end. So with the same joint angles MuJoCo's fingertips are where
 :meth:`FingerModel.fk` puts them (tested). Joint ranges, torque limits (motors) and damping come
 from the hand file; the object is a free body (its mass from the config, MuJoCo's inertia of the
-uniform solid), held by a weld — the fixture it sits in — until the proxy releases it. Contacts
-use elliptic friction cones with the object's μ and no-slip iterations, so a grasp that holds in
-the paper's model holds here without the soft-contact creep of MuJoCo's default solver.
+uniform solid), held by a weld — the fixture it sits in — until the proxy releases it. The
+links touch the object but not each other: the planner, like the kinematic proxy, does not model
+collisions between fingers (the kinematic proxy's and the planner's fingers pass through one
+another), so the physics does not add them. Contacts use elliptic friction cones with the
+object's μ and no-slip iterations, so a grasp that holds in the paper's model holds here without
+the soft-contact creep of MuJoCo's default solver.
 """
 
 from __future__ import annotations
@@ -80,7 +83,7 @@ def _finger(hand: HandModel, index: int) -> str:
         )
         parts.append(
             f'<geom name="{name}_link{k + 1}" type="capsule" fromto="0 0 0 {length:.9g} 0 0" '
-            f'size="{r:.9g}" mass="{body.link_mass[k]:.9g}"/>'
+            f'size="{r:.9g}" mass="{body.link_mass[k]:.9g}" contype="2" conaffinity="0"/>'
         )
         if k < 2:
             parts.append(f'<body name="{name}_l{k + 2}" pos="{length:.9g} 0 0">')
@@ -119,7 +122,8 @@ def scene_mjcf(
 <default><geom condim="4" friction="{mu}" solref="0.004 1"/></default>
 <worldbody>
 <body name="object"><freejoint name="object"/>
-<geom name="object" {geom} mass="{obj.mass:.9g}" rgba="0.6 0.65 0.7 0.6"/></body>
+<geom name="object" {geom} mass="{obj.mass:.9g}" contype="1" conaffinity="2"
+      rgba="0.6 0.65 0.7 0.6"/></body>
 <body name="palm" mocap="true" pos="{_num(t_o_h.translation)}" quat="{_wxyz(t_o_h)}">
 <geom name="palm" type="box" size="{px:.9g} {py:.9g} {pz:.9g}" pos="{px:.9g} 0 {-pz:.9g}"
       contype="0" conaffinity="0" rgba="0.5 0.5 0.5 0.3"/>
