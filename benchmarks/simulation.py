@@ -47,8 +47,12 @@ def _hold_scene(root: Path) -> object:
     forces = {c["name"]: np.array(c["force"]) for c in eq["contacts"]}
     for c in s["contacts"]:
         spec = hand.model.finger(c["finger"])
-        site = t_o_h.apply(spec.mount.apply(spec.model.fk(postures[c["finger"]])))
-        target = SimTarget(site=site, stiffness=200 * np.eye(3), force=forces[c["name"]])
+        q = postures[c["finger"]]
+        site = t_o_h.apply(spec.mount.apply(spec.model.fk(q)))
+        distal = t_o_h.rotation @ spec.mount.apply_vector(spec.model.distal_direction(q))
+        target = SimTarget(
+            site=site, stiffness=200 * np.eye(3), force=forces[c["name"]], distal=distal
+        )
         world.command(c["finger"], target)
     world.advance(300)
     world.release()

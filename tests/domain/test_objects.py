@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -103,3 +105,20 @@ def test_rejects_bad_radius(bad: float) -> None:
         Cylinder(bad)
     with pytest.raises(ModelError):
         Sphere(bad)
+
+
+@given(st.floats(-3.1, 3.1), st.floats(-0.1, 0.1), st.floats(-0.02, 0.05))
+def test_cylinder_closest_point_is_the_site_under_a_point(u: float, v: float, out: float) -> None:
+    """A point ``out`` metres along the outward normal of a site projects back onto it."""
+    c = Cylinder(0.05, 0.3)
+    f = c.frame(u, v)
+    uu, vv = c.closest(f.p - out * f.n)
+    np.testing.assert_allclose([math.remainder(float(uu) - u, 2 * math.pi), vv - v], 0, atol=1e-9)
+
+
+@given(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-0.02, 0.05))
+def test_sphere_closest_point_is_the_site_under_a_point(u: float, v: float, out: float) -> None:
+    s = Sphere(0.05)
+    f = s.frame(u, v)
+    uu, vv = s.closest(f.p - out * f.n)
+    np.testing.assert_allclose([math.remainder(float(uu) - u, 2 * math.pi), vv - v], 0, atol=1e-9)

@@ -22,6 +22,7 @@ fixture (a weld) and is released when the hand first takes its weight (:meth:`Si
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -50,6 +51,7 @@ CURL_RATE = 1.0  # rad/s: the reflex's distal curl
 JOINT_KP, JOINT_KD = 3.0, 0.08  # N·m/rad, N·m·s/rad
 CART_DAMPING = 2.0  # N·s/m
 NULL_GAIN, NULL_DAMPING = 0.2, 0.01  # N·m, N·m·s/rad: the self-motion toward the distal command
+POSTURE_EVERY = 4  # control steps between updates of the null-space term
 CONVERGED = 0.0005  # m
 TOUCH = 0.05  # N: the least normal force that counts as a touch
 SEATED = 0.3  # N: a guarded move ends once its fingertip presses this hard
@@ -106,6 +108,8 @@ class _Finger:
     gripping: bool = False  # it has touched the object under a grip: the grip stays on
     following: bool = False  # it follows a held contact: done when the commanded point arrives
     curling: bool = False  # the reflex: proximal joints held, the distal ones curling
+    posture_tau: FloatArray | None = None  # the null-space torque, held between updates
+    posture_age: int = 0
     grip: FloatArray = field(default_factory=lambda: np.zeros(3))  # the grip applied now (N)
     grip_from: FloatArray = field(default_factory=lambda: np.zeros(3))  # ... when commanded
     path: tuple[FloatArray, float, float] | None = None  # a follow's start, start time, duration
@@ -318,7 +322,7 @@ class SimWorld:
         force = t.stiffness @ (f.x_cmd - x) - CART_DAMPING * (jac @ self.data.qvel[f.dofs])
         if touch is not None and touch[0] == "tip":
             f.gripping = True
-        posture = self._posture(f, t)
+        posture = self._posture(f, t, jac)
         if f.gripping:  # a flicker of the contact does not drop the grip
             f.grip = t.force
             if f.following and f.path is not None:  # a followed contact's grip, not in a jump
@@ -326,28 +330,31 @@ class SimWorld:
             force = force + f.grip
         else:
             f.grip = np.zeros(3)
-        return np.asarray(jac.T @ force + posture(jac), dtype=float)
+        return np.asarray(jac.T @ force + posture, dtype=float)
 
-    def _posture(self, f: _Finger, t: SimTarget) -> Any:
+    def _posture(self, f: _Finger, t: SimTarget, jac: FloatArray) -> FloatArray:
         """The null-space term: the finger's self-motion turns its last phalange toward the
         commanded direction (as the kinematic proxy's controller does), projected so that it
-        leaves the fingertip force alone."""
+        leaves the fingertip force alone. Worked out every :data:`POSTURE_EVERY` steps (the
+        self-motion is slow), held in between."""
         if t.distal is None:
-            return lambda jac: 0.0
+            return np.zeros(4)
+        f.posture_age = (f.posture_age + 1) % POSTURE_EVERY
+        if f.posture_age and f.posture_tau is not None:
+            return f.posture_tau
         q, qd = self.data.qpos[f.qpos], self.data.qvel[f.dofs]
         c = f.base.T @ t.distal
         phi = float(q[1:].sum())
-        g0 = np.array([-np.cos(phi) * np.sin(q[0]), np.cos(phi) * np.cos(q[0]), 0.0]) @ c
-        g1 = np.array([-np.sin(phi) * np.cos(q[0]), -np.sin(phi) * np.sin(q[0]), np.cos(phi)]) @ c
+        cp, sp, c0, s0 = math.cos(phi), math.sin(phi), math.cos(q[0]), math.sin(q[0])
+        g0 = -cp * s0 * c[0] + cp * c0 * c[1]
+        g1 = -sp * c0 * c[0] - sp * s0 * c[1] + cp * c[2]
         tau = NULL_GAIN * np.array([g0, g1, g1, g1]) - NULL_DAMPING * qd
-
-        def projected(jac: FloatArray) -> FloatArray:
-            gram = jac @ jac.T
-            if np.linalg.cond(gram) > 1e8:  # at a singular posture: no self-motion term
-                return np.zeros(4)
-            return np.asarray(tau - jac.T @ np.linalg.solve(gram, jac @ tau), dtype=float)
-
-        return projected
+        gram = jac @ jac.T
+        if np.linalg.det(gram) < 1e-18:  # at a singular posture: no self-motion term
+            f.posture_tau = np.zeros(4)
+        else:
+            f.posture_tau = tau - jac.T @ np.linalg.solve(gram, jac @ tau)
+        return f.posture_tau
 
     def _curl(self, f: _Finger, touch: tuple[str, float] | None, dt: float) -> FloatArray:
         """One step of the reflex: the distal joints flex on until the fingertip touches
