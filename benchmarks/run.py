@@ -30,6 +30,7 @@ from benchmarks.io_bench import bus_round_trip, recorder_cost, state_stream  # n
 from benchmarks.runtime import (  # noqa: E402
     actuation_cycle,
     actuation_in_society,
+    actuation_on_mujoco,
     society_overhead,
 )
 from benchmarks.simulation import realtime_factor  # noqa: E402
@@ -139,6 +140,7 @@ def main() -> None:
         ("runtime", society_overhead),
         ("actuation", lambda: actuation_cycle(ROOT)),
         ("actuation loop", lambda: actuation_in_society(ROOT)),
+        ("actuation on MuJoCo", lambda: actuation_on_mujoco(ROOT)),
         ("simulation", lambda: realtime_factor(ROOT)),
         ("bus", bus_round_trip),
         ("state stream", state_stream),

@@ -274,3 +274,35 @@ def actuation_in_society(root: Path, steps: int = 1000) -> list[Figure]:
             f"{1 / statistics.median(periods):.0f} steps/s",
         )
     ]
+
+
+def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
+    """hold's loop against the MuJoCo hand proxy (embedded, real processes): the society as
+    above, its grips and sites sent to the simulated hand every fifth step (``track_every``)
+    while the hand's 500 Hz sensed state streams in and is journalled — the period between
+    ``/bb/actuation`` entries, against the 1 kHz budget."""
+    cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
+    cfg["actuation"]["steps"] = steps
+    cfg["hardware"], cfg["simulation"] = "embedded", "mujoco"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hold.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        exp = experiment.load(path, progress=False)
+        result = experiment.run(exp, Path(tmp) / "run", experiment.RunOptions(figure=False))
+        assert result.summary["status"] == "completed", result.summary.get("reason")
+        stamps = [
+            m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
+        ]
+    periods = [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
+    rate = 1 / statistics.median(periods)
+    return [
+        Figure(
+            "actuation",
+            f"hold's loop against the MuJoCo hand proxy, {steps} steps (period between steps)",
+            f"{ms(periods)}, p99 {1e3 * _p99(periods):.3g} ms",
+            "the loop without hardware above",
+            f"{rate:.0f} steps/s",
+            "≥ 1000 steps/s",
+            rate >= 1000.0,
+        )
+    ]

@@ -44,6 +44,7 @@ CART_SPEED = 0.10  # m/s: the commanded point's top speed
 APPROACH_SPEED = 0.02  # m/s: a guarded creep
 FOLLOW_SPEED = 0.03  # m/s: a held contact's top speed (the object carried along)
 GRIP_RAMP = 0.05  # s: a held contact's grip changes over at least this long
+GRIP_STEADY = 0.05  # N: a grip that changes by less is not ramped (nor waited for)
 MAX_APPROACH = 0.012  # m: how far a guarded move creeps past its site before it gives up
 SLOW = 0.006  # m: a guarded move's last stretch to its site is at the creep's speed
 JOINT_SPEED = 3.0  # rad/s
@@ -182,8 +183,14 @@ class SimWorld:
                 f.x_cmd = base.copy()
                 f.grip_from = f.grip.copy()
                 length = float(np.linalg.norm(target.site - base))
-                duration = max(length / FOLLOW_SPEED, GRIP_RAMP)
-                f.path = (base.copy(), float(self.data.time), duration)
+                change = float(np.linalg.norm(target.force - f.grip))
+                ramp = GRIP_RAMP if change > GRIP_STEADY else 0.0
+                duration = max(length / FOLLOW_SPEED, ramp)
+                f.path = (base.copy(), float(self.data.time), max(duration, 1e-9))
+                if duration == 0.0:  # the same site and grip: nothing to wait for
+                    f.status, f.error = "contact", 0.0
+                    f.done.set()
+                    return
                 f.status, f.error = "moving", 0.0
                 f.done.clear()
                 return
