@@ -265,7 +265,9 @@ class RegraspAgent(AgentBase):
         cs = self.memo.contacts_from(m, contacts)
         i = next(j for j, c in enumerate(contacts.contacts) if c.finger == finger)
         external, angle = self._external()
-        hold, held, held_forces = self._holding(cs, i, finger, contacts, external)
+        hold, held, held_forces = await asyncio.to_thread(
+            self._holding, cs, i, finger, contacts, external
+        )
         number = len(self.replacements) + 1
         before = by_name[finger].index if finger in by_name else 0.0
         from_uv = (float(cs.u[i]), float(cs.v[i]))
@@ -456,7 +458,9 @@ class RegraspAgent(AgentBase):
         direction of the turn, then the best conditioned."""
         m = self.models
         assert m.hand is not None
-        reaches = site_reaches(m, cs, i, finger, frame)
+        # The search runs off the event loop, so the hand's state keeps flowing (and its
+        # heartbeat with it) however long it takes; it is pure, so the answer is the same.
+        reaches = await asyncio.to_thread(site_reaches, m, cs, i, finger, frame)
         await self.scheduler.checkpoint("conditioning")
         candidates = ranked_sites(
             m, finger, reaches, self.watch.config, self._direction(), float(cs.v[i])
@@ -465,9 +469,9 @@ class RegraspAgent(AgentBase):
         now = next((f.joints for f in fingers.fingers if f.name == finger), None)
         best: tuple[int, int, float, float, float, FingerReach, ReplacementPath] | None = None
         feasible = 0
-        for steps, index, u, v, r in candidates:
-            if feasible >= _CANDIDATES:
-                break
+        hand = m.hand
+
+        def weigh(u: float, v: float, r: FingerReach) -> tuple[list[int], ReplacementPath] | None:
             u_all, v_all = cs.u.copy(), cs.v.copy()
             u_all[i], v_all[i] = u, v
             replaceable = replaceable_after(
@@ -479,9 +483,9 @@ class RegraspAgent(AgentBase):
                 self.held_grip,
             )
             if replaceable is None:
-                continue
+                return None
             path = replacement_path(
-                m.hand,
+                hand,
                 finger,
                 frame,
                 now,
@@ -491,8 +495,16 @@ class RegraspAgent(AgentBase):
                 m.obj.surface,
                 clearance=m.clearance,
             )
-            if path is None:
+            return None if path is None else (replaceable, path)
+
+        for steps, index, u, v, r in candidates:
+            if feasible >= _CANDIDATES:
+                break
+            weighed = await asyncio.to_thread(weigh, u, v, r)
+            await self.scheduler.checkpoint("conditioning")
+            if weighed is None:
                 continue
+            replaceable, path = weighed
             feasible += 1
             if frees is not None and frees not in replaceable:
                 continue
@@ -505,7 +517,6 @@ class RegraspAgent(AgentBase):
                 )
             ):
                 best = (count, steps, index, u, v, r, path)
-            await self.scheduler.checkpoint("conditioning")
         if best is None or best[0] < min_replaceable:
             return None
         return best[3], best[4], best[5], best[0], best[6]
