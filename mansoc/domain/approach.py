@@ -68,34 +68,18 @@ def approach_posture(
     *,
     clearance: float,
     samples: int = 24,
+    start: FloatArray | None = None,
+    leaving: bool = False,
+    path_surface: Surface | None = None,
 ) -> Approach | None:
     """The farthest of :data:`STANDOFFS` from which finger ``name`` comes at its planned
     contact (``joints``; ``normal`` the contact's inward normal, the approach direction, in
-    the object frame): the posture
-    there reaches it (Newton steps from ``joints``) with every link and the tip at least
-    ``clearance`` off ``surface``, and the straight joint-space path to it from the open
-    posture never touches the surface. None when no standoff qualifies."""
-    return _stand_off(
-        hand, name, hand_frame, joints, normal, surface, OPEN_POSTURE, clearance, samples
-    )
-
-
-def _stand_off(
-    hand: Hand,
-    name: str,
-    hand_frame: Transform,
-    joints: ArrayLike,
-    normal: ArrayLike,
-    surface: Surface,
-    start: FloatArray | None,
-    clearance: float,
-    samples: int,
-    path_surface: Surface | None = None,
-) -> Approach | None:
-    """The farthest standoff posture from the contact at ``joints`` (``normal`` inward) with
-    every link ``clearance`` off ``surface``, reached from ``start`` along a joint-space line
-    clear of ``path_surface`` (default ``surface``; ``start`` None: the contact posture
-    itself, the line leaving the surface)."""
+    the object frame): the posture there reaches it (Newton steps from ``joints``) with every
+    link and the tip at least ``clearance`` off ``surface``, and the straight joint-space path
+    to it from ``start`` (default the open posture) never touches ``path_surface`` (default
+    ``surface``); ``leaving``: the path starts at the contact posture itself, so its first
+    posture, which touches, is not counted. None when no standoff qualifies."""
+    start = OPEN_POSTURE if start is None else start
     along = surface if path_surface is None else path_surface
     spec = hand.model.finger(name)
     model = spec.model
@@ -110,10 +94,8 @@ def _stand_off(
         end = _clearances(hand, name, hand_frame, ik.joints[None, :], surface)
         if end.min() < clearance:
             continue
-        if start is None:
-            if _clear(hand, name, hand_frame, q_site, ik.joints, along, samples, leaving=True):
-                return Approach(d, ik.joints)
-        elif _clear(hand, name, hand_frame, start, ik.joints, along, samples):
+        origin = q_site if leaving else start
+        if _clear(hand, name, hand_frame, origin, ik.joints, along, samples, leaving=leaving):
             return Approach(d, ik.joints)
     return None
 
@@ -204,24 +186,32 @@ def replacement_path(
     if from_joints is None:
         retreat: Approach | None = Approach(0.0, OPEN_POSTURE.copy())
     else:
-        retreat = _stand_off(
-            hand, name, hand_frame, from_joints, from_normal, surface, None, clearance, samples
+        retreat = approach_posture(
+            hand,
+            name,
+            hand_frame,
+            from_joints,
+            from_normal,
+            surface,
+            clearance=clearance,
+            samples=samples,
+            leaving=True,
         ) or _back_off(hand, name, hand_frame, from_joints, surface, clearance, samples)
     if retreat is None:
         return None
     virtual = surface.inflated(clearance)
     for via in ((), (OPEN_POSTURE,)):
-        approach = _stand_off(
+        approach = approach_posture(
             hand,
             name,
             hand_frame,
             to_joints,
             to_normal,
             surface,
-            via[-1] if via else retreat.posture,
-            clearance,
-            samples,
-            virtual,
+            clearance=clearance,
+            samples=samples,
+            start=via[-1] if via else retreat.posture,
+            path_surface=virtual,
         )
         if approach is None:
             continue
