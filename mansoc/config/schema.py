@@ -312,6 +312,11 @@ class ActuationConfig(Strict):
     max_regrasps: PositiveInt = Field(20, le=1000)
     envelope: EnvelopeConfig = EnvelopeConfig()
 
+    @property
+    def holding_grip(self) -> float:
+        """The least normal force of a held subset's contact: ``held_grip``, else ``min_grip``."""
+        return self.min_grip if self.held_grip is None else self.held_grip
+
 
 class ExperimentConfig(Strict):
     """One experiment: object, task, contacts, hand, and how to run it."""

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Transform", "as_vector", "axis_rotation", "cross", "skew"]
+__all__ = ["Transform", "as_vector", "axis_rotation", "cross", "skew", "turn_about_z"]
 
 FloatArray = NDArray[np.float64]
 
@@ -40,6 +40,13 @@ def cross(a: ArrayLike, b: ArrayLike) -> FloatArray:
     out[..., 1] = x[..., 2] * y[..., 0] - x[..., 0] * y[..., 2]
     out[..., 2] = x[..., 0] * y[..., 1] - x[..., 1] * y[..., 0]
     return out
+
+
+def turn_about_z(rotation: ArrayLike) -> float:
+    """The angle (rad, in (−π, π]) a rotation turns the x axis about z: a body's turn about its
+    own z axis, whatever it tilts by."""
+    r = np.asarray(rotation, dtype=float)
+    return math.atan2(float(r[1, 0]), float(r[0, 0]))
 
 
 def axis_rotation(axis: int, angle: float) -> FloatArray:

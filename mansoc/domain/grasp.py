@@ -119,19 +119,24 @@ class ContactSystem:
         requirement ``T`` (docs/conventions.md, Task error)."""
         return task_scale(self.wrenches, task.requirements())
 
+    def grip_columns(self, cone_margin: float = 0.0) -> tuple[FloatArray, FloatArray]:
+        """The grip LP's wrench columns ``(k, 6, m)`` and force columns ``(k, m, 3)``; with
+        ``cone_margin``, those of the pyramid narrowed to ``(1 − margin) μ``, so that every
+        force they make stays that fraction of μ inside its cone."""
+        model = self.obj.contact_model
+        if cone_margin > 0 and model.friction > 0 and is_dataclass(model):
+            inner = replace(model, friction=model.friction * (1.0 - cone_margin))
+            wrenches = contact_wrenches(self.frame, inner, self.obj.torque_scale, self.obj.center)
+            return wrenches, inner.forces(self.frame)
+        return self.wrenches, model.forces(self.frame)
+
     def equilibrium(
         self, external: ArrayLike, min_normal: float = 0.0, cone_margin: float = 0.0
     ) -> EquilibriumResult:
         """Grip forces holding the scaled external wrench (the Equilibrium Prerogative's LP);
         with ``cone_margin``, every force at least that fraction of μ inside its cone."""
-        model = self.obj.contact_model
-        wrenches = self.wrenches
-        if cone_margin > 0 and model.friction > 0 and is_dataclass(model):
-            model = replace(model, friction=model.friction * (1.0 - cone_margin))
-            wrenches = contact_wrenches(self.frame, model, self.obj.torque_scale, self.obj.center)
-        return equilibrium_forces(
-            wrenches, model.forces(self.frame), self.frame.n, external, min_normal=min_normal
-        )
+        wrenches, forces = self.grip_columns(cone_margin)
+        return equilibrium_forces(wrenches, forces, self.frame.n, external, min_normal=min_normal)
 
     @cached_property
     def epsilon(self) -> float:

@@ -152,7 +152,7 @@ def _add_actuation(
             board,
             models,
             memo,
-            cfg.min_grip if cfg.held_grip is None else cfg.held_grip,
+            cfg.holding_grip,
             cfg.cone_margin,
         )
     board.add_sink(watch)
@@ -191,7 +191,7 @@ def _add_actuation(
         status_sink=sink,
         memo=memo,
         cone_margin=cfg.cone_margin,
-        held_grip=cfg.held_grip,
+        held_grip=cfg.holding_grip,
     )
     society.helpers += [
         ("displacement", displacement.serve()),

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mansoc.domain.equilibrium import cone_ratios
+from mansoc.domain.geometry import Transform, turn_about_z
 
 __all__ = ["DROP_M", "SensedObject"]
 
@@ -38,7 +38,7 @@ class SensedObject:
     turn: float = 0.0  # rad, unwrapped
     max_cone_ratio: float = 0.0
     dropped: bool = False
-    _start: tuple[np.ndarray, Rotation] | None = field(default=None, repr=False)
+    _start: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     _last_angle: float = field(default=0.0, repr=False)
 
     def update(self, state: dict[str, Any]) -> None:
@@ -47,7 +47,7 @@ class SensedObject:
         if not state.get("released") or pose is None:
             return
         p = np.asarray(pose["position"], dtype=float)
-        r = Rotation.from_quat(pose["quaternion_xyzw"])
+        r = Transform.from_quaternion(pose["quaternion_xyzw"]).rotation
         if self._start is None:
             self._start = (p, r)
         p0, r0 = self._start
@@ -56,9 +56,7 @@ class SensedObject:
         down = np.asarray(self.gravity, dtype=float)
         down = down / (np.linalg.norm(down) or 1.0)
         self.height_loss = max(self.height_loss, float((p - p0) @ down))
-        # The turn about the object's own axis (its z): the relative rotation's z component.
-        rel = (r0.inv() * r).as_rotvec()
-        angle = float(rel[2])
+        angle = turn_about_z(r0.T @ r)  # about the object's own axis, as the planner counts it
         step = math.remainder(angle - self._last_angle, 2 * math.pi)
         self.turn += step
         self._last_angle = angle

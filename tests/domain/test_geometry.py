@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mansoc.domain.geometry import Transform, skew
+from mansoc.domain.geometry import Transform, axis_rotation, skew, turn_about_z
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 coords = st.floats(-2.0, 2.0, allow_nan=False)
@@ -51,3 +51,9 @@ def test_rejects_improper_rotation() -> None:
 def test_skew_is_cross_product() -> None:
     a, b = np.array([1.0, 2.0, 3.0]), np.array([-0.5, 0.1, 2.0])
     np.testing.assert_allclose(skew(a) @ b, np.cross(a, b))
+
+
+@given(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5))
+def test_turn_about_z_ignores_a_tilt_about_the_body_x(angle: float, tilt: float) -> None:
+    r = axis_rotation(2, angle) @ axis_rotation(0, tilt)
+    assert abs(turn_about_z(r) - angle) < 1e-12

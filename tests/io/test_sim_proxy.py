@@ -16,7 +16,7 @@ from tests.io.processes import mansoc_run
 pytestmark = pytest.mark.usefixtures("workspace")
 
 
-def _hold_on_mujoco(tmp_path: Path, seconds: float) -> Path:
+def _hold_on_mujoco(tmp_path: Path, seconds: float, extra: str = "") -> Path:
     cfg = (CONFIGS / "hold.yaml").read_text()
     cfg = cfg.replace("steps: 100\n", f"steps: 100\n  duration_s: {seconds}\n").replace(
         "hardware: none", "hardware: embedded\nsimulation: mujoco"
@@ -24,7 +24,7 @@ def _hold_on_mujoco(tmp_path: Path, seconds: float) -> Path:
     assert "simulation: mujoco" in cfg
     assert "duration_s" in cfg
     path = tmp_path / "hold_mujoco.yaml"
-    path.write_text(cfg)
+    path.write_text(cfg + extra)
     return path
 
 
@@ -97,11 +97,8 @@ def test_a_slip_trips_the_envelope_and_the_run_stops_safely(
     the sensed slip within 50 ms, the attention goes to Conditioning with that cause, and the
     run aborts (exit 3) with every finger still on the object — nothing is lifted, the object
     is not dropped."""
-    cfg = _hold_on_mujoco(tmp_path, 10.5).read_text() + "sim_friction: 0.3\n"
-    path = tmp_path / "slippery.yaml"
-    path.write_text(cfg)
     out = tmp_path / "run"
-    p = mansoc_run(path, out, cache=cache_dir)
+    p = mansoc_run(_hold_on_mujoco(tmp_path, 10.5, "sim_friction: 0.3\n"), out, cache=cache_dir)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 3, err
     summary = json.loads((out / "summary.json").read_text())

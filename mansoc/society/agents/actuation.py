@@ -19,12 +19,11 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Awaitable, Callable, Sequence
-from dataclasses import dataclass, is_dataclass, replace
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mansoc.domain.contact import contact_wrenches
 from mansoc.domain.displacement import follow_contacts
 from mansoc.domain.equilibrium import (
     EquilibriumResult,
@@ -53,6 +52,9 @@ from mansoc.society.state import (
     FingerState,
     HandFrameState,
 )
+
+if TYPE_CHECKING:  # sensing builds on this module's frame_state
+    from mansoc.society.agents.sensing import Sensing
 
 __all__ = [
     "ActuationAgent",
@@ -155,8 +157,8 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         if self.nominal is not None:
             new_frame = self._recentred(new_frame)
         joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
-        tips = {f.name: f.tip for f in fingers.fingers if f.tip is not None}
-        moving = [c for c in contacts.contacts if c.finger is not None and c.finger in joints]
+        tips = {f.name: np.array(f.tip) for f in fingers.fingers if f.tip is not None}
+        moving = [c for c in contacts.contacts if c.finger in joints and c.finger in tips]
         solved: dict[int, tuple[np.ndarray, bool, float, float]] = {}
         # Fingers of the same kinematics take their step in one batch.
         for members in hand.kinematic_groups([c.finger or "" for c in moving]):
@@ -164,18 +166,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
             # The contacts stay where they are on the object, so each fingertip stays where it
             # is in the object frame: on the virtual object where conditioning placed it, or
             # where the hand sensed it.
-            sites = [tips.get(moving[n].finger or "") for n in members]
-            targets = hand.to_fingers(
-                names,
-                new_frame,
-                [
-                    np.array(moving[n].position)
-                    - self.models.clearance * np.array(moving[n].normal)
-                    if site is None
-                    else np.array(site)
-                    for n, site in zip(members, sites, strict=True)
-                ],
-            )
+            targets = hand.to_fingers(names, new_frame, [tips[name] for name in names])
             thetas = [joints[name] for name in names]
             model = hand.model.finger(names[0]).model
             rows, residuals = follow_contacts(model, thetas, targets, self.null_gain)
@@ -252,13 +243,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         key = tuple((c.u, c.v) for c in contacts.contacts)
         if self._grip is None or self._grip[0] != key:
             cs = self.memo.contacts_from(self.models, contacts)
-            model = cs.obj.contact_model
-            wrenches, forces = cs.wrenches, model.forces(cs.frame)
-            if self.cone_margin > 0 and model.friction > 0 and is_dataclass(model):
-                # The grip from a narrower pyramid: every force stays a margin inside its cone.
-                inner = replace(model, friction=model.friction * (1.0 - self.cone_margin))
-                wrenches = contact_wrenches(cs.frame, inner, cs.obj.torque_scale, cs.obj.center)
-                forces = inner.forces(cs.frame)
+            wrenches, forces = cs.grip_columns(self.cone_margin)
             program = GripProgram.build(wrenches, forces, cs.frame.n, self.min_grip)
             self._grip = (key, cs, GripSolver(program))
         return self._grip[1], self._grip[2]
@@ -341,8 +326,8 @@ class ActuationAgent(AgentBase):
         self.track: Callable[[], Awaitable[None]] | None = None
         self.track_every = 5
         self._gripping = False
-        # With a hand that reports what it senses: the plan is rebased on it (Sensing).
-        self.sensing: Any = None
+        # With a hand that reports what it senses: the plan is rebased on it.
+        self.sensing: Sensing | None = None
 
     def _done(self) -> bool:
         if self.motion == "rotate":

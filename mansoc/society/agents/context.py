@@ -27,13 +27,14 @@ from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand, Reaches
 from mansoc.domain.objects import Surface
 from mansoc.domain.task import Task
-from mansoc.society.state import ContactsState, ContactState, HandFrameState
+from mansoc.society.state import ContactsState, ContactState, FingerState, HandFrameState
 
 __all__ = [
     "ConditioningMemo",
     "ConditioningModels",
     "FrameReaches",
     "contacts_state",
+    "finger_state",
     "frame_compliance_errors",
     "reach_all",
     "reach_every",
@@ -326,4 +327,21 @@ def contacts_state(models: ConditioningModels, cs: ContactSystem, iteration: int
             )
             for i in range(len(cs))
         ],
+    )
+
+
+def finger_state(
+    hand: Hand, name: str, contact: str, joints: FloatArray, index: float, frame: Transform
+) -> FingerState:
+    """A finger on its contact at ``joints`` from hand frame ``frame``: its fingertip and joint
+    points in the object frame, with its weighted ``index``."""
+    pts = hand.finger_points(name, frame, joints)
+    return FingerState(
+        name=name,
+        contact=contact,
+        reachable=True,
+        joints=[float(x) for x in joints],
+        index=index,
+        tip=[float(x) for x in pts[-1]],
+        points=[[float(x) for x in p] for p in pts],
     )

@@ -28,7 +28,12 @@ from mansoc.domain.partition import Hold, holding_subsets
 from mansoc.errors import MansocError
 from mansoc.society.agent import AgentBase, AgentState, StatusSink
 from mansoc.society.agents.actuation import contact_forces, gravity_at
-from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, contacts_state
+from mansoc.society.agents.context import (
+    ConditioningMemo,
+    ConditioningModels,
+    contacts_state,
+    finger_state,
+)
 from mansoc.society.agents.sensing import Sensing
 from mansoc.society.agents.sites import ranked_sites, replaceable_after, site_reaches
 from mansoc.society.agents.tracking import fingertip_goals
@@ -306,13 +311,13 @@ class RegraspAgent(AgentBase):
             await self.port.track(fingertip_goals(m.hand.model, fingers, frame, grips))
             await self.port.lift(finger, path.postures)
             self._still_held(finger)
-        site = await self._place(
-            finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers, path
-        )
-        u_new, v_new, index_after = site
+        await self._place(finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers, path)
         self._still_held(finger)
-        if self.sensing is not None:
+        if self.sensing is not None:  # the plan goes on from where the finger did land
             self.sensing.rebase(angle)
+        placed = self.bb.need(CONTACTS).contacts[i]
+        u_new, v_new = placed.u, placed.v
+        index_after = next(f.index for f in self.bb.need(FINGERS).fingers if f.name == finger)
         self.bb.write(
             REGRASP,
             record(phase="place", to_uv=[float(u_new), float(v_new)], index_after=index_after),
@@ -388,18 +393,18 @@ class RegraspAgent(AgentBase):
         contacts: ContactsState,
         fingers: FingersState,
         path: ReplacementPath,
-    ) -> tuple[float, float, float]:
-        """Put ``finger`` down at ``site`` and write the contacts and the fingers' states; with
-        a hand port, the finger is placed by a guarded move and the plan goes on from what was
-        sensed — the contact where the fingertip touched, the joints the hand reports.
-        Returns the contact's (u, v) and the finger's weighted index."""
+    ) -> None:
+        """Put ``finger`` down at ``site``: the contacts and the fingers' states written, and
+        with a hand port, the finger placed by a guarded move from the end of ``path`` and its
+        fingertip contact sensed."""
         m = self.models
         hand = m.hand
         assert hand is not None
-        spec = hand.model.finger(finger)
-        joints = reach.joints
-        u_new, v_new = site
+        u_all, v_all = cs.u.copy(), cs.v.copy()
+        u_all[i], v_all[i] = site
+        self.bb.write(CONTACTS, contacts_state(m, cs.moved(u_all, v_all), contacts.iteration))
         if self.port is not None:
+            spec = hand.model.finger(finger)
             f_new = m.obj.surface.frame(*site)
             placed = await self.port.place(
                 finger,
@@ -413,23 +418,8 @@ class RegraspAgent(AgentBase):
                 raise RegraspImpossible(
                     f"{finger} was placed but sensed no tip contact ({contact})"
                 )
-            joints = np.asarray(placed["joints"], dtype=float)
-            tip = frame.apply(np.asarray(placed["tip"], dtype=float))
-            u_s, v_s = m.obj.surface.closest(tip)
-            u_new, v_new = float(u_s), float(v_s)
-        index = float(spec.model.weighted_index(joints[None, :])[0])
-        u_all, v_all = cs.u.copy(), cs.v.copy()
-        u_all[i], v_all[i] = u_new, v_new
-        self.bb.write(CONTACTS, contacts_state(m, cs.moved(u_all, v_all), contacts.iteration))
-        pts = hand.finger_points(finger, frame, joints)
-        new_state = FingerState(
-            name=finger,
-            contact=contacts.contacts[i].name,
-            reachable=True,
-            joints=[float(x) for x in joints],
-            index=index,
-            tip=[float(x) for x in pts[-1]],
-            points=[[float(x) for x in p] for p in pts],
+        new_state = finger_state(
+            hand, finger, contacts.contacts[i].name, reach.joints, reach.index, frame
         )
         self.bb.write(
             FINGERS,
@@ -438,7 +428,6 @@ class RegraspAgent(AgentBase):
                 fingers=[new_state if f.name == finger else f for f in fingers.fingers],
             ),
         )
-        return u_new, v_new, index
 
     async def _best_site(
         self,

@@ -29,9 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from mansoc.domain.geometry import Transform
+from mansoc.domain.geometry import Transform, turn_about_z
 from mansoc.society.agents.actuation import frame_state
-from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, contacts_state
+from mansoc.society.agents.context import (
+    ConditioningMemo,
+    ConditioningModels,
+    contacts_state,
+    finger_state,
+)
 from mansoc.society.blackboard import AgentView, Blackboard
 from mansoc.society.state import (
     CONTACTS,
@@ -54,7 +59,6 @@ class Sensing:
     memo: ConditioningMemo
     world_hand: Transform | None = None  # T_W_H: the hand frame when the object was unturned
     turn_deg: float | None = None  # the object's sensed turn at the last rebase, until taken
-    rebases: int = 0
     _view: AgentView = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -93,8 +97,7 @@ class Sensing:
         if pose is not None:
             world_object = Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
             frame = world_object.inverse() @ self.world_hand
-            r = world_object.rotation
-            turn = math.degrees(math.atan2(r[1, 0], r[0, 0]))
+            turn = math.degrees(turn_about_z(world_object.rotation))
             self.turn_deg = angle_deg + math.remainder(turn - angle_deg, 360.0)
         contacts = self._view.need(CONTACTS)
         fingers: FingersState = self._view.need(FINGERS)
@@ -111,17 +114,8 @@ class Sensing:
             ui, vi = m.obj.surface.closest(frame.apply(np.asarray(f["tip"], dtype=float)))
             u[i], v[i] = float(ui), float(vi)
             joints = np.asarray(f["joints"], dtype=float)
-            model = hand.model.finger(f["name"]).model
-            pts = hand.finger_points(f["name"], frame, joints)
-            states[f["name"]] = FingerState(
-                name=f["name"],
-                contact=c.name,
-                reachable=True,
-                joints=[float(x) for x in joints],
-                index=float(model.weighted_index(joints[None, :])[0]),
-                tip=[float(x) for x in pts[-1]],
-                points=[[float(x) for x in p] for p in pts],
-            )
+            index = hand.model.finger(f["name"]).model.weighted_index(joints[None, :])[0]
+            states[f["name"]] = finger_state(hand, f["name"], c.name, joints, float(index), frame)
         written = frame_state(frame, contacts.iteration, "sensed")
         self.memo.frame_written(written, frame)
         self._view.write(HAND_FRAME, written)
@@ -133,5 +127,4 @@ class Sensing:
                 fingers=[states.get(f.name, f) for f in fingers.fingers],
             ),
         )
-        self.rebases += 1
         return True

@@ -27,16 +27,14 @@ def fingertip_goals(
     fingers: FingersState,
     frame: Transform,
     grips: Mapping[str, Sequence[float]],
-    *,
-    only: frozenset[str] | None = None,
 ) -> list[FingertipGoal]:
-    """Each finger's goal (``only`` those named): its fingertip and distal direction in the
-    hand frame, and the grip of its contact (``grips``: contact name → force in the object
-    frame; a contact without one gets none)."""
+    """Each finger's goal: its fingertip and distal direction in the hand frame, and the grip
+    of its contact (``grips``: contact name → force in the object frame; a contact without one
+    gets none)."""
     to_hand = frame.inverse()
     goals: list[FingertipGoal] = []
     for f in fingers.fingers:
-        if f.joints is None or f.tip is None or (only is not None and f.name not in only):
+        if f.joints is None or f.tip is None:
             continue
         spec = hand.finger(f.name)
         distal = spec.mount.apply_vector(spec.model.distal_direction(np.array(f.joints)))

@@ -97,6 +97,7 @@ class _Finger:
     geoms: dict[int, int]  # geom id → link (1..3)
     distal: float  # m, the distal phalange's length (its last PAD is the fingertip)
     base: FloatArray  # the finger base frame's rotation in the world
+    curl_limit: FloatArray  # the distal joints' upper limits (rad): where a curl ends
     target: SimTarget | None = None
     x_cmd: FloatArray | None = None
     q_cmd: FloatArray | None = None
@@ -153,6 +154,7 @@ class SimWorld:
                 {self.model.geom(f"{n}_link{k}").id: k for k in (1, 2, 3)},
                 float(spec.model.links[2]),
                 t_o_h.rotation @ spec.mount.rotation,
+                np.asarray(spec.model.joint_max[2:], dtype=float),
             )
             theta = (postures or {}).get(n, spec.model.joint_nominal)
             self.data.qpos[self.fingers[n].qpos] = theta
@@ -168,16 +170,14 @@ class SimWorld:
     # -- commands -------------------------------------------------------------------------------
     def command(self, name: str, target: SimTarget) -> None:
         """A new target for finger ``name``. A finger that holds a contact follows the new
-        site with its grip (:meth:`_cartesian`), from where its set-point was — or, the first
-        time after a guarded approach, from where its tip touches (the runtime plans on from
-        the sensed contacts, so the sites it sends next start there)."""
+        site with its grip (:meth:`_cartesian`), from where its set-point was (after a guarded
+        move, just inside the touch, by the seating force); one that changes neither site nor
+        grip is done at once."""
         with self._lock:
             f = self.fingers[name]
             # Gripping: a flicker of the contact at this moment does not make it a new move.
             holding = f.contact == "tip" or f.gripping
             if holding and not target.guarded and target.site is not None:
-                # From where the set-point is: after a guarded move it presses the fingertip on
-                # by the seating force while the grip comes up.
                 base = self.data.site_xpos[f.site].copy() if f.x_cmd is None else f.x_cmd
                 f.target, f.waypoint, f.crept, f.following = target, 1, 0.0, True
                 f.x_cmd = base.copy()
@@ -368,16 +368,14 @@ class SimWorld:
         (``contact``) or they reach their limits (``blocked``)."""
         q = self.data.qpos[f.qpos]
         assert f.q_cmd is not None
-        top = self.model.jnt_range[[self.model.dof_jntid[d] for d in f.dofs[2:]], 1]
+        top = f.curl_limit
         f.q_cmd[2:] = np.minimum(f.q_cmd[2:] + CURL_RATE * dt, top)
-        if touch is not None and touch[0] == "tip":
+        tip = touch is not None and touch[0] == "tip"
+        if tip or (np.all(f.q_cmd[2:] >= top) and np.all(q[2:] >= top - 0.02)):
             f.curling = False
-            f.x_cmd = self.data.site_xpos[f.site].copy()
-            self._finish(f, "contact", "tip", touch[1])
-        elif np.all(f.q_cmd[2:] >= top) and np.all(q[2:] >= top - 0.02):
-            f.curling = False
-            f.x_cmd = self.data.site_xpos[f.site].copy()
-            self._finish(f, "blocked", "proximal", 0.0 if touch is None else touch[1])
+            f.x_cmd = self.data.site_xpos[f.site].copy()  # Cartesian control resumes there
+            tension = 0.0 if touch is None else touch[1]
+            self._finish(f, "contact" if tip else "blocked", "tip" if tip else "proximal", tension)
         return np.asarray(JOINT_KP * (f.q_cmd - q) - JOINT_KD * self.data.qvel[f.dofs], dtype=float)
 
     def _progress(self, f: _Finger) -> float:
