@@ -21,6 +21,8 @@ Joint torques follow as ``τ = Jᵀ f`` with ``f`` the force the finger applies,
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import highspy
@@ -37,6 +39,7 @@ __all__ = [
     "EquilibriumResult",
     "GripProgram",
     "GripSolver",
+    "cone_ratio",
     "cone_ratios",
     "cone_violation",
     "cone_violations",
@@ -210,6 +213,19 @@ def cone_violations(forces: ArrayLike, normals: ArrayLike, friction: float) -> F
     fn = np.einsum("ki,ki->k", f, n)
     ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
     return np.asarray(ft - friction * fn, dtype=float)
+
+
+def cone_ratio(force: Sequence[float], normal: Sequence[float], friction: float) -> float:
+    """:func:`cone_ratios` of one sensed force (3 numbers each, plain floats): read for every
+    contact of every hand state (500 Hz), where numpy's per-call cost is most of the work."""
+    fx, fy, fz = (float(x) for x in force)
+    nx, ny, nz = (float(x) for x in normal)
+    fn = fx * nx + fy * ny + fz * nz
+    bound = friction * fn
+    if not bound > 1e-12:
+        return math.inf
+    tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz
+    return math.sqrt(tx * tx + ty * ty + tz * tz) / bound
 
 
 def cone_ratios(forces: ArrayLike, normals: ArrayLike, friction: float) -> FloatArray:

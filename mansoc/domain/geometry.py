@@ -16,7 +16,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Transform", "as_vector", "axis_rotation", "cross", "skew", "turn_about_z"]
+__all__ = [
+    "Transform",
+    "as_vector",
+    "axis_rotation",
+    "cross",
+    "quaternion_matrix",
+    "skew",
+    "turn_about_z",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -47,6 +55,26 @@ def turn_about_z(rotation: ArrayLike) -> float:
     own z axis, whatever it tilts by."""
     r = np.asarray(rotation, dtype=float)
     return math.atan2(float(r[1, 0]), float(r[0, 0]))
+
+
+def quaternion_matrix(xyzw: ArrayLike) -> FloatArray:
+    """The rotation matrix of a quaternion ``(x, y, z, w)``, normalised first (a zero or
+    non-finite one is a ValueError) — what scipy's ``Rotation.from_quat(q).as_matrix()``
+    gives, in closed form: the sensed object pose is read at the hand's 500 Hz."""
+    q = np.asarray(xyzw, dtype=float).reshape(-1)
+    if q.shape != (4,):
+        raise ValueError(f"a quaternion has 4 numbers, got {q.size}")
+    norm = math.sqrt(float(q @ q))
+    if not (norm > 0.0 and math.isfinite(norm)):
+        raise ValueError("a quaternion must be finite and non-zero")
+    x, y, z, w = (float(c) / norm for c in q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def axis_rotation(axis: int, angle: float) -> FloatArray:
@@ -124,9 +152,7 @@ class Transform:
 
     @classmethod
     def from_quaternion(cls, xyzw: ArrayLike, translation: ArrayLike = (0, 0, 0)) -> Transform:
-        # scipy normalises the quaternion (and rejects a zero one): the matrix is orthonormal.
-        rot = Rotation.from_quat(np.asarray(xyzw, dtype=float)).as_matrix()
-        return cls._trusted(np.asarray(rot, dtype=float), as_vector(translation).copy())
+        return cls._trusted(quaternion_matrix(xyzw), as_vector(translation).copy())
 
     @classmethod
     def from_matrix(cls, matrix: ArrayLike) -> Transform:

@@ -123,7 +123,8 @@ async def _society(
     publisher = None
     if bus is not None:
         publisher = RunPublisher(bus.session, bus.keys, run_id)
-        journal.subscribe(publisher)
+        journal.subscribe(publisher, blackboard=False)
+        journal.subscribe_encoded(publisher.encoded)
     stops = _Stops(phases)
     stops.install()
     try:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import gc
-from collections.abc import Callable, Coroutine, Iterator
+from collections.abc import Awaitable, Callable, Coroutine, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -203,14 +203,16 @@ def _add_actuation(
     phases.motion = Motion(cfg.motion, cfg.angle_deg)
 
 
-def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callable[[], Any]:
+def _tracker(
+    exp: Experiment, board: Blackboard, port: QueueHandPort
+) -> Callable[[bool], Awaitable[None]]:
     """Send the fingers' current sites (hand frame) to the hand, with the latest equilibrium's
-    grips: the contacts being followed."""
+    grips: the contacts being followed (``wait=False``: streamed)."""
     hand = exp.hand
     assert hand is not None
     view = board.view("tracking", reads={"fingers", "hand_frame", "equilibrium"})
 
-    async def track() -> None:
+    async def track(wait: bool = True) -> None:
         fingers, frame_entry = view.entry(FINGERS), view.entry(HAND_FRAME)
         if fingers is None or frame_entry is None:
             return
@@ -219,7 +221,7 @@ def _tracker(exp: Experiment, board: Blackboard, port: QueueHandPort) -> Callabl
         )
         eq = view.read(EQUILIBRIUM)
         grips = {} if eq is None or not eq.feasible else {c.name: c.force for c in eq.contacts}
-        await port.track(fingertip_goals(hand.model, fingers.value, frame, grips))
+        await port.track(fingertip_goals(hand.model, fingers.value, frame, grips), wait)
 
     return track
 

@@ -7,9 +7,10 @@ query names. A monitor that joins mid-run subscribes first, then queries, and so
 current iteration, agents and attention at once instead of waiting for them to change; plain
 zenoh tools get the same with a get on ``mansoc/run/**``.
 
-As a journal subscriber (``journal.subscribe(publisher)``) it puts every blackboard write, agent
-status, attention switch, log line and the summary on the bus. Hardware topics are not echoed:
-they are on the bus already, under ``<prefix>/hw/<device>/...``.
+As a journal subscriber (``journal.subscribe(publisher, blackboard=False)`` and
+``journal.subscribe_encoded(publisher.encoded)``) it puts every blackboard write (the bytes the
+MCAP gets, encoded once), agent status, attention switch, log line and the summary on the bus.
+Hardware topics are not echoed: they are on the bus already, under ``<prefix>/hw/<device>/...``.
 
 Puts come from the event loop's thread (or a replay's), answers from zenoh's threads: the
 latest payloads are kept encoded, under a lock.
@@ -56,9 +57,16 @@ class RunPublisher:
         if not topic.startswith("/hw/"):
             self.put(self.key(topic), payload)
 
+    def encoded(self, topic: str, data: bytes) -> None:
+        """A journal event already encoded (a blackboard write, as recorded): put on the bus."""
+        self.put_encoded(self.key(topic), data)
+
     def put(self, key: str, payload: Any) -> None:
         """Publish ``payload`` (JSON) on ``key`` and keep it as that key's latest."""
-        data = encode(payload)
+        self.put_encoded(key, encode(payload))
+
+    def put_encoded(self, key: str, data: bytes) -> None:
+        """:meth:`put` of a payload already encoded (UTF-8 JSON)."""
         with self._lock:
             if self._closed:
                 return

@@ -126,6 +126,10 @@ def encode(payload: Any) -> bytes:
     return json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
 
 
+def _not_json(token: str) -> Any:
+    raise ValueError(f"{token} is not JSON")
+
+
 def decode(sample_payload: zenoh.ZBytes) -> Any:
     return json.loads(sample_payload.to_bytes())
 
@@ -151,6 +155,7 @@ def request_json(
 
 
 Callback = Callable[[str, Any], None]
+RawCallback = Callable[[str, Any, bytes], None]
 
 
 @dataclass
@@ -171,15 +176,22 @@ class AsyncBus:
 
     def subscribe(self, key_expr: str, callback: Callback) -> None:
         """``callback(key, payload)`` on the event loop for every JSON sample on ``key_expr``."""
+        self.subscribe_raw(key_expr, lambda key, data, _raw: callback(key, data))
+
+    def subscribe_raw(self, key_expr: str, callback: RawCallback) -> None:
+        """:meth:`subscribe`, the sample's JSON bytes passed too (``callback(key, payload,
+        raw)``): whoever records the sample need not encode it again. Decoding happens on
+        zenoh's thread, off the event loop."""
         loop = self.loop
 
         def handler(sample: zenoh.Sample) -> None:
-            try:
-                data = decode(sample.payload)
+            raw = sample.payload.to_bytes()
+            try:  # strict JSON (no NaN), so the bytes can be recorded as they are
+                data = json.loads(raw, parse_constant=_not_json)
             except (ValueError, UnicodeDecodeError):
                 return
             with contextlib.suppress(RuntimeError):  # the loop closed under us
-                loop.call_soon_threadsafe(callback, str(sample.key_expr), data)
+                loop.call_soon_threadsafe(callback, str(sample.key_expr), data, raw)
 
         self._declared.append(self.session.declare_subscriber(key_expr, handler))
 

@@ -13,8 +13,9 @@ clear of the object on the way; the grasp then comes in along the normal from th
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -215,12 +216,42 @@ class QueueHandPort:
     queue: CommandQueue
     stiffness: float = 200.0
     timeout_s: float = 10.0
+    _sender: asyncio.Task[None] | None = field(default=None, init=False, repr=False)
+    _pending: dict[str, Any] | None = field(default=None, init=False, repr=False)
+    _failed: BaseException | None = field(default=None, init=False, repr=False)
 
     async def _hand(self, command: dict[str, Any]) -> dict[str, Any]:
+        # In the order asked: a streamed set-point not yet sent is superseded by this command,
+        # the one on its way is answered first.
+        self._pending = None
+        await self.sent()
+        return await self._submit(command)
+
+    async def _submit(self, command: dict[str, Any]) -> dict[str, Any]:
         reply = await self.queue.submit("hand", command, timeout=self.timeout_s + 30.0)
         if not reply.get("ok"):
             raise HardwareAborted(f"hand refused {command['op']}: {reply.get('error')}")
         return reply
+
+    async def sent(self) -> None:
+        """Until every streamed set-point is answered; raises what a streamed one raised."""
+        if self._sender is not None:
+            await asyncio.shield(self._sender)
+        failed, self._failed = self._failed, None
+        if failed is not None:
+            raise failed
+
+    async def _send_streamed(self) -> None:
+        """The latest streamed set-point, then the one that came meanwhile, until none is left."""
+        try:
+            while self._pending is not None and self._failed is None:
+                command, self._pending = self._pending, None
+                try:
+                    await self._submit(command)
+                except Exception as exc:  # raised by the next call
+                    self._failed = exc
+        finally:
+            self._sender = None
 
     def _finger(self, name: str, site: Any, distal: Any, approach: Any = None) -> dict[str, Any]:
         cmd: dict[str, Any] = {
@@ -233,17 +264,25 @@ class QueueHandPort:
             cmd["approach"] = [float(x) for x in approach]
         return cmd
 
-    async def track(self, goals: list[FingertipGoal]) -> None:
-        """Each finger to its site (hand frame) with its grip (N, hand frame, or None)."""
+    async def track(self, goals: list[FingertipGoal], wait: bool = True) -> None:
+        """Each finger to its site (hand frame) with its grip (N, hand frame, or None);
+        ``wait=False``: streamed (:mod:`mansoc.society.ports`)."""
         fingers = []
         for name, site, distal, force in goals:
             cmd = self._finger(name, site, distal)
             if force is not None:
                 cmd["force"] = [float(x) for x in force]
             fingers.append(cmd)
-        await self._hand(
-            {"op": "grasp", "fingers": fingers, "guarded": False, "timeout_s": self.timeout_s}
-        )
+        command = {"op": "grasp", "fingers": fingers, "guarded": False, "timeout_s": self.timeout_s}
+        if wait:
+            await self._hand(command)
+            return
+        if self._failed is not None:
+            failed, self._failed = self._failed, None
+            raise failed
+        self._pending = command  # the latest wins: one not yet sent is dropped
+        if self._sender is None:
+            self._sender = asyncio.ensure_future(self._send_streamed())
 
     async def lift(self, finger: str, postures: Sequence[Any] = ()) -> None:
         if not postures:

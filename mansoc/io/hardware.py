@@ -126,7 +126,7 @@ class HardwareLink:
         keys = self.bus.keys
         for device in self.devices:
             self.bus.watch_liveliness(keys.hw(device, "alive"), self._liveliness)
-            self.bus.subscribe(keys.hw(device, "state"), self._state)
+            self.bus.subscribe_raw(keys.hw(device, "state"), self._state)
 
     def _device_of(self, key: str) -> str:
         return key.split("/")[-2]
@@ -146,13 +146,13 @@ class HardwareLink:
         if was and not alive:
             self._lose(device, "liveliness token lost")
 
-    def _state(self, key: str, payload: Any) -> None:
+    def _state(self, key: str, payload: Any, raw: bytes) -> None:
         device = self._device_of(key)
         if not isinstance(payload, dict):
             return
         self.last_state[device] = time.monotonic()
         self.states[device] = payload
-        self.journal.hardware(device, "state", payload)
+        self.journal.hardware(device, "state", payload, raw)
         if self.on_state is not None:
             self.on_state(device, payload)
 

@@ -171,6 +171,7 @@ HW_SCHEMAS: dict[str, dict[str, Any]] = {
 }
 
 Subscriber = Callable[[str, dict[str, Any]], None]
+EncodedSubscriber = Callable[[str, bytes], None]  # a blackboard write's JSON, as recorded
 
 
 # Blackboard writes are encoded and written in batches: one after another, the encoder and the
@@ -210,20 +211,30 @@ class Journal:
         self.scene = scene
         self.t0 = time.monotonic() if t0 is None else t0
         self._subscribers: list[Subscriber] = []
+        self._bb_subscribers: list[Subscriber] = []  # told of blackboard writes as dicts
+        self._encoded: list[EncodedSubscriber] = []
         self._latest: dict[str, Any] = {}
         self._draw_pending = False
         self._agents: dict[str, tuple[tuple[Any, ...], float]] = {}  # what went out, when
         self._agents_pending: dict[str, AgentStatus] = {}
         self._last_draw = -math.inf
         self._bb_channels: dict[str, tuple[str, str, dict[str, Any]]] = {}
-        self._batch: list[Entry] = []
+        self._batch: list[tuple[Entry, bytes | None]] = []  # bytes: encoded already
         self.batch_size = BATCH  # writes held at most (PLANNING_BATCH while planning)
         recorder.before_flush(self.drain)
         for key in KEYS:  # the schemas' encodings, before the run (pydantic takes ~0.5 ms each)
             recorder.prepare_schema(f"mansoc.bb.{key}", _entry_schema(key))
 
-    def subscribe(self, fn: Subscriber) -> None:
+    def subscribe(self, fn: Subscriber, *, blackboard: bool = True) -> None:
+        """Tell ``fn`` every event (``blackboard=False``: every event but blackboard writes)."""
         self._subscribers.append(fn)
+        if blackboard:
+            self._bb_subscribers.append(fn)
+
+    def subscribe_encoded(self, fn: EncodedSubscriber) -> None:
+        """Tell ``fn`` every blackboard write as the JSON bytes the MCAP gets: encoded once,
+        for the recorder and the bus alike (a 500 Hz hand state is not encoded twice)."""
+        self._encoded.append(fn)
 
     def _tell(self, topic: str, payload: dict[str, Any]) -> None:
         for fn in self._subscribers:
@@ -238,16 +249,24 @@ class Journal:
         seconds), or at once when no event loop runs."""
         key = entry.key
         batch = self._batch
-        batch.append(entry)
+        data = None
+        if self._encoded:
+            data = self._entry_json(entry)
+            topic = f"/bb/{key}"
+            for encoded in self._encoded:
+                encoded(topic, data)
+        batch.append((entry, data))
         if (
             len(batch) >= self.batch_size
-            or entry.t_monotonic - batch[0].t_monotonic >= BATCH_AGE
+            or entry.t_monotonic - batch[0][0].t_monotonic >= BATCH_AGE
             or not _loop_running()
         ):
             self.drain()
         self._latest[key] = entry.value
-        if self._subscribers:
-            self._tell(f"/bb/{key}", entry_payload(entry, self.t0))
+        if self._bb_subscribers:
+            payload = entry_payload(entry, self.t0)
+            for fn in self._bb_subscribers:
+                fn(f"/bb/{key}", payload)
         if key == "regrasp":  # every phase of a replacement gets its own scene
             self._draw_pending = False
             self.draw()
@@ -259,34 +278,38 @@ class Journal:
         if not self._batch:
             return
         batch, self._batch = self._batch, []  # a flush while writing finds nothing left
-        channels, t0, write = self._bb_channels, self.t0, self.recorder.write_json_bytes
-        for entry in batch:
+        channels, write = self._bb_channels, self.recorder.write_json_bytes
+        for entry, data in batch:
             key = entry.key
             channel = channels.get(key)
             if channel is None:
                 channel = (f"/bb/{key}", f"mansoc.bb.{key}", _entry_schema(key))
                 channels[key] = channel
             topic, name, schema = channel
-            value = entry.value
-            serializer = getattr(type(value), "__pydantic_serializer__", None)
-            if serializer is None:
-                self.recorder.write_json(topic, name, schema, entry_payload(entry, t0))
-                continue
-            # pydantic's own encoder, straight to bytes: several times faster than model_dump
-            # + json.dumps (states are finite by model). The envelope by hand, joined once:
-            # float repr is what json.dumps writes.
-            data = b"".join(
-                (
-                    b'{"t":',
-                    repr(entry.t_monotonic - t0).encode(),
-                    _writer_field(entry.writer),
-                    str(int(entry.version)).encode(),
-                    b',"value":',
-                    serializer.to_json(value),
-                    b"}",
-                )
+            encoded = self._entry_json(entry) if data is None else data
+            write(topic, name, schema, encoded, int(entry.t_wall * 1e9))
+
+    def _entry_json(self, entry: Entry) -> bytes:
+        """A blackboard write as its MCAP message: ``{"t", "writer", "version", "value"}``."""
+        value = entry.value
+        serializer = getattr(type(value), "__pydantic_serializer__", None)
+        if serializer is None:
+            payload = entry_payload(entry, self.t0)
+            return json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
+        # pydantic's own encoder, straight to bytes: several times faster than model_dump
+        # + json.dumps (states are finite by model). The envelope by hand, joined once:
+        # float repr is what json.dumps writes.
+        return b"".join(
+            (
+                b'{"t":',
+                repr(entry.t_monotonic - self.t0).encode(),
+                _writer_field(entry.writer),
+                str(int(entry.version)).encode(),
+                b',"value":',
+                serializer.to_json(value),
+                b"}",
             )
-            write(topic, name, schema, data, int(entry.t_wall * 1e9))
+        )
 
     def _draw_soon(self) -> None:
         """Redraw at most every ``SCENE_PERIOD`` seconds, always with the latest state."""
@@ -385,11 +408,18 @@ class Journal:
         self.recorder.write_json("/log", "mansoc.Log", LOG_SCHEMA, payload)
         self._tell("/log", payload)
 
-    def hardware(self, device: str, kind: str, payload: dict[str, Any]) -> None:
-        """A proxy command, reply or state sample on ``/hw/<device>/<kind>``."""
+    def hardware(
+        self, device: str, kind: str, payload: dict[str, Any], raw: bytes | None = None
+    ) -> None:
+        """A proxy command, reply or state sample on ``/hw/<device>/<kind>`` (``raw``: the
+        payload as the proxy encoded it, written as it came)."""
         self.drain()
         topic = f"/hw/{device}/{kind}"
-        self.recorder.write_json(topic, HW_SCHEMAS[kind]["title"], HW_SCHEMAS[kind], payload)
+        schema = HW_SCHEMAS[kind]
+        if raw is None:
+            self.recorder.write_json(topic, schema["title"], schema, payload)
+        else:
+            self.recorder.write_json_bytes(topic, schema["title"], schema, raw)
         self._tell(topic, payload)
 
     def summary(self, summary: dict[str, Any]) -> None:

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mansoc.domain.equilibrium import cone_ratios
+from mansoc.domain.equilibrium import cone_ratio
 from mansoc.domain.geometry import Transform, turn_about_z
 
 __all__ = ["DROP_M", "SensedObject"]
@@ -61,13 +61,11 @@ class SensedObject:
         self.turn += step
         self._last_angle = angle
         touches = [t for t in (state.get("touch") or {}).values() if t is not None]
-        if touches and self.friction > 0:
-            ratios = cone_ratios(
-                [t["force"] for t in touches], [t["normal"] for t in touches], self.friction
-            )
-            finite = ratios[np.isfinite(ratios)]
-            if finite.size:
-                self.max_cone_ratio = max(self.max_cone_ratio, float(finite.max()))
+        if self.friction > 0:
+            for t in touches:
+                ratio = cone_ratio(t["force"], t["normal"], self.friction)
+                if math.isfinite(ratio) and ratio > self.max_cone_ratio:
+                    self.max_cone_ratio = ratio
         if self.height_loss > DROP_M or not touches:
             self.dropped = True
 

@@ -20,13 +20,12 @@ stops there rather than place a finger on an object that is sliding away.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from mansoc.domain.equilibrium import cone_ratios
+from mansoc.domain.equilibrium import cone_ratio
 from mansoc.society.blackboard import Entry
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import EquilibriumState, FingersState, SensedState, TaskErrorState
@@ -80,7 +79,9 @@ class EnvelopeWatch:
     _equilibrium: EquilibriumState | None = None
     _task: TaskErrorState | None = None
     _sensed: dict[str, Any] | None = None
-    _taken: np.ndarray | None = None  # where the hand took the object (sensed)
+    _taken: tuple[float, ...] | None = None  # where the hand took the object (sensed)
+    _checked: dict[str, Any] | None = None  # the sensed state last checked, and what it found
+    _sensed_found: list[Violation] = field(default_factory=list)
     _untouched: dict[str, float] = field(default_factory=dict)  # finger → when it last let go
     slipping: str | None = None  # a slip sensed while Actuation did not hold the attention
 
@@ -114,14 +115,18 @@ class EnvelopeWatch:
         state, c = self._sensed, self.config
         if state is None or not state.get("released") or state.get("object_pose") is None:
             return []
+        if self._checked is state:  # the same sample, checked already (another key's write)
+            return self._sensed_found
+        self._checked = state
         out: list[Violation] = []
-        position = np.asarray(state["object_pose"]["position"], dtype=float)
+        position = tuple(float(x) for x in state["object_pose"]["position"])
         if self._taken is None:
             self._taken = position
-        slip = float(np.linalg.norm(position - self._taken))
+        slip = math.dist(position, self._taken)
         if slip > c.max_slip:
             out.append(Violation(None, "sensed slip (mm)", 1e3 * slip, 1e3 * c.max_slip))
-        speed = float(np.linalg.norm(state.get("object_twist", [0.0] * 6)[:3]))
+        twist = state.get("object_twist") or [0.0] * 6
+        speed = math.hypot(*(float(x) for x in twist[:3]))
         if speed > c.max_slip_speed:
             out.append(
                 Violation(None, "sensed slip speed (mm/s)", 1e3 * speed, 1e3 * c.max_slip_speed)
@@ -143,17 +148,12 @@ class EnvelopeWatch:
                         1e3 * c.max_contact_loss,
                     )
                 )
-        if held and c.friction > 0:
-            ratios = cone_ratios(
-                [t["force"] for t in held.values()],
-                [t["normal"] for t in held.values()],
-                c.friction,
-            )
-            out += [
-                Violation(None, f"sensed cone ratio of {name}", float(r), c.max_cone_ratio)
-                for name, r in zip(held, ratios, strict=True)
-                if r > c.max_cone_ratio
-            ]
+        if c.friction > 0:
+            for name, t in held.items():
+                r = cone_ratio(t["force"], t["normal"], c.friction)
+                if r > c.max_cone_ratio:
+                    out.append(Violation(None, f"sensed cone ratio of {name}", r, c.max_cone_ratio))
+        self._sensed_found = out
         return out
 
     def __call__(self, entry: Entry) -> None:

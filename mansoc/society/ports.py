@@ -2,7 +2,12 @@
 
 Agents never touch the bus: an agent that must move the hand is given a :class:`HandPort`, and
 the io layer supplies one that goes through the command queue (``None`` without hardware).
-Every call returns when the hand has done it (or raises when it could not).
+Every call returns when the hand has done it (or raises when it could not) — except a streamed
+``track`` (``wait=False``), which returns at once: the set-point goes to the hand as soon as the
+one before it is answered, a newer one replacing it if it has not gone yet (the latest wins), so
+a control loop runs at its own rate, not the hand's round trip. Whatever is asked next (a lift,
+a placement, a waited track) supersedes a set-point not yet sent and goes after the one on its
+way; a streamed set-point the hand refused is raised by the next call.
 """
 
 from __future__ import annotations
@@ -27,9 +32,9 @@ Placed = dict[str, Any]
 
 
 class HandPort(Protocol):
-    async def track(self, goals: list[FingertipGoal]) -> None:
+    async def track(self, goals: list[FingertipGoal], wait: bool = True) -> None:
         """Move the named fingertips to new sites, following held contacts, each with its
-        grip."""
+        grip (``wait=False``: streamed, see the module doc)."""
         ...
 
     async def lift(self, finger: str, postures: Sequence[FloatArray] = ()) -> None:

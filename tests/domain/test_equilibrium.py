@@ -8,6 +8,8 @@ from hypothesis import strategies as st
 from mansoc.domain.equilibrium import (
     GripProgram,
     GripSolver,
+    cone_ratio,
+    cone_ratios,
     cone_violation,
     joint_torques,
     scaled_wrench,
@@ -118,3 +120,26 @@ def test_warm_started_grip_reports_an_impossible_load_and_recovers() -> None:
     again = grip.solve(held)
     assert again.feasible
     assert again.max_intensity == pytest.approx(cs.equilibrium(held, 1.0).max_intensity)
+
+
+_unit = st.tuples(*[st.floats(-1.0, 1.0, allow_nan=False)] * 3).filter(
+    lambda v: sum(x * x for x in v) > 1e-3
+)
+
+
+@given(st.tuples(*[st.floats(-5.0, 5.0, allow_nan=False)] * 3), _unit, st.floats(0.1, 2.0))
+def test_one_cone_ratio_is_the_batched_one(
+    force: tuple[float, float, float], direction: tuple[float, float, float], mu: float
+) -> None:
+    normal = np.array(direction) / np.linalg.norm(direction)
+    batched = float(cone_ratios([force], [normal], mu)[0])
+    one = cone_ratio(force, normal.tolist(), mu)
+    if np.isinf(batched):
+        assert np.isinf(one)
+    else:
+        assert one == pytest.approx(batched, rel=1e-9, abs=1e-12)
+
+
+def test_cone_ratio_of_known_forces() -> None:
+    assert cone_ratio([0.3, 0.0, 1.0], [0.0, 0.0, 1.0], 0.5) == pytest.approx(0.6)
+    assert cone_ratio([1.0, 0.0, -1.0], [0.0, 0.0, 1.0], 0.5) == float("inf")  # pulls

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
-from mansoc.domain.geometry import Transform, axis_rotation, skew, turn_about_z
+from mansoc.domain.geometry import (
+    Transform,
+    axis_rotation,
+    quaternion_matrix,
+    skew,
+    turn_about_z,
+)
 
 angles = st.floats(-np.pi, np.pi, allow_nan=False)
 coords = st.floats(-2.0, 2.0, allow_nan=False)
@@ -17,6 +24,20 @@ def test_inverse_composes_to_identity(xyz: tuple[float, ...], rpy: tuple[float, 
     assert (t @ t.inverse()).is_close(Transform.identity(), atol=1e-9)
     p = np.array([0.3, -0.2, 0.1])
     np.testing.assert_allclose(t.inverse().apply(t.apply(p)), p, atol=1e-12)
+
+
+@given(st.tuples(coords, coords, coords, coords).filter(lambda q: sum(c * c for c in q) > 1e-6))
+def test_quaternion_matrix_is_scipys(q: tuple[float, float, float, float]) -> None:
+    # Unnormalised quaternions too: both normalise first.
+    np.testing.assert_allclose(
+        quaternion_matrix(q), Rotation.from_quat(np.array(q)).as_matrix(), atol=1e-12
+    )
+
+
+@pytest.mark.parametrize("bad", [[0, 0, 0, 0], [0, 0, float("nan"), 1], [0, 0, 1]])
+def test_quaternion_matrix_refuses_what_is_not_a_rotation(bad: list[float]) -> None:
+    with pytest.raises(ValueError, match="quaternion"):
+        quaternion_matrix(bad)
 
 
 def test_rpy_is_urdf_fixed_axis_order() -> None:

@@ -473,12 +473,15 @@ def test_actuation_commands_follow_on_the_hand_proxy(cache_dir: Path, tmp_path: 
         for m in log.topic("/hw/hand/cmd")
         if m.log_time_ns > start and m.data["op"] == "grasp" and not m.data["guarded"]
     ]
-    # The grip before the first step (the grasp as sensed), then every fifth of the 20 steps.
-    assert len(tracking) == 5
+    # The grip before the first step (the grasp as sensed), then every fifth of the 20 steps,
+    # streamed: a set-point due while the one before is on its way replaces any not yet sent,
+    # so between 2 and 5 go out — the last always, once the last step is taken.
+    assert 2 <= len(tracking) <= 5
     assert all("force" in f for f in tracking[0].data["fingers"])
-    first_step = next(m.log_time_ns for m in log.topic("/bb/actuation"))
-    assert tracking[0].log_time_ns < first_step < tracking[1].log_time_ns
+    steps = log.topic("/bb/actuation")
+    assert tracking[0].log_time_ns < steps[0].log_time_ns < tracking[1].log_time_ns
+    assert tracking[-1].log_time_ns > steps[-1].log_time_ns
     replies = [m.data for m in log.topic("/hw/hand/reply") if m.log_time_ns > start]
-    assert len(replies) == 5
+    assert len(replies) == len(tracking)
     assert all(r["ok"] for r in replies)
     assert all(f["status"] in ("converged", "contact") for r in replies for f in r["fingers"])

@@ -323,7 +323,10 @@ class ActuationAgent(AgentBase):
         self.angle_deg = 0.0
         self.preemptions = 0
         # With hardware: sends the fingers' new sites to the hand every ``track_every`` steps.
-        self.track: Callable[[], Awaitable[None]] | None = None
+        # A hold streams them (its set-points are corrections: the loop keeps its own rate) and
+        # waits for the last; a rotation waits for each (the hand follows, step by step, the
+        # turn it is planned to make: the planner never runs ahead of the object).
+        self.track: Callable[[bool], Awaitable[None]] | None = None
         self.track_every = 5
         self._gripping = False
         # With a hand that reports what it senses: the plan is rebased on it.
@@ -366,7 +369,7 @@ class ActuationAgent(AgentBase):
                     # The hand takes the load as planned before anything moves: a simulated
                     # hand lets the object go from its fixture on this grip.
                     await self.equilibrium.ask(self.steps)
-                    await self.track()
+                    await self.track(True)
                     self._gripping = True
                 while not self._done():
                     await self.scheduler.step(self.name)
@@ -384,7 +387,7 @@ class ActuationAgent(AgentBase):
                     if self.track is not None and (
                         self.steps % self.track_every == 0 or self._done()
                     ):
-                        await self.track()
+                        await self.track(self._done() or self.motion != "hold")
             except Preempted:
                 self.preemptions += 1
                 self.set_state(AgentState.PREEMPTED)

@@ -57,7 +57,7 @@ from mansoc.society.state import (
 
 __all__ = ["RegraspAgent", "RegraspImpossible", "Replacement"]
 
-_CANDIDATES = 24  # feasible sites weighed per replacement, best conditioned first
+_CANDIDATES = 24  # feasible sites weighed per replacement (making way: that free), best first
 _MAKE_WAY_TRIES = 3  # fingers moved at most to make way for one that cannot be lifted
 
 
@@ -494,9 +494,9 @@ class RegraspAgent(AgentBase):
             if weighed is None:
                 continue
             replaceable, path = weighed
-            feasible += 1
             if frees is not None and frees not in replaceable:
-                continue
+                continue  # not a site that makes way: the search goes on past it
+            feasible += 1
             count = len(replaceable)
             if (
                 best is None
