@@ -33,8 +33,10 @@ actuation:
   gravity: [-4.146, 8.891, 0.0]  # 9.81 m/s² at 115° in the plane: the hand tilted 25°
   min_grip: 2.0
   cone_margin: 0.2
-  held_grip: 0.5
+  held_grip: 1.0
   max_regrasps: 40
-  envelope: {max_slip_mm: 15, max_slip_speed_mm_s: 50, min_index: 1.5e-4, min_joint_weight: 0.05, max_error: 1.0e-4}
+  # A simulated hand's object jerks at up to ~55 mm/s for ~10 ms when the whole grasp grips again
+  # after a placement (a millimetre, the grasp not lost); a slip goes on past 80 mm/s.
+  envelope: {max_slip_mm: 15, max_slip_speed_mm_s: 80, min_index: 1.5e-4, min_joint_weight: 0.05, max_error: 1.0e-4}
 execution: {stiffness: 1000, track_every: 1}  # stiff enough that a lagging turn does not run away (docs/scenarios.md)
 hardware: none

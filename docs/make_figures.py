@@ -15,6 +15,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import yaml
+
 from mansoc import experiment
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,6 +30,16 @@ FIGURES = [
     "fig10_four_fingers",
 ]
 SCENARIOS = ["hold", "rotate"]  # docs/scenarios.md
+# The same scenarios executed on the embedded hand proxies (docs/scenarios.md): name, config,
+# the hand proxy, and hold's duration on it (s). The MuJoCo rotation does not complete every
+# time: it is run until it does (at most ATTEMPTS times) and the manifest says how many it took.
+PROXY_SCENARIOS = [
+    ("hold_kinematic", "hold", "kinematic", 5.0),
+    ("hold_mujoco", "hold", "mujoco", 10.0),
+    ("rotate_kinematic", "rotate", "kinematic", None),
+    ("rotate_mujoco", "rotate", "mujoco", None),
+]
+ATTEMPTS = 8
 MANIFEST = ROOT / "docs" / "figures" / "manifest.json"
 
 
@@ -73,8 +85,49 @@ def main() -> None:
                 f"{s['conditioning_s']:.2f} s | {contacts} | {fingers or '-'} |"
             )
 
+        for name, config, sim, duration in PROXY_SCENARIOS:
+            entries[name] = _on_proxy(Path(tmp), out, name, config, sim, duration)
+
     manifest["figures"] = entries
     MANIFEST.write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+
+
+def _on_proxy(
+    tmp: Path, out: Path, name: str, config: str, sim: str, duration: float | None
+) -> dict[str, object]:
+    """Run ``config`` on the embedded hand proxy ``sim`` (until it completes, at most
+    :data:`ATTEMPTS` times) and keep its figure."""
+    cfg = yaml.safe_load((ROOT / "configs" / f"{config}.yaml").read_text())
+    if duration is not None:
+        cfg["actuation"]["duration_s"] = duration
+    path = tmp / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    outcomes: list[str] = []
+    for attempt in range(1, ATTEMPTS + 1):
+        exp = experiment.load(path, progress=False)
+        options = experiment.RunOptions(hardware="embedded", simulation=sim)
+        r = experiment.run(exp, tmp / f"{name}-{attempt}", options)
+        s = r.summary
+        outcomes.append(s["status"])
+        if s["status"] == "completed" or attempt == ATTEMPTS:
+            break
+    assert r.figure is not None
+    shutil.copy(r.figure, out / f"{name}.png")
+    sensed = s.get("sensed")
+    act = s.get("actuation") or {}
+    print(
+        f"| {name} | {s['status']} | {len(outcomes)} ({', '.join(outcomes)}) | "
+        f"{len(act.get('replacements', []))} | "
+        f"{'-' if not sensed else round(sensed['object_rotation_deg'], 1)} | "
+        f"{'-' if not sensed else round(sensed['height_loss_mm'], 2)} | {s['wall_s']:.0f} s |"
+    )
+    return {
+        "png_sha256": sha256(out / f"{name}.png"),
+        "status": s["status"],
+        "iterations": s["iterations"],
+        "attempts": outcomes,
+        "sensed": sensed,
+    }
 
 
 if __name__ == "__main__":

@@ -274,6 +274,34 @@ class EnvelopeConfig(Strict):
     )
 
 
+class LiftTrialConfig(Strict):
+    """Before a finger is lifted off an object the hand senses (a simulated hand), the held
+    subset is tried: the finger lets go in place, then backs off just off the object while the
+    object is watched; if the object moves, the finger is put back (docs/scenarios.md)."""
+
+    enabled: bool = True
+    settle_ms: NonNegativeFloat = Field(
+        250.0, le=5000.0, description="the finger let go in place: the grasp settles this long"
+    )
+    hover_mm: NonNegativeFloat = Field(
+        3.0,
+        le=20.0,
+        description="then the finger backs off this far along the contact normal (where it"
+        " cannot, it takes the first leg of its planned path off the object)",
+    )
+    watch_ms: NonNegativeFloat = Field(
+        300.0,
+        le=5000.0,
+        description="the object is watched while the finger backs off and this long after",
+    )
+    max_slip_mm: PositiveFloat = Field(
+        2.0,
+        le=100.0,
+        description="the object may move this far from where it settled before the finger is"
+        " put back and the held subset refused",
+    )
+
+
 class ActuationConfig(Strict):
     """What the Actuation agent does with the conditioned grasp."""
 
@@ -311,6 +339,7 @@ class ActuationConfig(Strict):
     )
     max_regrasps: PositiveInt = Field(20, le=1000)
     envelope: EnvelopeConfig = EnvelopeConfig()
+    lift_trial: LiftTrialConfig = LiftTrialConfig()
 
     @property
     def holding_grip(self) -> float:

@@ -38,7 +38,7 @@ from mansoc.society.agents.finger import FingerPrerogative
 from mansoc.society.agents.hand import HandPrerogative
 from mansoc.society.agents.object import ObjectPrerogative
 from mansoc.society.agents.phases import Log, Motion, PhaseAgent
-from mansoc.society.agents.regrasp import RegraspAgent
+from mansoc.society.agents.regrasp import LiftTrial, RegraspAgent
 from mansoc.society.agents.sensing import Sensing
 from mansoc.society.agents.tracking import fingertip_goals
 from mansoc.society.blackboard import Blackboard, Entry
@@ -75,6 +75,15 @@ class Society:
         sensing = Sensing(self.board, exp.models, self.memo)
         self.actuation.sensing = self.regrasp.sensing = sensing
         self.actuation.displacement.nominal = sensing.nominal
+        act = exp.config.actuation
+        trial = None if act is None else act.lift_trial
+        if trial is not None and trial.enabled:  # only where the hand senses the object
+            self.regrasp.trial = LiftTrial(
+                settle=trial.settle_ms / 1e3,
+                hover=trial.hover_mm / 1e3,
+                watch=trial.watch_ms / 1e3,
+                max_slip=trial.max_slip_mm / 1e3,
+            )
 
 
 def build_society(
@@ -193,6 +202,8 @@ def _add_actuation(
         cone_margin=cfg.cone_margin,
         held_grip=cfg.holding_grip,
     )
+    if log is not None:
+        society.regrasp.log = lambda text: log("warning", "regrasp", text)
     society.helpers += [
         ("displacement", displacement.serve()),
         ("equilibrium", equilibrium.serve()),

@@ -3,7 +3,8 @@
 Top and side views of the object with the contact trajectories, the hand-frame path and the
 fingers at the start (light) and the end (dark); the contact trajectories over the surface in
 (u, v); the task error with each finger's weighted index; and, for a run that actuates, the
-object's angle and the grip forces.
+object's angle and the grip forces — with a simulated hand, also the object's turn about its
+axis as the hand sensed it (``data:sensed_angle``, dashed), beside the angle as planned.
 
 What a reader can trust:
 
@@ -38,6 +39,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 
+from mansoc.domain.geometry import quaternion_matrix, turn_about_z
 from mansoc.io.replay import RunLog, read_run
 
 __all__ = ["Phase", "draw_run", "phases", "plot_run"]
@@ -385,6 +387,26 @@ def _times(log: RunLog, topic: str) -> list[tuple[float, dict[str, Any]]]:
     return [((m.log_time_ns - t_first) / 1e9, m.data) for m in log.topic(topic)]
 
 
+def _sensed_turn(log: RunLog) -> list[tuple[float, float]]:
+    """The object's turn about its own axis as a simulated hand sensed it (deg, unwrapped, from
+    the pose at the release): every hand state of the held object."""
+    out: list[tuple[float, float]] = []
+    start: np.ndarray | None = None
+    turn = last = 0.0
+    for t, d in _times(log, "/hw/hand/state"):
+        pose = d.get("object_pose")
+        if pose is None or not d.get("released"):
+            continue
+        r = quaternion_matrix(pose["quaternion_xyzw"])
+        if start is None:
+            start = r
+        angle = turn_about_z(start.T @ r)
+        turn += math.remainder(angle - last, 2 * math.pi)
+        last = angle
+        out.append((t, math.degrees(turn)))
+    return out
+
+
 def _split(points: list[tuple[float, float]], timeline: list[Phase] | None) -> list[np.ndarray]:
     """``points`` (t, y) cut into one run of points per phase (no timeline: one run)."""
     if timeline is None:
@@ -488,7 +510,19 @@ def _plot_actuation(ax: Any, log: RunLog, colours: Looks, timeline: list[Phase])
         )
         if i == 0:
             handles.insert(0, line)
-    _at_least(ax, "y", [y for _, y in angles], 10.0)
+    sensed = _sensed_turn(log)
+    if sensed:
+        (line,) = ax.plot(
+            [t for t, _ in sensed],
+            [a for _, a in sensed],
+            "--",
+            color="dimgray",
+            lw=1.0,
+            label="object angle as sensed",
+            gid="data:sensed_angle",
+        )
+        handles.insert(1, line)
+    _at_least(ax, "y", [y for _, y in angles] + [a for _, a in sensed], 10.0)
     ax.set_xlabel("time since the run started (s)")
     ax.set_ylabel("object angle about z (deg)")
     ax.grid(alpha=0.3)

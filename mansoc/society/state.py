@@ -192,7 +192,7 @@ class RegraspState(State):
     """One finger replacement: who is lifted, who holds, where it goes."""
 
     number: int
-    phase: Literal["lift", "place"]
+    phase: Literal["lift", "place", "caught"]  # caught: the held subset failed its trial
     finger: str
     contact: str
     cause: str

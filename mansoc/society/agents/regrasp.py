@@ -14,7 +14,9 @@ from __future__ import annotations
 import asyncio
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NoReturn
 
 import numpy as np
 
@@ -44,6 +46,7 @@ from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import (
     ACTUATION,
     CONTACTS,
+    EQUILIBRIUM,
     FINGERS,
     HAND_FRAME,
     REGRASP,
@@ -55,7 +58,7 @@ from mansoc.society.state import (
     RegraspState,
 )
 
-__all__ = ["RegraspAgent", "RegraspImpossible", "Replacement"]
+__all__ = ["LiftTrial", "RegraspAgent", "RegraspImpossible", "Replacement", "TrialFailed"]
 
 _CANDIDATES = 24  # feasible sites weighed per replacement (making way: that free), best first
 _MAKE_WAY_TRIES = 3  # fingers moved at most to make way for one that cannot be lifted
@@ -79,6 +82,24 @@ class RegraspImpossible(MansocError):
 
 class NothingHolds(RegraspImpossible):
     """This finger cannot be lifted now: no subset of the other contacts holds without it."""
+
+
+class TrialFailed(NothingHolds):
+    """The held subset was tried on the hand and did not hold: the finger took its grip again."""
+
+
+@dataclass(frozen=True)
+class LiftTrial:
+    """How a held subset is tried before a finger is lifted off a sensed object (seconds, m):
+    the finger lets go in place for ``settle``, backs off ``hover`` (or takes the first leg of
+    its path off the object), and the object is watched until ``watch`` after; moving more than
+    ``max_slip`` from where it settled, the finger is put back."""
+
+    settle: float = 0.25
+    hover: float = 0.003
+    watch: float = 0.3
+    max_slip: float = 0.002
+    poll: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -112,7 +133,7 @@ class RegraspAgent(AgentBase):
 
     name = "regrasp"
     priority = 3
-    reads = frozenset({"contacts", "hand_frame", "fingers", "actuation"})
+    reads = frozenset({"contacts", "hand_frame", "fingers", "actuation", "equilibrium"})
     writes = frozenset({"contacts", "fingers", "regrasp"})
     attention = ("conditioning",)
 
@@ -143,6 +164,8 @@ class RegraspAgent(AgentBase):
         self.held_grip = min_grip if held_grip is None else held_grip  # N, a held contact's least
         self.replacements: list[Replacement] = []
         self.port: HandPort | None = None  # with hardware: the hand lifts and places the finger
+        self.trial: LiftTrial | None = None  # with a hand that senses the object: try first
+        self.log: Callable[[str], None] | None = None  # told of a trial that failed
         self.sensing: Sensing | None = None  # with hardware: the plan goes on from what it sensed
         self._armed = asyncio.Event()
 
@@ -309,7 +332,16 @@ class RegraspAgent(AgentBase):
             # The held subset takes the load before the finger lets go.
             grips = {c.name: c.force for c in held_forces}
             await self.port.track(fingertip_goals(m.hand.model, fingers, frame, grips))
-            await self.port.lift(finger, path.postures)
+            try:
+                tried = await self._try_held(
+                    finger, fingers, frame, grips, cs.frame.n[i], held, angle, path.postures[:1]
+                )
+            except TrialFailed as exc:
+                self.bb.write(REGRASP, record(phase="caught", cause=f"{cause}; {exc}"))
+                raise
+            rest = path.postures[1:] if tried else path.postures
+            if rest or not tried:
+                await self.port.lift(finger, rest)
             self._still_held(finger)
         await self._place(finger, cs, i, (u_new, v_new), reach, frame, contacts, fingers, path)
         self._still_held(finger)
@@ -339,6 +371,111 @@ class RegraspAgent(AgentBase):
             f"reconditioned: {finger} replaced at u {math.degrees(u_new):.1f}°, "
             f"index {before:.2e} → {index_after:.2e}, held by {', '.join(held)}"
         )
+
+    async def _try_held(
+        self,
+        finger: str,
+        fingers: FingersState,
+        frame: Transform,
+        grips: dict[str, list[float]],
+        normal: np.ndarray,
+        held: tuple[str, ...],
+        angle: float,
+        retreat: tuple[np.ndarray, ...],
+    ) -> bool:
+        """The held subset tried on the hand (:class:`LiftTrial`): a subset the planner's
+        quasi-static model passes may still let the object roll off its compliant fingertips.
+        The finger has let go in place; after the settle it backs off ``hover`` along the
+        normal (or, where the finger cannot reach that point, takes the first, planned leg of
+        its path, ``retreat``) while the object is watched, and ``watch`` more. If the object
+        moves, the finger comes straight back (as far in again as the object went) and the
+        whole grasp grips again, the plan is rebased on what the hand senses, and
+        :class:`TrialFailed` is raised: another finger may make way, or the run stops with every
+        finger on the object. Whether the finger took ``retreat`` (the rest of its path is to
+        follow)."""
+        trial, port, sensing, hand = self.trial, self.port, self.sensing, self.models.hand
+        if trial is None or port is None or sensing is None or hand is None:
+            return False
+        if sensing.object_position() is None:
+            return False  # a hand that does not sense the object: nothing to watch
+        await asyncio.sleep(trial.settle)
+        settled = sensing.object_position()
+        if settled is None:
+            return False
+        goals = fingertip_goals(hand.model, fingers, frame, grips)
+        inward = np.asarray(normal, dtype=float)
+        tip = next(np.asarray(f.tip, dtype=float) for f in fingers.fingers if f.name == finger)
+        off = tip - trial.hover * inward
+        hovers = hand.reach_many(finger, [frame], off[None, :], self.models.virtual)[0].reachable
+        if hovers:
+            out = frame.inverse().apply_vector(-inward) * trial.hover
+            backing = asyncio.ensure_future(
+                port.track([(n, p + out if n == finger else p, d, f) for n, p, d, f in goals])
+            )
+        elif retreat:
+            backing = asyncio.ensure_future(port.lift(finger, retreat))
+        else:
+            return False
+        # Watched from the moment the finger starts to back off until ``watch`` after it is
+        # off: an object that goes as the finger leaves is caught at once. (The hand takes its
+        # commands in order: the finger comes back once it is off.)
+        moved = waited = 0.0
+        try:
+            while not backing.done() or waited < trial.watch:
+                await asyncio.sleep(trial.poll)
+                if backing.done():
+                    waited += trial.poll
+                now = sensing.object_position()
+                moved = 0.0 if now is None else float(np.linalg.norm(now - settled))
+                if moved > trial.max_slip:
+                    break
+            else:
+                return not hovers  # hovering, the lift takes its whole path from there
+        finally:
+            await backing
+        await self._put_back(finger, fingers, frame, grips, inward, held, angle, moved)
+
+    async def _put_back(
+        self,
+        finger: str,
+        fingers: FingersState,
+        frame: Transform,
+        grips: dict[str, list[float]],
+        inward: np.ndarray,
+        held: tuple[str, ...],
+        angle: float,
+        moved: float,
+    ) -> NoReturn:
+        """The trial failed: ``finger`` back, as far in again as the object went (at most twice
+        the trial's slip), with the whole grasp's grip (the last equilibrium of all its
+        contacts); the plan rebased; :class:`TrialFailed` raised."""
+        trial, port, sensing, hand = self.trial, self.port, self.sensing, self.models.hand
+        assert trial is not None
+        assert port is not None
+        assert sensing is not None
+        assert hand is not None
+        equilibrium = self.bb.read(EQUILIBRIUM)
+        whole = (
+            {c.name: c.force for c in equilibrium.contacts}
+            if equilibrium is not None and equilibrium.feasible
+            else grips
+        )
+        deeper = frame.inverse().apply_vector(inward) * min(moved, 2 * trial.max_slip)
+        await port.track(
+            [
+                (n, p + deeper if n == finger else p, d, f)
+                for n, p, d, f in fingertip_goals(hand.model, fingers, frame, whole)
+            ]
+        )
+        sensing.rebase(angle)
+        what = (
+            f"{', '.join(held)} did not hold the object when {finger} let go: it moved"
+            f" {1e3 * moved:.1f} mm (more than {1e3 * trial.max_slip:g} mm); {finger} was put"
+            " back"
+        )
+        if self.log is not None:
+            self.log("sensed: " + what)
+        raise TrialFailed(what)
 
     def _still_held(self, finger: str) -> None:
         """Stop if the hand sensed the object slipping while ``finger`` was off."""

@@ -9,10 +9,11 @@ are rather than from where they were planned to be:
 - the hand frame relative to the object as sensed, ``T_O_H = T_W_O⁻¹ T_W_H`` — the palm stays
   where the grasp was executed, ``T_W_H`` the hand frame of the plan at the start, when the
   object frame was the world's;
-- each contact under its fingertip (the closest surface point of the sensed fingertip, in the
-  object frame), so that the contact's virtual point — out by the clearance along the normal,
-  where the plan puts the tip — is where the tip is;
-- each finger's joints as sensed (its fingertip, links and weighted index from them);
+- each contact under its fingertip, for a finger touching with it (the closest surface point
+  of the sensed fingertip, in the object frame), so that the contact's virtual point — out by
+  the clearance along the normal, where the plan puts the tip — is where the tip is;
+- each finger's joints as sensed, clipped into their limits (its fingertip, links and weighted
+  index from them, in the sensed frame), touching or not;
 - the object's turn about its own axis as sensed (unwrapped about the planned one), which
   Actuation takes as its angle so that the turn is counted as the object made it.
 
@@ -75,6 +76,15 @@ class Sensing:
             return None
         return Transform.about_axis(2, -math.radians(angle_deg)) @ self.world_hand
 
+    def object_position(self) -> np.ndarray | None:
+        """Where the hand senses the object now (world frame, m); None without an object pose
+        (the kinematic hand) or before the hand holds it."""
+        sensed = self._view.read(HW_HAND)
+        if sensed is None or not sensed.data.get("released"):
+            return None
+        pose = sensed.data.get("object_pose")
+        return None if pose is None else np.asarray(pose["position"], dtype=float)
+
     def take_turn(self) -> float | None:
         """The sensed turn of the last rebase, once (None: nothing new was sensed)."""
         turn, self.turn_deg = self.turn_deg, None
@@ -107,14 +117,22 @@ class Sensing:
         states: dict[str, FingerState] = {}
         for i, c in enumerate(contacts.contacts):
             f = by_name.get(c.finger or "")
-            if f is None or f.get("contact") != "tip" or f.get("joints") is None:
-                continue  # not touching with its tip: the plan keeps it where it was
-            # The contact under the fingertip: its virtual point (out by the clearance along
-            # the normal) is then where the tip is, so following it does not move the finger.
-            ui, vi = m.obj.surface.closest(frame.apply(np.asarray(f["tip"], dtype=float)))
-            u[i], v[i] = float(ui), float(vi)
-            joints = np.asarray(f["joints"], dtype=float)
-            index = hand.model.finger(f["name"]).model.weighted_index(joints[None, :])[0]
+            if f is None or f.get("joints") is None:
+                continue
+            if f.get("contact") == "tip":
+                # The contact under the fingertip: its virtual point (out by the clearance along
+                # the normal) is then where the tip is, so following it does not move the
+                # finger. A finger not touching with its tip keeps its contact, but its state
+                # is its sensed joints in the sensed frame all the same (its fingertip, sent to
+                # the hand, is then one the finger can reach).
+                ui, vi = m.obj.surface.closest(frame.apply(np.asarray(f["tip"], dtype=float)))
+                u[i], v[i] = float(ui), float(vi)
+            # A simulated joint may sense a hair past its limit (the limit is a soft constraint
+            # there): the plan works inside the limits, so its fingertip stays in the workspace
+            # a hand proxy accepts.
+            model = hand.model.finger(f["name"]).model
+            joints = np.clip(np.asarray(f["joints"], dtype=float), model.joint_min, model.joint_max)
+            index = model.weighted_index(joints[None, :])[0]
             states[f["name"]] = finger_state(hand, f["name"], c.name, joints, float(index), frame)
         written = frame_state(frame, contacts.iteration, "sensed")
         self.memo.frame_written(written, frame)
