@@ -246,25 +246,31 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
     ]
 
 
+def _hold_periods(root: Path, steps: int, **hardware: str) -> list[float]:
+    """``hold`` for ``steps`` control steps, run as a run does (``hardware``: the config's
+    ``hardware`` and ``simulation``; none by default): the periods between ``/bb/actuation``
+    entries, from the MCAP file."""
+    cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
+    cfg["actuation"]["steps"] = steps
+    cfg.update(hardware)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "hold.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        exp = experiment.load(path, progress=False)
+        result = experiment.run(exp, Path(tmp) / "run", experiment.RunOptions(figure=False))
+        assert result.summary["status"] == "completed", result.summary.get("reason")
+        stamps = [
+            m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
+        ]
+    return [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
+
+
 def actuation_in_society(root: Path, steps: int = 1000) -> list[Figure]:
     """The whole loop as a run has it: ``hold`` for ``steps`` control steps in the society — the
     Actuation agent, both prerogatives on the blackboard, the envelope watch and the journal
     writing every entry to MCAP — timed from the log: the period between ``/bb/actuation``
     entries."""
-    cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
-    cfg["actuation"]["steps"] = steps
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "hold.yaml"
-        path.write_text(yaml.safe_dump(cfg))
-        exp = experiment.load(path, progress=False)
-        result = experiment.run(
-            exp, Path(tmp) / "run", experiment.RunOptions(hardware="none", figure=False)
-        )
-        assert result.summary["status"] == "completed"
-        stamps = [
-            m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
-        ]
-    periods = [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
+    periods = _hold_periods(root, steps)
     return [
         Figure(
             "actuation",
@@ -281,19 +287,7 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
     above, its grips and sites sent to the simulated hand every fifth step (``track_every``)
     while the hand's 500 Hz sensed state streams in and is journalled — the period between
     ``/bb/actuation`` entries, against the 1 kHz budget."""
-    cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
-    cfg["actuation"]["steps"] = steps
-    cfg["hardware"], cfg["simulation"] = "embedded", "mujoco"
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "hold.yaml"
-        path.write_text(yaml.safe_dump(cfg))
-        exp = experiment.load(path, progress=False)
-        result = experiment.run(exp, Path(tmp) / "run", experiment.RunOptions(figure=False))
-        assert result.summary["status"] == "completed", result.summary.get("reason")
-        stamps = [
-            m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
-        ]
-    periods = [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
+    periods = _hold_periods(root, steps, hardware="embedded", simulation="mujoco")
     rate = 1 / statistics.median(periods)
     return [
         Figure(

@@ -40,7 +40,6 @@ __all__ = [
     "GripProgram",
     "GripSolver",
     "cone_ratio",
-    "cone_ratios",
     "cone_violation",
     "cone_violations",
     "equilibrium_forces",
@@ -216,8 +215,10 @@ def cone_violations(forces: ArrayLike, normals: ArrayLike, friction: float) -> F
 
 
 def cone_ratio(force: Sequence[float], normal: Sequence[float], friction: float) -> float:
-    """:func:`cone_ratios` of one sensed force (3 numbers each, plain floats): read for every
-    contact of every hand state (500 Hz), where numpy's per-call cost is most of the work."""
+    """``|f_t| / (μ f_n)`` of one sensed contact force (3 numbers each, plain floats: read for
+    every contact of every hand state, 500 Hz, where numpy's per-call cost would be most of the
+    work): 1 on the cone's edge, above 1 outside it, ``inf`` for a force that does not push or
+    a frictionless contact."""
     fx, fy, fz = (float(x) for x in force)
     nx, ny, nz = (float(x) for x in normal)
     fn = fx * nx + fy * ny + fz * nz
@@ -226,18 +227,6 @@ def cone_ratio(force: Sequence[float], normal: Sequence[float], friction: float)
         return math.inf
     tx, ty, tz = fx - fn * nx, fy - fn * ny, fz - fn * nz
     return math.sqrt(tx * tx + ty * ty + tz * tz) / bound
-
-
-def cone_ratios(forces: ArrayLike, normals: ArrayLike, friction: float) -> FloatArray:
-    """``|f_t| / (μ f_n)`` of ``k`` contact forces ``(k, 3)`` (1 on the cone's edge, above 1
-    outside it; ``inf`` for a force that does not push or a frictionless contact)."""
-    f = np.asarray(forces, dtype=float).reshape(-1, 3)
-    n = np.asarray(normals, dtype=float).reshape(-1, 3)
-    fn = np.einsum("ki,ki->k", f, n)
-    ft = np.linalg.norm(f - fn[:, None] * n, axis=1)
-    bound = friction * fn
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(bound > 1e-12, ft / np.where(bound > 1e-12, bound, 1.0), np.inf)
 
 
 def joint_torques(jacobian: ArrayLike, force_in_finger_frame: ArrayLike) -> FloatArray:

@@ -237,6 +237,10 @@ class QueueHandPort:
         """Until every streamed set-point is answered; raises what a streamed one raised."""
         if self._sender is not None:
             await asyncio.shield(self._sender)
+        self._raise_failed()
+
+    def _raise_failed(self) -> None:
+        """Raise, once, what a streamed set-point raised."""
         failed, self._failed = self._failed, None
         if failed is not None:
             raise failed
@@ -277,9 +281,7 @@ class QueueHandPort:
         if wait:
             await self._hand(command)
             return
-        if self._failed is not None:
-            failed, self._failed = self._failed, None
-            raise failed
+        self._raise_failed()
         self._pending = command  # the latest wins: one not yet sent is dropped
         if self._sender is None:
             self._sender = asyncio.ensure_future(self._send_streamed())

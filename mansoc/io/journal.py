@@ -27,6 +27,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from mansoc.io.bus import encode
 from mansoc.io.proxies.commands import command_schema, reply_schema
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
@@ -294,8 +295,7 @@ class Journal:
         value = entry.value
         serializer = getattr(type(value), "__pydantic_serializer__", None)
         if serializer is None:
-            payload = entry_payload(entry, self.t0)
-            return json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
+            return encode(entry_payload(entry, self.t0))
         # pydantic's own encoder, straight to bytes: several times faster than model_dump
         # + json.dumps (states are finite by model). The envelope by hand, joined once:
         # float repr is what json.dumps writes.

@@ -39,8 +39,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 
-from mansoc.domain.geometry import quaternion_matrix, turn_about_z
 from mansoc.io.replay import RunLog, read_run
+from mansoc.io.sensed import SensedObject
 
 __all__ = ["Phase", "draw_run", "phases", "plot_run"]
 
@@ -388,22 +388,16 @@ def _times(log: RunLog, topic: str) -> list[tuple[float, dict[str, Any]]]:
 
 
 def _sensed_turn(log: RunLog) -> list[tuple[float, float]]:
-    """The object's turn about its own axis as a simulated hand sensed it (deg, unwrapped, from
-    the pose at the release): every hand state of the held object."""
+    """The object's turn about its own axis as a simulated hand sensed it (deg), as the run's
+    summary counts it (:class:`~mansoc.io.sensed.SensedObject`): every hand state of the held
+    object."""
+    sensed = SensedObject(friction=0.0)
     out: list[tuple[float, float]] = []
-    start: np.ndarray | None = None
-    turn = last = 0.0
     for t, d in _times(log, "/hw/hand/state"):
-        pose = d.get("object_pose")
-        if pose is None or not d.get("released"):
-            continue
-        r = quaternion_matrix(pose["quaternion_xyzw"])
-        if start is None:
-            start = r
-        angle = turn_about_z(start.T @ r)
-        turn += math.remainder(angle - last, 2 * math.pi)
-        last = angle
-        out.append((t, math.degrees(turn)))
+        before = sensed.samples
+        sensed.update(d)
+        if sensed.samples > before:
+            out.append((t, math.degrees(sensed.turn)))
     return out
 
 

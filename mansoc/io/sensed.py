@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from mansoc.domain.equilibrium import cone_ratio
-from mansoc.domain.geometry import Transform, turn_about_z
+from mansoc.domain.geometry import quaternion_matrix, turn_about_z
 
 __all__ = ["DROP_M", "SensedObject"]
 
@@ -47,7 +47,7 @@ class SensedObject:
         if not state.get("released") or pose is None:
             return
         p = np.asarray(pose["position"], dtype=float)
-        r = Transform.from_quaternion(pose["quaternion_xyzw"]).rotation
+        r = quaternion_matrix(pose["quaternion_xyzw"])
         if self._start is None:
             self._start = (p, r)
         p0, r0 = self._start

@@ -9,7 +9,6 @@ from mansoc.domain.equilibrium import (
     GripProgram,
     GripSolver,
     cone_ratio,
-    cone_ratios,
     cone_violation,
     joint_torques,
     scaled_wrench,
@@ -128,16 +127,18 @@ _unit = st.tuples(*[st.floats(-1.0, 1.0, allow_nan=False)] * 3).filter(
 
 
 @given(st.tuples(*[st.floats(-5.0, 5.0, allow_nan=False)] * 3), _unit, st.floats(0.1, 2.0))
-def test_one_cone_ratio_is_the_batched_one(
+def test_cone_ratio_agrees_with_the_cone_violation(
     force: tuple[float, float, float], direction: tuple[float, float, float], mu: float
 ) -> None:
+    # cone_violation is |f_t| − μ f_n: the ratio is |f_t| / (μ f_n) of the same force.
     normal = np.array(direction) / np.linalg.norm(direction)
-    batched = float(cone_ratios([force], [normal], mu)[0])
-    one = cone_ratio(force, normal.tolist(), mu)
-    if np.isinf(batched):
-        assert np.isinf(one)
-    else:
-        assert one == pytest.approx(batched, rel=1e-9, abs=1e-12)
+    ratio = cone_ratio(force, normal.tolist(), mu)
+    bound = mu * float(np.dot(force, normal))
+    if bound <= 1e-12:
+        assert np.isinf(ratio)
+        return
+    tangential = cone_violation(np.array(force), normal, mu) + bound
+    assert ratio * bound == pytest.approx(tangential, rel=1e-9, abs=1e-12)
 
 
 def test_cone_ratio_of_known_forces() -> None:

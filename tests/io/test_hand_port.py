@@ -45,11 +45,11 @@ def _sites(queue: _SlowQueue) -> list[float]:
 async def test_streamed_set_points_return_at_once_and_the_latest_wins() -> None:
     queue = _SlowQueue(delay=0.05)
     port = _port(queue)
-    t0 = asyncio.get_running_loop().time()
     for k in range(10):
         await port.track(_goals(float(k)), wait=False)
         await asyncio.sleep(0)  # a loop's step: the sender gets its turn
-    assert asyncio.get_running_loop().time() - t0 < 0.04  # no round trip waited
+    # No round trip waited: ten set-points asked, one on its way, the rest not yet sent.
+    assert _sites(queue) == [0.0]
     await port.track(_goals(10.0))  # a waited one goes after the one on its way
     # The first went at once; 1–9 came while it was on its way and only the latest of them
     # would have gone next, but the waited one superseded it.

@@ -105,7 +105,7 @@ def _reaches(regrasp: Any, monkeypatch: pytest.MonkeyPatch, hover: bool) -> None
     """Whether the finger can reach the point 3 mm off its contact (the hand model's answer,
     stubbed: the postures here are arbitrary)."""
     reach = SimpleNamespace(reachable=hover)
-    monkeypatch.setattr(type(regrasp.models.hand), "reach_many", lambda *a, **k: [reach])
+    monkeypatch.setattr(type(regrasp.models.hand), "reach", lambda *a, **k: reach)
 
 
 async def _try(regrasp: Any, fingers: FingersState) -> bool:

@@ -16,7 +16,6 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NoReturn
 
 import numpy as np
 
@@ -85,7 +84,7 @@ class NothingHolds(RegraspImpossible):
 
 
 class TrialFailed(NothingHolds):
-    """The held subset was tried on the hand and did not hold: the finger took its grip again."""
+    """The held subset was tried on the hand and did not hold: the finger was put back."""
 
 
 @dataclass(frozen=True)
@@ -406,7 +405,7 @@ class RegraspAgent(AgentBase):
         inward = np.asarray(normal, dtype=float)
         tip = next(np.asarray(f.tip, dtype=float) for f in fingers.fingers if f.name == finger)
         off = tip - trial.hover * inward
-        hovers = hand.reach_many(finger, [frame], off[None, :], self.models.virtual)[0].reachable
+        hovers = hand.reach(finger, frame, off, self.models.virtual).reachable
         if hovers:
             out = frame.inverse().apply_vector(-inward) * trial.hover
             backing = asyncio.ensure_future(
@@ -433,27 +432,8 @@ class RegraspAgent(AgentBase):
                 return not hovers  # hovering, the lift takes its whole path from there
         finally:
             await backing
-        await self._put_back(finger, fingers, frame, grips, inward, held, angle, moved)
-
-    async def _put_back(
-        self,
-        finger: str,
-        fingers: FingersState,
-        frame: Transform,
-        grips: dict[str, list[float]],
-        inward: np.ndarray,
-        held: tuple[str, ...],
-        angle: float,
-        moved: float,
-    ) -> NoReturn:
-        """The trial failed: ``finger`` back, as far in again as the object went (at most twice
-        the trial's slip), with the whole grasp's grip (the last equilibrium of all its
-        contacts); the plan rebased; :class:`TrialFailed` raised."""
-        trial, port, sensing, hand = self.trial, self.port, self.sensing, self.models.hand
-        assert trial is not None
-        assert port is not None
-        assert sensing is not None
-        assert hand is not None
+        # Back, as far in again as the object went (at most twice the trial's slip), with the
+        # whole grasp's grip (the last equilibrium of all its contacts).
         equilibrium = self.bb.read(EQUILIBRIUM)
         whole = (
             {c.name: c.force for c in equilibrium.contacts}
