@@ -53,7 +53,10 @@ def _sensed_drawn(mcap: Path) -> None:
 @pytest.mark.slow
 def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    p = mansoc_run(_hold_on_mujoco(tmp_path, 10.5), out, cache=cache_dir)
+    # 10 s of the hand's time: the simulated hand keeps real time only as far as the two cores
+    # let it beside a hold loop that runs flat out (9.94 s of it in 10.5 s was seen), so the run
+    # holds for 12 s.
+    p = mansoc_run(_hold_on_mujoco(tmp_path, 12.0), out, cache=cache_dir)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
     summary = json.loads((out / "summary.json").read_text())
