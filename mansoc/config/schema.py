@@ -335,7 +335,7 @@ class ActuationConfig(Strict):
         None,
         le=3600.0,
         description="hold: for this long (s, from the first control step) instead of `steps` —"
-        " on a simulated or real hand, whose control steps take the hand's time",
+        " in the hand's own time where it reports it (a simulated hand's clock), else the wall's",
     )
     max_regrasps: PositiveInt = Field(20, le=1000)
     envelope: EnvelopeConfig = EnvelopeConfig()

@@ -54,6 +54,7 @@ class HardwareSession:
     proxy_status: dict[str, dict[str, Any]] = field(default_factory=dict)
     sensed: SensedObject | None = None  # a simulated hand's account of the object
     finished: bool = False
+    executing: bool = False  # the grasp is being executed: the planning's hand frames are done
 
     @classmethod
     async def open(
@@ -129,6 +130,7 @@ class HardwareSession:
 
         async def execute(outcome: ConditioningOutcome) -> bool:
             assert cond.hand is not None
+            self.executing = True  # intermediate states are the planning's: no more of them
             cfg, act = exp.config.execution, exp.config.actuation
             self.execution = await execute_grasp(
                 self.queue,
@@ -170,6 +172,8 @@ class HardwareSession:
         where = placement(exp)
         while True:
             await view.changed(["hand_frame"])
+            if self.executing:
+                return  # the hand frame is the grasp's now: the arm holds it where it is
             hf = view.need(HAND_FRAME)
             frame = Transform.from_quaternion(hf.quaternion_xyzw, hf.position)
             try:

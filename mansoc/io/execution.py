@@ -5,7 +5,8 @@ The hand frame goes to the arm as a homogeneous transform turned into VAL II: th
 flange). The contacts go to the hand, per finger, as the contact site on the virtual object and
 the last phalange's direction in the hand frame, a 3×3 Cartesian stiffness, and the approach
 direction (the inward normal) for the guarded move that makes the actual contact. The sequence
-is: open the hand, move the arm, tell the hand where the object is, preshape, grasp. The
+is: open the hand, move the arm, tell the hand where the object is (and where it and the hand
+sit on the arm, so that a simulated palm follows the arm's state), preshape, grasp. The
 preshape takes each finger in a straight joint-space move to a posture whose tip is a standoff
 out along the contact normal (3 cm, or less where the finger cannot reach that far), checked
 clear of the object on the way; the grasp then comes in along the normal from there.
@@ -68,9 +69,11 @@ def object_command(
     hand_frame: Transform,
     mass: float | None = None,
     gravity: Any = None,
+    placement: Placement | None = None,
 ) -> dict[str, Any]:
     """The hand's ``object`` command: the shape, where the hand is, and what a simulated hand
-    needs besides (the friction μ planned with, the mass when the run knows it)."""
+    needs besides (the friction μ planned with, the mass when the run knows it, where the object
+    and the hand sit on the arm, for its palm to follow the arm)."""
     surface = models.obj.surface
     cmd: dict[str, Any] = {
         "op": "object",
@@ -83,6 +86,11 @@ def object_command(
         cmd["mass"] = float(mass)
     if gravity is not None:
         cmd["gravity"] = [float(g) for g in gravity]
+    if placement is not None:
+        cmd["arm"] = {
+            "object_in_world": placement.object_in_world.to_json(),
+            "hand_on_flange": placement.hand_on_flange.to_json(),
+        }
     return cmd
 
 
@@ -175,7 +183,7 @@ async def execute_grasp(
     plan: list[tuple[str, str, dict[str, Any]]] = [
         ("hand", "open", {"op": "open", "timeout_s": timeout_s}),
         ("arm", "move", {"op": "move", "val": val_for_hand_frame(placement, hand_frame)}),
-        ("hand", "object", object_command(models, hand_frame, mass, gravity)),
+        ("hand", "object", object_command(models, hand_frame, mass, gravity, placement)),
         ("hand", "preshape", preshape_command(plans, timeout_s=timeout_s)),
         (
             "hand",

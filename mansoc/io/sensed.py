@@ -1,7 +1,10 @@
 """What a simulated hand sensed over a run, folded into the summary's ``sensed`` block.
 
-The MuJoCo hand's state samples (docs/bus.md) carry the object's pose and each finger's contact
-force. From the moment the fixture lets the object go, :class:`SensedObject` keeps: how far the
+The MuJoCo hand's state samples (docs/bus.md) carry the object's pose, the palm's and each
+finger's contact force. The object is followed in the hand — its pose in the palm's frame, so
+that an arm that carries both moves neither — with displacements taken along the world's axes
+(the palm's at the release). From the moment the fixture lets the object go,
+:class:`SensedObject` keeps: how far the
 object has drifted from where it was released (``object_drift_mm``, the largest over the run),
 how far it has turned about its own axis as sensed (``object_rotation_deg``, unwrapped, signed,
 at the end), how far it has sunk along gravity at worst (``height_loss_mm``), whether it was
@@ -40,6 +43,7 @@ class SensedObject:
     dropped: bool = False
     _start: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     _last_angle: float = field(default=0.0, repr=False)
+    _palm: np.ndarray | None = field(default=None, repr=False)  # its rotation at the release
 
     def update(self, state: dict[str, Any]) -> None:
         """One hand state sample."""
@@ -48,6 +52,13 @@ class SensedObject:
             return
         p = np.asarray(pose["position"], dtype=float)
         r = quaternion_matrix(pose["quaternion_xyzw"])
+        palm = state.get("palm_pose")
+        if palm is not None:  # in the hand: what the arm does to both is no drift
+            if self._palm is None:
+                self._palm = quaternion_matrix(palm["quaternion_xyzw"])
+            rp = quaternion_matrix(palm["quaternion_xyzw"])
+            p = self._palm @ (rp.T @ (p - np.asarray(palm["position"], dtype=float)))
+            r = self._palm @ rp.T @ r
         if self._start is None:
             self._start = (p, r)
         p0, r0 = self._start

@@ -46,3 +46,34 @@ def test_a_fall_or_no_touch_is_a_drop() -> None:
     lost.update({**_state(0, (0, 0, 0), [0, -1.0, 0]), "touch": {"index": None}})
     assert lost.summary()["dropped"] is True  # type: ignore[index]
     assert math.isclose(lost.summary()["height_loss_mm"], 0.0)  # type: ignore[index]
+
+
+def _carried(state: dict, palm_turn_deg: float, palm_at: tuple[float, float, float]) -> dict:
+    """``state`` with the palm's pose, and the object carried along with it."""
+    r = Rotation.from_euler("z", palm_turn_deg, degrees=True)
+    pose = state["object_pose"]
+    held = r * Rotation.from_quat(pose["quaternion_xyzw"])
+    at = r.apply(pose["position"]) + palm_at
+    return {
+        **state,
+        "object_pose": {"position": at.tolist(), "quaternion_xyzw": held.as_quat().tolist()},
+        "palm_pose": {"position": list(palm_at), "quaternion_xyzw": r.as_quat().tolist()},
+    }
+
+
+def test_what_the_arm_does_to_hand_and_object_is_no_drift() -> None:
+    """Carried up 3 cm and turned 40° by the arm, the object has not moved in the hand: the
+    account is the one of a hand that stood still; the object's own sinking and turn in the
+    hand are still counted."""
+    still, carried = SensedObject(friction=0.5), SensedObject(friction=0.5)
+    for k in range(11):
+        state = _state(3.0 * k, (0.0, 0.0, -0.0001 * k), [0.0, -2.0, 0.5])
+        still.update(state)
+        carried.update(_carried(state, 4.0 * k, (0.0, 0.0, 0.003 * k)))
+    a, b = still.summary(), carried.summary()
+    assert a is not None
+    assert b is not None
+    for key in ("object_drift_mm", "object_rotation_deg", "height_loss_mm"):
+        assert b[key] == pytest.approx(a[key], abs=1e-9), key
+    assert b["height_loss_mm"] == pytest.approx(1.0, abs=1e-9)
+    assert b["object_rotation_deg"] == pytest.approx(30.0, abs=1e-9)

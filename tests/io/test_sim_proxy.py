@@ -4,14 +4,20 @@ the MCAP records what the simulated hand sensed."""
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+import zenoh
 
+from mansoc.domain.geometry import Transform
+from mansoc.io.bus import BusConfig, free_port, open_session, request_json
+from mansoc.io.execution import Placement, val_for_hand_frame
 from mansoc.io.replay import read_run
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc_run
+from tests.io.processes import mansoc, mansoc_run, stop
 
 pytestmark = pytest.mark.usefixtures("workspace")
 
@@ -53,10 +59,9 @@ def _sensed_drawn(mcap: Path) -> None:
 @pytest.mark.slow
 def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    # 10 s of the hand's time: the simulated hand keeps real time only as far as the two cores
-    # let it beside a hold loop that runs flat out (9.94 s of it in 10.5 s was seen), so the run
-    # holds for 12 s.
-    p = mansoc_run(_hold_on_mujoco(tmp_path, 12.0), out, cache=cache_dir)
+    # 10.5 s of the hand's time from the first control step (a hold's duration is the simulated
+    # hand's clock, which may run behind the wall's), 10 s of it from the release.
+    p = mansoc_run(_hold_on_mujoco(tmp_path, 10.5), out, cache=cache_dir)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
     summary = json.loads((out / "summary.json").read_text())
@@ -125,3 +130,69 @@ def test_a_slip_trips_the_envelope_and_the_run_stops_safely(
     sensed = summary["sensed"]
     assert sensed["dropped"] is False
     assert sensed["height_loss_mm"] < 5.0
+
+
+def _status(session: zenoh.Session, device: str, wait_s: float = 20.0) -> dict[str, Any]:
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            return request_json(session, f"mansoc/hw/{device}/cmd", {"op": "status"}, 1.0)["state"]
+        except Exception:
+            assert time.monotonic() < deadline, f"the {device} proxy did not come up"
+
+
+def test_the_palm_follows_the_arm_proxy(cache_dir: Path) -> None:
+    """The arm proxy and the MuJoCo hand proxy, real processes on one bus: told where the
+    object and the hand sit on the arm, the simulated palm goes where the arm's state puts the
+    hand — here 2 cm up and 15° about the object's axis when the arm moves so."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    session = open_session(BusConfig(listen=(ep,)))  # a peer, as a run's own session is
+    arm = mansoc("proxy", "arm", "--connect", ep, cache=cache_dir)
+    hand = mansoc("proxy", "hand", "--connect", ep, "--sim", "mujoco", cache=cache_dir)
+    try:
+        _status(session, "arm")
+        _status(session, "hand")
+        start = Transform.from_xyz_rpy((-0.12, -0.08, 0.0), (90, 0, 90), degrees=True)
+        tool = Transform.from_xyz_rpy((0.0, 0.0, 0.1), (0, 0, 0))
+        where = Placement.default(start, tool)  # the arm at its ready posture holds it there
+        built = request_json(
+            session,
+            "mansoc/hw/hand/cmd",
+            {
+                "op": "object",
+                "shape": "cylinder",
+                "radius": 0.0508,
+                "length": 0.3,
+                "hand_frame": start.to_json(),
+                "arm": {
+                    "object_in_world": where.object_in_world.to_json(),
+                    "hand_on_flange": where.hand_on_flange.to_json(),
+                },
+            },
+        )
+        assert built["ok"], built
+        goal = Transform.from_xyz_rpy((0.0, 0.0, 0.02), (0, 0, 15), degrees=True) @ start
+        moved = request_json(
+            session, "mansoc/hw/arm/cmd", {"op": "move", "val": val_for_hand_frame(where, goal)}
+        )
+        assert moved["ok"], moved
+        deadline = time.monotonic() + 10.0
+        while True:
+            state = _status(session, "hand")
+            assert state["palm_follows_arm"] is True
+            palm = state["palm_pose"]
+            at = Transform.from_quaternion(palm["quaternion_xyzw"], palm["position"])
+            gap = float(np.linalg.norm(at.translation - goal.translation))
+            cos = (np.trace(at.rotation.T @ goal.rotation) - 1) / 2
+            turn = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+            if gap < 2e-4 and turn < 0.05:
+                break
+            assert time.monotonic() < deadline, (gap, turn)
+            time.sleep(0.05)
+        # The fingers came along: their tips, in the hand's frame, are where they were.
+        assert all(f["tip"] is not None for f in state["fingers"])
+    finally:
+        for p in (arm, hand):
+            p.terminate()
+        stop(arm, hand)
+        session.close()

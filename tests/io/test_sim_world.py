@@ -50,13 +50,13 @@ def hold_plan(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     return {"summary": r.summary, "equilibrium": eq, "exp": exp}
 
 
-def test_the_hold_grasp_holds_for_ten_seconds(hold_plan: dict[str, object]) -> None:
+def _held(hold_plan: dict[str, object], mu: float = 0.5) -> SimWorld:
+    """The scene with hold's grasp closed on the object and the fixture let go."""
     summary: dict = hold_plan["summary"]  # type: ignore[assignment]
     eq: dict = hold_plan["equilibrium"]  # type: ignore[assignment]
     hf = summary["hand_frame"]
     t_o_h = Transform.from_quaternion(hf["quaternion_xyzw"], hf["position"])
     postures = {f["name"]: np.array(f["joints"]) for f in summary["fingers"]}
-    mu = 0.5
     world = SimWorld(
         HAND, SimObject("cylinder", 0.0508, mass=0.5, friction=mu), t_o_h, postures=postures
     )
@@ -71,6 +71,12 @@ def test_the_hold_grasp_holds_for_ten_seconds(hold_plan: dict[str, object]) -> N
     world.advance(300)  # 0.3 s: the grip closes while the fixture holds the object
     assert all(f["contact"] == "tip" for f in world.sensed()["fingers"])
     world.release()
+    return world
+
+
+def test_the_hold_grasp_holds_for_ten_seconds(hold_plan: dict[str, object]) -> None:
+    mu = 0.5
+    world = _held(hold_plan, mu)
     start = world.object_pose()
     heights = []
     for _ in range(100):  # 10 s of simulated time
@@ -96,3 +102,34 @@ def test_the_hold_grasp_holds_for_ten_seconds(hold_plan: dict[str, object]) -> N
         total += force
     # The fingers carry the weight: their forces on the object balance gravity.
     np.testing.assert_allclose(total, [0.0, 0.0, 0.5 * 9.81], atol=0.05)
+
+
+def test_the_palm_carries_the_held_object(hold_plan: dict[str, object]) -> None:
+    """The arm lifts the hand 3 cm and turns it 10° about the world's vertical: the fingers'
+    commands go with the palm, and the object with them, where it was in the hand."""
+    world = _held(hold_plan)
+    world.advance(200)
+    palm0, obj0 = world.t_o_h, world.object_pose()
+    in_hand0 = palm0.inverse() @ obj0
+    goal = Transform.from_xyz_rpy((0.0, 0.0, 0.03), (0, 0, 10), degrees=True) @ palm0
+    world.move_palm(goal)
+    speeds = []
+    last = palm0.translation
+    for _ in range(120):  # 1.2 s: the move takes ~0.4 s at the palm's top speed
+        world.advance(10)
+        speeds.append(float(np.linalg.norm(world.t_o_h.translation - last)) / 0.01)
+        last = world.t_o_h.translation
+    assert not world.palm_moving
+    assert world.t_o_h.is_close(goal, atol=1e-9)
+    assert max(speeds) <= 0.1 + 1e-6  # m/s, the palm's top speed: no teleport
+    in_hand = world.t_o_h.inverse() @ world.object_pose()
+    slip = float(np.linalg.norm(in_hand.translation - in_hand0.translation))
+    cos = (np.trace(in_hand.rotation @ in_hand0.rotation.T) - 1) / 2
+    assert slip < 1e-3, slip
+    assert float(np.degrees(np.arccos(np.clip(cos, -1, 1)))) < 1.0
+    rise = world.object_pose().translation[2] - obj0.translation[2]
+    assert rise == pytest.approx(0.03, abs=1e-3)
+    palm = world.sensed()["palm_pose"]  # the palm as simulated: on the arm's weld
+    np.testing.assert_allclose(palm["position"], goal.translation, atol=2e-4)
+    # The fingertips the hand senses, in its own frame, are where they were.
+    assert all(f["contact"] == "tip" for f in world.sensed()["fingers"])

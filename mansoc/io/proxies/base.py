@@ -22,11 +22,13 @@ import sys
 import threading
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import zenoh
 
-from mansoc.io.bus import JSON, BusConfig, Keys, encode, open_session
+from mansoc.io.bus import JSON, BusConfig, BusError, Keys, encode, open_session
 from mansoc.io.proxies.commands import CommandError
 
 __all__ = ["CommandError", "Proxy", "require"]
@@ -78,6 +80,11 @@ class Proxy(ABC):
 
     def stop_device(self) -> None:  # noqa: B027 - optional hook
         """Stop device threads."""
+
+    def subscriptions(self) -> dict[str, Callable[[zenoh.Sample], None]]:
+        """Key expressions the proxy listens to besides its commands (another device's state),
+        each with its callback (on zenoh's thread)."""
+        return {}
 
     # -- serving --------------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
@@ -183,6 +190,26 @@ class Proxy(ABC):
         finally:
             pub.undeclare()
 
+    def _listen(
+        self,
+        subscriptions: dict[str, Callable[[zenoh.Sample], None]],
+        out: list[tuple[zenoh.Session, list[Any]]],
+    ) -> None:
+        """The subscriptions, on a client session of their own: what another device publishes
+        reaches this one through the session it connected to only as a client's (a zenoh peer
+        forwards to its clients, not to other peers). A client opens only once its endpoint
+        listens, so it is tried until then."""
+        config = replace(self.config, listen=(), mode="client")
+        while not self._stop.is_set():
+            try:
+                session = open_session(config)
+            except BusError:
+                self._stop.wait(0.5)
+                continue
+            subscribers = [session.declare_subscriber(k, cb) for k, cb in subscriptions.items()]
+            out.append((session, subscribers))
+            return
+
     def serve(self, *, parent_pid: int | None = None) -> int:
         """Run until SIGTERM or SIGINT (or the parent's death); returns the exit code.
 
@@ -195,13 +222,26 @@ class Proxy(ABC):
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self._stop.set())
         session = open_session(self.config)
+        subscriptions = self.subscriptions()
+        side: list[tuple[zenoh.Session, list[Any]]] = []
+        listener: threading.Thread | None = None
         try:
+            if subscriptions and self.config.connect:
+                listener = threading.Thread(
+                    target=self._listen, args=(subscriptions, side), name="listen", daemon=True
+                )
+                listener.start()
             self.start_device()
             worker = threading.Thread(
                 target=self._worker, name=f"{self.device}-worker", daemon=True
             )
             worker.start()
             queryable = session.declare_queryable(self.keys.hw(self.device, "cmd"), self._on_query)
+            listening = (
+                []
+                if listener is not None
+                else [session.declare_subscriber(k, cb) for k, cb in subscriptions.items()]
+            )
             token = session.liveliness().declare_token(self.keys.hw(self.device, "alive"))
             publisher = threading.Thread(
                 target=self._publisher, args=(session,), name=f"{self.device}-state", daemon=True
@@ -220,11 +260,18 @@ class Proxy(ABC):
                     break
             token.undeclare()
             queryable.undeclare()
+            for subscriber in listening:
+                subscriber.undeclare()
             self._work.put(None)
             publisher.join(timeout=2)
             worker.join(timeout=0.5)  # a motion under way is abandoned (a daemon thread)
         finally:
+            self._stop.set()
+            if listener is not None:
+                listener.join(timeout=2)
             self.stop_device()
+            for other, _ in side:
+                other.close()
             session.close()
         print(
             f"mansoc proxy {self.device}: stopped ({self.executed} commands executed,"

@@ -24,6 +24,7 @@ __all__ = [
     "ARM_OPS",
     "HAND_OPS",
     "ArmCommand",
+    "ArmPlacement",
     "CommandError",
     "FingerCommand",
     "GraspCommand",
@@ -90,6 +91,14 @@ class PoseCommand(_Shape):
     quaternion_xyzw: Vector4
 
 
+class ArmPlacement(_Shape):
+    """Where the object and the hand sit on the arm: the object in the arm's world (``T_W_O``,
+    at the start) and the hand frame on the flange (``T_6_H``)."""
+
+    object_in_world: PoseCommand
+    hand_on_flange: PoseCommand
+
+
 class ObjectCommand(_Shape):
     """The hand: the object's geometry and where it sits (``hand_frame`` = T_O_H)."""
 
@@ -106,6 +115,11 @@ class ObjectCommand(_Shape):
     )
     gravity: Vector3 | None = Field(
         None, description="m/s², object frame at the start (a simulated hand's world)"
+    )
+    arm: ArmPlacement | None = Field(
+        None,
+        description="where the object and the hand sit on the arm: a simulated hand's palm "
+        "follows the arm's state from then on (a kinematic one ignores it)",
     )
 
 

@@ -94,11 +94,17 @@ class HandProxy(Proxy):
             return {
                 "op": "object",
                 "surface": self._surface(cmd),
-                "t_o_h": _pose(cmd.hand_frame),
+                "t_o_h": _pose(cmd.hand_frame, "hand_frame"),
                 "length": cmd.length,
                 "mass": cmd.mass,
                 "friction": cmd.friction,
                 "gravity": None if cmd.gravity is None else tuple(cmd.gravity),
+                "arm": None
+                if cmd.arm is None
+                else (
+                    _pose(cmd.arm.object_in_world, "arm.object_in_world"),
+                    _pose(cmd.arm.hand_on_flange, "arm.hand_on_flange"),
+                ),
             }
         assert isinstance(cmd, GraspCommand)
         return {"op": "grasp", "targets": self._targets(cmd), "timeout_s": cmd.timeout_s}
@@ -220,8 +226,8 @@ class HandProxy(Proxy):
         }
 
 
-def _pose(pose: PoseCommand) -> Transform:
+def _pose(pose: PoseCommand, where: str) -> Transform:
     quat = np.array(pose.quaternion_xyzw)
     norm = float(np.linalg.norm(quat))
-    require(abs(norm - 1.0) < 1e-3, "hand_frame.quaternion_xyzw must be a unit quaternion")
+    require(abs(norm - 1.0) < 1e-3, f"{where}.quaternion_xyzw must be a unit quaternion")
     return Transform.from_quaternion(quat / norm, pose.position)

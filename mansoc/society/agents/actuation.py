@@ -317,7 +317,9 @@ class ActuationAgent(AgentBase):
         self.step_deg = math.copysign(step_deg, self.target) if self.target else 0.0
         self.hold_steps = hold_steps
         self.hold_s = hold_s  # hold: for this long (s) from the first step, instead of steps
-        self._held_since: float | None = None
+        # Since when (the clock, its time) a hold has held: a hold's duration is the hand's own
+        # time where the hand tells it — a simulation may run behind the wall's.
+        self._held_since: tuple[str, float] | None = None
         self.displacement = displacement
         self.equilibrium = equilibrium
         self.angle_deg = 0.0
@@ -332,14 +334,20 @@ class ActuationAgent(AgentBase):
         # With a hand that reports what it senses: the plan is rebased on it.
         self.sensing: Sensing | None = None
 
+    def _now(self) -> tuple[str, float]:
+        """The hand's time where it tells it (a simulated hand's clock), else the wall's."""
+        t = None if self.sensing is None else self.sensing.hand_time()
+        return ("wall", time.monotonic()) if t is None else ("hand", t)
+
     def _done(self) -> bool:
         if self.motion == "rotate":
             return abs(self.angle_deg) >= abs(self.target) - 1e-9
         if self.hold_s is not None:
-            if self._held_since is None:
-                self._held_since = time.monotonic() if self.steps else None
+            clock, now = self._now()
+            if self._held_since is None or self._held_since[0] != clock:
+                self._held_since = (clock, now) if self.steps else None
                 return False
-            return time.monotonic() - self._held_since >= self.hold_s
+            return now - self._held_since[1] >= self.hold_s
         return self.steps >= self.hold_steps
 
     def _command(self, joints: dict[str, list[float]]) -> None:

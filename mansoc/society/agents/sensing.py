@@ -6,9 +6,9 @@ object frame at the start) and where each finger touches it (world frame). :clas
 turns that into the planner's state, so the plan goes on from where the hand and the object
 are rather than from where they were planned to be:
 
-- the hand frame relative to the object as sensed, ``T_O_H = T_W_O⁻¹ T_W_H`` — the palm stays
-  where the grasp was executed, ``T_W_H`` the hand frame of the plan at the start, when the
-  object frame was the world's;
+- the hand frame relative to the object as sensed, ``T_O_H = T_W_O⁻¹ T_W_H`` — ``T_W_H`` the
+  palm as the hand reports it (a simulated palm follows the arm), or, from a hand that does not
+  report it, the hand frame of the plan at the start, when the object frame was the world's;
 - each contact under its fingertip, for a finger touching with it (the closest surface point
   of the sensed fingertip, in the object frame), so that the contact's virtual point — out by
   the clearance along the normal, where the plan puts the tip — is where the tip is;
@@ -77,13 +77,24 @@ class Sensing:
         return Transform.about_axis(2, -math.radians(angle_deg)) @ self.world_hand
 
     def object_position(self) -> np.ndarray | None:
-        """Where the hand senses the object now (world frame, m); None without an object pose
-        (the kinematic hand) or before the hand holds it."""
+        """Where the hand senses the object now, in the hand's own frame (m) — the arm may carry
+        both; None without an object pose (the kinematic hand) or before the hand holds it."""
         sensed = self._view.read(HW_HAND)
         if sensed is None or not sensed.data.get("released"):
             return None
         pose = sensed.data.get("object_pose")
-        return None if pose is None else np.asarray(pose["position"], dtype=float)
+        if pose is None:
+            return None
+        where = np.asarray(pose["position"], dtype=float)
+        palm = _palm(sensed.data)
+        return where if palm is None else palm.inverse().apply(where)
+
+    def hand_time(self) -> float | None:
+        """The hand's own clock (s), as a simulated hand reports it; None from a hand that
+        does not."""
+        sensed = self._view.read(HW_HAND)
+        t = None if sensed is None else sensed.data.get("sim_time")
+        return None if t is None else float(t)
 
     def take_turn(self) -> float | None:
         """The sensed turn of the last rebase, once (None: nothing new was sensed)."""
@@ -106,7 +117,7 @@ class Sensing:
         frame = planned
         if pose is not None:
             world_object = Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
-            frame = world_object.inverse() @ self.world_hand
+            frame = world_object.inverse() @ (_palm(data) or self.world_hand)
             turn = math.degrees(turn_about_z(world_object.rotation))
             self.turn_deg = angle_deg + math.remainder(turn - angle_deg, 360.0)
         contacts = self._view.need(CONTACTS)
@@ -146,3 +157,11 @@ class Sensing:
             ),
         )
         return True
+
+
+def _palm(data: dict[str, Any]) -> Transform | None:
+    """The palm's pose in the world as the hand reports it (None: not reported)."""
+    pose = data.get("palm_pose")
+    if pose is None:
+        return None
+    return Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])

@@ -9,22 +9,29 @@ planned for) in its fixture at the world origin, the palm at the command's hand 
 fingers in the postures they had. ``open``/``preshape`` are joint-space moves; ``grasp`` sends
 each finger to its site (hand frame → world) with its stiffness and grip ``force``. The fixture
 lets the object go the first time a grasp commands a grip on at least two fingers that all
-touch it: from then on the hand holds it. The state (at the proxy's rate, 500 Hz by default)
-carries what the simulated hand senses: joints, each finger's contact (point, normal, force)
-and its joint-torque estimate, and the object's pose and twist.
+touch it: from then on the hand holds it. An ``object`` command that says where the object and
+the hand sit on the arm (``arm``: ``T_W_O``, ``T_6_H``) makes the palm follow the arm: each arm
+state sample's joints give the flange ``T_W_6`` (the PUMA 560's kinematics), and the palm goes
+to ``T_W_O⁻¹ T_W_6 T_6_H`` — so an arm that lifts the hand lifts what it holds. The state (at
+the proxy's rate, 500 Hz by default) carries what the simulated hand senses: joints, each
+finger's contact (point, normal, force) and its joint-torque estimate, the object's pose and
+twist, and the palm's pose.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any
 
 import numpy as np
+import zenoh
 
+from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import HandModel
-from mansoc.io.bus import BusConfig
+from mansoc.io.bus import BusConfig, decode
 from mansoc.io.proxies.base import CommandError
 from mansoc.io.proxies.finger import FingerTarget
 from mansoc.io.proxies.hand import HandProxy
@@ -58,6 +65,32 @@ class SimHandProxy(HandProxy):
         self.world: SimWorld | None = None
         self._world_lock = threading.Lock()
         self._last_postures = {n: f.theta.copy() for n, f in self.fingers.items()}
+        self._arm = Puma560()
+        self._arm_q: np.ndarray | None = None
+        self._on_arm: tuple[Transform, Transform] | None = None  # T_W_O, T_6_H
+
+    def subscriptions(self) -> dict[str, Any]:
+        return {self.keys.hw("arm", "state"): self._arm_state}
+
+    def _arm_state(self, sample: zenoh.Sample) -> None:
+        """An arm state sample: its joints, and the palm after them (a sample without six
+        finite joints is ignored)."""
+        try:
+            q = np.asarray(decode(sample.payload)["q"], dtype=float)
+        except (ValueError, TypeError, KeyError):
+            return
+        if q.shape == (6,) and all(math.isfinite(x) for x in q):
+            self._arm_q = q
+            self._follow()
+
+    def _follow(self) -> None:
+        """The palm to where the arm holds the hand (when told where the arm is)."""
+        world, on_arm, q = self.world, self._on_arm, self._arm_q
+        if world is None or on_arm is None or q is None:
+            return
+        object_in_world, hand_on_flange = on_arm
+        flange = Transform.from_matrix(self._arm.fk(q))
+        world.move_palm(object_in_world.inverse() @ flange @ hand_on_flange)
 
     def start_device(self) -> None:  # the scene starts with the first ``object``
         pass
@@ -135,6 +168,8 @@ class SimHandProxy(HandProxy):
             self.world = SimWorld(
                 self.model, obj, t_o_h, gravity=gravity, postures=self._last_postures
             )
+            self._on_arm = command.get("arm")
+            self._follow()
             self.world.start()
         return {"object": surface.shape_name, "simulation": "mujoco"}
 
@@ -151,6 +186,8 @@ class SimHandProxy(HandProxy):
             "object_twist": state["object_twist"],
             "released": state["released"],
             "sim_time": state["sim_time"],
+            "palm_pose": state["palm_pose"],
+            "palm_follows_arm": self._on_arm is not None,
             "touch": {f["name"]: f["touch"] for f in state["fingers"]},
             "torque_residual_force": {
                 f["name"]: f["torque_residual_force"] for f in state["fingers"]

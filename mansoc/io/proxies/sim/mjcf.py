@@ -1,7 +1,11 @@
 """The MuJoCo model of a grasp scene, generated from the hand model and the experiment's object.
 
-The world frame is the object frame O at the start (the object is placed at the origin); the
-palm is a mocap body at the hand frame ``T_O_H``, so the arm's hand frame places the whole hand.
+The world frame is the object frame O at the start (the object is placed at the origin). The
+palm is a body of its own at the hand frame ``T_O_H``, welded to the mocap body ``arm`` — the
+arm's hand frame — so the arm places the whole hand, and moves it with a velocity the contacts
+see (a mocap body itself is moved by teleporting: a fingertip carried by it would slide over the
+object without friction). The weld is stiff (a fraction of a millimetre under the grip's
+reactions); the palm's weight is compensated, as the arm's servo does.
 Each finger is a chain of four hinges on its mount ``T_H_F`` — abduction about ``z_F``, then
 three flexion joints about ``−y_F`` (positive flexion curls toward ``+z_F``, as
 :mod:`mansoc.domain.finger` defines it) — with each phalange a capsule of the hand body's link
@@ -28,7 +32,9 @@ import numpy as np
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import HandModel
 
-__all__ = ["SimObject", "scene_mjcf"]
+__all__ = ["PALM_MASS", "SimObject", "scene_mjcf"]
+
+PALM_MASS = 0.4  # kg: matters only to the weld that carries the hand
 
 
 @dataclass(frozen=True)
@@ -124,13 +130,17 @@ def scene_mjcf(
 <body name="object"><freejoint name="object"/>
 <geom name="object" {geom} mass="{obj.mass:.9g}" contype="1" conaffinity="2"
       rgba="0.6 0.65 0.7 0.6"/></body>
-<body name="palm" mocap="true" pos="{_num(t_o_h.translation)}" quat="{_wxyz(t_o_h)}">
+<body name="arm" mocap="true" pos="{_num(t_o_h.translation)}" quat="{_wxyz(t_o_h)}"/>
+<body name="palm" pos="{_num(t_o_h.translation)}" quat="{_wxyz(t_o_h)}" gravcomp="1">
+<freejoint name="palm"/>
 <geom name="palm" type="box" size="{px:.9g} {py:.9g} {pz:.9g}" pos="{px:.9g} 0 {-pz:.9g}"
-      contype="0" conaffinity="0" rgba="0.5 0.5 0.5 0.3"/>
+      mass="{PALM_MASS:.9g}" contype="0" conaffinity="0" rgba="0.5 0.5 0.5 0.3"/>
 {fingers}
 </body>
 </worldbody>
-<equality><weld name="fixture" body1="object"/></equality>
+<equality><weld name="fixture" body1="object"/>
+<weld name="arm" body1="palm" body2="arm" relpose="0 0 0 1 0 0 0" solref="0.002 1"
+      solimp="0.95 0.99 0.001"/></equality>
 <actuator>{motors}</actuator>
 </mujoco>
 """

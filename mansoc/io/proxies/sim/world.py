@@ -18,6 +18,13 @@ explain). An unexpected contact on a proximal phalange during a guarded move is 
 reflex: the proximal joints are held where they are and the distal ones curl until the
 fingertip touches (``contact``) or they reach their limits (``blocked``). The object starts in a
 fixture (a weld) and is released when the hand first takes its weight (:meth:`SimWorld.release`).
+
+The palm hangs on the arm (a weld to a mocap body, :mod:`~mansoc.io.proxies.sim.mjcf`):
+:meth:`SimWorld.move_palm` takes the arm's hand frame to a new pose with bounded speed and
+acceleration — an arm's sampled state would otherwise jerk it — and every finger's command,
+being the hand's, goes with it: the set-points, sites, stiffnesses and grips are kept in the
+world and re-anchored by the arm's motion at each step it moves. What the hand senses in its own
+frame (fingertips) is in the palm's frame as simulated.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from typing import Any
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import HandModel
@@ -57,6 +65,9 @@ CONVERGED = 0.0005  # m
 TOUCH = 0.05  # N: the least normal force that counts as a touch
 SEATED = 0.3  # N: a guarded move ends once its fingertip presses this hard
 PAD = 0.4  # the distal phalange's last 40 %: a touch there is a fingertip contact
+PALM_SPEED, PALM_ACCEL = 0.1, 0.5  # m/s, m/s²: the arm carrying the object (gently)
+PALM_TURN, PALM_TURN_ACCEL = 1.0, 10.0  # rad/s, rad/s²
+PALM_THERE = 1e-9  # m or rad: a palm this close to its goal is there (round-off is no move)
 
 
 @dataclass
@@ -164,6 +175,10 @@ class SimWorld:
         self._owner = {g: (f, link) for f in self.fingers.values() for g, link in f.geoms.items()}
         self._limits = np.array(hand.body.joint_torque_max)
         self._jac = np.zeros((3, self.model.nv))
+        self._arm = int(self.model.body_mocapid[self.model.body("arm").id])
+        self._palm = self.model.body("palm").id
+        self._palm_goal: Transform | None = None
+        self._palm_v, self._palm_w = np.zeros(3), np.zeros(3)
         self.released = False
         self.steps = 0
 
@@ -220,6 +235,15 @@ class SimWorld:
         while self.steps < until and time.monotonic() < deadline:
             time.sleep(0.002)
 
+    def move_palm(self, goal: Transform) -> None:
+        """The palm (the hand frame, world) to ``goal``, from the next step on (module doc)."""
+        with self._lock:
+            self._palm_goal = goal
+
+    @property
+    def palm_moving(self) -> bool:
+        return self._palm_goal is not None
+
     def release(self) -> None:
         """The fixture lets the object go: from now on the hand holds it."""
         with self._lock:
@@ -250,9 +274,67 @@ class SimWorld:
         """``steps`` control and physics steps (the thread's, or a test's own)."""
         for _ in range(steps):
             with self._lock:
+                if self._palm_goal is not None:
+                    self._palm_step(float(self.model.opt.timestep))
                 self._control()
                 mujoco.mj_step(self.model, self.data)
                 self.steps += 1
+
+    # -- the palm -------------------------------------------------------------------------------
+    def _palm_step(self, dt: float) -> None:
+        """One step of the palm toward its goal: speed toward it as fast as it can still stop
+        there, within the speed and acceleration bounds."""
+        goal, now = self._palm_goal, self.t_o_h
+        assert goal is not None
+        gap = goal.translation - now.translation
+        turn = Rotation.from_matrix(goal.rotation @ now.rotation.T).as_rotvec()
+        self._palm_v = _profile(self._palm_v, gap, PALM_SPEED, PALM_ACCEL, dt)
+        self._palm_w = _profile(self._palm_w, turn, PALM_TURN, PALM_TURN_ACCEL, dt)
+        move, spin = self._palm_v * dt, self._palm_w * dt
+        there = True
+        if float(np.linalg.norm(move)) >= float(np.linalg.norm(gap)) - PALM_THERE:
+            move, self._palm_v = gap, np.zeros(3)
+        else:
+            there = False
+        if float(np.linalg.norm(spin)) >= float(np.linalg.norm(turn)) - PALM_THERE:
+            spin, self._palm_w = turn, np.zeros(3)
+        else:
+            there = False
+        if there:
+            self._palm_goal = None
+        if max(float(np.linalg.norm(move)), float(np.linalg.norm(spin))) <= PALM_THERE:
+            return
+        rotation = Rotation.from_rotvec(spin).as_matrix() @ now.rotation
+        self._reanchor(Transform.unchecked(rotation, now.translation + move))
+
+    def _reanchor(self, palm: Transform) -> None:
+        """The palm at ``palm``; every finger's command moved with it."""
+        d = palm @ self.t_o_h.inverse()
+        r = d.rotation
+        for f in self.fingers.values():
+            f.base = r @ f.base
+            if f.x_cmd is not None:
+                f.x_cmd = d.apply(f.x_cmd)
+            if f.path is not None:
+                start, since, duration = f.path
+                f.path = (d.apply(start), since, duration)
+            f.grip, f.grip_from = r @ f.grip, r @ f.grip_from
+            t = f.target
+            if t is not None:
+                f.target = SimTarget(
+                    site=None if t.site is None else d.apply(t.site),
+                    stiffness=r @ t.stiffness @ r.T,
+                    force=r @ t.force,
+                    approach=None if t.approach is None else r @ t.approach,
+                    guarded=t.guarded,
+                    via=None if t.via is None else d.apply(t.via),
+                    posture=t.posture,
+                    distal=None if t.distal is None else r @ t.distal,
+                )
+        self.t_o_h = palm
+        self.data.mocap_pos[self._arm] = palm.translation
+        x, y, z, w = palm.quaternion_xyzw
+        self.data.mocap_quat[self._arm] = (w, x, y, z)
 
     # -- the controllers ------------------------------------------------------------------------
     def _control(self) -> None:
@@ -450,6 +532,12 @@ class SimWorld:
             xyzw = np.roll(self.data.xquat[self._object], -1)
             return Transform.from_quaternion(xyzw, self.data.xpos[self._object].copy())
 
+    def palm_pose(self) -> Transform:
+        """The palm's pose in the world, as simulated (the hand frame)."""
+        with self._lock:
+            xyzw = np.roll(self.data.xquat[self._palm], -1)
+            return Transform.from_quaternion(xyzw, self.data.xpos[self._palm].copy())
+
     def sensed(self) -> dict[str, Any]:
         """Joints, each finger's sensed contact (point, normal, force) — from the contact list
         and from the joint-torque residual — and the object's pose and twist."""
@@ -465,7 +553,8 @@ class SimWorld:
                 for t in self._object_contacts()
             }
             fingers = []
-            to_hand = self.t_o_h.inverse()
+            palm = self.palm_pose()
+            to_hand = palm.inverse()
             for f in self.fingers.values():
                 mujoco.mj_jacSite(self.model, d, self._jac, None, f.site)
                 jac = self._jac[:, f.dofs]
@@ -488,6 +577,10 @@ class SimWorld:
             twist = d.qvel[:6].tolist()  # the free joint's: linear (world), angular (body)
             return {
                 "fingers": fingers,
+                "palm_pose": {
+                    "position": palm.translation.tolist(),
+                    "quaternion_xyzw": palm.quaternion_xyzw.tolist(),
+                },
                 "object_pose": {
                     "position": d.xpos[self._object].tolist(),
                     "quaternion_xyzw": quat.tolist(),
@@ -500,6 +593,17 @@ class SimWorld:
 
 def _kind(touch: tuple[str, float] | None) -> str:
     return "none" if touch is None else touch[0]
+
+
+def _profile(v: FloatArray, gap: FloatArray, top: float, accel: float, dt: float) -> FloatArray:
+    """The velocity one step on: toward ``gap`` at the speed it can still brake from in that
+    distance (at most ``top``), changed by at most ``accel·dt``."""
+    dist = float(np.linalg.norm(gap))
+    want = np.zeros(3) if dist == 0.0 else gap * (min(top, math.sqrt(2 * accel * dist)) / dist)
+    change = want - v
+    size = float(np.linalg.norm(change))
+    limit = accel * dt
+    return want if size <= limit else v + change * (limit / size)
 
 
 def _towards(x: FloatArray, goal: FloatArray, step: float) -> FloatArray:
