@@ -330,10 +330,19 @@ class RegraspAgent(AgentBase):
         if self.port is not None:
             # The held subset takes the load before the finger lets go.
             grips = {c.name: c.force for c in held_forces}
+            resting = None if self.sensing is None else self.sensing.object_position()
             await self.port.track(fingertip_goals(m.hand.model, fingers, frame, grips))
             try:
                 tried = await self._try_held(
-                    finger, fingers, frame, grips, cs.frame.n[i], held, angle, path.postures[:1]
+                    finger,
+                    fingers,
+                    frame,
+                    grips,
+                    cs.frame.n[i],
+                    held,
+                    angle,
+                    path.postures[:1],
+                    resting,
                 )
             except TrialFailed as exc:
                 self.bb.write(REGRASP, record(phase="caught", cause=f"{cause}; {exc}"))
@@ -381,10 +390,12 @@ class RegraspAgent(AgentBase):
         held: tuple[str, ...],
         angle: float,
         retreat: tuple[np.ndarray, ...],
+        resting: np.ndarray | None = None,
     ) -> bool:
         """The held subset tried on the hand (:class:`LiftTrial`): a subset the planner's
         quasi-static model passes may still let the object roll off its compliant fingertips.
-        The finger has let go in place; after the settle it backs off ``hover`` along the
+        The finger has let go in place, the object watched from where it was before
+        (``resting``, else now) through the settle; then it backs off ``hover`` along the
         normal (or, where the finger cannot reach that point, takes the first, planned leg of
         its path, ``retreat``) while the object is watched, and ``watch`` more. If the object
         moves, the finger comes straight back (as far in again as the object went) and the
@@ -395,43 +406,54 @@ class RegraspAgent(AgentBase):
         trial, port, sensing, hand = self.trial, self.port, self.sensing, self.models.hand
         if trial is None or port is None or sensing is None or hand is None:
             return False
-        if sensing.object_position() is None:
+        start = sensing.object_position() if resting is None else resting
+        if start is None:
             return False  # a hand that does not sense the object: nothing to watch
-        await asyncio.sleep(trial.settle)
+        # The settle is watched too: a subset that lets the object run away (a grasp unstable
+        # on compliant fingertips runs off exponentially) is caught as soon as the finger has
+        # let go, before it backs off and while it is still at the object.
+        moved = waited = 0.0
+        while waited < trial.settle and moved <= trial.max_slip:
+            await asyncio.sleep(trial.poll)
+            waited += trial.poll
+            now = sensing.object_position()
+            moved = 0.0 if now is None else float(np.linalg.norm(now - start))
         settled = sensing.object_position()
         if settled is None:
             return False
-        goals = fingertip_goals(hand.model, fingers, frame, grips)
-        inward = np.asarray(normal, dtype=float)
-        tip = next(np.asarray(f.tip, dtype=float) for f in fingers.fingers if f.name == finger)
-        off = tip - trial.hover * inward
-        hovers = hand.reach(finger, frame, off, self.models.virtual).reachable
-        if hovers:
-            out = frame.inverse().apply_vector(-inward) * trial.hover
-            backing = asyncio.ensure_future(
-                port.track([(n, p + out if n == finger else p, d, f) for n, p, d, f in goals])
-            )
-        elif retreat:
-            backing = asyncio.ensure_future(port.lift(finger, retreat))
-        else:
-            return False
-        # Watched from the moment the finger starts to back off until ``watch`` after it is
-        # off: an object that goes as the finger leaves is caught at once. (The hand takes its
-        # commands in order: the finger comes back once it is off.)
-        moved = waited = 0.0
-        try:
-            while not backing.done() or waited < trial.watch:
-                await asyncio.sleep(trial.poll)
-                if backing.done():
-                    waited += trial.poll
-                now = sensing.object_position()
-                moved = 0.0 if now is None else float(np.linalg.norm(now - settled))
-                if moved > trial.max_slip:
-                    break
+        if moved <= trial.max_slip:
+            goals = fingertip_goals(hand.model, fingers, frame, grips)
+            inward = np.asarray(normal, dtype=float)
+            tip = next(np.asarray(f.tip, dtype=float) for f in fingers.fingers if f.name == finger)
+            off = tip - trial.hover * inward
+            hovers = hand.reach(finger, frame, off, self.models.virtual).reachable
+            if hovers:
+                out = frame.inverse().apply_vector(-inward) * trial.hover
+                backing = asyncio.ensure_future(
+                    port.track([(n, p + out if n == finger else p, d, f) for n, p, d, f in goals])
+                )
+            elif retreat:
+                backing = asyncio.ensure_future(port.lift(finger, retreat))
             else:
-                return not hovers  # hovering, the lift takes its whole path from there
-        finally:
-            await backing
+                return False
+            # Watched from the moment the finger starts to back off until ``watch`` after it is
+            # off: an object that goes as the finger leaves is caught at once. (The hand takes
+            # its commands in order: the finger comes back once it is off.)
+            waited = 0.0
+            try:
+                while not backing.done() or waited < trial.watch:
+                    await asyncio.sleep(trial.poll)
+                    if backing.done():
+                        waited += trial.poll
+                    now = sensing.object_position()
+                    moved = 0.0 if now is None else float(np.linalg.norm(now - settled))
+                    if moved > trial.max_slip:
+                        break
+                else:
+                    return not hovers  # hovering, the lift takes its whole path from there
+            finally:
+                await backing
+        inward = np.asarray(normal, dtype=float)
         # Back, as far in again as the object went (at most twice the trial's slip), with the
         # whole grasp's grip (the last equilibrium of all its contacts).
         equilibrium = self.bb.read(EQUILIBRIUM)
