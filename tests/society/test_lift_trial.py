@@ -177,12 +177,13 @@ async def test_no_trial_without_a_sensed_object() -> None:
 async def test_an_object_that_runs_off_as_the_finger_lets_go_is_caught_before_it_backs_off(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """The settle is watched: an object already 2.5 mm off where it rested before the finger
-    let go fails the trial at once — the finger never backs off, it presses back in."""
-    regrasp, port, sensing, told, fingers = _agent(moving_mm_per_read=2.5)
+    """The settle is watched: an object 4.5 mm off where it rested before the finger let go
+    (more than twice the trial's 2 mm: more than the load shifting to the subset moves it)
+    fails the trial at once — the finger never backs off, it presses back in."""
+    regrasp, port, sensing, told, fingers = _agent(moving_mm_per_read=4.5)
     regrasp.trial = LiftTrial(settle=0.05, hover=0.003, watch=0.05, max_slip=0.002, poll=0.005)
     _reaches(regrasp, monkeypatch, hover=True)
-    with pytest.raises(TrialFailed, match=r"it moved 2\.5 mm"):
+    with pytest.raises(TrialFailed, match=r"it moved 4\.5 mm"):
         await regrasp._try_held(
             "thumb",
             fingers,
@@ -197,6 +198,6 @@ async def test_an_object_that_runs_off_as_the_finger_lets_go_is_caught_before_it
     assert [kind for kind, _ in port.calls] == ["track"]  # straight back in, no hover first
     back = {name: site for name, site, _, _ in port.calls[0][1]}
     deeper = back["thumb"] - np.array(fingers.fingers[3].tip)
-    np.testing.assert_allclose(deeper, [0.0, -0.0025, 0.0], atol=1e-12)
+    np.testing.assert_allclose(deeper, [0.0, -0.004, 0.0], atol=1e-12)  # at most 2 x 2 mm
     assert sensing.rebased == 1
     assert len(told) == 1

@@ -395,7 +395,8 @@ class RegraspAgent(AgentBase):
         """The held subset tried on the hand (:class:`LiftTrial`): a subset the planner's
         quasi-static model passes may still let the object roll off its compliant fingertips.
         The finger has let go in place, the object watched from where it was before
-        (``resting``, else now) through the settle; then it backs off ``hover`` along the
+        (``resting``, else now) through the settle (up to twice ``max_slip``: the load shifts);
+        then it backs off ``hover`` along the
         normal (or, where the finger cannot reach that point, takes the first, planned leg of
         its path, ``retreat``) while the object is watched, and ``watch`` more. If the object
         moves, the finger comes straight back (as far in again as the object went) and the
@@ -411,9 +412,11 @@ class RegraspAgent(AgentBase):
             return False  # a hand that does not sense the object: nothing to watch
         # The settle is watched too: a subset that lets the object run away (a grasp unstable
         # on compliant fingertips runs off exponentially) is caught as soon as the finger has
-        # let go, before it backs off and while it is still at the object.
+        # let go, before it backs off and while it is still at the object. The load shifting
+        # to the subset moves the object by itself — a few newtons on fingertips of 1000 N/m,
+        # up to ~2.5 mm on the simulated hand — so the settle allows twice the trial's slip.
         moved = waited = 0.0
-        while waited < trial.settle and moved <= trial.max_slip:
+        while waited < trial.settle and moved <= 2 * trial.max_slip:
             await asyncio.sleep(trial.poll)
             waited += trial.poll
             now = sensing.object_position()
@@ -421,7 +424,7 @@ class RegraspAgent(AgentBase):
         settled = sensing.object_position()
         if settled is None:
             return False
-        if moved <= trial.max_slip:
+        if moved <= 2 * trial.max_slip:
             goals = fingertip_goals(hand.model, fingers, frame, grips)
             inward = np.asarray(normal, dtype=float)
             tip = next(np.asarray(f.tip, dtype=float) for f in fingers.fingers if f.name == finger)
