@@ -34,6 +34,7 @@ actuation:
   min_grip: 2.0
   cone_margin: 0.2
   held_grip: 1.0
+  held_tilt_deg: 2.0  # three fingers along a helix balance the weight in one direction only
   max_regrasps: 40
   # A simulated hand's object jerks at up to ~55 mm/s for ~10 ms when the whole grasp grips again
   # after a placement (a millimetre, the grasp not lost); a slip goes on past 80 mm/s.

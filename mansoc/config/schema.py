@@ -323,6 +323,13 @@ class ActuationConfig(Strict):
         description="least normal force per contact of a subset holding the object while a"
         " finger is replaced (N; default min_grip)",
     )
+    held_tilt_deg: NonNegativeFloat = Field(
+        0.0,
+        le=30.0,
+        description="a subset holding the object while a finger is replaced must also hold the"
+        " load turned this far each way about two axes perpendicular to it (the support's"
+        " margin: a subset that balances the load in one direction only lets it roll off)",
+    )
     cone_margin: float = Field(
         0.1,
         ge=0.0,

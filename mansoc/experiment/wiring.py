@@ -163,6 +163,7 @@ def _add_actuation(
             memo,
             cfg.holding_grip,
             cfg.cone_margin,
+            cfg.held_tilt_deg,
         )
     board.add_sink(watch)
     equilibrium = EquilibriumPrerogative(
@@ -201,6 +202,7 @@ def _add_actuation(
         memo=memo,
         cone_margin=cfg.cone_margin,
         held_grip=cfg.holding_grip,
+        held_tilt_deg=cfg.held_tilt_deg,
     )
     if log is not None:
         society.regrasp.log = lambda text: log("warning", "regrasp", text)
@@ -243,6 +245,7 @@ def _irreplaceable_check(
     memo: ConditioningMemo,
     min_grip: float,
     cone_margin: float = 0.0,
+    tilt_deg: float = 0.0,
 ) -> Callable[[], list[str]]:
     """Contacts that no subset of the others could stand in for, at the latest equilibrium."""
     cache: dict[tuple[int, int], list[str]] = {}
@@ -268,6 +271,7 @@ def _irreplaceable_check(
                     tolerance=models.tolerance,
                     among=fingered,
                     cone_margin=cone_margin,
+                    tilt_deg=tilt_deg,
                 )
             )
             cache[key] = [named[j].name for j in fingered if j not in ok]

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from mansoc.domain.equilibrium import (
@@ -15,7 +15,7 @@ from mansoc.domain.equilibrium import (
 )
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder
-from mansoc.domain.partition import holding_subsets, subset_holds
+from mansoc.domain.partition import holding_subsets, subset_holds, tilted_loads
 from mansoc.domain.task import Task
 
 R = 0.0508
@@ -144,3 +144,44 @@ def test_cone_ratio_agrees_with_the_cone_violation(
 def test_cone_ratio_of_known_forces() -> None:
     assert cone_ratio([0.3, 0.0, 1.0], [0.0, 0.0, 1.0], 0.5) == pytest.approx(0.6)
     assert cone_ratio([1.0, 0.0, -1.0], [0.0, 0.0, 1.0], 0.5) == float("inf")  # pulls
+
+
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(0.5, 20.0))
+def test_tilted_loads_turn_the_load_by_the_tilt(x: float, y: float, z: float, tilt: float) -> None:
+    load = np.array([x, y, z, 0.3, -0.2, 0.1])
+    assume(np.linalg.norm(load[:3]) > 1e-3)
+    out = tilted_loads(load, tilt)
+    assert len(out) == 4
+    f = load[:3] / np.linalg.norm(load[:3])
+    for w in out:  # turned rigidly: sizes kept, the force turned by the tilt
+        assert np.linalg.norm(w[:3]) == pytest.approx(np.linalg.norm(load[:3]), rel=1e-12)
+        assert np.linalg.norm(w[3:]) == pytest.approx(np.linalg.norm(load[3:]), rel=1e-12)
+        g = w[:3] / np.linalg.norm(w[:3])
+        assert np.degrees(np.arccos(np.clip(f @ g, -1, 1))) == pytest.approx(tilt, abs=1e-6)
+    # Each way about axes perpendicular to the force: the four average to cos(tilt) of it.
+    np.testing.assert_allclose(
+        sum(w[:3] for w in out) / 4, np.cos(np.radians(tilt)) * load[:3], atol=1e-12
+    )
+    assert tilted_loads(load, 0.0) == []
+    assert tilted_loads(np.r_[0.0, 0.0, 0.0, load[3:]], tilt) == []  # no force, nothing to turn
+
+
+def test_a_subset_that_balances_the_weight_in_one_direction_only_has_no_margin() -> None:
+    """rotate.yaml's thumb-off subset at 93° of the turn: three fingers along a helix (u 33°,
+    24°, 6°; heights +3, 0, −3 cm; μ 1; rotate's held grips: 1 N, 20 % of μ inside the cones)
+    hold the weight, but tilted 2° no such grip forces exist; the same fingers in a triangle
+    round the weight's line (the outer two at u 39°, the middle at 5°) hold it tilted 5°."""
+    cyl = GraspObject.with_friction(Cylinder(R), 1.0)
+    weight = scaled_wrench(0.5 * np.array([9.0958, 3.675, 0.0]), [0, 0, 0], R)
+    task = Task.uniform(0.0)
+    helix = cyl.contacts([0.58, 0.42, 0.10], [0.03, 0.0, -0.03])
+    triangle = cyl.contacts([0.68, 0.08, 0.68], [0.03, 0.0, -0.03])
+    kw = {"min_normal": 1.0, "tolerance": 1.0, "cone_margin": 0.2}
+    assert subset_holds(helix, (0, 1, 2), task, weight, **kw) is not None
+    assert subset_holds(helix, (0, 1, 2), task, weight, tilt_deg=2.0, **kw) is None
+    held = subset_holds(triangle, (0, 1, 2), task, weight, tilt_deg=5.0, **kw)
+    assert held is not None
+    # The equilibrium reported is the load's own (not a tilted one's).
+    np.testing.assert_allclose(
+        triangle.matrix @ held.equilibrium.intensities.reshape(-1), -weight, atol=1e-9
+    )

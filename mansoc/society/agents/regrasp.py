@@ -150,6 +150,7 @@ class RegraspAgent(AgentBase):
         memo: ConditioningMemo | None = None,
         cone_margin: float = 0.0,
         held_grip: float | None = None,
+        held_tilt_deg: float = 0.0,
     ) -> None:
         super().__init__(board, scheduler, resources=("fingers",), status_sink=status_sink)
         self.models = models
@@ -160,6 +161,7 @@ class RegraspAgent(AgentBase):
         self.min_grip = min_grip
         self.max_regrasps = max_regrasps
         self.cone_margin = cone_margin  # fraction of μ the held subsets' grips keep inside
+        self.held_tilt_deg = held_tilt_deg  # a held subset also holds the load tilted so far
         self.held_grip = min_grip if held_grip is None else held_grip  # N, a held contact's least
         self.replacements: list[Replacement] = []
         self.port: HandPort | None = None  # with hardware: the hand lifts and places the finger
@@ -508,6 +510,7 @@ class RegraspAgent(AgentBase):
             tolerance=m.tolerance,
             without=[i],
             cone_margin=self.cone_margin,
+            tilt_deg=self.held_tilt_deg,
         )
         if not holds:
             raise NothingHolds(
@@ -612,6 +615,7 @@ class RegraspAgent(AgentBase):
                 self.min_grip,
                 self.cone_margin,
                 self.held_grip,
+                self.held_tilt_deg,
             )
             if replaceable is None:
                 return None

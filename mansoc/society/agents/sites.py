@@ -105,11 +105,12 @@ def replaceable_after(
     min_grip: float,
     cone_margin: float = 0.0,
     held_grip: float | None = None,
+    tilt_deg: float = 0.0,
 ) -> list[int] | None:
     """None where ``moved`` misses the task or cannot hold the load (``min_grip`` on every
     contact); else the contacts that could each be replaced in turn (some subset without it
-    holds, ``held_grip`` on each of its contacts); every grip ``cone_margin`` of μ inside its
-    cone."""
+    holds, ``held_grip`` on each of its contacts, the load tilted ``tilt_deg`` too); every grip
+    ``cone_margin`` of μ inside its cone."""
     if moved.evaluate(models.task).error > models.tolerance:
         return None
     if not moved.equilibrium(external, min_normal=min_grip, cone_margin=cone_margin).feasible:
@@ -121,4 +122,5 @@ def replaceable_after(
         min_normal=min_grip if held_grip is None else held_grip,
         tolerance=models.tolerance,
         cone_margin=cone_margin,
+        tilt_deg=tilt_deg,
     )
