@@ -26,9 +26,9 @@ from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.val2 import to_val
-from mansoc.io.hardware import CommandQueue, HardwareAborted
+from mansoc.io.hardware import CommandQueue
 from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, reach_all
-from mansoc.society.ports import FingertipGoal, Placed
+from mansoc.society.ports import FingertipGoal, HandRefused, Placed
 
 __all__ = [
     "Placement",
@@ -238,7 +238,7 @@ class QueueHandPort:
     async def _submit(self, command: dict[str, Any]) -> dict[str, Any]:
         reply = await self.queue.submit("hand", command, timeout=self.timeout_s + 30.0)
         if not reply.get("ok"):
-            raise HardwareAborted(f"hand refused {command['op']}: {reply.get('error')}")
+            raise HandRefused(f"hand refused {command['op']}: {reply.get('error')}")
         return reply
 
     async def sent(self) -> None:

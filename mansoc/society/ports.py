@@ -7,7 +7,9 @@ Every call returns when the hand has done it (or raises when it could not) — e
 one before it is answered, a newer one replacing it if it has not gone yet (the latest wins), so
 a control loop runs at its own rate, not the hand's round trip. Whatever is asked next (a lift,
 a placement, a waited track) supersedes a set-point not yet sent and goes after the one on its
-way; a streamed set-point the hand refused is raised by the next call.
+way; a streamed set-point the hand refused is raised by the next call. A refusal is
+:class:`HandRefused`: the hand carried out nothing of that command (a plan the hand would not
+take), which the agents tell from a hand that is gone.
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FingertipGoal", "HandPort", "Placed"]
+from mansoc.errors import MansocError
+
+__all__ = ["FingertipGoal", "HandPort", "HandRefused", "Placed"]
 
 FloatArray = NDArray[np.float64]
 
@@ -29,6 +33,10 @@ None: none planned)."""
 Placed = dict[str, Any]
 """The hand's report of a placed finger: ``contact`` (e.g. 'tip'), ``joints`` (rad) and
 ``tip`` (hand frame, m) as sensed."""
+
+
+class HandRefused(MansocError):
+    """The hand refused a command (the reply's error): nothing of it was carried out."""
 
 
 class HandPort(Protocol):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mansoc.io.execution import QueueHandPort
-from mansoc.io.hardware import HardwareAborted
+from mansoc.society.ports import HandRefused
 
 
 class _SlowQueue:
@@ -83,7 +83,7 @@ async def test_a_refused_streamed_set_point_is_raised_by_the_next_call() -> None
     await asyncio.sleep(0)
     queue.sent[0]["tag"] = "bad"  # the proxy refuses this one
     await asyncio.sleep(0.03)
-    with pytest.raises(HardwareAborted, match="refused bad"):
+    with pytest.raises(HandRefused, match="refused bad"):
         await port.track(_goals(2.0), wait=False)
     await port.track(_goals(3.0))  # raised once: the port goes on
     assert _sites(queue)[-1] == 3.0

@@ -17,7 +17,8 @@ from mansoc import experiment
 from mansoc.domain.geometry import Transform
 from mansoc.experiment.wiring import build_society
 from mansoc.society.agents.context import finger_state
-from mansoc.society.agents.regrasp import LiftTrial, TrialFailed
+from mansoc.society.agents.regrasp import LiftTrial, RegraspImpossible, TrialFailed
+from mansoc.society.ports import HandRefused
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import FingersState
 from tests.conftest import CONFIGS
@@ -201,3 +202,20 @@ async def test_an_object_that_runs_off_as_the_finger_lets_go_is_caught_before_it
     np.testing.assert_allclose(deeper, [0.0, -0.004, 0.0], atol=1e-12)  # at most 2 x 2 mm
     assert sensing.rebased == 1
     assert len(told) == 1
+
+
+async def test_a_command_the_hand_refuses_stops_the_regrasp_safely() -> None:
+    """The hand refuses what the regrasp asks (nothing of it is carried out): the run stops
+    as a regrasp impossible — an abort with the reason, nothing more sent — not as a crash."""
+    regrasp, port, _, _, _ = _agent(moving_mm_per_read=0.0)
+
+    async def refused() -> str:
+        port.calls.append(("track", []))
+        raise HandRefused("hand refused grasp: fingers[3].site is outside finger thumb's workspace")
+
+    regrasp.replace_one = refused
+    regrasp.scheduler.grant("conditioning", "a finger left the envelope")
+    regrasp.arm()
+    with pytest.raises(RegraspImpossible, match=r"outside finger thumb's workspace: stopped"):
+        await asyncio.wait_for(regrasp.run(), timeout=5.0)
+    assert port.calls == [("track", [])]  # nothing more went to the hand

@@ -40,7 +40,7 @@ from mansoc.society.agents.sites import ranked_sites, replaceable_after, site_re
 from mansoc.society.agents.tracking import fingertip_goals
 from mansoc.society.blackboard import Blackboard
 from mansoc.society.envelope import EnvelopeWatch
-from mansoc.society.ports import HandPort
+from mansoc.society.ports import HandPort, HandRefused
 from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import (
     ACTUATION,
@@ -180,7 +180,10 @@ class RegraspAgent(AgentBase):
             await self.scheduler.attention("conditioning")
             self.set_state(AgentState.WORKING)
             try:
-                cause = await self.replace_one()
+                try:
+                    cause = await self.replace_one()
+                except HandRefused as exc:  # nothing of it was done: stop, sending nothing more
+                    raise RegraspImpossible(f"{exc}: stopped, nothing more sent") from exc
             except RegraspImpossible as exc:
                 self.set_state(AgentState.FAILED, str(exc))
                 raise
