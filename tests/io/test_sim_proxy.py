@@ -171,6 +171,7 @@ def test_the_palm_follows_the_arm_proxy(cache_dir: Path) -> None:
             },
         )
         assert built["ok"], built
+        tips = {f["name"]: np.array(f["tip"]) for f in _status(session, "hand")["fingers"]}
         goal = Transform.from_xyz_rpy((0.0, 0.0, 0.02), (0, 0, 15), degrees=True) @ start
         moved = request_json(
             session, "mansoc/hw/arm/cmd", {"op": "move", "val": val_for_hand_frame(where, goal)}
@@ -190,7 +191,8 @@ def test_the_palm_follows_the_arm_proxy(cache_dir: Path) -> None:
             assert time.monotonic() < deadline, (gap, turn)
             time.sleep(0.05)
         # The fingers came along: their tips, in the hand's frame, are where they were.
-        assert all(f["tip"] is not None for f in state["fingers"])
+        for f in state["fingers"]:
+            np.testing.assert_allclose(f["tip"], tips[f["name"]], atol=1e-3)
     finally:
         for p in (arm, hand):
             p.terminate()

@@ -61,6 +61,8 @@ class Proxy(ABC):
         self._work: queue.Queue[tuple[zenoh.Query, dict[str, Any]] | None] = queue.Queue()
         self._stop = threading.Event()
         self._lock = threading.Lock()
+        self._side: zenoh.Session | None = None  # the subscriptions' own, when it connects
+        self._listening: list[Any] = []
 
     # -- to implement ---------------------------------------------------------------------------
     @abstractmethod
@@ -190,11 +192,7 @@ class Proxy(ABC):
         finally:
             pub.undeclare()
 
-    def _listen(
-        self,
-        subscriptions: dict[str, Callable[[zenoh.Sample], None]],
-        out: list[tuple[zenoh.Session, list[Any]]],
-    ) -> None:
+    def _listen(self, subscriptions: dict[str, Callable[[zenoh.Sample], None]]) -> None:
         """The subscriptions, on a client session of their own: what another device publishes
         reaches this one through the session it connected to only as a client's (a zenoh peer
         forwards to its clients, not to other peers). A client opens only once its endpoint
@@ -206,8 +204,8 @@ class Proxy(ABC):
             except BusError:
                 self._stop.wait(0.5)
                 continue
-            subscribers = [session.declare_subscriber(k, cb) for k, cb in subscriptions.items()]
-            out.append((session, subscribers))
+            self._side = session
+            self._listening = [session.declare_subscriber(k, cb) for k, cb in subscriptions.items()]
             return
 
     def serve(self, *, parent_pid: int | None = None) -> int:
@@ -223,12 +221,11 @@ class Proxy(ABC):
             signal.signal(sig, lambda *_: self._stop.set())
         session = open_session(self.config)
         subscriptions = self.subscriptions()
-        side: list[tuple[zenoh.Session, list[Any]]] = []
         listener: threading.Thread | None = None
         try:
             if subscriptions and self.config.connect:
                 listener = threading.Thread(
-                    target=self._listen, args=(subscriptions, side), name="listen", daemon=True
+                    target=self._listen, args=(subscriptions,), name="listen", daemon=True
                 )
                 listener.start()
             self.start_device()
@@ -237,11 +234,10 @@ class Proxy(ABC):
             )
             worker.start()
             queryable = session.declare_queryable(self.keys.hw(self.device, "cmd"), self._on_query)
-            listening = (
-                []
-                if listener is not None
-                else [session.declare_subscriber(k, cb) for k, cb in subscriptions.items()]
-            )
+            if listener is None:
+                self._listening = [
+                    session.declare_subscriber(k, cb) for k, cb in subscriptions.items()
+                ]
             token = session.liveliness().declare_token(self.keys.hw(self.device, "alive"))
             publisher = threading.Thread(
                 target=self._publisher, args=(session,), name=f"{self.device}-state", daemon=True
@@ -260,8 +256,9 @@ class Proxy(ABC):
                     break
             token.undeclare()
             queryable.undeclare()
-            for subscriber in listening:
+            for subscriber in self._listening:
                 subscriber.undeclare()
+            self._listening = []
             self._work.put(None)
             publisher.join(timeout=2)
             worker.join(timeout=0.5)  # a motion under way is abandoned (a daemon thread)
@@ -270,8 +267,8 @@ class Proxy(ABC):
             if listener is not None:
                 listener.join(timeout=2)
             self.stop_device()
-            for other, _ in side:
-                other.close()
+            if self._side is not None:
+                self._side.close()
             session.close()
         print(
             f"mansoc proxy {self.device}: stopped ({self.executed} commands executed,"

@@ -401,9 +401,9 @@ class RegraspAgent(AgentBase):
         quasi-static model passes may still let the object roll off its compliant fingertips.
         The finger has let go in place, the object watched from where it was before
         (``resting``, else now) through the settle (up to twice ``max_slip``: the load shifts);
-        then it backs off ``hover`` along the
-        normal (or, where the finger cannot reach that point, takes the first, planned leg of
-        its path, ``retreat``) while the object is watched, and ``watch`` more. If the object
+        then it backs off ``hover`` along the normal (or, where the finger cannot reach that
+        point, takes the first, planned leg of its path, ``retreat``) while the object is
+        watched, and ``watch`` more. If the object
         moves, the finger comes straight back (as far in again as the object went) and the
         whole grasp grips again, the plan is rebased on what the hand senses, and
         :class:`TrialFailed` is raised: another finger may make way, or the run stops with every
@@ -415,23 +415,28 @@ class RegraspAgent(AgentBase):
         start = sensing.object_position() if resting is None else resting
         if start is None:
             return False  # a hand that does not sense the object: nothing to watch
+
+        async def moved_from(where: np.ndarray) -> float:
+            """How far the object is, one poll on, from ``where`` (m)."""
+            await asyncio.sleep(trial.poll)
+            now = sensing.object_position()
+            return 0.0 if now is None else float(np.linalg.norm(now - where))
+
         # The settle is watched too: a subset that lets the object run away (a grasp unstable
         # on compliant fingertips runs off exponentially) is caught as soon as the finger has
         # let go, before it backs off and while it is still at the object. The load shifting
         # to the subset moves the object by itself — a few newtons on fingertips of 1000 N/m,
         # up to ~2.5 mm on the simulated hand — so the settle allows twice the trial's slip.
+        inward = np.asarray(normal, dtype=float)
         moved = waited = 0.0
         while waited < trial.settle and moved <= 2 * trial.max_slip:
-            await asyncio.sleep(trial.poll)
+            moved = await moved_from(start)
             waited += trial.poll
-            now = sensing.object_position()
-            moved = 0.0 if now is None else float(np.linalg.norm(now - start))
         settled = sensing.object_position()
         if settled is None:
             return False
         if moved <= 2 * trial.max_slip:
             goals = fingertip_goals(hand.model, fingers, frame, grips)
-            inward = np.asarray(normal, dtype=float)
             tip = next(np.asarray(f.tip, dtype=float) for f in fingers.fingers if f.name == finger)
             off = tip - trial.hover * inward
             hovers = hand.reach(finger, frame, off, self.models.virtual).reachable
@@ -450,18 +455,15 @@ class RegraspAgent(AgentBase):
             waited = 0.0
             try:
                 while not backing.done() or waited < trial.watch:
-                    await asyncio.sleep(trial.poll)
+                    moved = await moved_from(settled)
                     if backing.done():
                         waited += trial.poll
-                    now = sensing.object_position()
-                    moved = 0.0 if now is None else float(np.linalg.norm(now - settled))
                     if moved > trial.max_slip:
                         break
                 else:
                     return not hovers  # hovering, the lift takes its whole path from there
             finally:
                 await backing
-        inward = np.asarray(normal, dtype=float)
         # Back, as far in again as the object went (at most twice the trial's slip), with the
         # whole grasp's grip (the last equilibrium of all its contacts).
         equilibrium = self.bb.read(EQUILIBRIUM)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -69,7 +70,7 @@ class SimHandProxy(HandProxy):
         self._arm_q: np.ndarray | None = None
         self._on_arm: tuple[Transform, Transform] | None = None  # T_W_O, T_6_H
 
-    def subscriptions(self) -> dict[str, Any]:
+    def subscriptions(self) -> dict[str, Callable[[zenoh.Sample], None]]:
         return {self.keys.hw("arm", "state"): self._arm_state}
 
     def _arm_state(self, sample: zenoh.Sample) -> None:
@@ -202,13 +203,13 @@ def _report(f: dict[str, Any]) -> dict[str, Any]:
 
 def _in_world(t: FingerTarget, t_o_h: Transform) -> SimTarget:
     """A finger target in the hand frame, in the world (the object's starting frame)."""
-    rot = t_o_h.rotation
-    return SimTarget(
-        site=t_o_h.apply(t.site),
-        stiffness=rot @ t.stiffness @ rot.T,
-        force=np.zeros(3) if t.force is None else rot @ t.force,
-        approach=None if t.approach is None else rot @ t.approach,
+    in_hand = SimTarget(
+        site=t.site,
+        stiffness=t.stiffness,
+        force=np.zeros(3) if t.force is None else t.force,
+        approach=t.approach,
         guarded=t.guarded,
-        via=None if t.via is None else t_o_h.apply(t.via),
-        distal=rot @ t.distal,
+        via=t.via,
+        distal=t.distal,
     )
+    return in_hand.moved(t_o_h)

@@ -83,6 +83,20 @@ class SimTarget:
     posture: FloatArray | None = None
     distal: FloatArray | None = None  # the last phalange's commanded direction (world frame)
 
+    def moved(self, by: Transform) -> SimTarget:
+        """The same command moved rigidly by ``by`` (points, directions, the stiffness)."""
+        r = by.rotation
+        return SimTarget(
+            site=None if self.site is None else by.apply(self.site),
+            stiffness=r @ self.stiffness @ r.T,
+            force=r @ self.force,
+            approach=None if self.approach is None else r @ self.approach,
+            guarded=self.guarded,
+            via=None if self.via is None else by.apply(self.via),
+            posture=self.posture,
+            distal=None if self.distal is None else r @ self.distal,
+        )
+
 
 @dataclass(frozen=True)
 class _Touch:
@@ -288,19 +302,9 @@ class SimWorld:
         assert goal is not None
         gap = goal.translation - now.translation
         turn = Rotation.from_matrix(goal.rotation @ now.rotation.T).as_rotvec()
-        self._palm_v = _profile(self._palm_v, gap, PALM_SPEED, PALM_ACCEL, dt)
-        self._palm_w = _profile(self._palm_w, turn, PALM_TURN, PALM_TURN_ACCEL, dt)
-        move, spin = self._palm_v * dt, self._palm_w * dt
-        there = True
-        if float(np.linalg.norm(move)) >= float(np.linalg.norm(gap)) - PALM_THERE:
-            move, self._palm_v = gap, np.zeros(3)
-        else:
-            there = False
-        if float(np.linalg.norm(spin)) >= float(np.linalg.norm(turn)) - PALM_THERE:
-            spin, self._palm_w = turn, np.zeros(3)
-        else:
-            there = False
-        if there:
+        move, self._palm_v, moved_there = _step(self._palm_v, gap, PALM_SPEED, PALM_ACCEL, dt)
+        spin, self._palm_w, turned_there = _step(self._palm_w, turn, PALM_TURN, PALM_TURN_ACCEL, dt)
+        if moved_there and turned_there:
             self._palm_goal = None
         if max(float(np.linalg.norm(move)), float(np.linalg.norm(spin))) <= PALM_THERE:
             return
@@ -319,18 +323,8 @@ class SimWorld:
                 start, since, duration = f.path
                 f.path = (d.apply(start), since, duration)
             f.grip, f.grip_from = r @ f.grip, r @ f.grip_from
-            t = f.target
-            if t is not None:
-                f.target = SimTarget(
-                    site=None if t.site is None else d.apply(t.site),
-                    stiffness=r @ t.stiffness @ r.T,
-                    force=r @ t.force,
-                    approach=None if t.approach is None else r @ t.approach,
-                    guarded=t.guarded,
-                    via=None if t.via is None else d.apply(t.via),
-                    posture=t.posture,
-                    distal=None if t.distal is None else r @ t.distal,
-                )
+            if f.target is not None:
+                f.target = f.target.moved(d)
         self.t_o_h = palm
         self.data.mocap_pos[self._arm] = palm.translation
         x, y, z, w = palm.quaternion_xyzw
@@ -526,17 +520,18 @@ class SimWorld:
         with self._lock:
             return {n: self.data.qpos[f.qpos].copy() for n, f in self.fingers.items()}
 
+    def _pose(self, body: int) -> Transform:
+        with self._lock:
+            xyzw = np.roll(self.data.xquat[body], -1)
+            return Transform.from_quaternion(xyzw, self.data.xpos[body].copy())
+
     def object_pose(self) -> Transform:
         """The object's pose in the world (its frame at the start)."""
-        with self._lock:
-            xyzw = np.roll(self.data.xquat[self._object], -1)
-            return Transform.from_quaternion(xyzw, self.data.xpos[self._object].copy())
+        return self._pose(self._object)
 
     def palm_pose(self) -> Transform:
         """The palm's pose in the world, as simulated (the hand frame)."""
-        with self._lock:
-            xyzw = np.roll(self.data.xquat[self._palm], -1)
-            return Transform.from_quaternion(xyzw, self.data.xpos[self._palm].copy())
+        return self._pose(self._palm)
 
     def sensed(self) -> dict[str, Any]:
         """Joints, each finger's sensed contact (point, normal, force) — from the contact list
@@ -595,15 +590,22 @@ def _kind(touch: tuple[str, float] | None) -> str:
     return "none" if touch is None else touch[0]
 
 
-def _profile(v: FloatArray, gap: FloatArray, top: float, accel: float, dt: float) -> FloatArray:
-    """The velocity one step on: toward ``gap`` at the speed it can still brake from in that
-    distance (at most ``top``), changed by at most ``accel·dt``."""
+def _step(
+    v: FloatArray, gap: FloatArray, top: float, accel: float, dt: float
+) -> tuple[FloatArray, FloatArray, bool]:
+    """One step toward ``gap`` (a translation or a rotation vector): the motion, the velocity
+    after it — toward the gap at the speed it can still brake from in that distance (at most
+    ``top``), changed by at most ``accel·dt`` — and whether it arrives (then the rest of the
+    gap, at rest)."""
     dist = float(np.linalg.norm(gap))
     want = np.zeros(3) if dist == 0.0 else gap * (min(top, math.sqrt(2 * accel * dist)) / dist)
     change = want - v
     size = float(np.linalg.norm(change))
     limit = accel * dt
-    return want if size <= limit else v + change * (limit / size)
+    v = want if size <= limit else v + change * (limit / size)
+    if float(np.linalg.norm(v)) * dt >= dist - PALM_THERE:
+        return gap, np.zeros(3), True
+    return v * dt, v, False
 
 
 def _towards(x: FloatArray, goal: FloatArray, step: float) -> FloatArray:
