@@ -74,7 +74,7 @@ class Puma560:
 
         (Corke's ``qn`` has ``q3 = 180°``, outside his own ±135° limit, so it is not used.)
         """
-        return np.array([0.0, 45.0, -45.0, 0.0, 45.0, 0.0]) * _DEG
+        return np.asarray(np.array([0.0, 45.0, -45.0, 0.0, 45.0, 0.0]) * _DEG, dtype=float)
 
     def fk(self, q: ArrayLike) -> FloatArray:
         """Pose of frame 6 in the base frame, ``(4, 4)``."""

@@ -31,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import orjson
 import zenoh
 
 from mansoc.errors import MansocError
@@ -40,6 +41,10 @@ __all__ = [
     "BusConfig",
     "BusError",
     "Keys",
+    "decode",
+    "decode_strict",
+    "encode",
+    "encode_finite",
     "free_port",
     "open_session",
     "request_json",
@@ -123,15 +128,24 @@ class Keys:
 
 
 def encode(payload: Any) -> bytes:
+    """Strict JSON (a non-finite float is an error, not ``NaN``), compact."""
     return json.dumps(payload, allow_nan=False, separators=(",", ":")).encode()
 
 
-def _not_json(token: str) -> Any:
-    raise ValueError(f"{token} is not JSON")
+def encode_finite(payload: Any) -> bytes:
+    """:func:`encode` of a payload its maker has checked to be finite, at orjson's speed (a
+    500 Hz state stream): orjson writes a non-finite float as ``null`` instead of failing."""
+    return orjson.dumps(payload)
+
+
+def decode_strict(raw: bytes) -> Any:
+    """Strict JSON (no ``NaN``/``Infinity``) to Python; ``ValueError`` if it is not."""
+    return orjson.loads(raw)
 
 
 def decode(sample_payload: zenoh.ZBytes) -> Any:
-    return json.loads(sample_payload.to_bytes())
+    """A sample's or reply's payload, as :func:`decode_strict`."""
+    return decode_strict(sample_payload.to_bytes())
 
 
 def request_json(
@@ -187,8 +201,8 @@ class AsyncBus:
         def handler(sample: zenoh.Sample) -> None:
             raw = sample.payload.to_bytes()
             try:  # strict JSON (no NaN), so the bytes can be recorded as they are
-                data = json.loads(raw, parse_constant=_not_json)
-            except (ValueError, UnicodeDecodeError):
+                data = decode_strict(raw)
+            except ValueError:
                 return
             with contextlib.suppress(RuntimeError):  # the loop closed under us
                 loop.call_soon_threadsafe(callback, str(sample.key_expr), data, raw)

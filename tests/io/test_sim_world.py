@@ -133,3 +133,61 @@ def test_the_palm_carries_the_held_object(hold_plan: dict[str, object]) -> None:
     np.testing.assert_allclose(palm["position"], goal.translation, atol=2e-4)
     # The fingertips the hand senses, in its own frame, are where they were.
     assert all(f["contact"] == "tip" for f in world.sensed()["fingers"])
+
+
+def test_sensed_contact_forces_are_mujocos(hold_plan: dict[str, object]) -> None:
+    """The contact list is read in one pass for the controllers and the state (the constraint
+    forces of the elliptic cones): each touch's force is what mj_contactForce gives, into the
+    object, bit for bit."""
+    import mujoco
+
+    world = _held(hold_plan)
+    world.advance(7)
+    d, obj = world.data, world.model.geom("object").id
+    expected = {}
+    wrench = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if obj not in (c.geom1, c.geom2):
+            continue
+        mujoco.mj_contactForce(world.model, d, i, wrench)
+        frame = np.asarray(c.frame).reshape(3, 3)
+        sign = 1.0 if c.geom2 == obj else -1.0
+        finger = world.model.geom(c.geom1 if c.geom2 == obj else c.geom2).name.split("_")[0]
+        expected[finger] = sign * (frame.T @ wrench[:3])
+    sensed = {f["name"]: f["touch"] for f in world.sensed()["fingers"]}
+    assert set(expected) == {n for n, t in sensed.items() if t is not None} != set()
+    for name, force in expected.items():
+        assert sensed[name]["force"] == force.tolist(), name
+
+
+def test_a_command_is_sensed_before_the_next_step(hold_plan: dict[str, object]) -> None:
+    """The state sample is kept per step and per command: a finger told to move between two
+    steps is reported moving at once (not the sample taken before the command)."""
+    world = _held(hold_plan)
+    world.advance(2)
+    before = {f["name"]: f["status"] for f in world.sensed()["fingers"]}
+    name = next(iter(before))
+    world.command(name, SimTarget(posture=HAND.finger(name).model.joint_nominal))
+    after = {f["name"]: f["status"] for f in world.sensed()["fingers"]}
+    assert after[name] == "moving"
+    assert before[name] != "moving"
+    world.give_up(name)
+    assert {f["name"]: f["status"] for f in world.sensed()["fingers"]}[name] == "timeout"
+
+
+@given(
+    st.lists(st.floats(-1.0, 1.0), min_size=48, max_size=48),
+    st.lists(st.floats(-1.0, 1.0), min_size=16, max_size=16),
+    st.integers(0, 4),
+)
+def test_tendon_least_squares_is_lstsq(a: list[float], b: list[float], rank_cut: int) -> None:
+    """The batched tendon estimate equals numpy's lstsq, rank-deficient Jacobians included."""
+    from mansoc.io.proxies.sim.world import _least_squares
+
+    jac = np.array(a).reshape(4, 4, 3)
+    if rank_cut < 4:
+        jac[rank_cut, :, 2] = jac[rank_cut, :, 1]  # two equal columns: a singular posture
+    rhs = np.array(b).reshape(4, 4, 1)
+    expected = np.array([np.linalg.lstsq(jac[i], rhs[i, :, 0], rcond=None)[0] for i in range(4)])
+    np.testing.assert_allclose(_least_squares(jac, rhs), expected, atol=1e-7)

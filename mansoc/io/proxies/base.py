@@ -109,6 +109,10 @@ class Proxy(ABC):
             **self.sensed(),
         }
 
+    def encode_state(self, state: dict[str, Any]) -> bytes:
+        """A state sample as the bus carries it (strict JSON)."""
+        return encode(state)
+
     def _reply(self, query: zenoh.Query, payload: dict[str, Any]) -> None:
         try:
             query.reply(query.key_expr, encode(payload), encoding=JSON)
@@ -186,7 +190,7 @@ class Proxy(ABC):
         next_t = time.monotonic()
         try:
             while not self._stop.is_set():
-                pub.put(encode(self.state()))
+                pub.put(self.encode_state(self.state()))
                 next_t += period
                 self._stop.wait(max(0.0, next_t - time.monotonic()))
         finally:

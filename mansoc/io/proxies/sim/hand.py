@@ -32,7 +32,7 @@ import zenoh
 from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import HandModel
-from mansoc.io.bus import BusConfig, decode
+from mansoc.io.bus import BusConfig, decode, encode_finite
 from mansoc.io.proxies.base import CommandError
 from mansoc.io.proxies.finger import FingerTarget
 from mansoc.io.proxies.hand import HandProxy
@@ -173,6 +173,11 @@ class SimHandProxy(HandProxy):
             self._follow()
             self.world.start()
         return {"object": surface.shape_name, "simulation": "mujoco"}
+
+    def encode_state(self, state: dict[str, Any]) -> bytes:
+        """The 500 Hz state at orjson's speed: its numbers are the simulation's, checked finite
+        as they are taken (:class:`~mansoc.io.proxies.sim.world.SimulationDiverged`)."""
+        return encode_finite(state)
 
     def sensed(self) -> dict[str, Any]:
         world = self.world

@@ -44,7 +44,7 @@ from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import HandModel
 from mansoc.io.proxies.sim.mjcf import SimObject, scene_mjcf
 
-__all__ = ["SimTarget", "SimWorld"]
+__all__ = ["SimTarget", "SimWorld", "SimulationDiverged"]
 
 FloatArray = NDArray[np.float64]
 
@@ -67,7 +67,12 @@ SEATED = 0.3  # N: a guarded move ends once its fingertip presses this hard
 PAD = 0.4  # the distal phalange's last 40 %: a touch there is a fingertip contact
 PALM_SPEED, PALM_ACCEL = 0.1, 0.5  # m/s, m/s²: the arm carrying the object (gently)
 PALM_TURN, PALM_TURN_ACCEL = 1.0, 10.0  # rad/s, rad/s²
+XYZW = [1, 2, 3, 0]  # MuJoCo's quaternions are (w, x, y, z)
 PALM_THERE = 1e-9  # m or rad: a palm this close to its goal is there (round-off is no move)
+
+
+class SimulationDiverged(ValueError):
+    """The simulated state is no longer finite: nothing of it can be reported."""
 
 
 @dataclass
@@ -195,6 +200,10 @@ class SimWorld:
         self._palm_v, self._palm_w = np.zeros(3), np.zeros(3)
         self.released = False
         self.steps = 0
+        # Commands change what the hand reports between steps: a sample is of both.
+        self._changes = 0
+        self._sample: tuple[tuple[int, int], dict[str, Any]] | None = None
+        self._contacts: tuple[int, list[_Touch]] | None = None
 
     # -- commands -------------------------------------------------------------------------------
     def command(self, name: str, target: SimTarget) -> None:
@@ -203,6 +212,7 @@ class SimWorld:
         move, just inside the touch, by the seating force); one that changes neither site nor
         grip is done at once."""
         with self._lock:
+            self._changes += 1
             f = self.fingers[name]
             # Gripping: a flicker of the contact at this moment does not make it a new move.
             holding = f.contact == "tip" or f.gripping
@@ -235,6 +245,7 @@ class SimWorld:
 
     def give_up(self, name: str) -> None:
         with self._lock:
+            self._changes += 1
             f = self.fingers[name]
             if not f.done.is_set():
                 f.status = "blocked" if f.curling else "timeout"
@@ -263,6 +274,7 @@ class SimWorld:
         with self._lock:
             self.data.eq_active[0] = 0
             self.released = True
+            self._changes += 1
 
     # -- running --------------------------------------------------------------------------------
     def start(self) -> None:
@@ -279,6 +291,8 @@ class SimWorld:
         start, first = time.monotonic(), self.steps
         while not self._stop.is_set():
             self.advance(2)  # fresh for every state sample at 500 Hz
+            with self._lock:
+                self._take_sample()
             ahead = start + (self.steps - first) * dt - time.monotonic()
             # Real time, not faster: it stands in for a hand. Behind it, it still lets the
             # state publisher and the commands take the lock between two steps.
@@ -465,38 +479,50 @@ class SimWorld:
         f.done.set()
 
     def _object_contacts(self) -> list[_Touch]:
-        """Every contact of a finger link with the object, from MuJoCo's contact list."""
+        """Every contact of a finger link with the object, from MuJoCo's contact list — read
+        once per step (the controllers' touches and the state sample share it)."""
+        if self._contacts is not None and self._contacts[0] == self.steps:
+            return self._contacts[1]
+        d = self.data
         out: list[_Touch] = []
-        wrench = np.zeros(6)
-        for i in range(self.data.ncon):
-            c = self.data.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self._object_geom not in (g1, g2):
-                continue
-            owner = self._owner.get(g2 if g1 == self._object_geom else g1)
-            if owner is None:
-                continue
-            mujoco.mj_contactForce(self.model, self.data, i, wrench)
-            frame = np.asarray(c.frame).reshape(3, 3)  # rows: normal (geom1 → geom2), tangents
-            sign = 1.0 if g2 == self._object_geom else -1.0  # on the object, into it
-            point = np.asarray(c.pos, dtype=float).copy()
-            f, link = owner
-            tip = (
-                link == 3
-                and float(np.linalg.norm(point - self.data.site_xpos[f.site]))
-                <= PAD * f.distal + 0.004
-            )
-            out.append(
-                _Touch(
-                    f.name,
-                    link,
-                    tip,
-                    point,
-                    sign * frame[0],
-                    sign * (frame.T @ wrench[:3]),
-                    float(wrench[0]),
+        con = d.contact
+        n = int(d.ncon)
+        if n:
+            g1, g2 = con.geom1[:n], con.geom2[:n]
+            on_object = np.flatnonzero((g1 == self._object_geom) | (g2 == self._object_geom))
+            frames, points = con.frame[:n], con.pos[:n]
+            adr, dim = con.efc_address[:n], con.dim[:n]
+            for i in on_object.tolist():
+                into = int(g2[i]) == self._object_geom  # the normal runs geom1 → geom2
+                owner = self._owner.get(int(g1[i]) if into else int(g2[i]))
+                if owner is None:
+                    continue
+                # The contact frame's force (normal, tangents): elliptic cones keep it as is
+                # in the constraint forces (what mj_contactForce returns for them).
+                local = np.zeros(3)
+                if adr[i] >= 0:
+                    k = min(3, int(dim[i]))
+                    local[:k] = d.efc_force[adr[i] : adr[i] + k]
+                frame = frames[i].reshape(3, 3)  # rows: normal, tangents
+                sign = 1.0 if into else -1.0  # on the object, into it
+                point = points[i].copy()
+                f, link = owner
+                tip = (
+                    link == 3
+                    and float(np.linalg.norm(point - d.site_xpos[f.site])) <= PAD * f.distal + 0.004
                 )
-            )
+                out.append(
+                    _Touch(
+                        f.name,
+                        link,
+                        tip,
+                        point,
+                        sign * frame[0],
+                        sign * (frame.T @ local),
+                        float(local[0]),
+                    )
+                )
+        self._contacts = (self.steps, out)
         return out
 
     def _touches(self) -> dict[str, tuple[str, float]]:
@@ -535,55 +561,87 @@ class SimWorld:
 
     def sensed(self) -> dict[str, Any]:
         """Joints, each finger's sensed contact (point, normal, force) — from the contact list
-        and from the joint-torque residual — and the object's pose and twist."""
+        and from the joint-torque residual — and the object's pose and twist. Worked out once
+        per state of the world (its step and its commands): the 500 Hz state publisher gets
+        the sample the simulation thread took after its steps, without waiting on the lock."""
+        key = (self.steps, self._changes)
+        taken = self._sample
+        if taken is not None and taken[0] == key:
+            return taken[1]
         with self._lock:
-            d = self.data
-            contacts = {
-                t.finger: {
-                    "point": t.point.tolist(),
-                    "normal": t.normal.tolist(),
-                    "force": t.force.tolist(),
-                    "link": t.link,
-                }
-                for t in self._object_contacts()
+            return self._take_sample()
+
+    def _take_sample(self) -> dict[str, Any]:
+        """:meth:`sensed` now (under the lock), kept for the state it was taken in."""
+        d = self.data
+        touches = self._object_contacts()
+        contacts = {
+            t.finger: {
+                "point": t.point.tolist(),
+                "normal": t.normal.tolist(),
+                "force": t.force.tolist(),
+                "link": t.link,
             }
-            fingers = []
-            palm = self.palm_pose()
-            to_hand = palm.inverse()
-            for f in self.fingers.values():
-                mujoco.mj_jacSite(self.model, d, self._jac, None, f.site)
-                jac = self._jac[:, f.dofs]
-                residual = d.qfrc_constraint[f.dofs]  # what the contacts push back with
-                tendon = np.linalg.lstsq(jac.T, -residual, rcond=None)[0]
-                fingers.append(
-                    {
-                        "name": f.name,
-                        "joints": d.qpos[f.qpos].tolist(),
-                        "tip": to_hand.apply(d.site_xpos[f.site]).tolist(),
-                        "status": f.status,
-                        "contact": f.contact,
-                        "tension": f.tension,
-                        "error": f.error,
-                        "touch": contacts.get(f.name),
-                        "torque_residual_force": tendon.tolist(),
-                    }
-                )
-            quat = np.roll(d.xquat[self._object], -1)
-            twist = d.qvel[:6].tolist()  # the free joint's: linear (world), angular (body)
-            return {
-                "fingers": fingers,
-                "palm_pose": {
-                    "position": palm.translation.tolist(),
-                    "quaternion_xyzw": palm.quaternion_xyzw.tolist(),
-                },
-                "object_pose": {
-                    "position": d.xpos[self._object].tolist(),
-                    "quaternion_xyzw": quat.tolist(),
-                },
-                "object_twist": twist,
-                "released": self.released,
-                "sim_time": float(d.time),
+            for t in touches
+        }
+        # Each finger's tendon-tension estimate: the fingertip force whose Jᵀ-image is what
+        # the contacts push back with (least squares, one batch for the hand).
+        jacs = np.empty((len(self.fingers), 4, 3))
+        residuals = np.empty((len(self.fingers), 4, 1))
+        for n, f in enumerate(self.fingers.values()):
+            mujoco.mj_jacSite(self.model, d, self._jac, None, f.site)
+            jacs[n] = self._jac[:, f.dofs].T
+            residuals[n, :, 0] = -d.qfrc_constraint[f.dofs]
+        tendons = _least_squares(jacs, residuals)
+        palm_p = d.xpos[self._palm].copy()
+        palm_r = d.xmat[self._palm].reshape(3, 3)
+        tips = (d.site_xpos[[f.site for f in self.fingers.values()]] - palm_p) @ palm_r
+        numbers = [d.qpos, d.qvel, d.xpos.ravel(), d.xquat.ravel(), tips.ravel(), tendons.ravel()]
+        numbers += [a for t in touches for a in (t.point, t.normal, t.force)]
+        if not np.isfinite(np.concatenate(numbers)).all():
+            raise SimulationDiverged(f"the simulation diverged at t = {float(d.time):.3f} s")
+        fingers = [
+            {
+                "name": f.name,
+                "joints": d.qpos[f.qpos].tolist(),
+                "tip": tips[n].tolist(),
+                "status": f.status,
+                "contact": f.contact,
+                "tension": f.tension,
+                "error": f.error,
+                "touch": contacts.get(f.name),
+                "torque_residual_force": tendons[n].tolist(),
             }
+            for n, f in enumerate(self.fingers.values())
+        ]
+        sample = {
+            "fingers": fingers,
+            "palm_pose": {
+                "position": palm_p.tolist(),
+                "quaternion_xyzw": d.xquat[self._palm, XYZW].tolist(),
+            },
+            "object_pose": {
+                "position": d.xpos[self._object].tolist(),
+                "quaternion_xyzw": d.xquat[self._object, XYZW].tolist(),
+            },
+            "object_twist": d.qvel[:6].tolist(),  # the free joint's: linear (world), angular (body)
+            "released": self.released,
+            "sim_time": float(d.time),
+        }
+        self._sample = ((self.steps, self._changes), sample)
+        return sample
+
+
+def _least_squares(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``argmin_x |a x − b|`` for a batch of ``a`` ``(n, 4, 3)``, ``b`` ``(n, 4, 1)``: the normal
+    equations where every ``aᵀa`` is well conditioned (a batched 3×3 solve, several times
+    cheaper than an SVD), the pseudo-inverse where one is near singular."""
+    at = np.swapaxes(a, 1, 2)
+    gram = at @ a
+    scale = np.trace(gram, axis1=1, axis2=2) / 3.0
+    if np.all(np.linalg.det(gram) > 1e-9 * scale**3):
+        return np.asarray(np.linalg.solve(gram, at @ b)[..., 0], dtype=float)
+    return np.asarray((np.linalg.pinv(a) @ b)[..., 0], dtype=float)
 
 
 def _kind(touch: tuple[str, float] | None) -> str:
