@@ -1,0 +1,154 @@
+"""Triangle meshes as surfaces: frames against the analytic cylinder's, walks that stay on the
+surface and cross edges, interpolated normals and their exact derivatives, sharp creases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mansoc.domain.mesh import MeshPoint, MeshSurface, frame_at, walk
+from mansoc.domain.objects import Cylinder
+from mansoc.errors import ModelError
+
+R, L = 0.0508, 0.3
+SECTIONS = 256
+CYLINDER = MeshSurface.from_arrays(
+    *(lambda m: (m.vertices, m.faces))(trimesh.creation.cylinder(R, L, sections=SECTIONS))
+)
+PERIMETER = SECTIONS * 2 * R * math.sin(math.pi / SECTIONS)  # of the 256-gon
+
+
+def _noisy_sphere(level: int, noise: float, seed: int) -> MeshSurface:
+    ico = trimesh.creation.icosphere(level, radius=0.05)
+    rng = np.random.default_rng(seed)
+    v = ico.vertices * (1 + noise * rng.standard_normal((len(ico.vertices), 1)))
+    return MeshSurface.from_arrays(v, ico.faces)
+
+
+def test_the_mesh_cylinders_frame_is_the_analytic_one() -> None:
+    exact = Cylinder(R, length=L)
+    for u_deg, v in ((0.0, 0.01), (37.0, -0.1), (200.0, 0.12)):
+        u = math.radians(u_deg)
+        on = exact.frame(u, v)
+        at = CYLINDER.closest([on.p])[0]
+        f = frame_at(CYLINDER, at)
+        np.testing.assert_allclose(f.p, on.p, atol=1e-4)  # the 256-gon's sagitta: 3.8 µm
+        np.testing.assert_allclose(f.n, on.n, atol=2e-3)
+        np.testing.assert_allclose(f.t1, on.t1, atol=2e-3)
+        np.testing.assert_allclose(f.t2, on.t2, atol=1e-12)
+        np.testing.assert_allclose(f.n_u, on.n_u / R, rtol=2e-3, atol=1e-9)  # per metre
+        np.testing.assert_allclose(f.n_v, 0.0, atol=1e-9)
+
+
+def test_the_cylinder_is_closed_and_rho_is_its_radius() -> None:
+    assert CYLINDER.watertight
+    assert (CYLINDER.neighbours >= 0).all()
+    for face, row in enumerate(CYLINDER.neighbours):  # every neighbour names this face back
+        for other in row:
+            assert face in CYLINDER.neighbours[other]
+    assert CYLINDER.torque_scale == pytest.approx(R, rel=1e-4)
+
+
+def test_a_walk_round_the_cylinder_comes_back() -> None:
+    start = CYLINDER.closest([[R, 0.0, 0.01]])[0]
+    p0 = CYLINDER.point(start)
+    quarter = CYLINDER.point(walk(CYLINDER, start, PERIMETER / 4, 0.0))
+    np.testing.assert_allclose(quarter, [0.0, R, 0.01], atol=1e-9)
+    back = CYLINDER.point(walk(CYLINDER, start, PERIMETER, 0.0))
+    np.testing.assert_allclose(back, p0, atol=1e-9)
+    up = CYLINDER.point(walk(CYLINDER, start, 0.0, 0.05))
+    np.testing.assert_allclose(up, p0 + np.array([0.0, 0.0, 0.05]), atol=1e-12)
+
+
+def test_a_walk_over_the_rim_goes_onto_the_cap_and_its_normal_jumps() -> None:
+    start = CYLINDER.closest([[R, 0.0, 0.01]])[0]
+    over = walk(CYLINDER, start, 0.0, 0.2)  # 0.14 m to the rim, 0.06 m across the cap
+    np.testing.assert_allclose(CYLINDER.point(over), [R - 0.06, 0.0, L / 2], atol=1e-3)
+    np.testing.assert_allclose(frame_at(CYLINDER, over).n, [0.0, 0.0, -1.0], atol=1e-12)
+    # Just below the rim the normal is still the side's: the crease is not blended.
+    below = walk(CYLINDER, start, 0.0, L / 2 - 0.01 - 1e-4)
+    np.testing.assert_allclose(frame_at(CYLINDER, below).n, [-1.0, 0.0, 0.0], atol=2e-3)
+
+
+def test_a_box_keeps_its_faces_flat() -> None:
+    box = trimesh.creation.box((0.1, 0.06, 0.04))
+    s = MeshSurface.from_arrays(box.vertices, box.faces)
+    assert s.torque_scale == pytest.approx(0.02)
+    for face in range(len(s.faces)):
+        for corner in s.corner_normals[face]:
+            np.testing.assert_allclose(corner, s.face_normals[face], atol=1e-12)
+    start = s.closest([[0.05, 0.0, 0.0]])[0]  # the +x face's centre
+    np.testing.assert_allclose(frame_at(s, start).n, [-1.0, 0.0, 0.0], atol=1e-12)
+    around = walk(s, start, 0.0, 0.03)  # 0.02 up to the edge, 0.01 onto the top face
+    np.testing.assert_allclose(s.point(around), [0.04, 0.0, 0.02], atol=1e-12)
+    np.testing.assert_allclose(frame_at(s, around).n, [0.0, 0.0, -1.0], atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.integers(1, 3),
+    st.floats(0.0, 0.03),
+    st.integers(0, 2**16),
+    st.lists(st.floats(-0.15, 0.15), min_size=2, max_size=2),
+)
+def test_walks_stay_on_the_surface(level: int, noise: float, seed: int, step: list[float]) -> None:
+    s = _noisy_sphere(level, noise, seed)
+    rng = np.random.default_rng(seed)
+    at = MeshPoint(int(rng.integers(len(s.faces))), tuple(rng.dirichlet([1.0, 1.0, 1.0])))
+    end = walk(s, at, step[0], step[1])
+    assert min(end.bary) >= 0.0
+    assert sum(end.bary) == pytest.approx(1.0, abs=1e-12)
+    gap = abs(float(s.signed_distance([s.point(end)])[0]))
+    assert gap < 1e-9 * s.size
+    # A geodesic is no longer than the step; on a near-sphere it is near a great circle's arc.
+    moved = float(np.linalg.norm(s.point(end) - s.point(at)))
+    assert moved <= math.hypot(*step) + 1e-12
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 3), st.floats(0.0, 0.03), st.integers(0, 2**16))
+def test_normals_are_unit_inward_and_their_derivatives_exact(
+    level: int, noise: float, seed: int
+) -> None:
+    s = _noisy_sphere(level, noise, seed)
+    rng = np.random.default_rng(seed)
+    face = int(rng.integers(len(s.faces)))
+    b = 0.2 + 0.6 * rng.dirichlet([2.0, 2.0, 2.0])  # inside the face, away from its edges
+    b /= b.sum()
+    at = MeshPoint(face, (float(b[0]), float(b[1]), float(b[2])))
+    f = frame_at(s, at)
+    for v in (f.n, f.t1, f.t2):
+        assert float(np.linalg.norm(v)) == pytest.approx(1.0, abs=1e-12)
+    assert abs(float(f.n @ f.t1)) < 1e-12
+    assert abs(float(f.n @ f.t2)) < 1e-12
+    assert float(f.n @ s.face_normals[face]) < 0.0  # into the object
+    assert float(f.n @ f.p) < 0.0  # a near-sphere about the origin: inward is toward it
+    h = 1e-6 * s.size
+    tri = s.triangle(face)
+    for d, expected in ((f.p_u, f.n_u), (f.p_v, f.n_v)):
+        e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
+        g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+        sol = np.linalg.solve(g, np.array([d @ e1, d @ e2]))
+        rate = np.array([-sol.sum(), sol[0], sol[1]])
+        plus, minus = b + h * rate, b - h * rate
+        n_plus = frame_at(s, MeshPoint(face, tuple(plus.tolist()))).n
+        n_minus = frame_at(s, MeshPoint(face, tuple(minus.tolist()))).n
+        np.testing.assert_allclose((n_plus - n_minus) / (2 * h), expected, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("vertices", "faces", "message"),
+    [
+        (np.zeros((3, 3)), np.zeros((0, 3), dtype=int), "at least one face"),
+        ([[0, 0, 0], [1, 0, 0], [0, math.nan, 0]], [[0, 1, 2]], "finite"),
+        ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 3]], "index"),
+    ],
+)
+def test_bad_arrays_are_refused(vertices: object, faces: object, message: str) -> None:
+    with pytest.raises(ModelError, match=message):
+        MeshSurface.from_arrays(vertices, faces)  # type: ignore[arg-type]
