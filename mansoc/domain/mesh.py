@@ -40,9 +40,10 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain.objects import SurfaceFrame
 from mansoc.errors import ModelError
 
-__all__ = ["MeshFrame", "MeshPoint", "MeshSurface", "frame_at", "walk"]
+__all__ = ["MeshPoint", "MeshSurface", "frame_at", "frames_at", "walk"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -56,20 +57,6 @@ class MeshPoint(NamedTuple):
 
     face: int
     bary: tuple[float, float, float]
-
-
-@dataclass(frozen=True, eq=False)
-class MeshFrame:
-    """Point, inward normal and tangents at a surface point, and their local derivatives."""
-
-    p: FloatArray
-    n: FloatArray
-    t1: FloatArray
-    t2: FloatArray
-    p_u: FloatArray
-    p_v: FloatArray
-    n_u: FloatArray
-    n_v: FloatArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,9 +191,13 @@ def _bary_of(tri: FloatArray, x: FloatArray) -> tuple[float, float, float]:
     return (float(b[0]), float(b[1]), float(b[2]))
 
 
-def _tangents(n: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _reference(n: FloatArray) -> FloatArray:
+    """The axis the tangents are referred to at the normal ``n``: z, or x near the poles."""
+    return np.array([1.0, 0.0, 0.0]) if abs(float(n[2])) > _POLAR else np.array([0.0, 0.0, 1.0])
+
+
+def _tangents(n: FloatArray, ref: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``t1``, ``t2`` for the inward normal ``n`` (module doc)."""
-    ref = np.array([1.0, 0.0, 0.0]) if abs(float(n[2])) > _POLAR else np.array([0.0, 0.0, 1.0])
     t2 = ref - (ref @ n) * n
     t2 /= np.linalg.norm(t2)
     t1 = np.cross(n, t2)
@@ -228,27 +219,48 @@ def _bary_rate(tri: FloatArray, d: FloatArray) -> FloatArray:
     return np.array([-s - t, s, t])
 
 
-def frame_at(surface: MeshSurface, at: MeshPoint) -> MeshFrame:
-    """The local frame at ``at`` and its derivatives (module doc): ``n = −N/|N|`` with ``N =
-    Σ b_i N_i``; along an in-plane motion ``d`` the coordinates change by ``ḃ`` and ``∂n =
-    −(I − n̂ n̂ᵀ) Σ ḃ_i N_i / |N|``."""
+def frame_at(surface: MeshSurface, at: MeshPoint) -> SurfaceFrame:
+    """The surface protocol's frame at ``at`` (:class:`~mansoc.domain.objects.SurfaceFrame`,
+    fields ``(3,)``), its derivatives along the local coordinates (module doc): ``n = −N/|N|``
+    with ``N = Σ b_i N_i``; along an in-plane motion ``d`` the coordinates change by ``ḃ``, and
+    ``∂n = −(I − n̂ n̂ᵀ) Σ ḃ_i N_i / |N|``; the tangents' derivatives follow from ``n``'s."""
     tri = surface.triangle(at.face)
     b = np.asarray(at.bary, dtype=float)
     normals = surface.corner_normals[at.face]
     big_n = b @ normals
     length = float(np.linalg.norm(big_n))
     if not length > 0:
-        raise ModelError(f"face {at.face}: its vertex normals cancel (a degenerate mesh)")
+        raise ModelError(f"face {at.face}: its corner normals cancel (a degenerate mesh)")
     outward = big_n / length
     n = -outward
-    t1, t2 = _tangents(n)
+    ref = _reference(n)
+    t1, t2 = _tangents(n, ref)
     p_u, p_v = _in_face(tri, t1), _in_face(tri, t2)
 
     def dn(d: FloatArray) -> FloatArray:
         rate = _bary_rate(tri, d) @ normals
         return np.asarray(-(rate - (rate @ outward) * outward) / length, dtype=float)
 
-    return MeshFrame(b @ tri, n, t1, t2, p_u, p_v, dn(p_u), dn(p_v))
+    def dt(n_d: FloatArray) -> tuple[FloatArray, FloatArray]:
+        # t2 = m/|m| with m = ref − (ref·n) n; t1 = n × t2.
+        m = ref - (ref @ n) * n
+        m_d = -(ref @ n_d) * n - (ref @ n) * n_d
+        t2_d = (m_d - (m_d @ t2) * t2) / float(np.linalg.norm(m))
+        return np.cross(n_d, t2) + np.cross(n, t2_d), t2_d
+
+    n_u, n_v = dn(p_u), dn(p_v)
+    (t1_u, t2_u), (t1_v, t2_v) = dt(n_u), dt(n_v)
+    return SurfaceFrame(b @ tri, n, t1, t2, p_u, p_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
+
+
+def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
+    """:func:`frame_at` of each of ``points``, stacked: fields ``(k, 3)``, as a contact
+    system's frame."""
+    frames = [frame_at(surface, at) for at in points]
+    names = SurfaceFrame.__dataclass_fields__
+    return SurfaceFrame(
+        **{name: np.array([getattr(f, name) for f in frames]).reshape(-1, 3) for name in names}
+    )
 
 
 def walk(surface: MeshSurface, at: MeshPoint, du: float, dv: float) -> MeshPoint:

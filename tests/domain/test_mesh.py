@@ -11,8 +11,11 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mansoc.domain.mesh import MeshPoint, MeshSurface, frame_at, walk
+from mansoc.domain.contact import contact_wrenches
+from mansoc.domain.grasp import GraspObject
+from mansoc.domain.mesh import MeshPoint, MeshSurface, frame_at, frames_at, walk
 from mansoc.domain.objects import Cylinder
+from mansoc.domain.task import Task, evaluate_task
 from mansoc.errors import ModelError
 
 R, L = 0.0508, 0.3
@@ -152,3 +155,55 @@ def test_normals_are_unit_inward_and_their_derivatives_exact(
 def test_bad_arrays_are_refused(vertices: object, faces: object, message: str) -> None:
     with pytest.raises(ModelError, match=message):
         MeshSurface.from_arrays(vertices, faces)  # type: ignore[arg-type]
+
+
+def test_the_protocols_frame_and_its_tangent_derivatives() -> None:
+    """frames_at gives the surface protocol's SurfaceFrame; the tangents' derivatives match
+    central differences along the local coordinates (a noisy sphere, inside a face)."""
+    s = _noisy_sphere(2, 0.02, 7)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        face = int(rng.integers(len(s.faces)))
+        b = 0.2 + 0.6 * rng.dirichlet([2.0, 2.0, 2.0])
+        b /= b.sum()
+        at = MeshPoint(face, (float(b[0]), float(b[1]), float(b[2])))
+        f = frame_at(s, at)
+        h = 1e-6 * s.size
+        for p_d, t1_d, t2_d in ((f.p_u, f.t1_u, f.t2_u), (f.p_v, f.t1_v, f.t2_v)):
+            moved = [
+                frame_at(s, MeshPoint(face, tuple((b + k * h * _rate(s, face, p_d)).tolist())))
+                for k in (1, -1)
+            ]
+            np.testing.assert_allclose((moved[0].t1 - moved[1].t1) / (2 * h), t1_d, atol=1e-4)
+            np.testing.assert_allclose((moved[0].t2 - moved[1].t2) / (2 * h), t2_d, atol=1e-4)
+    stacked = frames_at(s, [MeshPoint(0, (1 / 3, 1 / 3, 1 / 3)), MeshPoint(5, (0.5, 0.25, 0.25))])
+    assert stacked.p.shape == stacked.t2_v.shape == (2, 3)
+    np.testing.assert_array_equal(stacked.n[1], frame_at(s, MeshPoint(5, (0.5, 0.25, 0.25))).n)
+
+
+def _rate(s: MeshSurface, face: int, d: np.ndarray) -> np.ndarray:
+    tri = s.triangle(face)
+    e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
+    g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
+    sol = np.linalg.solve(g, np.array([d @ e1, d @ e2]))
+    return np.array([-sol.sum(), sol[0], sol[1]])
+
+
+def test_an_antipodal_pair_on_a_box_scores_the_analytic_error() -> None:
+    """Opposite faces of a box, unit robustness on every axis: the pair cannot resist a torque
+    about the line joining it — rank 5, error 2.0 (the ±tx requirements) — as on the cylinder;
+    the wrenches are the contact model's, from the mesh's frames, with the box's ρ."""
+    box = trimesh.creation.box((0.08, 0.06, 0.05))
+    s = MeshSurface.from_arrays(box.vertices, box.faces)
+    at = s.closest([[0.04, 0.0, 0.0], [-0.04, 0.0, 0.0]])
+    frame = frames_at(s, at)
+    obj = GraspObject.with_friction(Cylinder(R), 0.5)  # its contact model: μ = 0.5, 5 columns
+    w = contact_wrenches(frame, obj.contact_model, s.torque_scale)
+    ev = evaluate_task(w, Task.uniform(1.0))
+    assert ev.rank == 5
+    assert ev.error == pytest.approx(2.0, abs=1e-9)
+    # The mesh cylinder's pair at u = 0° and 180° gives the analytic cylinder's wrenches.
+    pair = CYLINDER.closest([[R, 0.0, 0.0], [-R, 0.0, 0.0]])
+    mesh_w = contact_wrenches(frames_at(CYLINDER, pair), obj.contact_model, CYLINDER.torque_scale)
+    exact = obj.contacts([0.0, math.pi], [0.0, 0.0]).wrenches
+    np.testing.assert_allclose(mesh_w, exact, atol=1e-3)
