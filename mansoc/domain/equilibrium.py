@@ -155,7 +155,8 @@ class GripSolver:
     """The grip LP of one contact set, re-solved for each new load from the last basis.
 
     The one piece of state in the domain: a cache of the solver's basis, so the value of
-    :meth:`solve` is the LP optimum whatever was solved before.
+    :meth:`solve` is the LP optimum whatever was solved before — and of the last load's answer:
+    a hold asks for the same load at every step of its 1 kHz loop, and is given it again.
     """
 
     def __init__(self, program: GripProgram) -> None:
@@ -181,10 +182,19 @@ class GripSolver:
         self._highs = _Highs()
         self._highs.setOptionValue("output_flag", False)
         self._highs.passModel(lp)
+        self._last: tuple[bytes, EquilibriumResult] | None = None
 
     def solve(self, external: ArrayLike) -> EquilibriumResult:
         """The grip holding the scaled external wrench ``external`` (6,)."""
         b = -as_vector(external, 6)
+        key = b.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        result = self._solve(b)
+        self._last = (key, result)
+        return result
+
+    def _solve(self, b: FloatArray) -> EquilibriumResult:
         h = self._highs
         for row, value in enumerate(b.tolist()):
             h.changeRowBounds(row, value, value)

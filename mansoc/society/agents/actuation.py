@@ -95,6 +95,8 @@ def contact_forces(
 
 def gravity_at(g0: np.ndarray, angle: float) -> np.ndarray:
     """Gravity in the object frame once the object has turned by ``angle`` about its z axis."""
+    if angle == 0.0:  # a hold's, at every step
+        return np.array(g0, dtype=float)
     return np.asarray(axis_rotation(2, -angle) @ g0, dtype=float)
 
 
@@ -130,6 +132,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         # With a hand that senses the object: where the hand frame would be had the object not
         # drifted (the turn in degrees → T_O_H); each step moves the object back toward it.
         self.nominal: Callable[[float], Transform | None] | None = None
+        self._quaternion: tuple[bytes, list[float]] | None = None
 
     def _recentred(self, frame: Transform) -> Transform:
         """``frame`` with its origin moved at most :attr:`recentre_step` toward the nominal
@@ -145,6 +148,19 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
             return frame
         move = gap * min(1.0, self.recentre_step / dist)
         return Transform.unchecked(frame.rotation, frame.translation + move)
+
+    def _frame_state(self, frame: Transform, step: int) -> HandFrameState:
+        """:func:`frame_state` of the turned frame; its quaternion worked out again only when
+        the rotation changed (a hold's never does; scipy's conversion is ~20 µs)."""
+        key = frame.rotation.tobytes()
+        if self._quaternion is None or self._quaternion[0] != key:
+            self._quaternion = (key, [float(x) for x in frame.quaternion_xyzw])
+        return HandFrameState(
+            iteration=step,
+            position=[float(x) for x in frame.translation],
+            quaternion_xyzw=list(self._quaternion[1]),
+            displacement="object turned",
+        )
 
     async def handle(self, request: tuple[int, float]) -> DisplacementResult:
         step, dphi = request
@@ -171,8 +187,8 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
             model = hand.model.finger(names[0]).model
             rows, residuals = follow_contacts(model, thetas, targets, self.null_gain)
             good = (residuals < 1e-6) & model.within_limits(rows).astype(bool)
-            indices_n = model.weighted_index(rows)
             weight = model.joint_limit_weight(rows)
+            indices_n = weight**3 * model.manipulability(rows)  # weighted_index, W once
             for i, n in enumerate(members):
                 ok = bool(good[i])
                 solved[n] = (rows[i], ok, float(indices_n[i]) if ok else 0.0, float(weight[i]))
@@ -202,7 +218,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
                     points=pts.tolist(),
                 )
             )
-        written = frame_state(new_frame, step, "object turned")
+        written = self._frame_state(new_frame, step)
         self.memo.frame_written(written, new_frame)
         self.bb.write(HAND_FRAME, written)
         self.bb.write(FINGERS, FingersState(iteration=step, fingers=out))
@@ -237,6 +253,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         self.min_grip = min_grip
         self.cone_margin = cone_margin  # fraction of μ every grip force keeps inside its cone
         self._grip: tuple[tuple[tuple[float, float], ...], ContactSystem, GripSolver] | None = None
+        self._forces: tuple[EquilibriumResult, list[str], list[ContactForce]] | None = None
 
     def grip_for(self, contacts: ContactsState) -> tuple[ContactSystem, GripSolver]:
         """The contact system and its warm-started grip LP, rebuilt only when a contact moves."""
@@ -247,6 +264,15 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
             program = GripProgram.build(wrenches, forces, cs.frame.n, self.min_grip)
             self._grip = (key, cs, GripSolver(program))
         return self._grip[1], self._grip[2]
+
+    def _contact_forces(
+        self, contacts: ContactsState, eq: EquilibriumResult, cs: ContactSystem, mu: float
+    ) -> list[ContactForce]:
+        """:func:`contact_forces`, kept while the grip and its contacts are the same ones."""
+        names = [c.name for c in contacts.contacts]
+        if self._forces is None or self._forces[0] is not eq or self._forces[1] != names:
+            self._forces = (eq, names, contact_forces(names, eq, cs.frame.n, mu))
+        return list(self._forces[2])
 
     async def handle(self, request: int) -> EquilibriumState:
         m = self.models
@@ -264,17 +290,23 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
             frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
             joints = {f.name: f.joints for f in fingers.fingers if f.joints is not None}
             held = [(i, c.finger) for i, c in enumerate(contacts.contacts) if c.finger in joints]
-            rots, _ = m.hand.finger_bases([name for _, name in held], frame)
-            for (i, name), rot in zip(held, rots, strict=True):
-                j = m.hand.model.finger(name).model.tip_and_jacobian(np.array(joints[name]))[1]
-                torques[name] = (j.T @ (rot.T @ eq.forces[i])).tolist()
+            names = [name for _, name in held]
+            rots, _ = m.hand.finger_bases(names, frame)
+            # τ = Jᵀ f, f in each finger's base frame; one Jacobian batch per kinematics.
+            in_base = np.einsum("nji,nj->ni", rots, eq.forces[[i for i, _ in held]])
+            for members in m.hand.kinematic_groups(names):
+                model = m.hand.model.finger(names[members[0]]).model
+                jac = model.jacobian(np.array([joints[names[k]] for k in members]))
+                tau = np.einsum("nji,nj->ni", jac, in_base[members])
+                for k, row in zip(members, tau.tolist(), strict=True):
+                    torques[names[k]] = row
         state = EquilibriumState(
             step=request,
             feasible=eq.feasible,
             message=eq.message,
             external=[float(x) for x in external],
             max_intensity=eq.max_intensity if eq.feasible else -1.0,
-            contacts=contact_forces([c.name for c in contacts.contacts], eq, cs.frame.n, mu),
+            contacts=self._contact_forces(contacts, eq, cs, mu),
             torques=torques,
         )
         self.bb.write(EQUILIBRIUM, state)
