@@ -26,6 +26,14 @@ jumps there from one side's to the other's: the wrenches have no derivative acro
 and the Object Prerogative's gradient, taken on one side, does not see the other
 (docs/meshes.md).
 
+**A contact system on a mesh** (:func:`mesh_contacts`) is a
+:class:`~mansoc.domain.grasp.ContactSystem` whose contacts are surface points and whose
+``(u, v)`` are the local coordinates at them — 0 at the points themselves. Its frame, wrenches,
+derivative wrenches, task error and epsilon are the contact system's, from the mesh's frames;
+``moved(du, dv)`` walks each contact by its step and gives the system at the new points. So the
+Object Prerogative's migration (:func:`mansoc.domain.conditioning.migrate`), which steps from
+``(u, v)`` to ``(u + du, v + dv)``, migrates contacts over a mesh as it does over a cylinder.
+
 Everything here is arrays in, arrays out; :class:`MeshSurface` is a frozen dataclass built once
 per object (from a file by :func:`mansoc.config.meshes.load_mesh`).
 """
@@ -34,16 +42,29 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from functools import cached_property
+from typing import Literal, NamedTuple
 
 import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
-from mansoc.domain.objects import SurfaceFrame
+from mansoc.domain.contact import PointContactWithFriction
+from mansoc.domain.grasp import ContactSystem, GraspObject
+from mansoc.domain.objects import KernelShape, SurfaceFrame
 from mansoc.errors import ModelError
 
-__all__ = ["MeshPoint", "MeshSurface", "frame_at", "frames_at", "walk"]
+__all__ = [
+    "MeshContactSystem",
+    "MeshObject",
+    "MeshPoint",
+    "MeshSurface",
+    "frame_at",
+    "frames_at",
+    "mesh_contacts",
+    "mesh_object",
+    "walk",
+]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -336,3 +357,93 @@ def _unfold(surface: MeshSurface, face: int, nxt: int, a: int, b: int, d: FloatA
     across = float(d @ out1)
     new = along * edge + across * out2
     return np.asarray(new / np.linalg.norm(new), dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class MeshObject:
+    """A mesh as a grasp object's surface. A mesh has no global ``(u, v)``: its contacts are
+    surface points (:class:`MeshContactSystem`), and the protocol's global-coordinate methods
+    (``frame``, ``closest``) say so; a step in local coordinates is walked, never clamped."""
+
+    mesh: MeshSurface
+
+    @property
+    def shape_name(self) -> Literal["mesh"]:
+        return "mesh"
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        return {"size": self.mesh.size, "faces": float(len(self.mesh.faces))}
+
+    @property
+    def kernel_shape(self) -> KernelShape | None:
+        return None  # the compiled kernels know analytic shapes only: numpy serves a mesh
+
+    @property
+    def characteristic_radius(self) -> float:
+        return self.mesh.torque_scale
+
+    def frame(self, u: ArrayLike, v: ArrayLike) -> SurfaceFrame:
+        raise ModelError("a mesh has no global (u, v): a contact on it is a surface point")
+
+    def clamp(self, u: ArrayLike, v: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        return np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+
+    def v_range(self) -> tuple[float, float]:
+        return (-math.inf, math.inf)
+
+    def signed_distance(self, points: ArrayLike) -> FloatArray:
+        return self.mesh.signed_distance(points)
+
+    def closest(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        raise ModelError("a mesh has no global (u, v): use MeshSurface.closest for points")
+
+    def inflated(self, clearance: float) -> MeshObject:
+        raise ModelError("a mesh's virtual object (inflated by a clearance) is not built yet")
+
+
+@dataclass(frozen=True, eq=False)
+class MeshContactSystem(ContactSystem):
+    """Contacts at surface points of a mesh; ``u``, ``v`` the local coordinates (module doc)."""
+
+    points: tuple[MeshPoint, ...] = ()
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.points) != len(self.u):
+            raise ValueError("a mesh contact system needs one surface point per contact")
+        if np.any(self.u != 0) or np.any(self.v != 0):
+            raise ValueError("a mesh contact system's local coordinates are 0 at its points")
+
+    @property
+    def mesh(self) -> MeshSurface:
+        surface = self.obj.surface
+        assert isinstance(surface, MeshObject)
+        return surface.mesh
+
+    def moved(self, u: ArrayLike, v: ArrayLike) -> MeshContactSystem:
+        """The system with each contact walked by its step ``(u_i, v_i)`` (m, local frame)."""
+        du = np.broadcast_to(np.asarray(u, dtype=float), self.u.shape)
+        dv = np.broadcast_to(np.asarray(v, dtype=float), self.v.shape)
+        points = tuple(
+            at if a == 0.0 and b == 0.0 else walk(self.mesh, at, float(a), float(b))
+            for at, a, b in zip(self.points, du.tolist(), dv.tolist(), strict=True)
+        )
+        return mesh_contacts(self.obj, points)
+
+    @cached_property
+    def frame(self) -> SurfaceFrame:
+        return frames_at(self.mesh, list(self.points))
+
+
+def mesh_contacts(
+    obj: GraspObject, points: list[MeshPoint] | tuple[MeshPoint, ...]
+) -> MeshContactSystem:
+    """A contact system at ``points`` on the mesh object ``obj``."""
+    zeros = np.zeros(len(points))
+    return MeshContactSystem(obj, zeros, zeros.copy(), tuple(points))
+
+
+def mesh_object(mesh: MeshSurface, friction: float) -> GraspObject:
+    """The mesh as a grasp object: point contacts with friction ``friction``, ρ the mesh's."""
+    return GraspObject(MeshObject(mesh), PointContactWithFriction(friction), mesh.torque_scale)

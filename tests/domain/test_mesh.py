@@ -11,9 +11,19 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mansoc.domain.conditioning import migrate, task_report
 from mansoc.domain.contact import contact_wrenches
-from mansoc.domain.grasp import GraspObject
-from mansoc.domain.mesh import MeshPoint, MeshSurface, frame_at, frames_at, walk
+from mansoc.domain.grasp import ContactSystem, GraspObject
+from mansoc.domain.mesh import (
+    MeshContactSystem,
+    MeshPoint,
+    MeshSurface,
+    frame_at,
+    frames_at,
+    mesh_contacts,
+    mesh_object,
+    walk,
+)
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.task import Task, evaluate_task
 from mansoc.errors import ModelError
@@ -207,3 +217,46 @@ def test_an_antipodal_pair_on_a_box_scores_the_analytic_error() -> None:
     mesh_w = contact_wrenches(frames_at(CYLINDER, pair), obj.contact_model, CYLINDER.torque_scale)
     exact = obj.contacts([0.0, math.pi], [0.0, 0.0]).wrenches
     np.testing.assert_allclose(mesh_w, exact, atol=1e-3)
+
+
+def test_the_object_prerogative_migrates_over_the_mesh_cylinder() -> None:
+    """fig5 on the 256-segment mesh cylinder: one contact fixed at u = 0, the other started at
+    60° and 2 cm up migrates (the Object Prerogative's own step, walked over the mesh) to the
+    antipodal site, error 2.0 — where and as the analytic cylinder's does."""
+    task = Task.uniform(1.0)
+    starts = [(0.0, 0.0), (math.radians(60.0), 0.02)]
+
+    def condition(cs: ContactSystem) -> tuple[ContactSystem, float, float]:
+        first = task_report(cs, task).error
+        for _ in range(200):
+            step = migrate(cs, task, [False, True], max_step=0.004)
+            if not step.improved:
+                break
+            cs = step.contacts
+        return cs, first, step.error
+
+    obj = mesh_object(CYLINDER, 0.5)
+    sites = [[R * math.cos(u), R * math.sin(u), v] for u, v in starts]
+    mesh_cs, mesh_first, mesh_last = condition(mesh_contacts(obj, CYLINDER.closest(sites)))
+    exact = GraspObject.with_friction(Cylinder(R), 0.5)
+    _, first, last = condition(exact.contacts([u for u, _ in starts], [v for _, v in starts]))
+    assert mesh_first == pytest.approx(first, rel=1e-3)
+    assert mesh_last == pytest.approx(last, rel=1e-2)
+    assert mesh_last == pytest.approx(2.0, abs=1e-6)
+    p = mesh_cs.frame.p
+    np.testing.assert_allclose(p[0], [R, 0.0, 0.0], atol=1e-4)  # the fixed one did not move
+    np.testing.assert_allclose(p[1], [-R, 0.0, 0.0], atol=2e-4)  # the other one is antipodal
+    assert isinstance(mesh_cs, MeshContactSystem)
+
+
+def test_a_mesh_contact_system_moves_by_walking() -> None:
+    obj = mesh_object(CYLINDER, 0.5)
+    cs = mesh_contacts(obj, CYLINDER.closest([[R, 0.0, 0.0], [-R, 0.0, 0.0]]))
+    moved = cs.moved([0.0, 0.0], [0.01, -0.02])
+    np.testing.assert_allclose(moved.frame.p[:, 2], [0.01, -0.02], atol=1e-12)
+    np.testing.assert_array_equal(moved.u, [0.0, 0.0])
+    assert moved.points[0] != cs.points[0]
+    with pytest.raises(ValueError, match="local coordinates are 0"):
+        MeshContactSystem(obj, np.array([0.1]), np.array([0.0]), cs.points[:1])
+    with pytest.raises(ModelError, match="no global"):
+        obj.surface.frame(0.0, 0.0)
