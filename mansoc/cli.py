@@ -41,6 +41,30 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_mesh(args: argparse.Namespace) -> int:
+    from mansoc.config.meshes import load_mesh
+
+    loaded = load_mesh(args.file, scale=args.scale, field="file")
+    s = loaded.surface
+    lo, hi = s.vertices.min(axis=0), s.vertices.max(axis=0)
+    report = {
+        "file": str(args.file),
+        "faces": len(s.faces),
+        "vertices": len(s.vertices),
+        "closed": s.watertight,
+        "volume_m3": loaded.volume,
+        "center_in_file": list(loaded.center_in_file),
+        "extent_m": [float(x) for x in hi - lo],
+        "torque_scale_m": s.torque_scale,
+        "boundary_edges": int((s.neighbours < 0).sum()),
+        "warnings": list(loaded.warnings),
+    }
+    for warning in loaded.warnings:
+        print(f"mansoc: warning: {warning}", file=sys.stderr)
+    print(json.dumps(report, indent=2 if args.pretty else None))
+    return EXIT_OK
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from mansoc.experiment import load
 
@@ -308,6 +332,12 @@ def _add_planning(sub: Any) -> None:
     p.add_argument("--pretty", action="store_true", help="indent the JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("mesh", help="read a mesh object file and report it (JSON; docs/meshes.md)")
+    p.add_argument("file", type=Path, metavar="FILE", help="STL, OBJ, PLY or GLB")
+    p.add_argument("--scale", type=float, default=1.0, help="metres per file unit (default 1)")
+    p.add_argument("--pretty", action="store_true", help="indent the JSON")
+    p.set_defaults(func=_cmd_mesh)
 
     p = sub.add_parser("validate", help="check an experiment file (schema, hand model, fingers)")
     p.add_argument("config", type=Path, metavar="CONFIG")

@@ -152,3 +152,40 @@ def test_every_bad_config_run_exits_2_with_one_line_and_writes_nothing(
         assert expected in lines[0], (case, lines[0])
         assert "Traceback" not in err
         assert not out.exists(), case
+
+
+def test_mesh_reports_a_shipped_object(cache_dir: Path) -> None:
+    out = mansoc("mesh", str(CONFIGS / "objects" / "mug.ply"), cache=cache_dir)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["closed"] is True
+    assert data["faces"] == 1564
+    assert data["boundary_edges"] == 0
+    assert data["torque_scale_m"] == pytest.approx(0.04, rel=1e-3)
+    assert data["warnings"] == []
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "message"),
+    [
+        ("missing.stl", None, "no such file"),
+        ("junk.stl", "solid nothing here\n", "mesh"),
+        ("empty.obj", "", "empty"),
+        ("nan.obj", "v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n", "NaN or infinite"),
+        ("flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", "degenerate"),
+        ("mesh.txt", "x", "not a mesh file"),
+    ],
+)
+def test_a_bad_mesh_exits_2_with_one_line(
+    cache_dir: Path, tmp_path: Path, name: str, text: str | None, message: str
+) -> None:
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    out = mansoc("mesh", str(path), cache=cache_dir)
+    assert out.returncode == 2
+    assert out.stdout == ""
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert str(path) in lines[0]
+    assert message in lines[0]
