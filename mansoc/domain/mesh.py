@@ -200,13 +200,29 @@ def _neighbours(faces: IntArray) -> IntArray:
     return out
 
 
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a × b`` of two 3-vectors (numpy's cross costs ~10 µs a call on these)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def _plane_coordinates(tri: FloatArray, d: FloatArray) -> tuple[float, float]:
+    """``(s, t)`` with ``s e1 + t e2`` the projection of ``d`` onto the face's plane (``e1``,
+    ``e2`` its edges from vertex 0): the 2 × 2 normal equations, by Cramer's rule."""
+    e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
+    g11, g12, g22 = float(e1 @ e1), float(e1 @ e2), float(e2 @ e2)
+    r1, r2 = float(d @ e1), float(d @ e2)
+    det = g11 * g22 - g12 * g12
+    if not det > 0:
+        raise ModelError("a face of the mesh has no area (a degenerate mesh)")
+    return (g22 * r1 - g12 * r2) / det, (g11 * r2 - g12 * r1) / det
+
+
 def _bary_of(tri: FloatArray, x: FloatArray) -> tuple[float, float, float]:
     """Barycentric coordinates of the point of ``tri``'s plane nearest ``x``, clipped onto the
     triangle (a closest point sits on it up to round-off)."""
-    e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
-    d = x - tri[0]
-    g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
-    s, t = np.linalg.solve(g, np.array([d @ e1, d @ e2]))
+    s, t = _plane_coordinates(tri, x - tri[0])
     b = np.clip(np.array([1.0 - s - t, s, t]), 0.0, None)
     b /= b.sum()
     return (float(b[0]), float(b[1]), float(b[2]))
@@ -221,22 +237,20 @@ def _tangents(n: FloatArray, ref: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``t1``, ``t2`` for the inward normal ``n`` (module doc)."""
     t2 = ref - (ref @ n) * n
     t2 /= np.linalg.norm(t2)
-    t1 = np.cross(n, t2)
+    t1 = _cross(n, t2)
     return t1, t2
 
 
 def _in_face(tri: FloatArray, direction: FloatArray) -> FloatArray:
     """``direction`` projected onto the face's plane."""
-    fn = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    fn = _cross(tri[1] - tri[0], tri[2] - tri[0])
     fn /= np.linalg.norm(fn)
     return np.asarray(direction - (direction @ fn) * fn, dtype=float)
 
 
 def _bary_rate(tri: FloatArray, d: FloatArray) -> FloatArray:
     """The barycentric coordinates' rate of change along the in-plane motion ``d``."""
-    e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
-    g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
-    s, t = np.linalg.solve(g, np.array([d @ e1, d @ e2]))
+    s, t = _plane_coordinates(tri, d)
     return np.array([-s - t, s, t])
 
 
@@ -267,11 +281,21 @@ def frame_at(surface: MeshSurface, at: MeshPoint) -> SurfaceFrame:
         m = ref - (ref @ n) * n
         m_d = -(ref @ n_d) * n - (ref @ n) * n_d
         t2_d = (m_d - (m_d @ t2) * t2) / float(np.linalg.norm(m))
-        return np.cross(n_d, t2) + np.cross(n, t2_d), t2_d
+        return _cross(n_d, t2) + _cross(n, t2_d), t2_d
 
     n_u, n_v = dn(p_u), dn(p_v)
     (t1_u, t2_u), (t1_v, t2_v) = dt(n_u), dt(n_v)
     return SurfaceFrame(b @ tri, n, t1, t2, p_u, p_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
+
+
+def _tangents_at(surface: MeshSurface, at: MeshPoint) -> tuple[FloatArray, FloatArray]:
+    """``t1``, ``t2`` at ``at`` (:func:`frame_at`'s, without the derivatives)."""
+    big_n = np.asarray(at.bary, dtype=float) @ surface.corner_normals[at.face]
+    length = float(np.linalg.norm(big_n))
+    if not length > 0:
+        raise ModelError(f"face {at.face}: its corner normals cancel (a degenerate mesh)")
+    n = -big_n / length
+    return _tangents(n, _reference(n))
 
 
 def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
@@ -287,10 +311,10 @@ def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
 def walk(surface: MeshSurface, at: MeshPoint, du: float, dv: float) -> MeshPoint:
     """The surface point a step ``du t1 + dv t2`` (m, the local frame at ``at``) reaches along
     the straightest geodesic (module doc)."""
-    frame = frame_at(surface, at)
+    t1, t2 = _tangents_at(surface, at)
     face = at.face
     b = np.asarray(at.bary, dtype=float)
-    d = _in_face(surface.triangle(face), du * frame.t1 + dv * frame.t2)
+    d = _in_face(surface.triangle(face), du * t1 + dv * t2)
     remaining = float(np.linalg.norm(np.array([du, dv])))
     norm = float(np.linalg.norm(d))
     if remaining == 0.0 or norm == 0.0:
@@ -346,10 +370,10 @@ def _unfold(surface: MeshSurface, face: int, nxt: int, a: int, b: int, d: FloatA
     along = float(d @ edge)
     n1, n2 = surface.face_normals[face], surface.face_normals[nxt]
     # In each face's plane, the unit direction across the edge, away from it into nxt.
-    out1 = np.cross(edge, n1)
+    out1 = _cross(edge, n1)
     if out1 @ (d - along * edge) < 0:
         out1 = -out1
-    out2 = np.cross(edge, n2)
+    out2 = _cross(edge, n2)
     # ``out2`` must point from the edge into nxt: away from nxt's third vertex's opposite side.
     third = next(int(v) for v in surface.faces[nxt] if int(v) not in (a, b))
     if out2 @ (surface.vertices[third] - surface.vertices[a]) < 0:
