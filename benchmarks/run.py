@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.common import Figure, ms, timed  # noqa: E402
 from benchmarks.conditioning import conditioning_speed, object_scaling  # noqa: E402
 from benchmarks.io_bench import bus_round_trip, recorder_cost, state_stream  # noqa: E402
+from benchmarks.meshes import mesh_migration  # noqa: E402
 from benchmarks.runtime import (  # noqa: E402
     actuation_cycle,
     actuation_in_society,
@@ -145,6 +146,7 @@ def main() -> None:
         ("bus", bus_round_trip),
         ("state stream", state_stream),
         ("logging", lambda: recorder_cost(ROOT)),
+        ("meshes", lambda: mesh_migration(ROOT)),
         ("workspace", workspace),
     ):
         with console.status(f"benchmark: {name}"):
