@@ -32,6 +32,7 @@ __all__ = [
     "CylinderConfig",
     "ExperimentConfig",
     "HandConfig",
+    "MeshConfig",
     "Name",
     "PoseConfig",
     "SphereConfig",
@@ -97,7 +98,28 @@ class SphereConfig(Strict):
         return None
 
 
-ObjectConfig = Annotated[CylinderConfig | SphereConfig, Field(discriminator="shape")]
+class MeshConfig(Strict):
+    """A triangle mesh read from a file (docs/meshes.md): the object frame at its centre of
+    mass; its contacts start at points (``start: {point: [x, y, z]}``)."""
+
+    shape: Literal["mesh"]
+    file: str = Field(
+        min_length=1, description="STL, OBJ, PLY or GLB; a relative path is from the experiment"
+    )
+    scale: float = Field(1.0, gt=0.0, le=1e3, description="metres per file unit")
+    center: Literal["auto"] | Vector3 = Field(
+        "auto", description="the object frame's origin in file units; auto: the centre of mass"
+    )
+    friction: NonNegativeFloat = Field(le=10.0, description="static coefficient of friction μ")
+    torque_scale: Length | None = Field(
+        None, description="ρ; default: half the smallest extent of the oriented bounding box"
+    )
+
+    def v_problem(self, v: float) -> str | None:
+        return None  # a mesh's contacts start at points
+
+
+ObjectConfig = Annotated[CylinderConfig | SphereConfig | MeshConfig, Field(discriminator="shape")]
 
 
 # -- task --------------------------------------------------------------------------------------
@@ -121,8 +143,11 @@ class TaskConfig(Strict):
 
 # -- contacts ----------------------------------------------------------------------------------
 class SurfacePointConfig(Strict):
-    """Surface coordinates: give ``u`` or ``u_deg``, and ``v`` or ``v_deg`` (default v = 0)."""
+    """Where a contact starts: surface coordinates — ``u`` or ``u_deg``, and ``v`` or ``v_deg``
+    (default v = 0) — or, for any shape, a ``point`` (object frame, m) brought to the closest
+    surface point."""
 
+    point: Vector3 | None = None
     u: Annotated[float, Field(ge=-100.0, le=100.0)] | None = None
     u_deg: Annotated[float, Field(ge=-3600.0, le=3600.0)] | None = None
     v: Annotated[float, Field(ge=-100.0, le=100.0)] | None = None
@@ -130,8 +155,12 @@ class SurfacePointConfig(Strict):
 
     @model_validator(mode="after")
     def _one_of_each(self) -> SurfacePointConfig:
+        if self.point is not None:
+            if any(x is not None for x in (self.u, self.u_deg, self.v, self.v_deg)):
+                raise ValueError("give a point or surface coordinates, not both")
+            return self
         if (self.u is None) == (self.u_deg is None):
-            raise ValueError("give exactly one of u and u_deg")
+            raise ValueError("give exactly one of u and u_deg (or a point)")
         if self.v is not None and self.v_deg is not None:
             raise ValueError("give at most one of v and v_deg")
         return self
@@ -393,7 +422,12 @@ class ExperimentConfig(Strict):
         twice = sorted({f for f in fingers if fingers.count(f) > 1})
         if twice:
             raise ValueError(f"a finger makes one contact; used more than once: {', '.join(twice)}")
+        mesh = isinstance(self.object, MeshConfig)
         for c in self.contacts:
+            if mesh and c.start.point is None:
+                raise ValueError(f"contact {c.name}: a contact on a mesh starts at a point")
+            if c.start.point is not None:
+                continue
             problem = self.object.v_problem(c.start.uv[1])
             if problem is not None:
                 raise ValueError(f"contact {c.name}: {problem}")

@@ -16,10 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from mansoc.config import ExperimentConfig, hand_model_path, load_experiment, load_hand_model
+from mansoc.config.meshes import load_mesh
+from mansoc.config.schema import MeshConfig
 from mansoc.domain.arm import ArmBound, Puma560
+from mansoc.domain.contact import PointContactWithFriction
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand
+from mansoc.domain.mesh import MeshObject, mesh_contacts
 from mansoc.domain.task import Task
 from mansoc.domain.workspace import WorkspaceModel
 from mansoc.domain.workspace_cache import load_or_build
@@ -37,6 +41,7 @@ class Experiment:
     path: Path
     config: ExperimentConfig
     models: ConditioningModels
+    warnings: tuple[str, ...] = ()  # what loading found but did not refuse (an open mesh)
 
     # The models under the names the rest of the code reads them by.
     @property
@@ -80,17 +85,21 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
     """Load an experiment file and build its models. ConfigError on any bad input."""
     p = Path(path)
     cfg = load_experiment(p)
-    obj = GraspObject.with_friction(
-        cfg.object.surface(), cfg.object.friction, cfg.object.torque_scale
-    )
+    notes: tuple[str, ...] = ()
+    if isinstance(cfg.object, MeshConfig):
+        obj, start, notes = _mesh(cfg, cfg.object, p)
+    else:
+        obj = GraspObject.with_friction(
+            cfg.object.surface(), cfg.object.friction, cfg.object.torque_scale
+        )
+        start = _analytic_start(cfg, obj)
     task = Task(np.array(cfg.task.robustness), np.array(cfg.task.load), cfg.task.error)
-    u, v = zip(*(c.start.uv for c in cfg.contacts), strict=True)
     hand, frame, arm = _hand(cfg, p, progress) if cfg.hand is not None else (None, None, None)
     cond = cfg.conditioning
     models = ConditioningModels(
         obj=obj,
         task=task,
-        start=obj.contacts(np.array(u), np.array(v)),
+        start=start,
         names=tuple(ct.name for ct in cfg.contacts),
         fingers=tuple(ct.finger for ct in cfg.contacts),
         fixed=tuple(ct.fixed for ct in cfg.contacts),
@@ -106,7 +115,53 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
         hand_pattern_moves=cond.hand_pattern_moves,
         arm=arm,
     )
-    return Experiment(path=p, config=cfg, models=models)
+    return Experiment(path=p, config=cfg, models=models, warnings=notes)
+
+
+def _analytic_start(cfg: ExperimentConfig, obj: GraspObject) -> ContactSystem:
+    """The starting contacts on an analytic shape: their surface coordinates, or the closest
+    surface point to each contact's ``point``."""
+    u, v = [], []
+    for c in cfg.contacts:
+        if c.start.point is None:
+            ui, vi = c.start.uv
+        else:
+            cu, cv = obj.surface.closest(np.array([c.start.point]))
+            ui, vi = float(cu[0]), float(cv[0])
+        u.append(ui)
+        v.append(vi)
+    return obj.contacts(np.array(u), np.array(v))
+
+
+def _mesh(
+    cfg: ExperimentConfig, mesh: MeshConfig, path: Path
+) -> tuple[GraspObject, ContactSystem, tuple[str, ...]]:
+    """A mesh object, read from its file, and the starting contacts at the surface points
+    closest to theirs. A hand on a mesh is refused: reach with link clearance needs the mesh's
+    virtual object, which is not built yet (docs/meshes.md)."""
+    if cfg.hand is not None:
+        raise ConfigError(
+            "a hand on a mesh object is not supported yet (docs/meshes.md): give contacts"
+            " without fingers",
+            path=str(path),
+            field="hand",
+        )
+    file = Path(mesh.file)
+    if not file.is_absolute():
+        file = path.parent / file
+    center = mesh.center if isinstance(mesh.center, str) else list(mesh.center)
+    loaded = load_mesh(
+        file, scale=mesh.scale, center=center, torque_scale=mesh.torque_scale, field="object.file"
+    )
+    obj = GraspObject(
+        MeshObject(loaded.surface),
+        PointContactWithFriction(mesh.friction),
+        loaded.surface.torque_scale,
+    )
+    points = [c.start.point for c in cfg.contacts]
+    assert all(pt is not None for pt in points)  # the schema's check
+    start = mesh_contacts(obj, loaded.surface.closest(np.array(points, dtype=float)))
+    return obj, start, loaded.warnings
 
 
 def _hand(

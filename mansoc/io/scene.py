@@ -24,6 +24,7 @@ import foxglove.messages as fm
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mansoc.domain.mesh import MeshObject, MeshSurface
 from mansoc.domain.objects import Surface
 from mansoc.society.state import (
     ContactsState,
@@ -118,6 +119,15 @@ def _sphere(dims: dict[str, float], color: fm.Color) -> dict[str, Any]:
     return {"spheres": [fm.SpherePrimitive(pose=_pose((0, 0, 0)), size=size, color=color)]}
 
 
+def _mesh(mesh: MeshSurface, color: fm.Color) -> dict[str, Any]:
+    """A mesh as one indexed triangle list (object frame)."""
+    points = [fm.Point3(x=x, y=y, z=z) for x, y, z in mesh.vertices.tolist()]
+    prim = fm.TriangleListPrimitive(
+        pose=_pose((0, 0, 0)), points=points, color=color, indices=mesh.faces.ravel().tolist()
+    )
+    return {"triangles": [prim]}
+
+
 _OBJECT_PRIMITIVES: dict[str, Callable[[dict[str, float], fm.Color], dict[str, Any]]] = {
     "cylinder": _cylinder,
     "sphere": _sphere,
@@ -142,14 +152,16 @@ class SceneBuilder:
 
     def object_entity(self, t_ns: int) -> fm.SceneEntity:
         s = self.surface
-        draw = _OBJECT_PRIMITIVES.get(s.shape_name)
-        if draw is None:
-            raise ValueError(f"no scene primitive for a {s.shape_name}")
+        color = _color(0.6, 0.65, 0.7, 0.45)
+        if isinstance(s, MeshObject):  # its own triangles, once per run
+            primitives = _mesh(s.mesh, color)
+        else:
+            draw = _OBJECT_PRIMITIVES.get(s.shape_name)
+            if draw is None:
+                raise ValueError(f"no scene primitive for a {s.shape_name}")
+            primitives = draw(s.parameters, color)
         return fm.SceneEntity(
-            timestamp=self._timestamp(t_ns),
-            frame_id="object",
-            id="object",
-            **draw(s.parameters, _color(0.6, 0.65, 0.7, 0.45)),
+            timestamp=self._timestamp(t_ns), frame_id="object", id="object", **primitives
         )
 
     def update(

@@ -68,6 +68,10 @@ class ContactState(State):
     v: float
     position: list[float]
     normal: list[float]
+    # On a mesh: the surface point (its face and barycentric coordinates); u, v are then the
+    # local coordinates there, 0 (docs/meshes.md).
+    face: int | None = None
+    bary: list[float] | None = None
 
 
 class ContactsState(State):

@@ -25,6 +25,7 @@ from mansoc.domain.conditioning import contact_points
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand, Reaches
+from mansoc.domain.mesh import MeshContactSystem, MeshPoint, mesh_contacts
 from mansoc.domain.objects import Surface
 from mansoc.domain.task import Task
 from mansoc.society.state import ContactsState, ContactState, FingerState, HandFrameState
@@ -84,6 +85,13 @@ class ConditioningModels:
         """The contact system a ``contacts`` entry describes (the start if there is none)."""
         if state is None:
             return self.start
+        if isinstance(self.start, MeshContactSystem):
+            points = []
+            for c in state.contacts:
+                assert c.face is not None, "a mesh contact has a surface point"
+                assert c.bary is not None, "a mesh contact has a surface point"
+                points.append(MeshPoint(c.face, (c.bary[0], c.bary[1], c.bary[2])))
+            return mesh_contacts(self.obj, points)
         return self.obj.contacts(
             np.array([c.u for c in state.contacts]), np.array([c.v for c in state.contacts])
         )
@@ -313,6 +321,7 @@ def frame_compliance_errors(
 
 def contacts_state(models: ConditioningModels, cs: ContactSystem, iteration: int) -> ContactsState:
     p, n = contact_points(cs)  # from the sites where the kernels know the object
+    points = cs.points if isinstance(cs, MeshContactSystem) else None
     return ContactsState(
         iteration=iteration,
         contacts=[
@@ -324,6 +333,8 @@ def contacts_state(models: ConditioningModels, cs: ContactSystem, iteration: int
                 v=float(cs.v[i]),
                 position=[float(x) for x in p[i]],
                 normal=[float(x) for x in n[i]],
+                face=None if points is None else points[i].face,
+                bary=None if points is None else list(points[i].bary),
             )
             for i in range(len(cs))
         ],

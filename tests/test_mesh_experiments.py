@@ -1,0 +1,110 @@
+"""Experiments on mesh objects (docs/meshes.md), end to end: a mesh config scored and run like
+any other, its contacts' surface points on the blackboard and in the summary, the mesh drawn in
+the scene; a bad mesh config refused with one line and nothing written."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from mansoc import experiment
+from mansoc.io.replay import read_run
+from tests.conftest import CONFIGS
+from tests.test_cli import mansoc
+
+FIG5 = {
+    "name": "mesh_case",
+    "object": {"shape": "mesh", "file": str(CONFIGS / "objects" / "cylinder.stl"), "friction": 0.5},
+    "task": {"robustness": [1, 1, 1, 1, 1, 1]},
+    "contacts": [
+        {"name": "fixed", "start": {"point": [0.0508, 0.0, 0.0]}, "fixed": True},
+        {"name": "moving", "start": {"point": [0.0254, 0.0439941, 0.02]}},
+    ],
+    "hardware": "none",
+}
+
+
+_HOLD = yaml.safe_load((CONFIGS / "hold.yaml").read_text())
+
+
+def _write(tmp_path: Path, cfg: dict[str, object], name: str = "case.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def test_a_mesh_experiment_scores_its_start_as_the_analytic_one(cache_dir: Path) -> None:
+    out = mansoc("evaluate", str(CONFIGS / "mesh_cylinder.yaml"), cache=cache_dir)
+    assert out.returncode == 0, out.stderr
+    mesh = json.loads(out.stdout)
+    exact = json.loads(
+        mansoc("evaluate", str(CONFIGS / "fig5_two_sites.yaml"), cache=cache_dir).stdout
+    )
+    assert mesh["rank"] == exact["rank"] == 5
+    assert mesh["error"] == pytest.approx(exact["error"], rel=1e-4)
+    for c in mesh["contacts"]:
+        assert c["face"] is not None
+        assert sum(c["bary"]) == pytest.approx(1.0)
+        assert (c["u"], c["v"]) == (0.0, 0.0)
+
+
+def test_a_mesh_experiment_runs_to_the_antipodal_grasp(tmp_path: Path) -> None:
+    exp = experiment.load(CONFIGS / "mesh_cylinder.yaml", progress=False)
+    r = experiment.run(exp, tmp_path, experiment.RunOptions(figure=True))
+    s = r.summary
+    assert s["status"] == "converged"
+    assert s["error_final"] == pytest.approx(2.0, abs=1e-6)
+    moving = next(c for c in s["contacts"] if c["name"] == "moving")
+    assert moving["position"] == pytest.approx([-0.0508, 0.0, 0.0], abs=2e-4)  # antipodal
+    log = read_run(r.mcap)
+    contacts = [m.data["value"]["contacts"] for m in log.topic("/bb/contacts")]
+    assert len(contacts) > 10  # the migration, step by step
+    assert all(c["face"] is not None and c["bary"] is not None for cs in contacts for c in cs)
+    with r.mcap.open("rb") as fh:  # the scene as Foxglove decodes it
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        scenes = [d for *_, d in reader.iter_decoded_messages(topics=["/scene"])]
+    drawn = [e for sc in scenes for e in sc.entities if e.id == "object"]
+    assert drawn
+    assert len(drawn[0].triangles[0].indices) == 3 * 1024
+    assert len(drawn[0].triangles[0].points) == 514  # the 256-gon's rings and the caps' centres
+
+
+def test_a_point_start_on_the_analytic_cylinder_is_its_closest_site(tmp_path: Path) -> None:
+    cfg = yaml.safe_load((CONFIGS / "fig5_two_sites.yaml").read_text())
+    cfg["contacts"][1]["start"] = {"point": [0.04, 0.04, 0.02]}  # off the surface, 45°
+    exp = experiment.load(_write(tmp_path, cfg), progress=False)
+    assert math.degrees(exp.contacts.u[1]) == pytest.approx(45.0)
+    assert exp.contacts.v[1] == pytest.approx(0.02)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda c: c["object"].update(file="nowhere.stl"), "no such file"),
+        (lambda c: c["object"].update(file="bad.obj"), "NaN or infinite"),
+        (lambda c: c["contacts"][1].update(start={"u_deg": 30}), "starts at a point"),
+        (lambda c: c.update(hand=_HOLD["hand"]), "a hand on a mesh object is not supported yet"),
+        (lambda c: c["object"].update(scale=-1), "scale"),
+    ],
+)
+def test_a_bad_mesh_config_exits_2_and_writes_nothing(
+    cache_dir: Path, tmp_path: Path, change: object, message: str
+) -> None:
+    (tmp_path / "bad.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n")
+    cfg = json.loads(json.dumps(FIG5))
+    change(cfg)  # type: ignore[operator]
+    path = _write(tmp_path, cfg)
+    out_dir = tmp_path / "out"
+    out = mansoc("run", str(path), "--out", str(out_dir), "-q", cache=cache_dir)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert message in lines[0]
+    assert str(path) in lines[0] or "nowhere.stl" in lines[0] or "bad.obj" in lines[0]
+    assert not out_dir.exists()
