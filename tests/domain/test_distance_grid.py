@@ -3,6 +3,8 @@ everywhere, close between nodes, never less than the margin outside."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -78,3 +80,21 @@ def test_a_mesh_cylinders_nodes_are_the_brute_force_distance() -> None:
     near = np.abs(exact) < grid.band - 1e-9
     assert near.sum() > 20
     np.testing.assert_allclose(grid.values[tuple(idx[near].T)], exact[near], atol=1e-12)
+
+
+def test_the_grid_is_cached_and_a_corrupt_entry_rebuilt(tmp_path: Path) -> None:
+    from mansoc.domain.distance_grid_cache import load_or_build_grid
+
+    built, hit = load_or_build_grid(SURFACE, 0.002, 0.01, cache_dir=tmp_path)
+    assert not hit
+    loaded, hit = load_or_build_grid(SURFACE, 0.002, 0.01, cache_dir=tmp_path)
+    assert hit
+    np.testing.assert_array_equal(loaded.values, built.values)
+    np.testing.assert_array_equal(loaded.values, GRID.values)
+    _, hit = load_or_build_grid(SURFACE, 0.003, 0.01, cache_dir=tmp_path)  # another spacing
+    assert not hit
+    for entry in tmp_path.glob("distance-*.npz"):
+        entry.write_bytes(b"not an npz")
+    again, hit = load_or_build_grid(SURFACE, 0.002, 0.01, cache_dir=tmp_path)
+    assert not hit
+    np.testing.assert_array_equal(again.values, GRID.values)
