@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
@@ -89,7 +90,8 @@ def test_a_point_start_on_the_analytic_cylinder_is_its_closest_site(tmp_path: Pa
         (lambda c: c["object"].update(file="nowhere.stl"), "no such file"),
         (lambda c: c["object"].update(file="bad.obj"), "NaN or infinite"),
         (lambda c: c["contacts"][1].update(start={"u_deg": 30}), "starts at a point"),
-        (lambda c: c.update(hand=_HOLD["hand"]), "a hand on a mesh object is not supported yet"),
+        (lambda c: c.update(hardware="embedded"), "hardware: none only"),
+        (lambda c: c.update(hand=_HOLD["hand"], actuation=_HOLD["actuation"]), "actuation"),
         (lambda c: c["object"].update(scale=-1), "scale"),
     ],
 )
@@ -108,3 +110,26 @@ def test_a_bad_mesh_config_exits_2_and_writes_nothing(
     assert message in lines[0]
     assert str(path) in lines[0] or "nowhere.stl" in lines[0] or "bad.obj" in lines[0]
     assert not out_dir.exists()
+
+
+def test_the_hand_conditions_on_the_mesh_cylinder(tmp_path: Path) -> None:
+    """fig10 on the mesh cylinder (configs/mesh_cylinder_hand.yaml): the Object, Hand and Finger
+    prerogatives on a mesh, the links' clearance from its signed-distance grid — converged,
+    every finger reaching and clear, the error near the analytic fig10's."""
+    exp = experiment.load(CONFIGS / "mesh_cylinder_hand.yaml", progress=False)
+    r = experiment.run(exp, tmp_path, experiment.RunOptions(figure=False))
+    s = r.summary
+    assert s["status"] == "converged"
+    assert s["error_final"] < 0.1 * s["error_initial"]
+    assert s["error_final"] == pytest.approx(0.0141, abs=5e-4)
+    assert [f["reachable"] for f in s["fingers"]] == [True] * 4
+    # No link inside the mesh at any logged state, by trimesh's exact query (not the grid).
+    from mansoc.domain.mesh import MeshObject
+    from mansoc.domain.reach import links_clearance
+
+    exact = MeshObject(exp.obj.surface.mesh)  # type: ignore[attr-defined]
+    states = [m.data["value"] for m in read_run(r.mcap).topic("/bb/fingers")]
+    assert len(states) > 5
+    for state in states:
+        points = np.array([f["points"] for f in state["fingers"]])  # (4, 5, 3)
+        assert np.all(links_clearance(points, exact) > 0)

@@ -41,6 +41,7 @@ per object (from a file by :func:`mansoc.config.meshes.load_mesh`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Literal, NamedTuple
@@ -387,9 +388,15 @@ def _unfold(surface: MeshSurface, face: int, nxt: int, a: int, b: int, d: FloatA
 class MeshObject:
     """A mesh as a grasp object's surface. A mesh has no global ``(u, v)``: its contacts are
     surface points (:class:`MeshContactSystem`), and the protocol's global-coordinate methods
-    (``frame``, ``closest``) say so; a step in local coordinates is walked, never clamped."""
+    (``frame``, ``closest``) say so; a step in local coordinates is walked, never clamped.
+
+    ``distance``, when given, answers :meth:`signed_distance` (the links' clearance, asked many
+    times a step): a signed-distance grid's samples (:mod:`mansoc.domain.distance_grid`) —
+    exact at its nodes near the surface, interpolated between them. Without it the exact query
+    answers (trimesh's, ~0.3 ms a point)."""
 
     mesh: MeshSurface
+    distance: Callable[[FloatArray], FloatArray] | None = None
 
     @property
     def shape_name(self) -> Literal["mesh"]:
@@ -417,6 +424,8 @@ class MeshObject:
         return (-math.inf, math.inf)
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:
+        if self.distance is not None:
+            return self.distance(np.asarray(points, dtype=float))
         return self.mesh.signed_distance(points)
 
     def closest(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:

@@ -20,6 +20,7 @@ from mansoc.config.meshes import load_mesh
 from mansoc.config.schema import MeshConfig
 from mansoc.domain.arm import ArmBound, Puma560
 from mansoc.domain.contact import PointContactWithFriction
+from mansoc.domain.distance_grid_cache import load_or_build_grid
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand
@@ -32,6 +33,9 @@ from mansoc.io.execution import Placement
 from mansoc.society.agents.context import ConditioningModels, reach_all
 
 __all__ = ["Experiment", "gravity", "load", "placement"]
+
+GRID_SPACING = 0.003  # m: a mesh's signed-distance grid, for the links' clearance
+GRID_MARGIN = 0.01  # m: exact within 1 cm of the surface (a link farther off is clear)
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,14 +141,20 @@ def _mesh(
     cfg: ExperimentConfig, mesh: MeshConfig, path: Path
 ) -> tuple[GraspObject, ContactSystem, tuple[str, ...]]:
     """A mesh object, read from its file, and the starting contacts at the surface points
-    closest to theirs. A hand on a mesh is refused: reach with link clearance needs the mesh's
-    virtual object, which is not built yet (docs/meshes.md)."""
-    if cfg.hand is not None:
+    closest to theirs; with a hand, the links' clearance from the mesh's signed-distance grid
+    (cached). A mesh on the proxies, and a hand's actuation on a mesh (its virtual object),
+    are refused: not built yet (docs/meshes.md)."""
+    if cfg.hardware != "none":
         raise ConfigError(
-            "a hand on a mesh object is not supported yet (docs/meshes.md): give contacts"
-            " without fingers",
+            "a mesh object runs with hardware: none only, for now (docs/meshes.md)",
             path=str(path),
-            field="hand",
+            field="hardware",
+        )
+    if cfg.actuation is not None:
+        raise ConfigError(
+            "actuation on a mesh object is not supported yet (docs/meshes.md)",
+            path=str(path),
+            field="actuation",
         )
     file = Path(mesh.file)
     if not file.is_absolute():
@@ -153,8 +163,12 @@ def _mesh(
     loaded = load_mesh(
         file, scale=mesh.scale, center=center, torque_scale=mesh.torque_scale, field="object.file"
     )
+    distance = None
+    if cfg.hand is not None:
+        grid, _ = load_or_build_grid(loaded.surface, GRID_SPACING, GRID_MARGIN)
+        distance = grid.sample
     obj = GraspObject(
-        MeshObject(loaded.surface),
+        MeshObject(loaded.surface, distance),
         PointContactWithFriction(mesh.friction),
         loaded.surface.torque_scale,
     )
