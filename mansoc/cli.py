@@ -33,10 +33,20 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"mansoc: error: {message} (see --help)\n")
 
 
-def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from mansoc.experiment import evaluate, load
+def _loaded(args: argparse.Namespace) -> Experiment:
+    """The experiment ``args.config``, its loading's warnings (an open mesh) on stderr."""
+    from mansoc.experiment import load
 
     exp = load(args.config, progress=not args.quiet)
+    for warning in exp.warnings:
+        print(f"mansoc: warning: {warning}", file=sys.stderr)
+    return exp
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from mansoc.experiment import evaluate
+
+    exp = _loaded(args)
     print(json.dumps(evaluate(exp), indent=2 if args.pretty else None))
     return EXIT_OK
 
@@ -66,9 +76,8 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from mansoc.experiment import load
 
-    exp = load(args.config, progress=not args.quiet)
+    exp = _loaded(args)
     print(f"{args.config}: ok ({exp.config.name}, {len(exp.contact_names)} contacts)")
     return EXIT_OK
 
@@ -93,11 +102,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_command(args: argparse.Namespace) -> int:
-    from mansoc.experiment import default_out_dir, load
+    from mansoc.experiment import default_out_dir
     from mansoc.io.checks import output_dir
     from mansoc.io.console import print_summary
 
-    exp = load(args.config, progress=not args.quiet)
+    exp = _loaded(args)
     out = output_dir(args.out or default_out_dir(exp.path))
     listen, connect = _endpoints(args)
     _live_options(args)

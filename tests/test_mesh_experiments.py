@@ -133,3 +133,24 @@ def test_the_hand_conditions_on_the_mesh_cylinder(tmp_path: Path) -> None:
     for state in states:
         points = np.array([f["points"] for f in state["fingers"]])  # (4, 5, 3)
         assert np.all(links_clearance(points, exact) > 0)
+
+
+def test_an_open_mesh_runs_with_one_warning_naming_the_consequence(
+    cache_dir: Path, tmp_path: Path
+) -> None:
+    import trimesh
+
+    box = trimesh.creation.box((0.1, 0.06, 0.05))
+    box.update_faces(np.arange(len(box.faces)) >= 2)  # one face of the box left open
+    box.export(tmp_path / "open.ply")
+    cfg = json.loads(json.dumps(FIG5))
+    cfg["object"]["file"] = "open.ply"  # relative: from the experiment file
+    cfg["contacts"][0]["start"] = {"point": [0.05, 0.0, 0.0]}
+    cfg["contacts"][1]["start"] = {"point": [-0.05, 0.0, 0.0]}
+    out = mansoc("evaluate", str(_write(tmp_path, cfg)), "-q", cache=cache_dir)
+    assert out.returncode == 0, out.stderr
+    warnings = out.stderr.strip().splitlines()
+    assert len(warnings) == 1
+    assert "not closed" in warnings[0]
+    assert "guesses" in warnings[0]
+    assert json.loads(out.stdout)["rank"] == 5
