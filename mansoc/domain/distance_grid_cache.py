@@ -7,15 +7,13 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from mansoc.domain.distance_grid import DistanceGrid, build_distance_grid
 from mansoc.domain.mesh import MeshSurface
-from mansoc.domain.workspace_cache import default_cache_dir
+from mansoc.domain.workspace_cache import default_cache_dir, save_atomically
 
 __all__ = ["grid_key", "load_or_build_grid"]
 
@@ -47,22 +45,14 @@ def _load(path: Path, key: str) -> DistanceGrid | None:
 
 
 def _store(path: Path, key: str, grid: DistanceGrid) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".distance-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(
-                fh,
-                key=np.array(key),
-                origin=grid.origin,
-                spacing=np.array(grid.spacing),
-                values=grid.values,
-                band=np.array(grid.band),
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    save_atomically(
+        path,
+        key=np.array(key),
+        origin=grid.origin,
+        spacing=np.array(grid.spacing),
+        values=grid.values,
+        band=np.array(grid.band),
+    )
 
 
 def load_or_build_grid(

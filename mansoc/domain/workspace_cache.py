@@ -28,7 +28,7 @@ from mansoc.domain.workspace import (
     workspace_key,
 )
 
-__all__ = ["CACHE_ENV", "cache_path", "default_cache_dir", "load_or_build"]
+__all__ = ["CACHE_ENV", "cache_path", "default_cache_dir", "load_or_build", "save_atomically"]
 
 CACHE_ENV = "MANSOC_CACHE_DIR"
 
@@ -61,23 +61,29 @@ def _load(path: Path, key: str) -> WorkspaceModel | None:
         return None
 
 
-def _store(path: Path, model: WorkspaceModel) -> None:
+def save_atomically(path: Path, **arrays: np.ndarray) -> None:
+    """``arrays`` as the uncompressed ``.npz`` at ``path``, written to a temporary file beside
+    it and renamed into place: a killed write never leaves a corrupt entry."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".workspace-", suffix=".npz")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}-", suffix=".npz")
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(
-                fh,
-                key=np.array(model.key),
-                origin=model.origin,
-                bin_size=np.array(model.bin_size),
-                index=model.index,
-                joints=model.joints,
-            )
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _store(path: Path, model: WorkspaceModel) -> None:
+    save_atomically(
+        path,
+        key=np.array(model.key),
+        origin=model.origin,
+        bin_size=np.array(model.bin_size),
+        index=model.index,
+        joints=model.joints,
+    )
 
 
 def load_or_build(
