@@ -1,0 +1,12 @@
+# Three free contacts on configs/objects/tool.ply (docs/meshes.md), a handle with a head across
+# its end: a non-convex part. Error 6.71 → 0.1389 in 19 iterations.
+name: mesh_tool
+description: Three contacts on the hammer-like part, uniform robustness
+object: {shape: mesh, file: objects/tool.ply, friction: 0.5}
+task: {robustness: [1, 1, 1, 1, 1, 1]}
+contacts:
+  - {name: a, start: {point: [0.05, 0.0, 0.05]}}
+  - {name: b, start: {point: [-0.025, 0.043, 0.05]}}
+  - {name: c, start: {point: [-0.025, -0.043, 0.06]}}
+conditioning: {max_iterations: 500, tolerance: 1.0e-9}
+hardware: none
