@@ -11,7 +11,7 @@ functions of ``(u, v)`` a mesh gives at a surface point, in the **local tangent 
   its vertex that lie within the **crease angle** (:data:`CREASE_DEG`) of its own face: a
   smooth surface's facets blend, a sharp feature (a box's edge, a cylinder's rim) stays sharp;
 - the tangents: ``t2`` is the object's ``z`` axis projected onto the tangent plane (its ``x``
-  axis where the normal is within ~25° of ``z``), ``t1 = t2 × n``: on the side of a mesh
+  axis where the normal is within ~25° of ``z``), ``t1 = n × t2``: on the side of a mesh
   cylinder this is the analytic cylinder's frame, ``t1`` along ``u`` and ``t2`` along ``v``;
 - ``∂/∂u`` and ``∂/∂v``: the derivatives along the face-plane motion of a step ``du t1 + dv
   t2`` projected onto the face — ``∂p`` the projected tangent itself, ``∂n`` from the
@@ -51,6 +51,7 @@ import trimesh
 from numpy.typing import ArrayLike, NDArray
 
 from mansoc.domain.contact import PointContactWithFriction
+from mansoc.domain.geometry import cross
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.objects import KernelShape, SurfaceFrame
 from mansoc.errors import ModelError
@@ -148,10 +149,10 @@ class MeshSurface:
         """The surface point closest to each of ``points`` ``(N, 3)`` (trimesh's query)."""
         q = np.atleast_2d(np.asarray(points, dtype=float))
         _, _, faces = trimesh.proximity.closest_point(self._mesh, q)  # type: ignore[no-untyped-call]
-        out = []
-        for x, face in zip(q, np.asarray(faces, dtype=np.int64).tolist(), strict=True):
-            out.append(MeshPoint(face, _bary_of(self.triangle(face), x)))
-        return out
+        return [
+            MeshPoint(face, _bary_of(self.triangle(face), x))
+            for x, face in zip(q, np.asarray(faces).tolist(), strict=True)
+        ]
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:
         """Distance of each point to the surface (m): negative inside, as the analytic shapes
@@ -201,13 +202,6 @@ def _neighbours(faces: IntArray) -> IntArray:
     return out
 
 
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a × b`` of two 3-vectors (numpy's cross costs ~10 µs a call on these)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
 def _plane_coordinates(tri: FloatArray, d: FloatArray) -> tuple[float, float]:
     """``(s, t)`` with ``s e1 + t e2`` the projection of ``d`` onto the face's plane (``e1``,
     ``e2`` its edges from vertex 0): the 2 × 2 normal equations, by Cramer's rule."""
@@ -238,13 +232,13 @@ def _tangents(n: FloatArray, ref: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``t1``, ``t2`` for the inward normal ``n`` (module doc)."""
     t2 = ref - (ref @ n) * n
     t2 /= np.linalg.norm(t2)
-    t1 = _cross(n, t2)
+    t1 = cross(n, t2)
     return t1, t2
 
 
 def _in_face(tri: FloatArray, direction: FloatArray) -> FloatArray:
     """``direction`` projected onto the face's plane."""
-    fn = _cross(tri[1] - tri[0], tri[2] - tri[0])
+    fn = cross(tri[1] - tri[0], tri[2] - tri[0])
     fn /= np.linalg.norm(fn)
     return np.asarray(direction - (direction @ fn) * fn, dtype=float)
 
@@ -263,11 +257,7 @@ def frame_at(surface: MeshSurface, at: MeshPoint) -> SurfaceFrame:
     tri = surface.triangle(at.face)
     b = np.asarray(at.bary, dtype=float)
     normals = surface.corner_normals[at.face]
-    big_n = b @ normals
-    length = float(np.linalg.norm(big_n))
-    if not length > 0:
-        raise ModelError(f"face {at.face}: its corner normals cancel (a degenerate mesh)")
-    outward = big_n / length
+    outward, length = _outward(surface, at)
     n = -outward
     ref = _reference(n)
     t1, t2 = _tangents(n, ref)
@@ -282,20 +272,25 @@ def frame_at(surface: MeshSurface, at: MeshPoint) -> SurfaceFrame:
         m = ref - (ref @ n) * n
         m_d = -(ref @ n_d) * n - (ref @ n) * n_d
         t2_d = (m_d - (m_d @ t2) * t2) / float(np.linalg.norm(m))
-        return _cross(n_d, t2) + _cross(n, t2_d), t2_d
+        return cross(n_d, t2) + cross(n, t2_d), t2_d
 
     n_u, n_v = dn(p_u), dn(p_v)
     (t1_u, t2_u), (t1_v, t2_v) = dt(n_u), dt(n_v)
     return SurfaceFrame(b @ tri, n, t1, t2, p_u, p_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
 
 
-def _tangents_at(surface: MeshSurface, at: MeshPoint) -> tuple[FloatArray, FloatArray]:
-    """``t1``, ``t2`` at ``at`` (:func:`frame_at`'s, without the derivatives)."""
+def _outward(surface: MeshSurface, at: MeshPoint) -> tuple[FloatArray, float]:
+    """The interpolated outward normal at ``at``, unit, and the length ``|N|`` it had."""
     big_n = np.asarray(at.bary, dtype=float) @ surface.corner_normals[at.face]
     length = float(np.linalg.norm(big_n))
     if not length > 0:
         raise ModelError(f"face {at.face}: its corner normals cancel (a degenerate mesh)")
-    n = -big_n / length
+    return big_n / length, length
+
+
+def _tangents_at(surface: MeshSurface, at: MeshPoint) -> tuple[FloatArray, FloatArray]:
+    """``t1``, ``t2`` at ``at`` (:func:`frame_at`'s, without the derivatives)."""
+    n = -_outward(surface, at)[0]
     return _tangents(n, _reference(n))
 
 
@@ -371,10 +366,10 @@ def _unfold(surface: MeshSurface, face: int, nxt: int, a: int, b: int, d: FloatA
     along = float(d @ edge)
     n1, n2 = surface.face_normals[face], surface.face_normals[nxt]
     # In each face's plane, the unit direction across the edge, away from it into nxt.
-    out1 = _cross(edge, n1)
+    out1 = cross(edge, n1)
     if out1 @ (d - along * edge) < 0:
         out1 = -out1
-    out2 = _cross(edge, n2)
+    out2 = cross(edge, n2)
     # ``out2`` must point from the edge into nxt: away from nxt's third vertex's opposite side.
     third = next(int(v) for v in surface.faces[nxt] if int(v) not in (a, b))
     if out2 @ (surface.vertices[third] - surface.vertices[a]) < 0:
@@ -477,6 +472,13 @@ def mesh_contacts(
     return MeshContactSystem(obj, zeros, zeros.copy(), tuple(points))
 
 
-def mesh_object(mesh: MeshSurface, friction: float) -> GraspObject:
-    """The mesh as a grasp object: point contacts with friction ``friction``, ρ the mesh's."""
-    return GraspObject(MeshObject(mesh), PointContactWithFriction(friction), mesh.torque_scale)
+def mesh_object(
+    mesh: MeshSurface,
+    friction: float,
+    distance: Callable[[FloatArray], FloatArray] | None = None,
+) -> GraspObject:
+    """The mesh as a grasp object: point contacts with friction ``friction``, ρ the mesh's;
+    ``distance`` answers its signed distance (:class:`MeshObject`)."""
+    return GraspObject(
+        MeshObject(mesh, distance), PointContactWithFriction(friction), mesh.torque_scale
+    )

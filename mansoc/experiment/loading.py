@@ -19,12 +19,11 @@ from mansoc.config import ExperimentConfig, hand_model_path, load_experiment, lo
 from mansoc.config.meshes import load_mesh
 from mansoc.config.schema import MeshConfig
 from mansoc.domain.arm import ArmBound, Puma560
-from mansoc.domain.contact import PointContactWithFriction
 from mansoc.domain.distance_grid_cache import load_or_build_grid
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand
-from mansoc.domain.mesh import MeshObject, mesh_contacts
+from mansoc.domain.mesh import mesh_contacts, mesh_object
 from mansoc.domain.task import Task
 from mansoc.domain.workspace import WorkspaceModel
 from mansoc.domain.workspace_cache import load_or_build
@@ -125,16 +124,14 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
 def _analytic_start(cfg: ExperimentConfig, obj: GraspObject) -> ContactSystem:
     """The starting contacts on an analytic shape: their surface coordinates, or the closest
     surface point to each contact's ``point``."""
-    u, v = [], []
-    for c in cfg.contacts:
+    u, v = np.zeros(len(cfg.contacts)), np.zeros(len(cfg.contacts))
+    at = [i for i, c in enumerate(cfg.contacts) if c.start.point is not None]
+    if at:
+        u[at], v[at] = obj.surface.closest(np.array([cfg.contacts[i].start.point for i in at]))
+    for i, c in enumerate(cfg.contacts):
         if c.start.point is None:
-            ui, vi = c.start.uv
-        else:
-            cu, cv = obj.surface.closest(np.array([c.start.point]))
-            ui, vi = float(cu[0]), float(cv[0])
-        u.append(ui)
-        v.append(vi)
-    return obj.contacts(np.array(u), np.array(v))
+            u[i], v[i] = c.start.uv
+    return obj.contacts(u, v)
 
 
 def _mesh(
@@ -167,11 +164,7 @@ def _mesh(
     if cfg.hand is not None:
         grid, _ = load_or_build_grid(loaded.surface, GRID_SPACING, GRID_MARGIN)
         distance = grid.sample
-    obj = GraspObject(
-        MeshObject(loaded.surface, distance),
-        PointContactWithFriction(mesh.friction),
-        loaded.surface.torque_scale,
-    )
+    obj = mesh_object(loaded.surface, mesh.friction, distance)
     points = [c.start.point for c in cfg.contacts]
     assert all(pt is not None for pt in points)  # the schema's check
     start = mesh_contacts(obj, loaded.surface.closest(np.array(points, dtype=float)))

@@ -67,11 +67,16 @@ __all__ = [
 ]
 
 
-def frame_state(frame: Transform, iteration: int, label: str) -> HandFrameState:
+def frame_state(
+    frame: Transform, iteration: int, label: str, quaternion_xyzw: list[float] | None = None
+) -> HandFrameState:
+    """The ``hand_frame`` entry of ``frame`` (its quaternion given, where the caller has it)."""
+    if quaternion_xyzw is None:
+        quaternion_xyzw = [float(x) for x in frame.quaternion_xyzw]
     return HandFrameState(
         iteration=iteration,
         position=[float(x) for x in frame.translation],
-        quaternion_xyzw=[float(x) for x in frame.quaternion_xyzw],
+        quaternion_xyzw=list(quaternion_xyzw),
         displacement=label,
     )
 
@@ -155,12 +160,7 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         key = frame.rotation.tobytes()
         if self._quaternion is None or self._quaternion[0] != key:
             self._quaternion = (key, [float(x) for x in frame.quaternion_xyzw])
-        return HandFrameState(
-            iteration=step,
-            position=[float(x) for x in frame.translation],
-            quaternion_xyzw=list(self._quaternion[1]),
-            displacement="object turned",
-        )
+        return frame_state(frame, step, "object turned", self._quaternion[1])
 
     async def handle(self, request: tuple[int, float]) -> DisplacementResult:
         step, dphi = request
