@@ -130,7 +130,8 @@ def _run_command(args: argparse.Namespace) -> int:
 
 
 def _live_options(args: argparse.Namespace) -> None:
-    """``--foxglove``, ``--viewer-wait`` and ``--pace`` checked (ConfigError, exit 2)."""
+    """``--foxglove``, ``--viewer-wait``, ``--pace`` and ``--time-scale`` checked (ConfigError,
+    exit 2)."""
     from mansoc.io.checks import server_port
 
     if args.foxglove is not None:
@@ -139,6 +140,7 @@ def _live_options(args: argparse.Namespace) -> None:
         raise ConfigError("--viewer-wait must not be negative")
     if getattr(args, "pace", None) is not None and not 0 <= args.pace <= 10:
         raise ConfigError("--pace must be from 0 to 10 seconds")
+    _time_scale(getattr(args, "time_scale", None))
 
 
 def _announce(view: LiveView, wait: float) -> None:
@@ -175,6 +177,7 @@ def _run_live(
             pace=args.pace if args.pace is not None else (1 / 30 if args.foxglove else 0.0),
             on_live=lambda view: _announce(view, args.viewer_wait),
             simulation=args.sim,
+            time_scale=_time_scale(args.time_scale),
         )
         return run(exp, out, options)
 
@@ -282,15 +285,21 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
     parent = args.parent_pid
     if parent is None and args.exit_with_parent:
         parent = os.getppid()
+    scale = _time_scale(args.time_scale)
     if args.device == "arm":
         from mansoc.io.proxies.arm import ArmProxy
 
-        return ArmProxy(config, rate_hz=args.rate or 50.0).serve(parent_pid=parent)
+        return ArmProxy(config, rate_hz=args.rate or 50.0, time_scale=scale).serve(
+            parent_pid=parent
+        )
     from mansoc.config import hand_model_path, load_hand_model
 
     model = load_hand_model(hand_model_path(args.hand_model))
     if args.sim == "mujoco":
         from mansoc.io.proxies.sim.hand import STATE_HZ, SimHandProxy
+
+        if scale != 1.0:
+            raise ConfigError("--time-scale is for the kinematic hand: MuJoCo runs in real time")
 
         if args.sim_friction is not None and not 0 <= args.sim_friction <= 10:
             raise ConfigError("--sim-friction must be from 0 to 10")
@@ -299,7 +308,18 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
         ).serve(parent_pid=parent)
     from mansoc.io.proxies.hand import HandProxy
 
-    return HandProxy(config, model, rate_hz=args.rate or 50.0).serve(parent_pid=parent)
+    return HandProxy(config, model, rate_hz=args.rate or 50.0, time_scale=scale).serve(
+        parent_pid=parent
+    )
+
+
+def _time_scale(value: float | None) -> float:
+    """``--time-scale``: simulated seconds per wall second, from 0.1 to 20."""
+    if value is None:
+        return 1.0
+    if not 0.1 <= value <= 20:
+        raise ConfigError("--time-scale must be from 0.1 to 20")
+    return value
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
@@ -366,6 +386,7 @@ def _add_planning(sub: Any) -> None:
         choices=("kinematic", "mujoco"),
         help="the embedded hand proxy: kinematic or mujoco physics (overrides the config)",
     )
+    _time_scale_argument(p, "the embedded kinematic proxies move K times faster than real time")
     _bus_options(p)
     p.add_argument("--run-id", help="the run's id on the bus (default <name>-<time>)")
     _live_arguments(p)
@@ -412,6 +433,10 @@ def _add_reading(sub: Any) -> None:
     p.set_defaults(func=_cmd_plot)
 
 
+def _time_scale_argument(p: argparse.ArgumentParser, text: str) -> None:
+    p.add_argument("--time-scale", type=float, metavar="K", help=text + " (default 1)")
+
+
 def _add_proxy(sub: Any) -> None:
     p = sub.add_parser("proxy", help="run a hardware proxy process (PUMA 560 arm, Utah/MIT hand)")
     p.add_argument("device", choices=("arm", "hand"))
@@ -432,6 +457,7 @@ def _add_proxy(sub: Any) -> None:
         metavar="MU",
         help="with --sim mujoco: the friction the physics uses, whatever the object's μ",
     )
+    _time_scale_argument(p, "simulated motion K times faster than real time (kinematic only)")
     p.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the parent process dies"
     )

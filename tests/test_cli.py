@@ -189,3 +189,38 @@ def test_a_bad_mesh_exits_2_with_one_line(
     assert len(lines) == 1, out.stderr
     assert str(path) in lines[0]
     assert message in lines[0]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("run", "configs/fig4_single_contact.yaml", "--time-scale", "0"), "--time-scale"),
+        (("proxy", "arm", "--connect", "tcp/127.0.0.1:9", "--time-scale", "50"), "--time-scale"),
+        (
+            (
+                "proxy",
+                "hand",
+                "--connect",
+                "tcp/127.0.0.1:9",
+                "--sim",
+                "mujoco",
+                "--time-scale",
+                "2",
+            ),
+            "MuJoCo runs in real time",
+        ),
+    ],
+)
+def test_a_bad_time_scale_exits_2_with_one_line(
+    cache_dir: Path, tmp_path: Path, args: tuple[str, ...], message: str
+) -> None:
+    out = (
+        mansoc(*args, "--out", str(tmp_path / "out"), cache=cache_dir)
+        if args[0] == "run"
+        else (mansoc(*args, cache=cache_dir))
+    )
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode == 2
+    assert len(lines) == 1, out.stderr
+    assert message in lines[0]
+    assert not (tmp_path / "out").exists()

@@ -1,6 +1,9 @@
 """One answer on every machine: every shipped experiment conditions alike under each OpenBLAS
 core type and on the numpy kernel path, each in its own process with its own workspace cache.
 
+The numpy variant is also the test that the compiled kernels restate the numpy definitions:
+same status, iterations, sites, errors and hand scores, end to end on every shipped config.
+
 The reference is a process with the machine's defaults. A core type the CPU cannot run dies of
 SIGILL; that variant is skipped, and says so.
 """

@@ -77,6 +77,7 @@ class RunOptions:
     pace: float = 0.0  # s per conditioning iteration and actuation step, at least
     on_live: Callable[[LiveView], None] | None = None  # told when the live view is up
     simulation: str | None = None  # the embedded hand: kinematic | mujoco (None: the config's)
+    time_scale: float = 1.0  # the embedded kinematic proxies' simulated seconds per second
 
 
 def default_out_dir(config_path: Path) -> Path:
@@ -141,7 +142,7 @@ async def _society(
                     phases=phases,
                     out=out,
                     wait_s=options.proxy_wait_s,
-                    hand_args=_hand_args(exp, options),
+                    proxy_args=_proxy_args(exp, options),
                     sensed=SensedObject(float(exp.obj.contact_model.friction), gravity(exp)),
                 )
             )
@@ -190,15 +191,19 @@ async def _await_viewer(
         journal.log("info", "live", f"a viewer is watching {live.url}" if came else waited)
 
 
-def _hand_args(exp: Experiment, options: RunOptions) -> tuple[str, ...]:
-    """The embedded hand proxy's options: which simulation, and its friction."""
+def _proxy_args(exp: Experiment, options: RunOptions) -> dict[str, tuple[str, ...]]:
+    """The embedded proxies' options: the hand's simulation and its friction, and the
+    kinematic proxies' time scale."""
     sim = options.simulation or exp.config.simulation
+    scale: tuple[str, ...] = ()
+    if options.time_scale != 1.0:
+        scale = ("--time-scale", repr(options.time_scale))
     if sim != "mujoco":
-        return ()
-    args: tuple[str, ...] = ("--sim", "mujoco")
+        return {"arm": scale, "hand": scale}
+    hand: tuple[str, ...] = ("--sim", "mujoco")
     if exp.config.sim_friction is not None:
-        args += ("--sim-friction", repr(exp.config.sim_friction))
-    return args
+        hand += ("--sim-friction", repr(exp.config.sim_friction))
+    return {"arm": scale, "hand": hand}
 
 
 def _open_bus(options: RunOptions, hardware: str) -> tuple[AsyncBus | None, list[str]]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import subprocess
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +56,7 @@ class HardwareSession:
     sensed: SensedObject | None = None  # a simulated hand's account of the object
     finished: bool = False
     executing: bool = False  # the grasp is being executed: the planning's hand frames are done
+    proxy_args: dict[str, list[str]] = field(default_factory=dict)  # embedded: how each started
 
     @classmethod
     async def open(
@@ -68,7 +70,7 @@ class HardwareSession:
         phases: PhaseAgent,
         out: Path,
         wait_s: float,
-        hand_args: tuple[str, ...] = (),
+        proxy_args: Mapping[str, tuple[str, ...]] | None = None,
         sensed: SensedObject | None = None,
     ) -> HardwareSession:
         """Start the link on ``bus``, spawn the proxies (``embedded``, connecting to the first of
@@ -106,11 +108,14 @@ class HardwareSession:
         link = HardwareLink(bus, journal, on_lost=on_lost, on_state=on_state)
         link.start()
         procs = (
-            spawn_proxies(endpoints[0], bus.keys.prefix, out, hand_args=hand_args)
+            spawn_proxies(endpoints[0], bus.keys.prefix, out, args=proxy_args)
             if mode == "embedded"
             else []
         )
-        session.append(cls(mode, endpoints, bus, link, queue, procs, sensed=sensed))
+        started = {d: list(a) for d, a in (proxy_args or {}).items()} if procs else {}
+        session.append(
+            cls(mode, endpoints, bus, link, queue, procs, sensed=sensed, proxy_args=started)
+        )
         try:
             await link.wait_alive(wait_s)
             journal.log("info", "hardware", f"proxies alive ({mode}): {', '.join(link.devices)}")
@@ -188,6 +193,7 @@ class HardwareSession:
         return {
             "mode": self.mode,
             "endpoints": self.endpoints,
+            "proxy_args": self.proxy_args,
             "lost": dict(link.lost),
             "proxies": {
                 d: {

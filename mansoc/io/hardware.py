@@ -22,7 +22,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,17 +53,17 @@ def spawn_proxies(
     log_dir: Path,
     devices: Sequence[str] = DEVICES,
     *,
-    hand_args: Sequence[str] = (),
+    args: Mapping[str, Sequence[str]] | None = None,
 ) -> list[subprocess.Popen[bytes]]:
-    """Start one proxy process per device, connected to ``endpoint`` (the hand's with
-    ``hand_args`` too, e.g. ``--sim mujoco``).
+    """Start one proxy process per device, connected to ``endpoint``, each with its own
+    options from ``args`` (e.g. the hand's ``--sim mujoco``).
 
     Each proxy's output goes to ``log_dir/proxy-<device>.log`` (a pipe nobody reads could fill
     up and stall the proxy).
     """
     procs = []
     for device in devices:
-        extra = list(hand_args) if device == "hand" else []
+        extra = list((args or {}).get(device, ()))
         with (log_dir / f"proxy-{device}.log").open("wb") as log:
             procs.append(
                 subprocess.Popen(

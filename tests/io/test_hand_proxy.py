@@ -1,6 +1,9 @@
-"""The hand proxy's finger controllers, stepped directly (unit level: no bus, no threads)."""
+"""The hand proxy's finger controllers, stepped directly (unit level: no bus; a thread only where
+the time scale is tested)."""
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import pytest
@@ -181,3 +184,29 @@ def test_a_site_at_the_abduction_limit_is_reached_and_touched(proxy: HandProxy) 
     run(f)
     assert (f.status, f.contact) == ("contact", "tip")
     assert f.theta[0] == pytest.approx(model.joint_max[0])
+
+
+def test_a_faster_time_scale_takes_the_same_steps_sooner() -> None:
+    """``time_scale``: the controller thread owes K simulated periods per wall period and takes
+    them as ordinary steps, so the finger ends exactly where the stepped move does, in about
+    1/K of the wall time."""
+    goal = np.radians([5, 40, 60, 30])
+
+    def move(proxy: HandProxy, threaded: bool) -> tuple[np.ndarray, float]:
+        f = proxy.fingers["middle"]
+        f.command(FingerTarget(f.tip(goal), np.array([1.0, 0, 0]), np.eye(3) * 200, None, False))
+        t0 = time.monotonic()
+        if threaded:
+            f.start()
+            assert f.wait(10.0)
+            f.stop()
+        else:
+            run(f)
+        return f.theta, time.monotonic() - t0
+
+    stepped, _ = move(HandProxy(BusConfig()), threaded=False)
+    real, t_real = move(HandProxy(BusConfig()), threaded=True)
+    fast, t_fast = move(HandProxy(BusConfig(), time_scale=4.0), threaded=True)
+    np.testing.assert_array_equal(real, stepped)
+    np.testing.assert_array_equal(fast, stepped)
+    assert t_fast < 0.5 * t_real

@@ -62,6 +62,7 @@ class FingerController:
     spec: FingerSpec
     rate_hz: float
     get_object: Any  # () -> (Surface, Transform T_H_O) | None
+    time_scale: float = 1.0  # simulated seconds per wall second (steps of 1/rate_hz each)
     theta: FloatArray = field(init=False)
     target: FingerTarget | None = None
     status: str = "idle"  # idle | moving | converged | contact | blocked
@@ -255,8 +256,12 @@ class FingerController:
     def _run(self) -> None:
         period = 1.0 / self.rate_hz
         next_t = time.monotonic()
+        due = 0.0  # simulated time owed: faster than real time is more steps, never longer ones
         while not self._stop.is_set():
-            self.step(period)
+            due += period * self.time_scale
+            while due >= period and not self._stop.is_set():
+                self.step(period)
+                due -= period
             next_t += period
             self._stop.wait(max(0.0, next_t - time.monotonic()))
 

@@ -61,12 +61,13 @@ class HandProxy(Proxy):
         model: HandModel | None = None,
         rate_hz: float = 50.0,
         control_hz: float = 200.0,
+        time_scale: float = 1.0,
     ) -> None:
         super().__init__(config, rate_hz)
         self.model = model or load_hand_model(hand_model_path("utah_mit"))
         self._object: tuple[Surface, Transform] | None = None
         self.fingers = {
-            spec.name: FingerController(spec, control_hz, lambda: self._object)
+            spec.name: FingerController(spec, control_hz, lambda: self._object, time_scale)
             for spec in self.model.fingers
         }
 
