@@ -2,8 +2,8 @@
 # 256-segment mesh (configs/objects/cylinder.stl, docs/meshes.md). The contacts start where
 # fig10's do (index, middle and ring at u = 90°, 3 cm apart; the thumb opposite), given as
 # points; the links' clearance comes from the mesh's signed-distance grid (cached). It
-# converges with every finger reaching, to error 0.0141 (fig10 on the analytic cylinder: 0.0121,
-# another local minimum of the same task: the facets and the grid's clearance steer the path).
+# converges in 32 iterations with every finger reaching, to error 0.01206 (fig10 on the analytic
+# cylinder: 0.01208 in 32).
 name: mesh_cylinder_hand
 description: Four-fingered grasp of the mesh cylinder, Utah/MIT hand (fig10 on a mesh)
 object: {shape: mesh, file: objects/cylinder.stl, friction: 0.5}

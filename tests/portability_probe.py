@@ -35,6 +35,7 @@ def outcome(path: Path) -> dict[str, Any]:
         "iterations": out.iterations,
         "u": [float(x) for x in cs.u],
         "v": [float(x) for x in cs.v],
+        "positions": cs.frame.p.tolist(),  # on a mesh, where its contacts are (u, v are 0)
         "error": float(cs.evaluate(exp.task).error),
         "hand_score": scores[-1] if scores else None,
         "hand_position": frames[-1].position if frames else None,

@@ -115,13 +115,15 @@ def test_a_bad_mesh_config_exits_2_and_writes_nothing(
 def test_the_hand_conditions_on_the_mesh_cylinder(tmp_path: Path) -> None:
     """fig10 on the mesh cylinder (configs/mesh_cylinder_hand.yaml): the Object, Hand and Finger
     prerogatives on a mesh, the links' clearance from its signed-distance grid — converged,
-    every finger reaching and clear, the error near the analytic fig10's."""
+    every finger reaching and clear, the error within 1 % of the analytic fig10's."""
+    analytic = experiment.load(CONFIGS / "fig10_four_fingers.yaml", progress=False)
+    _, exact = experiment.condition(analytic)
     exp = experiment.load(CONFIGS / "mesh_cylinder_hand.yaml", progress=False)
     r = experiment.run(exp, tmp_path, experiment.RunOptions(figure=False))
     s = r.summary
     assert s["status"] == "converged"
     assert s["error_final"] < 0.1 * s["error_initial"]
-    assert s["error_final"] == pytest.approx(0.0141, abs=5e-4)
+    assert s["error_final"] == pytest.approx(exact.evaluate(analytic.task).error, rel=1e-2)
     assert [f["reachable"] for f in s["fingers"]] == [True] * 4
     # No link inside the mesh at any logged state, by trimesh's exact query (not the grid).
     from mansoc.domain.mesh import MeshObject

@@ -85,6 +85,9 @@ def test_every_config_conditions_alike(
         assert (got["status"], got["iterations"]) == (ref["status"], ref["iterations"]), name
         np.testing.assert_allclose(got["u"], ref["u"], rtol=0, atol=SITE_TOL, err_msg=name)
         np.testing.assert_allclose(got["v"], ref["v"], rtol=0, atol=SITE_TOL, err_msg=name)
+        np.testing.assert_allclose(
+            got["positions"], ref["positions"], rtol=0, atol=SITE_TOL, err_msg=name
+        )
         assert _close(got["error"], ref["error"]), (name, got["error"], ref["error"])
         assert _close(got["hand_score"], ref["hand_score"]), name
         if ref["hand_position"] is None:

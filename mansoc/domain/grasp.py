@@ -82,6 +82,11 @@ class ContactSystem:
     def moved(self, u: ArrayLike, v: ArrayLike) -> ContactSystem:
         return ContactSystem(self.obj, np.asarray(u, dtype=float), np.asarray(v, dtype=float))
 
+    @property
+    def sites(self) -> FloatArray:
+        """Where the contacts are, as numbers: equal for the same sites (a memo's key)."""
+        return np.concatenate([self.u, self.v])
+
     @cached_property
     def frame(self) -> SurfaceFrame:
         return self.obj.surface.frame(self.u, self.v)

@@ -449,6 +449,11 @@ class MeshContactSystem(ContactSystem):
         assert isinstance(surface, MeshObject)
         return surface.mesh
 
+    @property
+    def sites(self) -> FloatArray:
+        """The surface points (faces and barycentric coordinates): the local ``(u, v)`` are 0."""
+        return np.array([c for at in self.points for c in (at.face, *at.bary)], dtype=float)
+
     def moved(self, u: ArrayLike, v: ArrayLike) -> MeshContactSystem:
         """The system with each contact walked by its step ``(u_i, v_i)`` (m, local frame)."""
         du = np.broadcast_to(np.asarray(u, dtype=float), self.u.shape)

@@ -217,10 +217,7 @@ def reach_every(
 def _reach_key(frame: Transform, cs: ContactSystem) -> bytes:
     # Rounded: the frame read back from the blackboard (quaternion, position) differs from the
     # Hand Prerogative's own by round-off only.
-    where = [cs.u, cs.v]
-    if isinstance(cs, MeshContactSystem):  # its (u, v) are 0: the surface points say where
-        where = [np.array([c for at in cs.points for c in (at.face, *at.bary)], dtype=float)]
-    return np.round(np.concatenate([frame.matrix.ravel(), *where]), 12).tobytes()
+    return np.round(np.concatenate([frame.matrix.ravel(), cs.sites]), 12).tobytes()
 
 
 @dataclass(frozen=True, eq=False)

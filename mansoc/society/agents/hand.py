@@ -134,7 +134,7 @@ class HandPrerogative(Agent[HandRequest, HandResult]):
 
     async def handle(self, request: HandRequest) -> HandResult:
         cs = self._contacts()
-        key = (request.phase, tuple(cs.u), tuple(cs.v))
+        key = (request.phase, cs.sites.tobytes())  # a mesh's (u, v) are 0: not the key
         # The current frame's score, unless the last move left it: then it is scored in the
         # first batch, ahead of the displacements (one pass over the fingers, not two).
         known = self._current is not None and self._current[0] == key
