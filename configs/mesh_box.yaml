@@ -1,13 +1,14 @@
 # Three free contacts on configs/objects/box.stl (docs/meshes.md), 80 × 60 × 50 mm, started on
-# three faces. They stay on their faces (the crease angle keeps the faces flat and a contact
-# stops at an edge): the +x face's centre and the ±y faces, error 7.02 → 0.1165 in 71 iterations.
+# three faces, 5 mm below the top edge. They stay on their faces (the crease angle keeps the
+# faces flat and a contact stops at an edge): the +x face's centre and the ±y faces, error
+# 1.14 → 0.1165 in 70 iterations.
 name: mesh_box
 description: Three contacts on the box, uniform robustness
 object: {shape: mesh, file: objects/box.stl, friction: 0.5}
 task: {robustness: [1, 1, 1, 1, 1, 1]}
 contacts:
-  - {name: a, start: {point: [0.05, 0.0, 0.05]}}
-  - {name: b, start: {point: [-0.025, 0.043, 0.05]}}
-  - {name: c, start: {point: [-0.025, -0.043, 0.06]}}
+  - {name: a, start: {point: [0.04, -0.003333, 0.02]}}
+  - {name: b, start: {point: [-0.027671, 0.03, 0.02]}}
+  - {name: c, start: {point: [-0.013425, -0.03, 0.02]}}
 conditioning: {max_iterations: 500, tolerance: 1.0e-9}
 hardware: none

@@ -148,10 +148,12 @@ class MeshSurface:
     def closest(self, points: ArrayLike) -> list[MeshPoint]:
         """The surface point closest to each of ``points`` ``(N, 3)`` (trimesh's query)."""
         q = np.atleast_2d(np.asarray(points, dtype=float))
-        _, _, faces = trimesh.proximity.closest_point(self._mesh, q)  # type: ignore[no-untyped-call]
+        near, _, faces = trimesh.proximity.closest_point(self._mesh, q)  # type: ignore[no-untyped-call]
         return [
             MeshPoint(face, _bary_of(self.triangle(face), x))
-            for x, face in zip(q, np.asarray(faces).tolist(), strict=True)
+            for x, face in zip(
+                np.asarray(near, dtype=float), np.asarray(faces).tolist(), strict=True
+            )
         ]
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:

@@ -102,6 +102,24 @@ def test_a_box_keeps_its_faces_flat() -> None:
     np.testing.assert_allclose(frame_at(s, around).n, [0.0, 0.0, -1.0], atol=1e-12)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-0.12, 0.12), min_size=3, max_size=3))
+def test_closest_is_the_nearest_surface_point(q: list[float]) -> None:
+    """Off a box, beside an edge or a corner too, ``closest`` gives the nearest point of the
+    surface (the box's exact distance), not the nearest point of its face's plane."""
+    s = MeshSurface.from_arrays(
+        *(lambda m: (m.vertices, m.faces))(trimesh.creation.box((0.1, 0.06, 0.04)))
+    )
+    x = np.array(q)
+    half = np.array([0.05, 0.03, 0.02])
+    outside = np.linalg.norm(np.maximum(np.abs(x) - half, 0.0))
+    inside = float(np.min(half - np.abs(x)))
+    exact = outside if outside > 0 else inside
+    at = s.closest([x])[0]
+    assert np.linalg.norm(s.point(at) - x) == pytest.approx(exact, abs=1e-12)
+    assert min(at.bary) >= 0.0
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     st.integers(1, 3),
