@@ -26,6 +26,15 @@ def mansoc(*args: str, cache: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+def refused(out: subprocess.CompletedProcess[str]) -> str:
+    """The one line a refused command (exit 2, no traceback) prints on stderr."""
+    assert out.returncode == 2, out.stderr
+    assert "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    return lines[0]
+
+
 def test_help_lists_commands(cache_dir: Path) -> None:
     out = mansoc("--help", cache=cache_dir)
     assert out.returncode == 0
@@ -93,13 +102,10 @@ def test_bad_config_exits_2_with_one_line(
     path.write_text(text)
     for cmd in ("evaluate", "validate"):
         out = mansoc(cmd, str(path), cache=cache_dir)
-        assert out.returncode == 2
+        line = refused(out)
         assert out.stdout == ""
-        lines = out.stderr.strip().splitlines()
-        assert len(lines) == 1, out.stderr
-        assert str(path) in lines[0]
-        assert field in lines[0]
-        assert "Traceback" not in out.stderr
+        assert str(path) in line
+        assert field in line
 
 
 def test_bad_arguments_exit_2(cache_dir: Path) -> None:
@@ -183,18 +189,16 @@ def test_a_bad_mesh_exits_2_with_one_line(
     if text is not None:
         path.write_text(text)
     out = mansoc("mesh", str(path), cache=cache_dir)
-    assert out.returncode == 2
+    line = refused(out)
     assert out.stdout == ""
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1, out.stderr
-    assert str(path) in lines[0]
-    assert message in lines[0]
+    assert str(path) in line
+    assert message in line
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("run", "configs/fig4_single_contact.yaml", "--time-scale", "0"), "--time-scale"),
+        (("run", "fig4_single_contact.yaml", "--time-scale", "0", "--out", "out"), "--time-scale"),
         (("proxy", "arm", "--connect", "tcp/127.0.0.1:9", "--time-scale", "50"), "--time-scale"),
         (
             (
@@ -214,13 +218,7 @@ def test_a_bad_mesh_exits_2_with_one_line(
 def test_a_bad_time_scale_exits_2_with_one_line(
     cache_dir: Path, tmp_path: Path, args: tuple[str, ...], message: str
 ) -> None:
-    out = (
-        mansoc(*args, "--out", str(tmp_path / "out"), cache=cache_dir)
-        if args[0] == "run"
-        else (mansoc(*args, cache=cache_dir))
-    )
-    lines = out.stderr.strip().splitlines()
-    assert out.returncode == 2
-    assert len(lines) == 1, out.stderr
-    assert message in lines[0]
+    where = {"fig4_single_contact.yaml": str(CONFIGS / "fig4_single_contact.yaml")}
+    where["out"] = str(tmp_path / "out")
+    assert message in refused(mansoc(*(where.get(a, a) for a in args), cache=cache_dir))
     assert not (tmp_path / "out").exists()

@@ -13,7 +13,7 @@ import numpy as np
 
 from mansoc.domain.distance_grid import DistanceGrid, build_distance_grid
 from mansoc.domain.mesh import MeshSurface
-from mansoc.domain.workspace_cache import default_cache_dir, save_atomically
+from mansoc.domain.workspace_cache import default_cache_dir, load_entry, save_atomically
 
 __all__ = ["grid_key", "load_or_build_grid"]
 
@@ -30,18 +30,10 @@ def grid_key(mesh: MeshSurface, spacing: float, margin: float, band: float | Non
 
 
 def _load(path: Path, key: str) -> DistanceGrid | None:
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            if str(data["key"]) != key:
-                return None
-            return DistanceGrid(
-                np.array(data["origin"]),
-                float(data["spacing"]),
-                np.array(data["values"]),
-                float(data["band"]),
-            )
-    except (OSError, KeyError, ValueError):
+    data = load_entry(path, key, ("origin", "spacing", "values", "band"))
+    if data is None:
         return None
+    return DistanceGrid(data["origin"], float(data["spacing"]), data["values"], float(data["band"]))
 
 
 def _store(path: Path, key: str, grid: DistanceGrid) -> None:
@@ -66,7 +58,7 @@ def load_or_build_grid(
     """The cached grid of ``mesh``, built on a miss. Returns ``(grid, hit)``."""
     key = grid_key(mesh, spacing, margin, band)
     path = (cache_dir or default_cache_dir()) / f"distance-{key[:32]}.npz"
-    cached = _load(path, key) if path.exists() else None
+    cached = _load(path, key)
     if cached is not None:
         return cached, True
     grid = build_distance_grid(mesh, spacing, margin, band)

@@ -28,7 +28,14 @@ from mansoc.domain.workspace import (
     workspace_key,
 )
 
-__all__ = ["CACHE_ENV", "cache_path", "default_cache_dir", "load_or_build", "save_atomically"]
+__all__ = [
+    "CACHE_ENV",
+    "cache_path",
+    "default_cache_dir",
+    "load_entry",
+    "load_or_build",
+    "save_atomically",
+]
 
 CACHE_ENV = "MANSOC_CACHE_DIR"
 
@@ -45,20 +52,31 @@ def cache_path(key: str, cache_dir: Path | None = None) -> Path:
     return (cache_dir or default_cache_dir()) / f"workspace-{key[:32]}.npz"
 
 
-def _load(path: Path, key: str) -> WorkspaceModel | None:
+def load_entry(path: Path, key: str, names: tuple[str, ...]) -> dict[str, np.ndarray] | None:
+    """The arrays ``names`` of the cache entry at ``path`` if it is there, readable and made
+    for ``key``; None otherwise (a corrupt or mismatching entry is rebuilt, never trusted)."""
+    if not path.exists():
+        return None
     try:
         with np.load(path, allow_pickle=False) as data:
             if str(data["key"]) != key:
                 return None
-            return WorkspaceModel(
-                key=key,
-                origin=np.array(data["origin"]),
-                bin_size=float(data["bin_size"]),
-                index=np.array(data["index"]),
-                joints=np.array(data["joints"]),
-            )
+            return {name: np.array(data[name]) for name in names}
     except (OSError, KeyError, ValueError):
         return None
+
+
+def _load(path: Path, key: str) -> WorkspaceModel | None:
+    data = load_entry(path, key, ("origin", "bin_size", "index", "joints"))
+    if data is None:
+        return None
+    return WorkspaceModel(
+        key=key,
+        origin=data["origin"],
+        bin_size=float(data["bin_size"]),
+        index=data["index"],
+        joints=data["joints"],
+    )
 
 
 def save_atomically(path: Path, **arrays: np.ndarray) -> None:
@@ -98,7 +116,7 @@ def load_or_build(
     """The cached workspace model of ``finger``, building it on a miss. Returns ``(model, hit)``."""
     key = workspace_key(finger, bin_size, samples)
     path = cache_path(key, cache_dir)
-    cached = _load(path, key) if path.exists() else None
+    cached = _load(path, key)
     if cached is not None:
         return cached, True
     console = Console(stderr=True)

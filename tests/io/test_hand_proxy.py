@@ -1,9 +1,6 @@
-"""The hand proxy's finger controllers, stepped directly (unit level: no bus; a thread only where
-the time scale is tested)."""
+"""The hand proxy's finger controllers, stepped directly (unit level: no bus, no threads)."""
 
 from __future__ import annotations
-
-import time
 
 import numpy as np
 import pytest
@@ -186,27 +183,30 @@ def test_a_site_at_the_abduction_limit_is_reached_and_touched(proxy: HandProxy) 
     assert f.theta[0] == pytest.approx(model.joint_max[0])
 
 
-def test_a_faster_time_scale_takes_the_same_steps_sooner() -> None:
-    """``time_scale``: the controller thread owes K simulated periods per wall period and takes
-    them as ordinary steps, so the finger ends exactly where the stepped move does, in about
-    1/K of the wall time."""
+def test_a_faster_time_scale_takes_the_same_steps_in_fewer_periods() -> None:
+    """``time_scale``: each wall period the controller takes the ordinary steps the simulated
+    time owes (K of them at K), so the finger ends exactly where the real-time move does, in
+    1/K of the wall periods."""
     goal = np.radians([5, 40, 60, 30])
 
-    def move(proxy: HandProxy, threaded: bool) -> tuple[np.ndarray, float]:
-        f = proxy.fingers["middle"]
+    def periods(scale: float) -> tuple[np.ndarray, int]:
+        f = HandProxy(BusConfig(), time_scale=scale).fingers["middle"]
         f.command(FingerTarget(f.tip(goal), np.array([1.0, 0, 0]), np.eye(3) * 200, None, False))
-        t0 = time.monotonic()
-        if threaded:
-            f.start()
-            assert f.wait(10.0)
-            f.stop()
-        else:
-            run(f)
-        return f.theta, time.monotonic() - t0
+        n = 0
+        while f.status == "moving" and n < 4000:
+            f.tick(0.005)
+            n += 1
+        assert f.status == "converged"
+        return f.theta, n
 
-    stepped, _ = move(HandProxy(BusConfig()), threaded=False)
-    real, t_real = move(HandProxy(BusConfig()), threaded=True)
-    fast, t_fast = move(HandProxy(BusConfig(), time_scale=4.0), threaded=True)
-    np.testing.assert_array_equal(real, stepped)
-    np.testing.assert_array_equal(fast, stepped)
-    assert t_fast < 0.5 * t_real
+    stepped = HandProxy(BusConfig()).fingers["middle"]
+    stepped.command(
+        FingerTarget(stepped.tip(goal), np.array([1.0, 0, 0]), np.eye(3) * 200, None, False)
+    )
+    run(stepped)
+    real, n_real = periods(1.0)
+    fast, n_fast = periods(4.0)
+    np.testing.assert_array_equal(real, stepped.theta)
+    np.testing.assert_array_equal(fast, stepped.theta)
+    assert n_real > 8
+    assert n_fast == -(-n_real // 4)  # the last period may owe more steps than the move needs

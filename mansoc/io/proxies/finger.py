@@ -74,6 +74,7 @@ class FingerController:
     _stop: threading.Event = field(default_factory=threading.Event)
     _thread: threading.Thread | None = None
     _reported: tuple[FloatArray, list[float], list[float]] | None = None
+    _due: float = 0.0  # simulated time owed by the wall periods so far (s)
 
     def __post_init__(self) -> None:
         self.theta = self.spec.model.joint_nominal.copy()
@@ -256,14 +257,18 @@ class FingerController:
     def _run(self) -> None:
         period = 1.0 / self.rate_hz
         next_t = time.monotonic()
-        due = 0.0  # simulated time owed: faster than real time is more steps, never longer ones
         while not self._stop.is_set():
-            due += period * self.time_scale
-            while due >= period and not self._stop.is_set():
-                self.step(period)
-                due -= period
+            self.tick(period)
             next_t += period
             self._stop.wait(max(0.0, next_t - time.monotonic()))
+
+    def tick(self, period: float) -> None:
+        """One wall period: the steps of ``period`` the simulated time owes (``time_scale`` a
+        period on average: faster than real time is more steps, never longer ones)."""
+        self._due += period * self.time_scale
+        while self._due >= period and not self._stop.is_set():
+            self.step(period)
+            self._due -= period
 
     def report(self) -> dict[str, Any]:
         with self._lock:
