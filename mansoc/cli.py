@@ -38,9 +38,13 @@ def _loaded(args: argparse.Namespace) -> Experiment:
     from mansoc.experiment import load
 
     exp = load(args.config, progress=not args.quiet)
-    for warning in exp.warnings:
-        print(f"mansoc: warning: {warning}", file=sys.stderr)
+    _warn(exp.warnings)
     return exp
+
+
+def _warn(warnings: tuple[str, ...]) -> None:
+    for warning in warnings:
+        print(f"mansoc: warning: {warning}", file=sys.stderr)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -69,14 +73,12 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
         "boundary_edges": int((s.neighbours < 0).sum()),
         "warnings": list(loaded.warnings),
     }
-    for warning in loaded.warnings:
-        print(f"mansoc: warning: {warning}", file=sys.stderr)
+    _warn(loaded.warnings)
     print(json.dumps(report, indent=2 if args.pretty else None))
     return EXIT_OK
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-
     exp = _loaded(args)
     print(f"{args.config}: ok ({exp.config.name}, {len(exp.contact_names)} contacts)")
     return EXIT_OK

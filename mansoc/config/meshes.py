@@ -87,25 +87,22 @@ def load_mesh(
         )
     warnings: list[str] = []
     closed = bool(mesh.is_watertight)
-    volume: float | None = None
     if closed and float(mesh.volume) < 0:
         mesh.invert()  # faces wound inward throughout: the outside is the other side
         faces = np.asarray(mesh.faces, dtype=np.int64)
+    solid = closed and float(mesh.volume) > 0
+    volume = float(mesh.volume) * scale**3 if solid else None
     if isinstance(center, str):
         if center != "auto":
             raise bad("center must be 'auto' or three numbers")
-        if closed and float(mesh.volume) > 0:
+        if solid:
             origin = np.asarray(mesh.center_mass, dtype=float)
-            volume = float(mesh.volume) * scale**3
         else:
             origin = np.asarray(areas @ mesh.triangles_center / areas.sum(), dtype=float)
     else:
-        c = np.asarray(center, dtype=float)
-        if c.shape != (3,) or not np.isfinite(c).all():
+        origin = np.asarray(center, dtype=float)
+        if origin.shape != (3,) or not np.isfinite(origin).all():
             raise bad("center must be 'auto' or three finite numbers")
-        origin = c
-        if closed and float(mesh.volume) > 0:
-            volume = float(mesh.volume) * scale**3
     if not closed:
         warnings.append(
             f"{where}: the mesh is not closed (watertight): its centre of mass is its surface's"
