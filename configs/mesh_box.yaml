@@ -1,7 +1,8 @@
 # Three free contacts on configs/objects/box.stl (docs/meshes.md), 80 × 60 × 50 mm, started on
-# three faces, 5 mm below the top edge. They stay on their faces (the crease angle keeps the
-# faces flat and a contact stops at an edge): the +x face's centre and the ±y faces, error
-# 1.14 → 0.1165 in 70 iterations.
+# three faces, 5 mm below the top edge. The +x contact crosses onto the +y face beside its edge
+# (the gradient on a face cannot see across the box's edges; the Object Prerogative carries it
+# over), the others end at the −x / +y edge and on the −y face: error 1.14 → 0.0922 in 74
+# iterations.
 name: mesh_box
 description: Three contacts on the box, uniform robustness
 object: {shape: mesh, file: objects/box.stl, friction: 0.5}

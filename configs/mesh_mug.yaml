@@ -1,5 +1,5 @@
 # Three free contacts on configs/objects/mug.ply (docs/meshes.md), a cup with a handle. One
-# migrates onto the handle, whose lever arm the others lack: error 5.56 → 0.0156 in 135
+# migrates onto the handle, whose lever arm the others lack: error 5.56 → 0.01556 in 135
 # iterations (three contacts 120° apart round a cylinder score 0.136). The start points lie on
 # the surface.
 name: mesh_mug

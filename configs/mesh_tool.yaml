@@ -1,6 +1,6 @@
 # Three free contacts on configs/objects/tool.ply (docs/meshes.md), a handle with a head across
-# its end: a non-convex part. Error 6.71 → 0.1389 in 19 iterations. The start points lie on
-# the surface.
+# its end: a non-convex part. One contact crosses the head's edge onto its top face: error
+# 6.71 → 0.1249 in 30 iterations. The start points lie on the surface.
 name: mesh_tool
 description: Three contacts on the hammer-like part, uniform robustness
 object: {shape: mesh, file: objects/tool.ply, friction: 0.5}

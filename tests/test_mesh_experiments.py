@@ -76,6 +76,32 @@ def test_a_mesh_experiment_runs_to_the_antipodal_grasp(tmp_path: Path) -> None:
     assert len(drawn[0].triangles[0].points) == 514  # the 256-gon's rings and the caps' centres
 
 
+@pytest.mark.parametrize("fixed", [False, True], ids=["both-free", "one-fixed"])
+def test_contacts_on_adjacent_faces_of_the_box_migrate_to_opposite_faces(
+    tmp_path: Path, fixed: bool
+) -> None:
+    """Started on the +x and +y faces' centres, the contacts end on opposite faces — the
+    antipodal pair, rank 5, error 2.0 — crossing the box's edges, which the gradient on a face
+    cannot see across. With the +x contact fixed, the other goes round to the −x face."""
+    cfg = yaml.safe_load((CONFIGS / "mesh_box_pair.yaml").read_text())
+    cfg["object"]["file"] = str(CONFIGS / "objects" / "box.stl")
+    cfg["contacts"][0]["fixed"] = fixed
+    exp = experiment.load(_write(tmp_path, cfg), progress=False)
+    out, cs = experiment.condition(exp)
+    ev = cs.evaluate(exp.task)
+    assert out.status == "converged"
+    assert ev.rank == 5
+    assert ev.error == pytest.approx(2.0, abs=1e-4)
+    n, p = cs.frame.n, cs.frame.p
+    assert float(n[0] @ n[1]) == pytest.approx(-1.0, abs=1e-12)  # opposite faces
+    axis = int(np.argmax(np.abs(n[0])))
+    assert abs(p[0, axis]) == abs(p[1, axis]) == pytest.approx([0.04, 0.03, 0.025][axis])
+    line = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+    assert abs(float(line @ n[0])) > 0.999  # inside both friction cones, by far
+    if fixed:
+        np.testing.assert_allclose(p, [[0.04, 0.0, 0.0], [-0.04, 0.0, 0.0]], atol=2e-4)
+
+
 def test_a_point_start_on_the_analytic_cylinder_is_its_closest_site(tmp_path: Path) -> None:
     cfg = yaml.safe_load((CONFIGS / "fig5_two_sites.yaml").read_text())
     cfg["contacts"][1]["start"] = {"point": [0.04, 0.04, 0.02]}  # off the surface, 45°

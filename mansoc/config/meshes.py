@@ -45,6 +45,7 @@ def load_mesh(
     scale: float = 1.0,
     center: str | Sequence[float] = "auto",
     torque_scale: float | None = None,
+    fillet: float = 0.0,
     field: str = "object.file",
 ) -> LoadedMesh:
     """Read the mesh at ``path`` (module doc); ``field`` names it in errors."""
@@ -109,7 +110,7 @@ def load_mesh(
             " centroid, and the inside, the signed distance and the physics are guesses"
         )
     try:
-        surface = MeshSurface.from_arrays((vertices - origin) * scale, faces, torque_scale)
+        surface = MeshSurface.from_arrays((vertices - origin) * scale, faces, torque_scale, fillet)
     except ModelError as exc:
         raise bad(str(exc)) from None
     return LoadedMesh(

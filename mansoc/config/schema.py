@@ -114,6 +114,13 @@ class MeshConfig(Strict):
     torque_scale: Length | None = Field(
         None, description="ρ; default: half the smallest extent of the oriented bounding box"
     )
+    fillet: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="m: a crease's normals blend over this width on each side (a rounded edge);"
+        " 0: sharp",
+    )
 
     def v_problem(self, v: float) -> str | None:
         return None  # a mesh's contacts start at points

@@ -14,7 +14,9 @@ distance error has plateaus (one contact under a load: 29/3 over ±26° about +y
 compared lexicographically — the error, then ``Σ_T |T − Π_C(T)|`` — with the tolerance of
 :mod:`mansoc.domain.decisions`, and when the error's own gradient finds no improving step (it
 vanishes, or is round-off at a plateau's edge) the tie-break's gradient is searched next. When
-neither helps, the prerogative has stalled — the paper's local minimum — and says so.
+neither helps, the prerogative has stalled — the paper's local minimum — and says so, unless a
+sharp feature hides a lower error beyond it: :func:`cross` carries a free contact across a
+mesh's crease and descends from there.
 
 **Hand Prerogative** (:func:`hand_displacements`). The hand frame is moved by virtual
 displacements of ± a step along each of the six axes. Before the object converges, candidates
@@ -47,6 +49,7 @@ __all__ = [
     "Migration",
     "TaskReport",
     "contact_points",
+    "cross",
     "displacement_arrays",
     "error_gradient",
     "error_gradient_fd",
@@ -347,6 +350,43 @@ def migrate(
                 limited = True
             step /= 2
     return Migration(cs, current[0], False, 0.0, gnorm, limited)
+
+
+CROSSING_DESCENT = 32
+"""At most this many migration steps from a crossing to lower the error (:func:`cross`)."""
+
+
+def cross(
+    cs: ContactSystem,
+    task: Task,
+    free: Sequence[bool],
+    *,
+    max_step: float,
+    accept: Callable[[ContactSystem], bool] | None = None,
+) -> Migration:
+    """Where :func:`migrate` has stalled, carry a free contact across a sharp feature (a
+    mesh's crease, which its gradient does not see across): each free contact's
+    :meth:`~mansoc.domain.grasp.ContactSystem.crossings`, in order, is descended by
+    :func:`migrate` until its error is lower than the stalled one (the decisions' tolerance),
+    for at most :data:`CROSSING_DESCENT` steps; the first that gets there is taken — the
+    crossing and its descent as one step. ``improved`` is False when none does."""
+    current = _candidate_scores(cs, task)
+    limited = False
+    for i in (i for i, f in enumerate(free) if f):
+        for start in cs.crossings(i):
+            if accept is not None and not accept(start):
+                limited = True
+                continue
+            at, scores = start, _candidate_scores(start, task)
+            for _ in range(CROSSING_DESCENT):
+                if _better(scores, current):
+                    moved = float(np.max(np.linalg.norm(at.frame.p - cs.frame.p, axis=1)))
+                    return Migration(at, scores[0], True, moved, 0.0, limited)
+                step = migrate(at, task, free, max_step=max_step, accept=accept)
+                if not step.improved:
+                    break
+                at, scores = step.contacts, _candidate_scores(step.contacts, task)
+    return Migration(cs, current[0], False, 0.0, 0.0, limited)
 
 
 DISPLACEMENT_LABELS = tuple(

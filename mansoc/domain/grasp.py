@@ -82,6 +82,13 @@ class ContactSystem:
     def moved(self, u: ArrayLike, v: ArrayLike) -> ContactSystem:
         return ContactSystem(self.obj, np.asarray(u, dtype=float), np.asarray(v, dtype=float))
 
+    def crossings(self, i: int) -> list[ContactSystem]:
+        """The system with contact ``i`` moved just across each sharp feature near it, for
+        the Object Prerogative to try where its gradient cannot see across one (a mesh's
+        creases, :meth:`mansoc.domain.mesh.MeshContactSystem.crossings`); an analytic
+        surface's sites have none."""
+        return []
+
     @property
     def sites(self) -> FloatArray:
         """Where the contacts are, as numbers: equal for the same sites (a memo's key)."""

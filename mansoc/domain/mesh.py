@@ -23,8 +23,11 @@ unfolded about the shared edge (its component along the edge kept, the rest turn
 new face's plane), until the step's length is used up. A walk stops at a boundary edge of a
 mesh that is not closed. A contact walks over a sharp edge like any other, but its normal
 jumps there from one side's to the other's: the wrenches have no derivative across a crease,
-and the Object Prerogative's gradient, taken on one side, does not see the other
-(docs/meshes.md).
+and the Object Prerogative's gradient, taken on one side, does not see the other. So a contact
+system offers its **crossings** (:meth:`MeshContactSystem.crossings`): each contact walked
+straight until just past a crease, which the prerogative tries where it stalls. A mesh may also
+have a **fillet**: its creases' normals blended over a width on each side, a rounded edge
+(:func:`_blended`; docs/meshes.md).
 
 **A contact system on a mesh** (:func:`mesh_contacts`) is a
 :class:`~mansoc.domain.grasp.ContactSystem` whose contacts are surface points and whose
@@ -61,11 +64,13 @@ __all__ = [
     "MeshObject",
     "MeshPoint",
     "MeshSurface",
+    "crossing_depth",
     "frame_at",
     "frames_at",
     "mesh_contacts",
     "mesh_object",
     "walk",
+    "walk_across",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -73,6 +78,14 @@ IntArray = NDArray[np.int64]
 
 _POLAR = 0.9  # |n · z| above this: the tangents are referred to x instead of z
 CREASE_DEG = 45.0  # faces meeting at more than this are a sharp feature: normals not blended
+CROSSING_DIRECTIONS = 8  # the straight walks a contact tries across creases (crossings)
+CROSSING_REACH = 2.0  # … each at most this many ρ long
+
+
+def crossing_depth(surface: MeshSurface) -> float:
+    """How far past a crease a crossing puts a contact (m): beyond the fillet, onto the far
+    face proper — twice the fillet, and at least a tenth of ρ."""
+    return max(2.0 * surface.fillet, 0.1 * surface.torque_scale)
 
 
 class MeshPoint(NamedTuple):
@@ -95,15 +108,23 @@ class MeshSurface:
     neighbours: IntArray
     torque_scale: float
     watertight: bool
+    fillet: float  # m: a crease's normal is blended over this distance on each side (0: sharp)
+    creases: tuple[tuple[_Crease, ...], ...]  # each face's crease groups (:func:`_creases`)
     _mesh: trimesh.Trimesh = field(repr=False)
 
     @classmethod
     def from_arrays(
-        cls, vertices: ArrayLike, faces: ArrayLike, torque_scale: float | None = None
+        cls,
+        vertices: ArrayLike,
+        faces: ArrayLike,
+        torque_scale: float | None = None,
+        fillet: float = 0.0,
     ) -> MeshSurface:
         """A surface of ``vertices`` ``(V, 3)`` (m, object frame) and ``faces`` ``(F, 3)``
         (counter-clockwise seen from outside); ``torque_scale`` ρ by default half the smallest
-        extent of the oriented bounding box (a cylinder's or a sphere's radius)."""
+        extent of the oriented bounding box (a cylinder's or a sphere's radius); ``fillet``
+        the width over which a crease's normals are blended (m; 0, the default, keeps creases
+        sharp)."""
         v = np.asarray(vertices, dtype=float)
         f = np.asarray(faces, dtype=np.int64)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
@@ -117,18 +138,23 @@ class MeshSurface:
             torque_scale = 0.5 * float(np.min(mesh.bounding_box_oriented.primitive.extents))
         if not (math.isfinite(torque_scale) and torque_scale > 0):
             raise ModelError("a mesh's torque scale must be a positive finite number")
+        if not (math.isfinite(fillet) and fillet >= 0):
+            raise ModelError("a mesh's fillet must be a finite length, 0 or more")
         face_normals = np.asarray(mesh.face_normals, dtype=float)
         corners = _corner_normals(
             f, face_normals, np.asarray(mesh.face_angles, dtype=float), len(v)
         )
+        neighbours = _neighbours(f)
         return cls(
             v,
             f,
             corners,
             face_normals,
-            _neighbours(f),
+            neighbours,
             float(torque_scale),
             bool(mesh.is_watertight),
+            float(fillet),
+            _creases(v, f, face_normals, corners, neighbours) if fillet > 0 else ((),) * len(f),
             mesh,
         )
 
@@ -204,6 +230,66 @@ def _neighbours(faces: IntArray) -> IntArray:
     return out
 
 
+class _Crease(NamedTuple):
+    """Crease edges near a face whose far sides face one way (one group: the nearest counts).
+    Edge ``k`` runs from ``start[k]`` along ``edge[k]``; the far side's corner normals at its
+    ends are ``far[k]`` ``(2, 3)``."""
+
+    start: FloatArray  # (E, 3)
+    edge: FloatArray  # (E, 3)
+    far: FloatArray  # (E, 2, 3)
+
+
+def _creases(
+    vertices: FloatArray,
+    faces: IntArray,
+    face_normals: FloatArray,
+    corners: FloatArray,
+    neighbours: IntArray,
+) -> tuple[tuple[_Crease, ...], ...]:
+    """For each face, the crease edges that touch one of its vertices (a fillet near a corner
+    must see the creases of the faces round it too), grouped by the direction their far side
+    faces: a group is one crease line (a cylinder's rim is many edges), and a point is blended
+    with its nearest edge in each group."""
+    cos_crease = math.cos(math.radians(CREASE_DEG))
+    # Each crease edge once: (face, edge k, neighbour).
+    edges: list[tuple[int, int, int]] = []
+    for fi in range(len(faces)):
+        for k in range(3):
+            g = int(neighbours[fi, k])
+            if g > fi and float(face_normals[fi] @ face_normals[g]) < cos_crease:
+                edges.append((fi, k, g))
+    at_vertex: dict[int, list[int]] = {}
+    for index, (fi, k, _) in enumerate(edges):
+        for vertex in (faces[fi, k], faces[fi, (k + 1) % 3]):
+            at_vertex.setdefault(int(vertex), []).append(index)
+    out: list[tuple[_Crease, ...]] = []
+    for fi in range(len(faces)):
+        near = sorted({e for vertex in faces[fi].tolist() for e in at_vertex.get(vertex, [])})
+        groups: list[tuple[FloatArray, list[tuple[FloatArray, FloatArray, FloatArray]]]] = []
+        for index in near:
+            f1, k, f2 = edges[index]
+            # The far side: the edge's face that faces most unlike this one.
+            mine = face_normals[fi]
+            far = f2 if mine @ face_normals[f2] < mine @ face_normals[f1] else f1
+            a, b = int(faces[f1, k]), int(faces[f1, (k + 1) % 3])
+            ka, kb = (int(np.flatnonzero(faces[far] == x)[0]) for x in (a, b))
+            entry = (vertices[a], vertices[b] - vertices[a], corners[far][[ka, kb]])
+            for direction, members in groups:
+                if float(direction @ face_normals[far]) >= cos_crease:
+                    members.append(entry)
+                    break
+            else:
+                groups.append((face_normals[far], [entry]))
+        out.append(
+            tuple(
+                _Crease(*(np.array([m[i] for m in members]) for i in range(3)))
+                for _, members in groups
+            )
+        )
+    return tuple(out)
+
+
 def _plane_coordinates(tri: FloatArray, d: FloatArray) -> tuple[float, float]:
     """``(s, t)`` with ``s e1 + t e2`` the projection of ``d`` onto the face's plane (``e1``,
     ``e2`` its edges from vertex 0): the 2 × 2 normal equations, by Cramer's rule."""
@@ -254,20 +340,23 @@ def _bary_rate(tri: FloatArray, d: FloatArray) -> FloatArray:
 def frame_at(surface: MeshSurface, at: MeshPoint) -> SurfaceFrame:
     """The surface protocol's frame at ``at`` (:class:`~mansoc.domain.objects.SurfaceFrame`,
     fields ``(3,)``), its derivatives along the local coordinates (module doc): ``n = −N/|N|``
-    with ``N = Σ b_i N_i``; along an in-plane motion ``d`` the coordinates change by ``ḃ``, and
-    ``∂n = −(I − n̂ n̂ᵀ) Σ ḃ_i N_i / |N|``; the tangents' derivatives follow from ``n``'s."""
+    with ``N`` the blended normal (:func:`_blended`); along an in-plane motion ``d``,
+    ``∂n = −(I − n̂ n̂ᵀ) Ṅ / |N|``; the tangents' derivatives follow from ``n``'s."""
     tri = surface.triangle(at.face)
     b = np.asarray(at.bary, dtype=float)
-    normals = surface.corner_normals[at.face]
-    outward, length = _outward(surface, at)
+    big_n, rate = _blended(surface, at)
+    length = float(np.linalg.norm(big_n))
+    if not length > 0:
+        raise ModelError(f"face {at.face}: its corner normals cancel (a degenerate mesh)")
+    outward = big_n / length
     n = -outward
     ref = _reference(n)
     t1, t2 = _tangents(n, ref)
     p_u, p_v = _in_face(tri, t1), _in_face(tri, t2)
 
     def dn(d: FloatArray) -> FloatArray:
-        rate = _bary_rate(tri, d) @ normals
-        return np.asarray(-(rate - (rate @ outward) * outward) / length, dtype=float)
+        r = rate(d)
+        return np.asarray(-(r - (r @ outward) * outward) / length, dtype=float)
 
     def dt(n_d: FloatArray) -> tuple[FloatArray, FloatArray]:
         # t2 = m/|m| with m = ref − (ref·n) n; t1 = n × t2.
@@ -281,18 +370,78 @@ def frame_at(surface: MeshSurface, at: MeshPoint) -> SurfaceFrame:
     return SurfaceFrame(b @ tri, n, t1, t2, p_u, p_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
 
 
-def _outward(surface: MeshSurface, at: MeshPoint) -> tuple[FloatArray, float]:
-    """The interpolated outward normal at ``at``, unit, and the length ``|N|`` it had."""
-    big_n = np.asarray(at.bary, dtype=float) @ surface.corner_normals[at.face]
-    length = float(np.linalg.norm(big_n))
-    if not length > 0:
-        raise ModelError(f"face {at.face}: its corner normals cancel (a degenerate mesh)")
-    return big_n / length, length
+class _Lean(NamedTuple):
+    """One crease group's part of a blended normal at a point (:func:`_blended`)."""
+
+    omega: float  # its weight ω
+    slope: float  # dω/dd
+    normal: FloatArray  # the far side's normal at the nearest point of the crease
+    turn: FloatArray  # that normal's rate along the edge, per unit of the edge's parameter
+    edge: FloatArray
+    offset: FloatArray  # from the nearest point of the crease to the point
+    inside: bool  # the nearest point lies inside the edge (else at an end, fixed)
+
+
+def _blended(
+    surface: MeshSurface, at: MeshPoint
+) -> tuple[FloatArray, Callable[[FloatArray], FloatArray]]:
+    """The outward normal at ``at`` before normalising, ``N``, and its rate ``Ṅ`` along an
+    in-plane motion ``d``. ``N = Σ b_i N_i + Σ_g ω(d_g) F_g``: the corner normals
+    interpolated, plus for each crease group near the face (:func:`_creases`) the far side's
+    normal ``F_g`` at the nearest point of its nearest edge, ``d_g`` away, weighted by
+    ``ω = c / (1 − c)`` with ``c = ½ (1 − d/w)²`` within the fillet ``w`` (0 beyond). On a
+    crease ``ω = 1``, the two sides' normals are averaged, and the normal turns continuously
+    (with its slope) from one face's to the other's across the fillet; where three faces meet
+    at a corner, all three are averaged there."""
+    tri = surface.triangle(at.face)
+    b = np.asarray(at.bary, dtype=float)
+    corners = surface.corner_normals[at.face]
+    big_n = b @ corners
+    w = surface.fillet
+    leans: list[_Lean] = []
+    if w > 0 and surface.creases[at.face]:
+        p = b @ tri
+        for group in surface.creases[at.face]:
+            lengths2 = np.einsum("ij,ij->i", group.edge, group.edge)
+            t = np.clip(np.einsum("ij,ij->i", p - group.start, group.edge) / lengths2, 0.0, 1.0)
+            offsets = p - (group.start + t[:, None] * group.edge)
+            dist = np.linalg.norm(offsets, axis=1)
+            k = int(np.argmin(dist))
+            d = float(dist[k])
+            if d >= w:
+                continue
+            c = 0.5 * (1.0 - d / w) ** 2
+            far = group.far[k]
+            lean = _Lean(
+                omega=c / (1.0 - c),
+                slope=-(1.0 - d / w) / w / (1.0 - c) ** 2,  # from dc/dd = −(1 − d/w)/w
+                normal=(1.0 - t[k]) * far[0] + t[k] * far[1],
+                turn=far[1] - far[0],
+                edge=group.edge[k],
+                offset=offsets[k],
+                inside=bool(0.0 < t[k] < 1.0),
+            )
+            big_n = big_n + lean.omega * lean.normal
+            leans.append(lean)
+
+    def rate(d: FloatArray) -> FloatArray:
+        out = _bary_rate(tri, d) @ corners
+        for lean in leans:
+            t_dot = float(d @ lean.edge) / float(lean.edge @ lean.edge) if lean.inside else 0.0
+            moved = d - t_dot * lean.edge  # the offset's rate
+            dist = float(np.linalg.norm(lean.offset))
+            # On the crease itself the distance grows into the face, whichever way.
+            d_dot = float(lean.offset @ moved) / dist if dist > 0 else float(np.linalg.norm(moved))
+            out = out + lean.slope * d_dot * lean.normal + lean.omega * t_dot * lean.turn
+        return np.asarray(out, dtype=float)
+
+    return big_n, rate
 
 
 def _tangents_at(surface: MeshSurface, at: MeshPoint) -> tuple[FloatArray, FloatArray]:
     """``t1``, ``t2`` at ``at`` (:func:`frame_at`'s, without the derivatives)."""
-    n = -_outward(surface, at)[0]
+    big_n = _blended(surface, at)[0]
+    n = -big_n / float(np.linalg.norm(big_n))
     return _tangents(n, _reference(n))
 
 
@@ -309,6 +458,23 @@ def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
 def walk(surface: MeshSurface, at: MeshPoint, du: float, dv: float) -> MeshPoint:
     """The surface point a step ``du t1 + dv t2`` (m, the local frame at ``at``) reaches along
     the straightest geodesic (module doc)."""
+    return _walk(surface, at, du, dv, None)[0]
+
+
+def walk_across(
+    surface: MeshSurface, at: MeshPoint, du: float, dv: float, beyond: float
+) -> MeshPoint | None:
+    """Where a walk from ``at`` along ``du t1 + dv t2`` (at most its length) stands
+    ``beyond`` metres past the first crease it crosses; None when it crosses none."""
+    end, crossed = _walk(surface, at, du, dv, beyond)
+    return end if crossed else None
+
+
+def _walk(
+    surface: MeshSurface, at: MeshPoint, du: float, dv: float, beyond: float | None
+) -> tuple[MeshPoint, bool]:
+    """:func:`walk`; with ``beyond``, cut short that far past the first crease crossed (and
+    whether one was)."""
     t1, t2 = _tangents_at(surface, at)
     face = at.face
     b = np.asarray(at.bary, dtype=float)
@@ -316,8 +482,10 @@ def walk(surface: MeshSurface, at: MeshPoint, du: float, dv: float) -> MeshPoint
     remaining = float(np.linalg.norm(np.array([du, dv])))
     norm = float(np.linalg.norm(d))
     if remaining == 0.0 or norm == 0.0:
-        return at
+        return at, False
     d = d / norm
+    crossed = False
+    cos_crease = math.cos(math.radians(CREASE_DEG))
     entered = -1  # the edge (of the current face) the walk came in by
     for _ in range(4 * len(surface.faces) + 8):
         tri = surface.triangle(face)
@@ -332,12 +500,19 @@ def walk(surface: MeshSurface, at: MeshPoint, du: float, dv: float) -> MeshPoint
         s_exit, edge = min(exits, default=(math.inf, -1))
         if s_exit >= remaining:
             b = b + remaining * rate
-            return _point(face, b)
+            return _point(face, b), crossed
         b = b + s_exit * rate
         remaining -= max(s_exit, 0.0)
         nxt = int(surface.neighbours[face, edge])
         if nxt < 0:  # a boundary: the walk stops on it
-            return _point(face, b)
+            return _point(face, b), crossed
+        if (
+            beyond is not None
+            and not crossed
+            and float(surface.face_normals[face] @ surface.face_normals[nxt]) < cos_crease
+        ):
+            crossed = True
+            remaining = min(remaining, beyond)
         a_i, b_i = surface.faces[face, edge], surface.faces[face, (edge + 1) % 3]
         x = b @ tri
         d = _unfold(surface, face, nxt, int(a_i), int(b_i), d)
@@ -469,6 +644,24 @@ class MeshContactSystem(ContactSystem):
     @cached_property
     def frame(self) -> SurfaceFrame:
         return frames_at(self.mesh, list(self.points))
+
+    def crossings(self, i: int) -> list[ContactSystem]:
+        """The system with contact ``i`` just across a crease: walked straight in each of
+        :data:`CROSSING_DIRECTIONS` directions (from ``t1``, counter-clockwise), at most
+        :data:`CROSSING_REACH` ρ, to :func:`crossing_depth` past the first crease it meets."""
+        mesh = self.mesh
+        depth = crossing_depth(mesh)
+        out: list[ContactSystem] = []
+        for k in range(CROSSING_DIRECTIONS):
+            angle = 2.0 * math.pi * k / CROSSING_DIRECTIONS
+            reach = CROSSING_REACH * mesh.torque_scale
+            du, dv = reach * math.cos(angle), reach * math.sin(angle)
+            end = walk_across(mesh, self.points[i], du, dv, depth)
+            if end is not None:
+                points = list(self.points)
+                points[i] = end
+                out.append(mesh_contacts(self.obj, points))
+        return out
 
 
 def mesh_contacts(

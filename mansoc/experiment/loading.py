@@ -158,7 +158,12 @@ def _mesh(
         file = path.parent / file
     center = mesh.center if isinstance(mesh.center, str) else list(mesh.center)
     loaded = load_mesh(
-        file, scale=mesh.scale, center=center, torque_scale=mesh.torque_scale, field="object.file"
+        file,
+        scale=mesh.scale,
+        center=center,
+        torque_scale=mesh.torque_scale,
+        fillet=mesh.fillet,
+        field="object.file",
     )
     distance = None
     if cfg.hand is not None:

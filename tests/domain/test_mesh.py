@@ -23,6 +23,7 @@ from mansoc.domain.mesh import (
     mesh_contacts,
     mesh_object,
     walk,
+    walk_across,
 )
 from mansoc.domain.objects import Cylinder
 from mansoc.domain.task import Task, evaluate_task
@@ -278,3 +279,78 @@ def test_a_mesh_contact_system_moves_by_walking() -> None:
         MeshContactSystem(obj, np.array([0.1]), np.array([0.0]), cs.points[:1])
     with pytest.raises(ModelError, match="no global"):
         obj.surface.frame(0.0, 0.0)
+
+
+BOX = trimesh.creation.box((0.08, 0.06, 0.05))
+FILLETED = MeshSurface.from_arrays(BOX.vertices, BOX.faces, fillet=0.004)
+
+
+def test_a_fillet_rounds_a_crease_and_is_flat_beyond_it() -> None:
+    """With a fillet the normal turns from one face's to the other's across the crease: at the
+    edge it is the two faces' mean, at a corner the three faces', and beyond the fillet each
+    face's own normal exactly."""
+    s = FILLETED
+    half = np.array([0.04, 0.03, 0.025])
+    on_edge = s.closest([[0.04, 0.0, 0.025]])[0]  # the +x / +z edge, from the +x side
+    mean = -np.array([1.0, 0.0, 1.0]) / math.sqrt(2)
+    np.testing.assert_allclose(frame_at(s, on_edge).n, mean, atol=1e-12)
+    corner = s.closest([half])[0]
+    np.testing.assert_allclose(frame_at(s, corner).n, -np.ones(3) / math.sqrt(3), atol=1e-12)
+    beyond = s.closest([[0.04, 0.0, 0.025 - 0.0041]])[0]
+    np.testing.assert_array_equal(frame_at(s, beyond).n, [-1.0, 0.0, 0.0])
+    # Halfway into the fillet: c = ½ (½)² = ⅛, ω = 1/7 — the normal leans by atan(1/7).
+    half_in = s.closest([[0.04, 0.0, 0.025 - 0.002]])[0]
+    n = frame_at(s, half_in).n
+    assert math.degrees(math.atan2(-n[2], -n[0])) == pytest.approx(math.degrees(math.atan(1 / 7)))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-0.9, 0.9), st.floats(0.0, 0.006), st.sampled_from([1.0, -1.0]))
+def test_a_fillets_normal_is_continuous_across_the_edge_and_its_derivative_exact(
+    along: float, depth: float, side: float
+) -> None:
+    """Either side of the +x / +z edge (and near its ends, where a third face's fillet joins),
+    the normal from each face agrees at the edge, and ∂n matches central differences."""
+    s = FILLETED
+    y = 0.03 * along
+    from_x = s.closest([[0.04, y, 0.025 - 1e-12]])[0]
+    from_z = s.closest([[0.04 - 1e-12, y, 0.025]])[0]
+    assert s.face_normals[from_x.face] @ s.face_normals[from_z.face] == pytest.approx(0.0)
+    np.testing.assert_allclose(frame_at(s, from_x).n, frame_at(s, from_z).n, atol=1e-9)
+    q = [0.04, y, 0.025 - depth] if side > 0 else [0.04 - depth, y, 0.025]
+    at = s.closest([q])[0]
+    b = np.asarray(at.bary)
+    if min(b) < 1e-3:
+        return  # on a face's own edge the one-sided difference would leave the face
+    f = frame_at(s, at)
+    h = 1e-8
+    for p_d, n_d in ((f.p_u, f.n_u), (f.p_v, f.n_v)):
+        rate = _rate(s, at.face, p_d)
+        n_plus = frame_at(s, MeshPoint(at.face, tuple((b + h * rate).tolist()))).n
+        n_minus = frame_at(s, MeshPoint(at.face, tuple((b - h * rate).tolist()))).n
+        np.testing.assert_allclose((n_plus - n_minus) / (2 * h), n_d, rtol=1e-5, atol=1e-3)
+
+
+def test_crossings_carry_a_contact_just_over_each_crease_it_can_walk_to() -> None:
+    """From the +x face's centre of the 80 × 60 × 50 mm box, the eight straight walks
+    (2 ρ = 50 mm long) cross onto the ±y and ±z faces, 0.1 ρ past the edge; an analytic
+    surface's contacts have no crossings."""
+    s = MeshSurface.from_arrays(BOX.vertices, BOX.faces)
+    obj = mesh_object(s, 0.5)
+    cs = mesh_contacts(obj, s.closest([[0.04, 0.0, 0.0], [-0.04, 0.0, 0.0]]))
+    across = cs.crossings(0)
+    ends = np.array([c.frame.p[0] for c in across])
+    normals = np.array([c.frame.n[0] for c in across])
+    assert len(across) == 8  # the diagonals reach the ±y faces, 34 mm off
+    for c in across:
+        np.testing.assert_array_equal(c.frame.p[1], cs.frame.p[1])  # the other stays
+    depth = 0.1 * s.torque_scale
+    on = {tuple(np.round(-n).astype(int)) for n in normals}
+    assert on == {(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)}
+    for p, n in zip(ends, normals, strict=True):
+        axis = int(np.argmax(np.abs(n)))
+        assert abs(p[axis]) == pytest.approx([0.04, 0.03, 0.025][axis], abs=1e-12)
+        assert 0.0 < 0.04 - p[0] <= depth + 1e-12  # past the edge by the depth of its path
+    assert GraspObject.with_friction(Cylinder(R), 0.5).contacts([0.0], [0.0]).crossings(0) == []
+    short = walk_across(s, cs.points[0], 0.0, 0.01, depth)  # 10 mm: short of the edge
+    assert short is None

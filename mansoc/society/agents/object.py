@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mansoc.domain.conditioning import migrate, task_report
+from mansoc.domain.conditioning import cross, migrate, task_report
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent
@@ -103,6 +103,16 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
             max_step=self.models.object_step,
             accept=accept,
         )
+        if not step.improved:  # a sharp feature may hide a lower error beyond it
+            crossing = cross(
+                self.cs,
+                self.models.task,
+                self.models.free,
+                max_step=self.models.object_step,
+                accept=accept,
+            )
+            if crossing.improved:
+                step = crossing
         if step.improved:
             self.cs = step.contacts
             self.error = step.error
