@@ -116,8 +116,14 @@ def test_a_point_start_on_the_analytic_cylinder_is_its_closest_site(tmp_path: Pa
         (lambda c: c["object"].update(file="nowhere.stl"), "no such file"),
         (lambda c: c["object"].update(file="bad.obj"), "NaN or infinite"),
         (lambda c: c["contacts"][1].update(start={"u_deg": 30}), "starts at a point"),
-        (lambda c: c.update(hardware="embedded"), "hardware: none only"),
-        (lambda c: c.update(hand=_HOLD["hand"], actuation=_HOLD["actuation"]), "actuation"),
+        (
+            lambda c: c.update(
+                hand=_HOLD["hand"],
+                actuation={**_HOLD["actuation"], "motion": "rotate", "angle_deg": 90},
+            ),
+            "not turned by finger gaits",
+        ),
+        (lambda c: c["object"].update(fillet=-0.001), "fillet: Input should be greater"),
         (lambda c: c["object"].update(scale=-1), "scale"),
     ],
 )
@@ -141,7 +147,7 @@ def test_a_bad_mesh_config_exits_2_and_writes_nothing(
 def test_the_hand_conditions_on_the_mesh_cylinder(tmp_path: Path) -> None:
     """fig10 on the mesh cylinder (configs/mesh_cylinder_hand.yaml): the Object, Hand and Finger
     prerogatives on a mesh, the links' clearance from its signed-distance grid — converged,
-    every finger reaching and clear, the error within 1 % of the analytic fig10's."""
+    every finger reaching, the error within 1 % of the analytic fig10's."""
     analytic = experiment.load(CONFIGS / "fig10_four_fingers.yaml", progress=False)
     _, exact = experiment.condition(analytic)
     exp = experiment.load(CONFIGS / "mesh_cylinder_hand.yaml", progress=False)
@@ -151,10 +157,19 @@ def test_the_hand_conditions_on_the_mesh_cylinder(tmp_path: Path) -> None:
     assert s["error_final"] < 0.1 * s["error_initial"]
     assert s["error_final"] == pytest.approx(exact.evaluate(analytic.task).error, rel=1e-2)
     assert [f["reachable"] for f in s["fingers"]] == [True] * 4
-    # No link inside the mesh at any logged state, by trimesh's exact query (not the grid).
+
+
+@pytest.mark.parametrize("stem", ["mesh_cylinder_hand", "mesh_mug_hold"])
+def test_a_hand_on_a_mesh_keeps_its_links_out_of_it(tmp_path: Path, stem: str) -> None:
+    """Every finger reaches, and no link is inside the mesh at any logged state — by trimesh's
+    exact query, not the signed-distance grid the planner samples."""
     from mansoc.domain.mesh import MeshObject
     from mansoc.domain.reach import links_clearance
 
+    exp = experiment.load(CONFIGS / f"{stem}.yaml", progress=False)
+    r = experiment.run(exp, tmp_path, experiment.RunOptions(figure=False))
+    assert r.exit_code == 0
+    assert [f["reachable"] for f in r.summary["fingers"]] == [True] * 4
     exact = MeshObject(exp.obj.surface.mesh)  # type: ignore[attr-defined]
     states = [m.data["value"] for m in read_run(r.mcap).topic("/bb/fingers")]
     assert len(states) > 5

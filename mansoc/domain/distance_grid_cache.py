@@ -15,7 +15,16 @@ from mansoc.domain.distance_grid import DistanceGrid, build_distance_grid
 from mansoc.domain.mesh import MeshSurface
 from mansoc.domain.workspace_cache import default_cache_dir, load_entry, save_atomically
 
-__all__ = ["grid_key", "load_or_build_grid"]
+__all__ = [
+    "CLEARANCE_MARGIN",
+    "CLEARANCE_SPACING",
+    "clearance_grid",
+    "grid_key",
+    "load_or_build_grid",
+]
+
+CLEARANCE_SPACING = 0.003  # m: the grid the links' clearance is sampled from
+CLEARANCE_MARGIN = 0.01  # m: exact within 1 cm of the surface (a link farther off is clear)
 
 _VERSION = b"distance-grid 1"  # bumped when the build's definition changes
 
@@ -65,3 +74,9 @@ def load_or_build_grid(
     with contextlib.suppress(OSError):  # an unwritable cache costs a rebuild, never the run
         _store(path, key, grid)
     return grid, False
+
+
+def clearance_grid(mesh: MeshSurface, *, cache_dir: Path | None = None) -> DistanceGrid:
+    """The grid the links' clearance from ``mesh`` is sampled from — the planner's and a hand
+    proxy's alike, so each finds the other's in the cache."""
+    return load_or_build_grid(mesh, CLEARANCE_SPACING, CLEARANCE_MARGIN, cache_dir=cache_dir)[0]

@@ -82,6 +82,22 @@ class ContactSystem:
     def moved(self, u: ArrayLike, v: ArrayLike) -> ContactSystem:
         return ContactSystem(self.obj, np.asarray(u, dtype=float), np.asarray(v, dtype=float))
 
+    def relocated(self, indices: ArrayLike, points: ArrayLike) -> ContactSystem:
+        """The system with contact ``indices[k]`` moved to the surface site closest to
+        ``points[k]`` (object frame, m); the others where they are."""
+        idx = np.asarray(indices, dtype=np.intp)
+        u, v = self.u.copy(), self.v.copy()
+        if idx.size:
+            u[idx], v[idx] = self.obj.surface.closest(
+                np.asarray(points, dtype=float).reshape(-1, 3)
+            )
+        return self.moved(u, v)
+
+    def subset(self, indices: ArrayLike) -> ContactSystem:
+        """The system of the contacts at ``indices`` alone, in that order."""
+        idx = np.asarray(indices, dtype=np.intp)
+        return ContactSystem(self.obj, self.u[idx], self.v[idx])
+
     def crossings(self, i: int) -> list[ContactSystem]:
         """The system with contact ``i`` moved just across each sharp feature near it, for
         the Object Prerogative to try where its gradient cannot see across one (a mesh's

@@ -134,6 +134,8 @@ class MeshSurface:
         if f.min() < 0 or f.max() >= len(v):
             raise ModelError("a mesh's faces must index its vertices")
         mesh = trimesh.Trimesh(v, f, process=False, validate=False)
+        if not bool(np.all(np.asarray(mesh.area_faces) > 0)):
+            raise ModelError("a face of the mesh has no area (a degenerate mesh)")
         if torque_scale is None:
             torque_scale = 0.5 * float(np.min(mesh.bounding_box_oriented.primitive.extents))
         if not (math.isfinite(torque_scale) and torque_scale > 0):
@@ -565,10 +567,15 @@ class MeshObject:
     ``distance``, when given, answers :meth:`signed_distance` (the links' clearance, asked many
     times a step): a signed-distance grid's samples (:mod:`mansoc.domain.distance_grid`) —
     exact at its nodes near the surface, interpolated between them. Without it the exact query
-    answers (trimesh's, ~0.3 ms a point)."""
+    answers (trimesh's, ~0.3 ms a point).
+
+    ``offset`` > 0 makes it the **virtual object** of a hand's moves (:meth:`inflated`): the
+    surface grown by that clearance, whose signed distance is the mesh's less the offset —
+    exact outside the mesh, where the links are."""
 
     mesh: MeshSurface
     distance: Callable[[FloatArray], FloatArray] | None = None
+    offset: float = 0.0
 
     @property
     def shape_name(self) -> Literal["mesh"]:
@@ -597,14 +604,18 @@ class MeshObject:
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:
         if self.distance is not None:
-            return self.distance(np.asarray(points, dtype=float))
-        return self.mesh.signed_distance(points)
+            d = self.distance(np.asarray(points, dtype=float))
+        else:
+            d = self.mesh.signed_distance(points)
+        return d - self.offset if self.offset else d
 
     def closest(self, points: ArrayLike) -> tuple[FloatArray, FloatArray]:
         raise ModelError("a mesh has no global (u, v): use MeshSurface.closest for points")
 
     def inflated(self, clearance: float) -> MeshObject:
-        raise ModelError("a mesh's virtual object (inflated by a clearance) is not built yet")
+        if not (math.isfinite(clearance) and clearance >= 0):
+            raise ModelError("a clearance must be a finite length, 0 or more")
+        return MeshObject(self.mesh, self.distance, self.offset + clearance)
 
 
 @dataclass(frozen=True, eq=False)
@@ -630,6 +641,18 @@ class MeshContactSystem(ContactSystem):
     def sites(self) -> FloatArray:
         """The surface points (faces and barycentric coordinates): the local ``(u, v)`` are 0."""
         return np.array([c for at in self.points for c in (at.face, *at.bary)], dtype=float)
+
+    def relocated(self, indices: ArrayLike, points: ArrayLike) -> MeshContactSystem:
+        moved = list(self.points)
+        idx = np.asarray(indices, dtype=np.intp).ravel()
+        if idx.size:
+            near = self.mesh.closest(np.asarray(points, dtype=float).reshape(-1, 3))
+            for i, at in zip(idx.tolist(), near, strict=True):
+                moved[i] = at
+        return mesh_contacts(self.obj, moved)
+
+    def subset(self, indices: ArrayLike) -> MeshContactSystem:
+        return mesh_contacts(self.obj, [self.points[int(i)] for i in np.asarray(indices).ravel()])
 
     def moved(self, u: ArrayLike, v: ArrayLike) -> MeshContactSystem:
         """The system with each contact walked by its step ``(u_i, v_i)`` (m, local frame)."""

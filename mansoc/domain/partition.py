@@ -86,7 +86,7 @@ def subset_holds(
     force ``cone_margin`` of μ inside its cone), and the load tilted ``tilt_deg`` too (the
     equilibrium is the load's own)."""
     idx = list(subset)
-    sub = cs.moved(cs.u[idx], cs.v[idx])
+    sub = cs.subset(idx)
     error = sub.evaluate(task).error
     if error > tolerance:
         return None

@@ -19,7 +19,7 @@ from mansoc.config import ExperimentConfig, hand_model_path, load_experiment, lo
 from mansoc.config.meshes import load_mesh
 from mansoc.config.schema import MeshConfig
 from mansoc.domain.arm import ArmBound, Puma560
-from mansoc.domain.distance_grid_cache import load_or_build_grid
+from mansoc.domain.distance_grid_cache import clearance_grid
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.hand import FingerReach, Hand
@@ -32,9 +32,6 @@ from mansoc.io.execution import Placement
 from mansoc.society.agents.context import ConditioningModels, reach_all
 
 __all__ = ["Experiment", "gravity", "load", "placement"]
-
-GRID_SPACING = 0.003  # m: a mesh's signed-distance grid, for the links' clearance
-GRID_MARGIN = 0.01  # m: exact within 1 cm of the surface (a link farther off is clear)
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,19 +136,13 @@ def _mesh(
 ) -> tuple[GraspObject, ContactSystem, tuple[str, ...]]:
     """A mesh object, read from its file, and the starting contacts at the surface points
     closest to theirs; with a hand, the links' clearance from the mesh's signed-distance grid
-    (cached). A mesh on the proxies, and a hand's actuation on a mesh (its virtual object),
-    are refused: not built yet (docs/meshes.md)."""
-    if cfg.hardware != "none":
+    (cached). A mesh is held, not turned: finger gaits on a mesh are refused, not built yet
+    (docs/meshes.md)."""
+    if cfg.actuation is not None and cfg.actuation.motion != "hold":
         raise ConfigError(
-            "a mesh object runs with hardware: none only, for now (docs/meshes.md)",
+            "a mesh object is held, not turned by finger gaits, for now (docs/meshes.md)",
             path=str(path),
-            field="hardware",
-        )
-    if cfg.actuation is not None:
-        raise ConfigError(
-            "actuation on a mesh object is not supported yet (docs/meshes.md)",
-            path=str(path),
-            field="actuation",
+            field="actuation.motion",
         )
     file = Path(mesh.file)
     if not file.is_absolute():
@@ -167,8 +158,7 @@ def _mesh(
     )
     distance = None
     if cfg.hand is not None:
-        grid, _ = load_or_build_grid(loaded.surface, GRID_SPACING, GRID_MARGIN)
-        distance = grid.sample
+        distance = clearance_grid(loaded.surface).sample
     obj = mesh_object(loaded.surface, mesh.friction, distance)
     points = [c.start.point for c in cfg.contacts]
     assert all(pt is not None for pt in points)  # the schema's check

@@ -122,11 +122,14 @@ def print_summary(
     fingers = (final.get("fingers") or {}).get("fingers") or summary["fingers"]
     when = " (after actuation)" if final.get("contacts") else ""
     for ct in contacts:
+        if ct.get("face") is not None:  # a mesh: no global (u, v), the point says where
+            x, y, z = (1000.0 * c for c in ct["position"])
+            where = f"at ({x:.1f}, {y:.1f}, {z:.1f}) mm"
+        else:
+            where = f"u {math.degrees(ct['u']):.2f}°  v {ct['v']:.4f}"
         t.add_row(
             f"contact {ct['name']}",
-            f"u {math.degrees(ct['u']):.2f}°  v {ct['v']:.4f}"
-            + (f"  ({ct['finger']})" if ct["finger"] else "")
-            + when,
+            where + (f"  ({ct['finger']})" if ct["finger"] else "") + when,
         )
     for f in fingers:
         t.add_row(

@@ -25,6 +25,7 @@ from mansoc.domain.approach import OPEN_POSTURE, Approach, approach_posture
 from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.mesh import MeshObject
 from mansoc.domain.val2 import to_val
 from mansoc.io.hardware import CommandQueue
 from mansoc.society.agents.context import ConditioningMemo, ConditioningModels, reach_all
@@ -71,17 +72,24 @@ def object_command(
     gravity: Any = None,
     placement: Placement | None = None,
 ) -> dict[str, Any]:
-    """The hand's ``object`` command: the shape, where the hand is, and what a simulated hand
-    needs besides (the friction μ planned with, the mass when the run knows it, where the object
-    and the hand sit on the arm, for its palm to follow the arm)."""
+    """The hand's ``object`` command: the shape (a mesh's vertices and faces), where the hand
+    is, and what a simulated hand needs besides (the friction μ planned with, the mass when
+    the run knows it, where the object and the hand sit on the arm, for its palm to follow the
+    arm)."""
     surface = models.obj.surface
     cmd: dict[str, Any] = {
         "op": "object",
         "shape": surface.shape_name,
-        **surface.parameters,
         "hand_frame": hand_frame.to_json(),
         "friction": float(models.obj.contact_model.friction),
     }
+    if isinstance(surface, MeshObject):  # the surface itself: the proxy has no file
+        cmd["mesh"] = {
+            "vertices": surface.mesh.vertices.tolist(),
+            "faces": surface.mesh.faces.tolist(),
+        }
+    else:
+        cmd.update(surface.parameters)
     if mass is not None:
         cmd["mass"] = float(mass)
     if gravity is not None:

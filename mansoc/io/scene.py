@@ -150,16 +150,18 @@ class SceneBuilder:
     def _timestamp(self, t_ns: int) -> fm.Timestamp:
         return fm.Timestamp(sec=t_ns // 1_000_000_000, nsec=t_ns % 1_000_000_000)
 
-    def object_entity(self, t_ns: int) -> fm.SceneEntity:
+    def _primitives(self, color: fm.Color) -> dict[str, Any]:
+        """The object's primitives: a mesh's own triangles, an analytic shape's model."""
         s = self.surface
-        color = _color(0.6, 0.65, 0.7, 0.45)
-        if isinstance(s, MeshObject):  # its own triangles, once per run
-            primitives = _mesh(s.mesh, color)
-        else:
-            draw = _OBJECT_PRIMITIVES.get(s.shape_name)
-            if draw is None:
-                raise ValueError(f"no scene primitive for a {s.shape_name}")
-            primitives = draw(s.parameters, color)
+        if isinstance(s, MeshObject):
+            return _mesh(s.mesh, color)
+        draw = _OBJECT_PRIMITIVES.get(s.shape_name)
+        if draw is None:
+            raise ValueError(f"no scene primitive for a {s.shape_name}")
+        return draw(s.parameters, color)
+
+    def object_entity(self, t_ns: int) -> fm.SceneEntity:
+        primitives = self._primitives(_color(0.6, 0.65, 0.7, 0.45))
         return fm.SceneEntity(
             timestamp=self._timestamp(t_ns), frame_id="object", id="object", **primitives
         )
@@ -203,13 +205,15 @@ class SceneBuilder:
     def _sensed_entities(self, sensed: dict[str, Any], t_ns: int) -> list[fm.SceneEntity]:
         """The sensed object (its own frame) and the sensed contact forces (world frame)."""
         ts = self._timestamp(t_ns)
-        draw = _OBJECT_PRIMITIVES[self.surface.shape_name]
-        body = fm.SceneEntity(
-            timestamp=ts,
-            frame_id="object_sensed",
-            id="object_sensed",
-            **draw(self.surface.parameters, _color(0.1, 0.8, 0.9, 0.2)),
-        )
+        # The body never changes shape (its pose is /tf's): built once, as the object is.
+        body = self.drawn.get("object_sensed")
+        if body is None:
+            body = self.drawn["object_sensed"] = fm.SceneEntity(
+                timestamp=ts,
+                frame_id="object_sensed",
+                id="object_sensed",
+                **self._primitives(_color(0.1, 0.8, 0.9, 0.2)),
+            )
         arrows = []
         for touch in (sensed.get("touch") or {}).values():
             if touch is None:

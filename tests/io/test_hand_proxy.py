@@ -12,6 +12,9 @@ from mansoc.io.proxies.base import CommandError
 from mansoc.io.proxies.finger import FingerController, FingerTarget
 from mansoc.io.proxies.hand import HandProxy
 
+_POSE = {"position": [0.0, 0.0, 0.0], "quaternion_xyzw": [0.0, 0.0, 0.0, 1.0]}
+_TRIANGLE = {"vertices": [[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0]], "faces": [[0, 1, 2]]}
+
 
 @pytest.fixture
 def proxy() -> HandProxy:
@@ -121,6 +124,36 @@ def test_proximal_contact_stiffens_the_proximal_joints_and_curls_the_distal(
             "unit quaternion",
         ),
         ({"op": "open", "timeout_s": 99}, "timeout_s"),
+        ({"op": "object", "shape": "mesh", "hand_frame": _POSE}, "mesh: shape mesh needs"),
+        (
+            {
+                "op": "object",
+                "shape": "sphere",
+                "radius": 0.05,
+                "mesh": _TRIANGLE,
+                "hand_frame": _POSE,
+            },
+            "mesh: a sphere has none",
+        ),
+        ({"op": "object", "shape": "sphere", "hand_frame": _POSE}, "radius: a sphere needs"),
+        (
+            {
+                "op": "object",
+                "shape": "mesh",
+                "hand_frame": _POSE,
+                "mesh": {**_TRIANGLE, "faces": [[0, 1, 3]]},
+            },
+            "mesh.faces must index",
+        ),
+        (
+            {
+                "op": "object",
+                "shape": "mesh",
+                "hand_frame": _POSE,
+                "mesh": {**_TRIANGLE, "vertices": [[0, 0, 0], [1, 0, 0], [2, 0, 0]]},
+            },
+            "no area",
+        ),
         ({"op": "squeeze"}, "unknown op"),
         ({"op": "preshape", "postures": {"index": [0, 0, 0, 2.0]}}, "joint limits"),
         ({"op": "preshape", "postures": {"pinky": [0, 0, 0, 0]}}, "unknown finger"),
@@ -210,3 +243,26 @@ def test_a_faster_time_scale_takes_the_same_steps_in_fewer_periods() -> None:
     np.testing.assert_array_equal(fast, stepped.theta)
     assert n_real > 8
     assert n_fast == -(-n_real // 4)  # the last period may owe more steps than the move needs
+
+
+def test_a_mesh_object_is_the_mesh_and_guards_the_moves(
+    proxy: HandProxy, cache_dir: object
+) -> None:
+    """``shape: mesh`` carries the surface itself; the proxy guards the fingers against it by
+    the planner's clearance grid: a box's face is where the box's closed form has it, a point
+    1 cm off it 1 cm away (to the grid's 3 mm spacing), the inside at least the grid's band."""
+    import trimesh
+
+    box = trimesh.creation.box((0.08, 0.06, 0.05))
+    cmd = {
+        "op": "object",
+        "shape": "mesh",
+        "mesh": {"vertices": box.vertices.tolist(), "faces": box.faces.tolist()},
+        "hand_frame": _POSE,
+    }
+    assert proxy.execute(proxy.validate(cmd)) == {"object": "mesh"}
+    surface, _ = proxy._object  # type: ignore[misc]
+    d = surface.signed_distance(np.array([[0.05, 0.0, 0.0], [0.0, 0.0, 0.0], [0.04, 0.0, 0.0]]))
+    assert d[0] == pytest.approx(0.01, abs=1e-3)
+    assert d[1] <= -0.01 + 1e-12
+    assert abs(d[2]) < 1e-12

@@ -34,6 +34,21 @@ def _hold_on_mujoco(tmp_path: Path, seconds: float, extra: str = "") -> Path:
     return path
 
 
+def _mug_on_mujoco(tmp_path: Path, seconds: float) -> Path:
+    cfg = (CONFIGS / "mesh_mug_hold.yaml").read_text()
+    cfg = (
+        cfg.replace("steps: 100\n", f"steps: 100\n  duration_s: {seconds}\n")
+        .replace("hardware: none", "hardware: embedded\nsimulation: mujoco")
+        .replace("file: objects/mug.ply", f"file: {CONFIGS / 'objects' / 'mug.ply'}")
+    )
+    assert "simulation: mujoco" in cfg
+    assert "duration_s" in cfg
+    assert str(CONFIGS) in cfg
+    path = tmp_path / "mug_mujoco.yaml"
+    path.write_text(cfg)
+    return path
+
+
 def _sensed_drawn(mcap: Path) -> None:
     """The 3-D scene shows what was sensed beside the plan: the sensed object's own frame in
     /tf, and the sensed contact forces (four arrows) in /scene."""
@@ -95,6 +110,32 @@ def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> No
             fn = float(force @ normal)
             ft = float(np.linalg.norm(force - fn * normal))
             assert ft <= mu * fn * 1.001 + 1e-6, (name, s["sim_time"], ft, fn)
+
+
+@pytest.mark.slow
+def test_the_mug_holds_in_physics(cache_dir: Path, tmp_path: Path) -> None:
+    """configs/mesh_mug_hold.yaml on the MuJoCo hand: the mug, a mesh, is its convex parts
+    there; its grasp holds it for 10 s of simulated time from the release — no drift, no
+    turn, every contact kept and inside its friction cone."""
+    out = tmp_path / "run"
+    p = mansoc_run(_mug_on_mujoco(tmp_path, 10.5), out, cache=cache_dir)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    sensed = summary["sensed"]
+    assert sensed["dropped"] is False
+    assert sensed["object_drift_mm"] < 1.0
+    assert abs(sensed["object_rotation_deg"]) < 1.0
+    assert sensed["height_loss_mm"] < 1.0
+    assert sensed["max_cone_ratio"] <= 1.001
+    assert summary["hardware"]["execution"]["contacts_made"] == 4
+    states = [m.data for m in read_run(out / "run.mcap").topic("/hw/hand/state")]
+    held = [s for s in states if s.get("released")]
+    assert held, "the fixture never let the mug go"
+    assert held[-1]["sim_time"] - held[0]["sim_time"] >= 10.0
+    for s in held:
+        assert all(touch is not None for touch in s["touch"].values()), s["sim_time"]
 
 
 @pytest.mark.slow

@@ -33,7 +33,7 @@ from mansoc.io.proxies.commands import CommandError
 
 __all__ = ["CommandError", "Proxy", "require"]
 
-MAX_COMMAND_BYTES = 64 * 1024
+MAX_COMMAND_BYTES = 16 * 1024 * 1024  # a mesh object of MAX_MESH_FACES faces, as JSON, fits
 
 
 def require(cond: bool, message: str) -> None:

@@ -29,6 +29,7 @@ __all__ = [
     "FingerCommand",
     "GraspCommand",
     "HandCommand",
+    "MeshShape",
     "MoveCommand",
     "ObjectCommand",
     "OpenCommand",
@@ -99,13 +100,29 @@ class ArmPlacement(_Shape):
     hand_on_flange: PoseCommand
 
 
+MAX_MESH_FACES = 200_000  # as a mesh file may have (mansoc.config.meshes.MAX_FACES)
+
+
+class MeshShape(_Shape):
+    """A mesh object's surface in the object frame (m, centre of mass at the origin): its
+    vertices, and its faces counter-clockwise seen from outside."""
+
+    vertices: Annotated[list[Vector3], Field(min_length=3, max_length=3 * MAX_MESH_FACES)]
+    faces: Annotated[
+        list[Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=3, max_length=3)]],
+        Field(min_length=1, max_length=MAX_MESH_FACES),
+    ]
+
+
 class ObjectCommand(_Shape):
-    """The hand: the object's geometry and where it sits (``hand_frame`` = T_O_H)."""
+    """The hand: the object's geometry and where it sits (``hand_frame`` = T_O_H). An analytic
+    shape gives its ``radius`` (and ``length``); ``shape: mesh`` its ``mesh``."""
 
     op: Literal["object"]
     shape: str
-    radius: Annotated[float, Field(gt=0, le=2.0)]
+    radius: Annotated[float, Field(gt=0, le=2.0)] | None = None
     length: Annotated[float, Field(gt=0, le=10.0)] | None = None
+    mesh: MeshShape | None = None
     hand_frame: PoseCommand
     mass: Annotated[float, Field(gt=0, le=1e4)] | None = Field(
         None, description="kg (a simulated hand's object; a kinematic one ignores it)"

@@ -5,7 +5,8 @@ the Cartesian stiffness law of :mod:`mansoc.io.proxies.finger`. Moves are guarde
 real object geometry, sent by the runtime with ``{"op": "object"}``. This module validates the
 commands (an error reply for a bad one, never executed) and runs them on the fingers.
 
-Commands: ``object`` (shape, radius, length, hand_frame = T_O_H), ``grasp`` (per finger:
+Commands: ``object`` (shape, radius and length, or a mesh's vertices and faces, hand_frame =
+T_O_H; a mesh's clearance from its signed-distance grid, cached), ``grasp`` (per finger:
 ``site`` and ``distal`` in the hand frame, 3×3 ``stiffness`` in N/m, optional ``approach`` and
 ``standoff`` (the pre-grasp distance, default 3 cm),
 ``guarded``, ``timeout_s``), ``open`` (every finger, or those named in ``fingers``, back to a
@@ -23,8 +24,10 @@ from numpy.typing import NDArray
 
 from mansoc.config import hand_model_path, load_hand_model
 from mansoc.domain.approach import OPEN_POSTURE
+from mansoc.domain.distance_grid_cache import clearance_grid
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import HandModel
+from mansoc.domain.mesh import MeshObject, MeshSurface
 from mansoc.domain.objects import SHAPES, Surface, surface_from
 from mansoc.errors import ModelError
 from mansoc.io.bus import BusConfig
@@ -140,7 +143,15 @@ class HandProxy(Proxy):
         return goals
 
     def _surface(self, cmd: ObjectCommand) -> Surface:
-        require(cmd.shape in SHAPES, f"shape must be one of {', '.join(map(repr, SHAPES))}")
+        if cmd.shape == "mesh":
+            return mesh_surface(cmd)
+        require(
+            cmd.shape in SHAPES,
+            f"shape must be one of {', '.join(map(repr, [*SHAPES, 'mesh']))}",
+        )
+        require(cmd.mesh is None, f"mesh: a {cmd.shape} has none (shape: mesh has)")
+        require(cmd.radius is not None, f"radius: a {cmd.shape} needs one")
+        assert cmd.radius is not None
         dims = {"radius": cmd.radius}
         if cmd.length is not None:
             dims["length"] = cmd.length
@@ -225,6 +236,21 @@ class HandProxy(Proxy):
             "fingers": [f.report() for f in self.fingers.values()],
             "object": None if self._object is None else self._object[0].shape_name,
         }
+
+
+def mesh_surface(cmd: ObjectCommand) -> MeshObject:
+    """A ``shape: mesh`` command's surface, its signed distance sampled from the clearance grid
+    the planner uses (found in the shared cache, or built)."""
+    require(cmd.mesh is not None, "mesh: shape mesh needs its vertices and faces")
+    require(cmd.radius is None and cmd.length is None, "radius, length: a mesh has neither")
+    assert cmd.mesh is not None
+    faces = np.array(cmd.mesh.faces, dtype=np.int64)
+    require(int(faces.max()) < len(cmd.mesh.vertices), "mesh.faces must index mesh.vertices")
+    try:
+        mesh = MeshSurface.from_arrays(np.array(cmd.mesh.vertices, dtype=float), faces)
+    except ModelError as exc:
+        raise CommandError(f"mesh: {exc}") from exc
+    return MeshObject(mesh, clearance_grid(mesh).sample)
 
 
 def _pose(pose: PoseCommand, where: str) -> Transform:

@@ -25,6 +25,7 @@ from mansoc.domain.equilibrium import scaled_wrench
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import FingerReach
+from mansoc.domain.mesh import MeshContactSystem
 from mansoc.domain.partition import Hold, holding_subsets
 from mansoc.errors import MansocError
 from mansoc.society.agent import AgentBase, AgentState, StatusSink
@@ -324,6 +325,10 @@ class RegraspAgent(AgentBase):
         # Where it will go is planned before anything is lifted: a finger is only let go once
         # there is a site to put it back.
         frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
+        if isinstance(cs, MeshContactSystem):  # the sites are a ring in u: a mesh has no u
+            raise RegraspImpossible(
+                f"{finger} would be replaced, and a mesh's regrasp sites are not built yet"
+            )
         best = await self._best_site(
             cs, i, finger, frame, external, min_replaceable=min_replaceable, frees=frees
         )

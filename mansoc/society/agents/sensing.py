@@ -124,7 +124,8 @@ class Sensing:
         fingers: FingersState = self._view.need(FINGERS)
         cs = self.memo.contacts_from(m, contacts)
         by_name = {f["name"]: f for f in data["fingers"]}
-        u, v = cs.u.copy(), cs.v.copy()
+        touched: list[int] = []
+        tips: list[np.ndarray] = []
         states: dict[str, FingerState] = {}
         for i, c in enumerate(contacts.contacts):
             f = by_name.get(c.finger or "")
@@ -136,8 +137,8 @@ class Sensing:
                 # finger. A finger not touching with its tip keeps its contact, but its state
                 # is its sensed joints in the sensed frame all the same (its fingertip, sent to
                 # the hand, is then one the finger can reach).
-                ui, vi = m.obj.surface.closest(frame.apply(np.asarray(f["tip"], dtype=float)))
-                u[i], v[i] = float(ui), float(vi)
+                touched.append(i)
+                tips.append(frame.apply(np.asarray(f["tip"], dtype=float)))
             # A simulated joint may sense a hair past its limit (the limit is a soft constraint
             # there): the plan works inside the limits, so its fingertip stays in the workspace
             # a hand proxy accepts.
@@ -148,7 +149,9 @@ class Sensing:
         written = frame_state(frame, contacts.iteration, "sensed")
         self.memo.frame_written(written, frame)
         self._view.write(HAND_FRAME, written)
-        self._view.write(CONTACTS, contacts_state(m, cs.moved(u, v), contacts.iteration))
+        self._view.write(
+            CONTACTS, contacts_state(m, cs.relocated(touched, tips), contacts.iteration)
+        )
         self._view.write(
             FINGERS,
             FingersState(

@@ -27,15 +27,18 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import trimesh
 import zenoh
 
 from mansoc.domain.arm import Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.domain.hand import HandModel
+from mansoc.domain.mesh import MeshObject, MeshSurface
 from mansoc.io.bus import BusConfig, decode, encode_finite
 from mansoc.io.proxies.base import CommandError
 from mansoc.io.proxies.finger import FingerTarget
 from mansoc.io.proxies.hand import HandProxy
+from mansoc.io.proxies.sim.convex import convex_parts
 from mansoc.io.proxies.sim.mjcf import SimObject
 from mansoc.io.proxies.sim.world import SimTarget, SimWorld
 
@@ -153,13 +156,17 @@ class SimHandProxy(HandProxy):
             for mu in (self.sim_friction, command["friction"], self.defaults["friction"])
             if mu is not None
         )
-        obj = SimObject(
-            surface.shape_name,
-            float(surface.parameters["radius"]),
-            float(command["length"] or 0.3),
-            float(command["mass"] or self.defaults["mass"]),
-            float(friction),
-        )
+        mass = float(command["mass"] or self.defaults["mass"])
+        if isinstance(surface, MeshObject):
+            obj = sim_mesh(surface.mesh, mass, float(friction))
+        else:
+            obj = SimObject(
+                surface.shape_name,
+                float(surface.parameters["radius"]),
+                float(command["length"] or 0.3),
+                mass,
+                float(friction),
+            )
         t_o_h: Transform = command["t_o_h"]
         with self._world_lock:
             if self.world is not None:
@@ -199,6 +206,33 @@ class SimHandProxy(HandProxy):
                 f["name"]: f["torque_residual_force"] for f in state["fingers"]
             },
         }
+
+
+def sim_mesh(mesh: MeshSurface, mass: float, friction: float) -> SimObject:
+    """A mesh object for the physics: its convex parts (cached), and the inertia of the uniform
+    solid of ``mass`` the mesh bounds, about its centre of mass."""
+    solid = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    if not solid.is_watertight or not solid.volume > 0:
+        raise CommandError("mesh: the physics needs a closed mesh (it has no inside otherwise)")
+    i = solid.moment_inertia * (mass / float(solid.volume))  # about the centre of mass
+    inertia = (i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2])
+    parts = convex_parts(mesh.vertices, mesh.faces)
+    cx, cy, cz = (float(c) for c in solid.center_mass)
+    return SimObject(
+        "mesh",
+        mass=mass,
+        friction=friction,
+        parts=parts,
+        inertia=(
+            float(inertia[0]),
+            float(inertia[1]),
+            float(inertia[2]),
+            float(inertia[3]),
+            float(inertia[4]),
+            float(inertia[5]),
+        ),
+        center_of_mass=(cx, cy, cz),
+    )
 
 
 def _report(f: dict[str, Any]) -> dict[str, Any]:

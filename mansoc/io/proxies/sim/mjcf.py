@@ -39,19 +39,30 @@ PALM_MASS = 0.4  # kg: matters only to the weld that carries the hand
 
 @dataclass(frozen=True)
 class SimObject:
-    """The object as physics needs it: shape, size (m), mass (kg), friction μ."""
+    """The object as physics needs it: shape, size (m), mass (kg), friction μ; a mesh's convex
+    parts (each its hull's vertices, m, object frame: :mod:`~mansoc.io.proxies.sim.convex`)
+    and its inertia about the centre of mass (``ixx iyy izz ixy ixz iyz``, kg m², of the
+    uniform solid the whole mesh bounds, not of the overlapping parts)."""
 
-    shape: str  # cylinder | sphere
-    radius: float
+    shape: str  # cylinder | sphere | mesh
+    radius: float = 0.0
     length: float = 0.3
     mass: float = 0.5
     friction: float = 0.5
+    parts: tuple[np.ndarray, ...] = ()
+    inertia: tuple[float, float, float, float, float, float] | None = None
+    center_of_mass: tuple[float, float, float] = (0.0, 0.0, 0.0)  # a mesh's, object frame
 
     def __post_init__(self) -> None:
-        if self.shape not in ("cylinder", "sphere"):
-            raise ValueError(f"no simulated {self.shape}: cylinder or sphere")
-        if min(self.radius, self.length, self.mass) <= 0 or self.friction < 0:
-            raise ValueError("object size and mass must be positive, friction non-negative")
+        if self.shape not in ("cylinder", "sphere", "mesh"):
+            raise ValueError(f"no simulated {self.shape}: cylinder, sphere or mesh")
+        if self.shape == "mesh":
+            if not self.parts or self.inertia is None:
+                raise ValueError("a simulated mesh needs its convex parts and its inertia")
+        elif min(self.radius, self.length) <= 0:
+            raise ValueError("object size must be positive")
+        if self.mass <= 0 or self.friction < 0:
+            raise ValueError("object mass must be positive, friction non-negative")
 
 
 def _num(values: Sequence[float] | np.ndarray) -> str:
@@ -108,10 +119,31 @@ def scene_mjcf(
     timestep: float = 0.001,
 ) -> str:
     """The MJCF text of the scene (see the module doc)."""
-    if obj.shape == "cylinder":
-        geom = f'type="cylinder" size="{obj.radius:.9g} {obj.length / 2:.9g}"'
+    look = 'contype="1" conaffinity="2" rgba="0.6 0.65 0.7 0.6"'
+    assets = ""
+    if obj.shape == "mesh":
+        assets = (
+            "<asset>"
+            + "".join(
+                f'<mesh name="object_{k}" vertex="{_num(np.asarray(part).ravel())}"/>'
+                for k, part in enumerate(obj.parts)
+            )
+            + "</asset>"
+        )
+        body = (
+            f'<inertial pos="{_num(obj.center_of_mass)}" mass="{obj.mass:.9g}" '
+            f'fullinertia="{_num(obj.inertia or ())}"/>'
+        )
+        body += "".join(
+            f'<geom name="object_{k}" type="mesh" mesh="object_{k}" {look}/>'
+            for k in range(len(obj.parts))
+        )
     else:
-        geom = f'type="sphere" size="{obj.radius:.9g}"'
+        if obj.shape == "cylinder":
+            geom = f'type="cylinder" size="{obj.radius:.9g} {obj.length / 2:.9g}"'
+        else:
+            geom = f'type="sphere" size="{obj.radius:.9g}"'
+        body = f'<geom name="object" {geom} mass="{obj.mass:.9g}" {look}/>'
     px, py, pz = (float(v) / 2 for v in hand.palm_size)
     fingers = "".join(_finger(hand, i) for i in range(len(hand.fingers)))
     motors = "".join(
@@ -126,10 +158,10 @@ def scene_mjcf(
 <option timestep="{timestep:.9g}" gravity="{_num(gravity)}" cone="elliptic" impratio="10"
         noslip_iterations="20"/>
 <default><geom condim="4" friction="{mu}" solref="0.004 1"/></default>
+{assets}
 <worldbody>
 <body name="object"><freejoint name="object"/>
-<geom name="object" {geom} mass="{obj.mass:.9g}" contype="1" conaffinity="2"
-      rgba="0.6 0.65 0.7 0.6"/></body>
+{body}</body>
 <body name="arm" mocap="true" pos="{_num(t_o_h.translation)}" quat="{_wxyz(t_o_h)}"/>
 <body name="palm" pos="{_num(t_o_h.translation)}" quat="{_wxyz(t_o_h)}" gravcomp="1">
 <freejoint name="palm"/>

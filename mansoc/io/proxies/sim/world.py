@@ -170,7 +170,8 @@ class SimWorld:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._object = self.model.body("object").id
-        self._object_geom = self.model.geom("object").id
+        # The object's geoms: one for a shape, a mesh's convex parts (mjcf.py).
+        self._object_geoms = np.flatnonzero(self.model.geom_bodyid == self._object)
         self.fingers: dict[str, _Finger] = {}
         for spec in hand.fingers:
             n = spec.name
@@ -489,11 +490,12 @@ class SimWorld:
         n = int(d.ncon)
         if n:
             g1, g2 = con.geom1[:n], con.geom2[:n]
-            on_object = np.flatnonzero((g1 == self._object_geom) | (g2 == self._object_geom))
+            mine1, mine2 = np.isin(g1, self._object_geoms), np.isin(g2, self._object_geoms)
+            on_object = np.flatnonzero(mine1 | mine2)
             frames, points = con.frame[:n], con.pos[:n]
             adr, dim = con.efc_address[:n], con.dim[:n]
             for i in on_object.tolist():
-                into = int(g2[i]) == self._object_geom  # the normal runs geom1 → geom2
+                into = bool(mine2[i])  # the normal runs geom1 → geom2
                 owner = self._owner.get(int(g1[i]) if into else int(g2[i]))
                 if owner is None:
                     continue
