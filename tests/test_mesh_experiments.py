@@ -178,6 +178,22 @@ def test_a_hand_on_a_mesh_keeps_its_links_out_of_it(tmp_path: Path, stem: str) -
         assert np.all(links_clearance(points, exact) > 0)
 
 
+def test_the_mug_is_held_on_the_kinematic_hand_proxy(cache_dir: Path, tmp_path: Path) -> None:
+    """The mesh goes over the bus to a real hand proxy process, which guards the fingers'
+    moves against it: every finger makes its contact, and the hold completes."""
+    out = tmp_path / "run"
+    cfg = CONFIGS / "mesh_mug_hold.yaml"
+    p = mansoc("run", str(cfg), "--hardware", "embedded", "--out", str(out), "-q", cache=cache_dir)
+    assert p.returncode == 0, p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "completed"
+    assert s["hardware"]["execution"]["contacts_made"] == 4
+    sent = [m.data for m in read_run(out / "run.mcap").topic("/hw/hand/cmd")]
+    (obj,) = [c for c in sent if c.get("op") == "object"]
+    assert obj["shape"] == "mesh"
+    assert len(obj["mesh"]["faces"]) == 1564  # the mug's, every one
+
+
 def test_an_open_mesh_runs_with_one_warning_naming_the_consequence(
     cache_dir: Path, tmp_path: Path
 ) -> None:
