@@ -16,6 +16,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from rich.console import Console
@@ -27,7 +28,12 @@ sys.path.insert(0, str(ROOT))
 from benchmarks.common import Figure, ms, timed  # noqa: E402
 from benchmarks.conditioning import conditioning_speed, object_scaling  # noqa: E402
 from benchmarks.io_bench import bus_round_trip, recorder_cost, state_stream  # noqa: E402
-from benchmarks.meshes import mesh_migration  # noqa: E402
+from benchmarks.meshes import (  # noqa: E402
+    big_bottle,
+    distance_grid_cache,
+    mesh_hand,
+    mesh_migration,
+)
 from benchmarks.runtime import (  # noqa: E402
     actuation_cycle,
     actuation_in_society,
@@ -128,6 +134,12 @@ def write_results(figures: list[Figure], path: Path, started: datetime.datetime)
     path.write_text("\n".join(lines) + "\n")
 
 
+def _in_tmp(bench: Callable[[Path, Path], list[Figure]]) -> list[Figure]:
+    """``bench(ROOT, tmp)`` with a temporary directory of its own."""
+    with tempfile.TemporaryDirectory() as tmp:
+        return bench(ROOT, Path(tmp))
+
+
 def main() -> None:
     started = datetime.datetime.now(datetime.UTC)
     t0 = time.perf_counter()
@@ -147,6 +159,9 @@ def main() -> None:
         ("state stream", state_stream),
         ("logging", lambda: recorder_cost(ROOT)),
         ("meshes", lambda: mesh_migration(ROOT)),
+        ("meshes: a hand", lambda: mesh_hand(ROOT)),
+        ("meshes: 20,000 faces", lambda: _in_tmp(big_bottle)),
+        ("meshes: the distance grid", lambda: _in_tmp(distance_grid_cache)),
         ("workspace", workspace),
     ):
         with console.status(f"benchmark: {name}"):

@@ -159,7 +159,16 @@ def test_the_hand_conditions_on_the_mesh_cylinder(tmp_path: Path) -> None:
     assert [f["reachable"] for f in s["fingers"]] == [True] * 4
 
 
-@pytest.mark.parametrize("stem", ["mesh_cylinder_hand", "mesh_mug_hold"])
+WITH_HAND = sorted(
+    p.stem for p in CONFIGS.glob("mesh_*.yaml") if "hand" in yaml.safe_load(p.read_text())
+)
+
+
+def test_the_mesh_experiments_with_a_hand_are_found() -> None:
+    assert WITH_HAND == ["mesh_cylinder_hand", "mesh_mug_hold"]
+
+
+@pytest.mark.parametrize("stem", WITH_HAND)
 def test_a_hand_on_a_mesh_keeps_its_links_out_of_it(tmp_path: Path, stem: str) -> None:
     """Every finger reaches, and no link is inside the mesh at any logged state — by trimesh's
     exact query, not the signed-distance grid the planner samples."""

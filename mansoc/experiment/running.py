@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 
 from mansoc import __version__, interrupts
 from mansoc.domain import kernels
+from mansoc.domain.mesh import MeshObject
 from mansoc.experiment.loading import Experiment, gravity
 from mansoc.experiment.report import RunRecord, summary
 from mansoc.experiment.session import HardwareSession
@@ -288,6 +289,10 @@ def run(
         },
         "mansoc": {"version": __version__, "run_id": run_id, "hardware": hardware},
     }
+    if isinstance(exp.obj.surface, MeshObject):  # the figure's outline of it (no file to read)
+        from mansoc.io.plots import mesh_outlines  # matplotlib: only where a figure is drawn
+
+        metadata["object"] = mesh_outlines(exp.obj.surface.mesh.vertices)
     error_initial = exp.contacts.evaluate(exp.task).error
     kernels.ready()  # process set-up, not the run's time
     t_start = time.perf_counter()

@@ -37,12 +37,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Patch, Rectangle
+from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 
 from mansoc.io.replay import RunLog, read_run
 from mansoc.io.sensed import SensedObject
 
-__all__ = ["Phase", "draw_run", "phases", "plot_run"]
+__all__ = ["Phase", "draw_run", "mesh_outlines", "phases", "plot_run"]
 
 FINGER_COLOURS = {
     "index": "tab:blue",
@@ -128,6 +128,30 @@ def _status(log: RunLog) -> str:
     return str(summary.get("status", "?"))
 
 
+def mesh_outlines(vertices: np.ndarray) -> dict[str, str]:
+    """A mesh's outline in the top and side views, for the run's metadata (the figure has no
+    mesh file to read): the convex hulls of its vertices projected onto the xy and xz planes,
+    as JSON lists of points (m, object frame)."""
+    import json
+
+    from scipy.spatial import ConvexHull
+
+    v = np.asarray(vertices, dtype=float)
+    out = {"shape": "mesh"}
+    for view, dims in (("top", [0, 1]), ("side", [0, 2])):
+        flat = v[:, dims]
+        hull = ConvexHull(flat)
+        out[view] = json.dumps(np.round(flat[hull.vertices], 6).tolist())
+    return out
+
+
+def _mesh_outline(log: RunLog, view: str) -> np.ndarray | None:
+    import json
+
+    text = log.metadata.get("object", {}).get(view)
+    return None if text is None else np.asarray(json.loads(text), dtype=float)
+
+
 def _object_outline(log: RunLog) -> tuple[str, float, float | None]:
     import yaml
 
@@ -211,7 +235,7 @@ def draw_run(log: RunLog, name: str = "run") -> Figure:
         (top, side), (surf, err) = axes
         act = None
     _plot_views(top, side, log, tracks, colours)
-    _plot_surface(surf, tracks, colours)
+    _plot_surface(surf, tracks, colours, mesh=_object_outline(log)[0] == "mesh")
     if timeline is None:
         _plot_conditioning(err, log, colours)
     else:
@@ -249,7 +273,11 @@ def _plot_views(
     fingers = log.values("fingers")
     views = ((top, (0, 1), "top view", "y (m)"), (side, (0, 2), "side view", "z (m)"))
     for ax, dims, title, ylabel in views:
-        if (shape == "cylinder" and dims == (0, 1)) or shape == "sphere":
+        outline = _mesh_outline(log, "top" if dims == (0, 1) else "side")
+        if shape == "mesh":
+            if outline is not None:  # the hull of the mesh's projection
+                ax.add_patch(Polygon(outline, closed=True, color="0.85", zorder=0))
+        elif (shape == "cylinder" and dims == (0, 1)) or shape == "sphere":
             ax.add_patch(Circle((0, 0), radius, color="0.85", zorder=0))
         else:
             half = (length or 0.3) / 2
@@ -301,9 +329,17 @@ def _draw_fingers(
             ax.plot(pts[:, dims[0]], pts[:, dims[1]], "-o", ms=3, **kw)
 
 
-def _plot_surface(surf: Any, tracks: dict[str, np.ndarray], colours: Looks) -> None:
+def _plot_surface(
+    surf: Any, tracks: dict[str, np.ndarray], colours: Looks, *, mesh: bool = False
+) -> None:
+    """The contacts' tracks in the surface's coordinates ``(u, v)``; a mesh has none, so its
+    tracks are unrolled about the object's z axis: the azimuth of the contact's position and
+    its height (a revolved mesh's ``u`` and ``v``)."""
     for name, tr in tracks.items():
         c = colours.get(name, _GREY)[0]
+        if mesh:
+            tr[:, 3] = np.arctan2(tr[:, 1], tr[:, 0])
+            tr[:, 4] = tr[:, 2]
         u, v = np.degrees(tr[:, 3]), tr[:, 4]
         surf.plot(u, v, "-", color=c, label=f"contact {name}", gid=f"data:{name}")
         surf.plot(u[0], v[0], "o", mfc="none", mec=c, ms=7)
@@ -312,9 +348,14 @@ def _plot_surface(surf: Any, tracks: dict[str, np.ndarray], colours: Looks) -> N
     every_u = [float(x) for tr in tracks.values() for x in np.degrees(tr[:, 3])]
     _at_least(surf, "y", every_v, _MIN_SPAN_V)
     _at_least(surf, "x", every_u, _MIN_SPAN_U)
-    surf.set_xlabel("u, angle about the axis (deg)")
-    surf.set_ylabel("v, along the axis (m)")
-    surf.set_title("contact trajectories over the surface (open: start, dot: end)")
+    if mesh:
+        surf.set_xlabel("azimuth about the object's z axis (deg)")
+        surf.set_ylabel("z (m)")
+        surf.set_title("contact trajectories unrolled about z (open: start, dot: end)")
+    else:
+        surf.set_xlabel("u, angle about the axis (deg)")
+        surf.set_ylabel("v, along the axis (m)")
+        surf.set_title("contact trajectories over the surface (open: start, dot: end)")
     surf.grid(alpha=0.3)
     surf.legend(loc="best", fontsize=7)
 

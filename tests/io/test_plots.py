@@ -1,5 +1,5 @@
-"""Figures a reader can trust: the artists of the figures of hold, rotate, fig4 and fig10, read
-back — the status in the title, a unit on every axis, one colour per quantity, a legend for
+"""Figures a reader can trust: the artists of the figures of hold, rotate, fig4, fig10 and the
+mug's hold (a mesh), read back — the status in the title, a unit on every axis, one colour per quantity, a legend for
 every marker, no zoom onto round-off, and no line crossing a phase boundary — and docs/figures
 current with the code that draws them."""
 
@@ -28,7 +28,7 @@ from tests.io.processes import mansoc, mansoc_run
 pytestmark = pytest.mark.usefixtures("workspace")
 
 ROOT = Path(__file__).resolve().parents[2]
-NAMES = ["hold", "rotate", "fig4_single_contact", "fig10_four_fingers"]
+NAMES = ["hold", "rotate", "fig4_single_contact", "fig10_four_fingers", "mesh_mug_hold"]
 _UNIT = re.compile(r"\(([^()]+)\)$")
 
 
@@ -103,6 +103,36 @@ def test_each_quantity_has_its_colour_and_a_legend(drawn: tuple[str, RunResult, 
             assert error.get_color() not in {ln.get_color() for ln in lines.values()}
 
 
+def test_a_mesh_is_drawn_as_its_outline_and_its_tracks_unrolled(
+    runs: dict[str, RunResult],
+) -> None:
+    """The mug's figure: in each view the hull of the mesh's projection (its extent, handle
+    and all: 116 × 80 × 95 mm); the surface panel unrolls the tracks about z — each point the
+    azimuth and height of the contact's position."""
+    import math
+
+    import numpy as np
+    from matplotlib.patches import Polygon
+
+    log = read_run(runs["mesh_mug_hold"].mcap)
+    fig = draw_run(log, "mesh_mug_hold")
+    try:
+        top, side, surf = fig.axes[0], fig.axes[1], fig.axes[2]
+        for ax, extent in ((top, (0.116, 0.080)), (side, (0.116, 0.095))):
+            (outline,) = [p for p in ax.patches if isinstance(p, Polygon)]
+            xy = outline.get_xy()
+            np.testing.assert_allclose(np.ptp(xy, axis=0), extent, atol=1e-5)
+        assert surf.get_xlabel() == "azimuth about the object's z axis (deg)"
+        last = log.values("contacts")[-1]["contacts"]
+        for c in last:
+            (line,) = [ln for ln in surf.get_lines() if ln.get_gid() == f"data:{c['name']}"]
+            x, y, z = c["position"]
+            assert float(line.get_xdata()[-1]) == pytest.approx(math.degrees(math.atan2(y, x)))
+            assert float(line.get_ydata()[-1]) == pytest.approx(z)
+    finally:
+        plt.close(fig)
+
+
 def test_round_off_is_drawn_flat(runs: dict[str, RunResult]) -> None:
     fig = draw_run(read_run(runs["fig4_single_contact"].mcap), "fig4")
     try:
@@ -124,7 +154,7 @@ def test_round_off_is_drawn_flat(runs: dict[str, RunResult]) -> None:
 def test_no_line_crosses_a_phase_boundary(drawn: tuple[str, RunResult, Figure]) -> None:
     name, _, fig = drawn
     timed = [ax for ax in fig.axes if _phase_spans(ax)]
-    if name in ("hold", "rotate"):
+    if name in ("hold", "rotate", "mesh_mug_hold"):
         assert len(timed) == 2  # the conditioning and the actuation panels share the time axis
         kinds = {k for ax in timed for k, _, _ in _phase_spans(ax)}
         assert {"conditioning", "actuation"} <= kinds
