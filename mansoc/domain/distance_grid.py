@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import map_coordinates
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
@@ -57,17 +58,8 @@ class DistanceGrid:
         g = (q - self.origin) / self.spacing
         inside = np.clip(g, 0.0, top)
         outside = np.linalg.norm((g - inside) * self.spacing, axis=1)
-        base = np.minimum(np.floor(inside), top - 1.0).astype(np.int64)
-        f = inside - base
-        v = self.values
-        out = np.zeros(len(q))
-        for dx in (0, 1):
-            wx = f[:, 0] if dx else 1.0 - f[:, 0]
-            for dy in (0, 1):
-                wy = f[:, 1] if dy else 1.0 - f[:, 1]
-                for dz in (0, 1):
-                    wz = f[:, 2] if dz else 1.0 - f[:, 2]
-                    out += wx * wy * wz * v[base[:, 0] + dx, base[:, 1] + dy, base[:, 2] + dz]
+        # Trilinear (order 1, no prefilter: the nodes' values themselves), in one C loop.
+        out = map_coordinates(self.values, inside.T, order=1, mode="nearest", prefilter=False)
         return np.asarray((out + outside).reshape(shape), dtype=float)
 
 

@@ -166,6 +166,38 @@ class MeshSurface:
         lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
         return float(np.linalg.norm(hi - lo))
 
+    @cached_property
+    def walk_tables(self) -> _WalkTables:
+        """Per-face tables for :func:`walk` (worked out on the first walk)."""
+        return _walk_tables(self)
+
+    @cached_property
+    def crease_edges(self) -> tuple[FloatArray, FloatArray]:
+        """Every crease edge (faces more than :data:`CREASE_DEG` apart) as a start ``(E, 3)``
+        and a vector ``(E, 3)``."""
+        cos_crease = math.cos(math.radians(CREASE_DEG))
+        starts, vectors = [], []
+        for fi in range(len(self.faces)):
+            for k in range(3):
+                g = int(self.neighbours[fi, k])
+                if g > fi and float(self.face_normals[fi] @ self.face_normals[g]) < cos_crease:
+                    a, b = self.faces[fi, k], self.faces[fi, (k + 1) % 3]
+                    starts.append(self.vertices[a])
+                    vectors.append(self.vertices[b] - self.vertices[a])
+        shape = (len(starts), 3)
+        return np.array(starts, dtype=float).reshape(shape), np.array(vectors).reshape(shape)
+
+    def crease_distance(self, point: ArrayLike) -> float:
+        """The straight-line distance from ``point`` to the nearest crease (∞: none) — no walk
+        over the surface to a crease is shorter."""
+        starts, vectors = self.crease_edges
+        if not len(starts):
+            return math.inf
+        x = np.asarray(point, dtype=float)
+        t = np.einsum("ij,ij->i", x - starts, vectors) / np.einsum("ij,ij->i", vectors, vectors)
+        nearest = starts + np.clip(t, 0.0, 1.0)[:, None] * vectors
+        return float(np.min(np.linalg.norm(x - nearest, axis=1)))
+
     def triangle(self, face: int) -> FloatArray:
         return np.asarray(self.vertices[self.faces[face]], dtype=float)
 
@@ -449,12 +481,61 @@ def _tangents_at(surface: MeshSurface, at: MeshPoint) -> tuple[FloatArray, Float
 
 def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
     """:func:`frame_at` of each of ``points``, stacked: fields ``(k, 3)``, as a contact
-    system's frame."""
-    frames = [frame_at(surface, at) for at in points]
+    system's frame — worked out for all the points at once where the mesh has no fillet (the
+    same arithmetic, element by element, so that no BLAS call decides a last bit)."""
     names = SurfaceFrame.__dataclass_fields__
-    return SurfaceFrame(
-        **{name: np.array([getattr(f, name) for f in frames]).reshape(-1, 3) for name in names}
-    )
+    if surface.fillet > 0 or not points:
+        frames = [frame_at(surface, at) for at in points]
+        return SurfaceFrame(
+            **{name: np.array([getattr(f, name) for f in frames]).reshape(-1, 3) for name in names}
+        )
+    faces = np.array([at.face for at in points], dtype=np.int64)
+    b = np.array([at.bary for at in points], dtype=float)  # (k, 3)
+    tri = surface.vertices[surface.faces[faces]]  # (k, 3, 3)
+    corners = surface.corner_normals[faces]
+    big_n = (b[:, :, None] * corners).sum(axis=1)
+    length = np.sqrt((big_n * big_n).sum(axis=1))
+    if not bool(np.all(length > 0)):
+        raise ModelError("a face's corner normals cancel (a degenerate mesh)")
+    outward = big_n / length[:, None]
+    n = -outward
+    polar = np.abs(n[:, 2]) > _POLAR
+    ref = np.where(polar[:, None], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+    m = ref - _dot(ref, n)[:, None] * n
+    m_len = np.sqrt((m * m).sum(axis=1))
+    t2 = m / m_len[:, None]
+    t1 = cross(n, t2)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    fn = cross(e1, e2)
+    fn /= np.sqrt((fn * fn).sum(axis=1))[:, None]
+    g11, g12, g22 = _dot(e1, e1), _dot(e1, e2), _dot(e2, e2)
+    det = g11 * g22 - g12 * g12
+
+    def in_face(d: FloatArray) -> FloatArray:
+        return np.asarray(d - _dot(d, fn)[:, None] * fn, dtype=float)
+
+    def dn(d: FloatArray) -> FloatArray:
+        r1, r2 = _dot(d, e1), _dot(d, e2)
+        s_, t_ = (g22 * r1 - g12 * r2) / det, (g11 * r2 - g12 * r1) / det
+        rate = np.stack([-s_ - t_, s_, t_], axis=1)
+        r = (rate[:, :, None] * corners).sum(axis=1)
+        return np.asarray(-(r - _dot(r, outward)[:, None] * outward) / length[:, None])
+
+    def dt(n_d: FloatArray) -> tuple[FloatArray, FloatArray]:
+        m_d = -_dot(ref, n_d)[:, None] * n - _dot(ref, n)[:, None] * n_d
+        t2_d = (m_d - _dot(m_d, t2)[:, None] * t2) / m_len[:, None]
+        return cross(n_d, t2) + cross(n, t2_d), t2_d
+
+    p_u, p_v = in_face(t1), in_face(t2)
+    n_u, n_v = dn(p_u), dn(p_v)
+    (t1_u, t2_u), (t1_v, t2_v) = dt(n_u), dt(n_v)
+    p = (b[:, :, None] * tri).sum(axis=1)
+    return SurfaceFrame(p, n, t1, t2, p_u, p_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
+
+
+def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise dot products of ``(k, 3)`` arrays."""
+    return np.asarray((a * b).sum(axis=1), dtype=float)
 
 
 def walk(surface: MeshSurface, at: MeshPoint, du: float, dv: float) -> MeshPoint:
@@ -472,55 +553,110 @@ def walk_across(
     return end if crossed else None
 
 
+class _WalkTables(NamedTuple):
+    """What a walk needs of each face, worked out once per mesh (:func:`_walk_tables`)."""
+
+    e1: FloatArray  # (F, 3): the edges from vertex 0
+    e2: FloatArray
+    gram_inv: FloatArray  # (F, 2, 2): the inverse of the edges' Gram matrix
+    edge_unit: FloatArray  # (F, 3, 3): edge k's direction, vertex k → k + 1
+    edge_out: FloatArray  # (F, 3, 3): in the face's plane, across edge k, out of the face
+    slots: IntArray  # (F, 3, 2): where edge k's two vertices sit in the face across it
+    crease: NDArray[np.bool_]  # (F, 3): edge k is a crease
+
+
+def _walk_tables(surface: MeshSurface) -> _WalkTables:
+    tri = surface.vertices[surface.faces]  # (F, 3, 3)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    g11 = np.einsum("ij,ij->i", e1, e1)
+    g12 = np.einsum("ij,ij->i", e1, e2)
+    g22 = np.einsum("ij,ij->i", e2, e2)
+    det = g11 * g22 - g12 * g12
+    if not bool(np.all(det > 0)):
+        raise ModelError("a face of the mesh has no area (a degenerate mesh)")
+    gram_inv = np.stack([np.stack([g22, -g12], -1), np.stack([-g12, g11], -1)], -2)
+    gram_inv /= det[:, None, None]
+    edges = np.roll(tri, -1, axis=1) - tri  # edge k: vertex k → k + 1
+    edge_unit = edges / np.linalg.norm(edges, axis=2, keepdims=True)
+    normals = surface.face_normals[:, None, :]
+    out = np.cross(edge_unit, normals)  # in the plane, perpendicular to the edge
+    third = np.roll(tri, -2, axis=1) - tri  # from vertex k to the vertex opposite edge k
+    out *= -np.sign(np.einsum("fkj,fkj->fk", out, third))[:, :, None]  # away from it
+    slots = np.full((*surface.faces.shape, 2), -1, dtype=np.int64)
+    crease = np.zeros(surface.faces.shape, dtype=bool)
+    cos_crease = math.cos(math.radians(CREASE_DEG))
+    for fi, row in enumerate(surface.faces.tolist()):
+        for k in range(3):
+            g = int(surface.neighbours[fi, k])
+            if g < 0:
+                continue
+            other = surface.faces[g].tolist()
+            slots[fi, k] = (other.index(row[k]), other.index(row[(k + 1) % 3]))
+            crease[fi, k] = float(surface.face_normals[fi] @ surface.face_normals[g]) < cos_crease
+    return _WalkTables(e1, e2, gram_inv, edge_unit, out, slots, crease)
+
+
 def _walk(
     surface: MeshSurface, at: MeshPoint, du: float, dv: float, beyond: float | None
 ) -> tuple[MeshPoint, bool]:
     """:func:`walk`; with ``beyond``, cut short that far past the first crease crossed (and
-    whether one was)."""
+    whether one was). Face by face in plain floats, from :func:`_walk_tables`: a walk may
+    cross hundreds of small faces, and numpy's per-call cost on 3-vectors would dominate."""
     t1, t2 = _tangents_at(surface, at)
     face = at.face
-    b = np.asarray(at.bary, dtype=float)
-    d = _in_face(surface.triangle(face), du * t1 + dv * t2)
-    remaining = float(np.linalg.norm(np.array([du, dv])))
-    norm = float(np.linalg.norm(d))
+    d3 = _in_face(surface.triangle(face), du * t1 + dv * t2)
+    remaining = math.hypot(du, dv)
+    norm = float(np.linalg.norm(d3))
     if remaining == 0.0 or norm == 0.0:
         return at, False
-    d = d / norm
+    tables = surface.walk_tables
+    d = [float(x) / norm for x in d3]
+    b = [float(x) for x in at.bary]
     crossed = False
-    cos_crease = math.cos(math.radians(CREASE_DEG))
     entered = -1  # the edge (of the current face) the walk came in by
     for _ in range(4 * len(surface.faces) + 8):
-        tri = surface.triangle(face)
-        rate = _bary_rate(tri, d)
+        e1, e2 = tables.e1[face].tolist(), tables.e2[face].tolist()
+        (i11, i12), (i21, i22) = tables.gram_inv[face].tolist()
+        r1 = d[0] * e1[0] + d[1] * e1[1] + d[2] * e1[2]
+        r2 = d[0] * e2[0] + d[1] * e2[1] + d[2] * e2[2]
+        s_, t_ = i11 * r1 + i12 * r2, i21 * r1 + i22 * r2
+        rate = (-s_ - t_, s_, t_)
         # The walk leaves the face where a barycentric coordinate reaches 0: edge k is
         # opposite vertex (k + 2) % 3.
-        exits = [
-            (-b[i] / rate[i], (i + 1) % 3)
-            for i in range(3)
-            if rate[i] < 0 and (i + 1) % 3 != entered
-        ]
-        s_exit, edge = min(exits, default=(math.inf, -1))
+        s_exit, edge = math.inf, -1
+        for i in range(3):
+            if rate[i] < 0 and (i + 1) % 3 != entered:
+                s_i = -b[i] / rate[i]
+                if s_i < s_exit:
+                    s_exit, edge = s_i, (i + 1) % 3
         if s_exit >= remaining:
-            b = b + remaining * rate
-            return _point(face, b), crossed
-        b = b + s_exit * rate
+            return _point(face, np.add(b, np.multiply(remaining, rate))), crossed
+        b = [b[i] + s_exit * rate[i] for i in range(3)]
         remaining -= max(s_exit, 0.0)
         nxt = int(surface.neighbours[face, edge])
         if nxt < 0:  # a boundary: the walk stops on it
-            return _point(face, b), crossed
-        if (
-            beyond is not None
-            and not crossed
-            and float(surface.face_normals[face] @ surface.face_normals[nxt]) < cos_crease
-        ):
+            return _point(face, np.asarray(b)), crossed
+        if beyond is not None and not crossed and bool(tables.crease[face, edge]):
             crossed = True
             remaining = min(remaining, beyond)
-        a_i, b_i = surface.faces[face, edge], surface.faces[face, (edge + 1) % 3]
-        x = b @ tri
-        d = _unfold(surface, face, nxt, int(a_i), int(b_i), d)
-        face = nxt
-        b = np.asarray(_bary_of(surface.triangle(face), x), dtype=float)
-        entered = _edge_index(surface.faces[face], int(a_i), int(b_i))
+        # Unfold the direction about the shared edge: its component along the edge kept, the
+        # part crossing the edge turned into the next face's plane.
+        unit = tables.edge_unit[face, edge].tolist()
+        out = tables.edge_out[face, edge].tolist()
+        slot_a, slot_b = tables.slots[face, edge].tolist()
+        k_next = next(k for k in range(3) if {k, (k + 1) % 3} == {slot_a, slot_b})
+        into = tables.edge_out[nxt, k_next].tolist()
+        along = d[0] * unit[0] + d[1] * unit[1] + d[2] * unit[2]
+        across = d[0] * out[0] + d[1] * out[1] + d[2] * out[2]
+        d = [along * unit[j] - across * into[j] for j in range(3)]
+        size = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        d = [x / size for x in d]
+        # On the shared edge the point has the same two barycentric weights in either face.
+        wa, wb = b[edge], b[(edge + 1) % 3]
+        total = wa + wb
+        b = [0.0, 0.0, 0.0]
+        b[slot_a], b[slot_b] = wa / total, wb / total
+        face, entered = nxt, k_next
     raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
 
 
@@ -528,34 +664,6 @@ def _point(face: int, b: FloatArray) -> MeshPoint:
     b = np.clip(b, 0.0, None)
     b = b / b.sum()
     return MeshPoint(face, (float(b[0]), float(b[1]), float(b[2])))
-
-
-def _edge_index(tri: IntArray, a: int, b: int) -> int:
-    for k in range(3):
-        if {int(tri[k]), int(tri[(k + 1) % 3])} == {a, b}:
-            return k
-    raise ModelError("neighbouring faces do not share an edge (a broken mesh)")
-
-
-def _unfold(surface: MeshSurface, face: int, nxt: int, a: int, b: int, d: FloatArray) -> FloatArray:
-    """The walking direction ``d`` carried from ``face`` into ``nxt`` across edge ``a``–``b``:
-    its component along the edge kept, the rest turned about the edge into ``nxt``'s plane."""
-    edge = surface.vertices[b] - surface.vertices[a]
-    edge = edge / np.linalg.norm(edge)
-    along = float(d @ edge)
-    n1, n2 = surface.face_normals[face], surface.face_normals[nxt]
-    # In each face's plane, the unit direction across the edge, away from it into nxt.
-    out1 = cross(edge, n1)
-    if out1 @ (d - along * edge) < 0:
-        out1 = -out1
-    out2 = cross(edge, n2)
-    # ``out2`` must point from the edge into nxt: away from nxt's third vertex's opposite side.
-    third = next(int(v) for v in surface.faces[nxt] if int(v) not in (a, b))
-    if out2 @ (surface.vertices[third] - surface.vertices[a]) < 0:
-        out2 = -out2
-    across = float(d @ out1)
-    new = along * edge + across * out2
-    return np.asarray(new / np.linalg.norm(new), dtype=float)
 
 
 @dataclass(frozen=True, eq=False)
@@ -675,9 +783,11 @@ class MeshContactSystem(ContactSystem):
         mesh = self.mesh
         depth = crossing_depth(mesh)
         out: list[ContactSystem] = []
+        reach = CROSSING_REACH * mesh.torque_scale
+        if mesh.crease_distance(mesh.point(self.points[i])) >= reach:
+            return out  # no crease within a walk's reach
         for k in range(CROSSING_DIRECTIONS):
             angle = 2.0 * math.pi * k / CROSSING_DIRECTIONS
-            reach = CROSSING_REACH * mesh.torque_scale
             du, dv = reach * math.cos(angle), reach * math.sin(angle)
             end = walk_across(mesh, self.points[i], du, dv, depth)
             if end is not None:
