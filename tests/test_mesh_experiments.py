@@ -95,7 +95,9 @@ def test_contacts_on_adjacent_faces_of_the_box_migrate_to_opposite_faces(
     n, p = cs.frame.n, cs.frame.p
     assert float(n[0] @ n[1]) == pytest.approx(-1.0, abs=1e-12)  # opposite faces
     axis = int(np.argmax(np.abs(n[0])))
-    assert abs(p[0, axis]) == abs(p[1, axis]) == pytest.approx([0.04, 0.03, 0.025][axis])
+    half = [0.04, 0.03, 0.025][axis]  # each on its face
+    assert abs(p[0, axis]) == pytest.approx(half)
+    assert abs(p[1, axis]) == pytest.approx(half)
     line = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
     assert abs(float(line @ n[0])) > 0.999  # inside both friction cones, by far
     if fixed:
