@@ -38,25 +38,41 @@ ERROR_REL = 1e-9
 ERROR_ABS = 1e-12  # "both under tolerance": errors this small are zero to the planner
 
 
+PROBES = 2  # processes per variant, side by side: the machine's two cores
+
+
 def probe(tmp: Path, env: dict[str, str]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-    """Condition every shipped config in one fresh process; the BLAS it ran and the rows."""
+    """Condition every shipped config in fresh processes (:data:`PROBES` of them, each a share
+    of the configs, sharing one workspace cache); the BLAS they ran and the rows."""
     full = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "MANSOC_KERNELS")}
     full.update(env)
     full["MANSOC_CACHE_DIR"] = str(tmp / "cache")  # the workspace model built under it, too
     configs = [str(p) for p in sorted(CONFIGS.glob("*.yaml"))]
-    proc = subprocess.run(
-        [sys.executable, "-m", "tests.portability_probe", *configs],
-        cwd=ROOT,
-        env=full,
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    if proc.returncode == -signal.SIGILL:
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "tests.portability_probe", *configs[k::PROBES]],
+            cwd=ROOT,
+            env=full,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for k in range(PROBES)
+    ]
+    outputs = [p.communicate(timeout=900) for p in procs]
+    if any(p.returncode == -signal.SIGILL for p in procs):
         pytest.skip(f"this CPU cannot run {env} (SIGILL)")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    lines = [json.loads(line) for line in proc.stdout.splitlines()]
-    return lines[0], {row["config"]: row for row in lines[1:]}
+    blas: dict[str, Any] = {}
+    rows: dict[str, dict[str, Any]] = {}
+    for p, (stdout, stderr) in zip(procs, outputs, strict=True):
+        assert p.returncode == 0, stderr[-3000:]
+        lines = [json.loads(line) for line in stdout.splitlines()]
+        # Every process of a variant ran the same BLAS libraries (in any order) and path.
+        libs = {**lines[0], "blas": sorted(lines[0]["blas"], key=json.dumps)}
+        blas = blas or libs
+        assert libs == blas
+        rows.update({row["config"]: row for row in lines[1:]})
+    return blas, rows
 
 
 @pytest.fixture(scope="module")
