@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import statistics
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -99,6 +100,26 @@ def _ratio_figure(measure: str, mesh_t: list[float], exact_t: list[float], basel
     )
 
 
+def _side_by_side(
+    mesh_exp: Any, exact_exp: Any, rounds: int
+) -> tuple[list[float], list[float], dict[str, tuple[float, int]]]:
+    """The Conditioning agent on each experiment, alternately, ``rounds`` times: the times and
+    each one's (error, iterations)."""
+    from mansoc import experiment
+
+    outcome: dict[str, tuple[float, int]] = {}
+
+    def condition(name: str, exp: Any) -> None:
+        out, cs = experiment.condition(exp)
+        outcome[name] = (cs.evaluate(exp.task).error, out.iterations)
+
+    mesh_t, exact_t = [], []
+    for _ in range(rounds):
+        mesh_t += timed(lambda: condition("mesh", mesh_exp), 1)
+        exact_t += timed(lambda: condition("exact", exact_exp), 1)
+    return mesh_t, exact_t, outcome
+
+
 def mesh_hand(root: Path) -> list[Figure]:
     """fig10 on the mesh cylinder against the analytic fig10: the whole Conditioning agent."""
     from mansoc import experiment
@@ -106,16 +127,7 @@ def mesh_hand(root: Path) -> list[Figure]:
     configs = root / "configs"
     mesh_exp = experiment.load(configs / "mesh_cylinder_hand.yaml", progress=False)
     exact_exp = experiment.load(configs / "fig10_four_fingers.yaml", progress=False)
-    outcome: dict[str, tuple[float, int]] = {}
-
-    def condition(name: str, exp: experiment.Experiment) -> None:
-        out, cs = experiment.condition(exp)
-        outcome[name] = (cs.evaluate(exp.task).error, out.iterations)
-
-    mesh_t, exact_t = [], []
-    for _ in range(7):
-        mesh_t += timed(lambda: condition("mesh", mesh_exp), 1)
-        exact_t += timed(lambda: condition("exact", exact_exp), 1)
+    mesh_t, exact_t, outcome = _side_by_side(mesh_exp, exact_exp, 7)
     (e_mesh, i_mesh), (e_exact, i_exact) = outcome["mesh"], outcome["exact"]
     return [
         _ratio_figure(
@@ -156,16 +168,7 @@ def big_bottle(root: Path, tmp: Path) -> list[Figure]:
     exact_cfg = tmp / "cylinder-35.yaml"
     exact_cfg.write_text(yaml.safe_dump(cfg))
     exact_exp = experiment.load(exact_cfg, progress=False)
-    outcome: dict[str, tuple[float, int]] = {}
-
-    def condition(name: str, exp: experiment.Experiment) -> None:
-        out, cs = experiment.condition(exp)
-        outcome[name] = (cs.evaluate(exp.task).error, out.iterations)
-
-    mesh_t, exact_t = [], []
-    for _ in range(3):
-        mesh_t += timed(lambda: condition("mesh", mesh_exp), 1)
-        exact_t += timed(lambda: condition("exact", exact_exp), 1)
+    mesh_t, exact_t, outcome = _side_by_side(mesh_exp, exact_exp, 3)
     (e_mesh, i_mesh), (e_exact, i_exact) = outcome["mesh"], outcome["exact"]
     faces = len(mesh.faces)
     return [

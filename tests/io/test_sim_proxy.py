@@ -22,31 +22,59 @@ from tests.io.processes import mansoc, mansoc_run, stop
 pytestmark = pytest.mark.usefixtures("workspace")
 
 
-def _hold_on_mujoco(tmp_path: Path, seconds: float, extra: str = "") -> Path:
-    cfg = (CONFIGS / "hold.yaml").read_text()
-    cfg = cfg.replace("steps: 100\n", f"steps: 100\n  duration_s: {seconds}\n").replace(
-        "hardware: none", "hardware: embedded\nsimulation: mujoco"
+def _on_mujoco(tmp_path: Path, stem: str, seconds: float, extra: str = "") -> Path:
+    """The shipped ``stem`` held ``seconds`` on the embedded MuJoCo hand (its object's file,
+    if any, named from the configs)."""
+    cfg = (CONFIGS / f"{stem}.yaml").read_text()
+    cfg = (
+        cfg.replace("steps: 100\n", f"steps: 100\n  duration_s: {seconds}\n")
+        .replace("hardware: none", "hardware: embedded\nsimulation: mujoco")
+        .replace("file: objects/", f"file: {CONFIGS / 'objects'}/")
     )
     assert "simulation: mujoco" in cfg
     assert "duration_s" in cfg
-    path = tmp_path / "hold_mujoco.yaml"
+    path = tmp_path / f"{stem}_mujoco.yaml"
     path.write_text(cfg + extra)
     return path
 
 
-def _mug_on_mujoco(tmp_path: Path, seconds: float) -> Path:
-    cfg = (CONFIGS / "mesh_mug_hold.yaml").read_text()
-    cfg = (
-        cfg.replace("steps: 100\n", f"steps: 100\n  duration_s: {seconds}\n")
-        .replace("hardware: none", "hardware: embedded\nsimulation: mujoco")
-        .replace("file: objects/mug.ply", f"file: {CONFIGS / 'objects' / 'mug.ply'}")
-    )
-    assert "simulation: mujoco" in cfg
-    assert "duration_s" in cfg
-    assert str(CONFIGS) in cfg
-    path = tmp_path / "mug_mujoco.yaml"
-    path.write_text(cfg)
-    return path
+def _hold_on_mujoco(tmp_path: Path, seconds: float, extra: str = "") -> Path:
+    return _on_mujoco(tmp_path, "hold", seconds, extra)
+
+
+def _holds_ten_seconds(out: Path, mu: float) -> None:
+    """The run held its object: completed with four contacts made, and over 10 s of simulated
+    time from the release no sample drifts 1 mm or turns 1°, and every contact stays, inside
+    its friction cone — the summary's account agreeing."""
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    sensed = summary["sensed"]  # the summary's account agrees with the samples below
+    assert sensed["object_drift_mm"] < 1.0
+    assert abs(sensed["object_rotation_deg"]) < 1.0
+    assert sensed["height_loss_mm"] < 1.0
+    assert sensed["dropped"] is False
+    assert sensed["max_cone_ratio"] <= 1.001
+    assert summary["hardware"]["execution"]["contacts_made"] == 4
+    _sensed_drawn(out / "run.mcap")
+    states = [m.data for m in read_run(out / "run.mcap").topic("/hw/hand/state")]
+    assert all(s.get("simulation") == "mujoco" for s in states if s.get("object"))
+    held = [s for s in states if s.get("released")]
+    assert held, "the fixture never let the object go"
+    start = held[0]
+    assert held[-1]["sim_time"] - start["sim_time"] >= 10.0  # held 10 s of simulated time
+    p0 = np.array(start["object_pose"]["position"])
+    q0 = np.array(start["object_pose"]["quaternion_xyzw"])
+    for s in held:
+        pose = s["object_pose"]
+        assert np.linalg.norm(np.array(pose["position"]) - p0) < 1e-3  # drift under 1 mm
+        turn = 2 * np.degrees(np.arccos(min(1.0, abs(float(np.dot(pose["quaternion_xyzw"], q0))))))
+        assert turn < 1.0
+        for name, touch in s["touch"].items():
+            assert touch is not None, f"{name} lost its contact at {s['sim_time']:.3f} s"
+            force, normal = np.array(touch["force"]), np.array(touch["normal"])
+            fn = float(force @ normal)
+            ft = float(np.linalg.norm(force - fn * normal))
+            assert ft <= mu * fn * 1.001 + 1e-6, (name, s["sim_time"], ft, fn)
 
 
 def _sensed_drawn(mcap: Path) -> None:
@@ -79,63 +107,18 @@ def test_hold_holds_the_object_in_physics(cache_dir: Path, tmp_path: Path) -> No
     p = mansoc_run(_hold_on_mujoco(tmp_path, 10.5), out, cache=cache_dir)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "completed"
-    sensed = summary["sensed"]  # the summary's account agrees with the samples below
-    assert sensed["object_drift_mm"] < 1.0
-    assert abs(sensed["object_rotation_deg"]) < 1.0
-    assert sensed["height_loss_mm"] < 1.0
-    assert sensed["dropped"] is False
-    assert sensed["max_cone_ratio"] <= 1.001
-    assert summary["hardware"]["execution"]["contacts_made"] == 4
-    _sensed_drawn(out / "run.mcap")
-    log = read_run(out / "run.mcap")
-    states = [m.data for m in log.topic("/hw/hand/state")]
-    assert all(s.get("simulation") == "mujoco" for s in states if s.get("object"))
-    held = [s for s in states if s.get("released")]
-    assert held, "the fixture never let the object go"
-    start = held[0]
-    assert held[-1]["sim_time"] - start["sim_time"] >= 10.0  # held 10 s of simulated time
-    p0 = np.array(start["object_pose"]["position"])
-    q0 = np.array(start["object_pose"]["quaternion_xyzw"])
-    mu = 0.5
-    for s in held:
-        pose = s["object_pose"]
-        assert np.linalg.norm(np.array(pose["position"]) - p0) < 1e-3  # drift under 1 mm
-        turn = 2 * np.degrees(np.arccos(min(1.0, abs(float(np.dot(pose["quaternion_xyzw"], q0))))))
-        assert turn < 1.0
-        for name, touch in s["touch"].items():
-            assert touch is not None, f"{name} lost its contact at {s['sim_time']:.3f} s"
-            force, normal = np.array(touch["force"]), np.array(touch["normal"])
-            fn = float(force @ normal)
-            ft = float(np.linalg.norm(force - fn * normal))
-            assert ft <= mu * fn * 1.001 + 1e-6, (name, s["sim_time"], ft, fn)
+    _holds_ten_seconds(out, 0.5)
 
 
 @pytest.mark.slow
 def test_the_mug_holds_in_physics(cache_dir: Path, tmp_path: Path) -> None:
     """configs/mesh_mug_hold.yaml on the MuJoCo hand: the mug, a mesh, is its convex parts
-    there; its grasp holds it for 10 s of simulated time from the release — no drift, no
-    turn, every contact kept and inside its friction cone."""
+    there, and its grasp holds it as the cylinder's does."""
     out = tmp_path / "run"
-    p = mansoc_run(_mug_on_mujoco(tmp_path, 10.5), out, cache=cache_dir)
+    p = mansoc_run(_on_mujoco(tmp_path, "mesh_mug_hold", 10.5), out, cache=cache_dir)
     _, err = p.communicate(timeout=300)
     assert p.returncode == 0, err
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "completed"
-    sensed = summary["sensed"]
-    assert sensed["dropped"] is False
-    assert sensed["object_drift_mm"] < 1.0
-    assert abs(sensed["object_rotation_deg"]) < 1.0
-    assert sensed["height_loss_mm"] < 1.0
-    assert sensed["max_cone_ratio"] <= 1.001
-    assert summary["hardware"]["execution"]["contacts_made"] == 4
-    states = [m.data for m in read_run(out / "run.mcap").topic("/hw/hand/state")]
-    held = [s for s in states if s.get("released")]
-    assert held, "the fixture never let the mug go"
-    assert held[-1]["sim_time"] - held[0]["sim_time"] >= 10.0
-    for s in held:
-        assert all(touch is not None for touch in s["touch"].values()), s["sim_time"]
+    _holds_ten_seconds(out, 0.5)
 
 
 @pytest.mark.slow
