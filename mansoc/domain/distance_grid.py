@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import map_coordinates
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
@@ -59,7 +58,7 @@ class DistanceGrid:
         inside = np.clip(g, 0.0, top)
         outside = np.linalg.norm((g - inside) * self.spacing, axis=1)
         # Trilinear (order 1, no prefilter: the nodes' values themselves), in one C loop.
-        out = map_coordinates(self.values, inside.T, order=1, mode="nearest", prefilter=False)
+        out = ndimage.map_coordinates(self.values, inside.T, order=1, mode="nearest", prefilter=False)
         return np.asarray((out + outside).reshape(shape), dtype=float)
 
 
