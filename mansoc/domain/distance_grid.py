@@ -58,7 +58,9 @@ class DistanceGrid:
         inside = np.clip(g, 0.0, top)
         outside = np.linalg.norm((g - inside) * self.spacing, axis=1)
         # Trilinear (order 1, no prefilter: the nodes' values themselves), in one C loop.
-        out = ndimage.map_coordinates(self.values, inside.T, order=1, mode="nearest", prefilter=False)
+        out = ndimage.map_coordinates(
+            self.values, inside.T, order=1, mode="nearest", prefilter=False
+        )
         return np.asarray((out + outside).reshape(shape), dtype=float)
 
 
