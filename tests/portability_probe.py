@@ -1,6 +1,7 @@
 """Condition experiments and print each outcome as one JSON line (the portability test's probe).
 
-Run as ``python -m tests.portability_probe CONFIG...`` in a subprocess whose environment picks
+Run as ``python -m tests.portability_probe CONFIG...`` (or ``-``: the configs one a line on
+stdin) in a subprocess whose environment picks
 the BLAS core type (``OPENBLAS_CORETYPE``) or the kernel path (``MANSOC_KERNELS``); the test
 compares what the subprocesses print. The first line names the BLAS in use (threadpoolctl).
 """
@@ -53,7 +54,10 @@ def main(argv: list[str]) -> int:
         if lib.get("user_api") == "blas"
     ]
     print(json.dumps({"blas": blas, "kernels": kernels.enabled()}), flush=True)
-    for arg in argv:
+    # ``-``: the configs come on stdin, one a line, each answered before the next is read (the
+    # test hands them out to its probes as each finishes one).
+    paths = (line.strip() for line in sys.stdin) if argv == ["-"] else iter(argv)
+    for arg in paths:
         print(json.dumps(outcome(Path(arg))), flush=True)
     return 0
 

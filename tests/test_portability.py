@@ -13,9 +13,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import queue as queue_module
 import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -42,37 +44,83 @@ PROBES = 2  # processes per variant, side by side: the machine's two cores
 
 
 def probe(tmp: Path, env: dict[str, str]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
-    """Condition every shipped config in fresh processes (:data:`PROBES` of them, each a share
-    of the configs, sharing one workspace cache); the BLAS they ran and the rows."""
+    """Condition every shipped config in fresh processes: :data:`PROBES` of them sharing one
+    workspace cache, each handed the next config as it finishes one (the mesh experiments,
+    the longest on the numpy path, first); the BLAS they ran and the rows."""
     full = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_CORETYPE", "MANSOC_KERNELS")}
     full.update(env)
     full["MANSOC_CACHE_DIR"] = str(tmp / "cache")  # the workspace model built under it, too
-    configs = [str(p) for p in sorted(CONFIGS.glob("*.yaml"))]
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "tests.portability_probe", *configs[k::PROBES]],
-            cwd=ROOT,
-            env=full,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+    paths = sorted(CONFIGS.glob("*.yaml"), key=lambda p: (not p.stem.startswith("mesh_"), p.stem))
+    queue = [str(p) for p in paths]
+    procs: list[subprocess.Popen[str]] = []
+    errors = []
+    for k in range(PROBES):
+        err = (tmp / f"probe-{k}.err").open("w")
+        errors.append(err)
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "tests.portability_probe", "-"],
+                cwd=ROOT,
+                env=full,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=err,
+                text=True,
+                bufsize=1,
+            )
         )
-        for k in range(PROBES)
-    ]
-    outputs = [p.communicate(timeout=900) for p in procs]
-    if any(p.returncode == -signal.SIGILL for p in procs):
-        pytest.skip(f"this CPU cannot run {env} (SIGILL)")
     blas: dict[str, Any] = {}
     rows: dict[str, dict[str, Any]] = {}
-    for p, (stdout, stderr) in zip(procs, outputs, strict=True):
-        assert p.returncode == 0, stderr[-3000:]
-        lines = [json.loads(line) for line in stdout.splitlines()]
-        # Every process of a variant ran the same BLAS libraries (in any order) and path.
-        libs = {**lines[0], "blas": sorted(lines[0]["blas"], key=json.dumps)}
-        blas = blas or libs
-        assert libs == blas
-        rows.update({row["config"]: row for row in lines[1:]})
+    lines: queue_module.Queue[tuple[int, str]] = queue_module.Queue()
+
+    def read(k: int, p: subprocess.Popen[str]) -> None:  # a probe's lines, as they come
+        assert p.stdout is not None
+        for line in p.stdout:
+            lines.put((k, line))
+        lines.put((k, ""))
+
+    readers = [threading.Thread(target=read, args=(k, p), daemon=True) for k, p in enumerate(procs)]
+    try:
+        for p, reader in zip(procs, readers, strict=True):
+            reader.start()
+            _hand_out(p, queue)
+        running = len(procs)
+        while running:
+            k, line = lines.get(timeout=900)
+            if not line:  # the probe ended
+                running -= 1
+                continue
+            row = json.loads(line)
+            if "config" not in row:  # the first line: the BLAS libraries (in any order)
+                libs = {**row, "blas": sorted(row["blas"], key=json.dumps)}
+                blas = blas or libs
+                assert libs == blas  # every probe of a variant ran the same BLAS and path
+                continue
+            rows[row["config"]] = row
+            _hand_out(procs[k], queue)
+        for p in procs:
+            p.wait(timeout=60)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+        for err in errors:
+            err.close()
+    if any(p.returncode == -signal.SIGILL for p in procs):
+        pytest.skip(f"this CPU cannot run {env} (SIGILL)")
+    for k, p in enumerate(procs):
+        assert p.returncode == 0, (tmp / f"probe-{k}.err").read_text()[-3000:]
     return blas, rows
+
+
+def _hand_out(p: subprocess.Popen[str], queue: list[str]) -> None:
+    """The next config to the probe ``p``; none left: its stdin closed, so that it ends."""
+    assert p.stdin is not None
+    if queue:
+        p.stdin.write(queue.pop(0) + "\n")
+        p.stdin.flush()
+    else:
+        p.stdin.close()
 
 
 @pytest.fixture(scope="module")

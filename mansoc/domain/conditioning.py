@@ -378,10 +378,12 @@ def cross(
                 limited = True
                 continue
             at, scores = start, _candidate_scores(start, task)
-            for _ in range(CROSSING_DESCENT):
+            for steps in range(CROSSING_DESCENT + 1):  # judged at the crossing and each step
                 if _better(scores, current):
                     moved = float(np.max(np.linalg.norm(at.frame.p - cs.frame.p, axis=1)))
                     return Migration(at, scores[0], True, moved, 0.0, limited)
+                if steps == CROSSING_DESCENT:
+                    break
                 step = migrate(at, task, free, max_step=max_step, accept=accept)
                 if not step.improved:
                     break

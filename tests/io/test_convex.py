@@ -85,6 +85,8 @@ def test_a_mesh_in_the_physics_has_its_mass_inertia_and_parts(utah_mit) -> None:
 def test_the_mug_is_many_parts() -> None:
     """The shipped mug: its handle and its hollow make it far from convex. (Into the session's
     cache, where the MuJoCo hold of the mug finds it.)"""
-    mug = trimesh.load(CONFIGS / "objects" / "mug.ply", force="mesh")
+    from mansoc.config.meshes import load_mesh
+
+    mug = load_mesh(CONFIGS / "objects" / "mug.ply").surface  # in the object frame, as run
     parts = convex_parts(mug.vertices, mug.faces)
     assert len(parts) >= 6
