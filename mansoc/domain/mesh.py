@@ -175,17 +175,11 @@ class MeshSurface:
     def crease_edges(self) -> tuple[FloatArray, FloatArray]:
         """Every crease edge (faces more than :data:`CREASE_DEG` apart) as a start ``(E, 3)``
         and a vector ``(E, 3)``."""
-        cos_crease = math.cos(math.radians(CREASE_DEG))
-        starts, vectors = [], []
-        for fi in range(len(self.faces)):
-            for k in range(3):
-                g = int(self.neighbours[fi, k])
-                if g > fi and float(self.face_normals[fi] @ self.face_normals[g]) < cos_crease:
-                    a, b = self.faces[fi, k], self.faces[fi, (k + 1) % 3]
-                    starts.append(self.vertices[a])
-                    vectors.append(self.vertices[b] - self.vertices[a])
-        shape = (len(starts), 3)
-        return np.array(starts, dtype=float).reshape(shape), np.array(vectors).reshape(shape)
+        fi, k = np.nonzero(
+            self.walk_tables.crease & (self.neighbours > np.arange(len(self.faces))[:, None])
+        )
+        a, b = self.faces[fi, k], self.faces[fi, (k + 1) % 3]
+        return self.vertices[a], self.vertices[b] - self.vertices[a]
 
     def crease_distance(self, point: ArrayLike) -> float:
         """The straight-line distance from ``point`` to the nearest crease (∞: none) — no walk
@@ -274,6 +268,14 @@ class _Crease(NamedTuple):
     far: FloatArray  # (E, 2, 3)
 
 
+def _crease_mask(face_normals: FloatArray, neighbours: IntArray) -> NDArray[np.bool_]:
+    """``(F, 3)``: whether edge ``k`` of each face is a crease — its neighbour's face more
+    than :data:`CREASE_DEG` away (a boundary edge is none)."""
+    across = face_normals[np.maximum(neighbours, 0)]
+    dots = np.einsum("fj,fkj->fk", face_normals, across)
+    return np.asarray((neighbours >= 0) & (dots < math.cos(math.radians(CREASE_DEG))))
+
+
 def _creases(
     vertices: FloatArray,
     faces: IntArray,
@@ -287,12 +289,11 @@ def _creases(
     with its nearest edge in each group."""
     cos_crease = math.cos(math.radians(CREASE_DEG))
     # Each crease edge once: (face, edge k, neighbour).
-    edges: list[tuple[int, int, int]] = []
-    for fi in range(len(faces)):
-        for k in range(3):
-            g = int(neighbours[fi, k])
-            if g > fi and float(face_normals[fi] @ face_normals[g]) < cos_crease:
-                edges.append((fi, k, g))
+    edges = [
+        (fi, k, int(neighbours[fi, k]))
+        for fi, k in np.argwhere(_crease_mask(face_normals, neighbours)).tolist()
+        if neighbours[fi, k] > fi
+    ]
     at_vertex: dict[int, list[int]] = {}
     for index, (fi, k, _) in enumerate(edges):
         for vertex in (faces[fi, k], faces[fi, (k + 1) % 3]):
@@ -583,16 +584,13 @@ def _walk_tables(surface: MeshSurface) -> _WalkTables:
     third = np.roll(tri, -2, axis=1) - tri  # from vertex k to the vertex opposite edge k
     out *= -np.sign(np.einsum("fkj,fkj->fk", out, third))[:, :, None]  # away from it
     slots = np.full((*surface.faces.shape, 2), -1, dtype=np.int64)
-    crease = np.zeros(surface.faces.shape, dtype=bool)
-    cos_crease = math.cos(math.radians(CREASE_DEG))
     for fi, row in enumerate(surface.faces.tolist()):
         for k in range(3):
             g = int(surface.neighbours[fi, k])
-            if g < 0:
-                continue
-            other = surface.faces[g].tolist()
-            slots[fi, k] = (other.index(row[k]), other.index(row[(k + 1) % 3]))
-            crease[fi, k] = float(surface.face_normals[fi] @ surface.face_normals[g]) < cos_crease
+            if g >= 0:
+                other = surface.faces[g].tolist()
+                slots[fi, k] = (other.index(row[k]), other.index(row[(k + 1) % 3]))
+    crease = _crease_mask(surface.face_normals, surface.neighbours)
     return _WalkTables(e1, e2, gram_inv, edge_unit, out, slots, crease)
 
 

@@ -335,17 +335,19 @@ def _plot_surface(
     """The contacts' tracks in the surface's coordinates ``(u, v)``; a mesh has none, so its
     tracks are unrolled about the object's z axis: the azimuth of the contact's position and
     its height (a revolved mesh's ``u`` and ``v``)."""
+    every_u: list[float] = []
+    every_v: list[float] = []
     for name, tr in tracks.items():
         c = colours.get(name, _GREY)[0]
         if mesh:
-            tr[:, 3] = np.arctan2(tr[:, 1], tr[:, 0])
-            tr[:, 4] = tr[:, 2]
-        u, v = np.degrees(tr[:, 3]), tr[:, 4]
+            u, v = np.degrees(np.arctan2(tr[:, 1], tr[:, 0])), tr[:, 2]
+        else:
+            u, v = np.degrees(tr[:, 3]), tr[:, 4]
         surf.plot(u, v, "-", color=c, label=f"contact {name}", gid=f"data:{name}")
         surf.plot(u[0], v[0], "o", mfc="none", mec=c, ms=7)
         surf.plot(u[-1], v[-1], "o", color=c, ms=5)
-    every_v = [float(x) for tr in tracks.values() for x in tr[:, 4]]
-    every_u = [float(x) for tr in tracks.values() for x in np.degrees(tr[:, 3])]
+        every_u += [float(x) for x in u]
+        every_v += [float(x) for x in v]
     _at_least(surf, "y", every_v, _MIN_SPAN_V)
     _at_least(surf, "x", every_u, _MIN_SPAN_U)
     if mesh:

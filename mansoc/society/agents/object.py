@@ -96,21 +96,10 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
             return reach_every(self.models, frame, candidate, moving)
 
         await self.scheduler.checkpoint("conditioning")
-        step = migrate(
-            self.cs,
-            self.models.task,
-            self.models.free,
-            max_step=self.models.object_step,
-            accept=accept,
-        )
+        m = self.models
+        step = migrate(self.cs, m.task, m.free, max_step=m.object_step, accept=accept)
         if not step.improved:  # a sharp feature may hide a lower error beyond it
-            crossing = cross(
-                self.cs,
-                self.models.task,
-                self.models.free,
-                max_step=self.models.object_step,
-                accept=accept,
-            )
+            crossing = cross(self.cs, m.task, m.free, max_step=m.object_step, accept=accept)
             if crossing.improved:
                 step = crossing
         if step.improved:

@@ -215,21 +215,19 @@ def sim_mesh(mesh: MeshSurface, mass: float, friction: float) -> SimObject:
     if not solid.is_watertight or not solid.volume > 0:
         raise CommandError("mesh: the physics needs a closed mesh (it has no inside otherwise)")
     i = solid.moment_inertia * (mass / float(solid.volume))  # about the centre of mass
-    inertia = (i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2])
-    parts = convex_parts(mesh.vertices, mesh.faces)
     cx, cy, cz = (float(c) for c in solid.center_mass)
     return SimObject(
         "mesh",
         mass=mass,
         friction=friction,
-        parts=parts,
+        parts=convex_parts(mesh.vertices, mesh.faces),
         inertia=(
-            float(inertia[0]),
-            float(inertia[1]),
-            float(inertia[2]),
-            float(inertia[3]),
-            float(inertia[4]),
-            float(inertia[5]),
+            float(i[0, 0]),
+            float(i[1, 1]),
+            float(i[2, 2]),
+            float(i[0, 1]),
+            float(i[0, 2]),
+            float(i[1, 2]),
         ),
         center_of_mass=(cx, cy, cz),
     )
