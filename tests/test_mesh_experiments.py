@@ -146,6 +146,22 @@ def test_a_bad_mesh_config_exits_2_and_writes_nothing(
     assert not out_dir.exists()
 
 
+@pytest.mark.parametrize("u_deg", [20.0, 45.0, 135.0])
+def test_fig4_on_the_mesh_cylinder_ends_at_the_plus_y_site(tmp_path: Path, u_deg: float) -> None:
+    """fig4's plateau on the 256-segment mesh: the tie-break leads the contact to +y as on the
+    analytic cylinder, which the faces' sag would not let it do (docs/meshes.md)."""
+    cfg = yaml.safe_load((CONFIGS / "fig4_single_contact.yaml").read_text())
+    cfg["object"] = FIG5["object"]
+    u = math.radians(u_deg)
+    cfg["contacts"][0]["start"] = {"point": [0.0508 * math.cos(u), 0.0508 * math.sin(u), 0.0]}
+    exp = experiment.load(_write(tmp_path, cfg), progress=False)
+    outcome, cs = experiment.condition(exp)
+    assert outcome.status == "converged"
+    p = cs.frame.p[0]
+    assert math.degrees(math.atan2(p[1], p[0])) == pytest.approx(90.0, abs=0.1)
+    assert cs.evaluate(exp.task).error == pytest.approx(29 / 3, rel=1e-5)
+
+
 def test_the_hand_conditions_on_the_mesh_cylinder(tmp_path: Path) -> None:
     """fig10 on the mesh cylinder (configs/mesh_cylinder_hand.yaml): the Object, Hand and Finger
     prerogatives on a mesh, the links' clearance from its signed-distance grid — converged,

@@ -4,9 +4,10 @@ A mesh has no global surface coordinates, so a contact on it lives at a **surfac
 face and barycentric coordinates on it (:class:`MeshPoint`). What the analytic shapes give as
 functions of ``(u, v)`` a mesh gives at a surface point, in the **local tangent frame** there:
 
-- the point ``p`` (on the flat face), and the **inward normal** ``n``: the face's corner
-  normals interpolated with the barycentric coordinates and normalised — smooth across edges,
-  so the contact wrenches have derivatives and the Object Prerogative's gradient means
+- the point ``p``: the face point lifted along its normal onto a smooth surface over the
+  faces (:func:`_lifted`; a flat face is not lifted);
+- the **inward normal** ``n``: the face's corner normals interpolated with the barycentric
+  coordinates and normalised — smooth across edges, so the contact wrenches have derivatives and the Object Prerogative's gradient means
   something. A corner's normal is the angle-weighted mean of the normals of the faces round
   its vertex that lie within the **crease angle** (:data:`CREASE_DEG`) of its own face: a
   smooth surface's facets blend, a sharp feature (a box's edge, a cylinder's rim) stays sharp;
@@ -14,8 +15,8 @@ functions of ``(u, v)`` a mesh gives at a surface point, in the **local tangent 
   axis where the normal is within ~25° of ``z``), ``t1 = n × t2``: on the side of a mesh
   cylinder this is the analytic cylinder's frame, ``t1`` along ``u`` and ``t2`` along ``v``;
 - ``∂/∂u`` and ``∂/∂v``: the derivatives along the face-plane motion of a step ``du t1 + dv
-  t2`` projected onto the face — ``∂p`` the projected tangent itself, ``∂n`` from the
-  interpolation, exact (:func:`frame_at`).
+  t2`` projected onto the face — ``∂p`` the lifted point's rate along it, ``∂n`` from the
+  interpolation, both exact (:func:`frame_at`).
 
 A step of ``(du, dv)`` moves a contact by :func:`walk`: the straightest geodesic — along the
 face in the projected direction, across each edge it meets into the next face, the direction
@@ -80,6 +81,7 @@ _POLAR = 0.9  # |n · z| above this: the tangents are referred to x instead of z
 CREASE_DEG = 45.0  # faces meeting at more than this are a sharp feature: normals not blended
 CROSSING_DIRECTIONS = 8  # the straight walks a contact tries across creases (crossings)
 CROSSING_REACH = 2.0  # … each at most this many ρ long
+PHONG_ALPHA = 0.5  # the lift's share of Phong's displacement: exact on a circle to 2nd order
 
 
 def crossing_depth(surface: MeshSurface) -> float:
@@ -402,7 +404,48 @@ def frame_at(surface: MeshSurface, at: MeshPoint) -> SurfaceFrame:
 
     n_u, n_v = dn(p_u), dn(p_v)
     (t1_u, t2_u), (t1_v, t2_v) = dt(n_u), dt(n_v)
-    return SurfaceFrame(b @ tri, n, t1, t2, p_u, p_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
+    p, lift_u, lift_v = _lifted(
+        tri[None],
+        b[None],
+        surface.corner_normals[at.face][None],
+        n[None],
+        (p_u[None], _bary_rate(tri, p_u)[None], n_u[None]),
+        (p_v[None], _bary_rate(tri, p_v)[None], n_v[None]),
+    )
+    return SurfaceFrame(p[0], n, t1, t2, lift_u[0], lift_v[0], n_u, n_v, t1_u, t1_v, t2_u, t2_v)
+
+
+_Motion = tuple[FloatArray, FloatArray, FloatArray]  # an in-plane motion d, ḃ along it, ṅ along it
+
+
+def _lifted(
+    tri: FloatArray,
+    b: FloatArray,
+    corners: FloatArray,
+    n: FloatArray,
+    along_u: _Motion,
+    along_v: _Motion,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The contact points on the smooth surface over the faces, ``(k, 3)``, and their rates
+    along the local coordinates: each face point lifted along its normal ``n`` by the normal
+    part of Phong's displacement, ``h = D · n`` with ``D = −α Σ b_i ((p − v_i) · N_i) N_i``
+    (the corners' ``v_i``, ``N_i``; :data:`PHONG_ALPHA`). Along ``n`` — not along ``D`` — so
+    that the point and its normal agree: on a surface of revolution a face point and its
+    interpolated normal lie in the same meridian plane, and so does the lifted point. A flat
+    face (all its corner normals its own) is not lifted."""
+    p = (b[:, :, None] * tri).sum(axis=1)
+    w = ((p[:, None, :] - tri) * corners).sum(axis=2)  # (p − v_i) · N_i
+    disp = -PHONG_ALPHA * ((b * w)[:, :, None] * corners).sum(axis=1)
+    h = _dot(disp, n)
+
+    def rate(motion: _Motion) -> FloatArray:
+        d, b_d, n_d = motion
+        w_d = (d[:, None, :] * corners).sum(axis=2)
+        disp_d = -PHONG_ALPHA * ((b_d * w + b * w_d)[:, :, None] * corners).sum(axis=1)
+        h_d = _dot(disp_d, n) + _dot(disp, n_d)
+        return np.asarray(d + h_d[:, None] * n + h[:, None] * n_d, dtype=float)
+
+    return np.asarray(p + h[:, None] * n, dtype=float), rate(along_u), rate(along_v)
 
 
 class _Lean(NamedTuple):
@@ -515,11 +558,13 @@ def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
     def in_face(d: FloatArray) -> FloatArray:
         return np.asarray(d - _dot(d, fn)[:, None] * fn, dtype=float)
 
-    def dn(d: FloatArray) -> FloatArray:
+    def bary_rate(d: FloatArray) -> FloatArray:
         r1, r2 = _dot(d, e1), _dot(d, e2)
         s_, t_ = (g22 * r1 - g12 * r2) / det, (g11 * r2 - g12 * r1) / det
-        rate = np.stack([-s_ - t_, s_, t_], axis=1)
-        r = (rate[:, :, None] * corners).sum(axis=1)
+        return np.stack([-s_ - t_, s_, t_], axis=1)
+
+    def dn(b_d: FloatArray) -> FloatArray:
+        r = (b_d[:, :, None] * corners).sum(axis=1)
         return np.asarray(-(r - _dot(r, outward)[:, None] * outward) / length[:, None])
 
     def dt(n_d: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -528,10 +573,11 @@ def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
         return cross(n_d, t2) + cross(n, t2_d), t2_d
 
     p_u, p_v = in_face(t1), in_face(t2)
-    n_u, n_v = dn(p_u), dn(p_v)
+    b_u, b_v = bary_rate(p_u), bary_rate(p_v)
+    n_u, n_v = dn(b_u), dn(b_v)
     (t1_u, t2_u), (t1_v, t2_v) = dt(n_u), dt(n_v)
-    p = (b[:, :, None] * tri).sum(axis=1)
-    return SurfaceFrame(p, n, t1, t2, p_u, p_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
+    p, lift_u, lift_v = _lifted(tri, b, corners, n, (p_u, b_u, n_u), (p_v, b_v, n_v))
+    return SurfaceFrame(p, n, t1, t2, lift_u, lift_v, n_u, n_v, t1_u, t1_v, t2_u, t2_v)
 
 
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -51,12 +51,39 @@ def test_the_mesh_cylinders_frame_is_the_analytic_one() -> None:
         on = exact.frame(u, v)
         at = CYLINDER.closest([on.p])[0]
         f = frame_at(CYLINDER, at)
-        np.testing.assert_allclose(f.p, on.p, atol=1e-4)  # the 256-gon's sagitta: 3.8 µm
+        # Lifted onto the circle (the face is up to 3.8 µm inside it); closest() takes the
+        # nearest face point, a few nm round the circle from the radial one.
+        np.testing.assert_allclose(f.p, on.p, atol=2e-8)
         np.testing.assert_allclose(f.n, on.n, atol=2e-3)
         np.testing.assert_allclose(f.t1, on.t1, atol=2e-3)
         np.testing.assert_allclose(f.t2, on.t2, atol=1e-12)
         np.testing.assert_allclose(f.n_u, on.n_u / R, rtol=2e-3, atol=1e-9)  # per metre
         np.testing.assert_allclose(f.n_v, 0.0, atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 2 * math.pi), st.floats(-0.14, 0.14))
+def test_contact_points_are_lifted_onto_the_circle_beside_their_normals(u: float, z: float) -> None:
+    """On the side of the 256-gon a contact's point is within a nanometre of the circle — the
+    flat face is up to 3.8 µm inside it — and in the meridian plane of its normal, so the
+    normal force has no moment about the axis (what would make the error ripple face to face)."""
+    at = CYLINDER.closest([[R * math.cos(u), R * math.sin(u), z]])[0]
+    f = frame_at(CYLINDER, at)
+    assert abs(math.hypot(f.p[0], f.p[1]) - R) < 1e-9
+    assert abs(f.p[0] * f.n[1] - f.p[1] * f.n[0]) < 1e-15
+    assert f.p[2] == pytest.approx(z, abs=1e-12)
+    flat = CYLINDER.point(at)
+    assert 0.0 <= math.hypot(f.p[0], f.p[1]) - math.hypot(flat[0], flat[1]) <= 3.9e-6
+
+
+def test_a_flat_face_is_not_lifted() -> None:
+    box = trimesh.creation.box((0.1, 0.06, 0.04))
+    s = MeshSurface.from_arrays(box.vertices, box.faces)
+    for face in range(len(s.faces)):
+        at = MeshPoint(face, (0.2, 0.3, 0.5))
+        f = frame_at(s, at)
+        np.testing.assert_array_equal(f.p, frames_at(s, [at]).p[0])
+        np.testing.assert_allclose(f.p, s.point(at), atol=1e-17)
 
 
 def test_the_cylinder_is_closed_and_rho_is_its_radius() -> None:
@@ -161,16 +188,12 @@ def test_normals_are_unit_inward_and_their_derivatives_exact(
     assert float(f.n @ s.face_normals[face]) < 0.0  # into the object
     assert float(f.n @ f.p) < 0.0  # a near-sphere about the origin: inward is toward it
     h = 1e-6 * s.size
-    tri = s.triangle(face)
-    for d, expected in ((f.p_u, f.n_u), (f.p_v, f.n_v)):
-        e1, e2 = tri[1] - tri[0], tri[2] - tri[0]
-        g = np.array([[e1 @ e1, e1 @ e2], [e1 @ e2, e2 @ e2]])
-        sol = np.linalg.solve(g, np.array([d @ e1, d @ e2]))
-        rate = np.array([-sol.sum(), sol[0], sol[1]])
-        plus, minus = b + h * rate, b - h * rate
-        n_plus = frame_at(s, MeshPoint(face, tuple(plus.tolist()))).n
-        n_minus = frame_at(s, MeshPoint(face, tuple(minus.tolist()))).n
-        np.testing.assert_allclose((n_plus - n_minus) / (2 * h), expected, rtol=1e-5, atol=1e-5)
+    for t, n_d, p_d in ((f.t1, f.n_u, f.p_u), (f.t2, f.n_v, f.p_v)):
+        rate = _rate(s, face, _in_face(s, face, t))  # a step in u (v) moves the face point so
+        moved = [frame_at(s, MeshPoint(face, tuple((b + k * h * rate).tolist()))) for k in (1, -1)]
+        np.testing.assert_allclose((moved[0].n - moved[1].n) / (2 * h), n_d, rtol=1e-5, atol=1e-5)
+        # … and the contact point, lifted onto the smooth surface, at the rate p_u (p_v).
+        np.testing.assert_allclose((moved[0].p - moved[1].p) / (2 * h), p_d, atol=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -198,16 +221,21 @@ def test_the_protocols_frame_and_its_tangent_derivatives() -> None:
         at = MeshPoint(face, (float(b[0]), float(b[1]), float(b[2])))
         f = frame_at(s, at)
         h = 1e-6 * s.size
-        for p_d, t1_d, t2_d in ((f.p_u, f.t1_u, f.t2_u), (f.p_v, f.t1_v, f.t2_v)):
+        for t, t1_d, t2_d in ((f.t1, f.t1_u, f.t2_u), (f.t2, f.t1_v, f.t2_v)):
+            rate = _rate(s, face, _in_face(s, face, t))
             moved = [
-                frame_at(s, MeshPoint(face, tuple((b + k * h * _rate(s, face, p_d)).tolist())))
-                for k in (1, -1)
+                frame_at(s, MeshPoint(face, tuple((b + k * h * rate).tolist()))) for k in (1, -1)
             ]
             np.testing.assert_allclose((moved[0].t1 - moved[1].t1) / (2 * h), t1_d, atol=1e-4)
             np.testing.assert_allclose((moved[0].t2 - moved[1].t2) / (2 * h), t2_d, atol=1e-4)
     stacked = frames_at(s, [MeshPoint(0, (1 / 3, 1 / 3, 1 / 3)), MeshPoint(5, (0.5, 0.25, 0.25))])
     assert stacked.p.shape == stacked.t2_v.shape == (2, 3)
     np.testing.assert_array_equal(stacked.n[1], frame_at(s, MeshPoint(5, (0.5, 0.25, 0.25))).n)
+
+
+def _in_face(s: MeshSurface, face: int, d: np.ndarray) -> np.ndarray:
+    fn = s.face_normals[face]
+    return np.asarray(d - (d @ fn) * fn)
 
 
 def _rate(s: MeshSurface, face: int, d: np.ndarray) -> np.ndarray:
