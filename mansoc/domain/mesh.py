@@ -7,10 +7,11 @@ functions of ``(u, v)`` a mesh gives at a surface point, in the **local tangent 
 - the point ``p``: the face point lifted along its normal onto a smooth surface over the
   faces (:func:`_lifted`; a flat face is not lifted);
 - the **inward normal** ``n``: the face's corner normals interpolated with the barycentric
-  coordinates and normalised — smooth across edges, so the contact wrenches have derivatives and the Object Prerogative's gradient means
-  something. A corner's normal is the angle-weighted mean of the normals of the faces round
-  its vertex that lie within the **crease angle** (:data:`CREASE_DEG`) of its own face: a
-  smooth surface's facets blend, a sharp feature (a box's edge, a cylinder's rim) stays sharp;
+  coordinates and normalised — smooth across edges, so the contact wrenches have derivatives
+  and the Object Prerogative's gradient means something. A corner's normal is the
+  angle-weighted mean of the normals of the faces round its vertex that lie within the
+  **crease angle** (:data:`CREASE_DEG`) of its own face: a smooth surface's facets blend, a
+  sharp feature (a box's edge, a cylinder's rim) stays sharp;
 - the tangents: ``t2`` is the object's ``z`` axis projected onto the tangent plane (its ``x``
   axis where the normal is within ~25° of ``z``), ``t1 = n × t2``: on the side of a mesh
   cylinder this is the analytic cylinder's frame, ``t1`` along ``u`` and ``t2`` along ``v``;
