@@ -5,7 +5,7 @@ keeps it) and after: file handles (sockets among them: a zenoh session left open
 listening socket), Python threads, child processes — none may change; the interpreter's OS
 threads may not grow; zenoh's own pool threads, which come and go with load, must not grow with the number of
 runs (once idle, no more than after the warm-up). Every run must converge and execute, and no
-listener may be left on the runs' ports. The proxies move four times faster than real time
+listener may be left on the runs' ports. The proxies move sixteen times faster than real time
 (``time_scale``): what is counted is what a run leaves behind, not how long its arm takes.
 """
 
@@ -79,13 +79,13 @@ def _port_free(endpoint: str) -> bool:
 
 def test_fifty_runs_leak_nothing(tmp_path: Path) -> None:
     exp = experiment.load(CONFIGS / "fig9_two_fingers_3d.yaml", progress=False)
-    options = experiment.RunOptions(hardware="embedded", figure=False, time_scale=4.0)
+    options = experiment.RunOptions(hardware="embedded", figure=False, time_scale=16.0)
 
     def once(k: int) -> dict[str, object]:
         r = experiment.run(exp, tmp_path / f"run{k}", options)
         assert r.summary["status"] == "converged", r.summary["reason"]
         assert r.summary["hardware"]["execution"]["ok"]
-        assert r.summary["hardware"]["proxy_args"]["arm"] == ["--time-scale", "4.0"]
+        assert r.summary["hardware"]["proxy_args"]["arm"] == ["--time-scale", "16.0"]
         return r.summary
 
     once(0)  # warm-up
