@@ -4,6 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 DEMO_CONFIG ?= configs/fig10_four_fingers.yaml
+# pytest-xdist processes for make test (a file per worker at a time): the machines have two cores
+TEST_WORKERS ?= 2
 
 .PHONY: demo test lint typecheck unit bench figures clean
 
@@ -25,7 +27,7 @@ typecheck: $(STAMP)
 	$(BIN)/mypy mansoc
 
 unit: $(STAMP)
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 test: lint typecheck unit
 

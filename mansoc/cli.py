@@ -315,6 +315,83 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
     )
 
 
+def _cmd_catalogue(args: argparse.Namespace) -> int:
+    """``mansoc catalogue CONFIG --out DIR`` sweeps; ``mansoc catalogue show DIR`` prints."""
+    if args.target == "show":
+        if args.directory is None:
+            raise ConfigError("catalogue show: give the catalogue's directory")
+        return _catalogue_show(Path(args.directory), args.top)
+    if args.directory is not None:
+        raise ConfigError(f"catalogue: unexpected argument {args.directory!r}")
+    if args.out is None:
+        raise ConfigError("catalogue: --out DIR is required")
+    if args.level not in (0, 1, 2, 3):
+        raise ConfigError("--level must be 0, 1, 2 or 3")
+    if not 1 <= args.rolls <= 360:
+        raise ConfigError("--rolls must be from 1 to 360")
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ConfigError("--workers must be 1 or more")
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    from mansoc.experiment.catalogue import Sweep, sweep
+
+    spec = Sweep(Path(args.target), args.level, args.rolls)
+    if not spec.config.is_file():
+        raise ConfigError("no such file", path=str(spec.config))
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        disable=args.quiet,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("catalogue", total=spec.size)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = sweep(spec, args.out, workers=workers, progress=progress)
+    if not args.quiet:
+        print(
+            f"catalogue: {result.rows} rows in {args.out} ({result.added} added by this run,"
+            f" {result.retried} chunks retried, {result.wall_s:.1f} s)"
+        )
+    return 0
+
+
+def _catalogue_show(directory: Path, top: int) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from mansoc.io.table import read_table
+
+    rows = read_table(directory).to_pylist()
+    ranked = sorted(
+        (r for r in rows if r["error_final"] is not None and r["status"] != "failed"),
+        key=lambda r: (r["error_final"], r["integrated_error"], r["iterations"], r["index"]),
+    )
+    print(f"{directory}: the best {min(top, len(ranked))} of {len(rows)} approaches")
+    table = Table()
+    for name in ("approach", "roll°", "status", "it", "error", "k*", "∫ error", "fingers", "arm"):
+        table.add_column(name)
+    for r in ranked[:top]:
+        table.add_row(
+            f"({r['approach_x']:+.3f}, {r['approach_y']:+.3f}, {r['approach_z']:+.3f})",
+            f"{r['roll_deg']:.0f}",
+            r["status"],
+            str(r["iterations"]),
+            f"{r['error_final']:.6g}",
+            "—" if r["task_scale_final"] is None else f"{r['task_scale_final']:.4g}",
+            f"{r['integrated_error']:.4g}",
+            str(r["fingers_reaching"]),
+            {True: "yes", False: "no", None: "—"}[r["arm_reaches"]],
+        )
+    Console(width=None if sys.stdout.isatty() else 140).print(table)  # piped: no wrapping
+    return 0
+
+
 def _time_scale(value: float | None) -> float:
     """``--time-scale``: simulated seconds per wall second, from 0.1 to 20."""
     if value is None:
@@ -483,6 +560,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_planning(sub)
     _add_reading(sub)
     _add_proxy(sub)
+    p = sub.add_parser(
+        "catalogue",
+        help="sweep approaches round the object into a table (docs/catalogue.md); show DIR",
+    )
+    p.add_argument("target", metavar="CONFIG|show", help="the experiment to sweep, or show")
+    p.add_argument("directory", nargs="?", metavar="DIR", help="with show: the catalogue")
+    p.add_argument("--out", type=Path, metavar="DIR", help="the catalogue's directory")
+    p.add_argument("--level", type=int, default=2, help="icosphere level 0-3 (default 2: 162)")
+    p.add_argument("--rolls", type=int, default=4, help="rolls about each approach (default 4)")
+    p.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    p.add_argument("--top", type=int, default=10, help="with show: how many (default 10)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    p.set_defaults(func=_cmd_catalogue)
     p = sub.add_parser("schema", help="print the experiment JSON Schema")
     p.set_defaults(func=_cmd_schema)
     return parser

@@ -89,3 +89,10 @@ def slow_fig10(tmp_path: Path, hardware: str) -> Path:
     path = tmp_path / "long.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The slow tests first (a stable sort: otherwise in file order), so that with the
+    suite's two workers (``make test``: pytest-xdist, one file per worker at a time) the
+    longest files start at once and the short ones fill in behind them."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -23,9 +23,9 @@ import pytest
 from mansoc import experiment
 from tests.conftest import CONFIGS
 
-pytestmark = pytest.mark.usefixtures("workspace")
-
 RUNS = 50
+
+pytestmark = [pytest.mark.usefixtures("workspace"), pytest.mark.slow]
 
 
 def _counts() -> dict[str, int]:

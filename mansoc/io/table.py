@@ -1,0 +1,140 @@
+"""A catalogue's table on disk: Parquet written in chunks, atomically, resumable.
+
+A sweep's rows arrive a chunk at a time, from whichever worker finished. Each chunk is written
+as its own Parquet file under ``DIR/parts/`` (to a temporary name, then renamed: a killed
+writer leaves no half-written part), and ``DIR/catalogue.parquet`` — every part's rows, sorted
+by their ``index`` — is then written again the same way, so a reader never finds it half
+written. ``DIR/catalogue.json``, the sweep's manifest (config, its hash, level, rolls), says
+which sweep the rows belong to: a re-run of the same sweep reads the parts, skips the rows it
+has and adds the rest; a different sweep into the same directory is refused.
+
+The column types are fixed (:data:`SCHEMA`), so tables from different runs and machines
+concatenate and compare.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from mansoc.errors import ConfigError
+
+__all__ = ["MANIFEST", "SCHEMA", "TABLE", "CatalogueTable", "read_table"]
+
+TABLE = "catalogue.parquet"
+MANIFEST = "catalogue.json"
+_PARTS = "parts"
+
+_POSE = pa.list_(pa.float64(), 7)  # position (m) and quaternion (x, y, z, w)
+
+SCHEMA = pa.schema(
+    [
+        ("index", pa.int32()),
+        ("approach_index", pa.int32()),
+        ("roll_index", pa.int32()),
+        ("approach_x", pa.float64()),
+        ("approach_y", pa.float64()),
+        ("approach_z", pa.float64()),
+        ("roll_deg", pa.float64()),
+        ("status", pa.string()),
+        ("reason", pa.string()),
+        ("iterations", pa.int32()),
+        ("error_initial", pa.float64()),
+        ("error_final", pa.float64()),
+        ("task_scale_initial", pa.float64()),
+        ("task_scale_final", pa.float64()),
+        ("integrated_error", pa.float64()),
+        ("arm_reaches", pa.bool_()),
+        ("fingers_reaching", pa.int32()),
+        ("wall_s", pa.float64()),
+        ("kernels", pa.string()),
+        ("hand_start", _POSE),
+        ("hand_final", _POSE),
+        ("sites_final", pa.list_(pa.float64())),
+    ]
+)
+"""The catalogue's columns (docs/catalogue.md): nullable where a blocked approach has none."""
+
+
+def _write_atomically(table: pa.Table, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def read_table(directory: Path) -> pa.Table:
+    """The catalogue in ``directory`` (ConfigError when there is none)."""
+    path = directory / TABLE
+    if not path.is_file():
+        raise ConfigError(f"{directory}: no catalogue here ({TABLE} is missing)")
+    return pq.read_table(path)
+
+
+class CatalogueTable:
+    """The table of one sweep in ``directory``: :meth:`done` rows, :meth:`add` a chunk."""
+
+    def __init__(self, directory: Path, manifest: Mapping[str, Any]) -> None:
+        self.directory = directory
+        self.parts = directory / _PARTS
+        self.manifest = dict(manifest)
+        path = directory / MANIFEST
+        if path.is_file():
+            try:
+                known = json.loads(path.read_text())
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"{path}: not a catalogue manifest ({exc})") from None
+            differs = [k for k in sorted(self.manifest) if known.get(k) != self.manifest[k]]
+            if differs:
+                raise ConfigError(
+                    f"{directory}: holds a catalogue of another sweep ({', '.join(differs)}"
+                    " differ): give another --out"
+                )
+        self.parts.mkdir(parents=True, exist_ok=True)
+        if not path.is_file():
+            tmp = path.with_name(f".{MANIFEST}.tmp")
+            tmp.write_text(json.dumps(self.manifest, indent=2) + "\n")
+            os.replace(tmp, path)
+
+    def _part_files(self) -> list[Path]:
+        return sorted(self.parts.glob("part-*.parquet"))
+
+    def done(self) -> set[int]:
+        """The ``index`` of every row written so far."""
+        out: set[int] = set()
+        for part in self._part_files():
+            out.update(int(i) for i in pq.read_table(part, columns=["index"])["index"].to_pylist())
+        return out
+
+    def add(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Write ``rows`` as a part, then the whole table again (each atomically)."""
+        if not rows:
+            return
+        first = min(int(r["index"]) for r in rows)
+        part = pa.Table.from_pylist([dict(r) for r in rows], schema=SCHEMA)
+        _write_atomically(part, self.parts / f"part-{first:06d}-{len(rows):04d}.parquet")
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        """``catalogue.parquet`` from every part, sorted by ``index`` (a row once)."""
+        tables = [pq.read_table(p, schema=SCHEMA) for p in self._part_files()]
+        whole = pa.concat_tables(tables) if tables else SCHEMA.empty_table()
+        order = pc.sort_indices(whole, sort_keys=[("index", "ascending")])
+        whole = whole.take(order)
+        if whole.num_rows:
+            keep = [0] + [
+                k
+                for k, (a, b) in enumerate(
+                    zip(whole["index"].to_pylist(), whole["index"].to_pylist()[1:], strict=False),
+                    start=1,
+                )
+                if a != b
+            ]
+            whole = whole.take(pa.array(keep))
+        _write_atomically(whole, self.directory / TABLE)
