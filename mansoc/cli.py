@@ -317,9 +317,15 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
 
 def _cmd_catalogue(args: argparse.Namespace) -> int:
     """``mansoc catalogue CONFIG --out DIR`` sweeps; ``mansoc catalogue show DIR`` prints."""
-    if args.target == "show":
+    if args.target in ("show", "plot"):
         if args.directory is None:
-            raise ConfigError("catalogue show: give the catalogue's directory")
+            raise ConfigError(f"catalogue {args.target}: give the catalogue's directory")
+        if args.target == "plot":
+            from mansoc.io.atlas import plot_catalogue
+
+            for path in plot_catalogue(Path(args.directory)):
+                print(path)
+            return 0
         return _catalogue_show(Path(args.directory), args.top)
     if args.directory is not None:
         raise ConfigError(f"catalogue: unexpected argument {args.directory!r}")
@@ -329,6 +335,11 @@ def _cmd_catalogue(args: argparse.Namespace) -> int:
         raise ConfigError("--level must be 0, 1, 2 or 3")
     if not 1 <= args.rolls <= 360:
         raise ConfigError("--rolls must be from 1 to 360")
+    if args.grid is not None and not args.basins:
+        raise ConfigError("--grid is a basin map's: give --basins too")
+    nu, nv = args.grid if args.grid is not None else (72, 9)
+    if not (1 <= nu <= 3600 and 1 <= nv <= 3600):
+        raise ConfigError("--grid NU NV: each from 1 to 3600")
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise ConfigError("--workers must be 1 or more")
@@ -336,7 +347,7 @@ def _cmd_catalogue(args: argparse.Namespace) -> int:
 
     from mansoc.experiment.catalogue import Sweep, sweep
 
-    spec = Sweep(Path(args.target), args.level, args.rolls)
+    spec = Sweep(Path(args.target), args.level, args.rolls, (nu, nv) if args.basins else None)
     if not spec.config.is_file():
         raise ConfigError("no such file", path=str(spec.config))
     with Progress(
@@ -347,7 +358,7 @@ def _cmd_catalogue(args: argparse.Namespace) -> int:
         disable=args.quiet,
         transient=True,
     ) as bar:
-        task = bar.add_task("catalogue", total=spec.size)
+        task = bar.add_task(spec.table, total=spec.size)
 
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
@@ -355,7 +366,7 @@ def _cmd_catalogue(args: argparse.Namespace) -> int:
         result = sweep(spec, args.out, workers=workers, progress=progress)
     if not args.quiet:
         print(
-            f"catalogue: {result.rows} rows in {args.out} ({result.added} added by this run,"
+            f"{spec.table}: {result.rows} rows in {args.out} ({result.added} added by this run,"
             f" {result.retried} chunks retried, {result.wall_s:.1f} s)"
         )
     return 0
@@ -562,14 +573,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_proxy(sub)
     p = sub.add_parser(
         "catalogue",
-        help="sweep approaches round the object into a table (docs/catalogue.md); show DIR",
+        help="sweep approaches round the object into a table (docs/catalogue.md); show, plot",
     )
-    p.add_argument("target", metavar="CONFIG|show", help="the experiment to sweep, or show")
-    p.add_argument("directory", nargs="?", metavar="DIR", help="with show: the catalogue")
+    p.add_argument(
+        "target", metavar="CONFIG|show|plot", help="the experiment to sweep, or show, or plot"
+    )
+    p.add_argument("directory", nargs="?", metavar="DIR", help="with show or plot: the catalogue")
     p.add_argument("--out", type=Path, metavar="DIR", help="the catalogue's directory")
     p.add_argument("--level", type=int, default=2, help="icosphere level 0-3 (default 2: 162)")
     p.add_argument("--rolls", type=int, default=4, help="rolls about each approach (default 4)")
     p.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    p.add_argument(
+        "--basins",
+        action="store_true",
+        help="a basin map instead: the one free contact released over a (u, v) grid",
+    )
+    p.add_argument(
+        "--grid", type=int, nargs=2, metavar=("NU", "NV"), help="the basin grid (default 72 9)"
+    )
     p.add_argument("--top", type=int, default=10, help="with show: how many (default 10)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=_cmd_catalogue)

@@ -78,7 +78,7 @@ def test_a_sweep_writes_every_row_once_and_resumes(tmp_path: Path, cache_dir: Pa
                    "--workers", "1", cache=cache_dir)  # fmt: skip
     assert again.returncode == 0, again.stderr
     assert "0 added" in again.stdout
-    parts = sorted((out / "parts").glob("part-*.parquet"))
+    parts = sorted((out / "parts" / "catalogue").glob("part-*.parquet"))
     lost = pq.read_table(parts[1])["index"].to_pylist()
     parts[1].unlink()
     third = mansoc("catalogue", str(FIG10), "--out", str(out), "--level", "0", "--rolls", "2",
@@ -88,6 +88,9 @@ def test_a_sweep_writes_every_row_once_and_resumes(tmp_path: Path, cache_dir: Pa
     shown = mansoc("catalogue", "show", str(out), "--top", "3", cache=cache_dir)
     assert shown.returncode == 0, shown.stderr
     assert "the best 3 of 24" in shown.stdout
+    plotted = mansoc("catalogue", "plot", str(out), cache=cache_dir)
+    assert plotted.returncode == 0, plotted.stderr
+    assert plotted.stdout.split() == [str(out / "sphere.png")]
 
 
 def test_another_sweep_into_the_same_directory_is_refused(tmp_path: Path, cache_dir: Path) -> None:
@@ -159,7 +162,7 @@ def _start(out: Path, cache: Path, *args: str) -> subprocess.Popen[str]:
 
 def _wait_for_rows(out: Path, proc: subprocess.Popen[str], deadline: float) -> None:
     while time.monotonic() < deadline and proc.poll() is None:
-        if list((out / "parts").glob("part-*.parquet")):
+        if list((out / "parts").rglob("part-*.parquet")):
             return
         time.sleep(0.05)
     raise AssertionError("no row was written in time")
@@ -187,15 +190,60 @@ def test_a_killed_worker_loses_no_row(tmp_path: Path, cache_dir: Path) -> None:
 @pytest.mark.slow
 def test_ctrl_c_keeps_every_finished_row(tmp_path: Path, cache_dir: Path) -> None:
     out = tmp_path / "cat"
-    proc = _start(out, cache_dir, "--level", "2", "--rolls", "4", "-q")
-    _wait_for_rows(out, proc, time.monotonic() + 60)
+    proc = _start(out, cache_dir, "--level", "1", "--rolls", "4", "-q")
+    _wait_for_rows(out, proc, time.monotonic() + 60)  # a part written, maybe not the table yet
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     rows = _rows(out)
-    assert 0 < len(rows) < 648
+    assert 0 < len(rows) < 168
     indices = [int(r["index"]) for r in rows]
     assert indices == sorted(set(indices))
     assert all(r["status"] != "failed" for r in rows)
     assert np.isfinite([r["wall_s"] for r in rows]).all()
+
+
+def test_fig4s_basin_map_leads_the_upper_half_to_plus_y(tmp_path: Path, cache_dir: Path) -> None:
+    """Released anywhere on the upper half (0° to 180°, any height), fig4's contact ends at
+    +y with the least error 29/3; from 210° to 330° it ends at one of the lower stationary
+    sites — 225° or 315° (error 10.5), or stays at 270° (32/3), the one between them; in
+    between, the height decides (docs/catalogue.md)."""
+    out = tmp_path / "basins"
+    run = mansoc("catalogue", str(CONFIGS / "fig4_single_contact.yaml"), "--out", str(out),
+                 "--basins", "--grid", "24", "3", "--workers", "2", "-q", cache=cache_dir)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    rows = pq.read_table(out / "basins.parquet").to_pylist()
+    assert len(rows) == 72
+    assert {round(r["v_start"], 4) for r in rows} == {-0.1016, 0.0, 0.1016}  # ±2ρ
+    for r in rows:
+        assert r["status"] == "converged"
+        assert r["v_end"] == pytest.approx(0.0, abs=1e-4)  # 0.1 mm: the height is a plateau too
+        u0, u1 = r["u_start_deg"], r["u_end_deg"]
+        lower = 225.0 if u0 < 270.0 - 1e-9 else 315.0 if u0 > 270.0 + 1e-9 else 270.0
+        if u0 <= 180.0 + 1e-9:
+            ends = {90.0: 29 / 3}
+        elif 210.0 - 1e-9 <= u0 <= 330.0 + 1e-9:
+            ends = {lower: 32 / 3 if lower == 270.0 else 10.5}
+        else:  # within 15° below the horizontal: the basins' border, which height decides
+            ends = {90.0: 29 / 3, lower: 10.5}
+        site = min(ends, key=lambda u: abs(u - u1))
+        assert u1 == pytest.approx(site, abs=0.5), (u0, r["v_start"])
+        assert r["error_final"] == pytest.approx(ends[site], abs=1e-3)
+    plotted = mansoc("catalogue", "plot", str(out), cache=cache_dir)
+    assert plotted.returncode == 0, plotted.stderr
+    assert (out / "basins.png").stat().st_size > 10_000
+
+
+def test_a_basin_map_needs_one_free_contact_on_an_analytic_surface(
+    tmp_path: Path, cache_dir: Path
+) -> None:
+    line = refused(mansoc("catalogue", str(FIG10), "--out", str(tmp_path / "b"), "--basins",
+                          "-q", cache=cache_dir))  # fmt: skip
+    assert "releases one contact" in line
+    assert "4 free" in line
+    line = refused(mansoc("catalogue", str(CONFIGS / "mesh_cylinder.yaml"), "--out",
+                          str(tmp_path / "m"), "--basins", "-q", cache=cache_dir))  # fmt: skip
+    assert "a mesh has none" in line
+    assert not (tmp_path / "b").exists()
+    assert not (tmp_path / "m").exists()

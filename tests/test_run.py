@@ -85,10 +85,14 @@ def test_fig4_ends_at_the_plus_y_point(runs: dict[str, RunResult]) -> None:
     assert c["normal"] == pytest.approx([0.0, -1.0, 0.0], abs=1e-2)
 
 
-@pytest.mark.parametrize("u_deg", [2, 45, 135, 178])
-def test_fig4_from_anywhere_on_the_plus_y_half(tmp_path: Path, u_deg: float) -> None:
+@pytest.mark.parametrize(
+    ("u_deg", "v"), [(2, 0.0), (45, 0.0), (135, 0.0), (178, 0.0), (10, 0.0254), (170, -0.0254)]
+)
+def test_fig4_from_anywhere_on_the_plus_y_half(tmp_path: Path, u_deg: float, v: float) -> None:
+    """Also from off the middle: the contact comes down the valley in v and along the plateau
+    in u (it once zigzagged across the valley for 500 iterations: docs/society.md)."""
     cfg = yaml.safe_load((CONFIGS / "fig4_single_contact.yaml").read_text())
-    cfg["contacts"][0]["start"] = {"u_deg": u_deg, "v": 0.0}
+    cfg["contacts"][0]["start"] = {"u_deg": u_deg, "v": v}
     path = tmp_path / "fig4_variant.yaml"
     path.write_text(yaml.safe_dump(cfg))
     r = experiment.run(

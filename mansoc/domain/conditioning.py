@@ -10,10 +10,13 @@ is the steepest-descent step in surface arc length (so ``u`` and ``v`` are comme
 so that no site travels more than ``max_step`` metres, and then accepted only if the **defined**
 error at the new sites (recomputed exactly, not linearised) is lower and the caller's
 ``accept`` check passes (the finger can reach). A backtracking search halves the step. The
-distance error has plateaus (one contact under a load: 29/3 over ±26° about +y); candidates are
-compared lexicographically — the error, then ``Σ_T |T − Π_C(T)|`` — with the tolerance of
-:mod:`mansoc.domain.decisions`, and when the error's own gradient finds no improving step (it
-vanishes, or is round-off at a plateau's edge) the tie-break's gradient is searched next. When
+distance error has plateaus (one contact under a load: 29/3 over ±26° about +y). Down the
+error's own gradient a step counts only if it lowers the error (beyond the tolerance of
+:mod:`mansoc.domain.decisions`); when none does (the gradient vanishes, is round-off at a
+plateau's edge, or every step overshoots a narrow valley) the tie-break's gradient is searched
+next, its candidates compared lexicographically — the error, then ``Σ_T |T − Π_C(T)|``. (A
+step down the error's slope accepted for a tie-break a hair lower zigzagged across fig4's
+valley in ``v`` at the smallest step, 500 iterations from (10°, 2.5 cm).) When
 neither helps, the prerogative has stalled — the paper's local minimum — and says so, unless a
 sharp feature hides a lower error beyond it: :func:`cross` carries a free contact across a
 mesh's crease and descends from there.
@@ -344,7 +347,9 @@ def migrate(
             u, v = cs.obj.surface.clamp(_snap(cs.u + delta[:, 0]), _snap(cs.v + delta[:, 1]))
             candidate = cs.moved(u, v)
             scores = _candidate_scores(candidate, task)
-            if _better(scores, current):
+            # Down the error's own slope only a lower error counts: a step it overshoots,
+            # with the error tied and the tie-break a hair lower, would zigzag at the floor.
+            if improves(scores[0], current[0]) if not spread else _better(scores, current):
                 if accept is None or accept(candidate):
                     return Migration(candidate, scores[0], True, step, gnorm, limited)
                 limited = True

@@ -9,6 +9,11 @@ the object, wherever the arm stands). A row also carries the paper's measure of 
 **integrated error**: the task error integrated over the contacts' travel, ``Σ_k e_{k−1} s_k``
 with ``s_k`` the Object Prerogative's step ``k`` (m, the fastest contact's move).
 
+A **basin map** (``Sweep(basins=(nu, nv))``) is the paper's "portion of the object's surface
+which is upstream of a solution" drawn for one contact: the experiment's one free contact
+(fig4's, fig5's moving one) started at each node of a grid over ``(u, v)``, conditioned, and
+where it ended (:func:`condition_site`), in ``DIR/basins.parquet``.
+
 Rows are worked out in chunks by the standard library's :class:`ProcessPoolExecutor` (spawned
 workers, each loading the experiment once), written as each chunk finishes
 (:class:`mansoc.io.table.CatalogueTable`), so an interrupted sweep keeps every finished row and
@@ -51,11 +56,17 @@ from mansoc.io.table import CatalogueTable
 from mansoc.society.blackboard import Entry
 
 __all__ = [
+    "BASIN_HALF_HEIGHT",
     "CHUNK",
     "RETRIES",
     "Sweep",
     "SweepResult",
+    "basin_sites",
+    "check",
     "condition_approach",
+    "condition_site",
+    "released",
+    "rows_of",
     "sweep",
 ]
 
@@ -68,27 +79,39 @@ RETRIES = 2
 
 @dataclass(frozen=True)
 class Sweep:
-    """What to sweep: the experiment file, the icosphere's level and the rolls per direction."""
+    """What to sweep: the experiment file, the icosphere's level and the rolls per direction;
+    or, with ``basins = (nu, nv)``, a basin map: the released contact started at each node of
+    an ``nu × nv`` grid over ``(u, v)`` (:func:`basin_sites`)."""
 
     config: Path
     level: int = 2
     rolls: int = 4
+    basins: tuple[int, int] | None = None
+
+    @property
+    def table(self) -> str:
+        return "catalogue" if self.basins is None else "basins"
 
     def directions(self) -> np.ndarray:
         return approach_sphere(self.level)[0]
 
     @property
     def size(self) -> int:
+        if self.basins is not None:
+            return self.basins[0] * self.basins[1]
         return len(self.directions()) * self.rolls
 
     def manifest(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "config": str(self.config.resolve()),
             "config_sha256": hashlib.sha256(self.config.read_bytes()).hexdigest(),
-            "level": self.level,
-            "rolls": self.rolls,
             "rows": self.size,
         }
+        if self.basins is None:
+            out.update(level=self.level, rolls=self.rolls)
+        else:
+            out.update(grid=list(self.basins))
+        return out
 
     def row_keys(self, index: int) -> tuple[int, int]:
         """The approach's and the roll's index of row ``index``."""
@@ -188,6 +211,81 @@ def condition_approach(
     return row
 
 
+BASIN_HALF_HEIGHT = 2.0
+"""An infinite cylinder's basin map spans ``v`` within this many ρ of its middle."""
+
+
+def released(exp: Experiment) -> int:
+    """The one free contact a basin map releases (ConfigError unless there is exactly one)."""
+    free = [i for i, f in enumerate(exp.models.free) if f]
+    if len(free) != 1:
+        raise ConfigError(
+            f"a basin map releases one contact: the experiment has {len(free)} free"
+            " (fix the others)",
+            path=str(exp.path),
+            field="contacts",
+        )
+    if exp.obj.surface.shape_name == "mesh":
+        raise ConfigError("a basin map is a grid over (u, v): a mesh has none", path=str(exp.path))
+    return free[0]
+
+
+def basin_sites(exp: Experiment, nu: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """The grid's ``u`` (``nu`` round the surface, from 0) and ``v`` (``nv`` over its range,
+    ends included; an infinite cylinder's within :data:`BASIN_HALF_HEIGHT` ρ, a sphere's
+    within 80° of the equator)."""
+    u = np.array([2.0 * math.pi * k / nu for k in range(nu)])
+    lo, hi = exp.obj.surface.v_range()
+    if exp.obj.surface.shape_name == "sphere":
+        lo, hi = -math.radians(80.0), math.radians(80.0)
+    elif not (math.isfinite(lo) and math.isfinite(hi)):
+        lo, hi = -BASIN_HALF_HEIGHT * exp.obj.torque_scale, BASIN_HALF_HEIGHT * exp.obj.torque_scale
+    v = np.array([0.5 * (lo + hi)]) if nv == 1 else np.linspace(lo, hi, nv)
+    return u, v
+
+
+def condition_site(
+    exp: Experiment, u: float, v: float, index: int = 0, nv: int = 1
+) -> dict[str, Any]:
+    """One basin row: the released contact started at ``(u, v)``, conditioned."""
+    t0 = time.perf_counter()
+    i = released(exp)
+    us, vs = exp.contacts.u.copy(), exp.contacts.v.copy()
+    us[i], vs[i] = u, v
+    start = exp.contacts.moved(us, vs)
+    report0 = start.evaluate(exp.task)
+    variant = dataclasses.replace(exp, models=dataclasses.replace(exp.models, start=start))
+    integral = [0.0, float(report0.error)]
+
+    def on_write(entry: Entry) -> None:
+        if entry.key == "task_error":
+            integral[0] += integral[1] * float(entry.value.step)
+            integral[1] = float(entry.value.error)
+
+    outcome, cs = condition(variant, on_write)
+    p = cs.frame.p[i]
+    return {
+        "index": index,
+        "u_index": index // nv,
+        "v_index": index % nv,
+        "u_start_deg": math.degrees(u),
+        "v_start": float(v),
+        "u_end_deg": math.degrees(float(cs.u[i])) % 360.0,
+        "v_end": float(cs.v[i]),
+        "x_end": float(p[0]),
+        "y_end": float(p[1]),
+        "z_end": float(p[2]),
+        "status": outcome.status,
+        "reason": outcome.reason,
+        "iterations": outcome.iterations,
+        "error_initial": float(report0.error),
+        "error_final": float(cs.evaluate(exp.task).error),
+        "integrated_error": integral[0],
+        "wall_s": time.perf_counter() - t0,
+        "kernels": "compiled" if kernels.enabled() else "numpy",
+    }
+
+
 def _frame_of(state: Any) -> Transform:
     return Transform.from_quaternion(state.quaternion_xyzw, state.position)
 
@@ -200,26 +298,57 @@ def _finite(x: float) -> float | None:
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(config: str, level: int, rolls: int) -> None:
+def check(spec: Sweep, exp: Experiment) -> None:
+    """Refuse a sweep the experiment cannot have (ConfigError)."""
+    if spec.basins is None:
+        check_catalogue_experiment(exp)
+    else:
+        released(exp)
+
+
+def _init_worker(spec: Sweep) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it keeps the rows
-    exp = load(Path(config), progress=False)
-    check_catalogue_experiment(exp)
-    _WORKER.update(exp=exp, sweep=Sweep(Path(config), level, rolls))
+    exp = load(spec.config, progress=False)
+    check(spec, exp)
+    _WORKER.update(exp=exp, sweep=spec)
 
 
-def _run_chunk(indices: Sequence[int]) -> list[dict[str, Any]]:
-    exp: Experiment = _WORKER["exp"]
-    spec: Sweep = _WORKER["sweep"]
+def rows_of(exp: Experiment, spec: Sweep, indices: Sequence[int]) -> list[dict[str, Any]]:
+    """The rows ``indices`` of ``spec`` (in this process)."""
+    out = []
+    if spec.basins is not None:
+        u, v = basin_sites(exp, *spec.basins)
+        nv = spec.basins[1]
+        for index in indices:
+            iu, iv = divmod(index, nv)
+            out.append(condition_site(exp, float(u[iu]), float(v[iv]), index, nv))
+        return out
     directions = spec.directions()
     rolls = roll_angles(spec.rolls)
-    out = []
     for index in indices:
         a, r = spec.row_keys(index)
         out.append(condition_approach(exp, directions[a], float(rolls[r]), index, spec.rolls))
     return out
 
 
+def _run_chunk(indices: Sequence[int]) -> list[dict[str, Any]]:
+    return rows_of(_WORKER["exp"], _WORKER["sweep"], indices)
+
+
 def _failed(spec: Sweep, indices: Sequence[int], reason: str) -> list[dict[str, Any]]:
+    if spec.basins is not None:
+        nv = spec.basins[1]
+        return [
+            {
+                "index": i,
+                "u_index": i // nv,
+                "v_index": i % nv,
+                "status": "failed",
+                "reason": reason,
+                "iterations": 0,
+            }
+            for i in indices
+        ]
     directions = spec.directions()
     rolls = roll_angles(spec.rolls)
     rows = []
@@ -259,8 +388,8 @@ def sweep(
     ``progress(done, total)`` after each chunk."""
     t0 = time.perf_counter()
     exp = load(spec.config, progress=False)  # refuse a bad config before any worker starts
-    check_catalogue_experiment(exp)
-    table = CatalogueTable(out, spec.manifest())
+    check(spec, exp)
+    table = CatalogueTable(out, spec.manifest(), spec.table)
     done = table.done()
     todo = [i for i in range(spec.size) if i not in done]
     added = retried = 0
@@ -274,7 +403,7 @@ def sweep(
             max_workers=workers,
             mp_context=context,
             initializer=_init_worker,
-            initargs=(str(spec.config), spec.level, spec.rolls),
+            initargs=(spec,),
         ) as pool:
             futures = {pool.submit(_run_chunk, c): c for c in pending}
             pending = []
@@ -297,5 +426,6 @@ def sweep(
                         progress(len(done) + added, spec.size)
             except KeyboardInterrupt:
                 pool.shutdown(wait=False, cancel_futures=True)
+                table.rebuild()  # the interrupt may have come between a part and the table
                 raise
     return SweepResult(len(table.done()), added, retried, time.perf_counter() - t0)

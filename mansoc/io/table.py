@@ -1,10 +1,11 @@
 """A catalogue's table on disk: Parquet written in chunks, atomically, resumable.
 
 A sweep's rows arrive a chunk at a time, from whichever worker finished. Each chunk is written
-as its own Parquet file under ``DIR/parts/`` (to a temporary name, then renamed: a killed
+as its own Parquet file under ``DIR/parts/<table>/`` (to a temporary name, then renamed: a killed
 writer leaves no half-written part), and ``DIR/catalogue.parquet`` — every part's rows, sorted
 by their ``index`` — is then written again the same way, so a reader never finds it half
-written. ``DIR/catalogue.json``, the sweep's manifest (config, its hash, level, rolls), says
+written (``DIR/basins.parquet`` likewise for a basin map). ``DIR/catalogue.json``, the sweep's
+manifest (config, its hash, level, rolls), says
 which sweep the rows belong to: a re-run of the same sweep reads the parts, skips the rows it
 has and adds the rest; a different sweep into the same directory is refused.
 
@@ -26,7 +27,7 @@ import pyarrow.parquet as pq
 
 from mansoc.errors import ConfigError
 
-__all__ = ["MANIFEST", "SCHEMA", "TABLE", "CatalogueTable", "read_table"]
+__all__ = ["BASINS", "MANIFEST", "SCHEMA", "TABLE", "CatalogueTable", "read_table"]
 
 TABLE = "catalogue.parquet"
 MANIFEST = "catalogue.json"
@@ -62,6 +63,30 @@ SCHEMA = pa.schema(
 )
 """The catalogue's columns (docs/catalogue.md): nullable where a blocked approach has none."""
 
+BASINS = pa.schema(
+    [
+        ("index", pa.int32()),
+        ("u_index", pa.int32()),
+        ("v_index", pa.int32()),
+        ("u_start_deg", pa.float64()),
+        ("v_start", pa.float64()),
+        ("u_end_deg", pa.float64()),
+        ("v_end", pa.float64()),
+        ("x_end", pa.float64()),
+        ("y_end", pa.float64()),
+        ("z_end", pa.float64()),
+        ("status", pa.string()),
+        ("reason", pa.string()),
+        ("iterations", pa.int32()),
+        ("error_initial", pa.float64()),
+        ("error_final", pa.float64()),
+        ("integrated_error", pa.float64()),
+        ("wall_s", pa.float64()),
+        ("kernels", pa.string()),
+    ]
+)
+"""A basin map's columns: where the released contact started and where it ended."""
+
 
 def _write_atomically(table: pa.Table, path: Path) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -69,22 +94,28 @@ def _write_atomically(table: pa.Table, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def read_table(directory: Path) -> pa.Table:
-    """The catalogue in ``directory`` (ConfigError when there is none)."""
-    path = directory / TABLE
+def read_table(directory: Path, name: str = "catalogue") -> pa.Table:
+    """The table ``name`` (``catalogue`` or ``basins``) in ``directory`` (ConfigError when
+    there is none)."""
+    path = directory / f"{name}.parquet"
     if not path.is_file():
-        raise ConfigError(f"{directory}: no catalogue here ({TABLE} is missing)")
+        raise ConfigError(f"{directory}: no {name} here ({path.name} is missing)")
     return pq.read_table(path)
 
 
 class CatalogueTable:
-    """The table of one sweep in ``directory``: :meth:`done` rows, :meth:`add` a chunk."""
+    """The table of one sweep in ``directory``: :meth:`done` rows, :meth:`add` a chunk.
+    ``name`` is the table's (``catalogue``: :data:`SCHEMA`; ``basins``: :data:`BASINS`)."""
 
-    def __init__(self, directory: Path, manifest: Mapping[str, Any]) -> None:
+    def __init__(
+        self, directory: Path, manifest: Mapping[str, Any], name: str = "catalogue"
+    ) -> None:
         self.directory = directory
-        self.parts = directory / _PARTS
+        self.name = name
+        self.schema = BASINS if name == "basins" else SCHEMA
+        self.parts = directory / _PARTS / name
         self.manifest = dict(manifest)
-        path = directory / MANIFEST
+        path = directory / f"{name}.json"
         if path.is_file():
             try:
                 known = json.loads(path.read_text())
@@ -98,7 +129,7 @@ class CatalogueTable:
                 )
         self.parts.mkdir(parents=True, exist_ok=True)
         if not path.is_file():
-            tmp = path.with_name(f".{MANIFEST}.tmp")
+            tmp = path.with_name(f".{path.name}.tmp")
             tmp.write_text(json.dumps(self.manifest, indent=2) + "\n")
             os.replace(tmp, path)
 
@@ -117,14 +148,14 @@ class CatalogueTable:
         if not rows:
             return
         first = min(int(r["index"]) for r in rows)
-        part = pa.Table.from_pylist([dict(r) for r in rows], schema=SCHEMA)
+        part = pa.Table.from_pylist([dict(r) for r in rows], schema=self.schema)
         _write_atomically(part, self.parts / f"part-{first:06d}-{len(rows):04d}.parquet")
         self.rebuild()
 
     def rebuild(self) -> None:
-        """``catalogue.parquet`` from every part, sorted by ``index`` (a row once)."""
-        tables = [pq.read_table(p, schema=SCHEMA) for p in self._part_files()]
-        whole = pa.concat_tables(tables) if tables else SCHEMA.empty_table()
+        """The table's file from every part, sorted by ``index`` (a row once)."""
+        tables = [pq.read_table(p, schema=self.schema) for p in self._part_files()]
+        whole = pa.concat_tables(tables) if tables else self.schema.empty_table()
         order = pc.sort_indices(whole, sort_keys=[("index", "ascending")])
         whole = whole.take(order)
         if whole.num_rows:
@@ -137,4 +168,6 @@ class CatalogueTable:
                 if a != b
             ]
             whole = whole.take(pa.array(keep))
-        _write_atomically(whole, self.directory / TABLE)
+        _write_atomically(whole, self.directory / f"{self.name}.parquet")
+        for stale in self.directory.glob(f".{self.name}.parquet.*.tmp"):  # an interrupted write
+            stale.unlink(missing_ok=True)
