@@ -12,7 +12,7 @@ TEST_WORKERS ?= 2
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test,sim]'
+	$(BIN)/python -m pip install -q -e '.[test,sim,cluster]'
 	$(BIN)/python -m mansoc.domain.kernels
 	touch $(STAMP)
 

@@ -25,6 +25,7 @@ from rich.table import Table
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.catalogue import catalogue_throughput  # noqa: E402
 from benchmarks.common import Figure, ms, timed  # noqa: E402
 from benchmarks.conditioning import conditioning_speed, object_scaling  # noqa: E402
 from benchmarks.io_bench import bus_round_trip, recorder_cost, state_stream  # noqa: E402
@@ -162,6 +163,7 @@ def main() -> None:
         ("meshes: a hand", lambda: mesh_hand(ROOT)),
         ("meshes: 20,000 faces", lambda: _in_tmp(big_bottle)),
         ("meshes: the distance grid", lambda: _in_tmp(distance_grid_cache)),
+        ("catalogue", lambda: catalogue_throughput(ROOT)),
         ("workspace", workspace),
     ):
         with console.status(f"benchmark: {name}"):

@@ -363,7 +363,7 @@ def _cmd_catalogue(args: argparse.Namespace) -> int:
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        result = sweep(spec, args.out, workers=workers, progress=progress)
+        result = sweep(spec, args.out, workers=workers, progress=progress, ray_address=args.ray)
     if not args.quiet:
         print(
             f"{spec.table}: {result.rows} rows in {args.out} ({result.added} added by this run,"
@@ -583,6 +583,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--level", type=int, default=2, help="icosphere level 0-3 (default 2: 162)")
     p.add_argument("--rolls", type=int, default=4, help="rolls about each approach (default 4)")
     p.add_argument("--workers", type=int, help="worker processes (default: every core)")
+    p.add_argument(
+        "--ray",
+        metavar="auto|ADDRESS",
+        help="run as Ray tasks on a Ray cluster (auto: the one this machine belongs to)",
+    )
     p.add_argument(
         "--basins",
         action="store_true",

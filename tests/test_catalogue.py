@@ -7,9 +7,11 @@ from __future__ import annotations
 import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -247,3 +249,42 @@ def test_a_basin_map_needs_one_free_contact_on_an_analytic_surface(
     assert "a mesh has none" in line
     assert not (tmp_path / "b").exists()
     assert not (tmp_path / "m").exists()
+
+
+@pytest.fixture
+def ray_cluster(tmp_path: Path) -> Iterator[str]:
+    """A local Ray cluster of two CPUs, started as a user would (``ray start --head``)."""
+    ray = str(Path(sys.executable).parent / "ray")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    started = subprocess.run(
+        [ray, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
+         "--disable-usage-stats"],
+        capture_output=True, text=True, env=env, timeout=120, check=False,
+    )  # fmt: skip
+    assert started.returncode == 0, started.stderr
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray, "stop", "--force"], capture_output=True, env=env, timeout=60)
+
+
+@pytest.mark.slow
+def test_the_same_sweep_on_a_ray_cluster_gives_the_pools_rows(
+    tmp_path: Path, cache_dir: Path, ray_cluster: str
+) -> None:
+    args = ("--level", "0", "--rolls", "2", "-q")
+    on_ray = mansoc("catalogue", str(FIG10), "--out", str(tmp_path / "ray"), "--ray",
+                    ray_cluster, *args, cache=cache_dir)  # fmt: skip
+    assert on_ray.returncode == 0, on_ray.stderr
+    pooled = mansoc("catalogue", str(FIG10), "--out", str(tmp_path / "pool"), "--workers", "2",
+                    *args, cache=cache_dir)  # fmt: skip
+    assert pooled.returncode == 0, pooled.stderr
+    a, b = _rows(tmp_path / "ray"), _rows(tmp_path / "pool")
+    assert len(a) == len(b) == 24
+    for x, y in zip(a, b, strict=True):
+        assert {k: v for k, v in x.items() if k != "wall_s"} == {
+            k: v for k, v in y.items() if k != "wall_s"
+        }

@@ -65,6 +65,7 @@ __all__ = [
     "check",
     "condition_approach",
     "condition_site",
+    "failed_rows",
     "released",
     "rows_of",
     "sweep",
@@ -335,7 +336,8 @@ def _run_chunk(indices: Sequence[int]) -> list[dict[str, Any]]:
     return rows_of(_WORKER["exp"], _WORKER["sweep"], indices)
 
 
-def _failed(spec: Sweep, indices: Sequence[int], reason: str) -> list[dict[str, Any]]:
+def failed_rows(spec: Sweep, indices: Sequence[int], reason: str) -> list[dict[str, Any]]:
+    """The rows of ``indices`` whose conditioning never came back (status ``failed``)."""
     if spec.basins is not None:
         nv = spec.basins[1]
         return [
@@ -383,8 +385,10 @@ def sweep(
     workers: int,
     chunk: int = CHUNK,
     progress: Callable[[int, int], None] | None = None,
+    ray_address: str | None = None,
 ) -> SweepResult:
-    """Run every row of ``spec`` not yet in ``out``'s table on ``workers`` processes;
+    """Run every row of ``spec`` not yet in ``out``'s table on ``workers`` processes — or, with
+    ``ray_address``, as Ray tasks on that cluster (:mod:`mansoc.experiment.cluster`);
     ``progress(done, total)`` after each chunk."""
     t0 = time.perf_counter()
     exp = load(spec.config, progress=False)  # refuse a bad config before any worker starts
@@ -397,6 +401,15 @@ def sweep(
     pending = list(_chunks(todo, chunk))
     if progress is not None:
         progress(len(done), spec.size)
+    if ray_address is not None:
+        from mansoc.experiment.cluster import ray_chunks
+
+        def ray_progress(rows: int) -> None:
+            if progress is not None:
+                progress(len(done) + rows, spec.size)
+
+        added = ray_chunks(spec, table, pending, ray_address, ray_progress)
+        pending = []
     context = multiprocessing.get_context("spawn")
     while pending:
         with cf.ProcessPoolExecutor(
@@ -415,7 +428,7 @@ def sweep(
                     except cf.process.BrokenProcessPool:
                         attempts[c] = attempts.get(c, 0) + 1
                         if attempts[c] > RETRIES:
-                            rows = _failed(spec, c, "its worker died on every attempt")
+                            rows = failed_rows(spec, c, "its worker died on every attempt")
                         else:
                             pending.append(c)
                             retried += 1
