@@ -93,6 +93,26 @@ def test_a_sweep_writes_every_row_once_and_resumes(tmp_path: Path, cache_dir: Pa
     plotted = mansoc("catalogue", "plot", str(out), cache=cache_dir)
     assert plotted.returncode == 0, plotted.stderr
     assert plotted.stdout.split() == [str(out / "sphere.png")]
+    # An experiment started from the catalogue starts as its best row did, and ends as it did.
+    best = min(
+        (r for r in _rows(out) if r["status"] != "blocked"),
+        key=lambda r: (r["error_final"], r["integrated_error"], r["iterations"], r["index"]),
+    )
+    cfg = yaml.safe_load(FIG10.read_text())
+    cfg.update(start={"catalogue": str(out)}, hardware="none")
+    path = tmp_path / "from_catalogue.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    started = experiment.load(path, progress=False)
+    assert started.hand_frame is not None
+    np.testing.assert_array_equal(
+        [*started.hand_frame.translation, *started.hand_frame.quaternion_xyzw], best["hand_start"]
+    )
+    outcome, cs = experiment.condition(started)
+    assert (outcome.status, outcome.iterations) == (best["status"], best["iterations"])
+    assert cs.evaluate(started.task).error == best["error_final"]
+    cfg["object"]["radius"] = 0.06  # another object: no catalogue of it here
+    path.write_text(yaml.safe_dump(cfg))
+    assert "no catalogue of this object" in refused(mansoc("evaluate", str(path), cache=cache_dir))
 
 
 def test_another_sweep_into_the_same_directory_is_refused(tmp_path: Path, cache_dir: Path) -> None:

@@ -390,6 +390,16 @@ class ActuationConfig(Strict):
         return self.min_grip if self.held_grip is None else self.held_grip
 
 
+class RecordedStartConfig(Strict):
+    """Start where a catalogue's best recorded approach did (docs/catalogue.md)."""
+
+    catalogue: str = Field(
+        min_length=1,
+        description="a catalogue's directory, or a directory of catalogues (relative to this"
+        " file): the same object's, the nearest task's, its best row",
+    )
+
+
 class ExperimentConfig(Strict):
     """One experiment: object, task, contacts, hand, and how to run it."""
 
@@ -416,6 +426,10 @@ class ExperimentConfig(Strict):
     world: WorldConfig = WorldConfig()
     execution: ExecutionConfig = ExecutionConfig()
     actuation: ActuationConfig | None = None
+    start: RecordedStartConfig | None = Field(
+        None,
+        description="start from a catalogue: replaces hand.frame and the contacts' starts",
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> ExperimentConfig:
@@ -426,6 +440,10 @@ class ExperimentConfig(Strict):
         fingers = [c.finger for c in self.contacts if c.finger is not None]
         if fingers and self.hand is None:
             raise ValueError("contacts name fingers but no hand is given")
+        if self.start is not None and (self.hand is None or len(fingers) < len(self.contacts)):
+            raise ValueError(
+                "start: {catalogue} places a hand: give a hand and every contact a finger"
+            )
         twice = sorted({f for f in fingers if fingers.count(f) > 1})
         if twice:
             raise ValueError(f"a finger makes one contact; used more than once: {', '.join(twice)}")

@@ -19,6 +19,7 @@ from mansoc.config import ExperimentConfig, hand_model_path, load_experiment, lo
 from mansoc.config.meshes import load_mesh
 from mansoc.config.schema import MeshConfig
 from mansoc.domain.arm import ArmBound, Puma560
+from mansoc.domain.catalogue import hand_placement, start_points
 from mansoc.domain.distance_grid_cache import clearance_grid
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
@@ -28,6 +29,7 @@ from mansoc.domain.task import Task
 from mansoc.domain.workspace import WorkspaceModel
 from mansoc.domain.workspace_cache import load_or_build
 from mansoc.errors import ConfigError
+from mansoc.experiment.recorded import RecordedStart, recorded_start
 from mansoc.io.execution import Placement
 from mansoc.society.agents.context import ConditioningModels, reach_all
 
@@ -94,7 +96,23 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
         )
         start = _analytic_start(cfg, obj)
     task = Task(np.array(cfg.task.robustness), np.array(cfg.task.load), cfg.task.error)
-    hand, frame, arm = _hand(cfg, p, progress) if cfg.hand is not None else (None, None, None)
+    recorded = None if cfg.start is None else recorded_start(cfg, p, Path(cfg.start.catalogue))
+    hand, frame, arm = (
+        _hand(cfg, p, progress, recorded) if cfg.hand is not None else (None, None, None)
+    )
+    if recorded is not None:
+        assert hand is not None
+        assert frame is not None
+        tips = start_points(hand, frame, obj.surface)
+        names = hand.model.finger_names
+        points = np.array([tips[names.index(ct.finger or "")] for ct in cfg.contacts])
+        start = start.relocated(np.arange(len(points)), points)
+        notes = (
+            *notes,
+            f"started from {recorded.catalogue}: approach"
+            f" ({', '.join(f'{x:+.3f}' for x in recorded.direction)}) at"
+            f" {math.degrees(recorded.roll):.0f}°, task distance {recorded.task_distance:g}",
+        )
     cond = cfg.conditioning
     models = ConditioningModels(
         obj=obj,
@@ -167,9 +185,10 @@ def _mesh(
 
 
 def _hand(
-    cfg: ExperimentConfig, path: Path, progress: bool
+    cfg: ExperimentConfig, path: Path, progress: bool, recorded: RecordedStart | None = None
 ) -> tuple[Hand, Transform, ArmBound | None]:
-    """The hand with its fingers' workspace models, its starting frame and the arm's bound."""
+    """The hand with its fingers' workspace models, its starting frame (``recorded``'s
+    placement, when the experiment starts from a catalogue) and the arm's bound."""
     assert cfg.hand is not None
     model = load_hand_model(hand_model_path(cfg.hand.model, path))
     for i, c in enumerate(cfg.contacts):
@@ -188,6 +207,8 @@ def _hand(
         )
         workspaces[spec.name] = by_key.setdefault(ws.key, ws)
     frame = cfg.hand.frame.transform()
+    if recorded is not None:
+        frame = hand_placement(Hand(model, workspaces), recorded.direction, recorded.roll)
     arm = _arm_bound(cfg, frame)
     if arm is not None and not arm.reaches(frame):
         margin = arm.margin_of(frame)
