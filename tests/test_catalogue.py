@@ -18,6 +18,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import yaml
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 from mansoc import experiment
 from mansoc.domain.catalogue import approach_sphere, roll_angles
@@ -92,7 +94,13 @@ def test_a_sweep_writes_every_row_once_and_resumes(tmp_path: Path, cache_dir: Pa
     assert "the best 3 of 24" in shown.stdout
     plotted = mansoc("catalogue", "plot", str(out), cache=cache_dir)
     assert plotted.returncode == 0, plotted.stderr
-    assert plotted.stdout.split() == [str(out / "sphere.png")]
+    assert plotted.stdout.split() == [str(out / "sphere.png"), str(out / "sphere.mcap")]
+    with (out / "sphere.mcap").open("rb") as fh:  # the sphere as Foxglove decodes it
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        scenes = [d for *_, d in reader.iter_decoded_messages(topics=["/catalogue/sphere"])]
+    (entity,) = scenes[0].entities
+    assert len(entity.triangles[0].points) == len(entity.triangles[0].colors) == 3 * 20
+    assert len(entity.arrows) == 5
     # An experiment started from the catalogue starts as its best row did, and ends as it did.
     best = min(
         (r for r in _rows(out) if r["status"] != "blocked"),

@@ -1,4 +1,5 @@
-"""Pictures of a catalogue (docs/catalogue.md): the tessellated sphere and the basin maps.
+"""Pictures of a catalogue (docs/catalogue.md): the tessellated sphere and the basin maps,
+and the sphere as a Foxglove scene (:func:`write_scene`).
 
 - **The sphere** (:func:`draw_sphere`): the icosphere of the sweep's level, each face coloured
   by the integrated error of its vertices' best rows (a direction's best row: the lowest final
@@ -26,12 +27,13 @@ import numpy as np
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from scipy.spatial.transform import Rotation
 
 from mansoc.domain.catalogue import approach_sphere
 from mansoc.errors import ConfigError
 from mansoc.io.table import read_table
 
-__all__ = ["best_rows", "draw_basins", "draw_sphere", "plot_catalogue"]
+__all__ = ["best_rows", "draw_basins", "draw_sphere", "plot_catalogue", "write_scene"]
 
 
 def _ranked(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -114,6 +116,61 @@ def draw_basins(rows: list[dict[str, Any]]) -> Figure:
     return fig
 
 
+def write_scene(rows: list[dict[str, Any]], level: int, path: Path, *, top: int = 5) -> Path:
+    """The sphere as a Foxglove scene in an MCAP file: ``/catalogue/sphere`` (one
+    ``SceneUpdate``: the faces coloured as :func:`draw_sphere` colours them, one triangle list
+    with a colour per corner; an arrow for each of the ``top`` best approaches), in frame
+    ``object``."""
+    import foxglove.messages as fm
+
+    from mansoc.io.recorder import Recorder
+
+    vertices, faces = approach_sphere(level)
+    best = best_rows(rows)
+    value = np.full(len(vertices), np.nan)
+    for a, r in best.items():
+        value[a] = r["integrated_error"]
+    finite = value[np.isfinite(value)]
+    norm = Normalize(float(finite.min()) if finite.size else 0.0,
+                     float(finite.max()) if finite.size else 1.0)  # fmt: skip
+    cmap = plt.get_cmap("viridis")
+    points, colours = [], []
+    for f in faces:
+        v = value[f]
+        mean = float(np.nanmean(v)) if np.isfinite(v).any() else math.nan
+        red, green, blue, _ = cmap(norm(mean)) if math.isfinite(mean) else (0.75, 0.75, 0.75, 1)
+        for k in f:
+            x, y, z = (float(c) for c in vertices[k])
+            points.append(fm.Point3(x=x, y=y, z=z))
+            colours.append(fm.Color(r=float(red), g=float(green), b=float(blue), a=1.0))
+    origin = fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0), orientation=fm.Quaternion(w=1.0))
+    sphere = fm.TriangleListPrimitive(pose=origin, points=points, colors=colours)
+    arrows = []
+    for r in _ranked(rows)[:top]:
+        d = np.array([r["approach_x"], r["approach_y"], r["approach_z"]])
+        # An arrow points along its +x: turned onto d (scipy's rotation between the two).
+        turn = Rotation.align_vectors([d], [[1.0, 0.0, 0.0]])[0]
+        qx, qy, qz, qw = (float(c) for c in turn.as_quat())
+        tip = 1.05 * d
+        arrows.append(
+            fm.ArrowPrimitive(
+                pose=fm.Pose(
+                    position=fm.Vector3(x=float(tip[0]), y=float(tip[1]), z=float(tip[2])),
+                    orientation=fm.Quaternion(x=qx, y=qy, z=qz, w=qw),
+                ),
+                shaft_length=0.3,
+                shaft_diameter=0.03,
+                head_length=0.1,
+                head_diameter=0.07,
+                color=fm.Color(r=0.84, g=0.15, b=0.16, a=1.0),
+            )
+        )
+    entity = fm.SceneEntity(frame_id="object", id="catalogue", triangles=[sphere], arrows=arrows)
+    with Recorder(path) as rec:
+        rec.write_message("/catalogue/sphere", fm.SceneUpdate(entities=[entity]))
+    return path
+
+
 def plot_catalogue(directory: Path) -> list[Path]:
     """``sphere.png`` (an approach catalogue) and ``basins.png`` (a basin map) in
     ``directory``, for whichever tables it holds; the files written."""
@@ -124,6 +181,8 @@ def plot_catalogue(directory: Path) -> list[Path]:
         fig.savefig(directory / "sphere.png", dpi=110)
         plt.close(fig)
         written.append(directory / "sphere.png")
+        rows = read_table(directory).to_pylist()
+        written.append(write_scene(rows, int(manifest["level"]), directory / "sphere.mcap"))
     if (directory / "basins.parquet").is_file():
         fig = draw_basins(read_table(directory, "basins").to_pylist())
         fig.savefig(directory / "basins.png", dpi=110)
