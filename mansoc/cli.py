@@ -376,18 +376,15 @@ def _catalogue_show(directory: Path, top: int) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from mansoc.io.table import read_table
+    from mansoc.io.table import ranked, read_table
 
     rows = read_table(directory).to_pylist()
-    ranked = sorted(
-        (r for r in rows if r["error_final"] is not None and r["status"] != "failed"),
-        key=lambda r: (r["error_final"], r["integrated_error"], r["iterations"], r["index"]),
-    )
-    print(f"{directory}: the best {min(top, len(ranked))} of {len(rows)} approaches")
+    best = ranked(rows)
+    print(f"{directory}: the best {min(top, len(best))} of {len(rows)} approaches")
     table = Table()
     for name in ("approach", "roll°", "status", "it", "error", "k*", "∫ error", "fingers", "arm"):
         table.add_column(name)
-    for r in ranked[:top]:
+    for r in best[:top]:
         table.add_row(
             f"({r['approach_x']:+.3f}, {r['approach_y']:+.3f}, {r['approach_z']:+.3f})",
             f"{r['roll_deg']:.0f}",

@@ -133,6 +133,19 @@ def _pose(frame: Transform | None) -> list[float] | None:
     return [*map(float, frame.translation), *map(float, frame.quaternion_xyzw)]
 
 
+class _Integral:
+    """The integrated error ``Σ_k e_{k−1} s_k`` of a run, fed its blackboard writes."""
+
+    def __init__(self, error: float) -> None:
+        self.total = 0.0
+        self.last = error
+
+    def __call__(self, entry: Entry) -> None:
+        if entry.key == "task_error":
+            self.total += self.last * float(entry.value.step)
+            self.last = float(entry.value.error)
+
+
 def check_catalogue_experiment(exp: Experiment) -> None:
     """A catalogue needs a hand and a finger on every contact (ConfigError otherwise)."""
     if exp.hand is None:
@@ -181,16 +194,14 @@ def condition_approach(
         return row
     models = dataclasses.replace(exp.models, start=start, hand_frame=frame, arm=None)
     variant = dataclasses.replace(exp, models=models)
-    integral = [0.0, float(report0.error)]  # Σ e_{k-1} s_k, the last error
+    integral = _Integral(float(report0.error))
+    final: list[Any] = [None]
 
     def on_write(entry: Entry) -> None:
-        if entry.key == "task_error":
-            integral[0] += integral[1] * float(entry.value.step)
-            integral[1] = float(entry.value.error)
-        elif entry.key == "hand_frame":
+        integral(entry)
+        if entry.key == "hand_frame":
             final[0] = entry.value
 
-    final: list[Any] = [None]
     outcome, cs = condition(variant, on_write)
     frame_end = frame if final[0] is None else _frame_of(final[0])
     at_end = dataclasses.replace(variant, models=dataclasses.replace(models, hand_frame=frame_end))
@@ -202,7 +213,7 @@ def condition_approach(
         iterations=outcome.iterations,
         error_final=float(cs.evaluate(exp.task).error),
         task_scale_final=_finite(cs.task_scale(exp.task)),
-        integrated_error=integral[0],
+        integrated_error=integral.total,
         arm_reaches=None if arm is None else bool(arm.reaches(frame_end)),
         fingers_reaching=sum(1 for r in reaches if r.reachable),
         wall_s=time.perf_counter() - t0,
@@ -256,14 +267,8 @@ def condition_site(
     start = exp.contacts.moved(us, vs)
     report0 = start.evaluate(exp.task)
     variant = dataclasses.replace(exp, models=dataclasses.replace(exp.models, start=start))
-    integral = [0.0, float(report0.error)]
-
-    def on_write(entry: Entry) -> None:
-        if entry.key == "task_error":
-            integral[0] += integral[1] * float(entry.value.step)
-            integral[1] = float(entry.value.error)
-
-    outcome, cs = condition(variant, on_write)
+    integral = _Integral(float(report0.error))
+    outcome, cs = condition(variant, integral)
     p = cs.frame.p[i]
     return {
         "index": index,
@@ -281,7 +286,7 @@ def condition_site(
         "iterations": outcome.iterations,
         "error_initial": float(report0.error),
         "error_final": float(cs.evaluate(exp.task).error),
-        "integrated_error": integral[0],
+        "integrated_error": integral.total,
         "wall_s": time.perf_counter() - t0,
         "kernels": "compiled" if kernels.enabled() else "numpy",
     }

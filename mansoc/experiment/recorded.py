@@ -25,7 +25,7 @@ import numpy as np
 from mansoc.config.schema import ExperimentConfig, MeshConfig, load_experiment
 from mansoc.domain.catalogue import approach_sphere, roll_angles
 from mansoc.errors import ConfigError
-from mansoc.io.table import read_table
+from mansoc.io.table import ranked, read_table
 
 __all__ = ["RecordedStart", "recorded_start", "task_distance"]
 
@@ -86,18 +86,12 @@ def recorded_start(cfg: ExperimentConfig, path: Path, directory: Path) -> Record
             field="start.catalogue",
         )
     distance, best_dir = min(usable, key=lambda f: (f[0], str(f[1])))
-    rows = [
-        r
-        for r in read_table(best_dir).to_pylist()
-        if r["status"] not in ("blocked", "failed") and r["error_final"] is not None
-    ]
+    rows = ranked(read_table(best_dir).to_pylist())
     if not rows:
         raise ConfigError(
             f"{best_dir}: every recorded approach is blocked", path=str(path), field="start"
         )
-    row = min(
-        rows, key=lambda r: (r["error_final"], r["integrated_error"], r["iterations"], r["index"])
-    )
+    row = dict(rows[0])
     manifest = json.loads((best_dir / "catalogue.json").read_text())
     direction = approach_sphere(int(manifest["level"]))[0][int(row["approach_index"])]
     roll = float(roll_angles(int(manifest["rolls"]))[int(row["roll_index"])])

@@ -31,33 +31,30 @@ from scipy.spatial.transform import Rotation
 
 from mansoc.domain.catalogue import approach_sphere
 from mansoc.errors import ConfigError
-from mansoc.io.table import read_table
+from mansoc.io.table import ranked, read_table
 
 __all__ = ["best_rows", "draw_basins", "draw_sphere", "plot_catalogue", "write_scene"]
-
-
-def _ranked(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    usable = [r for r in rows if r.get("error_final") is not None and r["status"] != "failed"]
-    return sorted(
-        usable,
-        key=lambda r: (r["error_final"], r["integrated_error"], r["iterations"], r["index"]),
-    )
 
 
 def best_rows(rows: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
     """Each direction's best row (by final error, then integrated error, iterations, index)."""
     out: dict[int, dict[str, Any]] = {}
-    for r in _ranked(rows):
-        out.setdefault(int(r["approach_index"]), r)
+    for r in ranked(rows):
+        out.setdefault(int(r["approach_index"]), dict(r))
     return out
 
 
-def draw_sphere(rows: list[dict[str, Any]], level: int, *, top: int = 5) -> Figure:
-    """The tessellated sphere coloured by integrated error, the ``top`` approaches marked."""
+_BLOCKED = (0.75, 0.75, 0.75, 1.0)  # a face whose every vertex's rolls are all blocked
+
+
+def _face_colours(
+    rows: list[dict[str, Any]], level: int
+) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, float, float]], Normalize]:
+    """The sphere's vertices, faces, each face's colour (the mean integrated error of its
+    vertices' best rows) and the colour scale."""
     vertices, faces = approach_sphere(level)
-    best = best_rows(rows)
     value = np.full(len(vertices), np.nan)
-    for a, r in best.items():
+    for a, r in best_rows(rows).items():
         value[a] = r["integrated_error"]
     face_value = np.array([np.nanmean(value[f]) if np.isfinite(value[f]).any() else np.nan
                            for f in faces])  # fmt: skip
@@ -65,13 +62,21 @@ def draw_sphere(rows: list[dict[str, Any]], level: int, *, top: int = 5) -> Figu
     norm = Normalize(float(finite.min()) if finite.size else 0.0,
                      float(finite.max()) if finite.size else 1.0)  # fmt: skip
     cmap = plt.get_cmap("viridis")
-    colours = [cmap(norm(v)) if math.isfinite(v) else (0.75, 0.75, 0.75, 1.0) for v in face_value]
+    colours = [tuple(cmap(norm(v))) if math.isfinite(v) else _BLOCKED for v in face_value]
+    return vertices, faces, colours, norm  # type: ignore[return-value]
+
+
+def draw_sphere(rows: list[dict[str, Any]], level: int, *, top: int = 5) -> Figure:
+    """The tessellated sphere coloured by integrated error, the ``top`` approaches marked."""
+    vertices, faces, colours, norm = _face_colours(rows, level)
+    best = best_rows(rows)
+    cmap = plt.get_cmap("viridis")
     fig = plt.figure(figsize=(7.5, 6.5))
     ax = fig.add_subplot(projection="3d")
     ax.add_collection3d(
         Poly3DCollection(vertices[faces], facecolors=colours, edgecolors="k", linewidths=0.2)
     )
-    for rank, r in enumerate(_ranked(rows)[:top], start=1):
+    for rank, r in enumerate(ranked(rows)[:top], start=1):
         d = np.array([r["approach_x"], r["approach_y"], r["approach_z"]])
         tip = 1.35 * d
         ax.plot(*np.stack([d, tip]).T, color="tab:red", lw=2)
@@ -125,20 +130,9 @@ def write_scene(rows: list[dict[str, Any]], level: int, path: Path, *, top: int 
 
     from mansoc.io.recorder import Recorder
 
-    vertices, faces = approach_sphere(level)
-    best = best_rows(rows)
-    value = np.full(len(vertices), np.nan)
-    for a, r in best.items():
-        value[a] = r["integrated_error"]
-    finite = value[np.isfinite(value)]
-    norm = Normalize(float(finite.min()) if finite.size else 0.0,
-                     float(finite.max()) if finite.size else 1.0)  # fmt: skip
-    cmap = plt.get_cmap("viridis")
+    vertices, faces, face_colours, _ = _face_colours(rows, level)
     points, colours = [], []
-    for f in faces:
-        v = value[f]
-        mean = float(np.nanmean(v)) if np.isfinite(v).any() else math.nan
-        red, green, blue, _ = cmap(norm(mean)) if math.isfinite(mean) else (0.75, 0.75, 0.75, 1)
+    for f, (red, green, blue, _alpha) in zip(faces, face_colours, strict=True):
         for k in f:
             x, y, z = (float(c) for c in vertices[k])
             points.append(fm.Point3(x=x, y=y, z=z))
@@ -146,7 +140,7 @@ def write_scene(rows: list[dict[str, Any]], level: int, path: Path, *, top: int 
     origin = fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0), orientation=fm.Quaternion(w=1.0))
     sphere = fm.TriangleListPrimitive(pose=origin, points=points, colors=colours)
     arrows = []
-    for r in _ranked(rows)[:top]:
+    for r in ranked(rows)[:top]:
         d = np.array([r["approach_x"], r["approach_y"], r["approach_z"]])
         # An arrow points along its +x: turned onto d (scipy's rotation between the two).
         turn = Rotation.align_vectors([d], [[1.0, 0.0, 0.0]])[0]

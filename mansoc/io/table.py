@@ -27,7 +27,7 @@ import pyarrow.parquet as pq
 
 from mansoc.errors import ConfigError
 
-__all__ = ["BASINS", "MANIFEST", "SCHEMA", "TABLE", "CatalogueTable", "read_table"]
+__all__ = ["BASINS", "MANIFEST", "SCHEMA", "TABLE", "CatalogueTable", "ranked", "read_table"]
 
 TABLE = "catalogue.parquet"
 MANIFEST = "catalogue.json"
@@ -92,6 +92,17 @@ def _write_atomically(table: pa.Table, path: Path) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     pq.write_table(table, tmp)
     os.replace(tmp, path)
+
+
+def ranked(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The rows that were conditioned (not blocked, not failed), best first: the lowest final
+    error, then integrated error, then the fewest iterations, then the lowest index."""
+    done = [
+        r for r in rows if r["status"] not in ("blocked", "failed") and r["error_final"] is not None
+    ]
+    return sorted(
+        done, key=lambda r: (r["error_final"], r["integrated_error"], r["iterations"], r["index"])
+    )
 
 
 def read_table(directory: Path, name: str = "catalogue") -> pa.Table:
