@@ -20,13 +20,13 @@ from benchmarks.common import Figure
 RUNS = 3
 
 
-def _wall(root: Path, **kwargs: object) -> float:
+def _wall(root: Path, workers: int, ray_address: str | None = None) -> float:
     from mansoc.experiment.catalogue import Sweep, sweep
 
     spec = Sweep(root / "configs" / "fig10_four_fingers.yaml", 1, 4)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        sweep(spec, Path(tmp) / "cat", **kwargs)  # type: ignore[arg-type]
+        sweep(spec, Path(tmp) / "cat", workers=workers, ray_address=ray_address)
         return time.perf_counter() - t0
 
 

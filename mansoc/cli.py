@@ -331,8 +331,10 @@ def _cmd_catalogue(args: argparse.Namespace) -> int:
         raise ConfigError(f"catalogue: unexpected argument {args.directory!r}")
     if args.out is None:
         raise ConfigError("catalogue: --out DIR is required")
-    if args.level not in (0, 1, 2, 3):
-        raise ConfigError("--level must be 0, 1, 2 or 3")
+    from mansoc.domain.catalogue import LEVELS
+
+    if args.level not in LEVELS:
+        raise ConfigError(f"--level must be one of {', '.join(map(str, LEVELS))}")
     if not 1 <= args.rolls <= 360:
         raise ConfigError("--rolls must be from 1 to 360")
     if args.grid is not None and not args.basins:
@@ -348,8 +350,6 @@ def _cmd_catalogue(args: argparse.Namespace) -> int:
     from mansoc.experiment.catalogue import Sweep, sweep
 
     spec = Sweep(Path(args.target), args.level, args.rolls, (nu, nv) if args.basins else None)
-    if not spec.config.is_file():
-        raise ConfigError("no such file", path=str(spec.config))
     with Progress(
         "[progress.description]{task.description}",
         BarColumn(),

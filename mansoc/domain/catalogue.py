@@ -25,13 +25,16 @@ Pure functions of arrays and the domain's frozen models; the sweep is in
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
 from mansoc.domain.geometry import Transform
+from mansoc.domain.grasp import ContactSystem
 from mansoc.domain.hand import Hand
+from mansoc.domain.mesh import MeshObject
 from mansoc.domain.objects import Surface
 
 __all__ = [
@@ -41,6 +44,7 @@ __all__ = [
     "hand_placement",
     "nominal_tips",
     "palm_clear",
+    "placed_contacts",
     "roll_angles",
     "start_points",
     "surface_points",
@@ -86,8 +90,6 @@ def nominal_tips(hand: Hand, frame: Transform) -> FloatArray:
 
 def surface_points(surface: Surface, points: FloatArray) -> FloatArray:
     """The surface's closest point to each of ``points`` ``(n, 3)`` (object frame)."""
-    from mansoc.domain.mesh import MeshObject  # the mesh module imports this one's peers
-
     if isinstance(surface, MeshObject):
         mesh = surface.mesh
         return np.array([mesh.point(at) for at in mesh.closest(points)]).reshape(-1, 3)
@@ -113,6 +115,17 @@ def start_points(hand: Hand, frame: Transform, surface: Surface) -> FloatArray:
         best = int(np.argmax(index))
         out[k] = candidates[best] if index[best] > 0 else candidates[0]
     return out
+
+
+def placed_contacts(
+    contacts: ContactSystem, fingers: Sequence[str | None], hand: Hand, frame: Transform
+) -> ContactSystem:
+    """``contacts`` moved to their fingers' :func:`start_points` with the hand at ``frame``
+    (``fingers[i]``: contact ``i``'s finger; every contact has one)."""
+    starts = start_points(hand, frame, contacts.obj.surface)
+    names = hand.model.finger_names
+    points = np.array([starts[names.index(str(f))] for f in fingers])
+    return contacts.relocated(np.arange(len(points)), points)
 
 
 def grip_centre(hand: Hand) -> FloatArray:

@@ -45,8 +45,8 @@ from mansoc.domain.catalogue import (
     approach_sphere,
     hand_placement,
     palm_clear,
+    placed_contacts,
     roll_angles,
-    start_points,
 )
 from mansoc.domain.geometry import Transform
 from mansoc.errors import ConfigError
@@ -100,7 +100,7 @@ class Sweep:
     def size(self) -> int:
         if self.basins is not None:
             return self.basins[0] * self.basins[1]
-        return len(self.directions()) * self.rolls
+        return (10 * (1 << 2 * self.level) + 2) * self.rolls  # the icosphere: 10·4^L + 2 vertices
 
     def manifest(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -166,19 +166,10 @@ def condition_approach(
     hand = exp.hand
     assert hand is not None
     frame = hand_placement(hand, direction, roll)
-    tips = start_points(hand, frame, exp.obj.surface)
-    names = hand.model.finger_names
-    points = np.array([tips[names.index(f)] for f in exp.contact_fingers if f is not None])
-    start = exp.contacts.relocated(np.arange(len(points)), points)
+    start = placed_contacts(exp.contacts, exp.contact_fingers, hand, frame)
     report0 = start.evaluate(exp.task)
     row: dict[str, Any] = {
-        "index": index,
-        "approach_index": index // rolls,
-        "roll_index": index % rolls,
-        "approach_x": float(direction[0]),
-        "approach_y": float(direction[1]),
-        "approach_z": float(direction[2]),
-        "roll_deg": math.degrees(roll),
+        **_approach_key(index, rolls, direction, roll),
         "error_initial": float(report0.error),
         "task_scale_initial": _finite(start.task_scale(exp.task)),
         "kernels": "compiled" if kernels.enabled() else "numpy",
@@ -203,7 +194,10 @@ def condition_approach(
             final[0] = entry.value
 
     outcome, cs = condition(variant, on_write)
-    frame_end = frame if final[0] is None else _frame_of(final[0])
+    state = final[0]
+    frame_end = (
+        frame if state is None else Transform.from_quaternion(state.quaternion_xyzw, state.position)
+    )
     at_end = dataclasses.replace(variant, models=dataclasses.replace(models, hand_frame=frame_end))
     reaches = at_end.finger_reaches(cs)
     arm = exp.models.arm
@@ -271,9 +265,7 @@ def condition_site(
     outcome, cs = condition(variant, integral)
     p = cs.frame.p[i]
     return {
-        "index": index,
-        "u_index": index // nv,
-        "v_index": index % nv,
+        **_site_key(index, nv),
         "u_start_deg": math.degrees(u),
         "v_start": float(v),
         "u_end_deg": math.degrees(float(cs.u[i])) % 360.0,
@@ -292,8 +284,22 @@ def condition_site(
     }
 
 
-def _frame_of(state: Any) -> Transform:
-    return Transform.from_quaternion(state.quaternion_xyzw, state.position)
+def _approach_key(index: int, rolls: int, direction: np.ndarray, roll: float) -> dict[str, Any]:
+    """The columns that name an approach row."""
+    return {
+        "index": index,
+        "approach_index": index // rolls,
+        "roll_index": index % rolls,
+        "approach_x": float(direction[0]),
+        "approach_y": float(direction[1]),
+        "approach_z": float(direction[2]),
+        "roll_deg": math.degrees(roll),
+    }
+
+
+def _site_key(index: int, nv: int) -> dict[str, Any]:
+    """The columns that name a basin row (its grid node)."""
+    return {"index": index, "u_index": index // nv, "v_index": index % nv}
 
 
 def _finite(x: float) -> float | None:
@@ -343,39 +349,16 @@ def _run_chunk(indices: Sequence[int]) -> list[dict[str, Any]]:
 
 def failed_rows(spec: Sweep, indices: Sequence[int], reason: str) -> list[dict[str, Any]]:
     """The rows of ``indices`` whose conditioning never came back (status ``failed``)."""
+    lost = {"status": "failed", "reason": reason, "iterations": 0}
     if spec.basins is not None:
-        nv = spec.basins[1]
-        return [
-            {
-                "index": i,
-                "u_index": i // nv,
-                "v_index": i % nv,
-                "status": "failed",
-                "reason": reason,
-                "iterations": 0,
-            }
-            for i in indices
-        ]
+        return [{**_site_key(i, spec.basins[1]), **lost} for i in indices]
     directions = spec.directions()
     rolls = roll_angles(spec.rolls)
-    rows = []
-    for index in indices:
-        a, r = spec.row_keys(index)
-        rows.append(
-            {
-                "index": index,
-                "approach_index": a,
-                "roll_index": r,
-                "approach_x": float(directions[a][0]),
-                "approach_y": float(directions[a][1]),
-                "approach_z": float(directions[a][2]),
-                "roll_deg": math.degrees(float(rolls[r])),
-                "status": "failed",
-                "reason": reason,
-                "iterations": 0,
-            }
-        )
-    return rows
+    return [
+        {**_approach_key(i, spec.rolls, directions[a], float(rolls[r])), **lost}
+        for i in indices
+        for a, r in [spec.row_keys(i)]
+    ]
 
 
 def _chunks(indices: Sequence[int], size: int) -> Iterator[tuple[int, ...]]:

@@ -19,7 +19,7 @@ from mansoc.config import ExperimentConfig, hand_model_path, load_experiment, lo
 from mansoc.config.meshes import load_mesh
 from mansoc.config.schema import MeshConfig
 from mansoc.domain.arm import ArmBound, Puma560
-from mansoc.domain.catalogue import hand_placement, start_points
+from mansoc.domain.catalogue import hand_placement, placed_contacts
 from mansoc.domain.distance_grid_cache import clearance_grid
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import ContactSystem, GraspObject
@@ -103,10 +103,7 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
     if recorded is not None:
         assert hand is not None
         assert frame is not None
-        tips = start_points(hand, frame, obj.surface)
-        names = hand.model.finger_names
-        points = np.array([tips[names.index(ct.finger or "")] for ct in cfg.contacts])
-        start = start.relocated(np.arange(len(points)), points)
+        start = placed_contacts(start, [ct.finger for ct in cfg.contacts], hand, frame)
         notes = (
             *notes,
             f"started from {recorded.catalogue}: approach"
@@ -206,9 +203,10 @@ def _hand(
             spec.model, cfg.hand.workspace_bin, progress=progress, label=spec.name
         )
         workspaces[spec.name] = by_key.setdefault(ws.key, ws)
+    hand = Hand(model, workspaces)
     frame = cfg.hand.frame.transform()
     if recorded is not None:
-        frame = hand_placement(Hand(model, workspaces), recorded.direction, recorded.roll)
+        frame = hand_placement(hand, recorded.direction, recorded.roll)
     arm = _arm_bound(cfg, frame)
     if arm is not None and not arm.reaches(frame):
         margin = arm.margin_of(frame)
@@ -223,7 +221,7 @@ def _hand(
             path=str(path),
             field="hand.frame",
         )
-    return Hand(model, workspaces), frame, arm
+    return hand, frame, arm
 
 
 def _arm_bound(cfg: ExperimentConfig, start: Transform) -> ArmBound | None:

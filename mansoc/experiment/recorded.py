@@ -70,8 +70,9 @@ def recorded_start(cfg: ExperimentConfig, path: Path, directory: Path) -> Record
         raise ConfigError(f"{where}: no catalogue here", path=str(path), field="start.catalogue")
     mine = _object_key(cfg, path)
     found: list[tuple[float, Path]] = []
+    manifests: dict[Path, dict[str, Any]] = {}
     for d in candidates:
-        manifest = json.loads((d / "catalogue.json").read_text())
+        manifest = manifests[d] = json.loads((d / "catalogue.json").read_text())
         source = Path(manifest["config"])
         if not source.is_file():
             continue
@@ -92,7 +93,7 @@ def recorded_start(cfg: ExperimentConfig, path: Path, directory: Path) -> Record
             f"{best_dir}: every recorded approach is blocked", path=str(path), field="start"
         )
     row = dict(rows[0])
-    manifest = json.loads((best_dir / "catalogue.json").read_text())
+    manifest = manifests[best_dir]
     direction = approach_sphere(int(manifest["level"]))[0][int(row["approach_index"])]
     roll = float(roll_angles(int(manifest["rolls"]))[int(row["roll_index"])])
     return RecordedStart(best_dir, direction, roll, row, distance)

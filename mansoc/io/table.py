@@ -21,6 +21,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
@@ -144,41 +145,46 @@ class CatalogueTable:
             tmp.write_text(json.dumps(self.manifest, indent=2) + "\n")
             os.replace(tmp, path)
 
+        self._whole = self._from_parts()
+
     def _part_files(self) -> list[Path]:
         return sorted(self.parts.glob("part-*.parquet"))
 
+    def _from_parts(self) -> pa.Table:
+        parts = [pq.read_table(p, schema=self.schema) for p in self._part_files()]
+        return _sorted_unique(parts, self.schema)
+
     def done(self) -> set[int]:
         """The ``index`` of every row written so far."""
-        out: set[int] = set()
-        for part in self._part_files():
-            out.update(int(i) for i in pq.read_table(part, columns=["index"])["index"].to_pylist())
-        return out
+        return {int(i) for i in self._whole["index"].to_pylist()}
 
     def add(self, rows: Sequence[Mapping[str, Any]]) -> None:
-        """Write ``rows`` as a part, then the whole table again (each atomically)."""
+        """Write ``rows`` as a part, then the whole table again (each atomically); the parts
+        are read once, when the table is opened, and the whole is kept from there."""
         if not rows:
             return
         first = min(int(r["index"]) for r in rows)
         part = pa.Table.from_pylist([dict(r) for r in rows], schema=self.schema)
         _write_atomically(part, self.parts / f"part-{first:06d}-{len(rows):04d}.parquet")
-        self.rebuild()
+        self._whole = _sorted_unique([self._whole, part], self.schema)
+        self._write()
 
     def rebuild(self) -> None:
-        """The table's file from every part, sorted by ``index`` (a row once)."""
-        tables = [pq.read_table(p, schema=self.schema) for p in self._part_files()]
-        whole = pa.concat_tables(tables) if tables else self.schema.empty_table()
-        order = pc.sort_indices(whole, sort_keys=[("index", "ascending")])
-        whole = whole.take(order)
-        if whole.num_rows:
-            keep = [0] + [
-                k
-                for k, (a, b) in enumerate(
-                    zip(whole["index"].to_pylist(), whole["index"].to_pylist()[1:], strict=False),
-                    start=1,
-                )
-                if a != b
-            ]
-            whole = whole.take(pa.array(keep))
-        _write_atomically(whole, self.directory / f"{self.name}.parquet")
+        """The table's file again from every part on disk (after an interrupted :meth:`add`)."""
+        self._whole = self._from_parts()
+        self._write()
+
+    def _write(self) -> None:
+        _write_atomically(self._whole, self.directory / f"{self.name}.parquet")
         for stale in self.directory.glob(f".{self.name}.parquet.*.tmp"):  # an interrupted write
             stale.unlink(missing_ok=True)
+
+
+def _sorted_unique(tables: Sequence[pa.Table], schema: pa.Schema) -> pa.Table:
+    """The tables' rows sorted by ``index``, each index once (a retried chunk's rows may have
+    been written twice)."""
+    whole = pa.concat_tables(tables) if tables else schema.empty_table()
+    whole = whole.take(pc.sort_indices(whole, sort_keys=[("index", "ascending")]))
+    index = np.asarray(whole["index"].to_numpy(zero_copy_only=False))
+    first = np.flatnonzero(np.r_[True, index[1:] != index[:-1]]) if len(index) else index
+    return whole.take(pa.array(first))
