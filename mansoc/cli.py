@@ -93,6 +93,45 @@ def _endpoints(args: argparse.Namespace) -> tuple[tuple[str, ...], tuple[str, ..
     return listen, connect
 
 
+def _exposure(listen: tuple[str, ...], secure: Path | None, insecure: bool) -> None:
+    """Listening beyond loopback needs ``--secure`` (or ``--insecure``, warned once)."""
+    from mansoc.io.secure import is_loopback
+
+    exposed = [e for e in listen if not is_loopback(e)]
+    if not exposed or secure is not None:
+        return
+    if not insecure:
+        raise ConfigError(
+            f"listening on {exposed[0]} lets anyone who reaches it command the hardware:"
+            " give --secure DIR (mansoc keys init DIR), or --insecure to allow it",
+            field="--listen",
+        )
+    print(
+        f"mansoc: warning: listening on {', '.join(exposed)} without --secure: anyone who"
+        " reaches it may command the hardware",
+        file=sys.stderr,
+    )
+
+
+def _secure_config(
+    args: argparse.Namespace,
+    role: str,
+    listen: tuple[str, ...],
+    connect: tuple[str, ...],
+    mode: str = "peer",
+) -> Any:
+    """The session's BusConfig, as ``role``'s identity with ``--secure``; listening beyond
+    loopback refused without it."""
+    from mansoc.io.bus import BusConfig
+    from mansoc.io.secure import SecureIdentity
+
+    _exposure(listen, args.secure, args.insecure)
+    if args.identity is not None and args.secure is None:
+        raise ConfigError("--identity is for --secure", field="--identity")
+    secure = None if args.secure is None else SecureIdentity.load(args.secure, role, args.identity)
+    return BusConfig(listen=listen, connect=connect, prefix=args.prefix, mode=mode, secure=secure)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from mansoc import interrupts
 
@@ -111,6 +150,12 @@ def _run_command(args: argparse.Namespace) -> int:
     exp = _loaded(args)
     out = output_dir(args.out or default_out_dir(exp.path))
     listen, connect = _endpoints(args)
+    if args.identity is not None and args.secure is None and exp.config.bus.secure is None:
+        raise ConfigError("--identity is for --secure", field="--identity")
+    keys = args.secure
+    if keys is None and exp.config.bus.secure is not None:
+        keys = exp.path.parent / exp.config.bus.secure
+    _exposure(listen, keys, args.insecure)
     _live_options(args)
     made = not out.exists()
     try:
@@ -180,6 +225,8 @@ def _run_live(
             on_live=lambda view: _announce(view, args.viewer_wait),
             simulation=args.sim,
             time_scale=_time_scale(args.time_scale),
+            secure=args.secure,
+            identity=args.identity,
         )
         return run(exp, out, options)
 
@@ -230,19 +277,19 @@ def _serve_replay(args: argparse.Namespace, log: RunLog) -> int:
 
 
 def _publish_replay(args: argparse.Namespace, log: RunLog) -> int:
-    from mansoc.io.bus import BusConfig
+    from mansoc.io.bus import free_port
     from mansoc.io.replay import publish_replay
 
     listen, connect = _endpoints(args)
-    config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
+    if not listen and not connect:
+        listen = (f"tcp/127.0.0.1:{free_port()}",)
+    config = _secure_config(args, "runtime", listen, connect)
     original = log.metadata.get("mansoc", {}).get("run_id", args.mcap.stem)
     run_id = args.run_id or f"replay-{original}"
-    if not config.listen and not config.connect:
-        config = BusConfig.loopback(args.prefix)
     done = publish_replay(log, config, run_id, speed=args.speed, delay=args.delay)
     print(f"replayed {done.messages} messages as run {run_id}")
     if not done.subscribed:
-        where = ", ".join(config.listen + config.connect)
+        where = ", ".join(config.endpoints)
         print(
             f"mansoc: nobody was subscribed to {args.prefix}/run/{run_id}/** on {where}"
             " (start `mansoc monitor --listen EP` first, then replay with --connect EP)",
@@ -254,13 +301,12 @@ def _publish_replay(args: argparse.Namespace, log: RunLog) -> int:
 def _cmd_monitor(args: argparse.Namespace) -> int:
     import asyncio
 
-    from mansoc.io.bus import BusConfig
     from mansoc.io.monitor import monitor
 
     listen, connect = _endpoints(args)
-    config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
-    if not config.listen and not config.connect:
+    if not listen and not connect:
         raise ConfigError("monitor needs --connect (a runtime's or router's endpoint) or --listen")
+    config = _secure_config(args, "monitor", listen, connect)
     with contextlib.suppress(KeyboardInterrupt):
         asyncio.run(
             monitor(config, args.run, duration=args.duration, until_summary=args.until_summary)
@@ -278,12 +324,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_proxy(args: argparse.Namespace) -> int:
-    from mansoc.io.bus import BusConfig
+    from mansoc.io.keys import role_of_device
 
     listen, connect = _endpoints(args)
     if not listen and not connect:
         raise ConfigError("a proxy needs --connect (the runtime's endpoint) or --listen")
-    config = BusConfig(listen=listen, connect=connect, prefix=args.prefix)
+    config = _secure_config(args, role_of_device(args.device), listen, connect)
     parent = args.parent_pid
     if parent is None and args.exit_with_parent:
         parent = os.getppid()
@@ -409,6 +455,34 @@ def _time_scale(value: float | None) -> float:
     return value
 
 
+def _cmd_keys(args: argparse.Namespace) -> int:
+    """``mansoc keys init DIR``, ``keys add DIR --role R --name N``, ``keys show DIR``."""
+    from mansoc.io.keys import KeyStore, add_identity, init_keys
+
+    if args.days < 1:
+        raise ConfigError("give at least one day", field="--days")
+    if args.action == "init":
+        if args.role is not None or args.name is not None:
+            raise ConfigError("init makes every role's identity: --role and --name are for add")
+        made = init_keys(args.directory, force=args.force, hosts=args.host or (), days=args.days)
+        print(
+            f"{args.directory}: a CA and {len(made)} identities ({', '.join(i.name for i in made)})"
+        )
+        return EXIT_OK
+    if args.action == "add":
+        if args.role is None:
+            raise ConfigError("add needs --role", field="--role")
+        name = args.name or args.role
+        made_one = add_identity(
+            args.directory, args.role, name, force=args.force, hosts=args.host or (), days=args.days
+        )
+        print(f"{args.directory}: {made_one.name} ({made_one.role}) until {made_one.not_after}")
+        return EXIT_OK
+    for identity in KeyStore(args.directory).identities():
+        print(f"{identity.name:<16} {identity.role:<11} until {identity.not_after}")
+    return EXIT_OK
+
+
 def _cmd_schema(args: argparse.Namespace) -> int:
     from mansoc.config import ExperimentConfig
 
@@ -422,6 +496,18 @@ def _bus_options(p: argparse.ArgumentParser, *, connect_first: bool = False) -> 
     for flag, text in (connect, listen) if connect_first else (listen, connect):
         p.add_argument(flag, metavar="EP", action="append", help=text)
     p.add_argument("--prefix", default="mansoc", help="key expression prefix (default mansoc)")
+    p.add_argument(
+        "--secure",
+        type=Path,
+        metavar="DIR",
+        help="mutual TLS and access control with the keys in DIR (mansoc keys init; docs/bus.md)",
+    )
+    p.add_argument("--identity", metavar="NAME", help="with --secure: the identity to be")
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow listening beyond loopback without --secure (anyone reaching it may command)",
+    )
 
 
 def _live_arguments(p: argparse.ArgumentParser) -> None:
@@ -596,6 +682,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top", type=int, default=10, help="with show: how many (default 10)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=_cmd_catalogue)
+    p = sub.add_parser(
+        "keys", help="the secure bus's keys: a CA and one identity per role (docs/bus.md)"
+    )
+    p.add_argument("action", choices=("init", "add", "show"))
+    p.add_argument("directory", type=Path, metavar="DIR")
+    p.add_argument("--role", help="with add: runtime, proxy-arm, proxy-hand or monitor")
+    p.add_argument("--name", help="with add: the identity's name (default: the role)")
+    p.add_argument("--force", action="store_true", help="overwrite keys that exist")
+    p.add_argument(
+        "--host",
+        action="append",
+        metavar="NAME|IP",
+        help="a host the identity's endpoints use besides loopback (repeatable)",
+    )
+    p.add_argument("--days", type=int, default=365, help="validity of the identities (default 365)")
+    p.set_defaults(func=_cmd_keys)
     p = sub.add_parser("schema", help="print the experiment JSON Schema")
     p.set_defaults(func=_cmd_schema)
     return parser

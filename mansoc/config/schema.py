@@ -400,6 +400,15 @@ class RecordedStartConfig(Strict):
     )
 
 
+class BusSettings(Strict):
+    """The run's bus: ``secure`` names a keys directory (``mansoc keys init``), for mutual TLS
+    and access control by role (docs/bus.md)."""
+
+    secure: str | None = Field(
+        None, min_length=1, description="a keys directory (relative to this file): secure mode"
+    )
+
+
 class ExperimentConfig(Strict):
     """One experiment: object, task, contacts, hand, and how to run it."""
 
@@ -424,6 +433,7 @@ class ExperimentConfig(Strict):
         " object's μ the planner plans with",
     )
     world: WorldConfig = WorldConfig()
+    bus: BusSettings = BusSettings()
     execution: ExecutionConfig = ExecutionConfig()
     actuation: ActuationConfig | None = None
     start: RecordedStartConfig | None = Field(

@@ -33,6 +33,7 @@ from mansoc.io.journal import BATCH, PLANNING_BATCH, Journal
 from mansoc.io.live import LiveView
 from mansoc.io.recorder import Recorder
 from mansoc.io.scene import SceneBuilder
+from mansoc.io.secure import SecureIdentity
 from mansoc.io.sensed import SensedObject
 from mansoc.society.agents.phases import PhaseAgent
 from mansoc.society.scheduler import Scheduler
@@ -79,6 +80,8 @@ class RunOptions:
     on_live: Callable[[LiveView], None] | None = None  # told when the live view is up
     simulation: str | None = None  # the embedded hand: kinematic | mujoco (None: the config's)
     time_scale: float = 1.0  # the embedded kinematic proxies' simulated seconds per second
+    secure: Path | None = None  # a keys directory: mutual TLS and access control (None: config's)
+    identity: str | None = None  # with secure: the runtime identity's name (None: the default)
 
 
 def default_out_dir(config_path: Path) -> Path:
@@ -121,7 +124,7 @@ async def _society(
     )
     society.helpers.append(("recorder-flush", journal.recorder.flush_periodically()))
     phases = society.phases
-    bus, endpoints = _open_bus(options, hardware)
+    bus, endpoints = _open_bus(exp, options, hardware)
     publisher = None
     if bus is not None:
         publisher = RunPublisher(bus.session, bus.keys, run_id)
@@ -145,11 +148,14 @@ async def _society(
                     wait_s=options.proxy_wait_s,
                     proxy_args=_proxy_args(exp, options),
                     sensed=SensedObject(float(exp.obj.contact_model.friction), gravity(exp)),
+                    run_id=run_id,
+                    secure=secure_dir(exp, options),
                 )
             )
         session = stops.session
         if session is not None:
             society.helpers.append(("watchdog", session.link.watchdog()))
+            society.helpers.append(("heartbeat", session.heartbeat()))
             society.attach_hand(exp, session.queue)
             if exp.config.execution.states == "intermediate" and society.cond.hand is not None:
                 society.helpers.append(
@@ -207,7 +213,28 @@ def _proxy_args(exp: Experiment, options: RunOptions) -> dict[str, tuple[str, ..
     return {"arm": scale, "hand": hand}
 
 
-def _open_bus(options: RunOptions, hardware: str) -> tuple[AsyncBus | None, list[str]]:
+def secure_dir(exp: Experiment, options: RunOptions) -> Path | None:
+    """The keys directory of a secure run: ``--secure``, else the config's ``bus.secure``
+    (relative to the config file), else None."""
+    if options.secure is not None:
+        return options.secure
+    named = exp.config.bus.secure
+    return None if named is None else (exp.path.parent / named)
+
+
+def bus_config(
+    exp: Experiment, options: RunOptions, listen: tuple[str, ...], connect: tuple[str, ...]
+) -> BusConfig:
+    """The run's bus configuration; secure as the runtime identity when a keys directory is
+    given (ConfigError if it lacks that identity)."""
+    keys = secure_dir(exp, options)
+    secure = None if keys is None else SecureIdentity.load(keys, "runtime", options.identity)
+    return BusConfig(listen=listen, connect=connect, prefix=options.prefix, secure=secure)
+
+
+def _open_bus(
+    exp: Experiment, options: RunOptions, hardware: str
+) -> tuple[AsyncBus | None, list[str]]:
     """The run's bus, when it has hardware or is to be watched (``--listen``/``--connect``):
     it listens on a free loopback port unless told where (always, for embedded proxies to
     connect to). Its endpoints, the listening ones first."""
@@ -216,8 +243,9 @@ def _open_bus(options: RunOptions, hardware: str) -> tuple[AsyncBus | None, list
         return None, []
     if not listen and (hardware == "embedded" or not connect):
         listen = (f"tcp/127.0.0.1:{free_port()}",)
-    bus = AsyncBus.open(BusConfig(listen=listen, connect=connect, prefix=options.prefix))
-    return bus, [*listen, *connect]
+    config = bus_config(exp, options, listen, connect)
+    bus = AsyncBus.open(config)
+    return bus, list(config.endpoints)
 
 
 class _Stops:
@@ -277,6 +305,8 @@ def run(
     hardware = opts.hardware or exp.config.hardware
     if exp.hand is None:
         hardware = "none"  # nothing for a hand or an arm to do
+    if secure_dir(exp, opts) is not None:
+        bus_config(exp, opts, (), ())  # a bad keys directory refused before anything is written
     out = out_dir or default_out_dir(exp.path)
     out.mkdir(parents=True, exist_ok=True)
     run_id = opts.run_id or f"{exp.config.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"

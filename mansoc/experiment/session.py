@@ -11,6 +11,7 @@ executes the conditioned grasp for that agent (:meth:`HardwareSession.executor`)
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import subprocess
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -19,7 +20,7 @@ from typing import Any
 
 from mansoc.domain.geometry import Transform
 from mansoc.experiment.loading import Experiment, gravity, placement
-from mansoc.io.bus import AsyncBus, BusError
+from mansoc.io.bus import JSON, AsyncBus, BusError, encode
 from mansoc.io.execution import execute_grasp, val_for_hand_frame
 from mansoc.io.hardware import (
     CommandQueue,
@@ -29,6 +30,7 @@ from mansoc.io.hardware import (
     stop_processes,
 )
 from mansoc.io.journal import Journal
+from mansoc.io.proxies.lease import LEASE_TTL_S, run_attachment
 from mansoc.io.sensed import SensedObject
 from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
 from mansoc.society.agents.context import ConditioningMemo
@@ -57,6 +59,7 @@ class HardwareSession:
     finished: bool = False
     executing: bool = False  # the grasp is being executed: the planning's hand frames are done
     proxy_args: dict[str, list[str]] = field(default_factory=dict)  # embedded: how each started
+    leased: bool = False  # the proxies' leases are this run's
 
     @classmethod
     async def open(
@@ -72,11 +75,14 @@ class HardwareSession:
         wait_s: float,
         proxy_args: Mapping[str, tuple[str, ...]] | None = None,
         sensed: SensedObject | None = None,
+        run_id: str | None = None,
+        secure: Path | None = None,
     ) -> HardwareSession:
         """Start the link on ``bus``, spawn the proxies (``embedded``, connecting to the first of
-        the bus's ``endpoints``) and wait for them; a proxy that never comes up refuses the run
-        (``phases.refuse``), with the reason logged."""
-        queue = CommandQueue(bus, journal)
+        the bus's ``endpoints``; as their roles' identities with ``secure``), wait for them and
+        take their leases for ``run_id``; a proxy that never comes up, or that another run
+        owns, refuses the run (``phases.refuse``), with the reason logged."""
+        queue = CommandQueue(bus, journal, run_id=run_id)
         hw_view = board.view("hardware", writes={"hw_arm", "hw_hand"})
         session: list[HardwareSession] = []
 
@@ -108,7 +114,7 @@ class HardwareSession:
         link = HardwareLink(bus, journal, on_lost=on_lost, on_state=on_state)
         link.start()
         procs = (
-            spawn_proxies(endpoints[0], bus.keys.prefix, out, args=proxy_args)
+            spawn_proxies(endpoints[0], bus.keys.prefix, out, args=proxy_args, secure=secure)
             if mode == "embedded"
             else []
         )
@@ -119,6 +125,8 @@ class HardwareSession:
         try:
             await link.wait_alive(wait_s)
             journal.log("info", "hardware", f"proxies alive ({mode}): {', '.join(link.devices)}")
+            if run_id is not None:
+                await session[0].take_leases()
         except BusError as exc:
             phases.refuse(str(exc))
             journal.log("error", "hardware", str(exc))
@@ -126,6 +134,45 @@ class HardwareSession:
             await asyncio.shield(session[0].close())
             raise
         return session[0]
+
+    async def take_leases(self) -> None:
+        """Every proxy's lease for this run (``{"op": "lease"}``): BusError naming the owner
+        when another run holds one."""
+        for device in self.link.devices:
+            reply = await self.queue.submit(device, {"op": "lease"}, timeout=5.0)
+            if not reply.get("ok"):
+                raise BusError(f"{device} proxy refused this run: {reply.get('error')}")
+        self.leased = True
+
+    async def heartbeat(self, period_s: float = LEASE_TTL_S / 8) -> None:
+        """The run's heartbeat (``run/<run>/heartbeat``), which keeps its leases (a helper task
+        of the run)."""
+        run_id = self.queue.run_id
+        assert run_id is not None
+        key = self.bus.keys.run(run_id, "heartbeat")
+        publisher: Any = self.bus.session.declare_publisher(key, encoding=JSON)
+        seq = 0
+        try:
+            while True:
+                seq += 1
+                publisher.put(encode({"run": run_id, "seq": seq}))
+                await asyncio.sleep(period_s)
+        finally:
+            publisher.undeclare()
+
+    async def release_leases(self) -> None:
+        """Give the proxies back (a proxy gone already needs nothing)."""
+        if not self.leased:
+            return
+        self.leased = False
+        for device in self.link.devices:
+            if device in self.link.lost:
+                continue
+            with contextlib.suppress(BusError):
+                attachment = run_attachment(self.queue.run_id or "")
+                await self.bus.request(
+                    self.bus.keys.hw(device, "cmd"), {"op": "release"}, 2.0, attachment
+                )
 
     def executor(
         self, exp: Experiment, cond: ConditioningAgent, memo: ConditioningMemo
@@ -216,5 +263,6 @@ class HardwareSession:
         """The run is over: stop the proxies we spawned (the run closes its bus)."""
         self.finished = True
         self.link.closing()
+        await self.release_leases()
         if self.procs:
             await asyncio.to_thread(stop_processes, self.procs)

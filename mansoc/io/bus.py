@@ -29,12 +29,15 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import orjson
 import zenoh
 
 from mansoc.errors import MansocError
+
+if TYPE_CHECKING:
+    from mansoc.io.secure import SecureIdentity
 
 __all__ = [
     "AsyncBus",
@@ -66,12 +69,14 @@ def free_port(host: str = "127.0.0.1") -> int:
 
 @dataclass(frozen=True)
 class BusConfig:
-    """Where a session listens and what it connects to."""
+    """Where a session listens and what it connects to; with ``secure``, as whom (mutual TLS
+    and access control, :mod:`mansoc.io.secure`)."""
 
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     prefix: str = "mansoc"
     mode: str = "peer"
+    secure: SecureIdentity | None = None
 
     @classmethod
     def loopback(cls, prefix: str = "mansoc") -> BusConfig:
@@ -85,9 +90,30 @@ class BusConfig:
         # Small JSON messages gain nothing from shared memory, and each session that used it
         # left a /dev/shm segment open after closing (a file handle leaked per run).
         c.insert_json5("transport/shared_memory/enabled", "false")
-        c.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
-        c.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        listen, connect = self.listen, self.connect
+        if self.secure is not None:
+            from mansoc.io.secure import access_control, secure_endpoint, tls_config
+
+            listen = tuple(secure_endpoint(e) for e in listen)
+            connect = tuple(secure_endpoint(e) for e in connect)
+            c.insert_json5("transport/link/tls", json.dumps(tls_config(self.secure)))
+            c.insert_json5("transport/link/protocols", json.dumps(["tls"]))
+            c.insert_json5(
+                "access_control", json.dumps(access_control(self.secure.names, self.prefix))
+            )
+        c.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        c.insert_json5("connect/endpoints", json.dumps(list(connect)))
         return c
+
+    @property
+    def endpoints(self) -> tuple[str, ...]:
+        """Where the session listens and connects, as zenoh is given them (``tls/`` when
+        secure)."""
+        if self.secure is None:
+            return (*self.listen, *self.connect)
+        from mansoc.io.secure import secure_endpoint
+
+        return tuple(secure_endpoint(e) for e in (*self.listen, *self.connect))
 
 
 def open_session(config: BusConfig) -> zenoh.Session:
@@ -149,11 +175,18 @@ def decode(sample_payload: zenoh.ZBytes) -> Any:
 
 
 def request_json(
-    session: zenoh.Session, key: str, payload: Any, timeout: float = 10.0
+    session: zenoh.Session,
+    key: str,
+    payload: Any,
+    timeout: float = 10.0,
+    attachment: bytes | None = None,
 ) -> dict[str, Any]:
-    """A blocking query: send ``payload`` to queryable ``key``, return its (first) JSON reply."""
+    """A blocking query: send ``payload`` to queryable ``key``, return its (first) JSON reply.
+    ``attachment``: the query's metadata (a command's run, :mod:`mansoc.io.proxies.lease`)."""
     start = time.monotonic()
-    replies = session.get(key, payload=encode(payload), encoding=JSON, timeout=timeout)
+    replies = session.get(
+        key, payload=encode(payload), encoding=JSON, timeout=timeout, attachment=attachment
+    )
     for reply in replies:
         if reply.ok is not None:
             data = decode(reply.ok.payload)
@@ -246,9 +279,13 @@ class AsyncBus:
             timeout=timeout,
         )
 
-    async def request(self, key: str, payload: Any, timeout: float = 10.0) -> dict[str, Any]:
+    async def request(
+        self, key: str, payload: Any, timeout: float = 10.0, attachment: bytes | None = None
+    ) -> dict[str, Any]:
         """A query answered asynchronously (the blocking wait runs in a worker thread)."""
-        return await asyncio.to_thread(request_json, self.session, key, payload, timeout)
+        return await asyncio.to_thread(
+            request_json, self.session, key, payload, timeout, attachment
+        )
 
     def close(self) -> None:
         with self._lock:

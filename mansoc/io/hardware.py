@@ -30,6 +30,7 @@ from typing import Any
 from mansoc.errors import MansocError
 from mansoc.io.bus import AsyncBus, BusError
 from mansoc.io.journal import Journal
+from mansoc.io.proxies.lease import run_attachment
 
 __all__ = [
     "DEVICES",
@@ -54,9 +55,11 @@ def spawn_proxies(
     devices: Sequence[str] = DEVICES,
     *,
     args: Mapping[str, Sequence[str]] | None = None,
+    secure: Path | None = None,
 ) -> list[subprocess.Popen[bytes]]:
     """Start one proxy process per device, connected to ``endpoint``, each with its own
-    options from ``args`` (e.g. the hand's ``--sim mujoco``).
+    options from ``args`` (e.g. the hand's ``--sim mujoco``); with ``secure`` (a keys
+    directory), each as its role's identity.
 
     Each proxy's output goes to ``log_dir/proxy-<device>.log`` (a pipe nobody reads could fill
     up and stall the proxy).
@@ -64,6 +67,8 @@ def spawn_proxies(
     procs = []
     for device in devices:
         extra = list((args or {}).get(device, ()))
+        if secure is not None:
+            extra += ["--secure", str(secure.resolve())]
         with (log_dir / f"proxy-{device}.log").open("wb") as log:
             procs.append(
                 subprocess.Popen(
@@ -198,6 +203,7 @@ class CommandQueue:
 
     bus: AsyncBus
     journal: Journal
+    run_id: str | None = None  # named in every command: the proxies' lease (lease.py)
     timeout: float = 30.0
     loss_grace_s: float = 2.0  # an unanswered command waits this long for news of a lost device
     halted: str | None = None
@@ -217,8 +223,11 @@ class CommandQueue:
             raise HardwareAborted(f"not sent to {device}: {self.halted}")
         self.sent += 1
         self.journal.hardware(device, "cmd", command)
+        attachment = None if self.run_id is None else run_attachment(self.run_id)
         request = asyncio.ensure_future(
-            self.bus.request(self.bus.keys.hw(device, "cmd"), command, timeout or self.timeout)
+            self.bus.request(
+                self.bus.keys.hw(device, "cmd"), command, timeout or self.timeout, attachment
+            )
         )
         halt = asyncio.ensure_future(self._halt.wait())
         done, _ = await asyncio.wait({request, halt}, return_when=asyncio.FIRST_COMPLETED)

@@ -109,7 +109,9 @@ def test_embedded_run_executes_the_grasp_and_is_watched_live(
         "/hw/hand/reply",
         "/hw/hand/state",
     } <= topics
-    arm_cmd = log.topic("/hw/arm/cmd")[0].data
+    arm_ops = [m.data["op"] for m in log.topic("/hw/arm/cmd")]
+    assert arm_ops[0] == "lease"  # the run takes the arm's lease before it commands it
+    arm_cmd = next(m.data for m in log.topic("/hw/arm/cmd") if m.data["op"] == "move")
     assert arm_cmd["val"].splitlines()[1].startswith("SET grasp = TRANS(")
     assert proxies_of(port) == []  # the embedded proxies were stopped
 

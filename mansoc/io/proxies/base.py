@@ -10,6 +10,12 @@ object, unknown op, wrong types, non-finite numbers, out of limits, too large) g
 reply naming the problem and is never executed; the proxy counts it in its state and carries
 on — it never dies of input. Valid commands go to one worker thread and are executed in order;
 the reply is sent when the command has finished.
+
+A proxy serves one run at a time (:mod:`mansoc.io.proxies.lease`): a command from a run other
+than the lease's owner is answered with an error naming the owner, counted as ``denied`` and
+never executed. ``{"op": "lease"}`` takes (or renews) the lease explicitly, ``{"op":
+"release"}`` gives it back; the owner's heartbeat renews it and its liveliness token going
+releases it. Lease events and the denials are written to the proxy's log.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import zenoh
 
 from mansoc.io.bus import JSON, BusConfig, BusError, Keys, encode, open_session
 from mansoc.io.proxies.commands import CommandError
+from mansoc.io.proxies.lease import Lease, run_of
 
 __all__ = ["CommandError", "Proxy", "require"]
 
@@ -62,6 +69,8 @@ class Proxy(ABC):
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._side: zenoh.Session | None = None  # the subscriptions' own, when it connects
+        self.lease = Lease()
+        self._denied_logged = 0
         self._listening: list[Any] = []
 
     # -- to implement ---------------------------------------------------------------------------
@@ -106,6 +115,7 @@ class Proxy(ABC):
             "busy": busy,
             "last_error": last_error,
             **counts,
+            **self.lease.state(),
             **self.sensed(),
         }
 
@@ -135,6 +145,19 @@ class Proxy(ABC):
             require(isinstance(data, dict), "a command is a JSON object")
             op = data.get("op")
             require(isinstance(op, str), "command has no 'op'")
+            if op != "status":
+                attachment = query.attachment
+                denial = self.lease.admit(
+                    run_of(None if attachment is None else attachment.to_bytes())
+                )
+                if denial is not None:
+                    with self._lock:
+                        self.last_error = denial
+                    self._reply(query, {"ok": False, "op": op, "error": denial})
+                    return
+            if op in ("lease", "release"):
+                self._lease_op(query, op)
+                return
             command = self.validate(data)
         except CommandError as exc:
             with self._lock:
@@ -152,6 +175,50 @@ class Proxy(ABC):
             self._reply(query, {"ok": True, "op": "status", "state": self.state()})
             return
         self._work.put((query, command))
+
+    def _lease_op(self, query: zenoh.Query, op: str) -> None:
+        """``lease`` (admitted above: the lease is the asker's now, or it named no run) and
+        ``release``."""
+        attachment = query.attachment
+        run = run_of(None if attachment is None else attachment.to_bytes())
+        if op == "release" and run is not None:
+            self.lease.release(run)
+        self._reply(query, {"ok": True, "op": op, "owner": self.lease.state()["owner"]})
+
+    def _lease_watch(self, session: zenoh.Session) -> list[Any]:
+        """The runs' heartbeats renew the lease; the owner's liveliness token going ends it."""
+        heartbeat = self.keys.run("*", "heartbeat")
+        alive = self.keys.run("*", "alive")
+
+        def on_heartbeat(sample: zenoh.Sample) -> None:
+            self.lease.renew(str(sample.key_expr).split("/")[-2])
+
+        def on_alive(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self.lease.release(str(sample.key_expr).split("/")[-2], "gone")
+
+        return [
+            session.declare_subscriber(heartbeat, on_heartbeat),
+            session.liveliness().declare_subscriber(alive, on_alive),
+        ]
+
+    def _log_lease(self) -> None:
+        """The lease's events and new denials, on the proxy's log."""
+        for event, run in self.lease.events():
+            self._say(
+                f"lease {event} by run {run!r}"
+                if event == "taken"
+                else f"lease of run {run!r} {event}"
+            )
+        denied = self.lease.denied
+        if denied != self._denied_logged:
+            self._say(
+                f"{denied - self._denied_logged} commands denied (not the owner's; {denied} in all)"
+            )
+            self._denied_logged = denied
+
+    def _say(self, text: str) -> None:
+        print(f"mansoc proxy {self.device}: {text}", file=sys.stderr, flush=True)
 
     def _worker(self) -> None:
         while True:
@@ -242,23 +309,24 @@ class Proxy(ABC):
                 self._listening = [
                     session.declare_subscriber(k, cb) for k, cb in subscriptions.items()
                 ]
+            watching = self._lease_watch(session)
             token = session.liveliness().declare_token(self.keys.hw(self.device, "alive"))
             publisher = threading.Thread(
                 target=self._publisher, args=(session,), name=f"{self.device}-state", daemon=True
             )
             publisher.start()
-            where = ", ".join([*self.config.listen, *self.config.connect])
-            print(
-                f"mansoc proxy {self.device}: serving {self.keys.hw(self.device, 'cmd')} on"
-                f" {where}; Ctrl-C stops",
-                file=sys.stderr,
-                flush=True,
-            )
+            where = ", ".join(self.config.endpoints)
+            secure = self.config.secure
+            who = f" as {secure.identity.name} (mutual TLS)" if secure is not None else ""
+            self._say(f"serving {self.keys.hw(self.device, 'cmd')} on {where}{who}; Ctrl-C stops")
             while not self._stop.wait(0.2):
+                self._log_lease()
                 if parent_pid is not None and os.getppid() != parent_pid:
                     self._stop.set()  # the state publisher stops now too
                     break
             token.undeclare()
+            for entity in watching:
+                entity.undeclare()
             queryable.undeclare()
             for subscriber in self._listening:
                 subscriber.undeclare()
@@ -274,10 +342,9 @@ class Proxy(ABC):
             if self._side is not None:
                 self._side.close()
             session.close()
-        print(
-            f"mansoc proxy {self.device}: stopped ({self.executed} commands executed,"
-            f" {self.rejected} rejected)",
-            file=sys.stderr,
-            flush=True,
+        self._log_lease()
+        self._say(
+            f"stopped ({self.executed} commands executed, {self.rejected} rejected,"
+            f" {self.lease.denied} denied)"
         )
         return 0
