@@ -102,9 +102,9 @@ def test_only_the_cas_unexpired_identities_open_a_session(
             "an expired monitor": _client(ep, _as(keys, "monitor", "expired")),
         }
         for what, config in refused.items():
-            with pytest.raises(zenoh.ZError):
+            with pytest.raises(zenoh.ZError, match="Unable to connect"):
                 zenoh.open(config)
-                pytest.fail(f"{what} opened a session")
+            assert proxy.poll() is None, what
         assert proxy.poll() is None  # refusing them did the proxy no harm
     finally:
         stop(proxy)
