@@ -37,7 +37,7 @@ _ECHO = textwrap.dedent(
 )
 
 
-def _wait_for(session: object, key: str, timeout: float = 20.0) -> None:
+def wait_for(session: object, key: str, timeout: float = 20.0) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
@@ -62,8 +62,8 @@ def bus_round_trip(n: int = 500) -> list[Figure]:
             stderr=subprocess.DEVNULL,
         )
         try:
-            _wait_for(session, keys.hw("hand", "cmd"))
-            _wait_for(session, "bench/echo")
+            wait_for(session, keys.hw("hand", "cmd"))
+            wait_for(session, "bench/echo")
             cmd = keys.hw("hand", "cmd")
             proxy: list[float] = []
             raw: list[float] = []
@@ -108,7 +108,7 @@ def state_stream(rate_hz: float = 2000.0, seconds: float = 2.0) -> list[Figure]:
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     try:
-        _wait_for(session, Keys("stream").hw("hand", "cmd"))
+        wait_for(session, Keys("stream").hw("hand", "cmd"))
         sub = session.declare_subscriber(
             Keys("stream").hw("hand", "state"),
             lambda s: got.append((time.perf_counter(), json.loads(s.payload.to_bytes())["seq"])),

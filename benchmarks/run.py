@@ -4,7 +4,7 @@ Writes the table to the terminal and to ``benchmarks/RESULTS.md`` (machine, date
 Workspace model (docs/conventions.md, Workspace model): a cold build of one finger's model at
 the default 6.35 mm bin (target < 10 s) against a cached load (target < 100 ms), each in a fresh
 temporary cache directory. The other groups are documented in their modules:
-``conditioning``, ``runtime``, ``io_bench``, ``simulation``.
+``conditioning``, ``runtime``, ``io_bench``, ``security``, ``simulation``.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from benchmarks.runtime import (  # noqa: E402
     actuation_on_mujoco,
     society_overhead,
 )
+from benchmarks.security import bus_under_load, secure_round_trip  # noqa: E402
 from benchmarks.simulation import realtime_factor  # noqa: E402
 from mansoc.config import load_hand_model  # noqa: E402
 from mansoc.domain.workspace_cache import load_or_build  # noqa: E402
@@ -158,6 +159,8 @@ def main() -> None:
         ("simulation", lambda: realtime_factor(ROOT)),
         ("bus", bus_round_trip),
         ("state stream", state_stream),
+        ("secure bus", secure_round_trip),
+        ("bus under load", lambda: bus_under_load(ROOT)),
         ("logging", lambda: recorder_cost(ROOT)),
         ("meshes", lambda: mesh_migration(ROOT)),
         ("meshes: a hand", lambda: mesh_hand(ROOT)),

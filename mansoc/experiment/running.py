@@ -213,6 +213,11 @@ def _proxy_args(exp: Experiment, options: RunOptions) -> dict[str, tuple[str, ..
     return {"arm": scale, "hand": hand}
 
 
+# The commands a run's session forwards to its proxies from any other session, per device and
+# second: a tool's status queries pass; a flood does not take the proxies' (or the loop's) time.
+FORWARD_COMMANDS_HZ = 50.0
+
+
 def secure_dir(exp: Experiment, options: RunOptions) -> Path | None:
     """The keys directory of a secure run: ``--secure``, else the config's ``bus.secure``
     (relative to the config file), else None."""
@@ -229,7 +234,13 @@ def bus_config(
     given (ConfigError if it lacks that identity)."""
     keys = secure_dir(exp, options)
     secure = None if keys is None else SecureIdentity.load(keys, "runtime", options.identity)
-    return BusConfig(listen=listen, connect=connect, prefix=options.prefix, secure=secure)
+    return BusConfig(
+        listen=listen,
+        connect=connect,
+        prefix=options.prefix,
+        secure=secure,
+        forward_commands_hz=FORWARD_COMMANDS_HZ,
+    )
 
 
 def _open_bus(

@@ -12,13 +12,17 @@ As a journal subscriber (``journal.subscribe(publisher, blackboard=False)`` and
 MCAP gets, encoded once), agent status, attention switch, log line and the summary on the bus.
 Hardware topics are not echoed: they are on the bus already, under ``<prefix>/hw/<device>/...``.
 
-Puts come from the event loop's thread (or a replay's), answers from zenoh's threads: the
-latest payloads are kept encoded, under a lock.
+Writes come from the event loop's thread (or a replay's), answers from zenoh's threads: the
+latest payloads are kept encoded, under a lock. The puts themselves are made by a thread of the
+publisher's own, in the order written: a put costs its caller the fan-out to every subscribed
+session (some 25 µs with twenty monitors, with the GIL released), which the control loop need
+not wait for. :meth:`RunPublisher.close` sends what is queued before it undeclares.
 """
 
 from __future__ import annotations
 
 import contextlib
+import queue
 import threading
 import time
 from typing import Any
@@ -42,6 +46,9 @@ class RunPublisher:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._lock = threading.Lock()
         self._closed = False
+        self._outbox: queue.SimpleQueue[tuple[zenoh.Publisher, bytes] | None] = queue.SimpleQueue()
+        self._sender = threading.Thread(target=self._send, name="run-publisher", daemon=True)
+        self._sender.start()
         # A key every run publishes (its summary), declared up front: whether anyone listens.
         self._probe = session.declare_publisher(keys.summary(run_id), encoding=JSON)
         self._publishers[keys.summary(run_id)] = self._probe
@@ -75,8 +82,14 @@ class RunPublisher:
             if pub is None:
                 pub = self.session.declare_publisher(key, encoding=JSON)
                 self._publishers[key] = pub
-        pub.put(data)
+            self._outbox.put((pub, data))
         self.published += 1
+
+    def _send(self) -> None:
+        while (item := self._outbox.get()) is not None:
+            pub, data = item
+            with contextlib.suppress(zenoh.ZError):
+                pub.put(data)
 
     def subscribed(self) -> bool:
         """Whether any subscriber matches the run's keys (its summary's key stands for all)."""
@@ -112,6 +125,8 @@ class RunPublisher:
             self._closed = True
             publishers = list(self._publishers.values())
             self._publishers.clear()
+        self._outbox.put(None)  # what was written before is sent first
+        self._sender.join(timeout=5)
         entities: list[Any] = [self._token, self._queryable, *publishers]
         for entity in entities:
             with contextlib.suppress(Exception):

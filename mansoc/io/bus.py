@@ -77,6 +77,10 @@ class BusConfig:
     prefix: str = "mansoc"
     mode: str = "peer"
     secure: SecureIdentity | None = None
+    # The runtime's session (the hub its proxies connect to): the commands it forwards from
+    # each remote session, at most this many a second per device (zenoh's downsampling, on
+    # ingress only: its own commands are not limited). None: no limit.
+    forward_commands_hz: float | None = None
 
     @classmethod
     def loopback(cls, prefix: str = "mansoc") -> BusConfig:
@@ -101,6 +105,17 @@ class BusConfig:
             c.insert_json5(
                 "access_control", json.dumps(access_control(self.secure.names, self.prefix))
             )
+        if self.forward_commands_hz is not None:
+            rule = {
+                "id": "forwarded-commands",
+                "flows": ["ingress"],
+                "messages": ["query"],
+                "rules": [
+                    {"key_expr": Keys(self.prefix).hw(d, "cmd"), "freq": self.forward_commands_hz}
+                    for d in ("arm", "hand")
+                ],
+            }
+            c.insert_json5("downsampling", json.dumps([rule]))
         c.insert_json5("listen/endpoints", json.dumps(list(listen)))
         c.insert_json5("connect/endpoints", json.dumps(list(connect)))
         return c

@@ -131,20 +131,26 @@ class Proxy(ABC):
         finally:
             query.drop()
 
+    @staticmethod
+    def parse(raw: bytes) -> dict[str, Any]:
+        """A command's bytes as a JSON object with a string ``op`` (CommandError if not); its
+        fields are :meth:`validate`'s to check."""
+        require(len(raw) > 0, "empty command: send a JSON object")
+        require(len(raw) <= MAX_COMMAND_BYTES, f"command larger than {MAX_COMMAND_BYTES} bytes")
+        try:
+            data = json.loads(raw)
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise CommandError(f"not JSON: {exc}") from None
+        require(isinstance(data, dict), "a command is a JSON object")
+        require(isinstance(data.get("op"), str), "command has no 'op'")
+        return dict(data)
+
     def _on_query(self, query: zenoh.Query) -> None:
         with self._lock:
             self.received += 1
         try:
-            raw = query.payload.to_bytes() if query.payload is not None else b""
-            require(len(raw) > 0, "empty command: send a JSON object")
-            require(len(raw) <= MAX_COMMAND_BYTES, f"command larger than {MAX_COMMAND_BYTES} bytes")
-            try:
-                data = json.loads(raw)
-            except (UnicodeDecodeError, ValueError) as exc:
-                raise CommandError(f"not JSON: {exc}") from None
-            require(isinstance(data, dict), "a command is a JSON object")
-            op = data.get("op")
-            require(isinstance(op, str), "command has no 'op'")
+            data = self.parse(query.payload.to_bytes() if query.payload is not None else b"")
+            op = data["op"]
             if op != "status":
                 attachment = query.attachment
                 denial = self.lease.admit(
