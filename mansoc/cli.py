@@ -456,7 +456,8 @@ def _time_scale(value: float | None) -> float:
 
 
 def _cmd_keys(args: argparse.Namespace) -> int:
-    """``mansoc keys init DIR``, ``keys add DIR --role R --name N``, ``keys show DIR``."""
+    """``mansoc keys init DIR``, ``keys add DIR --role R --name N``, ``keys show DIR``,
+    ``keys config DIR --role R`` (the zenoh configuration that identity's sessions use)."""
     from mansoc.io.keys import KeyStore, add_identity, init_keys
 
     if args.days < 1:
@@ -477,6 +478,12 @@ def _cmd_keys(args: argparse.Namespace) -> int:
             args.directory, args.role, name, force=args.force, hosts=args.host or (), days=args.days
         )
         print(f"{args.directory}: {made_one.name} ({made_one.role}) until {made_one.not_after}")
+        return EXIT_OK
+    if args.action == "config":
+        from mansoc.io.secure import SecureIdentity, session_config
+
+        secure = SecureIdentity.load(args.directory, args.role or "runtime", args.name)
+        print(json.dumps(session_config(secure, args.prefix), indent=2))
         return EXIT_OK
     for identity in KeyStore(args.directory).identities():
         print(f"{identity.name:<16} {identity.role:<11} until {identity.not_after}")
@@ -683,12 +690,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(func=_cmd_catalogue)
     p = sub.add_parser(
-        "keys", help="the secure bus's keys: a CA and one identity per role (docs/bus.md)"
+        "keys",
+        help="the secure bus's keys: a CA and one identity per role; config prints the zenoh"
+        " configuration a role's session uses (docs/bus.md)",
     )
-    p.add_argument("action", choices=("init", "add", "show"))
+    p.add_argument("action", choices=("init", "add", "show", "config"))
     p.add_argument("directory", type=Path, metavar="DIR")
-    p.add_argument("--role", help="with add: runtime, proxy-arm, proxy-hand or monitor")
-    p.add_argument("--name", help="with add: the identity's name (default: the role)")
+    p.add_argument("--role", help="with add or config: runtime, proxy-arm, proxy-hand or monitor")
+    p.add_argument("--name", help="with add or config: the identity's name (default: the role)")
+    p.add_argument("--prefix", default="mansoc", help="with config: the key prefix (mansoc)")
     p.add_argument("--force", action="store_true", help="overwrite keys that exist")
     p.add_argument(
         "--host",

@@ -96,15 +96,14 @@ class BusConfig:
         c.insert_json5("transport/shared_memory/enabled", "false")
         listen, connect = self.listen, self.connect
         if self.secure is not None:
-            from mansoc.io.secure import access_control, secure_endpoint, tls_config
+            from mansoc.io.secure import secure_endpoint, session_config
 
             listen = tuple(secure_endpoint(e) for e in listen)
             connect = tuple(secure_endpoint(e) for e in connect)
-            c.insert_json5("transport/link/tls", json.dumps(tls_config(self.secure)))
-            c.insert_json5("transport/link/protocols", json.dumps(["tls"]))
-            c.insert_json5(
-                "access_control", json.dumps(access_control(self.secure.names, self.prefix))
-            )
+            sections = session_config(self.secure, self.prefix)
+            for name, value in sections["transport"]["link"].items():
+                c.insert_json5(f"transport/link/{name}", json.dumps(value))
+            c.insert_json5("access_control", json.dumps(sections["access_control"]))
         if self.forward_commands_hz is not None:
             rule = {
                 "id": "forwarded-commands",

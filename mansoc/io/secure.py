@@ -26,7 +26,6 @@ the monitor's rights, so a monitor added during a run can watch it.
 from __future__ import annotations
 
 import ipaddress
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +33,14 @@ from typing import Any
 from mansoc.errors import ConfigError
 from mansoc.io.keys import ROLES, Identity, KeyStore
 
-__all__ = ["SecureIdentity", "access_control", "is_loopback", "secure_endpoint", "tls_config"]
+__all__ = [
+    "SecureIdentity",
+    "access_control",
+    "is_loopback",
+    "secure_endpoint",
+    "session_config",
+    "tls_config",
+]
 
 _PUT = ("put", "delete")
 _DECLARE = ("declare_subscriber", "declare_queryable", "declare_liveliness_subscriber")
@@ -192,5 +198,11 @@ def is_loopback(locator: str) -> bool:
         return False
 
 
-def zenoh_json(section: dict[str, Any]) -> str:
-    return json.dumps(section)
+def session_config(secure: SecureIdentity, prefix: str = "mansoc") -> dict[str, Any]:
+    """The secure part of a session's zenoh configuration (as :class:`BusConfig` inserts it):
+    ``transport/link`` (TLS only, this identity) and ``access_control``. A zenoh router
+    (``zenohd``) given the same sections enforces the same rules."""
+    return {
+        "transport": {"link": {"protocols": ["tls"], "tls": tls_config(secure)}},
+        "access_control": access_control(secure.names, prefix),
+    }

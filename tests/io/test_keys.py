@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+import json
 import stat
 from pathlib import Path
 
@@ -12,6 +13,7 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from mansoc.errors import ConfigError
 from mansoc.io.keys import ROLES, KeyStore, add_identity, init_keys, make_authority
+from tests.conftest import CONFIGS
 
 
 def _cert(path: Path) -> x509.Certificate:
@@ -117,3 +119,46 @@ def test_an_authority_and_a_certificate_can_be_made_for_a_past_window(tmp_path: 
     assert dt.datetime.fromisoformat(old.not_after) < dt.datetime.now(dt.UTC)
     _, ca = make_authority()
     assert ca.not_valid_before_utc <= dt.datetime.now(dt.UTC) <= ca.not_valid_after_utc
+
+
+def test_the_keys_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from mansoc.cli import main
+
+    root = tmp_path / "lab"
+    assert main(["keys", "init", str(root)]) == 0
+    assert main(["keys", "init", str(root)]) == 2  # refused: keys exist
+    assert "--force" in capsys.readouterr().err
+    assert main(["keys", "add", str(root), "--role", "monitor", "--name", "alice"]) == 0
+    assert main(["keys", "add", str(root), "--role", "admin"]) == 2
+    assert main(["keys", "show", str(root)]) == 0
+    shown = capsys.readouterr().out
+    assert "alice            monitor" in shown
+    assert main(["keys", "config", str(root), "--role", "monitor", "--name", "alice"]) == 0
+    config = json.loads(capsys.readouterr().out)
+    tls = config["transport"]["link"]["tls"]
+    assert tls["enable_mtls"] is True
+    assert tls["connect_certificate"] == str(root / "alice.pem")
+    assert config["access_control"]["default_permission"] == "deny"
+
+
+def test_secure_options_are_checked_before_anything_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mansoc.cli import main
+    from mansoc.io.bus import free_port
+
+    fig4 = str(CONFIGS / "fig4_single_contact.yaml")
+    out = tmp_path / "run"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    for argv, says in (
+        (["run", fig4, "--out", str(out), "--identity", "x"], "--identity is for --secure"),
+        (["run", fig4, "--out", str(out), "--secure", str(empty)], "mansoc keys init"),
+        (["monitor", "--connect", "tcp/127.0.0.1:7447", "--secure", str(empty)], "roles.json"),
+        (["proxy", "hand", "--listen", f"tcp/0.0.0.0:{free_port('0.0.0.0')}"], "--secure"),
+    ):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1, err
+        assert says in err
+    assert not out.exists()  # nothing written
