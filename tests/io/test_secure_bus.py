@@ -335,3 +335,56 @@ def test_a_second_runtime_is_refused_naming_the_owner_and_the_first_completes(
     assert done["hardware"]["lost"] == {}
     assert owners[-1] is None  # the first run gave the lease back at its end
     stop(arm, hand)
+
+
+def test_the_lease_goes_with_its_runs_liveliness(cache_dir: Path, tmp_path: Path) -> None:
+    """A run's heartbeat keeps its lease; a run that vanishes (its session closed, its token
+    gone) leaves the proxy free for the next at once; while it lived, another run was denied
+    and nothing of it executed."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    hand = mansoc("proxy", "hand", "--listen", ep, cache=cache_dir)
+    sessions: list[zenoh.Session] = []
+
+    def up() -> bool:
+        try:
+            sessions.append(zenoh.open(BusConfig(connect=(ep,)).zenoh_config()))
+        except zenoh.ZError:
+            return False
+        return True
+
+    try:
+        assert _until(up, 30)
+        ghost = sessions[0]
+        assert _alive(ghost, "mansoc/hw/hand/alive", 30.0)
+        token = ghost.liveliness().declare_token("mansoc/run/ghost/alive")
+        cmd = "mansoc/hw/hand/cmd"
+        taken = request_json(ghost, cmd, {"op": "lease"}, attachment=run_attachment("ghost"))
+        assert taken["owner"] == "ghost"
+        assert up()
+        other = sessions[1]
+        denied = request_json(other, cmd, {"op": "open"}, attachment=run_attachment("next"))
+        assert not denied["ok"]
+        assert "owned by run 'ghost'" in denied["error"]
+        for _ in range(12):  # 3 s of heartbeats keep it, past the lease's 2 s
+            ghost.put("mansoc/run/ghost/heartbeat", b'{"run": "ghost"}')
+            time.sleep(0.25)
+        assert request_json(other, cmd, {"op": "status"})["state"]["owner"] == "ghost"
+        token.undeclare()
+        ghost.close()  # gone: no release was sent
+        sessions.remove(ghost)
+
+        def free() -> bool:
+            state = request_json(other, cmd, {"op": "status"})["state"]
+            return bool(state["owner"] is None)
+
+        assert _until(free, 1.5)  # at once, not after the 2 s the heartbeat's silence takes
+        reply = request_json(other, cmd, {"op": "open"}, attachment=run_attachment("next"))
+        assert reply["ok"], reply
+        state = request_json(other, cmd, {"op": "status"})["state"]
+        assert state["owner"] == "next"
+        assert state["denied"] == 1
+        assert state["executed"] == 1  # the next run's open; nothing of the denied one
+    finally:
+        for s in sessions:
+            s.close()
+        stop(hand)
