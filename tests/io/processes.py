@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["kill_spawned", "mansoc", "mansoc_run", "proxies_of", "stop"]
+__all__ = ["kill_spawned", "mansoc", "mansoc_run", "proxies_of", "proxy_counts", "stop"]
 
 _SPAWNED: list[subprocess.Popen[str]] = []
 
@@ -65,3 +66,13 @@ def proxies_of(port: int, device: str = ".*") -> list[int]:
         check=False,
     )
     return [int(x) for x in out.stdout.split()]
+
+
+def proxy_counts(log: Path) -> tuple[int, int, int]:
+    """A proxy's last words in its log: the commands it executed, rejected and denied."""
+    found = re.search(
+        r"stopped \((\d+) commands executed, (\d+) rejected, (\d+) denied\)", log.read_text()
+    )
+    assert found, log.read_text()
+    executed, rejected, denied = (int(x) for x in found.groups())
+    return executed, rejected, denied

@@ -4,7 +4,6 @@ messages/s, for the whole of a hold on the embedded proxies (the timing: ``make 
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import pytest
@@ -19,7 +18,7 @@ from mansoc.io.proxies.commands import CommandError
 from mansoc.io.proxies.hand import HandProxy
 from mansoc.io.replay import read_run
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc_run
+from tests.io.processes import mansoc_run, proxy_counts
 
 
 @pytest.mark.parametrize("raw", GARBAGE)
@@ -29,15 +28,6 @@ def test_every_garbage_command_is_refused_by_both_proxies(raw: bytes) -> None:
     for proxy in proxies:
         with pytest.raises(CommandError):
             proxy.validate(proxy.parse(raw))
-
-
-def _counts(log: Path) -> tuple[int, int, int]:
-    found = re.search(
-        r"stopped \((\d+) commands executed, (\d+) rejected, (\d+) denied\)", log.read_text()
-    )
-    assert found, log.read_text()
-    executed, rejected, denied = (int(x) for x in found.groups())
-    return executed, rejected, denied
 
 
 @pytest.mark.slow
@@ -74,7 +64,7 @@ def test_a_hold_completes_under_monitors_and_a_garbage_flood(
     for device in ("arm", "hand"):
         replies = [m.data for m in log.topic(f"/hw/{device}/reply")]
         own = [r for r in replies if r["ok"] and r["op"] not in ("status", "lease")]
-        executed, rejected, denied = _counts(out / f"proxy-{device}.log")
+        executed, rejected, denied = proxy_counts(out / f"proxy-{device}.log")
         assert executed == len(own), device
         # What reached the proxy of the flood: at most FORWARD_COMMANDS_HZ a second of it.
         assert 0 < rejected + denied <= FORWARD_COMMANDS_HZ * (counts.seconds + 2), device

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import datetime as dt
 import json
-import re
 import threading
 import time
 from collections.abc import Callable
@@ -21,7 +20,7 @@ from mansoc.io.proxies.lease import run_attachment
 from mansoc.io.replay import read_run
 from mansoc.io.secure import SecureIdentity
 from tests.conftest import CONFIGS
-from tests.io.processes import mansoc, mansoc_run, stop
+from tests.io.processes import mansoc, mansoc_run, proxy_counts, stop
 
 
 @pytest.fixture(scope="module")
@@ -59,6 +58,21 @@ def _until(cond: Callable[[], bool], timeout: float) -> bool:
     return True
 
 
+def _session(config: zenoh.Config, timeout: float) -> zenoh.Session:
+    """A session on ``config`` once its endpoint listens (a process starting up)."""
+    opened: list[zenoh.Session] = []
+
+    def opens() -> bool:
+        try:
+            opened.append(zenoh.open(config))
+        except zenoh.ZError:
+            return False
+        return True
+
+    assert _until(opens, timeout), "the endpoint never listened"
+    return opened[0]
+
+
 def _alive(session: zenoh.Session, key: str, timeout: float) -> bool:
     """Whether a liveliness token on ``key`` shows up within ``timeout``."""
     seen = threading.Event()
@@ -76,18 +90,7 @@ def test_only_the_cas_unexpired_identities_open_a_session(
     ep = f"tcp/127.0.0.1:{port}"
     proxy = mansoc("proxy", "hand", "--listen", ep, "--secure", str(keys), cache=cache_dir)
     try:
-        good = _client(ep, _as(keys, "monitor", "alice"))
-        opened: list[zenoh.Session] = []
-
-        def opens() -> bool:
-            try:
-                opened.append(zenoh.open(good))
-            except zenoh.ZError:
-                return False
-            return True
-
-        assert _until(opens, 30), "the secure proxy never listened"
-        opened[0].close()
+        _session(_client(ep, _as(keys, "monitor", "alice")), 30).close()
         no_cert = zenoh.Config()
         no_cert.insert_json5("mode", '"client"')
         no_cert.insert_json5("scouting/multicast/enabled", "false")
@@ -171,15 +174,6 @@ def _hold(tmp_path: Path, hardware: str, seconds: float) -> Path:
     return path
 
 
-def _stopped_line(log: Path) -> tuple[int, int, int]:
-    found = re.search(
-        r"stopped \((\d+) commands executed, (\d+) rejected, (\d+) denied\)", log.read_text()
-    )
-    assert found, log.read_text()
-    executed, rejected, denied = (int(x) for x in found.groups())
-    return executed, rejected, denied
-
-
 @pytest.mark.slow
 def test_a_monitor_watches_the_run_and_its_thousand_commands_are_denied(
     keys: Path, cache_dir: Path, tmp_path: Path
@@ -198,18 +192,7 @@ def test_a_monitor_watches_the_run_and_its_thousand_commands_are_denied(
         "secure-hold",
         cache=cache_dir,
     )
-    config = _client(ep, _as(keys, "monitor", "alice"))
-    sessions: list[zenoh.Session] = []
-
-    def connected() -> bool:
-        try:
-            sessions.append(zenoh.open(config))
-        except zenoh.ZError:
-            return False
-        return True
-
-    assert _until(connected, 60), "the secure run never listened"
-    monitor = sessions[0]
+    monitor = _session(_client(ep, _as(keys, "monitor", "alice")), 60)
     keys_seen: set[str] = set()
     sub = monitor.declare_subscriber(
         "mansoc/run/**", lambda s: keys_seen.add(str(s.key_expr).removeprefix("mansoc/run/"))
@@ -246,7 +229,7 @@ def test_a_monitor_watches_the_run_and_its_thousand_commands_are_denied(
     replies = [m.data for m in read_run(out / "run.mcap").topic("/hw/hand/reply")]
     own = [r for r in replies if r["ok"] and r["op"] not in ("status", "lease")]
     assert {r["op"] for r in own} >= {"open", "object", "preshape", "grasp"}
-    assert _stopped_line(out / "proxy-hand.log") == (len(own), 0, 0)
+    assert proxy_counts(out / "proxy-hand.log") == (len(own), 0, 0)
 
 
 def test_listening_beyond_loopback_needs_secure(tmp_path: Path, cache_dir: Path) -> None:
@@ -296,19 +279,10 @@ def test_a_second_runtime_is_refused_naming_the_owner_and_the_first_completes(
     ep_arm, ep_hand = (f"tcp/127.0.0.1:{free_port()}" for _ in range(2))
     arm = mansoc("proxy", "arm", "--listen", ep_arm, cache=cache_dir)
     hand = mansoc("proxy", "hand", "--listen", ep_hand, cache=cache_dir)
-    watcher: list[zenoh.Session] = []
     owners: list[str | None] = []
-
-    def up() -> bool:
-        try:
-            watcher.append(zenoh.open(_client(ep_hand)))
-        except zenoh.ZError:
-            return False
-        return True
-
+    watcher = _session(_client(ep_hand), 30)
     try:
-        assert _until(up, 30)
-        sub = watcher[0].declare_subscriber(
+        sub = watcher.declare_subscriber(
             "mansoc/hw/hand/state",
             lambda s: owners.append(json.loads(s.payload.to_bytes())["owner"]),
         )
@@ -322,8 +296,7 @@ def test_a_second_runtime_is_refused_naming_the_owner_and_the_first_completes(
         _, stderr1 = first.communicate(timeout=120)
         sub.undeclare()
     finally:
-        for s in watcher:
-            s.close()
+        watcher.close()
     assert second.returncode == 3, stderr2
     refused = json.loads((tmp_path / "second" / "summary.json").read_text())
     assert refused["status"] == "aborted"
@@ -343,25 +316,17 @@ def test_the_lease_goes_with_its_runs_liveliness(cache_dir: Path, tmp_path: Path
     and nothing of it executed."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     hand = mansoc("proxy", "hand", "--listen", ep, cache=cache_dir)
-    sessions: list[zenoh.Session] = []
-
-    def up() -> bool:
-        try:
-            sessions.append(zenoh.open(BusConfig(connect=(ep,)).zenoh_config()))
-        except zenoh.ZError:
-            return False
-        return True
-
+    peer = BusConfig(connect=(ep,)).zenoh_config()
+    sessions = [_session(peer, 30)]
     try:
-        assert _until(up, 30)
         ghost = sessions[0]
         assert _alive(ghost, "mansoc/hw/hand/alive", 30.0)
         token = ghost.liveliness().declare_token("mansoc/run/ghost/alive")
         cmd = "mansoc/hw/hand/cmd"
         taken = request_json(ghost, cmd, {"op": "lease"}, attachment=run_attachment("ghost"))
         assert taken["owner"] == "ghost"
-        assert up()
-        other = sessions[1]
+        other = _session(peer, 10)
+        sessions.append(other)
         denied = request_json(other, cmd, {"op": "open"}, attachment=run_attachment("next"))
         assert not denied["ok"]
         assert "owned by run 'ghost'" in denied["error"]
