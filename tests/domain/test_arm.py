@@ -52,10 +52,27 @@ def test_default_reference_is_within_limits() -> None:
 
 
 def test_wrist_singularity_is_solved() -> None:
+    """At q5 = 0 only q4 + q6 is determined: q4 stays at its reference and q6 makes up the
+    sum, so the posture the pose came from is found again, joint for joint."""
     q = np.radians([10, 20, -30, 40, 0, 25])
     t = ARM.fk(q)
     sol = ARM.ik(t, q)
+    np.testing.assert_allclose(sol, q, atol=1e-8)
     np.testing.assert_allclose(ARM.fk(sol), t, atol=1e-8)
+
+
+@pytest.mark.parametrize("q4_ref_deg", [-60.0, -20.0, 0.0, 75.0])
+def test_the_singular_wrist_keeps_q4_at_its_reference_and_q6_makes_up_the_sum(
+    q4_ref_deg: float,
+) -> None:
+    q = np.radians([10, 20, -30, 40, 0, 25])
+    ref = q.copy()
+    ref[3] = np.radians(q4_ref_deg)
+    sol = ARM.ik(ARM.fk(q), ref)
+    assert sol[3] == pytest.approx(np.radians(q4_ref_deg), abs=1e-9)
+    assert sol[4] == pytest.approx(0.0, abs=1e-9)
+    assert sol[3] + sol[5] == pytest.approx(np.radians(65.0), abs=1e-9)  # q4 + q6, as posed
+    np.testing.assert_allclose(sol[:3], q[:3], atol=1e-8)
 
 
 @pytest.mark.parametrize("position", [(3.0, 0.0, 0.5), (0.0, 0.0, 3.0), (0.01, 0.0, 0.6718)])

@@ -43,14 +43,38 @@ def test_jacobian_matches_finite_differences(finger: FingerModel) -> None:
     check()
 
 
+def _fd_jacobian(finger: FingerModel, th: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """The fingertip's Jacobian by central differences of ``fk``: a reference that shares
+    nothing with the analytic one."""
+    return np.stack(
+        [(finger.fk(th + h * e) - finger.fk(th - h * e)) / (2 * h) for e in np.eye(4)], axis=1
+    )
+
+
+def _weight(finger: FingerModel, th: np.ndarray) -> float:
+    """The raised-cosine weight written out again from its definition."""
+    s = sum(
+        ((t - n) / (hi - lo)) ** 2
+        for t, n, lo, hi in zip(
+            th, finger.joint_nominal, finger.joint_min, finger.joint_max, strict=True
+        )
+    )
+    return (np.cos(np.pi * s) + 1.0) / 2.0 if s <= 1.0 else 0.0
+
+
 def test_pcas_are_scaled_orthonormal_axes(finger: FingerModel) -> None:
+    """σ_i u_i as columns: orthogonal, longest first, and P Pᵀ = J Jᵀ of the finite-difference
+    Jacobian (U Σ² Uᵀ), whatever SVD the code uses."""
+
     @given(joints(finger))
     def check(th: np.ndarray) -> None:
         pca = finger.pcas(th)
-        _, s, _ = np.linalg.svd(finger.jacobian(th))
-        np.testing.assert_allclose(np.linalg.norm(pca, axis=0), s, atol=1e-12)
+        jac = _fd_jacobian(finger, th)
+        np.testing.assert_allclose(pca @ pca.T, jac @ jac.T, atol=1e-9)
         gram = pca.T @ pca
-        np.testing.assert_allclose(gram, np.diag(s**2), atol=1e-12)
+        np.testing.assert_allclose(gram - np.diag(np.diag(gram)), 0.0, atol=1e-12)
+        norms = np.linalg.norm(pca, axis=0)
+        assert bool(np.all(np.diff(norms) <= 1e-12))
 
     check()
 
@@ -70,16 +94,33 @@ def test_raised_cosine_weight(finger: FingerModel) -> None:
 
 
 def test_weighted_index_is_product_of_weighted_singular_values(finger: FingerModel) -> None:
+    """``W³ √det(J Jᵀ)`` with the finite-difference Jacobian and the weight written out again:
+    the index from its definition, not from the code's SVD."""
+
     @given(joints(finger))
     def check(th: np.ndarray) -> None:
-        _, s, _ = np.linalg.svd(finger.jacobian(th))
-        w = float(finger.joint_limit_weight(th))
-        assert float(finger.weighted_index(th)) == pytest.approx(np.prod(w * s), abs=1e-15)
+        jac = _fd_jacobian(finger, th)
+        w = _weight(finger, th)
+        reference = w**3 * np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0))
+        assert float(finger.weighted_index(th)) == pytest.approx(reference, rel=1e-6, abs=1e-12)
+        assert float(finger.joint_limit_weight(th)) == pytest.approx(w, abs=1e-12)
         np.testing.assert_allclose(
-            np.linalg.norm(finger.weighted_pcas(th), axis=0), w * s, atol=1e-12
+            np.prod(np.linalg.norm(finger.weighted_pcas(th), axis=0)),
+            reference,
+            rtol=1e-6,
+            atol=1e-12,
         )
 
     check()
+
+
+def test_the_index_weights_by_the_cube(finger: FingerModel) -> None:
+    """W³, not W² or W: at s = 1/2 (W = 1/2) the index is an eighth of the unweighted one."""
+    nom = np.array(finger.joint_nominal, dtype=float)
+    span = finger.joint_max - finger.joint_min
+    th = nom + np.array([np.sqrt(0.5) * span[0], 0, 0, 0])
+    assert float(finger.joint_limit_weight(th)) == pytest.approx(0.5)
+    assert float(finger.weighted_index(th)) == pytest.approx(float(finger.manipulability(th)) / 8)
 
 
 @given(arrays(np.float64, 4, elements=st.floats(-10, 10)))

@@ -371,3 +371,25 @@ def test_a_stale_kernel_cache_is_dropped(tmp_path: Path) -> None:
     _drop_stale_cache(tmp_path)
     assert not any(f.exists() for f in files)
     assert other.exists()  # another module's cache is not touched
+
+
+@given(st.integers(0, 2**31))
+def test_the_kernels_weighted_index_is_the_definition(finger: FingerModel, seed: int) -> None:
+    """``_index`` (the null-space climb's objective) against ``W³ √det(J Jᵀ)`` from the
+    finite-difference Jacobian and the weight written out: postures across the ranges."""
+    rng = np.random.default_rng(seed)
+    lo, hi = finger.joint_min, finger.joint_max
+    args = kernel_args.FingerArrays.of(finger)
+    links, a0, jmin, jmax, jnom = args.arguments()
+    for th in rng.uniform(lo, hi, (8, 4)):
+        h = 1e-6
+        jac = np.stack(
+            [(finger.fk(th + h * e) - finger.fk(th - h * e)) / (2 * h) for e in np.eye(4)], axis=1
+        )
+        s = float(np.sum(((th - finger.joint_nominal) / (hi - lo)) ** 2))
+        w = (np.cos(np.pi * s) + 1.0) / 2.0 if s <= 1.0 else 0.0
+        reference = w**3 * np.sqrt(max(np.linalg.det(jac @ jac.T), 0.0))
+        got = _compiled._index(
+            th, links, a0, jmin, jmax, jnom, np.empty(3), np.empty((3, 4)), np.empty((3, 3))
+        )
+        assert got == pytest.approx(reference, rel=1e-6, abs=1e-12)

@@ -2,8 +2,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
 from mansoc.domain import quality
@@ -23,12 +24,25 @@ def test_sphere_equator_triple() -> None:
 def test_rank_deficient_pair_has_zero_epsilon() -> None:
     obj = GraspObject.with_friction(Cylinder(R), 0.5)
     assert obj.contacts([0.0, np.pi], [0.0, 0.0]).epsilon == 0.0
+    # The same pair's edges as columns (no two-contact shortcut): rank 5, so 0 as well.
+    points = _edge_points(np.array([0.0, np.pi]), np.zeros(2), 0.5, sphere=False)
+    assert np.linalg.matrix_rank(points, tol=1e-9) == 5
+    assert ferrari_canny_epsilon(points.T) == 0.0
+    # A third contact makes it a grasp: the zero was the pair's, not the function's.
+    assert obj.contacts([0.0, np.pi, np.pi / 2], [0.0, 0.0, 0.01]).epsilon > 0.01
 
 
 def test_origin_outside_hull_gives_zero() -> None:
     # All contacts on one side push the same way: the origin is not strictly inside.
     obj = GraspObject.with_friction(Sphere(R), 0.3)
-    assert obj.contacts(np.radians([0, 10, 20, 30]), np.radians([0, 20, -20, 5])).epsilon == 0.0
+    u, v = np.radians([0, 10, 20, 30]), np.radians([0, 20, -20, 5])
+    assert obj.contacts(u, v).epsilon == 0.0
+    points = _edge_points(u, v, 0.3, sphere=True)
+    assert np.linalg.matrix_rank(points, tol=1e-9) == 6  # spanning: the hull decides, not rank
+    facets = hull_facets(points)
+    assert facets is not None
+    assert float(facets[:, -1].max()) > 0  # the origin lies beyond some facet
+    assert not _in_hull(points, np.zeros(6))  # and the LP agrees
 
 
 def test_more_friction_is_never_worse() -> None:
@@ -46,14 +60,93 @@ def test_invariant_under_rotation_about_the_axis(shift: float) -> None:
     v = np.array([0.01, -0.02, 0.0])
     e0 = obj.contacts(base, v).epsilon
     e1 = obj.contacts(base + shift, v).epsilon
+    assert e0 > 0.01  # a grasp, so the invariance says something
     assert e1 == pytest.approx(e0, abs=1e-9)
 
 
 def test_accepts_column_matrix_and_too_few_points() -> None:
-    assert ferrari_canny_epsilon(np.eye(6)) == 0.0
+    assert ferrari_canny_epsilon(np.eye(6)) == 0.0  # six points: no 6-D interior
+    points = _edge_points(np.radians([0, 120, 240]), np.zeros(3), 0.5, sphere=True)
+    assert ferrari_canny_epsilon(points.T) == pytest.approx(0.2579, abs=5e-5)  # (6, N) columns
+    per_contact = np.moveaxis(points.reshape(3, 4, 6), -1, -2)  # (k, 6, m)
+    assert ferrari_canny_epsilon(per_contact) == pytest.approx(0.2579, abs=5e-5)
+    # The ball of the regular simplex's 7 vertices (±): a known radius.
+    simplex = np.vstack([np.eye(6), np.full((1, 6), (1 - np.sqrt(7)) / 6)])
+    simplex -= simplex.mean(axis=0)
+    radius = float(np.linalg.norm(simplex[0])) / 6  # inradius = circumradius / d
+    assert ferrari_canny_epsilon(simplex.T) == pytest.approx(radius, rel=1e-9)
+
+
+def _in_hull(points: np.ndarray, x: np.ndarray) -> bool:
+    """Whether ``x`` is a convex combination of ``points`` (N, 6): an LP feasibility problem,
+    independent of any hull."""
+    n = points.shape[0]
+    res = linprog(
+        np.zeros(n),
+        A_eq=np.vstack([points.T, np.ones((1, n))]),
+        b_eq=np.concatenate([x, [1.0]]),
+        bounds=[(0, None)] * n,
+        method="highs",
+    )
+    return bool(res.status == 0)
+
+
+def _least_weight(points: np.ndarray) -> float:
+    """max t such that 0 = Σ λ_i p_i, Σ λ_i = 1, λ_i ≥ t (an LP over λ and t)."""
+    n = points.shape[0]
+    c = np.zeros(n + 1)
+    c[-1] = -1.0
+    a_eq = np.hstack([np.vstack([points.T, np.ones((1, n))]), np.zeros((7, 1))])
+    b_eq = np.concatenate([np.zeros(6), [1.0]])
+    a_ub = np.hstack([-np.eye(n), np.ones((n, 1))])  # t - λ_i <= 0
+    res = linprog(c, A_ub=a_ub, b_ub=np.zeros(n), A_eq=a_eq, b_eq=b_eq,
+                  bounds=[(0, None)] * n + [(None, None)], method="highs")  # fmt: skip
+    return float(-res.fun) if res.status == 0 else 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(3, 8).flatmap(
+        lambda n: st.tuples(
+            st.lists(st.floats(-np.pi, np.pi), min_size=n, max_size=n),
+            st.lists(st.floats(-1.0, 1.0), min_size=n, max_size=n),
+        )
+    ),
+    st.sampled_from([0.3, 0.5, 0.8]),
+    st.booleans(),
+    st.integers(0, 2**31),
+)
+def test_epsilon_is_the_largest_ball_the_lp_finds_inside(
+    uv: tuple[list[float], list[float]], mu: float, sphere: bool, seed: int
+) -> None:
+    """Contacts anywhere on a sphere or a cylinder, 3-8 of them: every point of the ball of
+    radius 0.999 ε lies in the hull (LP feasibility along random directions), and along the
+    nearest facet's normal the point at 1.001 ε does not — the ball is inside and as large as
+    it can be, checked by linear programs rather than by the hull."""
+    u, v = np.array(uv[0]), np.array(uv[1]) * (0.8 if sphere else 0.02)
+    points = _edge_points(u, v, mu, sphere)
+    eps = ferrari_canny_epsilon(points.T)
+    spanning = np.linalg.matrix_rank(points, tol=1e-9) == 6
+    # With spanning edges the origin is inside the hull's interior exactly when it is a strictly
+    # positive combination of them: the LP's largest least weight t tells.
+    t = _least_weight(points) if spanning else 0.0
+    if eps == 0.0:
+        assert t < 1e-7  # no ball: the edges do not span, or no positive combination is zero
+        return
+    assert spanning
+    assert t > 0
+    rng = np.random.default_rng(seed)
+    for d in rng.normal(size=(12, 6)):
+        assert _in_hull(points, 0.999 * eps * d / np.linalg.norm(d))
+    facets = hull_facets(points)
+    assert facets is not None
+    nearest = facets[int(np.argmax(facets[:, -1]))]
+    assert -float(nearest[-1]) == pytest.approx(eps, rel=1e-12)
+    assert not _in_hull(points, 1.001 * eps * nearest[:-1])
 
 
 def _edge_points(u: np.ndarray, v: np.ndarray, mu: float, sphere: bool) -> np.ndarray:
+    """Every contact's friction-pyramid edge wrenches as rows ``(4k, 6)``."""
     obj = GraspObject.with_friction(Sphere(R) if sphere else Cylinder(R), mu)
     cs = obj.contacts(u, v)
     w = cs.wrenches[:, :, list(obj.contact_model.edge_columns)]
