@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from mansoc.domain.displacement import (
@@ -19,13 +19,22 @@ INNER = np.radians([[-10, 20, 30, 25], [5, 40, 60, 40], [15, 10, 80, 60], [0, 60
 
 
 def test_index_gradient_matches_differences_of_the_svd_index(finger: FingerModel) -> None:
+    """Against a five-point stencil of the SVD index at a step a hundred times larger (error
+    O(h⁴), ~1e-14 here): a reference that is not the same central difference, held to 1e-6 of
+    the gradient, away from the singular postures where √det(J Jᵀ) has a kink."""
+
     @given(joints(finger))
     def check(th: np.ndarray) -> None:
-        h = 1e-6
+        assume(float(finger.manipulability(th)) > 1e-5)
+        h = 1e-4
         steps = np.eye(4) * h
-        numeric = (finger.weighted_index(th + steps) - finger.weighted_index(th - steps)) / (2 * h)
-        # √det(J Jᵀ) for Π σ: round-off apart (at a singular posture: ~1e-6 of gradients ~1e-3).
-        np.testing.assert_allclose(index_gradient(finger, th), numeric, rtol=1e-6, atol=2e-6)
+        f = finger.weighted_index
+        numeric = (
+            -f(th + 2 * steps) + 8 * f(th + steps) - 8 * f(th - steps) + f(th - 2 * steps)
+        ) / (12 * h)
+        grad = index_gradient(finger, th)
+        scale = max(float(np.abs(numeric).max()), 1e-6)
+        np.testing.assert_allclose(grad, numeric, rtol=0, atol=1e-6 * scale)
 
     check()
 
@@ -53,6 +62,9 @@ def test_rates_have_no_nan_at_a_singular_posture(finger: FingerModel) -> None:
 
 
 def test_batched_step_equals_one_finger_at_a_time(finger: FingerModel) -> None:
+    """A row's step depends on its row alone (the rows reversed, or each alone, give the same
+    joints); every row reaches its target; and the null-space climb ends no lower on the index
+    than the same step without it."""
     small = st.floats(-0.004, 0.004)
 
     @given(st.tuples(small, small, small))
@@ -61,9 +73,14 @@ def test_batched_step_equals_one_finger_at_a_time(finger: FingerModel) -> None:
         joints_n, residuals = follow_contacts(finger, INNER, targets, null_gain=0.02)
         np.testing.assert_array_less(residuals, 1e-8)
         np.testing.assert_allclose(finger.fk(joints_n), targets, atol=1e-8)
+        reversed_rows, _ = follow_contacts(finger, INNER[::-1], targets[::-1], null_gain=0.02)
+        np.testing.assert_allclose(reversed_rows[::-1], joints_n, atol=1e-12)
         for th, target, row in zip(INNER, targets, joints_n, strict=True):
             one = follow_contact(finger, th, target, null_gain=0.02)
             assert one.converged
             np.testing.assert_allclose(one.joints, row, atol=1e-12)
+        plain, _ = follow_contacts(finger, INNER, targets, null_gain=0.0)
+        assert bool(np.all(finger.weighted_index(joints_n) >= finger.weighted_index(plain) - 1e-9))
+        assert bool(np.any(np.abs(joints_n - plain) > 1e-6))  # the climb moved something
 
     check()
