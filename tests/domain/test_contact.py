@@ -15,6 +15,7 @@ from mansoc.domain.contact import (
 )
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
+from tests.strategies import Surface, grasps
 
 R = 0.0508
 us = st.floats(-np.pi, np.pi, allow_nan=False)
@@ -74,10 +75,13 @@ def test_contact_system_matrix_and_basis() -> None:
     np.testing.assert_allclose(b[3], 0.0, atol=1e-12)
 
 
-@given(st.lists(st.tuples(us, st.floats(-0.1, 0.1)), min_size=1, max_size=6))
-def test_basis_is_orthonormal_and_spans_w(sites: list[tuple[float, float]]) -> None:
-    obj = GraspObject.with_friction(Cylinder(R), 0.5)
-    u, v = (np.array(x) for x in zip(*sites, strict=True))
+@given(grasps(min_size=1, max_size=8))
+def test_basis_is_orthonormal_and_spans_w(
+    grasp: tuple[Surface, np.ndarray, np.ndarray, float],
+) -> None:
+    """Any sphere or cylinder, 1-8 contacts anywhere on it, any friction."""
+    surface, u, v, mu = grasp
+    obj = GraspObject.with_friction(surface, mu)
     w = obj.contacts(u, v).matrix
     b = wrench_basis(w)
     np.testing.assert_allclose(b.T @ b, np.eye(b.shape[1]), atol=1e-10)

@@ -11,6 +11,7 @@ from mansoc.domain import quality
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.quality import ferrari_canny_epsilon, hull_facets
+from tests.strategies import Surface, grasps
 
 R = 0.0508
 
@@ -104,27 +105,19 @@ def _least_weight(points: np.ndarray) -> float:
     return float(-res.fun) if res.status == 0 else 0.0
 
 
-@settings(max_examples=40, deadline=None)
-@given(
-    st.integers(3, 8).flatmap(
-        lambda n: st.tuples(
-            st.lists(st.floats(-np.pi, np.pi), min_size=n, max_size=n),
-            st.lists(st.floats(-1.0, 1.0), min_size=n, max_size=n),
-        )
-    ),
-    st.sampled_from([0.3, 0.5, 0.8]),
-    st.booleans(),
-    st.integers(0, 2**31),
-)
+@settings(max_examples=60, deadline=None)  # about one in eight random grasps has a ball
+@given(grasps(min_size=3, max_size=8), st.integers(0, 2**31))
 def test_epsilon_is_the_largest_ball_the_lp_finds_inside(
-    uv: tuple[list[float], list[float]], mu: float, sphere: bool, seed: int
+    grasp: tuple[Surface, np.ndarray, np.ndarray, float], seed: int
 ) -> None:
-    """Contacts anywhere on a sphere or a cylinder, 3-8 of them: every point of the ball of
-    radius 0.999 ε lies in the hull (LP feasibility along random directions), and along the
-    nearest facet's normal the point at 1.001 ε does not — the ball is inside and as large as
-    it can be, checked by linear programs rather than by the hull."""
-    u, v = np.array(uv[0]), np.array(uv[1]) * (0.8 if sphere else 0.02)
-    points = _edge_points(u, v, mu, sphere)
+    """Any sphere or cylinder, 3-8 contacts anywhere on it: every point of the ball of radius
+    0.999 ε lies in the hull (LP feasibility along random directions), and along the nearest
+    facet's normal the point at 1.001 ε does not — the ball is inside and as large as it can
+    be, checked by linear programs rather than by the hull."""
+    surface, u, v, mu = grasp
+    obj = GraspObject.with_friction(surface, mu)
+    w = obj.contacts(u, v).wrenches[:, :, list(obj.contact_model.edge_columns)]
+    points = np.ascontiguousarray(np.moveaxis(w, -2, -1).reshape(-1, 6))
     eps = ferrari_canny_epsilon(points.T)
     spanning = np.linalg.matrix_rank(points, tol=1e-9) == 6
     # With spanning edges the origin is inside the hull's interior exactly when it is a strictly

@@ -7,8 +7,9 @@ from hypothesis import strategies as st
 
 from mansoc.domain.contact import Frictionless
 from mansoc.domain.grasp import GraspObject
-from mansoc.domain.objects import Cylinder, Sphere
+from mansoc.domain.objects import Cylinder
 from mansoc.domain.task import Task, capability, evaluate_task
+from tests.strategies import Surface, grasps
 
 R = 0.0508  # the paper's 4 in diameter cylinder
 CYL = GraspObject.with_friction(Cylinder(R), 0.5)
@@ -101,20 +102,18 @@ def test_frictionless_antipodal_pair() -> None:
     assert ev.error == pytest.approx(10.0)  # only ±fx met of the twelve
 
 
-@given(
-    st.lists(st.tuples(st.floats(-np.pi, np.pi), st.floats(-1.5, 1.5)), min_size=1, max_size=5),
-    st.floats(0.0, 1.0),
-)
+@given(grasps(min_size=1, max_size=8), st.sampled_from(["distance", "paper"]))
 def test_error_is_non_negative_finite_and_bounded(
-    sites: list[tuple[float, float]], mu: float
+    grasp: tuple[Surface, np.ndarray, np.ndarray, float], error: str
 ) -> None:
-    obj = GraspObject.with_friction(Sphere(R), mu)
-    u, v = (np.array(x) for x in zip(*sites, strict=True))
-    ev = obj.contacts(u, v).evaluate(LOAD_MINUS_Y)
+    """Any sphere or cylinder, 1-8 contacts anywhere on it, any friction, either error."""
+    surface, u, v, mu = grasp
+    task = Task(LOAD_MINUS_Y.robustness, LOAD_MINUS_Y.load, error=error)
+    ev = GraspObject.with_friction(surface, mu).contacts(u, v).evaluate(task)
     assert np.isfinite(ev.error)
     assert ev.error >= 0.0
     # Each requirement's residual is never larger than the requirement itself.
-    total = float(np.sum(LOAD_MINUS_Y.requirements() ** 2))
+    total = float(np.sum(task.requirements() ** 2))
     assert ev.error <= total + 1e-9
 
 

@@ -55,22 +55,31 @@ def _holder(messages: list[RecordedMessage]) -> str | None:
 
 
 @contextmanager
-def _watching(stage: str) -> Iterator[tuple[str, threading.Event]]:
+def _watching(stage: str) -> Iterator[tuple[str, threading.Event, list[str | None]]]:
     """A session of the test's own, listening before the run starts (the run connects to it),
-    so no sign of the stage can go out before the subscription is in place."""
+    so no sign of the stage can go out before the subscription is in place; and the attention
+    holders as the bus told them live (a killed runtime's file may lack its last moments)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     watcher = open_session(BusConfig(listen=(ep,)))
     reached = threading.Event()
+    holders: list[str | None] = []
 
     def seen(sample: zenoh.Sample) -> None:
         if stage != "execution" or b'"to":"execution"' in sample.payload.to_bytes():
             reached.set()
 
-    sub = watcher.declare_subscriber(STAGES[stage], seen)
+    def switched(sample: zenoh.Sample) -> None:
+        holders.append(json.loads(sample.payload.to_bytes())["to"])
+
+    subs = [
+        watcher.declare_subscriber(STAGES[stage], seen),
+        watcher.declare_subscriber("mansoc/run/*/attention", switched),
+    ]
     try:
-        yield ep, reached
+        yield ep, reached, holders
     finally:
-        sub.undeclare()
+        for sub in subs:
+            sub.undeclare()
         watcher.close()
 
 
@@ -80,21 +89,24 @@ def test_sigkill(cache_dir: Path, tmp_path: Path, victim: str, stage: str) -> No
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     out = tmp_path / "run"
-    with _watching(stage) as (watch_ep, reached):
+    with _watching(stage) as (watch_ep, reached, holders):
         run = mansoc(
             "run", str(_config(tmp_path, stage)), "--out", str(out), "-q", "--no-figure",
             "--listen", ep, "--connect", watch_ep, cache=cache_dir,
         )  # fmt: skip
         assert reached.wait(90), f"the run never reached {stage}"
-    if stage == "execution":
-        time.sleep(0.2)  # the hand is moving
-    assert run.poll() is None, "the run ended before the fault"
-    if victim == "runtime":
-        run.kill()
-    else:
-        pids = proxies_of(port, victim)
-        assert len(pids) == 1
-        os.kill(pids[0], signal.SIGKILL)
+        if stage == "execution":
+            time.sleep(0.2)  # the hand is moving
+        assert run.poll() is None, "the run ended before the fault"
+        at_kill = holders[-1] if holders else None
+        if victim == "runtime":
+            run.kill()
+        else:
+            pids = proxies_of(port, victim)
+            assert len(pids) == 1
+            os.kill(pids[0], signal.SIGKILL)
+    # The kill landed in the stage named, as the run said on the bus at that moment.
+    assert at_kill == stage, holders
     _, stderr = run.communicate(timeout=60)
     deadline = time.monotonic() + 10
     while proxies_of(port):  # no proxy outlives the run, whoever died
@@ -111,6 +123,9 @@ def test_sigkill(cache_dir: Path, tmp_path: Path, victim: str, stage: str) -> No
         count, _ = recover(out / "run.mcap", fixed)
         assert count == len(broken.messages)
         assert read_run(fixed).complete
+        # What the file holds of the attention agrees with the bus, up to its last flush.
+        recorded = [m.data["to"] for m in broken.topic("/attention")]
+        assert recorded == holders[: len(recorded)]
         return
     assert run.returncode == 3, stderr
     s = json.loads(summary.read_text())
@@ -122,8 +137,7 @@ def test_sigkill(cache_dir: Path, tmp_path: Path, victim: str, stage: str) -> No
     assert (st["status"], st["reason"]) == (s["status"], s["reason"])
     halts = [m for m in log.topic("/attention") if m.data["to"] == "halt"]
     assert len(halts) == 1
-    # The fault landed in the stage named (a killed runtime's file may not hold its last
-    # switch yet: the last half second is not flushed).
+    # The fault landed in the stage named, by the file's account too.
     assert _holder([m for m in log.messages if m.log_time_ns < halts[0].log_time_ns]) == stage
     assert not [
         m for m in log.messages if m.topic.endswith("/cmd") and m.log_time_ns > halts[0].log_time_ns
