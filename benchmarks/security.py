@@ -4,11 +4,13 @@ Secure round trip: a ``status`` command to the real hand proxy process over mutu
 access control on both sessions, against the same command over plain TCP to another hand proxy
 — interleaved, in the same run (target ≤ 1.3×). Under load: ``hold`` on the embedded proxies as
 ``mansoc run`` runs it, with 20 monitors subscribed to ``mansoc/run/**`` and a client flooding
-the command keys with garbage at 10,000 queries/s for the whole run (:class:`BusLoad`, in this
-process: another process than the run's), against the same run without load; pairs
-interleaved. The control loop's period is the time between ``/bb/actuation`` entries in the
-run's MCAP; the hand proxy's is the time between its state samples there (target: p99 within 2×
-of the unloaded run's).
+the command keys with garbage at 10,000 queries/s for the whole run (``python -m
+mansoc.io.load``: a process of its own, at nice 19 for the target — the load stands for
+monitors and a flooder on other machines, and what is measured is what their traffic costs the
+run's sessions — and at the run's own priority for the record), against the same run without
+load; rounds interleaved. The control loop's period is the time between ``/bb/actuation``
+entries in the run's MCAP; the hand proxy's is the time between its state samples there
+(target: p99 within 2× of the unloaded run's).
 """
 
 from __future__ import annotations
@@ -28,11 +30,12 @@ from benchmarks.io_bench import wait_for
 from mansoc.io.bus import BusConfig, free_port, open_session, request_json
 from mansoc.io.hardware import spawn_proxies, stop_processes
 from mansoc.io.keys import init_keys
-from mansoc.io.load import BusLoad
 from mansoc.io.replay import read_run
 from mansoc.io.secure import SecureIdentity
 
-__all__ = ["bus_under_load", "secure_round_trip"]
+__all__ = ["LOAD_NICENESS", "bus_under_load", "secure_round_trip"]
+
+LOAD_NICENESS = 19
 
 
 def _p99(xs: list[float]) -> float:
@@ -87,31 +90,37 @@ def secure_round_trip(n: int = 500) -> list[Figure]:
     ]
 
 
-def _hold(root: Path, tmp: Path, steps: int, loaded: bool) -> tuple[list[float], list[float], str]:
+def _hold(
+    root: Path, tmp: Path, steps: int, niceness: int | None
+) -> tuple[list[float], list[float], str]:
     """One hold run (a ``mansoc run`` process): the control loop's periods, the hand state's
-    periods, and what the load did."""
+    periods, and what the load did (``niceness``: the load's process's; None: no load)."""
     cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
     cfg["hardware"] = "embedded"
     cfg["actuation"]["steps"] = steps
     config = tmp / "hold.yaml"
     config.write_text(yaml.safe_dump(cfg))
     ep = f"tcp/127.0.0.1:{free_port()}"
-    out = tmp / ("loaded" if loaded else "quiet")
+    out = tmp / ("quiet" if niceness is None else f"loaded-{niceness}")
     run = subprocess.Popen(
         [sys.executable, "-m", "mansoc.cli", "run", str(config), "--out", str(out), "-q",
          "--no-figure", "--listen", ep],
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    load = BusLoad(ep, monitors=20, rate_hz=10_000) if loaded else None
+    load = None
+    if niceness is not None:  # a process of its own (module doc)
+        load = subprocess.Popen(
+            ["nice", "-n", str(niceness), sys.executable, "-m", "mansoc.io.load", ep],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+        )  # fmt: skip
     said = "-"
     try:
-        if load is not None:
-            load.start(timeout=60)
         _, stderr = run.communicate(timeout=600)
     finally:
         if load is not None:
-            c = load.stop()
-            said = f"{c.rate_hz:.0f} garbage/s, {c.accepted} accepted, {c.samples} samples"
+            out_text, _ = load.communicate("", timeout=60)
+            c = json.loads(out_text.strip().splitlines()[-1])
+            said = f"{c['rate_hz']:.0f} garbage/s, {c['accepted']} accepted, {c['samples']} samples"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "completed", (summary.get("reason"), stderr)
     log = read_run(out / "run.mcap")
@@ -124,28 +133,37 @@ def _hold(root: Path, tmp: Path, steps: int, loaded: bool) -> tuple[list[float],
 
 
 def bus_under_load(root: Path, steps: int = 2000, pairs: int = 2) -> list[Figure]:
-    loop = {False: [], True: []}  # type: dict[bool, list[float]]
-    state = {False: [], True: []}  # type: dict[bool, list[float]]
-    said = "-"
+    """Each round: the run without load, with the load at the lowest priority (the target's
+    case: the load stands for monitors and a flooder on other machines, so what is measured is
+    what its traffic costs the run's own sessions), and with the load at the run's priority
+    (the two sharing this machine's cores: no target, for the record)."""
+    cases: tuple[int | None, ...] = (None, LOAD_NICENESS, 0)
+    loop: dict[int | None, list[float]] = {c: [] for c in cases}
+    state: dict[int | None, list[float]] = {c: [] for c in cases}
+    said: dict[int | None, str] = {}
     for _ in range(pairs):
-        for loaded in (False, True):
+        for case in cases:
             with tempfile.TemporaryDirectory() as tmp:
-                a, b, told = _hold(root, Path(tmp), steps, loaded)
-            loop[loaded].append(_p99(a))
-            state[loaded].append(_p99(b))
-            said = told if loaded else said
+                a, b, told = _hold(root, Path(tmp), steps, case)
+            loop[case].append(_p99(a))
+            state[case].append(_p99(b))
+            said[case] = told
     figures = []
     for what, p99s in (("hold's control loop", loop), ("hand proxy state stream", state)):
-        quiet, busy = statistics.median(p99s[False]), statistics.median(p99s[True])
-        figures.append(
-            Figure(
-                "secure bus",
-                f"{what}: p99 period under 20 monitors + a 10k/s garbage flood ({said})",
-                f"{1e3 * busy:.3g} ms",
-                f"no load {1e3 * quiet:.3g} ms",
-                f"{busy / quiet:.2f}x",
-                "<= 2x no load",
-                busy <= 2 * quiet,
+        quiet = statistics.median(p99s[None])
+        for case, how in ((LOAD_NICENESS, "the load niced"), (0, "the load at the run's priority")):
+            busy = statistics.median(p99s[case])
+            targeted = case == LOAD_NICENESS
+            figures.append(
+                Figure(
+                    "secure bus",
+                    f"{what}: p99 period under 20 monitors + a 10k/s garbage flood, {how}"
+                    f" ({said[case]})",
+                    f"{1e3 * busy:.3g} ms",
+                    f"no load {1e3 * quiet:.3g} ms",
+                    f"{busy / quiet:.2f}x",
+                    "<= 2x no load" if targeted else "-",
+                    busy <= 2 * quiet if targeted else None,
+                )
             )
-        )
     return figures

@@ -198,3 +198,38 @@ class BusLoad:
         self._sessions.clear()
         with self._lock:
             return LoadCounts(**self.counts.__dict__)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mansoc.io.load ENDPOINT [--monitors N] [--rate HZ]``: the load until stdin
+    closes (or SIGTERM), then its counts as one JSON line on stdout."""
+    import argparse
+    import json
+    import signal
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m mansoc.io.load")
+    p.add_argument("endpoint")
+    p.add_argument("--monitors", type=int, default=20)
+    p.add_argument("--rate", type=float, default=10_000.0)
+    p.add_argument("--prefix", default="mansoc")
+    args = p.parse_args(argv)
+    load = BusLoad(args.endpoint, monitors=args.monitors, rate_hz=args.rate, prefix=args.prefix)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+
+    def until_stdin_closes() -> None:
+        sys.stdin.read()
+        done.set()
+
+    threading.Thread(target=until_stdin_closes, daemon=True).start()
+    load.start(timeout=60)
+    print("started", file=sys.stderr, flush=True)
+    done.wait()
+    counts = load.stop()
+    print(json.dumps({**counts.__dict__, "rate_hz": counts.rate_hz}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
