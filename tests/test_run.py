@@ -39,13 +39,45 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, RunResult]:
     return results
 
 
+# Each shipped config's outcome without hardware: its status, and the least share of its
+# starting task error the run removes (error_final <= (1 - share) * error_initial), a little
+# under what it does on every machine (tests/test_portability.py).
+OUTCOMES: dict[str, tuple[str, float]] = {
+    "antipodal": ("converged", 0.0),  # rank 5: no move of the pair improves it (2.0 stays)
+    "edge_of_reach": ("converged", 0.97),  # 0.914 -> 0.0185
+    "fig10_four_fingers": ("converged", 0.98),  # 0.914 -> 0.0121
+    "fig4_single_contact": ("converged", 0.04),  # 10.17 -> 9.667: one contact, to +y
+    "fig5_two_sites": ("converged", 0.75),  # 8.55 -> 2.0
+    "fig6_index_isotropic": ("converged", 0.0),  # the finger conditions; the error is at 9.667
+    "fig7_index_load": ("converged", 0.035),  # 10.06 -> 9.667
+    "fig8_index_thumb": ("converged", 0.64),  # 5.67 -> 2.0
+    "fig9_two_fingers_3d": ("converged", 0.69),  # 6.66 -> 2.0
+    "hold": ("completed", 0.999),  # 0.0771 -> 2e-10
+    "mesh_bottle": ("converged", 0.9),  # 1.40 -> 0.130
+    "mesh_box": ("converged", 0.9),  # 1.14 -> 0.0922
+    "mesh_box_pair": ("converged", 0.7),  # 7.10 -> 2.0
+    "mesh_cylinder": ("converged", 0.75),  # 8.55 -> 2.0
+    "mesh_cylinder_hand": ("converged", 0.98),  # 0.914 -> 0.0121
+    "mesh_mug": ("converged", 0.99),  # 5.56 -> 0.0155
+    "mesh_mug_hold": ("completed", 0.999),  # 0.058 -> 0
+    "mesh_tool": ("converged", 0.98),  # 6.49 -> 0.0879
+    "rotate": ("completed", 0.0),  # starts where the task holds (error 3e-32)
+    "triple_120": ("converged", 0.005),  # 0.1359 -> 0.1352
+}
+
+
+def test_every_shipped_config_has_an_expected_outcome() -> None:
+    assert sorted(OUTCOMES) == [p.stem for p in SHIPPED]
+
+
 @pytest.mark.parametrize("stem", [p.stem for p in SHIPPED])
 def test_every_shipped_config_runs(runs: dict[str, RunResult], stem: str) -> None:
     r = runs[stem]
     s = r.summary
+    status, share = OUTCOMES[stem]
     assert r.exit_code == 0
-    assert s["status"] in ("satisfied", "converged", "iteration_limit", "completed")
-    assert s["error_final"] <= s["error_initial"] + 1e-12
+    assert s["status"] == status, s["reason"]
+    assert s["error_final"] <= (1.0 - share) * s["error_initial"] + 1e-12
     for f in (r.mcap, r.summary_path, r.figure):
         assert f is not None
         assert f.stat().st_size > 0
