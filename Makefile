@@ -7,7 +7,7 @@ DEMO_CONFIG ?= configs/fig10_four_fingers.yaml
 # pytest-xdist processes for make test (a file per worker at a time): the machines have two cores
 TEST_WORKERS ?= 2
 
-.PHONY: demo test lint typecheck unit bench figures clean
+.PHONY: demo test lint typecheck unit bench mutation figures clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,11 @@ test: lint typecheck unit
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+
+# Mutation testing of the maths modules (hours; benchmarks/MUTATION.md). MUTATION_ARGS, e.g.
+# "--sample 20" or "--modules task arm", narrows it.
+mutation: $(STAMP)
+	$(BIN)/python benchmarks/mutation.py $(MUTATION_ARGS)
 
 figures: $(STAMP)  # docs/figures/*.png and their manifest (tests/io/test_plots.py checks it)
 	$(BIN)/python docs/make_figures.py

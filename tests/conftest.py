@@ -21,6 +21,14 @@ settings.register_profile(
 settings.register_profile(
     "explore", max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
+# Mutation testing (benchmarks/mutation.py) runs a module's tests once per mutant: fewer examples.
+settings.register_profile(
+    "mutation",
+    max_examples=20,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=True,
+)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "mansoc"))
 
 ROOT = Path(__file__).resolve().parent.parent

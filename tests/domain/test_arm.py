@@ -123,3 +123,18 @@ def test_ik_is_complete_inside_the_limits() -> None:
         with kernels.using(False):
             reference = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
         np.testing.assert_allclose(margins, reference, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("beyond", [1.001, 1.05, 1.3])
+def test_a_wrist_centre_beyond_the_elbows_stretch_has_no_solution(beyond: float) -> None:
+    """The wrist centre at ``beyond`` times the arm's full planar stretch ``a2 + √(a3² + d4²)``
+    from the shoulder: no joint solution at all (a clipped elbow would reach only the sphere)."""
+    d1, d3 = float(ARM.d[0]), float(ARM.d[2])
+    stretch = float(ARM.a[1]) + float(np.hypot(ARM.a[2], ARM.d[3]))
+    u = beyond * stretch
+    t = np.eye(4)
+    t[:3, 3] = (np.sqrt(u * u + d3 * d3), 0.0, d1)
+    assert ARM.ik_all(t) == []
+    inside = t.copy()
+    inside[0, 3] = np.sqrt((0.98 * stretch) ** 2 + d3 * d3)
+    assert all(np.allclose(ARM.fk(q)[:3, 3], inside[:3, 3], atol=1e-8) for q in ARM.ik_all(inside))

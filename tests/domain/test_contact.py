@@ -100,3 +100,18 @@ def test_frictionless_model() -> None:
 def test_rejects_negative_friction() -> None:
     with pytest.raises(ValueError, match="friction"):
         PointContactWithFriction(-0.1)
+
+
+def test_a_model_says_how_many_columns_its_wrenches_have() -> None:
+    f = Cylinder(R).frame(np.array([0.0, 1.0]), np.zeros(2))
+    for model in (PointContactWithFriction(0.5), Frictionless()):
+        w = contact_wrenches(f, model, R)
+        assert model.n_columns == w.shape[-1]
+        assert set(model.edge_columns) <= set(range(model.n_columns))
+    assert PointContactWithFriction(0.5).n_columns == 5
+    assert PointContactWithFriction(0.5).edge_columns == (1, 2, 3, 4)  # the pyramid's edges
+
+
+def test_the_basis_of_no_wrench_is_empty() -> None:
+    for w in (np.zeros((6, 0)), np.zeros((6, 5)), np.zeros((6, 1))):
+        assert wrench_basis(w).shape == (6, 0)

@@ -117,9 +117,23 @@ def test_error_is_non_negative_finite_and_bounded(
     assert ev.error <= total + 1e-9
 
 
-def test_empty_requirements_give_zero_error() -> None:
-    ev = evaluate_task(CYL.contacts([0.0], [0.0]).wrenches, Task(np.zeros(6), np.zeros(6)))
+@pytest.mark.parametrize("error", ["distance", "paper"])
+def test_empty_requirements_give_zero_error(error: str) -> None:
+    task = Task(np.zeros(6), np.zeros(6), error=error)
+    ev = evaluate_task(CYL.contacts([0.0, 2.0], [0.0, 0.01]).wrenches, task)
     assert ev.error == 0.0
+    assert ev.rank == 5
+    assert ev.residuals.shape == (0, 6)
+
+
+def test_no_contacts_leave_every_requirement_unmet() -> None:
+    """The distance error with no contact at all: Σ_T |T|² (each requirement its own residual)."""
+    for task in (LOAD_MINUS_Y, Task(np.array([1.0, 1, 1, 0.5, 0.5, 0.5]), np.zeros(6))):
+        ev = evaluate_task(np.zeros((0, 6, 5)), task)
+        assert ev.error == pytest.approx(float(np.sum(task.requirements() ** 2)))
+        assert ev.rank == 0
+        assert ev.basis.shape == (6, 0)
+        np.testing.assert_array_equal(ev.residuals, task.requirements())
 
 
 def test_task_validation() -> None:
@@ -131,23 +145,27 @@ def test_task_validation() -> None:
 
 @settings(max_examples=80, deadline=None)
 @given(
-    u=st.lists(st.floats(-3.2, 3.2), min_size=1, max_size=5),
+    grasp=grasps(min_size=1, max_size=8),
     scale=st.floats(0.1, 2.0),
     robustness=st.lists(st.floats(0, 1), min_size=6, max_size=6),
     load=st.lists(st.floats(-1, 1), min_size=6, max_size=6),
+    error=st.sampled_from(["distance", "paper"]),
 )
 def test_batched_task_errors_equal_one_at_a_time(
-    u: list[float], scale: float, robustness: list[float], load: list[float]
+    grasp: tuple[Surface, np.ndarray, np.ndarray, float],
+    scale: float,
+    robustness: list[float],
+    load: list[float],
+    error: str,
 ) -> None:
-    """The Hand Prerogative's batch (each system with its own basis and rank) gives exactly what
-    evaluate_task gives for each system."""
-    from mansoc.domain.grasp import GraspObject
-    from mansoc.domain.objects import Cylinder
+    """The Hand Prerogative's batch (each system with its own basis and rank — a full one,
+    a scaled one, one of rank 1, an empty one) gives exactly what evaluate_task gives for each
+    system, for either error; any sphere or cylinder, 1-8 contacts anywhere on it."""
     from mansoc.domain.task import task_errors
 
-    obj = GraspObject.with_friction(Cylinder(0.0508), 0.5)
-    base = obj.contacts(np.array(u), np.zeros(len(u))).wrenches
+    surface, u, v, mu = grasp
+    base = GraspObject.with_friction(surface, mu).contacts(u, v).wrenches
     batch = np.stack([base, base * scale, base[:, :, :1] * np.ones_like(base), np.zeros_like(base)])
-    task = Task(np.array(robustness), np.array(load))
+    task = Task(np.array(robustness), np.array(load), error=error)
     one = [evaluate_task(w, task).error for w in batch]
     np.testing.assert_allclose(task_errors(batch, task), one, rtol=1e-12, atol=1e-12)
