@@ -4,19 +4,19 @@ For each module of :data:`MODULES`, ``cosmic-ray init`` enumerates its mutants (
 of Cosmic Ray's core set but the identity comparisons ``is``/``is not`` and bitwise operators in
 place of arithmetic, which on numbers only make code that cannot run), and each mutant is
 applied and tested with ``cosmic-ray mutate-and-test`` against the tests that cover that module
-alone, in a copy of the repository of its own per worker (Cosmic Ray edits the file in place and restores it). A mutant is
-*killed* when a test fails, the tests time out or the mutated module cannot be imported;
-*survived* when every test passes. Survivors argued to be equivalent — the program means the
-same — are listed in :data:`EQUIVALENT` by module, function, operator and the mutated line,
-each with its argument, and count for neither side. The score is killed / (mutants −
-equivalent). Results go to ``benchmarks/MUTATION.md``.
+alone, in a copy of the repository of its own per worker (Cosmic Ray edits the file in place and
+restores it). A mutant is *killed* when a test fails, the tests time out or the mutated module
+cannot be imported; *survived* when every test passes. Survivors argued to be equivalent — the
+program means the same — are listed in :data:`EQUIVALENT` by module, function, operator and the
+mutated line, each with its argument, and count for neither side. The score is killed / (mutants
+− equivalent). Results go to ``benchmarks/MUTATION.md``.
 
 The tests run under the ``mutation`` Hypothesis profile (20 derandomised examples): a mutant
 that 20 examples do not catch is reported as surviving, the conservative side.
 
 ``--sample N`` tests a fixed sample of N mutants per module (seeded: the same mutants for the
-same source); the CI-sized subset in ``make test`` (``tests/test_mutation.py``) is such a
-sample of ``task``, ``contact`` and ``arm`` with a floor it must keep.
+same source); the CI-sized subset in ``make test`` (``tests/test_mutation.py``) is such a sample
+of ``task``, ``contact`` and ``arm`` with a floor it must keep.
 """
 
 from __future__ import annotations
