@@ -89,6 +89,28 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
     " sums over none and gives error 0 with the same rank and basis, and residuals of shape"
     " (0, 6) (test_empty_requirements_give_zero_error checks both errors)",
     (
+        "quality",
+        "hull_facets",
+        "core/ReplaceBinaryOperator_BitOr_FloorDiv",
+        "def hull_facets(points: FloatArray, *, merge: bool = False) -> FloatArray | None:",
+    ): "an annotation: under `from __future__ import annotations` it is a string never evaluated",
+    (
+        "quality",
+        "ferrari_canny_epsilon",
+        "core/NumberReplacer",
+        "if w.ndim == 3 and w.shape[0] < 3:",
+    ): "the two-contact shortcut: without it two contacts' eight edge wrenches reach the rank"
+    " test, which they fail (rank <= 5: test_two_contacts_never_span_the_wrench_space), and"
+    " epsilon is 0 all the same",
+    (
+        "wrench_set",
+        "task_scale",
+        "core/ReplaceComparisonOperator_NotEq_Lt",
+        "if res.status != 0:",
+    ): "HiGHS's statuses are 0 (optimal) to 4, never negative, and this LP is feasible"
+    " (k = 0, λ = 0) and bounded (Σλ <= 1 per contact bounds every k_T): status 0 always; the"
+    " check stands for a solver failure that cannot be provoked",
+    (
         "task",
         "task_errors",
         "core/ReplaceBinaryOperator_BitAnd_Add",
@@ -206,7 +228,9 @@ def _mutated_line(workdir: Path, mutant: Mutant) -> str:
 
 def _test(workdir: Path, mutant: Mutant, tests: Sequence[str] | None = None) -> Outcome:
     t0 = time.perf_counter()
-    env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation"}
+    # Bounds checks in the compiled kernels: a mutant that writes past a scratch array raises
+    # instead of corrupting memory silently.
+    env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation", "NUMBA_BOUNDSCHECK": "1"}
     env.pop("PYTEST_XDIST_WORKER", None)
     done = subprocess.run(
         [str(BIN / "cosmic-ray"), "mutate-and-test", mutant.path, mutant.operator,

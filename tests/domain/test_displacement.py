@@ -84,3 +84,10 @@ def test_batched_step_equals_one_finger_at_a_time(finger: FingerModel) -> None:
         assert bool(np.any(np.abs(joints_n - plain) > 1e-6))  # the climb moved something
 
     check()
+
+
+def test_one_finger_follows_without_climbing_by_default(finger: FingerModel) -> None:
+    target = finger.fk(INNER[1]) + np.array([0.001, 0.0, -0.001])
+    one = follow_contact(finger, INNER[1], target)
+    plain, _ = follow_contacts(finger, INNER[1:2], target[None], null_gain=0.0)
+    np.testing.assert_allclose(one.joints, plain[0], atol=1e-12)

@@ -207,3 +207,21 @@ def test_two_contacts_never_span_the_wrench_space(
     assert np.linalg.matrix_rank(points, tol=1e-9) <= 5
     obj = GraspObject.with_friction(Sphere(R) if sphere else Cylinder(R), 0.8)
     assert obj.contacts(np.array(u), np.array(v) * (0.8 if sphere else 0.02)).epsilon == 0.0
+
+
+def test_a_hull_that_holds_is_kept_from_one_qhull_call(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The unmerged hull of a well-posed grasp proves itself (closed, no point outside): Qhull
+    is not asked again with its defaults."""
+    points = _edge_points(np.radians([0, 120, 240]), np.zeros(3), 0.5, True)
+    calls: list[str | None] = []
+    real = ConvexHull
+
+    def spy(pts: np.ndarray, qhull_options: str | None = None) -> object:
+        calls.append(qhull_options)
+        return real(pts, qhull_options=qhull_options)
+
+    monkeypatch.setattr(quality, "ConvexHull", spy)
+    facets = hull_facets(points)
+    assert calls == ["Q0"]
+    assert facets is not None
+    assert float((points @ facets[:, :-1].T + facets[:, -1]).max()) <= 1e-10

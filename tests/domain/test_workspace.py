@@ -136,3 +136,18 @@ def test_seeds_are_the_closest_reachable_neighbour_bins(workspace: WorkspaceMode
         assert has == (expected is not None)
         if expected is not None:
             np.testing.assert_array_equal(q, expected)
+
+
+@pytest.mark.parametrize("flexion_deg", [(80.0, 80.0, 60.0), (85.0, 85.0, 85.0)])
+def test_a_tip_behind_the_base_is_reached_through_the_other_abduction_branch(
+    workspace: WorkspaceModel, finger: FingerModel, flexion_deg: tuple[float, float, float]
+) -> None:
+    """Curled past the vertical, the fingertip is behind the base (x < 0) at zero abduction:
+    atan2 points the first branch at 180°, outside the abduction range, so only the second
+    (negative radial distance) reaches it — the model must have searched both."""
+    tip = finger.fk(np.radians([0.0, *flexion_deg]))
+    assert tip[0] < 0
+    sol = workspace.solve(finger, tip)
+    assert sol.reachable
+    np.testing.assert_allclose(finger.fk(sol.joints), tip, atol=1e-6)
+    assert float(workspace.index_at(tip)) > 0

@@ -205,3 +205,8 @@ def test_gradient_known_single_contact() -> None:
         near = closest_points(cs.wrenches, load.requirements())
         g = distance_gradient(near, *cs.wrench_derivatives, [True])
         assert np.sign(g[0, 0]) == sign
+
+
+def test_no_contacts_scale_no_requirement() -> None:
+    assert task_scale(np.zeros((0, 6, 5)), UNIT.requirements()) == 0.0
+    assert task_scale(np.zeros((0, 6, 5)), np.zeros((1, 6))) == float("inf")  # nothing asked
