@@ -111,6 +111,13 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
     " (k = 0, λ = 0) and bounded (Σλ <= 1 per contact bounds every k_T): status 0 always; the"
     " check stands for a solver failure that cannot be provoked",
     (
+        "_compiled",
+        "warm",
+        "core/NumberReplacer",
+        "k.surface_distance_error(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6))",
+    ): "warm() calls each kernel once so that it is compiled before a run; what the call"
+    " returns is thrown away, so its arguments' values mean nothing (their types do)",
+    (
         "task",
         "task_errors",
         "core/ReplaceBinaryOperator_BitAnd_Add",

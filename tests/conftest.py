@@ -10,25 +10,20 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 # Derandomized: CI sees the same examples on every run (a new failure comes with a new change,
-# not with the day's luck). HYPOTHESIS_PROFILE=explore searches afresh, with more examples.
-settings.register_profile(
-    "mansoc",
-    max_examples=60,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-    derandomize=True,
-)
-settings.register_profile(
-    "explore", max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
-# Mutation testing (benchmarks/mutation.py) runs a module's tests once per mutant: fewer examples.
-settings.register_profile(
-    "mutation",
-    max_examples=20,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-    derandomize=True,
-)
+# not with the day's luck). HYPOTHESIS_PROFILE=explore searches afresh, with more examples;
+# mutation testing (benchmarks/mutation.py) runs a module's tests once per mutant: fewer.
+for _name, _examples, _fixed in (
+    ("mansoc", 60, True),
+    ("explore", 500, False),
+    ("mutation", 20, True),
+):
+    settings.register_profile(
+        _name,
+        max_examples=_examples,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow],
+        derandomize=_fixed,
+    )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "mansoc"))
 
 ROOT = Path(__file__).resolve().parent.parent

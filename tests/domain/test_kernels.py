@@ -188,6 +188,7 @@ def test_the_numpy_path_can_be_chosen() -> None:
     st.lists(st.floats(0, 1), min_size=6, max_size=6),
     st.lists(st.floats(-1, 1), min_size=6, max_size=6),
     st.integers(0, 2**31),
+    st.sampled_from(["distance", "paper"]),
 )
 def test_error_gradient_equals_the_numpy_definition(
     u: list[float],
@@ -196,8 +197,10 @@ def test_error_gradient_equals_the_numpy_definition(
     robustness: list[float],
     load: list[float],
     seed: int,
+    error: str,
 ) -> None:
-    """Any rank (the perturbation keeps the kept basis), fixed contacts at zero."""
+    """Any rank (the perturbation keeps the kept basis), fixed contacts at zero; either error
+    (the paper's has a kernel of its own)."""
     from mansoc.domain.conditioning import error_gradient
 
     surface = Sphere(0.05) if sphere else Cylinder(0.0508)
@@ -205,7 +208,7 @@ def test_error_gradient_equals_the_numpy_definition(
     cs = GraspObject.with_friction(surface, mu).contacts(u, v)
     sv = np.linalg.svd(cs.matrix, compute_uv=False)
     assume(sv.size < 2 or np.all(np.abs(np.diff(sv)) > 1e-6 * sv[0]))  # a well-set basis
-    task = Task(np.array(robustness), np.array(load))
+    task = Task(np.array(robustness), np.array(load), error=error)
     free = [i % 2 == 0 for i in range(len(u))]
     fast = error_gradient(cs, task, free)
     with kernels.using(False):
