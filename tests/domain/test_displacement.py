@@ -40,19 +40,31 @@ def test_index_gradient_matches_differences_of_the_svd_index(finger: FingerModel
 
 
 def test_rates_follow_the_tip_and_spend_the_rest_climbing_the_index(finger: FingerModel) -> None:
-    v = np.array([0.001, -0.0005, 0.0008])
-    for th in INNER:
+    """Postures across the joint ranges (away from the singular ones and the zero weight), any
+    small tip velocity: the tip follows it, and the null motion only climbs the index."""
+    small = st.floats(-0.001, 0.001)
+
+    @given(joints(finger), st.tuples(small, small, small))
+    def check(th: np.ndarray, velocity: tuple[float, float, float]) -> None:
+        assume(float(finger.manipulability(th)) > 1e-4)
+        assume(float(finger.joint_limit_weight(th)) > 0.1)
+        v = np.array(velocity)
         plain = finger_rates(finger, th, v)
         climbing = finger_rates(finger, th, v, null_gain=0.02)
         j = finger.jacobian(th)
-        # Damped least squares (λ = 1e-10 against J Jᵀ ~ 1e-3) follows v to within 1e-6 of it.
-        np.testing.assert_allclose(j @ plain, v, rtol=1e-6, atol=1e-12)
+        # Damped least squares (λ = 1e-10 against J Jᵀ ≥ 1e-8 here) follows v closely.
+        np.testing.assert_allclose(j @ plain, v, rtol=1e-4, atol=1e-9)
         np.testing.assert_allclose(
-            j @ climbing, j @ plain, atol=1e-12
-        )  # the null motion moves no tip
+            j @ climbing, j @ plain, atol=1e-8
+        )  # no tip motion (~1e-3 if it did)
         null = climbing - plain
         assert np.linalg.norm(null) <= 0.02 + 1e-12
-        assert null @ index_gradient(finger, th) > 0  # uphill
+        grad = index_gradient(finger, th)
+        assert null @ grad >= -1e-12  # never downhill
+        if np.linalg.norm(grad - j.T @ np.linalg.lstsq(j.T, grad, rcond=None)[0]) > 1e-6:
+            assert null @ grad > 0  # uphill where the self-motion moves the index
+
+    check()
 
 
 def test_rates_have_no_nan_at_a_singular_posture(finger: FingerModel) -> None:
