@@ -119,6 +119,9 @@ def test_epsilon_is_the_largest_ball_the_lp_finds_inside(
     w = obj.contacts(u, v).wrenches[:, :, list(obj.contact_model.edge_columns)]
     points = np.ascontiguousarray(np.moveaxis(w, -2, -1).reshape(-1, 6))
     eps = ferrari_canny_epsilon(points.T)
+    # Per contact (k, 6, m), as the grasp computes it, or as columns: the same epsilon.
+    assert ferrari_canny_epsilon(w) == pytest.approx(eps, abs=1e-12)
+    assert obj.contacts(u, v).epsilon == pytest.approx(eps, abs=1e-12)
     spanning = np.linalg.matrix_rank(points, tol=1e-9) == 6
     # With spanning edges the origin is inside the hull's interior exactly when it is a strictly
     # positive combination of them: the LP's largest least weight t tells.
@@ -225,3 +228,10 @@ def test_a_hull_that_holds_is_kept_from_one_qhull_call(monkeypatch: pytest.Monke
     assert calls == ["Q0"]
     assert facets is not None
     assert float((points @ facets[:, :-1].T + facets[:, -1]).max()) <= 1e-10
+
+
+def test_no_hull_is_no_ball(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where Qhull builds no hull at all, epsilon is 0 (not a stale or made-up radius)."""
+    points = _edge_points(np.radians([0, 120, 240]), np.zeros(3), 0.5, True)
+    monkeypatch.setattr(quality, "hull_facets", lambda _points: None)
+    assert ferrari_canny_epsilon(points.T) == 0.0
