@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-__all__ = ["Figure", "ms", "spread", "timed"]
+__all__ = ["Figure", "ms", "p99", "spread", "timed"]
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,11 @@ def spread(xs: list[float]) -> float:
         return max(xs) - min(xs)
     q = statistics.quantiles(xs, n=4)
     return q[2] - q[0]
+
+
+def p99(xs: list[float]) -> float:
+    """The 99th percentile (a control loop's tail)."""
+    return statistics.quantiles(xs, n=100)[98]
 
 
 def ms(xs: list[float]) -> str:

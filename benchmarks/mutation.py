@@ -177,7 +177,7 @@ def _copy(dst: Path) -> None:
 
 
 def _config(workdir: Path, module: str) -> Path:
-    tests = " ".join(MODULES[module])
+    """The Cosmic Ray configuration of ``module``: what ``init`` enumerates and filters."""
     config = workdir / f"cr-{module}.toml"
     config.write_text(
         "[cosmic-ray]\n"
@@ -189,7 +189,6 @@ def _config(workdir: Path, module: str) -> Path:
         'name = "local"\n'
         "[cosmic-ray.filters.operators-filter]\n"
         f"exclude-operators = {json.dumps(list(_EXCLUDED_OPERATORS))}\n"
-        f"# tests: {tests}\n"
     )
     return config
 

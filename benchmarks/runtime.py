@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
-from benchmarks.common import Figure, ms, timed
+from benchmarks.common import Figure, ms, p99, timed
 from mansoc import experiment
 from mansoc.domain.displacement import follow_contacts
 from mansoc.domain.equilibrium import GripProgram, GripSolver, scaled_wrench
@@ -36,10 +36,6 @@ from mansoc.society.scheduler import Preempted, Scheduler
 from mansoc.society.state import FingersState, FingerState, PhaseState
 
 __all__ = ["actuation_cycle", "actuation_in_society", "society_overhead"]
-
-
-def _p99(xs: list[float]) -> float:
-    return statistics.quantiles(xs, n=100)[98]
 
 
 async def _wakeups(n: int) -> tuple[list[float], list[float]]:
@@ -129,18 +125,18 @@ def society_overhead(n: int = 2000) -> list[Figure]:
         Figure(
             "runtime",
             "blackboard write -> waiting reader wakes",
-            f"{ms(lat)}, p99 {1e3 * _p99(lat):.3g} ms",
+            f"{ms(lat)}, p99 {1e3 * p99(lat):.3g} ms",
             f"asyncio.Event {1e3 * statistics.median(base):.3g} ms",
             f"{statistics.median(lat) / statistics.median(base):.1f}x",
         ),
         Figure(
             "runtime",
             "envelope violation -> Conditioning holds the attention",
-            f"{ms(ints)}, p99 {1e3 * _p99(ints):.3g} ms",
+            f"{ms(ints)}, p99 {1e3 * p99(ints):.3g} ms",
             "-",
             "-",
             "median < 1 ms, p99 < 5 ms",
-            statistics.median(ints) < 1e-3 and _p99(ints) < 5e-3,
+            statistics.median(ints) < 1e-3 and p99(ints) < 5e-3,
         ),
     ]
 
@@ -229,7 +225,7 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
             "actuation",
             "Equilibrium Prerogative LP (4 contacts, HiGHS warm start, "
             f"load turning {act.step_deg:g}° a cycle)",
-            f"{ms(eq)}, p99 {1e3 * _p99(eq):.3g} ms",
+            f"{ms(eq)}, p99 {1e3 * p99(eq):.3g} ms",
             f"fresh linprog solve {ms(base)}",
             f"{statistics.median(base) / statistics.median(eq):.0f}x faster",
         ),
@@ -237,11 +233,11 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
         Figure(
             "actuation",
             "control cycle: equilibrium + displacement",
-            f"{ms(cyc)}, p99 {1e3 * _p99(cyc):.3g} ms",
+            f"{ms(cyc)}, p99 {1e3 * p99(cyc):.3g} ms",
             "1 kHz budget 1 ms",
             f"{statistics.median(cyc) / 1e-3:.2f}x the budget",
             "p99 < 1 ms",
-            _p99(cyc) < 1e-3,
+            p99(cyc) < 1e-3,
         ),
     ]
 
@@ -275,7 +271,7 @@ def actuation_in_society(root: Path, steps: int = 1000) -> list[Figure]:
         Figure(
             "actuation",
             f"the loop in the society: hold, {steps} steps, journal on (period between steps)",
-            f"{ms(periods)}, p99 {1e3 * _p99(periods):.3g} ms",
+            f"{ms(periods)}, p99 {1e3 * p99(periods):.3g} ms",
             "the control cycle's math above",
             f"{1 / statistics.median(periods):.0f} steps/s",
         )
@@ -293,7 +289,7 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
         Figure(
             "actuation",
             f"hold's loop against the MuJoCo hand proxy, {steps} steps (period between steps)",
-            f"{ms(periods)}, p99 {1e3 * _p99(periods):.3g} ms",
+            f"{ms(periods)}, p99 {1e3 * p99(periods):.3g} ms",
             "the loop without hardware above",
             f"{rate:.0f} steps/s",
             "≥ 1000 steps/s",

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from benchmarks.common import Figure, ms, timed
+from benchmarks.common import Figure, ms, p99, timed
 from benchmarks.io_bench import wait_for
 from mansoc.io.bus import BusConfig, free_port, open_session, request_json
 from mansoc.io.hardware import spawn_proxies, stop_processes
@@ -36,10 +36,6 @@ from mansoc.io.secure import SecureIdentity
 __all__ = ["LOAD_NICENESS", "bus_under_load", "secure_round_trip"]
 
 LOAD_NICENESS = 19
-
-
-def _p99(xs: list[float]) -> float:
-    return statistics.quantiles(xs, n=100)[98]
 
 
 def secure_round_trip(n: int = 500) -> list[Figure]:
@@ -53,13 +49,13 @@ def secure_round_trip(n: int = 500) -> list[Figure]:
             secure=SecureIdentity.load(keys, "runtime"),
         )
         sessions = [open_session(plain), open_session(secure)]
+        logs = (Path(tmp) / "plain", Path(tmp) / "secure")  # each its own proxy-hand.log
+        for log in logs:
+            log.mkdir()
         procs = [
-            *spawn_proxies(plain.listen[0], "plain", Path(tmp), devices=("hand",)),
+            *spawn_proxies(plain.listen[0], "plain", logs[0], devices=("hand",)),
+            *spawn_proxies(secure.listen[0], "secure", logs[1], devices=("hand",), secure=keys),
         ]
-        (Path(tmp) / "s").mkdir()
-        procs += spawn_proxies(
-            secure.listen[0], "secure", Path(tmp) / "s", devices=("hand",), secure=keys
-        )
         try:
             wait_for(sessions[0], "plain/hw/hand/cmd")
             wait_for(sessions[1], "secure/hw/hand/cmd")
@@ -145,8 +141,8 @@ def bus_under_load(root: Path, steps: int = 2000, pairs: int = 2) -> list[Figure
         for case in cases:
             with tempfile.TemporaryDirectory() as tmp:
                 a, b, told = _hold(root, Path(tmp), steps, case)
-            loop[case].append(_p99(a))
-            state[case].append(_p99(b))
+            loop[case].append(p99(a))
+            state[case].append(p99(b))
             said[case] = told
     figures = []
     for what, p99s in (("hold's control loop", loop), ("hand proxy state stream", state)):

@@ -118,7 +118,6 @@ def _secure_config(
     role: str,
     listen: tuple[str, ...],
     connect: tuple[str, ...],
-    mode: str = "peer",
 ) -> Any:
     """The session's BusConfig, as ``role``'s identity with ``--secure``; listening beyond
     loopback refused without it."""
@@ -129,7 +128,7 @@ def _secure_config(
     if args.identity is not None and args.secure is None:
         raise ConfigError("--identity is for --secure", field="--identity")
     secure = None if args.secure is None else SecureIdentity.load(args.secure, role, args.identity)
-    return BusConfig(listen=listen, connect=connect, prefix=args.prefix, mode=mode, secure=secure)
+    return BusConfig(listen=listen, connect=connect, prefix=args.prefix, secure=secure)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -144,18 +143,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _run_command(args: argparse.Namespace) -> int:
     from mansoc.experiment import default_out_dir
+    from mansoc.experiment.running import secure_dir
     from mansoc.io.checks import output_dir
     from mansoc.io.console import print_summary
 
     exp = _loaded(args)
     out = output_dir(args.out or default_out_dir(exp.path))
     listen, connect = _endpoints(args)
-    if args.identity is not None and args.secure is None and exp.config.bus.secure is None:
-        raise ConfigError("--identity is for --secure", field="--identity")
-    keys = args.secure
-    if keys is None and exp.config.bus.secure is not None:
-        keys = exp.path.parent / exp.config.bus.secure
-    _exposure(listen, keys, args.insecure)
+    _exposure(listen, secure_dir(exp, args.secure), args.insecure)
     _live_options(args)
     made = not out.exists()
     try:
@@ -460,8 +455,6 @@ def _cmd_keys(args: argparse.Namespace) -> int:
     ``keys config DIR --role R`` (the zenoh configuration that identity's sessions use)."""
     from mansoc.io.keys import KeyStore, add_identity, init_keys
 
-    if args.days < 1:
-        raise ConfigError("give at least one day", field="--days")
     if args.action == "init":
         if args.role is not None or args.name is not None:
             raise ConfigError("init makes every role's identity: --role and --name are for add")

@@ -23,6 +23,7 @@ from typing import Any, TypeVar
 from mansoc import __version__, interrupts
 from mansoc.domain import kernels
 from mansoc.domain.mesh import MeshObject
+from mansoc.errors import ConfigError
 from mansoc.experiment.loading import Experiment, gravity
 from mansoc.experiment.report import RunRecord, summary
 from mansoc.experiment.session import HardwareSession
@@ -149,7 +150,7 @@ async def _society(
                     proxy_args=_proxy_args(exp, options),
                     sensed=SensedObject(float(exp.obj.contact_model.friction), gravity(exp)),
                     run_id=run_id,
-                    secure=secure_dir(exp, options),
+                    secure=secure_dir(exp, options.secure),
                 )
             )
         session = stops.session
@@ -218,11 +219,11 @@ def _proxy_args(exp: Experiment, options: RunOptions) -> dict[str, tuple[str, ..
 FORWARD_COMMANDS_HZ = 50.0
 
 
-def secure_dir(exp: Experiment, options: RunOptions) -> Path | None:
-    """The keys directory of a secure run: ``--secure``, else the config's ``bus.secure``
-    (relative to the config file), else None."""
-    if options.secure is not None:
-        return options.secure
+def secure_dir(exp: Experiment, secure: Path | None) -> Path | None:
+    """The keys directory of a secure run: ``secure`` (``--secure``), else the config's
+    ``bus.secure`` (relative to the config file), else None."""
+    if secure is not None:
+        return secure
     named = exp.config.bus.secure
     return None if named is None else (exp.path.parent / named)
 
@@ -231,8 +232,10 @@ def bus_config(
     exp: Experiment, options: RunOptions, listen: tuple[str, ...], connect: tuple[str, ...]
 ) -> BusConfig:
     """The run's bus configuration; secure as the runtime identity when a keys directory is
-    given (ConfigError if it lacks that identity)."""
-    keys = secure_dir(exp, options)
+    given (ConfigError if it lacks that identity, or an identity is named without keys)."""
+    keys = secure_dir(exp, options.secure)
+    if options.identity is not None and keys is None:
+        raise ConfigError("--identity is for --secure", field="--identity")
     secure = None if keys is None else SecureIdentity.load(keys, "runtime", options.identity)
     return BusConfig(
         listen=listen,
@@ -316,8 +319,7 @@ def run(
     hardware = opts.hardware or exp.config.hardware
     if exp.hand is None:
         hardware = "none"  # nothing for a hand or an arm to do
-    if secure_dir(exp, opts) is not None:
-        bus_config(exp, opts, (), ())  # a bad keys directory refused before anything is written
+    bus_config(exp, opts, (), ())  # a bad keys directory refused before anything is written
     out = out_dir or default_out_dir(exp.path)
     out.mkdir(parents=True, exist_ok=True)
     run_id = opts.run_id or f"{exp.config.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"

@@ -30,7 +30,7 @@ from mansoc.io.hardware import (
     stop_processes,
 )
 from mansoc.io.journal import Journal
-from mansoc.io.proxies.lease import LEASE_TTL_S, run_attachment
+from mansoc.io.proxies.lease import LEASE_TTL_S
 from mansoc.io.sensed import SensedObject
 from mansoc.society.agents.conditioning import ConditioningAgent, ConditioningOutcome
 from mansoc.society.agents.context import ConditioningMemo
@@ -168,10 +168,9 @@ class HardwareSession:
         for device in self.link.devices:
             if device in self.link.lost:
                 continue
-            with contextlib.suppress(BusError):
-                attachment = run_attachment(self.queue.run_id or "")
+            with contextlib.suppress(BusError):  # after a halt too: not through the queue
                 await self.bus.request(
-                    self.bus.keys.hw(device, "cmd"), {"op": "release"}, 2.0, attachment
+                    self.bus.keys.hw(device, "cmd"), {"op": "release"}, 2.0, self.queue.attachment
                 )
 
     def executor(

@@ -94,12 +94,9 @@ class BusConfig:
         # Small JSON messages gain nothing from shared memory, and each session that used it
         # left a /dev/shm segment open after closing (a file handle leaked per run).
         c.insert_json5("transport/shared_memory/enabled", "false")
-        listen, connect = self.listen, self.connect
         if self.secure is not None:
-            from mansoc.io.secure import secure_endpoint, session_config
+            from mansoc.io.secure import session_config
 
-            listen = tuple(secure_endpoint(e) for e in listen)
-            connect = tuple(secure_endpoint(e) for e in connect)
             sections = session_config(self.secure, self.prefix)
             for name, value in sections["transport"]["link"].items():
                 c.insert_json5(f"transport/link/{name}", json.dumps(value))
@@ -115,19 +112,22 @@ class BusConfig:
                 ],
             }
             c.insert_json5("downsampling", json.dumps([rule]))
-        c.insert_json5("listen/endpoints", json.dumps(list(listen)))
-        c.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        c.insert_json5("listen/endpoints", json.dumps(self._as_given(self.listen)))
+        c.insert_json5("connect/endpoints", json.dumps(self._as_given(self.connect)))
         return c
+
+    def _as_given(self, endpoints: tuple[str, ...]) -> list[str]:
+        """``endpoints`` as zenoh is given them: ``tls/`` when secure."""
+        if self.secure is None:
+            return list(endpoints)
+        from mansoc.io.secure import secure_endpoint
+
+        return [secure_endpoint(e) for e in endpoints]
 
     @property
     def endpoints(self) -> tuple[str, ...]:
-        """Where the session listens and connects, as zenoh is given them (``tls/`` when
-        secure)."""
-        if self.secure is None:
-            return (*self.listen, *self.connect)
-        from mansoc.io.secure import secure_endpoint
-
-        return tuple(secure_endpoint(e) for e in (*self.listen, *self.connect))
+        """Where the session listens and connects, as zenoh is given them."""
+        return (*self._as_given(self.listen), *self._as_given(self.connect))
 
 
 def open_session(config: BusConfig) -> zenoh.Session:

@@ -210,6 +210,11 @@ class CommandQueue:
     sent: int = 0
     _halt: asyncio.Event = field(default_factory=asyncio.Event)
 
+    @property
+    def attachment(self) -> bytes | None:
+        """What names this queue's run in each command (None: no run)."""
+        return None if self.run_id is None else run_attachment(self.run_id)
+
     def halt(self, reason: str) -> None:
         if self.halted is None:
             self.halted = reason
@@ -223,10 +228,9 @@ class CommandQueue:
             raise HardwareAborted(f"not sent to {device}: {self.halted}")
         self.sent += 1
         self.journal.hardware(device, "cmd", command)
-        attachment = None if self.run_id is None else run_attachment(self.run_id)
         request = asyncio.ensure_future(
             self.bus.request(
-                self.bus.keys.hw(device, "cmd"), command, timeout or self.timeout, attachment
+                self.bus.keys.hw(device, "cmd"), command, timeout or self.timeout, self.attachment
             )
         )
         halt = asyncio.ensure_future(self._halt.wait())

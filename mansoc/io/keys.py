@@ -100,9 +100,10 @@ class KeyStore:
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ConfigError(f"not a keys manifest ({exc})", path=str(path)) from None
 
-    def names(self, role: str) -> tuple[str, ...]:
-        """The names of every identity of ``role``."""
-        return tuple(i.name for i in self.identities() if i.role == role)
+    def roles(self) -> dict[str, tuple[str, ...]]:
+        """The names of each role's identities (the manifest read once)."""
+        ids = self.identities()
+        return {r: tuple(i.name for i in ids if i.role == r) for r in ROLES}
 
     def identity(self, role: str, name: str | None = None) -> Identity:
         """The identity a process of ``role`` uses: ``name``, or the one named after the role,
@@ -261,6 +262,11 @@ def _check_name(name: str) -> None:
         raise ConfigError("'ca' is the authority's own name", field="--name")
 
 
+def _check_days(days: int) -> None:
+    if days < 1:
+        raise ConfigError("give at least one day", field="--days")
+
+
 def _check_role(role: str) -> None:
     if role not in ROLES:
         raise ConfigError(f"{role!r}: the roles are {', '.join(ROLES)}", field="--role")
@@ -292,6 +298,7 @@ def init_keys(
     root: Path, *, force: bool = False, hosts: Sequence[str] = (), days: int = DEFAULT_DAYS
 ) -> tuple[Identity, ...]:
     """A new CA in ``root`` and one identity per role, named after it."""
+    _check_days(days)
     if not force and (root / "ca.pem").exists():
         raise ConfigError("keys exist here: give --force to make new ones", path=str(root))
     try:
@@ -342,8 +349,7 @@ def add_identity(
     """One more identity, signed by the CA in ``root``, added to the manifest."""
     _check_role(role)
     _check_name(name)
-    if days < 1:
-        raise ConfigError("give at least one day", field="--days")
+    _check_days(days)
     identities = list(KeyStore(root).identities())
     if any(i.name == name for i in identities) and not force:
         raise ConfigError(f"{name!r} exists: give --force to replace it", path=str(root))

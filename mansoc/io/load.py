@@ -83,7 +83,6 @@ class BusLoad:
     rate_hz: float = 10_000.0
     devices: tuple[str, ...] = ("arm", "hand")
     prefix: str = "mansoc"
-    config: BusConfig | None = None  # how to connect (default: a client of ``endpoint``)
     counts: LoadCounts = field(default_factory=LoadCounts)
     _sessions: list[Any] = field(default_factory=list)
     _declared: list[Any] = field(default_factory=list)
@@ -93,9 +92,7 @@ class BusLoad:
     _thread: threading.Thread | None = None
 
     def _open(self, timeout: float) -> zenoh.Session:
-        config = self.config or BusConfig(
-            connect=(self.endpoint,), mode="client", prefix=self.prefix
-        )
+        config = BusConfig(connect=(self.endpoint,), mode="client", prefix=self.prefix)
         deadline = time.monotonic() + timeout
         while True:
             try:

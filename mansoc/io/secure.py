@@ -57,8 +57,7 @@ class SecureIdentity:
     @classmethod
     def load(cls, root: Path, role: str, name: str | None = None) -> SecureIdentity:
         store = KeyStore(root)
-        identity = store.identity(role, name)
-        return cls(store, identity, {r: store.names(r) for r in ROLES})
+        return cls(store, store.identity(role, name), store.roles())
 
 
 def _rule(rule_id: str, messages: tuple[str, ...], keys: list[str], flow: str) -> dict[str, Any]:

@@ -41,7 +41,7 @@ def test_init_makes_a_ca_and_one_identity_per_role(tmp_path: Path) -> None:
         assert {str(a) for a in alt.get_values_for_type(x509.IPAddress)} == {"127.0.0.1", "::1"}
         days = (cert.not_valid_after_utc - cert.not_valid_before_utc).days
         assert days == 365
-    assert store.names("monitor") == ("monitor",)
+    assert store.roles()["monitor"] == ("monitor",)
 
 
 def test_private_keys_are_0600_and_the_directory_0700(tmp_path: Path) -> None:
@@ -70,7 +70,7 @@ def test_existing_keys_are_refused_unless_forced(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="exists"):
         add_identity(root, "monitor", "alice")
     add_identity(root, "monitor", "alice", force=True)
-    assert KeyStore(root).names("monitor") == ("monitor", "alice")
+    assert KeyStore(root).roles()["monitor"] == ("monitor", "alice")
 
 
 def test_add_names_the_role_and_hosts_and_checks_its_input(tmp_path: Path) -> None:

@@ -151,18 +151,17 @@ class Proxy(ABC):
         try:
             data = self.parse(query.payload.to_bytes() if query.payload is not None else b"")
             op = data["op"]
+            attachment = query.attachment
+            run = run_of(None if attachment is None else attachment.to_bytes())
             if op != "status":
-                attachment = query.attachment
-                denial = self.lease.admit(
-                    run_of(None if attachment is None else attachment.to_bytes())
-                )
+                denial = self.lease.admit(run)
                 if denial is not None:
                     with self._lock:
                         self.last_error = denial
                     self._reply(query, {"ok": False, "op": op, "error": denial})
                     return
             if op in ("lease", "release"):
-                self._lease_op(query, op)
+                self._lease_op(query, op, run)
                 return
             command = self.validate(data)
         except CommandError as exc:
@@ -182,11 +181,9 @@ class Proxy(ABC):
             return
         self._work.put((query, command))
 
-    def _lease_op(self, query: zenoh.Query, op: str) -> None:
-        """``lease`` (admitted above: the lease is the asker's now, or it named no run) and
+    def _lease_op(self, query: zenoh.Query, op: str, run: str | None) -> None:
+        """``lease`` (admitted above: the lease is ``run``'s now, or it named no run) and
         ``release``."""
-        attachment = query.attachment
-        run = run_of(None if attachment is None else attachment.to_bytes())
         if op == "release" and run is not None:
             self.lease.release(run)
         self._reply(query, {"ok": True, "op": op, "owner": self.lease.state()["owner"]})
