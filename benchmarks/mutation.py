@@ -2,32 +2,49 @@
 
 For each module of :data:`MODULES`, ``cosmic-ray init`` enumerates its mutants (every operator
 of Cosmic Ray's core set but the identity comparisons ``is``/``is not`` and bitwise operators in
-place of arithmetic, which on numbers only make code that cannot run), and each mutant is
-applied and tested with ``cosmic-ray mutate-and-test`` against the tests that cover that module
-alone, in a copy of the repository of its own per worker (Cosmic Ray edits the file in place and
-restores it). A mutant is *killed* when a test fails, the tests time out or the mutated module
-cannot be imported; *survived* when every test passes. Survivors argued to be equivalent — the
-program means the same — are listed in :data:`EQUIVALENT` by module, function, operator and the
-mutated line, each with its argument, and count for neither side. The score is killed / (mutants
-− equivalent). Results go to ``benchmarks/MUTATION.md``.
+place of arithmetic, which on numbers only make code that cannot run). The module's covering
+tests run once under Coverage.py (``benchmarks/mutation_coverage.py``), which tells which test
+executes which line. Then each mutant is made with Cosmic Ray's operator, written into a copy
+of the repository of its worker's own and tested there against the tests that execute its
+statement, fastest first and stopping at the first failure (every covering test when the
+statement runs at import), and the file put back. A test that never executes the mutated line
+cannot see the mutant: up to that line the program is the same.
+
+A mutant is *killed* when a test fails, the tests time out or the mutated module cannot be
+imported; *survived* when every test passes (*uncovered* when no test executes it). Equivalent
+mutants — the program means the same — count for neither side: those of two classes recognised
+from the syntax tree (:func:`static_equivalence`: an annotation, the keyword-only marker made
+positional-only), and survivors argued one by one in :data:`EQUIVALENT`. The score is killed /
+(killed + survived).
+
+Each outcome is appended as it comes to ``benchmarks/mutation/<module>.jsonl`` under the digest
+of the module's source: a whole run takes hours, and ``make mutation`` resumes where the last
+one stopped; a change to the module starts it afresh, and ``--survivors`` tests the survivors
+again after tests were added. ``benchmarks/MUTATION.md`` is written from those files.
 
 The tests run under the ``mutation`` Hypothesis profile (20 derandomised examples): a mutant
 that 20 examples do not catch is reported as surviving, the conservative side.
 
 ``--sample N`` tests a fixed sample of N mutants per module (seeded: the same mutants for the
-same source); the CI-sized subset in ``make test`` (``tests/test_mutation.py``) is such a sample
-of ``task``, ``contact`` and ``arm`` with a floor it must keep.
+same source) and only prints its score; the CI-sized subset in ``make test``
+(``tests/test_mutation.py``) is such a sample of ``task``, ``contact`` and ``arm`` with a floor
+it must keep.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
+import dataclasses
 import datetime
+import difflib
+import hashlib
 import json
 import os
 import queue
 import random
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -40,7 +57,23 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 
-__all__ = ["EQUIVALENT", "MODULES", "Mutant", "Outcome", "mutants", "run_mutants", "score"]
+__all__ = [
+    "EQUIVALENT",
+    "MODULES",
+    "LineCoverage",
+    "Mutant",
+    "Outcome",
+    "classify",
+    "line_coverage",
+    "load",
+    "mutants",
+    "report",
+    "run_mutants",
+    "sample",
+    "score",
+    "statement_spans",
+    "static_equivalence",
+]
 
 # The maths modules and the tests that cover each: the test files that import it (those whose
 # runs are minutes — the shipped experiments, the meshes — left to the whole suite). A module
@@ -78,55 +111,97 @@ MODULES: dict[str, tuple[str, ...]] = {
     "_compiled": ("tests/domain/test_kernels.py",),
 }
 
-# Survivors that mean the same program: (module, function, operator, mutated line) -> why.
-EQUIVALENT: dict[tuple[str, str, str, str], str] = {
-    (
-        "task",
-        "evaluate_task",
-        "core/ReplaceComparisonOperator_Eq_Lt",
-        "if reqs.shape[0] == 0:",
-    ): "the early return is a shortcut: with no requirements every later path (either error)"
-    " sums over none and gives error 0 with the same rank and basis, and residuals of shape"
-    " (0, 6) (test_empty_requirements_give_zero_error checks both errors)",
-    (
-        "quality",
-        "hull_facets",
-        "core/ReplaceBinaryOperator_BitOr_FloorDiv",
-        "def hull_facets(points: FloatArray, *, merge: bool = False) -> FloatArray | None:",
-    ): "an annotation: under `from __future__ import annotations` it is a string never evaluated",
-    (
-        "quality",
-        "ferrari_canny_epsilon",
-        "core/NumberReplacer",
-        "if w.ndim == 3 and w.shape[0] < 3:",
-    ): "the two-contact shortcut: without it two contacts' eight edge wrenches reach the rank"
-    " test, which they fail (rank <= 5: test_two_contacts_never_span_the_wrench_space), and"
-    " epsilon is 0 all the same",
-    (
-        "wrench_set",
-        "task_scale",
-        "core/ReplaceComparisonOperator_NotEq_Lt",
-        "if res.status != 0:",
-    ): "HiGHS's statuses are 0 (optimal) to 4, never negative, and this LP is feasible"
-    " (k = 0, λ = 0) and bounded (Σλ <= 1 per contact bounds every k_T): status 0 always; the"
-    " check stands for a solver failure that cannot be provoked",
-    (
-        "_compiled",
-        "warm",
-        "core/NumberReplacer",
-        "k.surface_distance_error(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6))",
-    ): "warm() calls each kernel once so that it is compiled before a run; what the call"
-    " returns is thrown away, so its arguments' values mean nothing (their types do)",
+# Survivors that mean the same program, each with its argument: (module, function, the line as
+# the mutant has it, "del <line>" for one it removes) -> why; a line of None stands for every
+# mutant of that function.
+EQUIVALENT: dict[tuple[str, str, str | None], str] = {
+    ("task", "evaluate_task", "if reqs.shape[0] < 0:"): "the early return is a shortcut: with"
+    " no requirements every later path (either error) sums over none and gives error 0 with the"
+    " same rank and basis, and residuals of shape (0, 6) (test_empty_requirements_give_zero"
+    "_error checks both errors); the mutant only never takes it",
     (
         "task",
         "task_errors",
-        "core/ReplaceBinaryOperator_BitAnd_Add",
-        "keep = (sv > RANK_TOLERANCE * sv[:, :1]) & (sv[:, :1] > 0)",
+        "keep = (sv > RANK_TOLERANCE * sv[:, :1]) + (sv[:, :1] > 0)",
     ): "on booleans + is or: the mutant keeps, besides the basis, the singular vectors below"
     " the rank tolerance of a system whose largest singular value is positive. Along those"
     " the wrenches project to ~1e-16 of the largest, so each adds a capability of that size"
     " and changes the error by round-off only (the batch still equals evaluate_task to 1e-12)",
+    ("wrench_set", "task_scale", "if res.status < 0:"): "HiGHS's statuses are 0 (optimal) to"
+    " 4, never negative, and this LP is feasible (k = 0, λ = 0) and bounded (Σλ <= 1 per"
+    " contact bounds every k_T): status 0 always; the check stands for a solver failure that"
+    " cannot be provoked",
+    ("contact", "ContactModel", "del @property"): "a Protocol's members only declare what a"
+    " contact model has: each model defines its own properties, and a runtime check of the"
+    " protocol (isinstance) asks only that the attribute exists",
+    ("_compiled", "warm", None): "warm() calls each kernel once so that it is compiled before a"
+    " run and throws the results away: a mutant that still runs changes when a kernel compiles,"
+    " never what it computes (one that breaks a call fails the import: a kill)",
 }
+# The two-contact shortcut of epsilon (``if w.ndim == 3 and w.shape[0] < 3``): a mutant that
+# never takes it, or takes it for one contact only, leaves two contacts' eight edge wrenches to
+# the rank test, which they fail (rank <= 5), and epsilon is 0 all the same.
+_NEVER_SHORTCUT = (
+    "the two-contact shortcut taken never (or for one contact only): two contacts' edge"
+    " wrenches then reach the rank test, which they fail (rank <= 5:"
+    " test_two_contacts_never_span_the_wrench_space), and epsilon is 0 all the same"
+)
+_ANY_NEGATIVE = (
+    "numpy's reshape infers the length given as any negative number, not -1 alone (numpy 2.4):"
+    " reshape(-2, n) is reshape(-1, n)"
+)
+for _line in (
+    "if not w.ndim == 3 and w.shape[0] < 3:",
+    "if w.ndim > 3 and w.shape[0] < 3:",
+    "if w.ndim < 3 and w.shape[0] < 3:",
+    "if w.ndim != 3 and w.shape[0] < 3:",
+    "if w.ndim == 2 and w.shape[0] < 3:",
+    "if w.ndim == 4 and w.shape[0] < 3:",
+    "if w.ndim == 3 and w.shape[0] < 2:",
+    "if w.ndim == 3 and w.shape[ 1] < 3:",  # shape[1] is 6
+):
+    EQUIVALENT["quality", "ferrari_canny_epsilon", _line] = _NEVER_SHORTCUT
+EQUIVALENT.update(
+    {
+        (
+            "quality",
+            "ferrari_canny_epsilon",
+            "if w.ndim >= 3 and w.shape[0] < 3:",
+        ): "edge wrenches come as (k, 6, m) or (6, N): ndim is 2 or 3, where >= 3 is == 3",
+        (
+            "quality",
+            "ferrari_canny_epsilon",
+            "if w.ndim <= 3 and w.shape[0] < 3:",
+        ): "for (6, N) columns shape[0] is 6, never < 3: the shortcut is taken exactly as before",
+        (
+            "quality",
+            "ferrari_canny_epsilon",
+            "points = np.moveaxis(w, -2, -1).reshape(-1, 6) if w.ndim >= 3 else w.T",
+        ): "edge wrenches come as (k, 6, m) or (6, N): ndim is 2 or 3, where >= 3 is == 3",
+        (
+            "quality",
+            "ferrari_canny_epsilon",
+            "points = np.moveaxis(w, -2, -1).reshape(-1, 6) if w.ndim <= 3 else w.T",
+        ): "for a 2-D (6, N) moveaxis(w, -2, -1) is w.T, (N, 6), and reshape(-1, 6) keeps it:"
+        " both branches give the same points",
+        (
+            "quality",
+            "ferrari_canny_epsilon",
+            "points = np.moveaxis(w, -2, -1).reshape(- 2, 6) if w.ndim == 3 else w.T",
+        ): _ANY_NEGATIVE,
+        (
+            "quality",
+            "ferrari_canny_epsilon",
+            "if points.shape[0] < 6 or np.linalg.matrix_rank(points, tol=1e-9) < 6:",
+        ): "six points span at most a 5-D simplex, with no 6-D interior: Qhull cannot build"
+        " their hull and epsilon is 0 all the same (test_six_points_never_have_an_interior)",
+        (
+            "quality",
+            "ferrari_canny_epsilon",
+            "if points.shape[0] < 7 or np.linalg.matrix_rank(points, tol=1e-9) != 6:",
+        ): "the rank of an (N, 6) matrix is at most 6: != 6 is < 6",
+    }
+)
 
 _EXCLUDED_OPERATORS = (
     # ``is``/``is not`` on numbers: code that cannot mean anything.
@@ -138,21 +213,40 @@ _EXCLUDED_OPERATORS = (
     "core/ReplaceUnaryOperator_[A-Za-z]+_Invert$",
 )
 TIMEOUT_S = 300.0
+RESULTS = ROOT / "benchmarks" / "mutation"
+
+# Equivalent by construction, each class argued once and recognised from the source's syntax
+# tree (see :func:`static_equivalence`).
+ANNOTATION = (
+    "an annotation: under `from __future__ import annotations` it is a string never evaluated"
+)
+KEYWORD_MARKER = (
+    "the keyword-only marker `*` made the positional-only marker `/`: every call the original"
+    " accepts still binds each argument to the same parameter (the parameters before the marker"
+    " are passed by position only; a call that named one would be a TypeError, and a test kill)"
+)
 
 
 @dataclass(frozen=True)
 class Mutant:
-    """One mutation as Cosmic Ray names it."""
+    """One mutation as Cosmic Ray names it, with the span of source it replaces."""
 
     module: str
     operator: str
     occurrence: int
     line: int
     function: str
+    col: int = 0
+    end_line: int = 0
+    end_col: int = 0
 
     @property
     def path(self) -> str:
         return f"mansoc/domain/{self.module}.py"
+
+    @property
+    def key(self) -> str:
+        return f"{self.operator}#{self.occurrence}"
 
 
 @dataclass(frozen=True)
@@ -161,6 +255,28 @@ class Outcome:
     outcome: str  # killed | survived | equivalent
     diff: str
     seconds: float
+    line_text: str = ""
+    tests: int = 0  # how many tests ran against it (0: no test executes its line)
+    why: str = ""  # the argument, for an equivalent mutant
+    when: str = ""  # when it was tested (UTC)
+
+
+@dataclass(frozen=True)
+class LineCoverage:
+    """Which tests execute which line of one module (``""``: at import), and each test's time."""
+
+    lines: dict[int, frozenset[str]]
+    durations: dict[str, float]
+
+    def tests_for(self, span: range | None) -> tuple[str, ...]:
+        """The node ids that execute any line of ``span``, fastest first: every test when one
+        of those lines runs at import (or ``span`` is unknown), none when no test runs it."""
+        if span is None:
+            ran: set[str] = {""}
+        else:
+            ran = set().union(*(self.lines.get(n, frozenset()) for n in span))
+        chosen = set(self.durations) if "" in ran else ran
+        return tuple(sorted(chosen, key=lambda t: (self.durations.get(t, 0.0), t)))
 
 
 def _copy(dst: Path) -> None:
@@ -171,7 +287,7 @@ def _copy(dst: Path) -> None:
     ).stdout.split()  # fmt: skip
     for name in files:
         src = ROOT / name
-        if src.is_file():
+        if src.is_file() and not name.startswith("benchmarks/mutation/"):
             (dst / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dst / name)
 
@@ -184,7 +300,7 @@ def _config(workdir: Path, module: str) -> Path:
         f'module-path = "mansoc/domain/{module}.py"\n'
         f"timeout = {TIMEOUT_S}\n"
         "excluded-modules = []\n"
-        f'test-command = "{_test_command(module)}"\n'
+        f'test-command = "{_PYTEST}"\n'
         "[cosmic-ray.distributor]\n"
         'name = "local"\n'
         "[cosmic-ray.filters.operators-filter]\n"
@@ -193,11 +309,15 @@ def _config(workdir: Path, module: str) -> Path:
     return config
 
 
-def _test_command(module: str, tests: Sequence[str] | None = None) -> str:
-    return (
-        f"{BIN / 'python'} -m pytest -x -q -p no:cacheprovider -p no:xdist -p no:randomly "
-        + " ".join(MODULES[module] if tests is None else tests)
-    )
+_PYTEST = f"{BIN / 'python'} -m pytest -x -q -p no:cacheprovider -p no:xdist -p no:randomly"
+
+
+def _env(module: str) -> dict[str, str]:
+    # Bounds checks in the compiled kernels: a mutant that writes past a scratch array raises
+    # instead of corrupting memory silently.
+    env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation", "NUMBA_BOUNDSCHECK": "1"}
+    env.pop("PYTEST_XDIST_WORKER", None)
+    return env
 
 
 def mutants(module: str, workdir: Path) -> list[Mutant]:
@@ -219,47 +339,183 @@ def mutants(module: str, workdir: Path) -> list[Mutant]:
         if result is not None and result.get("worker_outcome") == "skipped":
             continue
         m = item["mutations"][0]
+        (line_no, col), (end_line, end_col) = m["start_pos"], m["end_pos"]
         out.append(
-            Mutant(module, m["operator_name"], int(m["occurrence"]), int(m["start_pos"][0]),
-                   m.get("definition_name") or "")
+            Mutant(module, m["operator_name"], int(m["occurrence"]), int(line_no),
+                   m.get("definition_name") or "", int(col), int(end_line), int(end_col))
         )  # fmt: skip
     # Cosmic Ray's dump comes in the order of its random job ids: the source's order instead,
     # so that a seeded sample is the same mutants for the same source.
     return sorted(out, key=lambda m: (m.line, m.operator, m.occurrence))
 
 
-def _mutated_line(workdir: Path, mutant: Mutant) -> str:
-    return (workdir / mutant.path).read_text().splitlines()[mutant.line - 1].strip()
-
-
-def _test(workdir: Path, mutant: Mutant, tests: Sequence[str] | None = None) -> Outcome:
-    t0 = time.perf_counter()
-    # Bounds checks in the compiled kernels: a mutant that writes past a scratch array raises
-    # instead of corrupting memory silently.
-    env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation", "NUMBA_BOUNDSCHECK": "1"}
-    env.pop("PYTEST_XDIST_WORKER", None)
+def line_coverage(module: str, workdir: Path, tests: Sequence[str] | None = None) -> LineCoverage:
+    """Run the tests covering ``module`` once under Coverage.py (benchmarks/mutation_coverage):
+    the tests that execute each of its lines."""
+    out = workdir / f"coverage-{module}.json"
+    env = {**_env(module), "MANSOC_MUTATION_COVERAGE": str(out)}
+    if module == "_compiled":
+        # The kernels' bodies run as Python, where Coverage.py can see them; the paths they
+        # take are the compiled code's.
+        env["NUMBA_DISABLE_JIT"] = "1"
+    files = list(MODULES[module] if tests is None else tests)
     done = subprocess.run(
-        [str(BIN / "cosmic-ray"), "mutate-and-test", mutant.path, mutant.operator,
-         str(mutant.occurrence), _test_command(mutant.module, tests), "--keep-stdout"],
-        cwd=workdir, capture_output=True, text=True, env=env, timeout=TIMEOUT_S + 60,
+        [*_PYTEST.split(), "-p", "benchmarks.mutation_coverage", *files],
+        cwd=workdir, env=env, capture_output=True, text=True,
     )  # fmt: skip
-    result = json.loads(done.stdout.strip().splitlines()[-1])
-    diff = "\n".join(
-        line for line in str(result.get("diff", "")).splitlines()
-        if line.startswith(("+", "-")) and not line.startswith(("+++", "---"))
-    )  # fmt: skip
-    test_outcome = result.get("test_outcome")
-    # An exception in the worker (a mutant that breaks the module's import) is a kill.
-    killed = test_outcome in ("killed", "incompetent") or result.get("worker_outcome") in (
-        "exception",
-        "abnormal",
+    if done.returncode != 0 or not out.exists():
+        raise RuntimeError(f"{module}: the unmutated tests fail:\n{done.stdout[-3000:]}")
+    data = json.loads(out.read_text())
+    by_line = data["lines"].get(f"mansoc/domain/{module}.py", {})
+    return LineCoverage(
+        {int(k): frozenset(v) for k, v in by_line.items()},
+        {k: float(v) for k, v in data["durations"].items()},
     )
-    outcome = "killed" if killed else "survived"
-    if outcome == "survived":
-        key = (mutant.module, mutant.function, mutant.operator, _mutated_line(workdir, mutant))
-        if key in EQUIVALENT:
-            outcome = "equivalent"
-    return Outcome(mutant, outcome, diff, time.perf_counter() - t0)
+
+
+def statement_spans(source: str) -> dict[int, range]:
+    """For each line, the lines of the innermost statement holding it: a simple statement's
+    every line, a compound statement's header (up to its body)."""
+    spans: dict[int, range] = {}
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.stmt):
+            continue
+        first = min([node.lineno, *(d.lineno for d in getattr(node, "decorator_list", []))])
+        end = node.end_lineno or node.lineno
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.stmt):
+            end = max(node.lineno, body[0].lineno - 1)
+        span = range(first, end + 1)
+        for n in span:
+            if n not in spans or len(span) < len(spans[n]):
+                spans[n] = span
+    return spans
+
+
+def static_equivalence(mutant: Mutant, source: str) -> str | None:
+    """The argument when ``mutant`` is equivalent by construction: it changes an annotation
+    (in a module that never evaluates them), or the keyword-only marker into ``/``."""
+    tree = ast.parse(source)
+    lazy = any(
+        isinstance(n, ast.ImportFrom)
+        and n.module == "__future__"
+        and any(a.name == "annotations" for a in n.names)
+        for n in tree.body
+    )
+    at = (mutant.line, mutant.col)
+    stop = (mutant.end_line or mutant.line, mutant.end_col)
+
+    def inside(node: ast.AST) -> bool:
+        lo = (node.lineno, node.col_offset)  # type: ignore[attr-defined]
+        hi = (node.end_lineno, node.end_col_offset)  # type: ignore[attr-defined]
+        return lo <= at and stop <= hi
+
+    for node in ast.walk(tree):
+        annotations: list[ast.expr | None] = []
+        if isinstance(node, ast.arg):
+            annotations.append(node.annotation)
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            annotations.append(node.returns)
+        elif isinstance(node, ast.AnnAssign):
+            annotations.append(node.annotation)
+        if lazy and any(a is not None and inside(a) for a in annotations):
+            return ANNOTATION
+        if (
+            isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and mutant.operator == "core/ReplaceBinaryOperator_Mul_Div"
+            and node.args.kwonlyargs
+            and node.args.vararg is None
+        ):
+            before = [*node.args.posonlyargs, *node.args.args]
+            after = node.args.kwonlyargs[0]
+            lo = (node.lineno, node.col_offset)
+            if before:
+                ends: list[ast.arg | ast.expr] = [before[-1], *node.args.defaults[-1:]]
+                lo = max((e.end_lineno or 0, e.end_col_offset or 0) for e in ends)
+            if lo <= at and stop <= (after.lineno, after.col_offset):
+                return KEYWORD_MARKER
+    return None
+
+
+def _mutated_text(diff: str) -> str:
+    """The line as the mutant has it (``del <line>`` for a line it removes): what
+    :data:`EQUIVALENT` is keyed by."""
+    lines = diff.splitlines()
+    added = [line[1:].strip() for line in lines if line.startswith("+")]
+    if added:
+        return added[0]
+    removed = [line[1:].strip() for line in lines if line.startswith("-") and line[1:].strip()]
+    return f"del {removed[0]}" if removed else ""
+
+
+def classify(outcome: Outcome) -> Outcome:
+    """``outcome`` with a survivor argued equivalent in :data:`EQUIVALENT` marked so."""
+    m = outcome.mutant
+    if outcome.outcome == "survived":
+        mutated = _mutated_text(outcome.diff)
+        why = EQUIVALENT.get((m.module, m.function, mutated)) or EQUIVALENT.get(
+            (m.module, m.function, None)
+        )
+        if why is not None:
+            return dataclasses.replace(outcome, outcome="equivalent", why=why)
+    return outcome
+
+
+def _mutate(source: str, mutant: Mutant) -> str | None:
+    """The module's source with ``mutant`` applied (Cosmic Ray's operator), None if it has none."""
+    from cosmic_ray.mutating import mutate_code  # type: ignore[import-untyped]
+    from cosmic_ray.plugins import get_operator  # type: ignore[import-untyped]
+
+    code = mutate_code(source, get_operator(mutant.operator)(), mutant.occurrence)
+    return None if code is None else str(code)
+
+
+def _run(command: list[str], cwd: Path, env: dict[str, str]) -> bool:
+    """Whether ``command`` fails (or outlives :data:`TIMEOUT_S`): a kill."""
+    proc = subprocess.Popen(
+        command, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        return proc.wait(timeout=TIMEOUT_S) != 0
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        return True
+
+
+def _test(workdir: Path, mutant: Mutant, tests: Sequence[str]) -> Outcome:
+    """Apply ``mutant`` in ``workdir``, run ``tests`` (node ids) against it, restore."""
+    t0 = time.perf_counter()
+    path = workdir / mutant.path
+    source = path.read_text()
+    line_text = source.splitlines()[mutant.line - 1].strip()
+    mutated = _mutate(source, mutant)
+    if mutated is None:
+        raise RuntimeError(f"{mutant}: Cosmic Ray has no such mutation of the source")
+    diff = "\n".join(
+        line
+        for line in difflib.unified_diff(source.split("\n"), mutated.split("\n"), lineterm="")
+        if line.startswith(("+", "-")) and not line.startswith(("+++", "---"))
+    )
+    why = static_equivalence(mutant, source)
+    if why is not None:
+        return Outcome(mutant, "equivalent", diff, time.perf_counter() - t0, line_text, 0, why)
+    try:
+        compile(mutated, mutant.path, "exec")
+    except SyntaxError:  # code that cannot run: Cosmic Ray's "incompetent", a kill
+        return Outcome(mutant, "killed", diff, time.perf_counter() - t0, line_text, 0)
+    if not tests:
+        return classify(Outcome(mutant, "survived", diff, time.perf_counter() - t0, line_text, 0))
+    env = {**_env(mutant.module), "PYTHONDONTWRITEBYTECODE": "1"}
+    try:
+        path.write_text(mutated)
+        killed = _run([*_PYTEST.split(), *tests], workdir, env)
+    finally:
+        path.write_text(source)
+    outcome = Outcome(mutant, "killed" if killed else "survived", diff,
+                      time.perf_counter() - t0, line_text, len(tests))  # fmt: skip
+    return classify(outcome)
 
 
 def run_mutants(
@@ -267,9 +523,23 @@ def run_mutants(
     workers: int = 2,
     on_done: Callable[[Outcome], None] | None = None,
     tests: dict[str, tuple[str, ...]] | None = None,
+    select: bool = True,
 ) -> list[Outcome]:
     """Test every mutant of ``chosen``, ``workers`` at a time, each worker in a copy of the
-    repository of its own; against ``tests[module]`` where given, else :data:`MODULES`'."""
+    repository of its own, against the tests (of ``tests[module]`` where given, else of
+    :data:`MODULES`) that execute the mutated statement; against all of them unless
+    ``select``."""
+    files = {m.module: (tests or {}).get(m.module, MODULES[m.module]) for m in chosen}
+    selected = {m: tuple(files[m.module]) for m in chosen}
+    if select:
+        with tempfile.TemporaryDirectory(prefix="mansoc-mutation-coverage-") as tmp:
+            _copy(Path(tmp))
+            for module in files:
+                cov = line_coverage(module, Path(tmp), files[module])
+                spans = statement_spans((ROOT / f"mansoc/domain/{module}.py").read_text())
+                for m in chosen:
+                    if m.module == module:
+                        selected[m] = cov.tests_for(spans.get(m.line))
     jobs: queue.Queue[Mutant] = queue.Queue()
     for m in chosen:
         jobs.put(m)
@@ -285,11 +555,11 @@ def run_mutants(
                     mutant = jobs.get_nowait()
                 except queue.Empty:
                     return
-                outcome = _test(copy, mutant, None if tests is None else tests.get(mutant.module))
+                outcome = _test(copy, mutant, selected[mutant])
                 with lock:
                     results.append(outcome)
-                if on_done is not None:
-                    on_done(outcome)
+                    if on_done is not None:
+                        on_done(outcome)
 
     threads = [threading.Thread(target=work) for _ in range(max(1, workers))]
     for t in threads:
@@ -316,33 +586,107 @@ def score(outcomes: Sequence[Outcome]) -> tuple[int, int, int, float]:
     return killed, survived, equivalent, (killed / counted if counted else 1.0)
 
 
-def _report(per_module: dict[str, tuple[int, list[Outcome]]], n: int | None, started: str) -> str:
+# The store: one JSON-lines file per module, a header naming the source it was run on, then one
+# record per mutant. A whole run takes hours; a run resumes where the last stopped, and only a
+# change to the module's source starts it afresh.
+
+
+def _digest(module: str) -> str:
+    return hashlib.sha256((ROOT / f"mansoc/domain/{module}.py").read_bytes()).hexdigest()[:16]
+
+
+def _record(o: Outcome) -> dict[str, object]:
+    return {
+        "mutant": dataclasses.asdict(o.mutant),
+        "outcome": o.outcome,
+        "diff": o.diff,
+        "seconds": round(o.seconds, 2),
+        "line_text": o.line_text,
+        "tests": o.tests,
+        "why": o.why,
+        "when": o.when or f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M}",
+    }
+
+
+def load(module: str, store: Path = RESULTS) -> tuple[int, dict[str, Outcome]]:
+    """The stored outcomes of ``module`` for its present source (keyed by :attr:`Mutant.key`)
+    and how many mutants it has; nothing when the source has changed since."""
+    path = store / f"{module}.jsonl"
+    if not path.exists():
+        return 0, {}
+    lines = path.read_text().splitlines()
+    header = json.loads(lines[0])
+    if header.get("source") != _digest(module):
+        return 0, {}
+    out: dict[str, Outcome] = {}
+    for line in lines[1:]:
+        r = json.loads(line)
+        o = classify(
+            Outcome(Mutant(**r["mutant"]), r["outcome"], r["diff"], r["seconds"],
+                    r["line_text"], r["tests"], r["why"], r["when"])
+        )  # fmt: skip
+        out[o.mutant.key] = o
+    return int(header["mutants"]), out
+
+
+def _open_store(module: str, total: int, store: Path, fresh: bool) -> None:
+    path = store / f"{module}.jsonl"
+    store.mkdir(parents=True, exist_ok=True)
+    if fresh or load(module, store)[0] == 0:
+        path.write_text(json.dumps({"source": _digest(module), "mutants": total}) + "\n")
+
+
+def _append(o: Outcome, store: Path) -> None:
+    with (store / f"{o.mutant.module}.jsonl").open("a") as f:
+        f.write(json.dumps(_record(o)) + "\n")
+
+
+def report(store: Path = RESULTS) -> str:
+    """benchmarks/MUTATION.md from the stored outcomes of every module."""
     lines = [
         "# Mutation testing (`make mutation`)",
         "",
-        f"- date: {started} UTC; Cosmic Ray {_version()}; benchmarks/mutation.py",
-        "- each mutant against the tests covering its module alone (Hypothesis profile"
-        " `mutation`: 20 derandomised examples);"
-        + (" every mutant" if n is None else f" a fixed sample of {n} mutants per module"),
-        "- score = killed / (killed + survived); equivalent survivors, each argued in"
-        " `EQUIVALENT` (benchmarks/mutation.py), count for neither",
+        f"- Cosmic Ray {_version()}; benchmarks/mutation.py. Each mutant against the tests that"
+        " execute its statement (Coverage.py, benchmarks/mutation_coverage.py), fastest first,"
+        " under the Hypothesis profile `mutation` (20 derandomised examples).",
+        "- score = killed / (killed + survived). An equivalent mutant counts for neither: by"
+        " construction (an annotation, the keyword-only marker) or argued one by one in"
+        " `EQUIVALENT` (benchmarks/mutation.py). *Uncovered*: survivors no test executes.",
+        "- Results are kept in benchmarks/mutation/ per module and resumed; a change to the"
+        " module's source starts it afresh.",
         "",
-        "| module | mutants | tested | killed | survived | equivalent | score |",
-        "|---|---|---|---|---|---|---|",
+        "| module | mutants | tested | killed | survived (uncovered) | equivalent | score | run |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for module, (total, outcomes) in per_module.items():
+    survivors: list[str] = []
+    argued: dict[str, list[Outcome]] = {}
+    for module in MODULES:
+        total, stored = load(module, store)
+        outcomes = list(stored.values())
+        if not outcomes:
+            lines.append(f"| {module} | | 0 | | | | | not run |")
+            continue
         k, s, e, sc = score(outcomes)
+        uncovered = sum(o.outcome == "survived" and o.tests == 0 for o in outcomes)
+        when = max(o.when for o in outcomes)
+        state = "whole" if len(outcomes) >= total else "in part"
         lines.append(
-            f"| {module} | {total} | {len(outcomes)} | {k} | {s} | {e} | {100 * sc:.1f} % |"
+            f"| {module} | {total} | {len(outcomes)} | {k} | {s} ({uncovered}) | {e} |"
+            f" {100 * sc:.1f} % | {state}, {when} |"
         )
-    lines += ["", "## Survivors", ""]
-    for module, (_, outcomes) in per_module.items():
-        for o in outcomes:
-            if o.outcome != "survived":
-                continue
+        for o in sorted(outcomes, key=lambda o: (o.mutant.line, o.mutant.key)):
             m = o.mutant
-            change = o.diff.replace("\n", " → ").replace("|", "\\|")
-            lines.append(f"- `{module}.py:{m.line}` ({m.function}, {m.operator}): `{change}`")
+            if o.outcome == "survived":
+                change = o.diff.replace("\n", " → ").replace("|", "\\|")
+                tag = "" if o.tests else " *uncovered*"
+                survivors.append(f"- `{module}.py:{m.line}` ({m.function}, {m.operator}){tag}:"
+                                 f" `{change}`")  # fmt: skip
+            elif o.outcome == "equivalent":
+                argued.setdefault(o.why, []).append(o)
+    lines += ["", "## Survivors", "", *(survivors or ["None."]), "", "## Equivalent mutants", ""]
+    for why, group in argued.items():
+        where = ", ".join(sorted({f"`{o.mutant.module}.py:{o.mutant.line}`" for o in group}))
+        lines.append(f"- {len(group)} × {why}: {where}")
     return "\n".join(lines) + "\n"
 
 
@@ -355,29 +699,44 @@ def _version() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="benchmarks/mutation.py", description=__doc__)
     p.add_argument("--modules", nargs="*", default=list(MODULES), choices=list(MODULES))
-    p.add_argument("--sample", type=int, help="a fixed sample of N mutants per module")
+    p.add_argument("--sample", type=int, help="a fixed sample of N mutants per module, printed"
+                   " only (the store and MUTATION.md hold whole runs)")  # fmt: skip
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--fresh", action="store_true", help="forget the stored outcomes")
+    p.add_argument("--survivors", action="store_true",
+                   help="test again the stored survivors (after tests were added)")  # fmt: skip
+    p.add_argument("--report", action="store_true", help="only write MUTATION.md")
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "MUTATION.md")
     args = p.parse_args(argv)
-    started = f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M}"
-    per_module: dict[str, tuple[int, list[Outcome]]] = {}
+    if args.report:
+        args.out.write_text(report())
+        return 0
     with tempfile.TemporaryDirectory(prefix="mansoc-mutation-init-") as tmp:
         _copy(Path(tmp))
         enumerated = {m: mutants(m, Path(tmp)) for m in args.modules}
     for module in args.modules:
         everything = enumerated[module]
-        chosen = sample(everything, args.sample)
-        print(f"{module}: {len(chosen)} of {len(everything)} mutants", flush=True)
+        if args.sample is not None:
+            outcomes = run_mutants(sample(everything, args.sample), args.workers)
+            k, s, e, sc = score(outcomes)
+            print(f"{module}: sample of {len(outcomes)}: {k} killed, {s} survived,"
+                  f" {e} equivalent: {100 * sc:.1f} %", flush=True)  # fmt: skip
+            continue
+        _open_store(module, len(everything), RESULTS, args.fresh)
+        _, stored = load(module)
+        todo = [
+            m for m in everything
+            if m.key not in stored or (args.survivors and stored[m.key].outcome == "survived")
+        ]  # fmt: skip
+        print(f"{module}: {len(todo)} of {len(everything)} mutants to test", flush=True)
 
         def said(o: Outcome) -> None:
-            print(f"  {o.outcome:<10} {o.mutant.line:>4} {o.mutant.operator} ({o.seconds:.0f} s)",
-                  flush=True)  # fmt: skip
+            _append(o, RESULTS)
+            print(f"  {o.outcome:<10} {o.mutant.line:>4} {o.mutant.operator}"
+                  f" ({o.tests} tests, {o.seconds:.0f} s)", flush=True)  # fmt: skip
 
-        per_module[module] = (len(everything), run_mutants(chosen, args.workers, said))
-        args.out.write_text(_report(per_module, args.sample, started))
-    for module, (_, outcomes) in per_module.items():
-        k, s, e, sc = score(outcomes)
-        print(f"{module}: {k} killed, {s} survived, {e} equivalent: {100 * sc:.1f} %")
+        run_mutants(todo, args.workers, said)
+        args.out.write_text(report())
     return 0
 
 

@@ -32,7 +32,9 @@ def test_a_fixed_sample_of_mutants_is_killed() -> None:
             for m in mutation.sample(mutation.mutants(module, Path(tmp)), SAMPLE)
         ]
     assert len(chosen) == SAMPLE * len(TESTS)
-    outcomes = mutation.run_mutants(chosen, workers=1, tests=TESTS)
+    # The files as they are, no coverage pass: Coverage.py's run of test_arm alone would take
+    # longer than the sample does.
+    outcomes = mutation.run_mutants(chosen, workers=1, tests=TESTS, select=False)
     *_, score = mutation.score(outcomes)
     said = [
         f"{o.mutant.module}:{o.mutant.line} {o.mutant.operator}: {o.diff}"
@@ -40,3 +42,92 @@ def test_a_fixed_sample_of_mutants_is_killed() -> None:
         if o.outcome == "survived"
     ]
     assert score >= FLOOR, said
+
+
+# The driver's own parts, at unit level.
+
+_SOURCE = """from __future__ import annotations
+
+
+def f(x: int | None, /, y: float = 1.0, *, z: bool = False) -> int | None:
+    w: float | None = (
+        y * 2
+    )
+    if x is None:
+        return None
+    return x * 3
+"""
+
+
+def _mutant(operator: str, line: int, col: int, end_col: int) -> mutation.Mutant:
+    return mutation.Mutant("m", operator, 1, line, "f", col, line, end_col)
+
+
+@pytest.mark.parametrize(
+    ("operator", "line", "col", "end_col", "why"),
+    [
+        ("core/ReplaceBinaryOperator_BitOr_Add", 4, 13, 14, mutation.ANNOTATION),  # x: int | None
+        ("core/ReplaceBinaryOperator_BitOr_Add", 4, 67, 68, mutation.ANNOTATION),  # -> ... | None
+        ("core/ReplaceBinaryOperator_BitOr_Add", 5, 13, 14, mutation.ANNOTATION),  # w: ... | None
+        ("core/ReplaceBinaryOperator_Mul_Div", 4, 40, 41, mutation.KEYWORD_MARKER),  # the `*`
+        ("core/ReplaceBinaryOperator_Mul_Div", 6, 10, 11, None),  # y * 2
+        ("core/ReplaceBinaryOperator_Mul_Div", 10, 13, 14, None),  # x * 3
+        ("core/NumberReplacer", 4, 35, 38, None),  # the default 1.0
+    ],
+)
+def test_static_equivalence_knows_annotations_and_the_keyword_marker(
+    operator: str, line: int, col: int, end_col: int, why: str | None
+) -> None:
+    lines = _SOURCE.splitlines()
+    assert lines[line - 1][col:end_col] in ("|", "*", "1.0"), (lines[line - 1], col)
+    assert mutation.static_equivalence(_mutant(operator, line, col, end_col), _SOURCE) == why
+
+
+def test_annotations_count_only_where_they_are_never_evaluated() -> None:
+    eager = _SOURCE.replace("from __future__ import annotations\n", "#\n")
+    m = _mutant("core/ReplaceBinaryOperator_BitOr_Add", 4, 13, 14)
+    assert mutation.static_equivalence(m, eager) is None
+
+
+def test_statement_spans_are_the_innermost_statement() -> None:
+    spans = mutation.statement_spans(_SOURCE)
+    assert spans[4] == range(4, 5)  # the def's header, not its body
+    assert spans[5] == spans[6] == spans[7] == range(5, 8)  # a statement over three lines
+    assert spans[8] == range(8, 9)  # the if's header
+    assert spans[9] == range(9, 10)
+    assert 3 not in spans  # a blank line
+
+
+def test_tests_for_a_line_fastest_first_and_all_of_them_at_import() -> None:
+    cov = mutation.LineCoverage(
+        {1: frozenset({""}), 5: frozenset({"b", "a"}), 6: frozenset({"c"})},
+        {"a": 2.0, "b": 1.0, "c": 0.5, "d": 0.1},
+    )
+    assert cov.tests_for(range(5, 6)) == ("b", "a")
+    assert cov.tests_for(range(5, 7)) == ("c", "b", "a")
+    assert cov.tests_for(range(7, 8)) == ()
+    assert cov.tests_for(range(1, 2)) == ("d", "c", "b", "a")
+    assert cov.tests_for(None) == ("d", "c", "b", "a")
+
+
+def test_equivalent_survivors_are_classified_from_the_table() -> None:
+    (key, why), *_ = mutation.EQUIVALENT.items()
+    module, function, mutated = key
+    assert mutated is not None
+    m = mutation.Mutant(module, "core/NumberReplacer", 1, 1, function)
+    diff = f"-    original\n+    {mutated}"
+    survived = mutation.Outcome(m, "survived", diff, 0.0, "original", 3)
+    assert mutation.classify(survived).outcome == "equivalent"
+    assert mutation.classify(survived).why == why
+    killed = mutation.Outcome(m, "killed", diff, 0.0, "original", 3)
+    assert mutation.classify(killed).outcome == "killed"
+    other = mutation.Outcome(m, "survived", diff + " + 1", 0.0, "original", 3)
+    assert mutation.classify(other).outcome == "survived"
+    # A removed line is keyed "del <line>"; a function's None entry takes its every mutant.
+    removal = mutation.Mutant("contact", "core/RemoveDecorator", 0, 50, "ContactModel")
+    gone = mutation.Outcome(removal, "survived", "-\n-    @property", 0.0, "@property", 67)
+    assert mutation.classify(gone).outcome == "equivalent"
+    warm = mutation.Mutant("_compiled", "core/NumberReplacer", 0, 1, "warm")
+    assert mutation.classify(mutation.Outcome(warm, "survived", "-a\n+b", 0.0)).outcome == (
+        "equivalent"
+    )

@@ -202,10 +202,7 @@ def wrench_matrix(wrenches: FloatArray) -> FloatArray:
 def wrench_basis(w_matrix: FloatArray) -> FloatArray:
     """Orthonormal basis ``(6, r)`` of the span of ``W``: left singular vectors, σ > 1e-9 σ_max."""
     w = np.asarray(w_matrix, dtype=float)
-    if w.size == 0:
-        return np.zeros((6, 0))
     u, s, _ = np.linalg.svd(w, full_matrices=False)
-    if s.size == 0 or s[0] <= 0:
-        return np.zeros((6, 0))
-    keep = s > RANK_TOLERANCE * s[0]
+    # No column, or all zero: nothing is kept (s > 0 fails everywhere), a (6, 0) basis.
+    keep = s > RANK_TOLERANCE * s.max(initial=0.0)
     return np.asarray(u[:, keep], dtype=float)

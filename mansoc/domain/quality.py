@@ -18,7 +18,7 @@ again with its defaults.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from mansoc.domain.geometry import FloatArray
@@ -39,15 +39,20 @@ def hull_facets(points: FloatArray, *, merge: bool = False) -> FloatArray | None
         except QhullError:
             pass
         else:
-            eq = hull.equations
-            scale = max(1.0, float(np.abs(points).max()))
-            outside = float((points @ eq[:, :-1].T + eq[:, -1]).max())
-            if (hull.neighbors >= 0).all() and outside <= _OUTSIDE_TOLERANCE * scale:
-                return np.asarray(eq, dtype=float)
+            if _holds(points, hull.equations, hull.neighbors):
+                return np.asarray(hull.equations, dtype=float)
     try:
         return np.asarray(ConvexHull(points).equations, dtype=float)
     except QhullError:
         return None
+
+
+def _holds(points: FloatArray, equations: FloatArray, neighbors: NDArray[np.intc]) -> bool:
+    """Whether an unmerged hull proves itself: closed (every facet has all its neighbours) and
+    no point beyond a facet's hyperplane by more than round-off."""
+    scale = max(1.0, float(np.abs(points).max()))
+    outside = float((points @ equations[:, :-1].T + equations[:, -1]).max())
+    return bool((neighbors >= 0).all()) and outside <= _OUTSIDE_TOLERANCE * scale
 
 
 def ferrari_canny_epsilon(edge_wrenches: ArrayLike) -> float:

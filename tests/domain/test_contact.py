@@ -1,17 +1,21 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from mansoc.domain.contact import (
+    ContactModel,
     Frictionless,
     PointContactWithFriction,
     contact_wrench_derivatives,
     contact_wrenches,
     wrench_basis,
     wrench_matrix,
+    wrenches_of_forces,
 )
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.objects import Cylinder, Sphere
@@ -53,11 +57,13 @@ def test_derivative_wrenches_match_finite_differences(shape: object, u: float, v
     surface = shape  # type: ignore[assignment]
     model = PointContactWithFriction(0.4)
     f = surface.frame(u, v)  # type: ignore[attr-defined]
-    dwu, dwv = contact_wrench_derivatives(f, model, R)
+    centre = (0.01, -0.02, 0.03)  # about a point other than the origin: the arm is p - c
+    dwu, dwv = contact_wrench_derivatives(f, model, R, centre)
     h = 1e-6
 
     def w(uu: float, vv: float) -> np.ndarray:
-        return contact_wrenches(surface.frame(uu, vv), model, R)  # type: ignore[attr-defined]
+        frame = surface.frame(uu, vv)  # type: ignore[attr-defined]
+        return contact_wrenches(frame, model, R, centre)
 
     np.testing.assert_allclose(dwu, (w(u + h, v) - w(u - h, v)) / (2 * h), atol=1e-6)
     np.testing.assert_allclose(dwv, (w(u, v + h) - w(u, v - h)) / (2 * h), atol=1e-6)
@@ -115,3 +121,54 @@ def test_a_model_says_how_many_columns_its_wrenches_have() -> None:
 def test_the_basis_of_no_wrench_is_empty() -> None:
     for w in (np.zeros((6, 0)), np.zeros((6, 5)), np.zeros((6, 1))):
         assert wrench_basis(w).shape == (6, 0)
+
+
+def test_the_default_centre_is_the_origin() -> None:
+    # A force (1, 2, 3) at (1, -1, 2): moment (1, -1, 2) × (1, 2, 3) = (-7, -1, 3), over ρ.
+    w = wrenches_of_forces(np.array([[1.0, 2.0, 3.0]]), np.array([1.0, -1.0, 2.0]), 0.5)
+    np.testing.assert_array_equal(w[:, 0], [1, 2, 3, -14, -2, 6])
+    f = Cylinder(R).frame(0.3, 0.01)
+    model = PointContactWithFriction(0.5)
+    np.testing.assert_array_equal(
+        contact_wrenches(f, model, R), contact_wrenches(f, model, R, (0.0, 0.0, 0.0))
+    )
+    for default, explicit in zip(
+        contact_wrench_derivatives(f, model, R),
+        contact_wrench_derivatives(f, model, R, (0.0, 0.0, 0.0)),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(default, explicit)
+
+
+def test_the_models_are_contact_models_and_frozen() -> None:
+    for model in (PointContactWithFriction(0.5), Frictionless()):
+        assert isinstance(model, ContactModel)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            model.friction = 0.9  # type: ignore[misc]
+    assert not isinstance(object(), ContactModel)
+    assert Frictionless() == Frictionless()  # a value: no fields, all equal
+    assert hash(Frictionless()) == hash(Frictionless())
+    assert PointContactWithFriction(0.5) == PointContactWithFriction(0.5)
+    assert Frictionless().friction == 0.0
+    assert PointContactWithFriction(0.3).friction == 0.3
+
+
+def test_a_wrench_matrix_is_kept_and_per_contact_wrenches_are_laid_side_by_side() -> None:
+    columns = np.arange(6 * 4, dtype=float).reshape(6, 4)
+    np.testing.assert_array_equal(wrench_matrix(columns), columns)
+    per_contact = np.stack([columns, -columns, 2 * columns])  # (3, 6, 4)
+    np.testing.assert_array_equal(
+        wrench_matrix(per_contact), np.hstack([columns, -columns, 2 * columns])
+    )
+
+
+def test_the_rank_tolerance_is_relative_to_the_largest_singular_value() -> None:
+    # Singular values 4, 2, 1, 1, 1 and one at exactly 1e-9 of the largest (scaled by powers
+    # of two, so exactly), or just above, or well below.
+    for scale in (2.0**-20, 0.5, 1.0, 2.0**20):
+        at = np.diag([4, 2, 1, 1, 1, 4e-9]) * scale
+        assert wrench_basis(at).shape == (6, 5), scale  # at the tolerance: not counted
+        above = np.diag([4, 2, 1, 1, 1, 4.4e-9]) * scale
+        assert wrench_basis(above).shape == (6, 6), scale
+        below = np.diag([4, 2, 1, 1, 1, 1e-10]) * scale
+        assert wrench_basis(below).shape == (6, 5), scale

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -76,6 +78,8 @@ def test_accepts_column_matrix_and_too_few_points() -> None:
     simplex -= simplex.mean(axis=0)
     radius = float(np.linalg.norm(simplex[0])) / 6  # inradius = circumradius / d
     assert ferrari_canny_epsilon(simplex.T) == pytest.approx(radius, rel=1e-9)
+    # As seven contacts of one edge wrench each (frictionless, say): the same ball.
+    assert ferrari_canny_epsilon(simplex[:, :, None]) == pytest.approx(radius, rel=1e-9)
 
 
 def _in_hull(points: np.ndarray, x: np.ndarray) -> bool:
@@ -235,3 +239,62 @@ def test_no_hull_is_no_ball(monkeypatch: pytest.MonkeyPatch) -> None:
     points = _edge_points(np.radians([0, 120, 240]), np.zeros(3), 0.5, True)
     monkeypatch.setattr(quality, "hull_facets", lambda _points: None)
     assert ferrari_canny_epsilon(points.T) == 0.0
+
+
+def _box(low: float) -> np.ndarray:
+    """The 64 corners of the box [low, 2] × [-1, 1]^5: its nearest facet is x1 = low."""
+    corners = np.array(list(itertools.product((0.0, 1.0), repeat=6)))
+    lo = np.array([low, -1, -1, -1, -1, -1.0])
+    hi = np.array([2.0, 1, 1, 1, 1, 1])
+    return lo + corners * (hi - lo)
+
+
+def test_a_ball_no_larger_than_the_interior_tolerance_is_no_ball() -> None:
+    # Axis-aligned facets through exact coordinates: Qhull's offsets are exact here.
+    assert ferrari_canny_epsilon(_box(-2e-12).T) == 2e-12
+    assert ferrari_canny_epsilon(_box(-1e-12).T) == 0.0  # exactly the tolerance: not inside
+    assert ferrari_canny_epsilon(_box(0.0).T) == 0.0
+    assert ferrari_canny_epsilon(_box(-0.25).T) == 0.25
+
+
+def test_points_that_span_six_dimensions_only_below_the_rank_tolerance_give_zero() -> None:
+    # A 5-D cross-polytope, and two points 1e-10 off its hyperplane: Qhull builds a hull
+    # 1e-10 thick, but at the rank tolerance (1e-9) the points do not span the wrench space.
+    flat = np.hstack([np.vstack([np.eye(5), -np.eye(5)]), np.zeros((10, 1))])
+    points = np.vstack([flat, [[0, 0, 0, 0, 0, 1e-10], [0, 0, 0, 0, 0, -1e-10]]])
+    facets = hull_facets(points)
+    assert facets is not None
+    assert float((-facets[:, -1]).min()) > 5e-11  # a hull, thin
+    assert ferrari_canny_epsilon(points.T) == 0.0
+    thick = points.copy()
+    thick[-2:, -1] *= 1e8  # 0.01 off: spanning, and a ball
+    assert ferrari_canny_epsilon(thick.T) > 1e-3
+
+
+def test_six_points_never_have_an_interior() -> None:
+    # Six points in general position in 6-D span it, but their hull is a 5-D simplex at most.
+    points = np.random.default_rng(6).normal(size=(6, 6))
+    assert np.linalg.matrix_rank(points, tol=1e-9) == 6
+    assert ferrari_canny_epsilon(points.T) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("scale", "outside", "holds"),
+    [
+        (0.5, 0.75e-10, True),  # below 1 the tolerance stays absolute: 1e-10
+        (1.0, 1e-10, True),  # exactly the tolerance: kept
+        (1.0, 1.5e-10, False),
+        (4.0, 3e-10, True),  # relative to the largest coordinate: 4e-10
+        (4.0, 5e-10, False),
+    ],
+)
+def test_an_unmerged_hull_holds_within_round_off_of_its_points(
+    scale: float, outside: float, holds: bool
+) -> None:
+    # Two facets of a made-up hull, x1 <= -outside and -x1 <= scale: the origin lies beyond
+    # the first by exactly `outside`, every other point inside.
+    points = np.array([[-scale, 0.0], [0.0, 0.0], [0.0, -scale]])
+    equations = np.array([[1.0, 0.0, outside], [-1.0, 0.0, -scale]])
+    closed = np.zeros((2, 1), dtype=np.intc)
+    assert quality._holds(points, equations, closed) is holds
+    assert quality._holds(points, equations, closed - 1) is False  # a facet without neighbour
