@@ -27,7 +27,7 @@ typecheck: $(STAMP)
 	$(BIN)/mypy mansoc
 
 unit: $(STAMP)
-	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile
+	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 test: lint typecheck unit
 

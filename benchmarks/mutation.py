@@ -111,6 +111,13 @@ MODULES: dict[str, tuple[str, ...]] = {
     "_compiled": ("tests/domain/test_kernels.py",),
 }
 
+_ANY_NEGATIVE = (
+    "numpy's reshape infers the length given as any negative number, not -1 alone (numpy 2.4):"
+    " reshape(-2, n) is reshape(-1, n)"
+)
+_NON_NEGATIVE = (
+    "robustness thresholds are checked to be non-negative when a task is made: != 0 is > 0"
+)
 # Survivors that mean the same program, each with its argument: (module, function, the line as
 # the mutant has it, "del <line>" for one it removes) -> why; a line of None stands for every
 # mutant of that function.
@@ -119,14 +126,22 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     " no requirements every later path (either error) sums over none and gives error 0 with the"
     " same rank and basis, and residuals of shape (0, 6) (test_empty_requirements_give_zero"
     "_error checks both errors); the mutant only never takes it",
+    ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
+    ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
+    ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,
+    ("task", "requirement_labels", "if omega != 0:"): _NON_NEGATIVE,
     (
         "task",
-        "task_errors",
-        "keep = (sv > RANK_TOLERANCE * sv[:, :1]) + (sv[:, :1] > 0)",
-    ): "on booleans + is or: the mutant keeps, besides the basis, the singular vectors below"
-    " the rank tolerance of a system whose largest singular value is positive. Along those"
-    " the wrenches project to ~1e-16 of the largest, so each adds a capability of that size"
-    " and changes the error by round-off only (the batch still equals evaluate_task to 1e-12)",
+        "requirement_labels",
+        "for name, omega in zip(AXIS_NAMES, self.robustness, strict=False):",
+    ): "a task's robustness is checked to be 6 numbers when it is made, as many as AXIS_NAMES:"
+    " zip never has a shorter side to be strict about",
+    ("task", "_requirement_rows", "out = np.array(rows, dtype=float).reshape(- 2, 6)"): (
+        _ANY_NEGATIVE
+    ),
+    ("task", "column_max", "for j in range( 0, x.shape[-1]):"): "the loop from column 0 takes"
+    " the maximum of column 0 with itself first: the same maximum",
+    ("task", "capability", "if w.size <= 0:"): "an array's size is never negative: <= 0 is == 0",
     ("wrench_set", "task_scale", "if res.status < 0:"): "HiGHS's statuses are 0 (optimal) to"
     " 4, never negative, and this LP is feasible (k = 0, λ = 0) and bounded (Σλ <= 1 per"
     " contact bounds every k_T): status 0 always; the check stands for a solver failure that"
@@ -134,6 +149,16 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ("contact", "ContactModel", "del @property"): "a Protocol's members only declare what a"
     " contact model has: each model defines its own properties, and a runtime check of the"
     " protocol (isinstance) asks only that the attribute exists",
+    ("contact", "wrench_matrix", "if w.ndim <= 2:"): "wrenches come as a (6, N) matrix or"
+    " (k, 6, m) per contact: ndim is 2 or 3, where <= 2 is == 2",
+    ("contact", "wrench_basis", "keep = s > RANK_TOLERANCE * s.max(initial= -1.0)"): "singular"
+    " values are never negative, so the initial value changes the maximum only of no singular"
+    " value at all, where the mask is empty either way",
+    (
+        "contact",
+        "wrench_matrix",
+        "return np.asarray(np.moveaxis(w, 0, 1).reshape(6, - 2), dtype=float)",
+    ): _ANY_NEGATIVE,
     ("_compiled", "warm", None): "warm() calls each kernel once so that it is compiled before a"
     " run and throws the results away: a mutant that still runs changes when a kernel compiles,"
     " never what it computes (one that breaks a call fails the import: a kill)",
@@ -145,10 +170,6 @@ _NEVER_SHORTCUT = (
     "the two-contact shortcut taken never (or for one contact only): two contacts' edge"
     " wrenches then reach the rank test, which they fail (rank <= 5:"
     " test_two_contacts_never_span_the_wrench_space), and epsilon is 0 all the same"
-)
-_ANY_NEGATIVE = (
-    "numpy's reshape infers the length given as any negative number, not -1 alone (numpy 2.4):"
-    " reshape(-2, n) is reshape(-1, n)"
 )
 for _line in (
     "if not w.ndim == 3 and w.shape[0] < 3:",

@@ -206,7 +206,7 @@ def task_errors(wrenches: ArrayLike, task: Task) -> FloatArray:
         return np.array([closest_points(system, reqs).error for system in w])
     mat = np.moveaxis(w, 2, 1).reshape(b, 6, -1)  # (B, 6, k·m): each system's W
     u, sv, _ = np.linalg.svd(mat, full_matrices=False)  # u: (B, 6, r)
-    keep = (sv > RANK_TOLERANCE * sv[:, :1]) & (sv[:, :1] > 0)
+    keep = sv > RANK_TOLERANCE * sv[:, :1]  # none of an all-zero system (sv > 0 fails)
     basis = u * keep[:, None, :]
     proj = np.einsum("mi,bir->bmr", reqs, basis)
     signs = np.sign(proj)

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -141,6 +143,43 @@ def test_task_validation() -> None:
         Task(np.array([-1.0, 0, 0, 0, 0, 0]), np.zeros(6))
     with pytest.raises(ValueError, match="expected 6 numbers"):
         Task(np.ones(5), np.zeros(6))
+    for robustness, load in ((np.nan, 0.0), (1.0, np.inf), (np.inf, np.nan)):
+        with pytest.raises(ValueError, match="finite"):
+            Task(np.full(6, robustness), np.full(6, load))
+    with pytest.raises(ValueError, match="task error must be one of distance, paper"):
+        Task(np.ones(6), np.zeros(6), error="nearest")  # type: ignore[arg-type]
+
+
+def test_a_task_is_a_frozen_value_held_by_identity() -> None:
+    task = Task.uniform()
+    np.testing.assert_array_equal(task.robustness, np.ones(6))
+    np.testing.assert_array_equal(task.load, np.zeros(6))
+    assert task.error == "distance"
+    assert task.distance
+    assert not Task.uniform(error="paper").distance
+    assert Task.uniform(0.5, (0, -1, 0, 0, 0, 0)).requirements().shape == (13, 6)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        task.error = "paper"  # type: ignore[misc]
+    # Hashed and compared by identity (its arrays have no hash of their own): usable as a key.
+    assert {task: 1}[task] == 1
+    assert task == task
+    assert task != Task.uniform()
+    assert "_requirements" not in repr(task)  # derived, not part of what a task is
+    with pytest.raises(ValueError, match="read-only"):
+        task.requirements()[0, 0] = 2.0
+    evaluation = evaluate_task(np.zeros((0, 6, 5)), task)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        evaluation.error = 0.0  # type: ignore[misc]
+    assert {evaluation: 1}[evaluation] == 1
+
+
+def test_requirement_labels_name_each_row() -> None:
+    task = Task(np.array([1.0, 0, 0, 0, 0, 0.5]), np.array([0, 0, 2.0, 0, 0, 0]))
+    assert task.requirement_labels() == ["+fx", "-fx", "+tz", "-tz", "load"]
+    assert len(task.requirement_labels()) == task.requirements().shape[0]
+    pulled = Task(np.zeros(6), np.array([0, -1.0, 0, 0, 0, 0]))
+    assert pulled.requirement_labels() == ["load"]
+    assert Task(np.zeros(6), np.zeros(6)).requirement_labels() == []
 
 
 @settings(max_examples=80, deadline=None)
@@ -169,3 +208,29 @@ def test_batched_task_errors_equal_one_at_a_time(
     task = Task(np.array(robustness), np.array(load), error=error)
     one = [evaluate_task(w, task).error for w in batch]
     np.testing.assert_allclose(task_errors(batch, task), one, rtol=1e-12, atol=1e-12)
+
+
+@given(
+    st.integers(1, 7).flatmap(
+        lambda m: st.lists(
+            st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=m, max_size=m),
+            min_size=1,
+            max_size=4,
+        )
+    )
+)
+def test_column_max_is_the_maximum_over_the_last_axis(rows: list[list[float]]) -> None:
+    from mansoc.domain.task import column_max
+
+    x = np.array(rows)
+    np.testing.assert_array_equal(column_max(x), x.max(axis=-1))
+    np.testing.assert_array_equal(column_max(x[None]), x.max(axis=-1)[None])
+
+
+def test_the_capability_of_no_wrench_is_zero() -> None:
+    for d_shape in ((6,), (4, 6), (2, 3, 6)):
+        d = np.ones(d_shape) / np.sqrt(6)
+        for w_shape in ((0, 6, 5), (3, 6, 0)):
+            cap = capability(d, np.zeros(w_shape))
+            assert cap.shape == d_shape[:-1]
+            np.testing.assert_array_equal(cap, 0.0)
