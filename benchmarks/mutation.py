@@ -115,6 +115,7 @@ _ANY_NEGATIVE = (
     "numpy's reshape infers the length given as any negative number, not -1 alone (numpy 2.4):"
     " reshape(-2, n) is reshape(-1, n)"
 )
+_NEVER_NEGATIVE = "an array's size is never negative: <= 0 is == 0"
 _NON_NEGATIVE = (
     "robustness thresholds are checked to be non-negative when a task is made: != 0 is > 0"
 )
@@ -122,10 +123,8 @@ _NON_NEGATIVE = (
 # the mutant has it, "del <line>" for one it removes) -> why; a line of None stands for every
 # mutant of that function.
 EQUIVALENT: dict[tuple[str, str, str | None], str] = {
-    ("task", "evaluate_task", "if reqs.shape[0] < 0:"): "the early return is a shortcut: with"
-    " no requirements every later path (either error) sums over none and gives error 0 with the"
-    " same rank and basis, and residuals of shape (0, 6) (test_empty_requirements_give_zero"
-    "_error checks both errors); the mutant only never takes it",
+    ("task", "evaluate_task", "if w.size <= 0:"): _NEVER_NEGATIVE,
+    ("task", "task_errors", "if w.size <= 0:"): _NEVER_NEGATIVE,
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,
@@ -141,7 +140,7 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ),
     ("task", "column_max", "for j in range( 0, x.shape[-1]):"): "the loop from column 0 takes"
     " the maximum of column 0 with itself first: the same maximum",
-    ("task", "capability", "if w.size <= 0:"): "an array's size is never negative: <= 0 is == 0",
+    ("task", "capability", "if w.size <= 0:"): _NEVER_NEGATIVE,
     ("wrench_set", "task_scale", "if res.status < 0:"): "HiGHS's statuses are 0 (optimal) to"
     " 4, never negative, and this LP is feasible (k = 0, λ = 0) and bounded (Σλ <= 1 per"
     " contact bounds every k_T): status 0 always; the check stands for a solver failure that"
@@ -300,8 +299,12 @@ class LineCoverage:
         return tuple(sorted(chosen, key=lambda t: (self.durations.get(t, 0.0), t)))
 
 
-def _copy(dst: Path) -> None:
-    """The repository's files (tracked and new, as they are now) into ``dst``."""
+def _copy(dst: Path, origin: Path | None = None) -> None:
+    """The repository's files (tracked and new, as they are now) into ``dst``; or those of
+    ``origin``, such a copy already made."""
+    if origin is not None:
+        shutil.copytree(origin, dst, dirs_exist_ok=True)
+        return
     files = subprocess.run(
         ["git", "ls-files", "-co", "--exclude-standard"],
         cwd=ROOT, capture_output=True, text=True, check=True,
@@ -545,19 +548,21 @@ def run_mutants(
     on_done: Callable[[Outcome], None] | None = None,
     tests: dict[str, tuple[str, ...]] | None = None,
     select: bool = True,
+    origin: Path | None = None,
 ) -> list[Outcome]:
     """Test every mutant of ``chosen``, ``workers`` at a time, each worker in a copy of the
-    repository of its own, against the tests (of ``tests[module]`` where given, else of
-    :data:`MODULES`) that execute the mutated statement; against all of them unless
-    ``select``."""
+    repository (or of ``origin``, a copy of it) of its own, against the tests (of
+    ``tests[module]`` where given, else of :data:`MODULES`) that execute the mutated
+    statement; against all of them unless ``select``."""
+    root = ROOT if origin is None else origin
     files = {m.module: (tests or {}).get(m.module, MODULES[m.module]) for m in chosen}
     selected = {m: tuple(files[m.module]) for m in chosen}
     if select:
         with tempfile.TemporaryDirectory(prefix="mansoc-mutation-coverage-") as tmp:
-            _copy(Path(tmp))
+            _copy(Path(tmp), origin)
             for module in files:
                 cov = line_coverage(module, Path(tmp), files[module])
-                spans = statement_spans((ROOT / f"mansoc/domain/{module}.py").read_text())
+                spans = statement_spans((root / f"mansoc/domain/{module}.py").read_text())
                 for m in chosen:
                     if m.module == module:
                         selected[m] = cov.tests_for(spans.get(m.line))
@@ -570,7 +575,7 @@ def run_mutants(
     def work() -> None:
         with tempfile.TemporaryDirectory(prefix="mansoc-mutation-") as tmp:
             copy = Path(tmp)
-            _copy(copy)
+            _copy(copy, origin)
             while True:
                 try:
                     mutant = jobs.get_nowait()
@@ -612,8 +617,8 @@ def score(outcomes: Sequence[Outcome]) -> tuple[int, int, int, float]:
 # change to the module's source starts it afresh.
 
 
-def _digest(module: str) -> str:
-    return hashlib.sha256((ROOT / f"mansoc/domain/{module}.py").read_bytes()).hexdigest()[:16]
+def _digest(module: str, root: Path = ROOT) -> str:
+    return hashlib.sha256((root / f"mansoc/domain/{module}.py").read_bytes()).hexdigest()[:16]
 
 
 def _record(o: Outcome) -> dict[str, object]:
@@ -650,11 +655,11 @@ def load(module: str, store: Path = RESULTS) -> tuple[int, dict[str, Outcome]]:
     return int(header["mutants"]), out
 
 
-def _open_store(module: str, total: int, store: Path, fresh: bool) -> None:
+def _open_store(module: str, total: int, store: Path, fresh: bool, root: Path) -> None:
     path = store / f"{module}.jsonl"
     store.mkdir(parents=True, exist_ok=True)
     if fresh or load(module, store)[0] == 0:
-        path.write_text(json.dumps({"source": _digest(module), "mutants": total}) + "\n")
+        path.write_text(json.dumps({"source": _digest(module, root), "mutants": total}) + "\n")
 
 
 def _append(o: Outcome, store: Path) -> None:
@@ -732,18 +737,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.report:
         args.out.write_text(report())
         return 0
-    with tempfile.TemporaryDirectory(prefix="mansoc-mutation-init-") as tmp:
-        _copy(Path(tmp))
-        enumerated = {m: mutants(m, Path(tmp)) for m in args.modules}
+    # One snapshot of the repository for the whole run: what is enumerated is what is tested,
+    # and what is recorded, whatever changes in the working tree meanwhile.
+    with tempfile.TemporaryDirectory(prefix="mansoc-mutation-snapshot-") as tmp:
+        return _main(args, Path(tmp))
+
+
+def _main(args: argparse.Namespace, snapshot: Path) -> int:
+    _copy(snapshot)
+    enumerated = {m: mutants(m, snapshot) for m in args.modules}
     for module in args.modules:
         everything = enumerated[module]
         if args.sample is not None:
-            outcomes = run_mutants(sample(everything, args.sample), args.workers)
+            outcomes = run_mutants(sample(everything, args.sample), args.workers, origin=snapshot)
             k, s, e, sc = score(outcomes)
             print(f"{module}: sample of {len(outcomes)}: {k} killed, {s} survived,"
                   f" {e} equivalent: {100 * sc:.1f} %", flush=True)  # fmt: skip
             continue
-        _open_store(module, len(everything), RESULTS, args.fresh)
+        if _digest(module, snapshot) != _digest(module):
+            print(f"{module}: its source changed during the run; not recorded", flush=True)
+            continue
+        _open_store(module, len(everything), RESULTS, args.fresh, snapshot)
         _, stored = load(module)
         todo = [
             m for m in everything
@@ -756,7 +770,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  {o.outcome:<10} {o.mutant.line:>4} {o.mutant.operator}"
                   f" ({o.tests} tests, {o.seconds:.0f} s)", flush=True)  # fmt: skip
 
-        run_mutants(todo, args.workers, said)
+        run_mutants(todo, args.workers, said, origin=snapshot)
         args.out.write_text(report())
     return 0
 

@@ -169,13 +169,14 @@ def evaluate_task(wrenches: ArrayLike, task: Task) -> TaskEvaluation:
     """The task error of contact wrenches ``(k, 6, m)``, with rank, basis and residuals."""
     w = np.asarray(wrenches, dtype=float)
     reqs = task.requirements()
-    basis = wrench_basis(wrench_matrix(w)) if w.size else np.zeros((6, 0))
-    if reqs.shape[0] == 0:
-        return TaskEvaluation(0.0, basis.shape[1], basis, reqs, np.zeros((0, 6)))
+    if w.size == 0:
+        # No contact: the wrench set is the origin, each requirement its own residual.
+        closest = np.zeros_like(reqs) if task.distance else None
+        return TaskEvaluation(
+            float(np.sum(reqs**2)), 0, np.zeros((6, 0)), reqs, reqs.copy(), closest
+        )
+    basis = wrench_basis(wrench_matrix(w))
     if task.distance:
-        if w.size == 0:
-            norms = np.sum(reqs**2, axis=1)
-            return TaskEvaluation(float(np.sum(norms)), 0, basis, reqs, reqs.copy(), 0 * reqs)
         near = closest_points(w, reqs)
         return TaskEvaluation(near.error, basis.shape[1], basis, reqs, near.residuals, near.points)
     proj = reqs @ basis  # (m, r)
@@ -198,10 +199,8 @@ def task_errors(wrenches: ArrayLike, task: Task) -> FloatArray:
     w = np.asarray(wrenches, dtype=float)
     reqs = task.requirements()
     b = w.shape[0]
-    if reqs.shape[0] and w.size == 0 and task.distance:
+    if w.size == 0:  # no contact: each requirement its own residual, for either error
         return np.full(b, float(np.sum(reqs**2)))
-    if reqs.shape[0] == 0 or w.size == 0:
-        return np.zeros(b)
     if task.distance:
         return np.array([closest_points(system, reqs).error for system in w])
     mat = np.moveaxis(w, 2, 1).reshape(b, 6, -1)  # (B, 6, k·m): each system's W

@@ -121,21 +121,41 @@ def test_error_is_non_negative_finite_and_bounded(
 
 @pytest.mark.parametrize("error", ["distance", "paper"])
 def test_empty_requirements_give_zero_error(error: str) -> None:
+    from mansoc.domain.task import task_errors
+
     task = Task(np.zeros(6), np.zeros(6), error=error)
-    ev = evaluate_task(CYL.contacts([0.0, 2.0], [0.0, 0.01]).wrenches, task)
+    w = CYL.contacts([0.0, 2.0], [0.0, 0.01]).wrenches
+    ev = evaluate_task(w, task)
     assert ev.error == 0.0
     assert ev.rank == 5
     assert ev.residuals.shape == (0, 6)
+    np.testing.assert_array_equal(task_errors(np.stack([w, 2 * w]), task), [0.0, 0.0])
 
 
-def test_no_contacts_leave_every_requirement_unmet() -> None:
-    """The distance error with no contact at all: Σ_T |T|² (each requirement its own residual)."""
-    for task in (LOAD_MINUS_Y, Task(np.array([1.0, 1, 1, 0.5, 0.5, 0.5]), np.zeros(6))):
+@pytest.mark.parametrize("error", ["distance", "paper"])
+def test_no_contacts_leave_every_requirement_unmet(error: str) -> None:
+    """Either error with no contact at all: Σ_T |T|² (each requirement its own residual), one
+    system at a time or a batch of them."""
+    from mansoc.domain.task import task_errors
+
+    for robustness, load in (
+        (np.zeros(6), LOAD_MINUS_Y.load),
+        (np.array([1.0, 1, 1, 0.5, 0.5, 0.5]), np.zeros(6)),
+        (np.array([0.0, 2, 0, 0, 0, 0]), np.array([0, 0, 3.0, 0, 0, 0])),
+    ):
+        task = Task(robustness, load, error=error)  # type: ignore[arg-type]
+        total = float(np.sum(task.requirements() ** 2))
         ev = evaluate_task(np.zeros((0, 6, 5)), task)
-        assert ev.error == pytest.approx(float(np.sum(task.requirements() ** 2)))
+        assert ev.error == pytest.approx(total)
         assert ev.rank == 0
         assert ev.basis.shape == (6, 0)
         np.testing.assert_array_equal(ev.residuals, task.requirements())
+        if error == "distance":
+            assert ev.closest is not None
+            np.testing.assert_array_equal(ev.closest, np.zeros_like(task.requirements()))
+        else:
+            assert ev.closest is None
+        np.testing.assert_array_equal(task_errors(np.zeros((3, 0, 6, 5)), task), [total] * 3)
 
 
 def test_task_validation() -> None:
