@@ -43,6 +43,7 @@ import json
 import os
 import queue
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -125,6 +126,7 @@ _NON_NEGATIVE = (
 EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ("task", "evaluate_task", "if w.size <= 0:"): _NEVER_NEGATIVE,
     ("task", "task_errors", "if w.size <= 0:"): _NEVER_NEGATIVE,
+    ("task", "task_errors", "mat = np.moveaxis(w, 2, 1).reshape(b, 6, - 2)"): _ANY_NEGATIVE,
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,
@@ -464,7 +466,7 @@ def static_equivalence(mutant: Mutant, source: str) -> str | None:
 def _mutated_text(diff: str) -> str:
     """The line as the mutant has it (``del <line>`` for a line it removes): what
     :data:`EQUIVALENT` is keyed by."""
-    lines = diff.splitlines()
+    lines = [re.sub(r"\s+#.*$", "", line) for line in diff.splitlines()]  # no comment
     added = [line[1:].strip() for line in lines if line.startswith("+")]
     if added:
         return added[0]

@@ -254,3 +254,19 @@ def test_the_capability_of_no_wrench_is_zero() -> None:
             cap = capability(d, np.zeros(w_shape))
             assert cap.shape == d_shape[:-1]
             np.testing.assert_array_equal(cap, 0.0)
+
+
+@pytest.mark.parametrize("scale", [2.0**-20, 0.5, 2.0**20])
+def test_the_batch_draws_the_rank_where_evaluate_task_does(scale: float) -> None:
+    """Systems with a singular value exactly at the rank tolerance (1e-9 of the largest: not
+    counted), just above it, and well below it, at scales far from 1: the batch's basis (its
+    own SVD) keeps exactly what evaluate_task's keeps, or the paper error tells."""
+    from mansoc.domain.task import task_errors
+
+    task = Task.uniform(error="paper")
+    batch = np.stack(
+        [np.diag([4, 2, 1, 1, 1, last])[None] * scale for last in (4e-9, 4.4e-9, 1e-10, 0.5)]
+    )  # (4, 1, 6, 6): one contact of six columns each
+    one = [evaluate_task(w, task) for w in batch]
+    assert [e.rank for e in one] == [5, 6, 5, 6]
+    np.testing.assert_allclose(task_errors(batch, task), [e.error for e in one], rtol=1e-13)
