@@ -116,6 +116,11 @@ _ANY_NEGATIVE = (
     "numpy's reshape infers the length given as any negative number, not -1 alone (numpy 2.4):"
     " reshape(-2, n) is reshape(-1, n)"
 )
+_A_COLUMN = "the product's last axis has length 1 (a column): index -1 is index 0"
+_CACHE = (
+    "a cache of a pure function of the (frozen) finger: its size, or its absence, changes how"
+    " often the kernels' arrays are built, never what they hold"
+)
 _NEVER_NEGATIVE = "an array's size is never negative: <= 0 is == 0"
 _NON_NEGATIVE = (
     "robustness thresholds are checked to be non-negative when a task is made: != 0 is > 0"
@@ -127,6 +132,15 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ("task", "evaluate_task", "if w.size <= 0:"): _NEVER_NEGATIVE,
     ("task", "task_errors", "if w.size <= 0:"): _NEVER_NEGATIVE,
     ("task", "task_errors", "mat = np.moveaxis(w, 2, 1).reshape(b, 6, - 2)"): _ANY_NEGATIVE,
+    ("displacement", "_rates", "rates = (pinv @ velocity[..., None])[..., -1]"): _A_COLUMN,
+    (
+        "displacement",
+        "_rates",
+        "rates = rates + climb - (pinv @ (j @ climb[..., None]))[..., -1]",
+    ): _A_COLUMN,
+    ("displacement", "", "@functools.lru_cache(maxsize= 17)"): _CACHE,
+    ("displacement", "", "@functools.lru_cache(maxsize= 15)"): _CACHE,
+    ("displacement", "", "del @functools.lru_cache(maxsize=16)"): _CACHE,
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,

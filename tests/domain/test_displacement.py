@@ -67,6 +67,23 @@ def test_rates_follow_the_tip_and_spend_the_rest_climbing_the_index(finger: Fing
     check()
 
 
+def test_rates_are_the_damped_least_squares_inverse(finger: FingerModel) -> None:
+    """Against the damped least-squares inverse from the SVD, Σ σ/(σ² + λ) u uᵀ v (λ = 1e-10):
+    another factorisation than the code's solve. The damping's sign and size show at 2λ/σ², from
+    ~1e-7 of the rates at typical postures to ~1e-4 near singular ones (σ_min down to 1e-3)."""
+
+    @given(joints(finger), st.tuples(*[st.floats(-0.01, 0.01)] * 3))
+    def check(th: np.ndarray, velocity: tuple[float, float, float]) -> None:
+        v = np.array(velocity)
+        j = finger.jacobian(th)
+        u, s, vt = np.linalg.svd(j, full_matrices=False)
+        assume(s[-1] > 1e-3)
+        reference = vt.T @ ((s / (s**2 + 1e-10)) * (u.T @ v))
+        np.testing.assert_allclose(finger_rates(finger, th, v), reference, rtol=1e-9, atol=1e-15)
+
+    check()
+
+
 def test_rates_have_no_nan_at_a_singular_posture(finger: FingerModel) -> None:
     straight = np.zeros(4)  # fully stretched: rank 2
     rates = finger_rates(finger, straight, [0.0, 0.0, 0.001], null_gain=0.02)
@@ -103,3 +120,19 @@ def test_one_finger_follows_without_climbing_by_default(finger: FingerModel) -> 
     one = follow_contact(finger, INNER[1], target)
     plain, _ = follow_contacts(finger, INNER[1:2], target[None], null_gain=0.0)
     np.testing.assert_allclose(one.joints, plain[0], atol=1e-12)
+
+
+def test_following_without_a_null_gain_is_following_with_none(finger: FingerModel) -> None:
+    """The default is no null-space motion, on the compiled path and on the numpy path."""
+    from mansoc.domain import kernels
+
+    th = INNER
+    targets = finger.fk(INNER) + 0.002
+    for compiled in (True, False):
+        with kernels.using(compiled):
+            default = follow_contacts(finger, th, targets)
+            none = follow_contacts(finger, th, targets, null_gain=0.0)
+            climbing = follow_contacts(finger, th, targets, null_gain=0.05)
+        np.testing.assert_array_equal(default[0], none[0])
+        np.testing.assert_array_equal(default[1], none[1])
+        assert not np.allclose(default[0], climbing[0], atol=1e-6)  # the gain is seen
