@@ -117,6 +117,7 @@ _ANY_NEGATIVE = (
     " reshape(-2, n) is reshape(-1, n)"
 )
 _A_COLUMN = "the product's last axis has length 1 (a column): index -1 is index 0"
+_ONE_ROW = "one finger's step is a batch of one row: index -1 is index 0"
 _CACHE = (
     "a cache of a pure function of the (frozen) finger: its size, or its absence, changes how"
     " often the kernels' arrays are built, never what they hold"
@@ -141,6 +142,31 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ("displacement", "", "@functools.lru_cache(maxsize= 17)"): _CACHE,
     ("displacement", "", "@functools.lru_cache(maxsize= 15)"): _CACHE,
     ("displacement", "", "del @functools.lru_cache(maxsize=16)"): _CACHE,
+    ("displacement", "", "del @kernels.fast_path(_follow_compiled)"): "without its fast"
+    " path the numpy definition runs, which computes what the kernel does (test_kernels holds"
+    " the two equal)",
+    ("displacement", "follow_contact", "r = float(residual[ -1])"): _ONE_ROW,
+    ("displacement", "follow_contact", "return IKResult(joints[ -1], r, r < 1e-6)"): _ONE_ROW,
+    (
+        "displacement",
+        "_follow_compiled",
+        "np.asarray(thetas, dtype=float).reshape(- 2, 4),",
+    ): _ANY_NEGATIVE,
+    (
+        "displacement",
+        "_follow_compiled",
+        "np.asarray(targets, dtype=float).reshape(- 2, 3),",
+    ): _ANY_NEGATIVE,
+    (
+        "displacement",
+        "follow_contacts",
+        "th = np.asarray(thetas, dtype=float).reshape(- 2, 4)",
+    ): _ANY_NEGATIVE,
+    (
+        "displacement",
+        "follow_contacts",
+        "goal = np.asarray(targets, dtype=float).reshape(- 2, 3)",
+    ): _ANY_NEGATIVE,
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,

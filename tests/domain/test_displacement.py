@@ -136,3 +136,14 @@ def test_following_without_a_null_gain_is_following_with_none(finger: FingerMode
         np.testing.assert_array_equal(default[0], none[0])
         np.testing.assert_array_equal(default[1], none[1])
         assert not np.allclose(default[0], climbing[0], atol=1e-6)  # the gain is seen
+
+
+def test_one_finger_follows_or_says_it_cannot(finger: FingerModel) -> None:
+    th = INNER[1]
+    near = follow_contact(finger, th, finger.fk(th) + np.array([0.001, -0.001, 0.0005]))
+    assert near.converged
+    assert near.residual < 1e-6
+    beyond = finger.fk(np.zeros(4)) * 1.2  # 20 % past the stretched finger's reach
+    far = follow_contact(finger, th, beyond)
+    assert not far.converged
+    assert far.residual > 0.01
