@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import assume, given
@@ -48,6 +50,28 @@ def test_one_sided_grasp_is_not_in_force_closure() -> None:
     eq = cs.equilibrium(WEIGHT, min_normal=1.0)
     assert not eq.feasible
     assert eq.message == "not in force closure for this load"
+    assert eq.max_intensity == float("inf")
+    np.testing.assert_array_equal(eq.intensities, np.zeros((3, 5)))
+    np.testing.assert_array_equal(eq.forces, np.zeros((3, 3)))
+    np.testing.assert_array_equal(eq.normal_forces, np.zeros(3))
+
+
+def test_a_scaled_wrench_is_force_and_torque_over_the_scale() -> None:
+    np.testing.assert_allclose(
+        scaled_wrench([1.0, -2.0, 3.0], [0.3, -0.2, 0.07], 0.05), [1, -2, 3, 6, -4, 1.4]
+    )
+
+
+def test_results_and_programs_are_frozen_values_held_by_identity() -> None:
+    cs = CYL.contacts(np.radians([0, 120, 240]), np.zeros(3))
+    eq = cs.equilibrium(WEIGHT, min_normal=1.0)
+    assert eq.feasible
+    assert eq.message == "in equilibrium"
+    program = GripProgram.build(cs.wrenches, cs.obj.contact_model.forces(cs.frame), cs.frame.n, 1.0)
+    for value in (eq, program):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            value.forces = np.zeros(3)  # type: ignore[misc]
+        assert {value: 1}[value] == 1  # hashed by identity: its arrays have no hash
 
 
 @given(st.floats(-np.pi, np.pi), st.floats(0.0, 5.0))
