@@ -167,6 +167,8 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
         "follow_contacts",
         "goal = np.asarray(targets, dtype=float).reshape(- 2, 3)",
     ): _ANY_NEGATIVE,
+    ("equilibrium", "build", "cost[-1] = 2.0"): "min 2t has the same optimal set as min t,"
+    " and the result reports t itself (x[-1]), not the objective's value",
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,

@@ -72,6 +72,10 @@ def test_results_and_programs_are_frozen_values_held_by_identity() -> None:
         with pytest.raises(dataclasses.FrozenInstanceError):
             value.forces = np.zeros(3)  # type: ignore[misc]
         assert {value: 1}[value] == 1  # hashed by identity: its arrays have no hash
+    # No minimum grip unless asked: the normal-force rows' bounds are 0, or -min_normal.
+    forces = cs.obj.contact_model.forces(cs.frame)
+    np.testing.assert_array_equal(GripProgram.build(cs.wrenches, forces, cs.frame.n).b_ub[-3:], 0)
+    np.testing.assert_array_equal(program.b_ub[-3:], -1.0)
 
 
 @given(st.floats(-np.pi, np.pi), st.floats(0.0, 5.0))
