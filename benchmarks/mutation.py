@@ -169,6 +169,11 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ): _ANY_NEGATIVE,
     ("equilibrium", "build", "cost[-1] = 2.0"): "min 2t has the same optimal set as min t,"
     " and the result reports t itself (x[-1]), not the objective's value",
+    (
+        "equilibrium",
+        "equilibrium_forces",
+        "return lp.result(None if res.status > 0 or res.x is None else np.asarray(res.x))",
+    ): "linprog's statuses are 0 (optimal) to 4, never negative: > 0 is != 0",
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,

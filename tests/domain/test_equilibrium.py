@@ -213,3 +213,25 @@ def test_a_subset_that_balances_the_weight_in_one_direction_only_has_no_margin()
     np.testing.assert_allclose(
         triangle.matrix @ held.equilibrium.intensities.reshape(-1), -weight, atol=1e-9
     )
+
+
+@pytest.mark.parametrize("push", [-3.0, 3.0])
+def test_every_contact_keeps_its_minimum_grip_when_the_load_unloads_it(push: float) -> None:
+    """A load along ±x unloads one of the contacts at u = 0 and u = 180°: the LP would let it
+    go slack but for its minimum normal force — warm-started or one-shot, and with no
+    minimum (the default) it does go below."""
+    from mansoc.domain.equilibrium import equilibrium_forces
+
+    cs = CYL.contacts(np.radians([0, 90, 180, 270]), np.array([0.01, -0.01, 0.01, -0.01]))
+    forces = cs.obj.contact_model.forces(cs.frame)
+    load = scaled_wrench([push, 0, 0], [0, 0, 0], R)
+    one_shot = equilibrium_forces(cs.wrenches, forces, cs.frame.n, load, min_normal=2.0)
+    warm = _grip(cs, 2.0).solve(load)
+    for eq in (one_shot, warm):
+        assert eq.feasible
+        assert eq.normal_forces.min() >= 2.0 - 1e-9
+        assert np.all(eq.intensities >= 0.0)
+    assert warm.max_intensity == pytest.approx(one_shot.max_intensity, rel=1e-9)
+    slack = equilibrium_forces(cs.wrenches, forces, cs.frame.n, load)
+    assert slack.normal_forces.min() < 1.0
+    assert slack.max_intensity < one_shot.max_intensity
