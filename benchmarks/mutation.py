@@ -122,6 +122,10 @@ _CACHE = (
     "a cache of a pure function of the (frozen) finger: its size, or its absence, changes how"
     " often the kernels' arrays are built, never what they hold"
 )
+_NEVER_PULLS = (
+    "intensities are non-negative and every column of a pyramid pushes (normal part 1): a"
+    " contact's normal force is never below 0, so a minimum of -1 binds no more than 0 does"
+)
 _NEVER_NEGATIVE = "an array's size is never negative: <= 0 is == 0"
 _NON_NEGATIVE = (
     "robustness thresholds are checked to be non-negative when a task is made: != 0 is > 0"
@@ -174,6 +178,12 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
         "equilibrium_forces",
         "return lp.result(None if res.status > 0 or res.x is None else np.asarray(res.x))",
     ): "linprog's statuses are 0 (optimal) to 4, never negative: > 0 is != 0",
+    (
+        "equilibrium",
+        "build",
+        "cls, wrenches: ArrayLike, forces: ArrayLike, normals: ArrayLike, min_normal: float = -1.0",
+    ): _NEVER_PULLS,
+    ("equilibrium", "equilibrium_forces", "min_normal: float = -1.0,"): _NEVER_PULLS,
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,
