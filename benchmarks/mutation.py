@@ -126,6 +126,10 @@ _NEVER_PULLS = (
     "intensities are non-negative and every column of a pyramid pushes (normal part 1): a"
     " contact's normal force is never below 0, so a minimum of -1 binds no more than 0 does"
 )
+_HIGHS_SIZES = (
+    "HiGHS sizes the constraint matrix from the LP's own num_row_ and num_col_ when the model"
+    " is passed: the matrix's num_row_ is never read"
+)
 _NEVER_NEGATIVE = "an array's size is never negative: <= 0 is == 0"
 _NON_NEGATIVE = (
     "robustness thresholds are checked to be non-negative when a task is made: != 0 is > 0"
@@ -184,6 +188,8 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
         "cls, wrenches: ArrayLike, forces: ArrayLike, normals: ArrayLike, min_normal: float = -1.0",
     ): _NEVER_PULLS,
     ("equilibrium", "equilibrium_forces", "min_normal: float = -1.0,"): _NEVER_PULLS,
+    ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ 1]"): _HIGHS_SIZES,
+    ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ -1]"): _HIGHS_SIZES,
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,

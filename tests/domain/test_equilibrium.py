@@ -235,3 +235,14 @@ def test_every_contact_keeps_its_minimum_grip_when_the_load_unloads_it(push: flo
     slack = equilibrium_forces(cs.wrenches, forces, cs.frame.n, load)
     assert slack.normal_forces.min() < 1.0
     assert slack.max_intensity < one_shot.max_intensity
+
+
+def test_the_warm_started_solver_prints_nothing(capfd: pytest.CaptureFixture[str]) -> None:
+    """HiGHS logs each solve to stdout unless told not to: a 1 kHz loop must not."""
+    cs = CYL.contacts(np.radians([0, 120, 240]), np.zeros(3))
+    grip = _grip(cs, 1.0)
+    for angle in (0.0, 0.5, 1.0):
+        grip.solve(scaled_wrench([np.cos(angle), np.sin(angle), -1.0], [0, 0, 0], R))
+    out, err = capfd.readouterr()
+    assert out == ""
+    assert err == ""
