@@ -246,3 +246,15 @@ def test_the_warm_started_solver_prints_nothing(capfd: pytest.CaptureFixture[str
     out, err = capfd.readouterr()
     assert out == ""
     assert err == ""
+
+
+def test_the_same_load_again_is_given_the_same_answer() -> None:
+    """A hold asks for the same load at every step: the solver answers from its last solve."""
+    cs = CYL.contacts(np.radians([0, 120, 240]), np.zeros(3))
+    grip = _grip(cs, 1.0)
+    first = grip.solve(WEIGHT)
+    assert grip.solve(WEIGHT.copy()) is first
+    other = grip.solve(scaled_wrench([0.5, 0, -4.9], [0, 0, 0], R))
+    assert other is not first
+    assert grip.solve(WEIGHT) is not first  # a new solve: only the last load is kept
+    assert grip.solve(WEIGHT).max_intensity == pytest.approx(first.max_intensity, rel=1e-9)
