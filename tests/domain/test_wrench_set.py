@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,9 +12,11 @@ from hypothesis import strategies as st
 
 from mansoc.domain import kernels
 from mansoc.domain.grasp import ContactSystem, GraspObject
+from mansoc.domain.nearest import MET
 from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.task import Task
 from mansoc.domain.wrench_set import (
+    Closest,
     closest_points,
     closest_points_qp,
     distance_gradient,
@@ -210,3 +213,30 @@ def test_gradient_known_single_contact() -> None:
 def test_no_contacts_scale_no_requirement() -> None:
     assert task_scale(np.zeros((0, 6, 5)), UNIT.requirements()) == 0.0
     assert task_scale(np.zeros((0, 6, 5)), np.zeros((1, 6))) == float("inf")  # nothing asked
+
+
+def test_the_spread_counts_how_far_each_requirement_is_beyond_met() -> None:
+    """``Σ_T max(|T − Π_C(T)| − MET, 0)``: requirements within MET count 0, the others their
+    distance beyond it; the error is the plain sum of squared distances."""
+    d = np.array([0.0, 0.5 * MET, 0.3, 2.0])
+    near = Closest(np.zeros((4, 6)), d**2, np.zeros((4, 6)), np.zeros((4, 1, 5)))
+    assert near.spread == pytest.approx((0.3 - MET) + (2.0 - MET), rel=1e-12)
+    assert near.error == pytest.approx(float(np.sum(d**2)), rel=1e-15)
+    none = Closest(np.zeros((0, 6)), np.zeros(0), np.zeros((0, 6)), np.zeros((0, 1, 5)))
+    assert none.spread == 0.0
+    assert none.error == 0.0
+    # And from a real system: a requirement met costs nothing, one unmet its distance.
+    near = closest_points(_system([0, 120, 240]).wrenches, UNIT.requirements())
+    expected = sum(max(math.sqrt(x) - MET, 0.0) for x in near.distances2)
+    assert near.spread == pytest.approx(expected, rel=1e-12)
+
+
+def test_closest_points_is_a_frozen_value_and_checks_its_wrenches() -> None:
+    near = closest_points(_system([0, 120, 240]).wrenches, UNIT.requirements())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        near.points = np.zeros((12, 6))  # type: ignore[misc]
+    assert {near: 1}[near] == 1  # hashed by identity: its arrays have no hash
+    for bad in (np.zeros((6, 5)), np.zeros((3, 5, 5)), np.zeros((2, 3, 6, 5))):
+        for find in (closest_points, closest_points_qp):
+            with pytest.raises(ValueError, match="contact wrenches must be"):
+                find(bad, UNIT.requirements())
