@@ -117,7 +117,7 @@ _ANY_NEGATIVE = (
     " reshape(-2, n) is reshape(-1, n)"
 )
 _A_COLUMN = "the product's last axis has length 1 (a column): index -1 is index 0"
-_ONE_ROW = "one finger's step is a batch of one row: index -1 is index 0"
+_ONE_ROW = "a batch of one row (one finger, one contact): index -1 is index 0"
 _CACHE = (
     "a cache of a pure function of the (frozen) finger: its size, or its absence, changes how"
     " often the kernels' arrays are built, never what they hold"
@@ -129,6 +129,10 @@ _NEVER_PULLS = (
 _HIGHS_SIZES = (
     "HiGHS sizes the constraint matrix from the LP's own num_row_ and num_col_ when the model"
     " is passed: the matrix's num_row_ is never read"
+)
+_DEFINITION = (
+    "without its fast path the numpy definition runs, which computes what the kernel does"
+    " (test_kernels holds the two equal)"
 )
 _NEVER_NEGATIVE = "an array's size is never negative: <= 0 is == 0"
 _NON_NEGATIVE = (
@@ -150,9 +154,7 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ("displacement", "", "@functools.lru_cache(maxsize= 17)"): _CACHE,
     ("displacement", "", "@functools.lru_cache(maxsize= 15)"): _CACHE,
     ("displacement", "", "del @functools.lru_cache(maxsize=16)"): _CACHE,
-    ("displacement", "", "del @kernels.fast_path(_follow_compiled)"): "without its fast"
-    " path the numpy definition runs, which computes what the kernel does (test_kernels holds"
-    " the two equal)",
+    ("displacement", "", "del @kernels.fast_path(_follow_compiled)"): _DEFINITION,
     ("displacement", "follow_contact", "r = float(residual[ -1])"): _ONE_ROW,
     ("displacement", "follow_contact", "return IKResult(joints[ -1], r, r < 1e-6)"): _ONE_ROW,
     (
@@ -190,6 +192,38 @@ EQUIVALENT: dict[tuple[str, str, str | None], str] = {
     ("equilibrium", "equilibrium_forces", "min_normal: float = -1.0,"): _NEVER_PULLS,
     ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ 1]"): _HIGHS_SIZES,
     ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ -1]"): _HIGHS_SIZES,
+    (
+        "equilibrium",
+        "cone_violation",
+        "return float(cone_violations(as_vector(force)[None], as_vector(normal)[None],"
+        " friction)[ -1])",
+    ): _ONE_ROW,
+    (
+        "wrench_set",
+        "_closest_compiled",
+        "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
+    ): _ANY_NEGATIVE,
+    (
+        "wrench_set",
+        "_closest_compiled",
+        "return Closest(reqs, d2, points, weights.reshape(- 2, k, m))",
+    ): _ANY_NEGATIVE,
+    (
+        "wrench_set",
+        "closest_points",
+        "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
+    ): _ANY_NEGATIVE,
+    (
+        "wrench_set",
+        "closest_points",
+        "return Closest(reqs, d2, points, weights.reshape(- 2, k, m))",
+    ): _ANY_NEGATIVE,
+    (
+        "wrench_set",
+        "closest_points_qp",
+        "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
+    ): _ANY_NEGATIVE,
+    ("wrench_set", "", "del @kernels.fast_path(_closest_compiled)"): _DEFINITION,
     ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
     ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
     ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,

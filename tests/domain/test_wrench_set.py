@@ -240,3 +240,17 @@ def test_closest_points_is_a_frozen_value_and_checks_its_wrenches() -> None:
         for find in (closest_points, closest_points_qp):
             with pytest.raises(ValueError, match="contact wrenches must be"):
                 find(bad, UNIT.requirements())
+
+
+def test_the_qp_solves_a_frictionless_system_once_per_distinct_column() -> None:
+    """Friction 0 repeats each contact's normal five times: the QP keeps one column per
+    contact (the weight on the first) and finds the nearest points the active-set solver finds."""
+    frictionless = GraspObject.with_friction(Cylinder(0.0508), 0.0)
+    w = frictionless.contacts(np.radians([0, 100, 200, 300]), [0.0, 0.01, -0.01, 0.02]).wrenches
+    reqs = Task.uniform(1.0, (0, -1, 0, 0, 0, 0)).requirements()
+    qp = closest_points_qp(w, reqs)
+    exact = closest_points(w, reqs)
+    np.testing.assert_allclose(qp.distances2, exact.distances2, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(qp.points, exact.points, atol=1e-5)
+    assert np.all(qp.weights[:, :, 1:] == 0.0)  # the repeats carry nothing
+    np.testing.assert_allclose(qp.weights.sum(axis=2), exact.weights.sum(axis=2), atol=1e-5)
