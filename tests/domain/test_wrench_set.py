@@ -236,7 +236,9 @@ def test_closest_points_is_a_frozen_value_and_checks_its_wrenches() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         near.points = np.zeros((12, 6))  # type: ignore[misc]
     assert {near: 1}[near] == 1  # hashed by identity: its arrays have no hash
-    for bad in (np.zeros((6, 5)), np.zeros((3, 5, 5)), np.zeros((2, 3, 6, 5))):
+    # Each wrong in one way only: two axes, four, five rows, seven.
+    shapes = ((5, 6), (6, 5), (2, 6, 6, 5), (3, 5, 5), (3, 7, 5))
+    for bad in (np.zeros(shape) for shape in shapes):
         for find in (closest_points, closest_points_qp):
             with pytest.raises(ValueError, match="contact wrenches must be"):
                 find(bad, UNIT.requirements())
