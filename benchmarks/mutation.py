@@ -14,8 +14,8 @@ A mutant is *killed* when a test fails, the tests time out or the mutated module
 imported; *survived* when every test passes (*uncovered* when no test executes it). Equivalent
 mutants — the program means the same — count for neither side: those of two classes recognised
 from the syntax tree (:func:`static_equivalence`: an annotation, the keyword-only marker made
-positional-only), and survivors argued one by one in :data:`EQUIVALENT`. The score is killed /
-(killed + survived).
+positional-only), and survivors named one by one under their arguments (:data:`EQUIVALENT`).
+The score is killed / (killed + survived).
 
 Each outcome is appended as it comes to ``benchmarks/mutation/<module>.jsonl`` under the digest
 of the module's source: a whole run takes hours, and ``make mutation`` resumes where the last
@@ -38,6 +38,7 @@ import ast
 import dataclasses
 import datetime
 import difflib
+import functools
 import hashlib
 import json
 import os
@@ -112,215 +113,314 @@ MODULES: dict[str, tuple[str, ...]] = {
     "_compiled": ("tests/domain/test_kernels.py",),
 }
 
-_ANY_NEGATIVE = (
-    "numpy's reshape infers the length given as any negative number, not -1 alone (numpy 2.4):"
-    " reshape(-2, n) is reshape(-1, n)"
-)
-_A_COLUMN = "the product's last axis has length 1 (a column): index -1 is index 0"
-_ONE_ROW = "a batch of one row (one finger, one contact): index -1 is index 0"
-_CACHE = (
-    "a cache of a pure function of the (frozen) finger: its size, or its absence, changes how"
-    " often the kernels' arrays are built, never what they hold"
-)
-_NEVER_PULLS = (
-    "intensities are non-negative and every column of a pyramid pushes (normal part 1): a"
-    " contact's normal force is never below 0, so a minimum of -1 binds no more than 0 does"
-)
-_HIGHS_SIZES = (
-    "HiGHS sizes the constraint matrix from the LP's own num_row_ and num_col_ when the model"
-    " is passed: the matrix's num_row_ is never read"
-)
-_DEFINITION = (
-    "without its fast path the numpy definition runs, which computes what the kernel does"
-    " (test_kernels holds the two equal)"
-)
-_NEVER_NEGATIVE = "an array's size is never negative: <= 0 is == 0"
-_NON_NEGATIVE = (
-    "robustness thresholds are checked to be non-negative when a task is made: != 0 is > 0"
-)
-# Survivors that mean the same program, each with its argument: (module, function, the line as
-# the mutant has it, "del <line>" for one it removes) -> why; a line of None stands for every
-# mutant of that function.
-EQUIVALENT: dict[tuple[str, str, str | None], str] = {
-    ("task", "evaluate_task", "if w.size <= 0:"): _NEVER_NEGATIVE,
-    ("task", "task_errors", "if w.size <= 0:"): _NEVER_NEGATIVE,
-    ("task", "task_errors", "mat = np.moveaxis(w, 2, 1).reshape(b, 6, - 2)"): _ANY_NEGATIVE,
-    ("displacement", "_rates", "rates = (pinv @ velocity[..., None])[..., -1]"): _A_COLUMN,
+# Survivors that mean the same program: each argument, with the mutants it covers as (module,
+# function, the line as the mutant has it, "del <line>" for one it removes); a line of None
+# stands for every mutant of that function.
+_ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     (
-        "displacement",
-        "_rates",
-        "rates = rates + climb - (pinv @ (j @ climb[..., None]))[..., -1]",
-    ): _A_COLUMN,
-    ("displacement", "", "@functools.lru_cache(maxsize= 17)"): _CACHE,
-    ("displacement", "", "@functools.lru_cache(maxsize= 15)"): _CACHE,
-    ("displacement", "", "del @functools.lru_cache(maxsize=16)"): _CACHE,
-    ("displacement", "", "del @kernels.fast_path(_follow_compiled)"): _DEFINITION,
-    ("displacement", "follow_contact", "r = float(residual[ -1])"): _ONE_ROW,
-    ("displacement", "follow_contact", "return IKResult(joints[ -1], r, r < 1e-6)"): _ONE_ROW,
-    (
-        "displacement",
-        "_follow_compiled",
-        "np.asarray(thetas, dtype=float).reshape(- 2, 4),",
-    ): _ANY_NEGATIVE,
-    (
-        "displacement",
-        "_follow_compiled",
-        "np.asarray(targets, dtype=float).reshape(- 2, 3),",
-    ): _ANY_NEGATIVE,
-    (
-        "displacement",
-        "follow_contacts",
-        "th = np.asarray(thetas, dtype=float).reshape(- 2, 4)",
-    ): _ANY_NEGATIVE,
-    (
-        "displacement",
-        "follow_contacts",
-        "goal = np.asarray(targets, dtype=float).reshape(- 2, 3)",
-    ): _ANY_NEGATIVE,
-    ("equilibrium", "build", "cost[-1] = 2.0"): "min 2t has the same optimal set as min t,"
-    " and the result reports t itself (x[-1]), not the objective's value",
-    (
-        "equilibrium",
-        "equilibrium_forces",
-        "return lp.result(None if res.status > 0 or res.x is None else np.asarray(res.x))",
-    ): "linprog's statuses are 0 (optimal) to 4, never negative: > 0 is != 0",
-    (
-        "equilibrium",
-        "build",
-        "cls, wrenches: ArrayLike, forces: ArrayLike, normals: ArrayLike, min_normal: float = -1.0",
-    ): _NEVER_PULLS,
-    ("equilibrium", "equilibrium_forces", "min_normal: float = -1.0,"): _NEVER_PULLS,
-    ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ 1]"): _HIGHS_SIZES,
-    ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ -1]"): _HIGHS_SIZES,
-    (
-        "equilibrium",
-        "cone_violation",
-        "return float(cone_violations(as_vector(force)[None], as_vector(normal)[None],"
-        " friction)[ -1])",
-    ): _ONE_ROW,
-    (
-        "wrench_set",
-        "_closest_compiled",
-        "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
-    ): _ANY_NEGATIVE,
-    (
-        "wrench_set",
-        "_closest_compiled",
-        "return Closest(reqs, d2, points, weights.reshape(- 2, k, m))",
-    ): _ANY_NEGATIVE,
-    (
-        "wrench_set",
-        "closest_points",
-        "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
-    ): _ANY_NEGATIVE,
-    (
-        "wrench_set",
-        "closest_points",
-        "return Closest(reqs, d2, points, weights.reshape(- 2, k, m))",
-    ): _ANY_NEGATIVE,
-    (
-        "wrench_set",
-        "closest_points_qp",
-        "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
-    ): _ANY_NEGATIVE,
-    ("wrench_set", "", "del @kernels.fast_path(_closest_compiled)"): _DEFINITION,
-    ("task", "distance", 'return self.error <= "distance"'): "a task's error is checked to"
-    ' be "distance" or "paper" when it is made, and "paper" > "distance": <= is ==',
-    ("task", "_requirement_rows", "if omega != 0:"): _NON_NEGATIVE,
-    ("task", "requirement_labels", "if omega != 0:"): _NON_NEGATIVE,
-    (
-        "task",
-        "requirement_labels",
-        "for name, omega in zip(AXIS_NAMES, self.robustness, strict=False):",
-    ): "a task's robustness is checked to be 6 numbers when it is made, as many as AXIS_NAMES:"
-    " zip never has a shorter side to be strict about",
-    ("task", "_requirement_rows", "out = np.array(rows, dtype=float).reshape(- 2, 6)"): (
-        _ANY_NEGATIVE
+        "an array's size is never negative: <= 0 is == 0",
+        (
+            ("task", "evaluate_task", "if w.size <= 0:"),
+            ("task", "task_errors", "if w.size <= 0:"),
+            ("task", "capability", "if w.size <= 0:"),
+        ),
     ),
-    ("task", "column_max", "for j in range( 0, x.shape[-1]):"): "the loop from column 0 takes"
-    " the maximum of column 0 with itself first: the same maximum",
-    ("task", "capability", "if w.size <= 0:"): _NEVER_NEGATIVE,
-    ("wrench_set", "task_scale", "if res.status < 0:"): "HiGHS's statuses are 0 (optimal) to"
-    " 4, never negative, and this LP is feasible (k = 0, λ = 0) and bounded (Σλ <= 1 per"
-    " contact bounds every k_T): status 0 always; the check stands for a solver failure that"
-    " cannot be provoked",
-    ("contact", "ContactModel", "del @property"): "a Protocol's members only declare what a"
-    " contact model has: each model defines its own properties, and a runtime check of the"
-    " protocol (isinstance) asks only that the attribute exists",
-    ("contact", "wrench_matrix", "if w.ndim <= 2:"): "wrenches come as a (6, N) matrix or"
-    " (k, 6, m) per contact: ndim is 2 or 3, where <= 2 is == 2",
-    ("contact", "wrench_basis", "keep = s > RANK_TOLERANCE * s.max(initial= -1.0)"): "singular"
-    " values are never negative, so the initial value changes the maximum only of no singular"
-    " value at all, where the mask is empty either way",
     (
-        "contact",
-        "wrench_matrix",
-        "return np.asarray(np.moveaxis(w, 0, 1).reshape(6, - 2), dtype=float)",
-    ): _ANY_NEGATIVE,
-    ("_compiled", "warm", None): "warm() calls each kernel once so that it is compiled before a"
-    " run and throws the results away: a mutant that still runs changes when a kernel compiles,"
-    " never what it computes (one that breaks a call fails the import: a kill)",
+        (
+            "numpy's reshape infers the length given as any negative number, not -1 alone (numpy"
+            " 2.4): reshape(-2, n) is reshape(-1, n)"
+        ),
+        (
+            ("task", "task_errors", "mat = np.moveaxis(w, 2, 1).reshape(b, 6, - 2)"),
+            (
+                "displacement",
+                "_follow_compiled",
+                "np.asarray(thetas, dtype=float).reshape(- 2, 4),",
+            ),
+            (
+                "displacement",
+                "_follow_compiled",
+                "np.asarray(targets, dtype=float).reshape(- 2, 3),",
+            ),
+            (
+                "displacement",
+                "follow_contacts",
+                "th = np.asarray(thetas, dtype=float).reshape(- 2, 4)",
+            ),
+            (
+                "displacement",
+                "follow_contacts",
+                "goal = np.asarray(targets, dtype=float).reshape(- 2, 3)",
+            ),
+            (
+                "wrench_set",
+                "_closest_compiled",
+                "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
+            ),
+            (
+                "wrench_set",
+                "_closest_compiled",
+                "return Closest(reqs, d2, points, weights.reshape(- 2, k, m))",
+            ),
+            (
+                "wrench_set",
+                "closest_points",
+                "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
+            ),
+            (
+                "wrench_set",
+                "closest_points",
+                "return Closest(reqs, d2, points, weights.reshape(- 2, k, m))",
+            ),
+            (
+                "wrench_set",
+                "closest_points_qp",
+                "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
+            ),
+            ("task", "_requirement_rows", "out = np.array(rows, dtype=float).reshape(- 2, 6)"),
+            (
+                "contact",
+                "wrench_matrix",
+                "return np.asarray(np.moveaxis(w, 0, 1).reshape(6, - 2), dtype=float)",
+            ),
+            (
+                "quality",
+                "ferrari_canny_epsilon",
+                "points = np.moveaxis(w, -2, -1).reshape(- 2, 6) if w.ndim == 3 else w.T",
+            ),
+        ),
+    ),
+    (
+        "the product's last axis has length 1 (a column): index -1 is index 0",
+        (
+            ("displacement", "_rates", "rates = (pinv @ velocity[..., None])[..., -1]"),
+            (
+                "displacement",
+                "_rates",
+                "rates = rates + climb - (pinv @ (j @ climb[..., None]))[..., -1]",
+            ),
+        ),
+    ),
+    (
+        (
+            "a cache of a pure function of the (frozen) finger: its size, or its absence, changes"
+            " how often the kernels' arrays are built, never what they hold"
+        ),
+        (
+            ("displacement", "", "@functools.lru_cache(maxsize= 17)"),
+            ("displacement", "", "@functools.lru_cache(maxsize= 15)"),
+            ("displacement", "", "del @functools.lru_cache(maxsize=16)"),
+        ),
+    ),
+    (
+        (
+            "without its fast path the numpy definition runs, which computes what the kernel does"
+            " (test_kernels holds the two equal)"
+        ),
+        (
+            ("displacement", "", "del @kernels.fast_path(_follow_compiled)"),
+            ("wrench_set", "", "del @kernels.fast_path(_closest_compiled)"),
+        ),
+    ),
+    (
+        "a batch of one row (one finger, one contact): index -1 is index 0",
+        (
+            ("displacement", "follow_contact", "r = float(residual[ -1])"),
+            ("displacement", "follow_contact", "return IKResult(joints[ -1], r, r < 1e-6)"),
+            (
+                "equilibrium",
+                "cone_violation",
+                "return float(cone_violations(as_vector(force)[None], as_vector(normal)[None],"
+                " friction)[ -1])",
+            ),
+        ),
+    ),
+    (
+        (
+            "min 2t has the same optimal set as min t, and the result reports t itself (x[-1]), not"
+            " the objective's value"
+        ),
+        (("equilibrium", "build", "cost[-1] = 2.0"),),
+    ),
+    (
+        "linprog's statuses are 0 (optimal) to 4, never negative: > 0 is != 0",
+        (
+            (
+                "equilibrium",
+                "equilibrium_forces",
+                "return lp.result(None if res.status > 0 or res.x is None else np.asarray(res.x))",
+            ),
+        ),
+    ),
+    (
+        (
+            "intensities are non-negative and every column of a pyramid pushes (normal part 1): a"
+            " contact's normal force is never below 0, so a minimum of -1 binds no more than 0 does"
+        ),
+        (
+            (
+                "equilibrium",
+                "build",
+                "cls, wrenches: ArrayLike, forces: ArrayLike, normals: ArrayLike,"
+                " min_normal: float = -1.0",
+            ),
+            ("equilibrium", "equilibrium_forces", "min_normal: float = -1.0,"),
+        ),
+    ),
+    (
+        (
+            "HiGHS sizes the constraint matrix from the LP's own num_row_ and num_col_ when the"
+            " model is passed: the matrix's num_row_ is never read"
+        ),
+        (
+            ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ 1]"),
+            ("equilibrium", "__init__", "lp.a_matrix_.num_row_ = a.shape[ -1]"),
+        ),
+    ),
+    (
+        (
+            'a task\'s error is checked to be "distance" or "paper" when it is made, and'
+            ' "paper" > "distance": <= is =='
+        ),
+        (("task", "distance", 'return self.error <= "distance"'),),
+    ),
+    (
+        "robustness thresholds are checked to be non-negative when a task is made: != 0 is > 0",
+        (
+            ("task", "_requirement_rows", "if omega != 0:"),
+            ("task", "requirement_labels", "if omega != 0:"),
+        ),
+    ),
+    (
+        (
+            "a task's robustness is checked to be 6 numbers when it is made, as many as AXIS_NAMES:"
+            " zip never has a shorter side to be strict about"
+        ),
+        (
+            (
+                "task",
+                "requirement_labels",
+                "for name, omega in zip(AXIS_NAMES, self.robustness, strict=False):",
+            ),
+        ),
+    ),
+    (
+        (
+            "the loop from column 0 takes the maximum of column 0 with itself first: the same"
+            " maximum"
+        ),
+        (("task", "column_max", "for j in range( 0, x.shape[-1]):"),),
+    ),
+    (
+        (
+            "HiGHS's statuses are 0 (optimal) to 4, never negative, and this LP is feasible (k = 0,"
+            " λ = 0) and bounded (Σλ <= 1 per contact bounds every k_T): status 0 always; the check"
+            " stands for a solver failure that cannot be provoked"
+        ),
+        (("wrench_set", "task_scale", "if res.status < 0:"),),
+    ),
+    (
+        (
+            "a Protocol's members only declare what a contact model has: each model defines its own"
+            " properties, and a runtime check of the protocol (isinstance) asks only that the"
+            " attribute exists"
+        ),
+        (("contact", "ContactModel", "del @property"),),
+    ),
+    (
+        (
+            "wrenches come as a (6, N) matrix or (k, 6, m) per contact: ndim is 2 or 3, where <= 2"
+            " is == 2"
+        ),
+        (("contact", "wrench_matrix", "if w.ndim <= 2:"),),
+    ),
+    (
+        (
+            "singular values are never negative, so the initial value changes the maximum only of"
+            " no singular value at all, where the mask is empty either way"
+        ),
+        (("contact", "wrench_basis", "keep = s > RANK_TOLERANCE * s.max(initial= -1.0)"),),
+    ),
+    (
+        (
+            "the two-contact shortcut taken never (or for one contact only): two contacts' edge"
+            " wrenches then reach the rank test, which they fail (rank <= 5:"
+            " test_two_contacts_never_span_the_wrench_space), and epsilon is 0 all the same"
+        ),
+        (
+            ("quality", "ferrari_canny_epsilon", "if not w.ndim == 3 and w.shape[0] < 3:"),
+            ("quality", "ferrari_canny_epsilon", "if w.ndim > 3 and w.shape[0] < 3:"),
+            ("quality", "ferrari_canny_epsilon", "if w.ndim < 3 and w.shape[0] < 3:"),
+            ("quality", "ferrari_canny_epsilon", "if w.ndim != 3 and w.shape[0] < 3:"),
+            ("quality", "ferrari_canny_epsilon", "if w.ndim == 2 and w.shape[0] < 3:"),
+            ("quality", "ferrari_canny_epsilon", "if w.ndim == 4 and w.shape[0] < 3:"),
+            ("quality", "ferrari_canny_epsilon", "if w.ndim == 3 and w.shape[0] < 2:"),
+            ("quality", "ferrari_canny_epsilon", "if w.ndim == 3 and w.shape[ 1] < 3:"),
+        ),
+    ),
+    (
+        "edge wrenches come as (k, 6, m) or (6, N): ndim is 2 or 3, where >= 3 is == 3",
+        (
+            ("quality", "ferrari_canny_epsilon", "if w.ndim >= 3 and w.shape[0] < 3:"),
+            (
+                "quality",
+                "ferrari_canny_epsilon",
+                "points = np.moveaxis(w, -2, -1).reshape(-1, 6) if w.ndim >= 3 else w.T",
+            ),
+        ),
+    ),
+    (
+        "for (6, N) columns shape[0] is 6, never < 3: the shortcut is taken exactly as before",
+        (("quality", "ferrari_canny_epsilon", "if w.ndim <= 3 and w.shape[0] < 3:"),),
+    ),
+    (
+        (
+            "for a 2-D (6, N) moveaxis(w, -2, -1) is w.T, (N, 6), and reshape(-1, 6) keeps it: both"
+            " branches give the same points"
+        ),
+        (
+            (
+                "quality",
+                "ferrari_canny_epsilon",
+                "points = np.moveaxis(w, -2, -1).reshape(-1, 6) if w.ndim <= 3 else w.T",
+            ),
+        ),
+    ),
+    (
+        (
+            "six points span at most a 5-D simplex, with no 6-D interior: Qhull cannot build their"
+            " hull and epsilon is 0 all the same (test_six_points_never_have_an_interior)"
+        ),
+        (
+            (
+                "quality",
+                "ferrari_canny_epsilon",
+                "if points.shape[0] < 6 or np.linalg.matrix_rank(points, tol=1e-9) < 6:",
+            ),
+        ),
+    ),
+    (
+        "the rank of an (N, 6) matrix is at most 6: != 6 is < 6",
+        (
+            (
+                "quality",
+                "ferrari_canny_epsilon",
+                "if points.shape[0] < 7 or np.linalg.matrix_rank(points, tol=1e-9) != 6:",
+            ),
+        ),
+    ),
+    (
+        (
+            "warm() calls each kernel once so that it is compiled before a run and throws the"
+            " results away: a mutant that still runs changes when a kernel compiles, never what it"
+            " computes (one that breaks a call fails the import: a kill)"
+        ),
+        (("_compiled", "warm", None),),
+    ),
+)
+EQUIVALENT: dict[tuple[str, str, str | None], str] = {
+    key: why for why, keys in _ARGUED for key in keys
 }
-# The two-contact shortcut of epsilon (``if w.ndim == 3 and w.shape[0] < 3``): a mutant that
-# never takes it, or takes it for one contact only, leaves two contacts' eight edge wrenches to
-# the rank test, which they fail (rank <= 5), and epsilon is 0 all the same.
-_NEVER_SHORTCUT = (
-    "the two-contact shortcut taken never (or for one contact only): two contacts' edge"
-    " wrenches then reach the rank test, which they fail (rank <= 5:"
-    " test_two_contacts_never_span_the_wrench_space), and epsilon is 0 all the same"
-)
-for _line in (
-    "if not w.ndim == 3 and w.shape[0] < 3:",
-    "if w.ndim > 3 and w.shape[0] < 3:",
-    "if w.ndim < 3 and w.shape[0] < 3:",
-    "if w.ndim != 3 and w.shape[0] < 3:",
-    "if w.ndim == 2 and w.shape[0] < 3:",
-    "if w.ndim == 4 and w.shape[0] < 3:",
-    "if w.ndim == 3 and w.shape[0] < 2:",
-    "if w.ndim == 3 and w.shape[ 1] < 3:",  # shape[1] is 6
-):
-    EQUIVALENT["quality", "ferrari_canny_epsilon", _line] = _NEVER_SHORTCUT
-EQUIVALENT.update(
-    {
-        (
-            "quality",
-            "ferrari_canny_epsilon",
-            "if w.ndim >= 3 and w.shape[0] < 3:",
-        ): "edge wrenches come as (k, 6, m) or (6, N): ndim is 2 or 3, where >= 3 is == 3",
-        (
-            "quality",
-            "ferrari_canny_epsilon",
-            "if w.ndim <= 3 and w.shape[0] < 3:",
-        ): "for (6, N) columns shape[0] is 6, never < 3: the shortcut is taken exactly as before",
-        (
-            "quality",
-            "ferrari_canny_epsilon",
-            "points = np.moveaxis(w, -2, -1).reshape(-1, 6) if w.ndim >= 3 else w.T",
-        ): "edge wrenches come as (k, 6, m) or (6, N): ndim is 2 or 3, where >= 3 is == 3",
-        (
-            "quality",
-            "ferrari_canny_epsilon",
-            "points = np.moveaxis(w, -2, -1).reshape(-1, 6) if w.ndim <= 3 else w.T",
-        ): "for a 2-D (6, N) moveaxis(w, -2, -1) is w.T, (N, 6), and reshape(-1, 6) keeps it:"
-        " both branches give the same points",
-        (
-            "quality",
-            "ferrari_canny_epsilon",
-            "points = np.moveaxis(w, -2, -1).reshape(- 2, 6) if w.ndim == 3 else w.T",
-        ): _ANY_NEGATIVE,
-        (
-            "quality",
-            "ferrari_canny_epsilon",
-            "if points.shape[0] < 6 or np.linalg.matrix_rank(points, tol=1e-9) < 6:",
-        ): "six points span at most a 5-D simplex, with no 6-D interior: Qhull cannot build"
-        " their hull and epsilon is 0 all the same (test_six_points_never_have_an_interior)",
-        (
-            "quality",
-            "ferrari_canny_epsilon",
-            "if points.shape[0] < 7 or np.linalg.matrix_rank(points, tol=1e-9) != 6:",
-        ): "the rank of an (N, 6) matrix is at most 6: != 6 is < 6",
-    }
-)
 
 _EXCLUDED_OPERATORS = (
     # ``is``/``is not`` on numbers: code that cannot mean anything.
@@ -374,7 +474,6 @@ class Outcome:
     outcome: str  # killed | survived | equivalent
     diff: str
     seconds: float
-    line_text: str = ""
     tests: int = 0  # how many tests ran against it (0: no test executes its line)
     why: str = ""  # the argument, for an equivalent mutant
     when: str = ""  # when it was tested (UTC)
@@ -435,7 +534,7 @@ def _config(workdir: Path, module: str) -> Path:
 _PYTEST = f"{BIN / 'python'} -m pytest -x -q -p no:cacheprovider -p no:xdist -p no:randomly"
 
 
-def _env(module: str) -> dict[str, str]:
+def _env() -> dict[str, str]:
     # Bounds checks in the compiled kernels: a mutant that writes past a scratch array raises
     # instead of corrupting memory silently.
     env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation", "NUMBA_BOUNDSCHECK": "1"}
@@ -476,7 +575,7 @@ def line_coverage(module: str, workdir: Path, tests: Sequence[str] | None = None
     """Run the tests covering ``module`` once under Coverage.py (benchmarks/mutation_coverage):
     the tests that execute each of its lines."""
     out = workdir / f"coverage-{module}.json"
-    env = {**_env(module), "MANSOC_MUTATION_COVERAGE": str(out)}
+    env = {**_env(), "MANSOC_MUTATION_COVERAGE": str(out)}
     if module == "_compiled":
         # The kernels' bodies run as Python, where Coverage.py can see them; the paths they
         # take are the compiled code's.
@@ -500,7 +599,7 @@ def statement_spans(source: str) -> dict[int, range]:
     """For each line, the lines of the innermost statement holding it: a simple statement's
     every line, a compound statement's header (up to its body)."""
     spans: dict[int, range] = {}
-    for node in ast.walk(ast.parse(source)):
+    for node in ast.walk(_syntax(source)):
         if not isinstance(node, ast.stmt):
             continue
         first = min([node.lineno, *(d.lineno for d in getattr(node, "decorator_list", []))])
@@ -515,10 +614,16 @@ def statement_spans(source: str) -> dict[int, range]:
     return spans
 
 
+@functools.lru_cache(maxsize=4)
+def _syntax(source: str) -> ast.Module:
+    """The module's syntax tree, parsed once for all its mutants."""
+    return ast.parse(source)
+
+
 def static_equivalence(mutant: Mutant, source: str) -> str | None:
     """The argument when ``mutant`` is equivalent by construction: it changes an annotation
     (in a module that never evaluates them), or the keyword-only marker into ``/``."""
-    tree = ast.parse(source)
+    tree = _syntax(source)
     lazy = any(
         isinstance(n, ast.ImportFrom)
         and n.module == "__future__"
@@ -612,7 +717,6 @@ def _test(workdir: Path, mutant: Mutant, tests: Sequence[str]) -> Outcome:
     t0 = time.perf_counter()
     path = workdir / mutant.path
     source = path.read_text()
-    line_text = source.splitlines()[mutant.line - 1].strip()
     mutated = _mutate(source, mutant)
     if mutated is None:
         raise RuntimeError(f"{mutant}: Cosmic Ray has no such mutation of the source")
@@ -623,21 +727,21 @@ def _test(workdir: Path, mutant: Mutant, tests: Sequence[str]) -> Outcome:
     )
     why = static_equivalence(mutant, source)
     if why is not None:
-        return Outcome(mutant, "equivalent", diff, time.perf_counter() - t0, line_text, 0, why)
+        return Outcome(mutant, "equivalent", diff, time.perf_counter() - t0, 0, why)
     try:
         compile(mutated, mutant.path, "exec")
     except SyntaxError:  # code that cannot run: Cosmic Ray's "incompetent", a kill
-        return Outcome(mutant, "killed", diff, time.perf_counter() - t0, line_text, 0)
+        return Outcome(mutant, "killed", diff, time.perf_counter() - t0, 0)
     if not tests:
-        return classify(Outcome(mutant, "survived", diff, time.perf_counter() - t0, line_text, 0))
-    env = {**_env(mutant.module), "PYTHONDONTWRITEBYTECODE": "1"}
+        return classify(Outcome(mutant, "survived", diff, time.perf_counter() - t0, 0))
+    env = {**_env(), "PYTHONDONTWRITEBYTECODE": "1"}
     try:
         path.write_text(mutated)
         killed = _run([*_PYTEST.split(), *tests], workdir, env)
     finally:
         path.write_text(source)
     outcome = Outcome(mutant, "killed" if killed else "survived", diff,
-                      time.perf_counter() - t0, line_text, len(tests))  # fmt: skip
+                      time.perf_counter() - t0, len(tests))  # fmt: skip
     return classify(outcome)
 
 
@@ -726,7 +830,6 @@ def _record(o: Outcome) -> dict[str, object]:
         "outcome": o.outcome,
         "diff": o.diff,
         "seconds": round(o.seconds, 2),
-        "line_text": o.line_text,
         "tests": o.tests,
         "why": o.why,
         "when": o.when or f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M}",
@@ -748,17 +851,23 @@ def load(module: str, store: Path = RESULTS) -> tuple[int, dict[str, Outcome]]:
         r = json.loads(line)
         o = classify(
             Outcome(Mutant(**r["mutant"]), r["outcome"], r["diff"], r["seconds"],
-                    r["line_text"], r["tests"], r["why"], r["when"])
+                    r["tests"], r["why"], r["when"])
         )  # fmt: skip
         out[o.mutant.key] = o
     return int(header["mutants"]), out
 
 
-def _open_store(module: str, total: int, store: Path, fresh: bool, root: Path) -> None:
-    path = store / f"{module}.jsonl"
+def _open_store(
+    module: str, total: int, store: Path, fresh: bool, root: Path
+) -> dict[str, Outcome]:
+    """The outcomes stored for ``module``'s source; a new store (none) when there are none, the
+    source changed, or ``fresh``."""
     store.mkdir(parents=True, exist_ok=True)
-    if fresh or load(module, store)[0] == 0:
-        path.write_text(json.dumps({"source": _digest(module, root), "mutants": total}) + "\n")
+    stored = {} if fresh else load(module, store)[1]
+    if not stored:
+        header = {"source": _digest(module, root), "mutants": total}
+        (store / f"{module}.jsonl").write_text(json.dumps(header) + "\n")
+    return stored
 
 
 def _append(o: Outcome, store: Path) -> None:
@@ -856,8 +965,7 @@ def _main(args: argparse.Namespace, snapshot: Path) -> int:
         if _digest(module, snapshot) != _digest(module):
             print(f"{module}: its source changed during the run; not recorded", flush=True)
             continue
-        _open_store(module, len(everything), RESULTS, args.fresh, snapshot)
-        _, stored = load(module)
+        stored = _open_store(module, len(everything), RESULTS, args.fresh, snapshot)
         todo = [
             m for m in everything
             if m.key not in stored or (args.survivors and stored[m.key].outcome == "survived")

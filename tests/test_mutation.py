@@ -116,16 +116,16 @@ def test_equivalent_survivors_are_classified_from_the_table() -> None:
     assert mutated is not None
     m = mutation.Mutant(module, "core/NumberReplacer", 1, 1, function)
     diff = f"-    original\n+    {mutated}"
-    survived = mutation.Outcome(m, "survived", diff, 0.0, "original", 3)
+    survived = mutation.Outcome(m, "survived", diff, 0.0, 3)
     assert mutation.classify(survived).outcome == "equivalent"
     assert mutation.classify(survived).why == why
-    killed = mutation.Outcome(m, "killed", diff, 0.0, "original", 3)
+    killed = mutation.Outcome(m, "killed", diff, 0.0, 3)
     assert mutation.classify(killed).outcome == "killed"
-    other = mutation.Outcome(m, "survived", diff + " + 1", 0.0, "original", 3)
+    other = mutation.Outcome(m, "survived", diff + " + 1", 0.0, 3)
     assert mutation.classify(other).outcome == "survived"
     # A removed line is keyed "del <line>"; a function's None entry takes its every mutant.
     removal = mutation.Mutant("contact", "core/RemoveDecorator", 0, 50, "ContactModel")
-    gone = mutation.Outcome(removal, "survived", "-\n-    @property", 0.0, "@property", 67)
+    gone = mutation.Outcome(removal, "survived", "-\n-    @property", 0.0, 67)
     assert mutation.classify(gone).outcome == "equivalent"
     warm = mutation.Mutant("_compiled", "core/NumberReplacer", 0, 1, "warm")
     assert mutation.classify(mutation.Outcome(warm, "survived", "-a\n+b", 0.0)).outcome == (

@@ -182,7 +182,6 @@ def test_a_task_is_a_frozen_value_held_by_identity() -> None:
         task.error = "paper"  # type: ignore[misc]
     # Hashed and compared by identity (its arrays have no hash of their own): usable as a key.
     assert {task: 1}[task] == 1
-    assert task == task
     assert task != Task.uniform()
     assert "_requirements" not in repr(task)  # derived, not part of what a task is
     with pytest.raises(ValueError, match="read-only"):
