@@ -153,6 +153,16 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "goal = np.asarray(targets, dtype=float).reshape(- 2, 3)",
             ),
             (
+                "finger",
+                "refine_many",
+                "goal = np.asarray(targets, dtype=float).reshape(- 2, 3)",
+            ),
+            (
+                "finger",
+                "refine_many",
+                "theta = self.clip(np.asarray(seeds, dtype=float).reshape(- 2, 4))",
+            ),
+            (
                 "wrench_set",
                 "_closest_compiled",
                 "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
@@ -406,6 +416,72 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "quality",
                 "ferrari_canny_epsilon",
                 "if points.shape[0] < 7 or np.linalg.matrix_rank(points, tol=1e-9) != 6:",
+            ),
+        ),
+    ),
+    (
+        (
+            "np.minimum(s, 1.0) already maps every s >= 1 to cos(pi) = -1.0 exactly, a weight of"
+            " 0: the where's condition chooses between two zeros there, and a cap of 2 changes"
+            " nothing, for the condition sends every s above 1 to the 0 branch"
+        ),
+        tuple(
+            (
+                "finger",
+                "joint_limit_weight",
+                f"return np.where({cond}, (np.cos(np.pi * np.minimum(s, {cap})) + 1.0) / 2.0, 0.0)",
+            )
+            for cond, cap in (
+                ("s <= 2.0", "1.0"),
+                ("s <= 1.0", "2.0"),
+                ("s < 1.0", "1.0"),
+                ("s != 1.0", "1.0"),
+            )
+        ),
+    ),
+    (
+        (
+            "on two boolean arrays a * b and a // b (numpy's floor division by False gives 0) are"
+            " 1 exactly where both are True, as a & b: np.all sees the same truth values"
+        ),
+        tuple(
+            (
+                "finger",
+                "within_limits",
+                f"np.all((th >= self.joint_min - tol) {op} (th <= self.joint_max + tol), axis=-1)",
+            )
+            for op in ("*", "//")
+        ),
+    ),
+    (
+        (
+            "the Newton loop's break taken once the residual is within tol: a continue in its place"
+            " skips every later step as well, for nothing changes the residual in between"
+        ),
+        (("finger", "refine", "continue"), ("finger", "refine_many", "continue")),
+    ),
+    (
+        "the solve's right-hand side is (..., 3, 1): its last column is its only one, [..., -1] is"
+        " [..., 0]",
+        (
+            (
+                "finger",
+                "refine_many",
+                "th = self.clip(th + (jt @ np.linalg.solve(j @ jt + damping, e[..., None]))"
+                "[..., -1])",
+            ),
+        ),
+    ),
+    (
+        (
+            "a row lower bound of 0 (not inf is False) is Σ λ >= 0, which λ >= 0 implies: the QP"
+            " is the same"
+        ),
+        (
+            (
+                "wrench_set",
+                "closest_points_qp",
+                "lp.row_lower_ = np.full(k, not highspy.kHighsInf)",
             ),
         ),
     ),

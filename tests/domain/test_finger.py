@@ -160,11 +160,107 @@ def test_vectorised_over_leading_axes(finger: FingerModel) -> None:
     assert finger.weighted_index(th).shape == (2, 3)
 
 
+def _model(**change: object) -> FingerModel:
+    args: dict[str, object] = {
+        "links": np.ones(3),
+        "abduction_offset": 0.0,
+        "joint_min": np.zeros(4),
+        "joint_max": np.ones(4),
+        "joint_nominal": np.full(4, 0.5),
+    }
+    args.update(change)
+    return FingerModel(**args)  # type: ignore[arg-type]
+
+
 def test_model_validation() -> None:
     with pytest.raises(ValueError, match="nominal"):
-        FingerModel(np.ones(3), 0.0, np.zeros(4), np.ones(4), np.full(4, 2.0))
+        _model(joint_nominal=np.full(4, 2.0))
+    with pytest.raises(ValueError, match="nominal"):
+        _model(joint_nominal=[0.5, 0.5, 0.5, -1e-3])
     with pytest.raises(ValueError, match="joint_max"):
-        FingerModel(np.ones(3), 0.0, np.ones(4), np.zeros(4), np.ones(4))
+        _model(joint_min=np.ones(4), joint_max=np.zeros(4))
+    with pytest.raises(ValueError, match="joint_max"):  # an empty range, not only a reversed one
+        _model(joint_max=[1.0, 1.0, 0.0, 1.0], joint_nominal=np.zeros(4))
+    for links in ([1.0, 0.0, 1.0], [1.0, -0.5, 1.0], [1.0, np.inf, 1.0], [1.0, np.nan, 1.0]):
+        with pytest.raises(ValueError, match="link lengths"):
+            _model(links=links)
+    for offset in (-0.5, -1e-3, np.inf, np.nan):
+        with pytest.raises(ValueError, match="abduction offset"):
+            _model(abduction_offset=offset)
+
+
+def test_model_accepts_its_boundaries() -> None:
+    # A nominal posture on either end of its range and a zero abduction offset are valid.
+    assert _model(joint_nominal=np.zeros(4)).reach == 3.0
+    assert _model(joint_nominal=np.ones(4), abduction_offset=0.0).reach == 3.0
+    assert _model(abduction_offset=0.25).reach == 3.25
+
+
+def test_model_stores_float_arrays_and_is_immutable() -> None:
+    import dataclasses
+
+    model = _model(links=[1, 2, 3], joint_min=[0, 0, 0, 0], joint_max=[1, 1, 1, 1])
+    for field in ("links", "joint_min", "joint_max", "joint_nominal"):
+        value = getattr(model, field)
+        assert isinstance(value, np.ndarray)
+        assert value.dtype == np.float64
+    assert model.links.sum() == 6.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        model.abduction_offset = 1.0  # type: ignore[misc]
+    # Identity semantics: caches key on the model, and its arrays have no truth value.
+    assert {model: 1}[model] == 1
+    assert model != _model(links=[1, 2, 3], joint_min=[0, 0, 0, 0], joint_max=[1, 1, 1, 1])
+    res = model.refine(model.fk(model.joint_nominal), model.joint_nominal)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.residual = 1.0  # type: ignore[misc]
+    assert {res: 1}[res] == 1
+
+
+def test_distal_direction_is_the_last_phalange(finger: FingerModel) -> None:
+    @given(joints(finger))
+    def check(th: np.ndarray) -> None:
+        points = finger.joint_points(th)
+        last = points[-1] - points[-2]
+        np.testing.assert_allclose(
+            finger.distal_direction(th), last / np.linalg.norm(last), atol=1e-12
+        )
+
+    check()
+    batch = np.stack([finger.joint_nominal, np.radians([10, 20, 30, 40])])
+    points = finger.joint_points(batch)
+    last = points[:, -1] - points[:, -2]
+    np.testing.assert_allclose(
+        finger.distal_direction(batch),
+        last / np.linalg.norm(last, axis=-1, keepdims=True),
+        atol=1e-12,
+    )
+    # Straight out along the base's x axis, then flexed by π/2 in total: straight up.
+    np.testing.assert_allclose(finger.distal_direction(np.zeros(4)), [1, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(
+        finger.distal_direction([0.3, 0.5, 0.6, np.pi / 2 - 1.1]),
+        [0, 0, 1],
+        atol=1e-12,
+    )
+
+
+def test_within_limits_includes_its_bounds_and_a_tolerance(finger: FingerModel) -> None:
+    lo, hi = finger.joint_min, finger.joint_max
+    assert bool(finger.within_limits(lo))
+    assert bool(finger.within_limits(hi))
+    assert bool(finger.within_limits(finger.joint_nominal))
+    for k in range(4):
+        step = np.zeros(4)
+        step[k] = 1.0
+        assert bool(finger.within_limits(hi + 0.5e-9 * step))
+        assert bool(finger.within_limits(lo - 0.5e-9 * step))
+        assert not bool(finger.within_limits(hi + 2e-9 * step))
+        assert not bool(finger.within_limits(lo - 2e-9 * step))
+        assert not bool(finger.within_limits(hi + 0.01 * step))
+        assert not bool(finger.within_limits(lo - 0.01 * step))
+        assert not bool(finger.within_limits(hi + 0.01 * step, tol=0.005))
+        assert bool(finger.within_limits(hi + 0.01 * step, tol=0.02))
+    out = finger.within_limits(np.stack([lo, hi + 1.0, finger.joint_nominal]))
+    assert out.tolist() == [True, False, True]
 
 
 def test_scalar_fast_path_matches_the_vectorised_kinematics(finger: FingerModel) -> None:
@@ -175,3 +271,87 @@ def test_scalar_fast_path_matches_the_vectorised_kinematics(finger: FingerModel)
         np.testing.assert_allclose(jac, finger.jacobian(th), atol=1e-15)
 
     check()
+
+
+def test_refine_many_is_refine_row_by_row(finger: FingerModel) -> None:
+    """Each row stops where the one-target Newton loop stops: converged rows early, the rest
+    after the same number of steps (an unreachable target takes them all)."""
+    seeds = np.radians([[5, 30, 40, 30], [0, 10, 10, 10], [-10, 60, 50, 20], [0, 0, 0, 0]])
+    targets = np.array(
+        [
+            finger.fk(seeds[0])
+            + np.array([0.004, -0.003, 0.002]),  # near: converges in a few steps
+            finger.fk(np.radians([10, 70, 60, 40])),  # far from its seed
+            [1.0, 0.0, 0.0],  # out of reach: never converges
+            [0.05, 0.02, 0.06],  # from the stretched, singular posture
+        ]
+    )
+    for steps, tol in ((8, 1e-7), (2, 1e-7), (8, 1e-3), (20, 1e-9)):
+        kwargs = {} if (steps, tol) == (8, 1e-7) else {"steps": steps, "tol": tol}
+        joints_, residuals = finger.refine_many(targets, seeds, **kwargs)  # type: ignore[arg-type]
+        for row in range(len(targets)):
+            one = finger.refine(targets[row], seeds[row], **kwargs)  # type: ignore[arg-type]
+            # Round-off apart (the batch solves its 3 × 3 systems in another order): ~1e-8 rad
+            # along the self-motion, where the posture does not move the tip.
+            np.testing.assert_allclose(joints_[row], one.joints, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(finger.fk(joints_[row]), finger.fk(one.joints), atol=1e-9)
+            assert residuals[row] == pytest.approx(one.residual, rel=1e-6, abs=1e-9)
+    # The defaults are 8 steps to 1e-7: an unreachable row stops after exactly 8.
+    far, _ = finger.refine_many(targets[2:3], seeds[2:3])
+    eight, _ = finger.refine_many(targets[2:3], seeds[2:3], steps=8)
+    seven, _ = finger.refine_many(targets[2:3], seeds[2:3], steps=7)
+    np.testing.assert_array_equal(far, eight)
+    assert not np.allclose(far, seven, rtol=0, atol=1e-4)
+    one = finger.refine(targets[2], seeds[2])
+    assert not one.converged
+    np.testing.assert_allclose(one.joints, finger.refine(targets[2], seeds[2], steps=8).joints)
+    assert not np.allclose(
+        one.joints, finger.refine(targets[2], seeds[2], steps=9).joints, rtol=0, atol=1e-4
+    )
+
+
+def test_a_target_already_within_tolerance_takes_no_step(finger: FingerModel) -> None:
+    """A seed whose tip is within ``tol`` of the target comes back untouched, bit for bit (a
+    Newton step would move it by ~1e-9); one just outside is stepped."""
+    seed = np.radians([5.0, 30.0, 40.0, 30.0])
+    near = finger.fk(seed) + np.array([3e-8, -4e-8, 0.0])  # 5e-8 away
+    res = finger.refine(near, seed)
+    np.testing.assert_array_equal(res.joints, seed)
+    assert res.residual == pytest.approx(5e-8, rel=1e-6)
+    joints_, residuals = finger.refine_many(near[None], seed[None])
+    np.testing.assert_array_equal(joints_[0], seed)
+    assert residuals[0] == pytest.approx(5e-8, rel=1e-6)
+    outside = finger.fk(seed) + np.array([3e-7, -4e-7, 0.0])  # 5e-7 away
+    assert not np.array_equal(finger.refine(outside, seed).joints, seed)
+    assert finger.refine(outside, seed).residual < 1e-10
+
+
+def test_converged_means_within_a_micrometre_whatever_the_tolerance(finger: FingerModel) -> None:
+    seed = np.radians([5.0, 30.0, 40.0, 30.0])
+    tip = finger.fk(seed)
+    for offset, converged in ((5e-7, True), (2e-6, False)):
+        res = finger.refine(tip + np.array([offset, 0.0, 0.0]), seed, steps=0)
+        assert res.residual == pytest.approx(offset, rel=1e-6)
+        assert res.converged is converged
+    # A coarser tolerance than 1e-6 is honoured as asked.
+    assert finger.refine(tip + np.array([5e-6, 0.0, 0.0]), seed, steps=0, tol=1e-5).converged
+
+
+def test_tolerances_are_strict_bounds(finger: FingerModel) -> None:
+    """A residual equal to ``tol`` is not within it (refine and refine_many agree on it), and
+    with no tolerance the joint ranges include their ends."""
+    seed = np.radians([5.0, 30.0, 40.0, 30.0])
+    goal = finger.fk(seed) + np.array([3e-5, -4e-5, 1e-5])
+    exact = float(np.linalg.norm(goal - finger.tip_and_jacobian(seed)[0]))
+    assert not np.array_equal(finger.refine(goal, seed, tol=exact).joints, seed)
+    assert not finger.refine(goal, seed, steps=0, tol=exact).converged
+    assert finger.refine(goal, seed, steps=0, tol=np.nextafter(exact, 1.0)).converged
+    err = goal - finger.tip_and_jacobian_many(seed[None])[0]
+    exact_many = float(np.sqrt(np.einsum("ni,ni->n", err, err))[0])
+    joints_, _ = finger.refine_many(goal[None], seed[None], tol=exact_many)
+    assert not np.array_equal(joints_[0], seed)
+    lo, hi = finger.joint_min, finger.joint_max
+    assert bool(finger.within_limits(lo, tol=0.0))
+    assert bool(finger.within_limits(hi, tol=0.0))
+    assert not bool(finger.within_limits(np.nextafter(hi, np.inf), tol=0.0))
+    assert not bool(finger.within_limits(np.nextafter(lo, -np.inf), tol=0.0))
