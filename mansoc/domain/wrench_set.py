@@ -178,18 +178,18 @@ def _feasible(lam: FloatArray, owner: list[int], k: int) -> FloatArray:
 def _polish(
     w_kept: FloatArray, owner: list[int], k: int, target: FloatArray, lam: FloatArray
 ) -> FloatArray:
-    """Exact steps from HiGHS's point: :func:`_kkt_step` on its active set, then, while some
-    unused column would lower the objective (a negative reduced cost HiGHS's dual tolerance let
-    pass — nearly coincident contacts leave ~1e-8 there), that column joined to the set and
-    stepped to again (a primal active-set iteration). Every step is kept only when feasible and
-    no worse."""
+    """Exact steps from HiGHS's point: :func:`_kkt_step` on its active set, then, while a step
+    lowers the objective, another — joining the unused column with the most negative reduced
+    cost (one HiGHS's dual tolerance let pass: nearly coincident contacts leave ~1e-8 there)
+    when there is one, else on the same set, whose budgets the last step may have exhausted (a
+    primal active-set iteration). Every step is kept only when feasible and better."""
     own = np.asarray(owner)
     lam = _kkt_step(w_kept, own, k, target, lam, np.flatnonzero(lam > 0))
     for _ in range(4 * len(owner)):
         column = _most_improving(w_kept, own, k, target, lam)
-        if column is None:
-            break
-        support = np.union1d(np.flatnonzero(lam > 0), [column])
+        support = np.flatnonzero(lam > 0)
+        if column is not None:
+            support = np.union1d(support, [column])
         stepped = _kkt_step(w_kept, own, k, target, lam, support)
         if stepped is lam:
             break

@@ -121,6 +121,8 @@ def test_fast_path_equals_the_qp_definition(data: st.DataObject, sphere: bool) -
         # each contact's columns parallel to within it: HiGHS's QP then stops up to ~1e-7 short
         # of the optimum (the fast path's feasible point proves it) whatever its tolerances.
         assert np.all(fast.distances2 <= definition.distances2 + 1e-10)
+        assert np.all(definition.weights >= 0)
+        assert np.all(definition.weights.sum(axis=2) <= 1 + 1e-15)
         if friction == 0.0 or friction >= 1e-3:
             np.testing.assert_allclose(fast.distances2, definition.distances2, rtol=0, atol=1e-10)
             # The closest point is unique: |p − p*|² is at most the distances' difference.
@@ -256,3 +258,160 @@ def test_the_qp_solves_a_frictionless_system_once_per_distinct_column() -> None:
     np.testing.assert_allclose(qp.points, exact.points, atol=1e-5)
     assert np.all(qp.weights[:, :, 1:] == 0.0)  # the repeats carry nothing
     np.testing.assert_allclose(qp.weights.sum(axis=2), exact.weights.sum(axis=2), atol=1e-5)
+
+
+# Contacts 1 mrad apart: HiGHS's QP stops 5e-10 to 6e-8 above the optimum on these (found
+# by a search of 150 random systems); the exact active-set steps after it (the polish) reach it.
+NEARLY_COINCIDENT = [
+    # sphere, μ, u (deg), v (m), robustness, load
+    (False, 0.756, [-166.125, -166.068], [-0.0232, -0.0232],
+     [1.45, 1.74, 0.1, 1.36, 0.88, 0.83], [0.83, -0.77, 0.05, -0.96, -0.43, 0.13]),
+    (True, 1.161, [82.824, 82.881, -48.879], [0.0024, 0.0024, -0.0295],
+     [0.56, 0.09, 0.48, 0.84, 1.72, 1.84], [-1.92, -0.16, 0.73, 1.01, -1.36, -1.97]),
+    (False, 0.081, [7.722, 7.779], [-0.0295, -0.0295],
+     [1.95, 1.61, 0.65, 1.89, 0.95, 0.51], [-0.62, -0.91, 0.78, -0.5, 0.31, 0.48]),
+    (True, 0.574, [95.262, 95.319], [-0.0078, -0.0078],
+     [1.71, 0.96, 0.15, 0.96, 0.09, 0.64], [1.59, -0.62, -0.67, -0.78, 0.28, -0.0]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("case", NEARLY_COINCIDENT)
+def test_the_definition_is_exact_on_nearly_coincident_contacts(case: tuple) -> None:  # type: ignore[type-arg]
+    sphere, mu, u, v, robustness, load = case
+    obj = GraspObject.with_friction(Sphere(0.05) if sphere else Cylinder(0.0508), mu)
+    cs = obj.contacts(np.radians(u), np.array(v))
+    reqs = Task(np.array(robustness), np.array(load)).requirements()
+    definition = closest_points_qp(cs.wrenches, reqs)
+    fast = closest_points(cs.wrenches, reqs)
+    np.testing.assert_allclose(definition.distances2, fast.distances2, rtol=0, atol=1e-13)
+    assert np.all(definition.weights >= 0)
+    assert np.all(definition.weights.sum(axis=2) <= 1 + 1e-15)
+
+
+def _count_forms(monkeypatch: pytest.MonkeyPatch, refuse: str) -> list[int]:
+    """Record the row count of every QP HiGHS is given (k for the λ form, 6 + k for the x
+    form), refusing the form named."""
+    from mansoc.domain import wrench_set
+
+    rows: list[int] = []
+    solve = wrench_set._solve
+
+    def spy(model):  # type: ignore[no-untyped-def]
+        rows.append(int(model.lp_.num_row_))
+        x_form = float(model.lp_.col_lower_[0]) < 0  # x is free, λ ≥ 0
+        return None if (x_form if refuse == "x" else not x_form) else solve(model)
+
+    monkeypatch.setattr(wrench_set, "_solve", spy)
+    return rows
+
+
+def test_the_qp_is_solved_in_lambda_and_the_x_form_is_its_fallback(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A plain system solves in the λ form, never reaching the x form; with the λ form refused,
+    the x form alone finds the same closest points."""
+    cs = _system([0, 120, 240])
+    reqs = UNIT.requirements()
+    exact = closest_points(cs.wrenches, reqs)
+    rows = _count_forms(monkeypatch, refuse="x")
+    direct = closest_points_qp(cs.wrenches, reqs)
+    assert rows == [3] * len(reqs)  # one λ-form QP per requirement, no fallback
+    np.testing.assert_allclose(direct.distances2, exact.distances2, atol=1e-12)
+    monkeypatch.undo()
+    rows = _count_forms(monkeypatch, refuse="lambda")
+    fallback = closest_points_qp(cs.wrenches, reqs)
+    assert rows == [3, 9] * len(reqs)
+    np.testing.assert_allclose(fallback.distances2, exact.distances2, atol=1e-12)
+    np.testing.assert_allclose(fallback.points, exact.points, atol=1e-6)
+    from mansoc.domain import wrench_set
+
+    monkeypatch.setattr(wrench_set, "_solve", lambda model: None)
+    with pytest.raises(RuntimeError, match="did not solve in either form"):
+        closest_points_qp(cs.wrenches, reqs)
+
+
+def test_an_over_budget_contact_is_scaled_back_to_its_budget() -> None:
+    from mansoc.domain.wrench_set import _feasible
+
+    lam = np.array([0.75, 0.75, 0.2, 0.3, 0.0])
+    out = _feasible(lam, [0, 0, 1, 1, 2], 3)
+    np.testing.assert_allclose(out, [0.5, 0.5, 0.2, 0.3, 0.0], rtol=0, atol=1e-16)
+
+
+# The polish's steps on hand-solved problems: columns e0, e1 of one contact (owner 0 for both),
+# so that λ is the point itself and C's budget is λ0 + λ1 ≤ 1.
+_E = np.eye(6)[:, :2]
+_ONE = np.array([0, 0])
+
+
+def _target(x: float, y: float) -> np.ndarray:
+    return np.array([x, y, 0.0, 0.0, 0.0, 0.0])
+
+
+def test_a_kkt_step_stops_where_a_weight_reaches_zero() -> None:
+    from mansoc.domain.wrench_set import _kkt_step
+
+    # Least squares wants (2, −1); from (¼, ¼) the step meets λ1 = 0 a fifth of the way.
+    lam = np.array([0.25, 0.25])
+    out = _kkt_step(_E, _ONE, 1, _target(2, -1), lam, np.array([0, 1]))
+    np.testing.assert_allclose(out, [0.6, 0.0], rtol=0, atol=1e-15)
+    assert out[1] == 0.0
+
+
+def test_a_kkt_step_stops_at_the_contact_budget() -> None:
+    from mansoc.domain.wrench_set import _kkt_step
+
+    # Least squares wants (2, 2); from (¼, ¼) the budget Σ λ ≤ 1 stops it at (½, ½).
+    out = _kkt_step(_E, _ONE, 1, _target(2, 2), np.array([0.25, 0.25]), np.array([0, 1]))
+    np.testing.assert_allclose(out, [0.5, 0.5], rtol=0, atol=1e-15)
+    # Two contacts, one column each: the first budget to bind stops the whole step, a third
+    # of the way to (2, 0.5).
+    two = _kkt_step(
+        _E, np.array([0, 1]), 2, _target(2, 0.5), np.array([0.5, 0.25]), np.array([0, 1])
+    )
+    np.testing.assert_allclose(two, [1.0, 1 / 3], rtol=0, atol=1e-15)
+
+
+def test_a_kkt_step_holds_an_exhausted_budget() -> None:
+    from mansoc.domain.wrench_set import _kkt_step
+
+    # At Σ λ = 1 the step moves along the budget's edge: to the projection of (0.2, 0.9)
+    # onto λ0 + λ1 = 1, (0.15, 0.85), which is the closest point.
+    lam = np.array([0.5, 0.5])
+    out = _kkt_step(_E, _ONE, 1, _target(0.2, 0.9), lam, np.array([0, 1]))
+    np.testing.assert_allclose(out, [0.15, 0.85], rtol=0, atol=1e-15)
+    assert out.sum() == pytest.approx(1.0, abs=1e-15)
+    # From the optimum the step goes nowhere.
+    best = np.array([0.15, 0.85])
+    again = _kkt_step(_E, _ONE, 1, _target(0.2, 0.9), best, np.array([0, 1]))
+    np.testing.assert_allclose(again, best, rtol=0, atol=1e-15)
+    # And an empty support has no step.
+    assert _kkt_step(_E, _ONE, 1, _target(0.2, 0.9), lam, np.array([], dtype=int)) is lam
+
+
+def test_the_most_improving_column_prices_an_exhausted_budget() -> None:
+    from mansoc.domain.wrench_set import _most_improving
+
+    # From 0 towards (2, −1): only e0 lowers the distance.
+    assert _most_improving(_E, _ONE, 1, _target(2, -1), np.zeros(2)) == 0
+    # At (1, 0), on the budget: e1 pays e0's multiplier (2, the gradient's −2 on e0): for a
+    # target (2, 1.5) its reduced cost is −3 + 2 < 0, for (2, 0.5) it is −1 + 2 > 0.
+    at_budget = np.array([1.0, 0.0])
+    assert _most_improving(_E, _ONE, 1, _target(2, 1.5), at_budget) == 1
+    assert _most_improving(_E, _ONE, 1, _target(2, 0.5), at_budget) is None
+    # Off the budget nothing is paid: e1 improves (2, 0.5) from (0.5, 0).
+    assert _most_improving(_E, _ONE, 1, _target(2, 0.5), np.array([0.5, 0.0])) == 1
+    # At the closest point, none.
+    assert _most_improving(_E, _ONE, 1, _target(0.2, 0.9), np.array([0.15, 0.85])) is None
+
+
+def test_the_polish_reaches_the_closest_point_from_a_near_one() -> None:
+    from mansoc.domain.wrench_set import _polish
+
+    # From (0.4, 0), e1 unused: the step on e0 alone goes to (0.2, 0); e1 joins and the step
+    # stops at the budget, (0.2, 0.8); a last step along the budget's edge lands on the
+    # closest point, the projection (0.15, 0.85).
+    out = _polish(_E, [0, 0], 1, _target(0.2, 0.9), np.array([0.4, 0.0]))
+    np.testing.assert_allclose(out, [0.15, 0.85], rtol=0, atol=1e-15)
+    out = _polish(_E, [0, 0], 1, _target(0.3, 0.2), np.array([0.1, 0.0]))
+    np.testing.assert_allclose(out, [0.3, 0.2], rtol=0, atol=1e-15)
