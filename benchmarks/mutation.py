@@ -123,6 +123,9 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("task", "evaluate_task", "if w.size <= 0:"),
             ("task", "task_errors", "if w.size <= 0:"),
             ("task", "capability", "if w.size <= 0:"),
+            ("wrench_set", "task_scale", "if reqs.shape[0] <= 0:"),
+            ("wrench_set", "task_scale", "if n <= 0:"),
+            ("wrench_set", "_kkt_step", "if support.size <= 0:"),
         ),
     ),
     (
@@ -185,6 +188,16 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             (
                 "wrench_set",
                 "closest_points_qp",
+                "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
+            ),
+            (
+                "wrench_set",
+                "closest_points_qp",
+                "return Closest(reqs, d2, points, weights.reshape(- 2, k, m))",
+            ),
+            (
+                "wrench_set",
+                "task_scale",
                 "reqs = np.asarray(requirements, dtype=float).reshape(- 2, 6)",
             ),
             ("task", "_requirement_rows", "out = np.array(rows, dtype=float).reshape(- 2, 6)"),
@@ -444,13 +457,18 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             "on two boolean arrays a * b and a // b (numpy's floor division by False gives 0) are"
             " 1 exactly where both are True, as a & b: np.all sees the same truth values"
         ),
-        tuple(
+        (
             (
                 "finger",
                 "within_limits",
-                f"np.all((th >= self.joint_min - tol) {op} (th <= self.joint_max + tol), axis=-1)",
-            )
-            for op in ("*", "//")
+                "np.all((th >= self.joint_min - tol) * (th <= self.joint_max + tol), axis=-1)",
+            ),
+            (
+                "finger",
+                "within_limits",
+                "np.all((th >= self.joint_min - tol) // (th <= self.joint_max + tol), axis=-1)",
+            ),
+            ("wrench_set", "_most_improving", "used = (own == j) * (lam > 0)"),
         ),
     ),
     (
@@ -482,6 +500,127 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "wrench_set",
                 "closest_points_qp",
                 "lp.row_lower_ = np.full(k, not highspy.kHighsInf)",
+            ),
+            (
+                "wrench_set",
+                "_solve_in_x",
+                "lp.row_lower_ = np.concatenate([target, np.full(k, not highspy.kHighsInf)])",
+            ),
+        ),
+    ),
+    (
+        (
+            "with no columns (n = k m is never negative) the LP's W λ = k_T T/|T| leaves every"
+            " k_T at 0: the shortcut not taken gives the 0 it would"
+        ),
+        (("wrench_set", "task_scale", "if n == -1:"), ("wrench_set", "task_scale", "if n < 0:")),
+    ),
+    (
+        "norms are never negative: > 0 is != 0",
+        (
+            ("wrench_set", "task_scale", "reqs, norms = reqs[norms != 0], norms[norms > 0]"),
+            ("wrench_set", "task_scale", "reqs, norms = reqs[norms > 0], norms[norms != 0]"),
+        ),
+    ),
+    (
+        "the k_T are independent (each has weights of its own): max 2 Σ k_T has the maximisers"
+        " of max Σ k_T",
+        (("wrench_set", "task_scale", "cost[:n_req] = - 2.0"),),
+    ),
+    (
+        "scipy's linprog reports a status of 0 to 4, never a negative one: > 0 is != 0",
+        (("wrench_set", "task_scale", "if res.status > 0:"),),
+    ),
+    (
+        (
+            "HiGHS reads num_col_ (num_row_, Hessian dim_) entries of each array it is given:"
+            " a longer array's tail is never read, and a Hessian of x alone padded or cut in its"
+            " λ columns (which have none) is the same Hessian"
+        ),
+        (
+            ("wrench_set", "_solve_in_x", "a = np.zeros(( 7 + k, 6 + n))"),
+            ("wrench_set", "_solve_in_x", "lp.col_cost_ = np.zeros( 7 + n)"),
+            ("wrench_set", "_solve_in_x", "lp.col_upper_ = np.full( 7 + n, highspy.kHighsInf)"),
+            ("wrench_set", "_solve_in_x", "hess.dim_ = 5 + n"),
+            ("wrench_set", "_solve_in_x", "hess.index_ = np.arange( 7, dtype=np.int32)"),
+            ("wrench_set", "_solve_in_x", "hess.value_ = np.full( 7, 2.0)"),
+        ),
+    ),
+    (
+        "min c |x|² over the same constraints has the same minimiser for every c > 0",
+        (
+            ("wrench_set", "_solve_in_x", "hess.value_ = np.full(6, 3.0)"),
+            ("wrench_set", "_solve_in_x", "hess.value_ = np.full(6, 1.0)"),
+        ),
+    ),
+    (
+        (
+            "the polish's weights are never negative (the caller clips HiGHS's point at 0, and"
+            " every step clips at 0): lam != 0 is lam > 0"
+        ),
+        (
+            (
+                "wrench_set",
+                "_polish",
+                "lam = _kkt_step(w_kept, own, k, target, lam, np.flatnonzero(lam != 0))",
+            ),
+            ("wrench_set", "_polish", "support = np.flatnonzero(lam != 0)"),
+            ("wrench_set", "_most_improving", "used = (own == j) & (lam != 0)"),
+            ("wrench_set", "_most_improving", "reduced[lam != 0] = 0.0"),
+        ),
+    ),
+    (
+        (
+            "the polish breaks when a step changes nothing: a continue instead repeats that step"
+            " from the same lam, which changes nothing again, to the end of the loop"
+        ),
+        (("wrench_set", "_polish", "continue"),),
+    ),
+    (
+        (
+            "a used column is never the one chosen for any reduced cost that is not below the"
+            " (negative) threshold: 1 does as well as 0"
+        ),
+        (("wrench_set", "_most_improving", "reduced[lam > 0] = 1.0"),),
+    ),
+    (
+        (
+            "a contact not held is below its budget by more than 1e-7: 1 − Σ λ is positive and"
+            " the max never takes its other argument"
+        ),
+        (
+            (
+                "wrench_set",
+                "_kkt_step",
+                "reach = min(reach, float(max( -1.0, 1.0 - sums[jj]) / grow[jj]))",
+            ),
+        ),
+    ),
+    (
+        (
+            "the step is cut where its first weight reaches 0, so lam + reach · step is at least"
+            " −1 ulp, which the next line zeroes: clipping at −1 leaves nothing it would not"
+        ),
+        (("wrench_set", "_kkt_step", "out = np.maximum(lam + reach * step, -1.0)"),),
+    ),
+    (
+        (
+            "the step ends on the segment from lam towards the least-squares point of a convex"
+            " objective, never above lam's value; where the two are equal, either is the same"
+            " closest point"
+        ),
+        (
+            (
+                "wrench_set",
+                "_kkt_step",
+                "return out if _objective(w_kept, target, out) != _objective(w_kept, target, lam)"
+                " else lam",
+            ),
+            (
+                "wrench_set",
+                "_kkt_step",
+                "return out if _objective(w_kept, target, out) <= _objective(w_kept, target, lam)"
+                " else lam",
             ),
         ),
     ),

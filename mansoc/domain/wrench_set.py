@@ -270,18 +270,26 @@ def _kkt_step(
     return out if _objective(w_kept, target, out) < _objective(w_kept, target, lam) else lam
 
 
+_HIGHS_OPTIONS: tuple[tuple[str, bool | int | float], ...] = (
+    ("output_flag", False),
+    ("qp_iteration_limit", 10_000),
+    ("time_limit", 5.0),
+    # Its default tolerances (1e-7) leave the optimum ~1e-9 high: the tightest it takes.
+    ("primal_feasibility_tolerance", 1e-10),
+    ("dual_feasibility_tolerance", 1e-10),
+    # Its QP regularises the Hessian by 1e-7, which biases degenerate systems (repeated or
+    # nearly parallel columns) by ~1e-9; the definition takes none to speak of.
+    ("qp_regularization_value", 1e-14),
+)
+
+
 def _solve(model: highspy.HighsModel) -> FloatArray | None:
     """HiGHS's optimum of ``model``, or None when it does not find one within its limits."""
     h = highspy.Highs()  # type: ignore[no-untyped-call]
-    h.setOptionValue("output_flag", False)
-    h.setOptionValue("qp_iteration_limit", 10_000)
-    h.setOptionValue("time_limit", 5.0)
-    # Its default tolerances (1e-7) leave the optimum ~1e-9 high; the definition must be tighter.
-    h.setOptionValue("primal_feasibility_tolerance", 1e-12)
-    h.setOptionValue("dual_feasibility_tolerance", 1e-12)
-    # Its QP regularises the Hessian by 1e-7, which biases degenerate systems (repeated or
-    # nearly parallel columns) by ~1e-9; the definition takes none to speak of.
-    h.setOptionValue("qp_regularization_value", 1e-14)
+    for name, value in _HIGHS_OPTIONS:
+        # HiGHS keeps its default for a value out of range and says so only in its status.
+        if h.setOptionValue(name, value) != highspy.HighsStatus.kOk:
+            raise RuntimeError(f"HiGHS refused the option {name} = {value!r}")
     h.passModel(model)
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:

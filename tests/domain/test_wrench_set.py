@@ -175,30 +175,35 @@ def test_gradient_matches_one_sided_differences_away_from_kinks(
     reqs = task.requirements()
     assume(reqs.shape[0] > 0)
     k = len(cs)
-    free = [True] * k
-    with kernels.using(False):
-        near = closest_points(cs.wrenches, reqs)
-        base = near.error
-        analytic = distance_gradient(near, *cs.wrench_derivatives, free)
-    with kernels.using(True):
-        from mansoc.domain.conditioning import error_gradient
+    free = data.draw(st.lists(st.booleans(), min_size=k, max_size=k))
+    from mansoc.domain.conditioning import error_gradient
 
-        np.testing.assert_allclose(error_gradient(cs, task, free), analytic, atol=1e-9)
-    h = 1e-7
-    w = cs.wrenches
-    for i in range(k):
-        for j, dw in enumerate(cs.wrench_derivatives):
-            plus, minus = w.copy(), w.copy()
-            plus[i] += h * dw[i]
-            minus[i] -= h * dw[i]
-            forward = (closest_points(plus, reqs).error - base) / h
-            backward = (base - closest_points(minus, reqs).error) / h
-            scale = max(1.0, abs(forward), abs(backward))
-            # A kink (the closest point's weights not unique, or its face changing) has two
-            # one-sided slopes; the gradient is defined away from them.
-            if abs(forward - backward) > 1e-4 * scale:
-                continue
-            assert analytic[i, j] == pytest.approx((forward + backward) / 2, abs=1e-4 * scale)
+    for spread in (False, True):
+        with kernels.using(False):
+            near = closest_points(cs.wrenches, reqs)
+            base = near.spread if spread else near.error
+            analytic = distance_gradient(near, *cs.wrench_derivatives, free, spread=spread)
+        assert np.all(analytic[~np.array(free, dtype=bool)] == 0.0)  # a fixed contact: none
+        with kernels.using(True):
+            compiled = error_gradient(cs, task, free, spread=spread)
+        np.testing.assert_allclose(compiled, analytic, atol=1e-9)
+        h = 1e-7
+        w = cs.wrenches
+        for i in (i for i in range(k) if free[i]):
+            for j, dw in enumerate(cs.wrench_derivatives):
+                plus, minus = w.copy(), w.copy()
+                plus[i] += h * dw[i]
+                minus[i] -= h * dw[i]
+                after, before = closest_points(plus, reqs), closest_points(minus, reqs)
+                forward = ((after.spread if spread else after.error) - base) / h
+                backward = (base - (before.spread if spread else before.error)) / h
+                scale = max(1.0, abs(forward), abs(backward))
+                # A kink (the closest point's weights not unique, or its face changing, or for
+                # the spread a requirement crossing MET) has two one-sided slopes; the gradient
+                # is defined away from them.
+                if abs(forward - backward) > 1e-4 * scale:
+                    continue
+                assert analytic[i, j] == pytest.approx((forward + backward) / 2, abs=1e-4 * scale)
 
 
 def test_gradient_known_single_contact() -> None:
@@ -210,6 +215,54 @@ def test_gradient_known_single_contact() -> None:
         near = closest_points(cs.wrenches, load.requirements())
         g = distance_gradient(near, *cs.wrench_derivatives, [True])
         assert np.sign(g[0, 0]) == sign
+
+
+def test_task_scale_of_one_contact() -> None:
+    """One contact at +y pushes along −y with at most unit force, and pulls nowhere: k* is 1
+    along −y (with the requirement's size divided out) and 0 along +y; a contact of one
+    column (friction 0, one edge) is no different."""
+    w = _system([90]).wrenches
+    assert task_scale(w, [[0, -1, 0, 0, 0, 0]]) == pytest.approx(1.0, abs=1e-9)
+    assert task_scale(w, [[0, -2, 0, 0, 0, 0]]) == pytest.approx(0.5, abs=1e-9)
+    assert task_scale(w, [[0, -0.5, 0, 0, 0, 0]]) == pytest.approx(2.0, abs=1e-9)
+    assert task_scale(w, [[0, 1, 0, 0, 0, 0]]) == 0.0
+    assert task_scale(w, [[0, -2, 0, 0, 0, 0], [0, -0.5, 0, 0, 0, 0]]) == pytest.approx(0.5)
+    assert task_scale(w, [[0, -2, 0, 0, 0, 0], np.zeros(6)]) == pytest.approx(0.5)  # 0: none
+    frictionless = GraspObject.with_friction(Cylinder(0.0508), 0.0)
+    one = frictionless.contacts(np.radians([90.0]), np.zeros(1)).wrenches[:, :, :1]
+    assert one.shape == (1, 6, 1)
+    assert task_scale(one, [[0, -1, 0, 0, 0, 0]]) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_the_qp_definition_prints_nothing_and_takes_every_option(
+    capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mansoc.domain import wrench_set
+
+    closest_points_qp(_system([0, 120, 240]).wrenches, UNIT.requirements())
+    out, err = capfd.readouterr()
+    assert out == ""
+    assert err == ""
+    # HiGHS keeps its default for an option out of range: that is an error here.
+    bad = (*wrench_set._HIGHS_OPTIONS[:3], ("primal_feasibility_tolerance", 1e-12))
+    monkeypatch.setattr(wrench_set, "_HIGHS_OPTIONS", bad)
+    with pytest.raises(RuntimeError, match="primal_feasibility_tolerance"):
+        closest_points_qp(_system([0, 120, 240]).wrenches, UNIT.requirements())
+
+
+def test_highs_alone_is_within_its_tolerance_on_a_plain_grasp(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without the polish, HiGHS's own point (at its tightest tolerances) is within 1e-12 of
+    the closest point for three contacts well apart: the tolerances are in force."""
+    from mansoc.domain import wrench_set
+
+    monkeypatch.setattr(wrench_set, "_polish", lambda w, own, k, target, lam: lam)
+    cs = _system([0, 120, 240], [0.01, -0.02, 0.0])
+    reqs = Task.uniform(1.0, (0.3, -0.5, 0.2, 0.0, 0.1, 0.0)).requirements()
+    raw = closest_points_qp(cs.wrenches, reqs)
+    exact = closest_points(cs.wrenches, reqs)
+    np.testing.assert_allclose(raw.distances2, exact.distances2, rtol=0, atol=1e-12)
 
 
 def test_no_contacts_scale_no_requirement() -> None:
@@ -246,13 +299,26 @@ def test_closest_points_is_a_frozen_value_and_checks_its_wrenches() -> None:
                 find(bad, UNIT.requirements())
 
 
-def test_the_qp_solves_a_frictionless_system_once_per_distinct_column() -> None:
+def test_the_qp_solves_a_frictionless_system_once_per_distinct_column(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """Friction 0 repeats each contact's normal five times: the QP keeps one column per
     contact (the weight on the first) and finds the nearest points the active-set solver finds."""
+    from mansoc.domain import wrench_set
+
     frictionless = GraspObject.with_friction(Cylinder(0.0508), 0.0)
     w = frictionless.contacts(np.radians([0, 100, 200, 300]), [0.0, 0.01, -0.01, 0.02]).wrenches
     reqs = Task.uniform(1.0, (0, -1, 0, 0, 0, 0)).requirements()
+    columns: list[int] = []
+    solve = wrench_set._solve
+
+    def spy(model):  # type: ignore[no-untyped-def]
+        columns.append(int(model.lp_.num_col_))
+        return solve(model)
+
+    monkeypatch.setattr(wrench_set, "_solve", spy)
     qp = closest_points_qp(w, reqs)
+    assert columns == [4] * len(reqs)  # one column per contact, not 4 × 5
     exact = closest_points(w, reqs)
     np.testing.assert_allclose(qp.distances2, exact.distances2, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(qp.points, exact.points, atol=1e-5)
@@ -328,6 +394,20 @@ def test_the_qp_is_solved_in_lambda_and_the_x_form_is_its_fallback(
     monkeypatch.setattr(wrench_set, "_solve", lambda model: None)
     with pytest.raises(RuntimeError, match="did not solve in either form"):
         closest_points_qp(cs.wrenches, reqs)
+    monkeypatch.undo()
+    # One contact (k = 1, five columns): the x form's rows and Hessian sized for it.
+    single = _system([90])
+    load = Task.uniform(1.0, (0, -1, 0, 0, 0, 0)).requirements()
+    _count_forms(monkeypatch, refuse="lambda")
+    alone = closest_points_qp(single.wrenches, load)
+    np.testing.assert_allclose(
+        alone.distances2, closest_points(single.wrenches, load).distances2, atol=1e-12
+    )
+    # And one column (a frictionless contact's repeats dropped): 7 variables, 7 rows.
+    frictionless = GraspObject.with_friction(Cylinder(0.0508), 0.0)
+    w = frictionless.contacts(np.radians([90.0]), np.zeros(1)).wrenches
+    column = closest_points_qp(w, load)
+    np.testing.assert_allclose(column.distances2, closest_points(w, load).distances2, atol=1e-12)
 
 
 def test_an_over_budget_contact_is_scaled_back_to_its_budget() -> None:
@@ -415,3 +495,76 @@ def test_the_polish_reaches_the_closest_point_from_a_near_one() -> None:
     np.testing.assert_allclose(out, [0.15, 0.85], rtol=0, atol=1e-15)
     out = _polish(_E, [0, 0], 1, _target(0.3, 0.2), np.array([0.1, 0.0]))
     np.testing.assert_allclose(out, [0.3, 0.2], rtol=0, atol=1e-15)
+
+
+def test_a_kkt_step_clears_the_round_off_of_a_weight_it_zeroes() -> None:
+    from mansoc.domain.wrench_set import _kkt_step
+
+    # lam + reach · step leaves λ1 at 5.6e-17 here: a weight the step takes to 0 is 0.
+    out = _kkt_step(_E, _ONE, 1, _target(0.6, -0.3), np.array([0.2, 0.45]), np.array([0, 1]))
+    np.testing.assert_allclose(out, [0.44, 0.0], rtol=0, atol=1e-15)
+    assert out[1] == 0.0
+    # A weight stepping down by less than 1 meets 0 too: a third of the way to (2, −0.5).
+    out = _kkt_step(_E, _ONE, 1, _target(2, -0.5), np.array([0.25, 0.25]), np.array([0, 1]))
+    np.testing.assert_allclose(out, [0.25 + 1.75 / 3, 0.0], rtol=0, atol=1e-15)
+
+
+def test_a_kkt_step_on_one_column_and_on_none() -> None:
+    from mansoc.domain.wrench_set import _kkt_step
+
+    out = _kkt_step(_E, _ONE, 1, _target(0.5, 3), np.array([0.25, 0.0]), np.array([0]))
+    np.testing.assert_allclose(out, [0.5, 0.0], rtol=0, atol=1e-15)
+    # No support, no step — even where 0 would be nearer the target.
+    lam = np.array([0.5, 0.5])
+    assert _kkt_step(_E, _ONE, 1, _target(-1, -1), lam, np.array([], dtype=int)) is lam
+
+
+def test_a_held_budget_counts_only_its_own_contact() -> None:
+    from mansoc.domain.wrench_set import _kkt_step
+
+    # Contact 0 (e0, e1) at its budget, contact 1 (e2) free: along contact 0's edge to
+    # (0.15, 0.85) and contact 1 to 0.6, the closest point of (0.2, 0.9, 0.6).
+    w = np.eye(6)[:, :3]
+    target = np.array([0.2, 0.9, 0.6, 0.0, 0.0, 0.0])
+    out = _kkt_step(w, np.array([0, 0, 1]), 2, target, np.array([0.5, 0.5, 0.25]), np.arange(3))
+    np.testing.assert_allclose(out, [0.15, 0.85, 0.6], rtol=0, atol=1e-15)
+
+
+def test_a_kkt_step_never_leaves_a_budget_exceeded() -> None:
+    from mansoc.domain.wrench_set import _kkt_step
+
+    # HiGHS left the contact 1e-10 over its budget; the step, cut short where λ1 meets 0,
+    # would keep 2e-11 of it: no step (the caller scales the weights back).
+    lam = np.array([0.5 + 1e-10, 0.5])
+    assert _kkt_step(_E, _ONE, 1, _target(1.2, -0.1), lam, np.array([0, 1])) is lam
+
+
+def test_the_most_improving_column_ignores_round_off_sized_reduced_costs() -> None:
+    from mansoc.domain.wrench_set import _most_improving
+
+    # e1's reduced cost is −2y: an improvement below 1e-13 (relative to the gradient, at
+    # least 1) is none.
+    lam = np.array([0.5, 0.0])
+    assert _most_improving(_E, _ONE, 1, _target(0.5, 8e-14), lam) == 1
+    assert _most_improving(_E, _ONE, 1, _target(0.5, 4e-14), lam) is None
+    assert _most_improving(_E, _ONE, 1, _target(0.5, 1e-15), lam) is None
+    # With a gradient of 20 (on e0) the bar is 2e-12.
+    assert _most_improving(_E, _ONE, 1, _target(10.5, 5e-13), lam) is None
+    assert _most_improving(_E, _ONE, 1, _target(10.5, 2e-12), lam) == 1
+
+
+def test_the_most_improving_column_pays_only_a_binding_budget_and_its_own() -> None:
+    from mansoc.domain.wrench_set import _most_improving
+
+    # At (1, 0), on the budget, a used column with a positive gradient prices nothing, and
+    # a price below 1 is paid as it is.
+    at_budget = np.array([1.0, 0.0])
+    assert _most_improving(_E, _ONE, 1, _target(0.5, 0.0), at_budget) is None
+    assert _most_improving(_E, _ONE, 1, _target(1.2, 0.5), at_budget) == 1
+    # Two contacts (e0, e1) and (e2, e3): each budget is priced from its own used columns.
+    w = np.eye(6)[:, :4]
+    own = np.array([0, 0, 1, 1])
+    first = np.array([2.0, 2.5, 3.0, 0.0, 0.0, 0.0])  # contact 0 bound: e1 pays 2, not 5
+    assert _most_improving(w, own, 2, first, np.array([1.0, 0.0, 0.5, 0.0])) == 1
+    second = np.array([3.0, 0.0, 2.0, 2.5, 0.0, 0.0])  # contact 1 bound: e3 pays 2, not 5
+    assert _most_improving(w, own, 2, second, np.array([0.5, 0.0, 1.0, 0.0])) == 3
