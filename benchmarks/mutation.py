@@ -626,6 +626,22 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         (
+            "the inner where only keeps the division finite where the outer one discards it (a"
+            " requirement within MET): any other fill there gives the same terms (0 gives inf,"
+            " discarded)"
+        ),
+        tuple(
+            (
+                "wrench_set",
+                "distance_gradient",
+                f"res = res * np.where(d > MET, 1.0 / (2.0 * np.where(d > MET, d, {fill})), 0.0)"
+                "[:, None]",
+            )
+            for fill in ("2.0", "0.0")
+        ),
+    ),
+    (
+        (
             "warm() calls each kernel once so that it is compiled before a run and throws the"
             " results away: a mutant that still runs changes when a kernel compiles, never what it"
             " computes (one that breaks a call fails the import: a kill)"

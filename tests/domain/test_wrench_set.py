@@ -568,3 +568,22 @@ def test_the_most_improving_column_pays_only_a_binding_budget_and_its_own() -> N
     assert _most_improving(w, own, 2, first, np.array([1.0, 0.0, 0.5, 0.0])) == 1
     second = np.array([3.0, 0.0, 2.0, 2.5, 0.0, 0.0])  # contact 1 bound: e3 pays 2, not 5
     assert _most_improving(w, own, 2, second, np.array([0.5, 0.0, 1.0, 0.0])) == 3
+
+
+def test_the_spread_gradient_by_hand() -> None:
+    """One contact of one column, weight 1, one requirement with residual r: the error's
+    gradient is −2 r · ∂w λ, the spread's −r̂ · ∂w (the error's over 2|r|), and 0 for a
+    requirement already met (|r| within MET), however small its residual is not."""
+    du = np.zeros((1, 6, 1))
+    du[0, 0, 0] = 1.0
+    dv = np.zeros((1, 6, 1))
+    dv[0, 1, 0] = 1.0
+    weights = np.ones((1, 1, 1))
+    for size, spread_u in ((2 * MET, -0.6), (0.5 * MET, 0.0)):
+        r = size * np.array([0.6, 0.8, 0.0, 0.0, 0.0, 0.0])
+        near = Closest(r[None], np.array([r @ r]), np.zeros((1, 6)), weights)
+        error = distance_gradient(near, du, dv, [True])
+        np.testing.assert_allclose(error, [[-2 * r[0], -2 * r[1]]], rtol=1e-12, atol=0)
+        np.testing.assert_array_equal(distance_gradient(near, du, dv, [True], spread=False), error)
+        spread = distance_gradient(near, du, dv, [True], spread=True)
+        np.testing.assert_allclose(spread, [[spread_u, spread_u * 4 / 3]], rtol=1e-12, atol=0)
