@@ -131,3 +131,46 @@ def test_equivalent_survivors_are_classified_from_the_table() -> None:
     assert mutation.classify(mutation.Outcome(warm, "survived", "-a\n+b", 0.0)).outcome == (
         "equivalent"
     )
+
+
+def test_a_shared_fixtures_lines_go_to_every_test_that_uses_it(tmp_path: Path) -> None:
+    """The coverage plugin, run for real: a line run only while a session fixture is set up
+    (inside the first test that asks for it) belongs to each test using the fixture; a line a
+    test runs itself, to that test alone."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    (tmp_path / "test_shared.py").write_text(
+        "import pytest\n"
+        "from mansoc.domain import geometry\n\n"
+        "@pytest.fixture(scope='session')\n"
+        "def vector():\n"
+        "    return geometry.as_vector([1, 2, 3])\n\n"
+        "def test_first(vector):\n"
+        "    assert vector[0] == 1\n\n"
+        "def test_second(vector):\n"
+        "    assert vector[2] == 3\n\n"
+        "def test_alone():\n"
+        "    with pytest.raises(ValueError):\n"
+        "        geometry.as_vector([1, 2])\n"
+    )
+    out = tmp_path / "coverage.json"
+    env = {**os.environ, "MANSOC_MUTATION_COVERAGE": str(out)}
+    subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p",
+         "benchmarks.mutation_coverage", "--rootdir", str(tmp_path), str(tmp_path)],
+        cwd=root, env=env, check=True, capture_output=True, timeout=300,
+    )  # fmt: skip
+    lines = json.loads(out.read_text())["lines"]["mansoc/domain/geometry.py"]
+    source = (root / "mansoc/domain/geometry.py").read_text().splitlines()
+    first = next(i for i, text in enumerate(source, 1) if "def as_vector" in text)
+    setflags = next(i for i in range(first, first + 10) if "setflags" in source[i - 1])
+    raises = next(i for i in range(first, first + 10) if "raise ValueError" in source[i - 1])
+    used = lines[str(setflags)]
+    assert any(t.endswith("::test_first") for t in used)
+    assert any(t.endswith("::test_second") for t in used)
+    assert not any(t.endswith("::test_alone") for t in used)
+    assert [t.rsplit("::", 1)[1] for t in lines[str(raises)]] == ["test_alone"]
