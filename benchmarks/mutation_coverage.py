@@ -44,12 +44,13 @@ if os.environ.get(ENV):
 # under a context of its own and given to every test that uses it.
 _FIXTURE = "fixture:"
 _users: dict[str, set[str]] = {}
-_context: list[str] = [""]
+_current = ""
 
 
 def _switch(context: str) -> None:
+    global _current
     assert _cov is not None
-    _context[-1] = context
+    _current = context
     _cov.switch_context(context)
 
 
@@ -72,13 +73,11 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
 def pytest_fixture_setup(fixturedef: pytest.FixtureDef[Any], request: Any) -> Generator[Any]:
     if _cov is None or fixturedef.scope == "function":
         return (yield)
-    outer = _context[-1]
-    _context.append(outer)
+    outer = _current  # a fixture set up inside another's setup hands the context back
     _switch(_FIXTURE + fixturedef.argname)
     try:
         return (yield)
     finally:
-        _context.pop()
         _switch(outer)
 
 

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -197,8 +199,6 @@ def test_model_accepts_its_boundaries() -> None:
 
 
 def test_model_stores_float_arrays_and_is_immutable() -> None:
-    import dataclasses
-
     model = _model(links=[1, 2, 3], joint_min=[0, 0, 0, 0], joint_max=[1, 1, 1, 1])
     for field in ("links", "joint_min", "joint_max", "joint_nominal"):
         value = getattr(model, field)
@@ -321,9 +321,9 @@ def test_a_target_already_within_tolerance_takes_no_step(finger: FingerModel) ->
     joints_, residuals = finger.refine_many(near[None], seed[None])
     np.testing.assert_array_equal(joints_[0], seed)
     assert residuals[0] == pytest.approx(5e-8, rel=1e-6)
-    outside = finger.fk(seed) + np.array([3e-7, -4e-7, 0.0])  # 5e-7 away
-    assert not np.array_equal(finger.refine(outside, seed).joints, seed)
-    assert finger.refine(outside, seed).residual < 1e-10
+    outside = finger.refine(finger.fk(seed) + np.array([3e-7, -4e-7, 0.0]), seed)  # 5e-7 away
+    assert not np.array_equal(outside.joints, seed)
+    assert outside.residual < 1e-10
 
 
 def test_converged_means_within_a_micrometre_whatever_the_tolerance(finger: FingerModel) -> None:

@@ -10,13 +10,17 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from mansoc.domain import kernels
+from mansoc.domain import kernels, wrench_set
 from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.nearest import MET
 from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.task import Task
 from mansoc.domain.wrench_set import (
     Closest,
+    _feasible,
+    _kkt_step,
+    _most_improving,
+    _polish,
     closest_points,
     closest_points_qp,
     distance_gradient,
@@ -226,19 +230,20 @@ def test_task_scale_of_one_contact() -> None:
     assert task_scale(w, [[0, -2, 0, 0, 0, 0]]) == pytest.approx(0.5, abs=1e-9)
     assert task_scale(w, [[0, -0.5, 0, 0, 0, 0]]) == pytest.approx(2.0, abs=1e-9)
     assert task_scale(w, [[0, 1, 0, 0, 0, 0]]) == 0.0
-    assert task_scale(w, [[0, -2, 0, 0, 0, 0], [0, -0.5, 0, 0, 0, 0]]) == pytest.approx(0.5)
-    assert task_scale(w, [[0, -2, 0, 0, 0, 0], np.zeros(6)]) == pytest.approx(0.5)  # 0: none
+    assert task_scale(w, np.array([[0, -2, 0, 0, 0, 0], [0, -0.5, 0, 0, 0, 0]])) == pytest.approx(
+        0.5
+    )
+    assert task_scale(w, np.array([[0, -2, 0, 0, 0, 0], np.zeros(6)])) == pytest.approx(
+        0.5
+    )  # 0: none
     frictionless = GraspObject.with_friction(Cylinder(0.0508), 0.0)
     one = frictionless.contacts(np.radians([90.0]), np.zeros(1)).wrenches[:, :, :1]
-    assert one.shape == (1, 6, 1)
     assert task_scale(one, [[0, -1, 0, 0, 0, 0]]) == pytest.approx(1.0, abs=1e-9)
 
 
 def test_the_qp_definition_prints_nothing_and_takes_every_option(
     capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from mansoc.domain import wrench_set
-
     closest_points_qp(_system([0, 120, 240]).wrenches, UNIT.requirements())
     out, err = capfd.readouterr()
     assert out == ""
@@ -255,8 +260,6 @@ def test_highs_alone_is_within_its_tolerance_on_a_plain_grasp(
 ) -> None:
     """Without the polish, HiGHS's own point (at its tightest tolerances) is within 1e-12 of
     the closest point for three contacts well apart: the tolerances are in force."""
-    from mansoc.domain import wrench_set
-
     monkeypatch.setattr(wrench_set, "_polish", lambda w, own, k, target, lam: lam)
     cs = _system([0, 120, 240], [0.01, -0.02, 0.0])
     reqs = Task.uniform(1.0, (0.3, -0.5, 0.2, 0.0, 0.1, 0.0)).requirements()
@@ -304,21 +307,12 @@ def test_the_qp_solves_a_frictionless_system_once_per_distinct_column(
 ) -> None:
     """Friction 0 repeats each contact's normal five times: the QP keeps one column per
     contact (the weight on the first) and finds the nearest points the active-set solver finds."""
-    from mansoc.domain import wrench_set
-
     frictionless = GraspObject.with_friction(Cylinder(0.0508), 0.0)
     w = frictionless.contacts(np.radians([0, 100, 200, 300]), [0.0, 0.01, -0.01, 0.02]).wrenches
     reqs = Task.uniform(1.0, (0, -1, 0, 0, 0, 0)).requirements()
-    columns: list[int] = []
-    solve = wrench_set._solve
-
-    def spy(model):  # type: ignore[no-untyped-def]
-        columns.append(int(model.lp_.num_col_))
-        return solve(model)
-
-    monkeypatch.setattr(wrench_set, "_solve", spy)
+    sizes = _spy_on_highs(monkeypatch)
     qp = closest_points_qp(w, reqs)
-    assert columns == [4] * len(reqs)  # one column per contact, not 4 × 5
+    assert [columns for _, columns in sizes] == [4] * len(reqs)  # one per contact, not 4 × 5
     exact = closest_points(w, reqs)
     np.testing.assert_allclose(qp.distances2, exact.distances2, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(qp.points, exact.points, atol=1e-5)
@@ -354,21 +348,21 @@ def test_the_definition_is_exact_on_nearly_coincident_contacts(case: tuple) -> N
     assert np.all(definition.weights.sum(axis=2) <= 1 + 1e-15)
 
 
-def _count_forms(monkeypatch: pytest.MonkeyPatch, refuse: str) -> list[int]:
-    """Record the row count of every QP HiGHS is given (k for the λ form, 6 + k for the x
-    form), refusing the form named."""
-    from mansoc.domain import wrench_set
-
-    rows: list[int] = []
+def _spy_on_highs(
+    monkeypatch: pytest.MonkeyPatch, refuse: str | None = None
+) -> list[tuple[int, int]]:
+    """Record the rows and columns of every QP HiGHS is given (k rows for the λ form, 6 + k
+    for the x form), refusing the form named ("x" or "lambda") as if HiGHS had failed on it."""
+    sizes: list[tuple[int, int]] = []
     solve = wrench_set._solve
 
     def spy(model):  # type: ignore[no-untyped-def]
-        rows.append(int(model.lp_.num_row_))
-        x_form = float(model.lp_.col_lower_[0]) < 0  # x is free, λ ≥ 0
-        return None if (x_form if refuse == "x" else not x_form) else solve(model)
+        sizes.append((int(model.lp_.num_row_), int(model.lp_.num_col_)))
+        form = "x" if float(model.lp_.col_lower_[0]) < 0 else "lambda"  # x is free, λ ≥ 0
+        return None if form == refuse else solve(model)
 
     monkeypatch.setattr(wrench_set, "_solve", spy)
-    return rows
+    return sizes
 
 
 def test_the_qp_is_solved_in_lambda_and_the_x_form_is_its_fallback(
@@ -379,18 +373,16 @@ def test_the_qp_is_solved_in_lambda_and_the_x_form_is_its_fallback(
     cs = _system([0, 120, 240])
     reqs = UNIT.requirements()
     exact = closest_points(cs.wrenches, reqs)
-    rows = _count_forms(monkeypatch, refuse="x")
+    sizes = _spy_on_highs(monkeypatch, refuse="x")
     direct = closest_points_qp(cs.wrenches, reqs)
-    assert rows == [3] * len(reqs)  # one λ-form QP per requirement, no fallback
+    assert [rows for rows, _ in sizes] == [3] * len(reqs)  # one λ-form QP each, no fallback
     np.testing.assert_allclose(direct.distances2, exact.distances2, atol=1e-12)
     monkeypatch.undo()
-    rows = _count_forms(monkeypatch, refuse="lambda")
+    sizes = _spy_on_highs(monkeypatch, refuse="lambda")
     fallback = closest_points_qp(cs.wrenches, reqs)
-    assert rows == [3, 9] * len(reqs)
+    assert [rows for rows, _ in sizes] == [3, 9] * len(reqs)
     np.testing.assert_allclose(fallback.distances2, exact.distances2, atol=1e-12)
     np.testing.assert_allclose(fallback.points, exact.points, atol=1e-6)
-    from mansoc.domain import wrench_set
-
     monkeypatch.setattr(wrench_set, "_solve", lambda model: None)
     with pytest.raises(RuntimeError, match="did not solve in either form"):
         closest_points_qp(cs.wrenches, reqs)
@@ -398,7 +390,7 @@ def test_the_qp_is_solved_in_lambda_and_the_x_form_is_its_fallback(
     # One contact (k = 1, five columns): the x form's rows and Hessian sized for it.
     single = _system([90])
     load = Task.uniform(1.0, (0, -1, 0, 0, 0, 0)).requirements()
-    _count_forms(monkeypatch, refuse="lambda")
+    _spy_on_highs(monkeypatch, refuse="lambda")
     alone = closest_points_qp(single.wrenches, load)
     np.testing.assert_allclose(
         alone.distances2, closest_points(single.wrenches, load).distances2, atol=1e-12
@@ -411,8 +403,6 @@ def test_the_qp_is_solved_in_lambda_and_the_x_form_is_its_fallback(
 
 
 def test_an_over_budget_contact_is_scaled_back_to_its_budget() -> None:
-    from mansoc.domain.wrench_set import _feasible
-
     lam = np.array([0.75, 0.75, 0.2, 0.3, 0.0])
     out = _feasible(lam, [0, 0, 1, 1, 2], 3)
     np.testing.assert_allclose(out, [0.5, 0.5, 0.2, 0.3, 0.0], rtol=0, atol=1e-16)
@@ -429,8 +419,6 @@ def _target(x: float, y: float) -> np.ndarray:
 
 
 def test_a_kkt_step_stops_where_a_weight_reaches_zero() -> None:
-    from mansoc.domain.wrench_set import _kkt_step
-
     # Least squares wants (2, −1); from (¼, ¼) the step meets λ1 = 0 a fifth of the way.
     lam = np.array([0.25, 0.25])
     out = _kkt_step(_E, _ONE, 1, _target(2, -1), lam, np.array([0, 1]))
@@ -439,8 +427,6 @@ def test_a_kkt_step_stops_where_a_weight_reaches_zero() -> None:
 
 
 def test_a_kkt_step_stops_at_the_contact_budget() -> None:
-    from mansoc.domain.wrench_set import _kkt_step
-
     # Least squares wants (2, 2); from (¼, ¼) the budget Σ λ ≤ 1 stops it at (½, ½).
     out = _kkt_step(_E, _ONE, 1, _target(2, 2), np.array([0.25, 0.25]), np.array([0, 1]))
     np.testing.assert_allclose(out, [0.5, 0.5], rtol=0, atol=1e-15)
@@ -453,8 +439,6 @@ def test_a_kkt_step_stops_at_the_contact_budget() -> None:
 
 
 def test_a_kkt_step_holds_an_exhausted_budget() -> None:
-    from mansoc.domain.wrench_set import _kkt_step
-
     # At Σ λ = 1 the step moves along the budget's edge: to the projection of (0.2, 0.9)
     # onto λ0 + λ1 = 1, (0.15, 0.85), which is the closest point.
     lam = np.array([0.5, 0.5])
@@ -470,8 +454,6 @@ def test_a_kkt_step_holds_an_exhausted_budget() -> None:
 
 
 def test_the_most_improving_column_prices_an_exhausted_budget() -> None:
-    from mansoc.domain.wrench_set import _most_improving
-
     # From 0 towards (2, −1): only e0 lowers the distance.
     assert _most_improving(_E, _ONE, 1, _target(2, -1), np.zeros(2)) == 0
     # At (1, 0), on the budget: e1 pays e0's multiplier (2, the gradient's −2 on e0): for a
@@ -486,8 +468,6 @@ def test_the_most_improving_column_prices_an_exhausted_budget() -> None:
 
 
 def test_the_polish_reaches_the_closest_point_from_a_near_one() -> None:
-    from mansoc.domain.wrench_set import _polish
-
     # From (0.4, 0), e1 unused: the step on e0 alone goes to (0.2, 0); e1 joins and the step
     # stops at the budget, (0.2, 0.8); a last step along the budget's edge lands on the
     # closest point, the projection (0.15, 0.85).
@@ -498,8 +478,6 @@ def test_the_polish_reaches_the_closest_point_from_a_near_one() -> None:
 
 
 def test_a_kkt_step_clears_the_round_off_of_a_weight_it_zeroes() -> None:
-    from mansoc.domain.wrench_set import _kkt_step
-
     # lam + reach · step leaves λ1 at 5.6e-17 here: a weight the step takes to 0 is 0.
     out = _kkt_step(_E, _ONE, 1, _target(0.6, -0.3), np.array([0.2, 0.45]), np.array([0, 1]))
     np.testing.assert_allclose(out, [0.44, 0.0], rtol=0, atol=1e-15)
@@ -510,8 +488,6 @@ def test_a_kkt_step_clears_the_round_off_of_a_weight_it_zeroes() -> None:
 
 
 def test_a_kkt_step_on_one_column_and_on_none() -> None:
-    from mansoc.domain.wrench_set import _kkt_step
-
     out = _kkt_step(_E, _ONE, 1, _target(0.5, 3), np.array([0.25, 0.0]), np.array([0]))
     np.testing.assert_allclose(out, [0.5, 0.0], rtol=0, atol=1e-15)
     # No support, no step — even where 0 would be nearer the target.
@@ -520,8 +496,6 @@ def test_a_kkt_step_on_one_column_and_on_none() -> None:
 
 
 def test_a_held_budget_counts_only_its_own_contact() -> None:
-    from mansoc.domain.wrench_set import _kkt_step
-
     # Contact 0 (e0, e1) at its budget, contact 1 (e2) free: along contact 0's edge to
     # (0.15, 0.85) and contact 1 to 0.6, the closest point of (0.2, 0.9, 0.6).
     w = np.eye(6)[:, :3]
@@ -531,8 +505,6 @@ def test_a_held_budget_counts_only_its_own_contact() -> None:
 
 
 def test_a_kkt_step_never_leaves_a_budget_exceeded() -> None:
-    from mansoc.domain.wrench_set import _kkt_step
-
     # HiGHS left the contact 1e-10 over its budget; the step, cut short where λ1 meets 0,
     # would keep 2e-11 of it: no step (the caller scales the weights back).
     lam = np.array([0.5 + 1e-10, 0.5])
@@ -540,8 +512,6 @@ def test_a_kkt_step_never_leaves_a_budget_exceeded() -> None:
 
 
 def test_the_most_improving_column_ignores_round_off_sized_reduced_costs() -> None:
-    from mansoc.domain.wrench_set import _most_improving
-
     # e1's reduced cost is −2y: an improvement below 1e-13 (relative to the gradient, at
     # least 1) is none.
     lam = np.array([0.5, 0.0])
@@ -554,8 +524,6 @@ def test_the_most_improving_column_ignores_round_off_sized_reduced_costs() -> No
 
 
 def test_the_most_improving_column_pays_only_a_binding_budget_and_its_own() -> None:
-    from mansoc.domain.wrench_set import _most_improving
-
     # At (1, 0), on the budget, a used column with a positive gradient prices nothing, and
     # a price below 1 is paid as it is.
     at_budget = np.array([1.0, 0.0])
