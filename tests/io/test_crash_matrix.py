@@ -58,18 +58,32 @@ def _holder(messages: list[RecordedMessage]) -> str | None:
 def _watching(stage: str) -> Iterator[tuple[str, threading.Event, list[str | None]]]:
     """A session of the test's own, listening before the run starts (the run connects to it),
     so no sign of the stage can go out before the subscription is in place; and the attention
-    holders as the bus told them live (a killed runtime's file may lack its last moments)."""
+    holders as the bus told them live (a killed runtime's file may lack its last moments).
+
+    The stage is reached once both have come: its sign and the attention's switch to it. They
+    travel on different keys, which zenoh delivers in no order to each other (the sign of
+    actuation can come before the switch it follows)."""
     ep = f"tcp/127.0.0.1:{free_port()}"
     watcher = open_session(BusConfig(listen=(ep,)))
     reached = threading.Event()
     holders: list[str | None] = []
+    signed = threading.Event()
+    lock = threading.Lock()
+
+    def check() -> None:
+        if signed.is_set() and holders and holders[-1] == stage:
+            reached.set()
 
     def seen(sample: zenoh.Sample) -> None:
         if stage != "execution" or b'"to":"execution"' in sample.payload.to_bytes():
-            reached.set()
+            with lock:
+                signed.set()
+                check()
 
     def switched(sample: zenoh.Sample) -> None:
-        holders.append(json.loads(sample.payload.to_bytes())["to"])
+        with lock:
+            holders.append(json.loads(sample.payload.to_bytes())["to"])
+            check()
 
     subs = [
         watcher.declare_subscriber(STAGES[stage], seen),
