@@ -22,6 +22,14 @@ of the module's source: a whole run takes hours, and ``make mutation`` resumes w
 one stopped; a change to the module starts it afresh, and ``--survivors`` tests the survivors
 again after tests were added. ``benchmarks/MUTATION.md`` is written from those files.
 
+Code that numba compiles is tested as Python: Coverage.py cannot see compiled code, and a
+mutant would make numba compile every kernel its tests call again (its disk cache watches the
+sources). ``_compiled``'s mutants, and those of the functions of another module that the kernels
+compile (:data:`JIT_PARTS`: the arm's scalar reach loop), run with numba's JIT off, the kernels
+still in use (the same source, the same branches; a mutant that only numba's typing would refuse
+survives instead, the conservative side); the rest of such a module runs on the numpy path
+(``MANSOC_KERNELS=numpy``), which never loads the kernels.
+
 The tests run under the ``mutation`` Hypothesis profile (20 derandomised examples): a mutant
 that 20 examples do not catch is reported as surviving, the conservative side.
 
@@ -61,6 +69,7 @@ BIN = Path(sys.executable).parent
 
 __all__ = [
     "EQUIVALENT",
+    "JIT_PARTS",
     "MODULES",
     "LineCoverage",
     "Mutant",
@@ -112,6 +121,15 @@ MODULES: dict[str, tuple[str, ...]] = {
     "displacement": ("tests/domain/test_displacement.py", "tests/domain/test_kernels.py"),
     "_compiled": ("tests/domain/test_kernels.py",),
 }
+
+JIT_PARTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "arm": (
+        ("_margins_compiled", "reach_margins_loop", "_wrist_rotation", "_joint_margin"),
+        ("tests/domain/test_arm.py",),
+    ),
+}
+"""For a module some of whose functions the kernels compile: those functions (with any
+decorator naming one), and the tests that run them with the JIT off."""
 
 # Survivors that mean the same program: each argument, with the mutants it covers as (module,
 # function, the line as the mutant has it, "del <line>" for one it removes); a line of None
@@ -627,17 +645,16 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     (
         (
             "the inner where only keeps the division finite where the outer one discards it (a"
-            " requirement within MET): any other fill there gives the same terms (0 gives inf,"
-            " discarded)"
+            " requirement within MET): another non-zero fill there, or d itself at d = MET,"
+            " gives the same terms (a fill of 0 divides by zero, which a test refuses)"
         ),
         tuple(
             (
                 "wrench_set",
                 "distance_gradient",
-                f"res = res * np.where(d > MET, 1.0 / (2.0 * np.where(d > MET, d, {fill})), 0.0)"
-                "[:, None]",
+                f"res = res * np.where(d > MET, 1.0 / (2.0 * np.where({inner})), 0.0)[:, None]",
             )
-            for fill in ("2.0", "0.0")
+            for inner in ("d > MET, d, 2.0", "d >= MET, d, 1.0")
         ),
     ),
     (
@@ -765,12 +782,38 @@ def _config(workdir: Path, module: str) -> Path:
 _PYTEST = f"{BIN / 'python'} -m pytest -x -q -p no:cacheprovider -p no:xdist -p no:randomly"
 
 
-def _env() -> dict[str, str]:
+def _env(module: str = "", jit_off: bool = False) -> dict[str, str]:
+    """The tests' environment for a mutant of ``module``: numba's JIT off for ``_compiled`` and
+    for a :data:`JIT_PARTS` function (``jit_off``), the numpy path for the rest of a module
+    with such functions."""
     # Bounds checks in the compiled kernels: a mutant that writes past a scratch array raises
     # instead of corrupting memory silently.
     env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation", "NUMBA_BOUNDSCHECK": "1"}
     env.pop("PYTEST_XDIST_WORKER", None)
+    env.pop("NUMBA_DISABLE_JIT", None)
+    env.pop("MANSOC_KERNELS", None)
+    if module == "_compiled" or jit_off:
+        env["NUMBA_DISABLE_JIT"] = "1"
+    elif module in JIT_PARTS:
+        env["MANSOC_KERNELS"] = "numpy"
     return env
+
+
+def jit_lines(module: str, source: str) -> frozenset[int]:
+    """The lines of ``module``'s :data:`JIT_PARTS` functions in ``source``, and of any
+    decorator that names one of them."""
+    names = set(JIT_PARTS.get(module, ((), ()))[0])
+    lines: set[int] = set()
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        if node.name in names:
+            start = min([d.lineno for d in node.decorator_list] + [node.lineno])
+            lines.update(range(start, (node.end_lineno or node.lineno) + 1))
+        for d in node.decorator_list:
+            if {n.id for n in ast.walk(d) if isinstance(n, ast.Name)} & names:
+                lines.update(range(d.lineno, (d.end_lineno or d.lineno) + 1))
+    return frozenset(lines)
 
 
 def mutants(module: str, workdir: Path) -> list[Mutant]:
@@ -802,15 +845,14 @@ def mutants(module: str, workdir: Path) -> list[Mutant]:
     return sorted(out, key=lambda m: (m.line, m.operator, m.occurrence))
 
 
-def line_coverage(module: str, workdir: Path, tests: Sequence[str] | None = None) -> LineCoverage:
-    """Run the tests covering ``module`` once under Coverage.py (benchmarks/mutation_coverage):
-    the tests that execute each of its lines."""
-    out = workdir / f"coverage-{module}.json"
-    env = {**_env(), "MANSOC_MUTATION_COVERAGE": str(out)}
-    if module == "_compiled":
-        # The kernels' bodies run as Python, where Coverage.py can see them; the paths they
-        # take are the compiled code's.
-        env["NUMBA_DISABLE_JIT"] = "1"
+def line_coverage(
+    module: str, workdir: Path, tests: Sequence[str] | None = None, jit_off: bool = False
+) -> LineCoverage:
+    """Run the tests covering ``module`` once under Coverage.py (benchmarks/mutation_coverage)
+    in the environment its mutants are tested in (:func:`_env`): the tests that execute each
+    of its lines."""
+    out = workdir / f"coverage-{module}{'-jit-off' if jit_off else ''}.json"
+    env = {**_env(module, jit_off), "MANSOC_MUTATION_COVERAGE": str(out)}
     files = list(MODULES[module] if tests is None else tests)
     done = subprocess.run(
         [*_PYTEST.split(), "-p", "benchmarks.mutation_coverage", *files],
@@ -943,8 +985,9 @@ def _run(command: list[str], cwd: Path, env: dict[str, str]) -> bool:
         return True
 
 
-def _test(workdir: Path, mutant: Mutant, tests: Sequence[str]) -> Outcome:
-    """Apply ``mutant`` in ``workdir``, run ``tests`` (node ids) against it, restore."""
+def _test(workdir: Path, mutant: Mutant, tests: Sequence[str], jit_off: bool = False) -> Outcome:
+    """Apply ``mutant`` in ``workdir``, run ``tests`` (node ids) against it in its
+    environment (:func:`_env`), restore."""
     t0 = time.perf_counter()
     path = workdir / mutant.path
     source = path.read_text()
@@ -965,7 +1008,7 @@ def _test(workdir: Path, mutant: Mutant, tests: Sequence[str]) -> Outcome:
         return Outcome(mutant, "killed", diff, time.perf_counter() - t0, 0)
     if not tests:
         return classify(Outcome(mutant, "survived", diff, time.perf_counter() - t0, 0))
-    env = {**_env(), "PYTHONDONTWRITEBYTECODE": "1"}
+    env = {**_env(mutant.module, jit_off), "PYTHONDONTWRITEBYTECODE": "1"}
     try:
         path.write_text(mutated)
         killed = _run([*_PYTEST.split(), *tests], workdir, env)
@@ -990,16 +1033,27 @@ def run_mutants(
     statement; against all of them unless ``select``."""
     root = ROOT if origin is None else origin
     files = {m.module: (tests or {}).get(m.module, MODULES[m.module]) for m in chosen}
-    selected = {m: tuple(files[m.module]) for m in chosen}
+    sources = {module: (root / f"mansoc/domain/{module}.py").read_text() for module in files}
+    jit = {module: jit_lines(module, sources[module]) for module in files}
+    jit_off = {m: m.line in jit[m.module] for m in chosen}
+    jit_files = {
+        module: tuple(f for f in JIT_PARTS[module][1] if f in files[module]) or tuple(files[module])
+        for module in files
+        if jit[module]
+    }
+    selected = {m: jit_files[m.module] if jit_off[m] else tuple(files[m.module]) for m in chosen}
     if select:
         with tempfile.TemporaryDirectory(prefix="mansoc-mutation-coverage-") as tmp:
             _copy(Path(tmp), origin)
             for module in files:
+                spans = statement_spans(sources[module])
                 cov = line_coverage(module, Path(tmp), files[module])
-                spans = statement_spans((root / f"mansoc/domain/{module}.py").read_text())
+                if module in jit_files:
+                    part = line_coverage(module, Path(tmp), jit_files[module], jit_off=True)
                 for m in chosen:
                     if m.module == module:
-                        selected[m] = cov.tests_for(spans.get(m.line))
+                        use = part if jit_off[m] else cov
+                        selected[m] = use.tests_for(spans.get(m.line))
     jobs: queue.Queue[Mutant] = queue.Queue()
     for m in chosen:
         jobs.put(m)
@@ -1015,7 +1069,7 @@ def run_mutants(
                     mutant = jobs.get_nowait()
                 except queue.Empty:
                     return
-                outcome = _test(copy, mutant, selected[mutant])
+                outcome = _test(copy, mutant, selected[mutant], jit_off[mutant])
                 with lock:
                     results.append(outcome)
                     if on_done is not None:

@@ -174,3 +174,61 @@ def test_a_shared_fixtures_lines_go_to_every_test_that_uses_it(tmp_path: Path) -
     assert any(t.endswith("::test_second") for t in used)
     assert not any(t.endswith("::test_alone") for t in used)
     assert [t.rsplit("::", 1)[1] for t in lines[str(raises)]] == ["test_alone"]
+
+
+def test_the_kernels_scalar_code_is_tested_with_the_jit_off() -> None:
+    """The arm's reach loop is compiled by the kernels: its lines (and the fast-path decorator
+    naming its binding) are tested with numba's JIT off, the rest of the arm on the numpy path;
+    ``_compiled`` always with the JIT off; another module as the caller's environment had it
+    but for those two switches."""
+    source = (mutation.ROOT / "mansoc/domain/arm.py").read_text()
+    lines = source.splitlines()
+    jit = mutation.jit_lines("arm", source)
+
+    def line_of(text: str) -> int:
+        return next(i for i, line in enumerate(lines, 1) if text in line)
+
+    for inside in (
+        "def reach_margins_loop(",
+        "first = lo + ((q[jt] - lo) % turn)",
+        "s += r03[kk, i] * rot[f, kk, j]",
+        "@kernels.fast_path(_margins_compiled)",
+        "return _bindings.reach_margins(",
+    ):
+        assert line_of(inside) in jit, inside
+    for outside in ("def fk(", "first = lo + np.mod(q - lo, turn)", "def margins("):
+        assert line_of(outside) not in jit, outside
+    assert mutation.jit_lines("task", source) == frozenset()
+    os_env = {"NUMBA_DISABLE_JIT": "1", "MANSOC_KERNELS": "numpy"}
+    with pytest.MonkeyPatch.context() as mp:
+        for k, v in os_env.items():
+            mp.setenv(k, v)
+        plain = mutation._env("task")
+        part = mutation._env("arm", jit_off=True)
+        rest = mutation._env("arm")
+        kernels = mutation._env("_compiled")
+    assert "NUMBA_DISABLE_JIT" not in plain
+    assert "MANSOC_KERNELS" not in plain
+    assert part["NUMBA_DISABLE_JIT"] == "1"
+    assert "MANSOC_KERNELS" not in part
+    assert rest["MANSOC_KERNELS"] == "numpy"
+    assert "NUMBA_DISABLE_JIT" not in rest
+    assert kernels["NUMBA_DISABLE_JIT"] == "1"
+
+
+def test_coverage_sees_the_reach_loop_only_with_the_jit_off(tmp_path: Path) -> None:
+    """Coverage.py, run for real on one test: the scalar reach loop's lines are executed with
+    the JIT off, and invisible on the numpy path (where the kernels never run)."""
+    mutation._copy(tmp_path)
+    test = "tests/domain/test_arm.py::test_reach_margins_are_the_best_branchs_wrapped_margin"
+    source = (tmp_path / "mansoc/domain/arm.py").read_text()
+    loop = next(
+        i
+        for i, line in enumerate(source.splitlines(), 1)
+        if "first = lo + ((q[jt] - lo) % turn)" in line
+    )
+    span = range(loop, loop + 1)
+    off = mutation.line_coverage("arm", tmp_path, [test], jit_off=True)
+    assert len(off.tests_for(span)) == 1  # the compiled-path parameter of that test
+    numpy_path = mutation.line_coverage("arm", tmp_path, [test])
+    assert numpy_path.tests_for(span) == ()

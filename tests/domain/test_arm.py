@@ -3,7 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mansoc.domain.arm import Puma560
+from mansoc.domain.arm import ArmBound, Puma560
+from mansoc.domain.geometry import Transform
 from mansoc.errors import UnreachableError
 
 ARM = Puma560()
@@ -138,3 +139,188 @@ def test_a_wrist_centre_beyond_the_elbows_stretch_has_no_solution(beyond: float)
     inside = t.copy()
     inside[0, 3] = np.sqrt((0.98 * stretch) ** 2 + d3 * d3)
     assert all(np.allclose(ARM.fk(q)[:3, 3], inside[:3, 3], atol=1e-8) for q in ARM.ik_all(inside))
+
+
+def _reference_margin(t: np.ndarray) -> float:
+    """The reach margin of pose ``t`` by brute force: every branch :meth:`Puma560.ik_all` finds
+    with the limits ignored, each joint tried at seven 2π shifts for its best place in its range
+    (a joint no shift fits scores its smallest gap, negative)."""
+    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    best = -np.inf
+    shifts = 2 * np.pi * np.arange(-3, 4)
+    for sol in ARM.ik_all(t, margin=-100.0):
+        if not np.allclose(ARM.fk(sol), t, atol=1e-8):
+            continue
+        x = sol[:, None] + shifts[None, :]
+        per_joint = np.max(np.minimum(x - lo[:, None], hi[:, None] - x), axis=1)
+        best = max(best, float(per_joint.min()))
+    return best
+
+
+def _poses(rng: np.random.Generator, n: int, widen_deg: float) -> np.ndarray:
+    """``n`` flange poses fk(q), q drawn across the limits widened by ``widen_deg`` (so some
+    poses keep no margin), the wrist kept off its singularity (|q5| ≥ 3°)."""
+    lo, hi = ARM.qlim[:, 0] - np.radians(widen_deg), ARM.qlim[:, 1] + np.radians(widen_deg)
+    qs = rng.uniform(lo, hi, (n, 6))
+    q5 = qs[:, 4]
+    qs[:, 4] = np.where(np.abs(q5) < np.radians(3), np.copysign(np.radians(3), q5) + q5, q5)
+    return np.array([ARM.fk(q) for q in qs])
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_reach_margins_are_the_best_branchs_wrapped_margin(compiled: bool) -> None:
+    """Against the brute force of :func:`_reference_margin`, on both paths: poses from postures
+    inside and up to 40° outside the limits, two out of reach and one on the base's axis
+    (closer to it than the shoulder offset d3): ``-inf`` for the last three."""
+    from mansoc.domain import kernels
+
+    poses = list(_poses(np.random.default_rng(11), 150, widen_deg=40.0))
+    for position in ((1.5, 0.0, 0.6718), (0.0, 0.3, 2.0), (0.05, 0.0, 0.9)):
+        far = np.eye(4)
+        far[:3, 3] = position
+        poses.append(far)
+    stack = np.array(poses)
+    with kernels.using(compiled):
+        margins = ARM.reach_margins(stack[:, :3, :3], stack[:, :3, 3])
+    reference = np.array([_reference_margin(t) for t in stack])
+    assert np.all(np.isneginf(margins[-3:]))
+    assert np.all(np.isneginf(reference[-3:]))
+    np.testing.assert_allclose(margins[:-3], reference[:-3], rtol=0, atol=1e-9)
+    assert np.sum(margins < 0) >= 5
+    assert np.sum(margins > np.radians(20)) >= 20
+
+
+def test_the_compiled_reach_margins_are_the_numpy_definition() -> None:
+    """The scalar loop and the vectorised definition, pose for pose, on postures near every
+    limit (each joint within 3° of one end, q6 spanning more than a turn)."""
+    from mansoc.domain import kernels
+
+    rng = np.random.default_rng(5)
+    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    qs = rng.uniform(lo, hi, (300, 6))
+    for j in range(6):
+        rows = slice(j * 50, (j + 1) * 50)
+        near = rng.uniform(0, np.radians(3), 50)
+        qs[rows, j] = np.where(rng.random(50) < 0.5, lo[j] + near, hi[j] - near)
+    poses = np.array([ARM.fk(q) for q in qs])
+    with kernels.using(True):
+        compiled = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
+    with kernels.using(False):
+        reference = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
+    np.testing.assert_allclose(compiled, reference, rtol=0, atol=1e-12)
+    own = np.array([ARM.joint_margin(q) for q in qs])
+    assert np.all(compiled >= own - 1e-9)
+
+
+def test_joint_margin_is_the_gap_to_the_nearest_limit() -> None:
+    # q_ready = (0, 45, -45, 0, 45, 0)°: q5 is 55° from its +100° limit, the closest of all.
+    assert ARM.joint_margin(ARM.q_ready) == pytest.approx(np.radians(55.0), abs=1e-12)
+    q = ARM.q_ready.copy()
+    q[1] = np.radians(-50.0)  # 5° below q2's −45°
+    assert ARM.joint_margin(q) == pytest.approx(np.radians(-5.0), abs=1e-12)
+    q = ARM.q_ready.copy()
+    q[2] = np.radians(40.0)  # 5° below q3's +45°
+    assert ARM.joint_margin(q) == pytest.approx(np.radians(5.0), abs=1e-12)
+
+
+def test_within_limits_at_its_ends() -> None:
+    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    assert ARM.within_limits(lo)
+    assert ARM.within_limits(hi)
+    assert ARM.within_limits(hi + 0.5e-9)
+    assert not ARM.within_limits(hi + 2e-9)
+    assert not ARM.within_limits(lo - 2e-9)
+    assert ARM.within_limits(hi + 0.1, tol=0.2)
+    assert not ARM.within_limits(hi, tol=-1e-3)
+    for j in range(6):
+        q = ARM.q_ready.copy()
+        q[j] = hi[j] + 0.01
+        assert not ARM.within_limits(q)
+        q[j] = lo[j] - 0.01
+        assert not ARM.within_limits(q)
+
+
+def test_solve_keeps_the_margin_or_finds_nothing() -> None:
+    """``solve`` keeps ``margin`` from every limit: at the ready pose a 50° margin finds the
+    ready posture itself (its own margin is 55°), and more than the best branch keeps finds
+    nothing."""
+    t = ARM.fk(ARM.q_ready)
+    best = float(ARM.reach_margins(t[None, :3, :3], t[None, :3, 3])[0])
+    q = ARM.solve(t, margin=np.radians(50.0))
+    assert q is not None
+    np.testing.assert_allclose(q, ARM.q_ready, atol=1e-9)
+    near = ARM.solve(t, margin=best - 1e-6)
+    assert near is not None
+    assert ARM.joint_margin(near) >= best - 1e-6 - 1e-9
+    np.testing.assert_allclose(ARM.fk(near), t, atol=1e-8)
+    assert ARM.solve(t, margin=best + 1e-6) is None
+
+
+def _bound(margin_deg: float = 2.0) -> ArmBound:
+    hand_on_flange = Transform.from_xyz_rpy((0.01, -0.02, 0.12), (0.3, -0.2, 0.5))
+    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
+    return ArmBound.at_ready(ARM, start, hand_on_flange, np.radians(margin_deg))
+
+
+def test_the_bound_puts_the_ready_flange_at_the_start_frame() -> None:
+    """``at_ready``: the flange pose of the start frame is fk(q_ready), and the flange pose of
+    any hand frame is ``T_W_O · T_O_H · T_6_H⁻¹`` written out in matrices."""
+    bound = _bound()
+    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
+    np.testing.assert_allclose(bound.flange_pose(start).matrix, ARM.fk(ARM.q_ready), atol=1e-12)
+    hand = Transform.from_xyz_rpy((-0.03, 0.01, 0.08), (0.0, -0.3, 0.2))
+    expected = (
+        bound.object_in_world.matrix @ hand.matrix @ np.linalg.inv(bound.hand_on_flange.matrix)
+    )
+    np.testing.assert_allclose(bound.flange_pose(hand).matrix, expected, atol=1e-12)
+
+
+def test_the_bounds_margins_are_the_arms_at_the_flange_poses() -> None:
+    """Batched hand frames: each margin is the arm's at that frame's flange pose; ``margin_of``,
+    ``reachable`` and ``reaches`` agree with it, the threshold exact."""
+    bound = _bound()
+    rng = np.random.default_rng(3)
+    frames = [
+        Transform.from_xyz_rpy(rng.uniform(-0.3, 0.3, 3), rng.uniform(-1.5, 1.5, 3))
+        for _ in range(40)
+    ]
+    frames.append(Transform.from_xyz_rpy((3.0, 0.0, 0.0)))  # far out of reach
+    rot = np.array([f.rotation for f in frames])
+    org = np.array([f.translation for f in frames])
+    margins = bound.margins(rot, org)
+    flanges = np.array([bound.flange_pose(f).matrix for f in frames])
+    np.testing.assert_allclose(
+        margins, ARM.reach_margins(flanges[:, :3, :3], flanges[:, :3, 3]), rtol=0, atol=1e-12
+    )
+    assert np.isneginf(margins[-1])
+    assert np.sum(margins >= bound.margin) >= 5
+    assert np.sum(margins < bound.margin) >= 5
+    for f, m in zip(frames, margins, strict=True):
+        assert bound.margin_of(f) == pytest.approx(m, abs=1e-12) or np.isneginf(m)
+        assert bound.reaches(f) == (m >= bound.margin)
+    np.testing.assert_array_equal(bound.reachable(rot, org), margins >= bound.margin)
+    # The threshold is the margin itself: a bound asking exactly a frame's margin reaches it.
+    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
+    own = bound.margin_of(start)
+    assert own >= np.radians(55.0) - 1e-12  # the ready posture's own margin
+    exact = ArmBound(ARM, bound.object_in_world, bound.hand_on_flange, own)
+    assert exact.reaches(start)
+    assert not ArmBound(ARM, bound.object_in_world, bound.hand_on_flange, own + 1e-9).reaches(start)
+
+
+def test_the_bounds_joints_keep_its_margin() -> None:
+    bound = _bound(margin_deg=10.0)
+    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
+    q = bound.joints(start, ARM.q_ready)
+    assert q is not None
+    np.testing.assert_allclose(q, ARM.q_ready, atol=1e-9)
+    hand = Transform.from_xyz_rpy((0.0, 0.02, -0.05), (0.05, 0.2, -0.5))  # its margin: 26.9°
+    q = bound.joints(hand)
+    assert q is not None
+    assert ARM.joint_margin(q) >= bound.margin - 1e-9
+    np.testing.assert_allclose(ARM.fk(q), bound.flange_pose(hand).matrix, atol=1e-8)
+    greedy = ArmBound(
+        ARM, bound.object_in_world, bound.hand_on_flange, bound.margin_of(hand) + 1e-6
+    )
+    assert greedy.joints(hand) is None
+    assert bound.joints(Transform.from_xyz_rpy((3.0, 0.0, 0.0))) is None

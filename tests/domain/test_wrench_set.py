@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -555,3 +556,11 @@ def test_the_spread_gradient_by_hand() -> None:
         np.testing.assert_array_equal(distance_gradient(near, du, dv, [True], spread=False), error)
         spread = distance_gradient(near, du, dv, [True], spread=True)
         np.testing.assert_allclose(spread, [[spread_u, spread_u * 4 / 3]], rtol=1e-12, atol=0)
+    # Met is within MET, its end included; a requirement met exactly divides by nothing.
+    r = MET * np.array([0.6, 0.8, 0.0, 0.0, 0.0, 0.0])
+    for d2 in (MET * MET, 0.0):
+        near = Closest(r[None], np.array([d2]), np.zeros((1, 6)), weights)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            spread = distance_gradient(near, du, dv, [True], spread=True)
+        np.testing.assert_array_equal(spread, [[0.0, 0.0]])
