@@ -54,7 +54,6 @@ import queue
 import random
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -779,7 +778,8 @@ def _config(workdir: Path, module: str) -> Path:
     return config
 
 
-_PYTEST = f"{BIN / 'python'} -m pytest -x -q -p no:cacheprovider -p no:xdist -p no:randomly"
+_PYTEST_ARGS = ("-x", "-q", "-p", "no:cacheprovider", "-p", "no:xdist", "-p", "no:randomly")
+_PYTEST = f"{BIN / 'python'} -m pytest {' '.join(_PYTEST_ARGS)}"
 
 
 def _env(module: str = "", jit_off: bool = False) -> dict[str, str]:
@@ -971,23 +971,42 @@ def _mutate(source: str, mutant: Mutant) -> str | None:
     return None if code is None else str(code)
 
 
-def _run(command: list[str], cwd: Path, env: dict[str, str]) -> bool:
-    """Whether ``command`` fails (or outlives :data:`TIMEOUT_S`): a kill."""
-    proc = subprocess.Popen(
-        command, cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )  # fmt: skip
-    try:
-        return proc.wait(timeout=TIMEOUT_S) != 0
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        return True
+class _ForkServer:
+    """A worker's pytest runs, each forked from a process that imported the tests' third-party
+    dependencies once (``benchmarks/mutation_forkserver.py``): the same run as a fresh
+    ``python -m pytest`` in the mutant's directory and environment, a second or more sooner."""
+
+    def __init__(self) -> None:
+        self._proc = subprocess.Popen(
+            [str(BIN / "python"), "-m", "benchmarks.mutation_forkserver"],
+            cwd=ROOT, env=_env(), stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+
+    def failed(self, tests: Sequence[str], cwd: Path, env: dict[str, str]) -> bool:
+        """Whether pytest fails on ``tests`` in ``cwd`` (or outlives :data:`TIMEOUT_S`): a
+        kill."""
+        assert self._proc.stdin is not None
+        assert self._proc.stdout is not None
+        request = {"cwd": str(cwd), "env": env, "args": [*_PYTEST_ARGS, *tests],
+                   "timeout": TIMEOUT_S}  # fmt: skip
+        self._proc.stdin.write(json.dumps(request) + "\n")
+        self._proc.stdin.flush()
+        reply = self._proc.stdout.readline()
+        if not reply:
+            raise RuntimeError("the mutation fork server stopped")
+        return bool(json.loads(reply)["failed"])
+
+    def close(self) -> None:
+        if self._proc.stdin is not None:
+            self._proc.stdin.close()
+        self._proc.wait()
 
 
-def _test(workdir: Path, mutant: Mutant, tests: Sequence[str], jit_off: bool = False) -> Outcome:
+def _test(
+    workdir: Path, mutant: Mutant, tests: Sequence[str], server: _ForkServer, jit_off: bool = False
+) -> Outcome:
     """Apply ``mutant`` in ``workdir``, run ``tests`` (node ids) against it in its
-    environment (:func:`_env`), restore."""
+    environment (:func:`_env`) through ``server``, restore."""
     t0 = time.perf_counter()
     path = workdir / mutant.path
     source = path.read_text()
@@ -1011,7 +1030,7 @@ def _test(workdir: Path, mutant: Mutant, tests: Sequence[str], jit_off: bool = F
     env = {**_env(mutant.module, jit_off), "PYTHONDONTWRITEBYTECODE": "1"}
     try:
         path.write_text(mutated)
-        killed = _run([*_PYTEST.split(), *tests], workdir, env)
+        killed = server.failed(tests, workdir, env)
     finally:
         path.write_text(source)
     outcome = Outcome(mutant, "killed" if killed else "survived", diff,
@@ -1064,16 +1083,20 @@ def run_mutants(
         with tempfile.TemporaryDirectory(prefix="mansoc-mutation-") as tmp:
             copy = Path(tmp)
             _copy(copy, origin)
-            while True:
-                try:
-                    mutant = jobs.get_nowait()
-                except queue.Empty:
-                    return
-                outcome = _test(copy, mutant, selected[mutant], jit_off[mutant])
-                with lock:
-                    results.append(outcome)
-                    if on_done is not None:
-                        on_done(outcome)
+            server = _ForkServer()
+            try:
+                while True:
+                    try:
+                        mutant = jobs.get_nowait()
+                    except queue.Empty:
+                        return
+                    outcome = _test(copy, mutant, selected[mutant], server, jit_off[mutant])
+                    with lock:
+                        results.append(outcome)
+                        if on_done is not None:
+                            on_done(outcome)
+            finally:
+                server.close()
 
     threads = [threading.Thread(target=work) for _ in range(max(1, workers))]
     for t in threads:

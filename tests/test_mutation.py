@@ -232,3 +232,62 @@ def test_coverage_sees_the_reach_loop_only_with_the_jit_off(tmp_path: Path) -> N
     assert len(off.tests_for(span)) == 1  # the compiled-path parameter of that test
     numpy_path = mutation.line_coverage("arm", tmp_path, [test])
     assert numpy_path.tests_for(span) == ()
+
+
+def test_the_fork_server_runs_pytest_as_a_fresh_process_would(tmp_path: Path) -> None:
+    """The server, run for real on a small suite: a pass and a failure told apart, the
+    request's environment and directory in force (its own copy of a module imported, not
+    another on the path), a hanging run killed at its timeout, and the server still serving."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import time
+
+    copy, elsewhere = tmp_path / "copy", tmp_path / "server"
+    (copy / "tests").mkdir(parents=True)
+    elsewhere.mkdir()
+    (copy / "probe.py").write_text("WHERE = 'copy'\n")
+    (elsewhere / "probe.py").write_text("WHERE = 'server'\n")  # first on the server's path
+    (copy / "tests" / "test_probe.py").write_text(
+        "import os, time\n"
+        "import probe\n"
+        "def test_env():\n"
+        "    assert os.environ['PROBE'] == '1' and probe.WHERE == 'copy'\n"
+        "def test_fails():\n"
+        "    assert False\n"
+        "def test_hangs():\n"
+        "    time.sleep(60)\n"
+    )
+    server = subprocess.Popen(
+        [sys.executable, "-m", "benchmarks.mutation_forkserver"],
+        cwd=elsewhere,
+        env={**os.environ, "PYTHONPATH": str(mutation.ROOT)},
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert server.stdin is not None
+    assert server.stdout is not None
+
+    def failed(test: str, env: dict[str, str], timeout: float = 60.0) -> bool:
+        request = {"cwd": str(copy), "env": env, "args": ["-q", "-p", "no:cacheprovider",
+                   f"tests/test_probe.py::{test}"], "timeout": timeout}  # fmt: skip
+        assert server.stdin is not None
+        assert server.stdout is not None
+        server.stdin.write(json.dumps(request) + "\n")
+        server.stdin.flush()
+        return bool(json.loads(server.stdout.readline())["failed"])
+
+    try:
+        env = {"PATH": "/usr/bin:/bin", "PROBE": "1"}
+        assert not failed("test_env", env)
+        assert failed("test_env", {"PATH": "/usr/bin:/bin", "PROBE": "0"})
+        assert failed("test_fails", env)
+        t0 = time.monotonic()
+        assert failed("test_hangs", env, timeout=2.0)
+        assert time.monotonic() - t0 < 30.0
+        assert not failed("test_env", env)  # still serving
+    finally:
+        server.stdin.close()
+        assert server.wait(timeout=30) == 0

@@ -97,35 +97,6 @@ def test_known_pose_from_the_issue_is_solved() -> None:
     np.testing.assert_allclose(ARM.ik(ARM.fk(q), q), q, atol=1e-8)
 
 
-@pytest.mark.slow
-def test_ik_is_complete_inside_the_limits() -> None:
-    """10,000 random postures inside the limits, a quarter of them with q4 or q6 within 3° of a
-    limit (q6 spans more than a turn): every pose is solved, and the batched reach margins agree
-    that each keeps at least its own posture's margin."""
-    rng = np.random.default_rng(7)
-    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
-    qs = rng.uniform(lo, hi, (10_000, 6))
-    edge = rng.random(10_000) < 0.25
-    for j in (3, 5):
-        near = rng.uniform(0, np.radians(3), 10_000)
-        qs[edge, j] = np.where(rng.random(edge.sum()) < 0.5, lo[j] + near[edge], hi[j] - near[edge])
-    poses = np.array([ARM.fk(q) for q in qs])
-    for q, t in zip(qs, poses, strict=True):
-        sol = ARM.ik(t, q_ref=q)
-        np.testing.assert_allclose(ARM.fk(sol), t, atol=1e-8)
-        assert ARM.within_limits(sol)
-    margins = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
-    own = np.array([ARM.joint_margin(q) for q in qs])
-    assert np.all(margins >= own - 1e-9)
-    # The vectorised numpy definition and the compiled scalar loop give the same margins.
-    from mansoc.domain import kernels
-
-    if kernels.enabled():
-        with kernels.using(False):
-            reference = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
-        np.testing.assert_allclose(margins, reference, rtol=0, atol=1e-12)
-
-
 @pytest.mark.parametrize("beyond", [1.001, 1.05, 1.3])
 def test_a_wrist_centre_beyond_the_elbows_stretch_has_no_solution(beyond: float) -> None:
     """The wrist centre at ``beyond`` times the arm's full planar stretch ``a2 + √(a3² + d4²)``
@@ -324,3 +295,32 @@ def test_the_bounds_joints_keep_its_margin() -> None:
     )
     assert greedy.joints(hand) is None
     assert bound.joints(Transform.from_xyz_rpy((3.0, 0.0, 0.0))) is None
+
+
+@pytest.mark.slow
+def test_ik_is_complete_inside_the_limits() -> None:
+    """10,000 random postures inside the limits, a quarter of them with q4 or q6 within 3° of a
+    limit (q6 spans more than a turn): every pose is solved, and the batched reach margins agree
+    that each keeps at least its own posture's margin."""
+    rng = np.random.default_rng(7)
+    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    qs = rng.uniform(lo, hi, (10_000, 6))
+    edge = rng.random(10_000) < 0.25
+    for j in (3, 5):
+        near = rng.uniform(0, np.radians(3), 10_000)
+        qs[edge, j] = np.where(rng.random(edge.sum()) < 0.5, lo[j] + near[edge], hi[j] - near[edge])
+    poses = np.array([ARM.fk(q) for q in qs])
+    for q, t in zip(qs, poses, strict=True):
+        sol = ARM.ik(t, q_ref=q)
+        np.testing.assert_allclose(ARM.fk(sol), t, atol=1e-8)
+        assert ARM.within_limits(sol)
+    margins = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
+    own = np.array([ARM.joint_margin(q) for q in qs])
+    assert np.all(margins >= own - 1e-9)
+    # The vectorised numpy definition and the compiled scalar loop give the same margins.
+    from mansoc.domain import kernels
+
+    if kernels.enabled():
+        with kernels.using(False):
+            reference = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
+        np.testing.assert_allclose(margins, reference, rtol=0, atol=1e-12)

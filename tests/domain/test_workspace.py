@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -8,7 +9,13 @@ import numpy as np
 import pytest
 
 from mansoc.domain.finger import FingerModel
-from mansoc.domain.workspace import DEFAULT_BIN, WorkspaceModel, build_workspace, workspace_key
+from mansoc.domain.workspace import (
+    DEFAULT_BIN,
+    FingerSolution,
+    WorkspaceModel,
+    build_workspace,
+    workspace_key,
+)
 from mansoc.domain.workspace_cache import cache_path, load_or_build
 
 
@@ -84,6 +91,36 @@ def test_cache_round_trip(tmp_path: Path, finger: FingerModel) -> None:
     assert time.perf_counter() - t0 < 5.0  # generous: the benchmark measures the real figure
     np.testing.assert_array_equal(again.index, model.index)
     np.testing.assert_array_equal(again.joints, model.joints)
+
+
+def test_the_default_model_is_the_documented_one(
+    workspace: WorkspaceModel, finger: FingerModel
+) -> None:
+    """docs/conventions.md: a 0.25 in bin and 180 samples of the distal link's angle."""
+    assert workspace.key == workspace_key(finger, 0.25 * 0.0254, 180)
+
+
+def test_a_cache_key_is_stable_and_ignores_float_noise_in_the_bin() -> None:
+    """A key never changes unless the model or the algorithm's version does (the users' caches
+    stay valid across releases); bins equal to 12 decimals (1e-12 m) share a key."""
+    small = FingerModel(
+        [0.04, 0.03, 0.02], 0.005, [-0.5, 0, 0, 0], [0.5, 1.5, 1.5, 1.5], [0, 0.5, 0.5, 0.5]
+    )
+    key = workspace_key(small, 0.00635, 180)
+    assert key == "407a324a335cc4968a1fabcf6d19f799c977b4b53cb3414343d89e84ca8ef6f2"
+    assert workspace_key(small, 0.00635 + 4e-13, 180) == key
+    assert workspace_key(small, 0.00635 + 4e-12, 180) != key
+    assert workspace_key(small, 0.00635, 181) != key
+
+
+def test_a_finger_solution_is_immutable_and_compared_by_identity() -> None:
+    sol = FingerSolution(True, np.zeros(4), 1.0, 0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sol.index = 2.0  # type: ignore[misc]
+    twin = FingerSolution(True, np.zeros(4), 1.0, 0.0)
+    assert sol != twin
+    assert sol == sol
+    assert len({sol, twin}) == 2
 
 
 def test_cache_key_changes_with_the_model(finger: FingerModel) -> None:
