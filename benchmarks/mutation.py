@@ -658,6 +658,38 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         (
+            "the workspace's bins are solved each on its own (every operation of _best_solutions"
+            " is per target, the arg-max per row): the chunk's length only sets how many go into"
+            " one vectorised call, and how often progress is reported; any positive length builds"
+            " the same model, bit for bit"
+        ),
+        (("workspace", "", "_CHUNK = 1025"), ("workspace", "", "_CHUNK = 1023")),
+    ),
+    (
+        (
+            "a − π and a + π differ by 2π, which the modulo takes away: the same angle in"
+            " [−π, π), to round-off"
+        ),
+        (
+            (
+                "workspace",
+                "_wrap",
+                "return np.asarray((a - np.pi) % (2 * np.pi) - np.pi, dtype=float)",
+            ),
+        ),
+    ),
+    (
+        "dividing by ±1 is multiplying by it",
+        (
+            (
+                "workspace",
+                "_planar_candidates",
+                "q2 = np.arccos(np.clip(cos_q2, -1.0, 1.0))[..., None] / np.array([1.0, -1.0])",
+            ),
+        ),
+    ),
+    (
+        (
             "warm() calls each kernel once so that it is compiled before a run and throws the"
             " results away: a mutant that still runs changes when a kernel compiles, never what it"
             " computes (one that breaks a call fails the import: a kill)"

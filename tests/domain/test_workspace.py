@@ -2,6 +2,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -111,6 +112,26 @@ def test_a_cache_key_is_stable_and_ignores_float_noise_in_the_bin() -> None:
     assert workspace_key(small, 0.00635 + 4e-13, 180) == key
     assert workspace_key(small, 0.00635 + 4e-12, 180) != key
     assert workspace_key(small, 0.00635, 181) != key
+
+
+def test_a_finger_that_bends_back_is_modelled_on_the_other_elbow() -> None:
+    """A middle joint that only bends backwards (−1.5…0 rad): every posture is on the negative
+    elbow branch, and the model finds them — the stored joints place the fingertip at their
+    bins' centres within the limits, with the exact weighted index; built without a floating
+    point warning (no arccos outside [−1, 1])."""
+    back = FingerModel(
+        [0.04, 0.03, 0.02], 0.005, [-0.5, 0.0, -1.5, 0.0], [0.5, 1.5, 0.0, 1.5], [0, 0.5, -0.5, 0.5]
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model = build_workspace(back, 0.005)
+    assert model.reachable_fraction > 0.05
+    reach = model.index > 0
+    joints = model.joints[reach]
+    np.testing.assert_allclose(back.fk(joints), model.bin_centers()[reach], atol=1e-9)
+    assert bool(np.all(back.within_limits(joints)))
+    assert float(joints[:, 2].max()) <= 0.0 + 1e-9
+    np.testing.assert_allclose(back.weighted_index(joints), model.index[reach], atol=1e-15)
 
 
 def test_a_finger_solution_is_immutable_and_compared_by_identity() -> None:
