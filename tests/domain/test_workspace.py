@@ -55,6 +55,48 @@ def test_stored_solution_is_the_best_on_the_self_motion(
         assert workspace.index[i, j, k] >= best * 0.995
 
 
+def _dense_best(finger: FingerModel, p: np.ndarray, n: int = 20001) -> float:
+    """The best weighted index at fingertip position ``p`` over a dense scan of the self-motion:
+    the distal link's absolute angle at ``n`` values over a turn, both abduction branches and
+    both elbows, each posture solved in closed form here and kept only when the finger's own fk
+    puts the tip at ``p`` within its limits."""
+    l1, l2, l3 = (float(x) for x in finger.links)
+    phi3 = np.linspace(-np.pi, np.pi, n)
+    best = 0.0
+    for side in (1.0, -1.0):
+        rho = side * np.hypot(p[0], p[1]) - finger.abduction_offset
+        wx, wy = rho - l3 * np.cos(phi3), p[2] - l3 * np.sin(phi3)
+        c2 = (wx**2 + wy**2 - l1**2 - l2**2) / (2 * l1 * l2)
+        inside = np.abs(c2) <= 1.0
+        for elbow in (1.0, -1.0):
+            q2 = elbow * np.arccos(c2[inside])
+            q1 = np.arctan2(wy[inside], wx[inside]) - np.arctan2(
+                l2 * np.sin(q2), l1 + l2 * np.cos(q2)
+            )
+            q0 = np.full(q1.shape, np.arctan2(side * p[1], side * p[0]))
+            q = np.stack([q0, q1, q2, phi3[inside] - q1 - q2], axis=-1)
+            q = (q + np.pi) % (2 * np.pi) - np.pi
+            q = q[np.all((q >= finger.joint_min) & (q <= finger.joint_max), axis=1)]
+            q = q[np.linalg.norm(finger.fk(q) - p, axis=1) < 1e-9]
+            if len(q):
+                best = max(best, float(finger.weighted_index(q).max()))
+    return best
+
+
+def test_stored_solution_is_never_beaten_by_a_dense_scan_of_the_self_motion(
+    workspace: WorkspaceModel, finger: FingerModel
+) -> None:
+    """At 40 reachable bins: 20,001 samples of the self-motion per branch never find a better
+    posture than the stored one (the model samples 180 and refines between the best two)."""
+    rng = np.random.default_rng(2)
+    reach = np.argwhere(workspace.index > 0)
+    centres = workspace.bin_centers()
+    for i, j, k in reach[rng.choice(len(reach), 40, replace=False)]:
+        reference = _dense_best(finger, centres[i, j, k])
+        assert reference > 0
+        assert workspace.index[i, j, k] >= reference * (1 - 1e-9)
+
+
 def test_unreachable_far_point(workspace: WorkspaceModel, finger: FingerModel) -> None:
     sol = workspace.solve(finger, [0.5, 0.0, 0.0])
     assert not sol.reachable
