@@ -152,6 +152,35 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         ),
         (
             ("task", "task_errors", "mat = np.moveaxis(w, 2, 1).reshape(b, 6, - 2)"),
+            ("workspace", "_best_on_branch", "flat = index.reshape(r.size, - 2)"),
+            (
+                "workspace",
+                "index_at",
+                "return np.asarray(self._interp(p.reshape(- 2, 3))[:, 0].reshape(p.shape[:-1]))",
+            ),
+            (
+                "workspace",
+                "gradient_at",
+                "return np.asarray(self._interp(p.reshape(- 2, 3))[:, 1:].reshape(p.shape))",
+            ),
+            ("workspace", "seeds", "p = np.asarray(points, dtype=float).reshape(- 2, 3)"),
+            ("workspace", "solve_arrays", "p = np.asarray(points, dtype=float).reshape(- 2, 3)"),
+            (
+                "workspace",
+                "build_workspace",
+                'centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(- 2, 3)',
+            ),
+            (
+                "workspace",
+                "_grid_bounds",
+                "theta = np.concatenate([theta, corners.reshape(4, - 2).T])",
+            ),
+            (
+                "workspace",
+                "_weighted",
+                "np.broadcast_to(theta0.reshape(- 2, *([1] * (flex.ndim - 2)), 1),"
+                " (*flex.shape[:-1], 1)),",
+            ),
             (
                 "displacement",
                 "_follow_compiled",
@@ -486,6 +515,102 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "np.all((th >= self.joint_min - tol) // (th <= self.joint_max + tol), axis=-1)",
             ),
             ("wrench_set", "_most_improving", "used = (own == j) * (lam > 0)"),
+            (
+                "workspace",
+                "_planar_candidates",
+                "ok = feasible[..., None] * np.all((flex >= lo) & (flex <= hi), axis=-1)",
+            ),
+            (
+                "workspace",
+                "_best_solutions",
+                "ok = (theta0 >= finger.joint_min[0]) * (theta0 <= finger.joint_max[0])",
+            ),
+            (
+                "workspace",
+                "_planar_candidates",
+                "ok = feasible[..., None] & np.all((flex >= lo) * (flex <= hi), axis=-1)",
+            ),
+        ),
+    ),
+    (
+        "seeds() and solve_many() of one point answer one row: its index -1 is 0",
+        (
+            ("workspace", "seed", "return joints[ -1] if ok[0] else None"),
+            ("workspace", "seed", "return joints[0] if ok[ -1] else None"),
+            (
+                "workspace",
+                "solve",
+                "return self.solve_many(finger, as_vector(point)[None, :], tol=tol)[ -1]",
+            ),
+        ),
+    ),
+    (
+        (
+            "a bin's joints stay NaN until a posture of positive index replaces them (better is"
+            " index > best, from 0), so where its index is 0 either choice of the where is NaN;"
+            " and the index is never negative"
+        ),
+        tuple(
+            ("workspace", "build_workspace", f"joints[sel] = np.where(ix[:, None] {c}, j, np.nan)")
+            for c in ("> -1", ">= 0", "!= 0")
+        ),
+    ),
+    (
+        (
+            "the weighted index is a product of non-negative factors (the joint-limit weight"
+            " cubed, singular values), as is every stored one: != 0 is > 0"
+        ),
+        (
+            ("workspace", "reachable_fraction", "return float(np.mean(self.index != 0))"),
+            ("workspace", "seeds", "valid &= values != 0"),
+            ("workspace", "solve_arrays", "reachable = ok & (residual <= tol) & (index != 0)"),
+        ),
+    ),
+    (
+        "the joint bounds are both of length 4 (the finger model checks them): zip's strict checks"
+        " nothing more",
+        (
+            (
+                "workspace",
+                "_grid_bounds",
+                "corners = np.array(np.meshgrid(*zip(finger.joint_min, finger.joint_max,"
+                " strict=False)))",
+            ),
+        ),
+    ),
+    (
+        (
+            "the flexion joints are always (P, K, E, 3) — targets, samples, elbows, joints — so"
+            " flex.ndim is 4, and 4 // 2 is 4 − 2"
+        ),
+        (
+            (
+                "workspace",
+                "_weighted",
+                "np.broadcast_to(theta0.reshape(-1, *([1] * (flex.ndim // 2)), 1),"
+                " (*flex.shape[:-1], 1)),",
+            ),
+        ),
+    ),
+    (
+        (
+            "the golden-section probe solves one angle per target (phi[:, None]): the samples'"
+            " axis has length 1, so its index -1 is 0"
+        ),
+        (
+            ("workspace", "at", "return jj[rows, -1, e], ix[rows, 0, e]"),
+            ("workspace", "at", "return jj[rows, 0, e], ix[rows, -1, e]"),
+        ),
+    ),
+    (
+        (
+            "the distal link's angle enters only through its cosine and sine and the 2π-wrapped"
+            " joints: a grid shifted by 2π, or run backwards from −π (−π − kδ is −π + (n − k)δ"
+            " less 2π), is the same n angles, to round-off"
+        ),
+        tuple(
+            ("workspace", "_best_on_branch", f"grid = {start} step * np.arange(samples)")
+            for start in ("np.pi +", "+np.pi +", "-np.pi -")
         ),
     ),
     (

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 import warnings
 from dataclasses import replace
@@ -202,40 +203,234 @@ def test_corrupt_cache_entry_is_rebuilt(tmp_path: Path, finger: FingerModel) -> 
 
 
 def test_progress_callback_reaches_total(finger: FingerModel) -> None:
+    """One report per chunk of 1024 bins: strictly increasing by at most a chunk, the total
+    unchanged, the last the total."""
     small = replace(finger, links=finger.links * 0.5)
     seen: list[tuple[int, int]] = []
     build_workspace(small, 0.01, on_progress=lambda d, t: seen.append((d, t)))
-    assert seen
+    assert len(seen) >= 2
+    done = [d for d, _ in seen]
+    assert len({t for _, t in seen}) == 1
+    assert done[0] == 1024
+    assert all(0 < b - a <= 1024 for a, b in itertools.pairwise(done))
     assert seen[-1][0] == seen[-1][1]
 
 
+_SMALL = FingerModel(
+    [0.0325, 0.02, 0.0175],
+    0.005,
+    np.radians([-30.0, -20.0, 0.0, 0.0]),
+    np.radians([30.0, 90.0, 100.0, 90.0]),
+    np.radians([0.0, 35.0, 50.0, 45.0]),
+)
+
+
+def _dense_scan(finger: FingerModel, points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each point ``(N, 3)``: the best weighted index over ``n`` samples of the distal
+    link's angle on each abduction branch and elbow (postures solved in closed form here, kept
+    where the finger's own fk puts the tip at the point within its limits), and the largest
+    number of feasible samples on any one branch (the width of its self-motion, in samples)."""
+    l1, l2, l3 = (float(x) for x in finger.links)
+    phi3 = np.linspace(-np.pi, np.pi, n, endpoint=False)[None, :]
+    best = np.zeros(len(points))
+    width = np.zeros(len(points), dtype=int)
+    for side in (1.0, -1.0):
+        rho = (side * np.hypot(points[:, 0], points[:, 1]) - finger.abduction_offset)[:, None]
+        wx, wy = rho - l3 * np.cos(phi3), points[:, 2:3] - l3 * np.sin(phi3)
+        c2 = (wx**2 + wy**2 - l1**2 - l2**2) / (2 * l1 * l2)
+        q0 = np.arctan2(side * points[:, 1], side * points[:, 0])[:, None]
+        for elbow in (1.0, -1.0):
+            q2 = elbow * np.arccos(np.clip(c2, -1.0, 1.0))
+            q1 = np.arctan2(wy, wx) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+            q = np.stack([np.broadcast_to(q0, c2.shape), q1, q2, phi3 - q1 - q2], axis=-1)
+            q = (q + np.pi) % (2 * np.pi) - np.pi
+            ok = (np.abs(c2) <= 1.0) & np.all(
+                (q >= finger.joint_min) & (q <= finger.joint_max), axis=-1
+            )
+            rows, cols = np.nonzero(ok)
+            there = np.linalg.norm(finger.fk(q[rows, cols]) - points[rows], axis=-1) < 1e-9
+            rows, cols = rows[there], cols[there]
+            value = np.zeros(ok.shape)
+            value[rows, cols] = finger.weighted_index(q[rows, cols])
+            best = np.maximum(best, value.max(axis=1))
+            width = np.maximum(width, np.bincount(rows, minlength=len(points)))
+    return best, width
+
+
+def test_every_bin_of_a_small_finger_against_a_dense_scan() -> None:
+    """Every bin of a small finger's model (6 mm bins) against a 1° scan of its self-motion: a
+    bin whose self-motion is 4° wide or more is reachable in the model, and no stored index is
+    beaten by the scan. (The model samples every 2° and refines around the best sample: a bin
+    reachable only through a narrower interval can be missed; docs/conventions.md.)"""
+    model = build_workspace(_SMALL, 0.006)
+    centres = model.bin_centers().reshape(-1, 3)
+    stored = model.index.ravel()
+    reference, width = _dense_scan(_SMALL, centres, 360)
+    wide = (width >= 4) & (reference > 1e-12)
+    assert wide.sum() > 500
+    assert bool(np.all(stored[wide] > 0))
+    found = stored > 0
+    assert bool(np.all(stored[found] >= reference[found] * (1 - 1e-9)))
+    missed = (reference > 1e-12) & ~found
+    assert missed.sum() <= 0.05 * found.sum()
+
+
+def test_the_grid_keeps_one_to_two_bins_around_every_posture() -> None:
+    """The grid covers the reachable set with a margin: over 200,000 random postures the
+    fingertip keeps between half a bin and two bins from each face of the grid's centres."""
+    model = build_workspace(_SMALL, 0.006)
+    rng = np.random.default_rng(1)
+    tips = _SMALL.fk(rng.uniform(_SMALL.joint_min, _SMALL.joint_max, (200_000, 4)))
+    pos = (tips - model.origin) / model.bin_size
+    below, above = pos.min(axis=0), (np.array(model.shape) - 1) - pos.max(axis=0)
+    assert bool(np.all((below > 0.5) & (below < 2.0))), below
+    assert bool(np.all((above > 0.5) & (above < 2.0))), above
+    assert model.shape == (model.index.shape[0], model.index.shape[1], model.index.shape[2])
+    assert len(set(model.shape)) == 3  # three different extents: no axis copied from another
+
+
+@pytest.mark.parametrize("bin_size", [0.0, -0.005, float("nan"), float("inf")])
+def test_a_bin_size_must_be_positive_and_finite(bin_size: float) -> None:
+    with pytest.raises(ValueError, match="bin size"):
+        build_workspace(_SMALL, bin_size)
+
+
+def _scan_seed(model: WorkspaceModel, p: np.ndarray) -> np.ndarray | None:
+    """The seed of point ``p`` by a plain scan of the 3 × 3 × 3 block around its nearest bin:
+    the closest reachable bin (distance rounded to 1e-3 bins), ties broken by the larger
+    stored index."""
+    centres = model.bin_centers()
+    near = np.rint((p - model.origin) / model.bin_size).astype(int)
+    best: tuple[float, float] | None = None
+    expected = None
+    for off in np.ndindex(3, 3, 3):
+        b = near + np.array(off) - 1
+        if np.any(b < 0) or np.any(b >= model.shape) or model.index[tuple(b)] <= 0:
+            continue
+        key = (
+            round(float(np.linalg.norm(centres[tuple(b)] - p)) / model.bin_size, 3),
+            -float(model.index[tuple(b)]),
+        )
+        if best is None or key < best:
+            best, expected = key, model.joints[tuple(b)]
+    return expected
+
+
+def _check_seeds(model: WorkspaceModel, points: np.ndarray) -> int:
+    joints, ok = model.seeds(points)
+    for p, q, has in zip(points, joints, ok, strict=True):
+        expected = _scan_seed(model, p)
+        assert has == (expected is not None)
+        if expected is not None:
+            np.testing.assert_array_equal(q, expected)
+        else:
+            assert bool(np.all(np.isnan(q)))
+    return int(ok.sum())
+
+
 def test_seeds_are_the_closest_reachable_neighbour_bins(workspace: WorkspaceModel) -> None:
-    """Against a plain scan of the 3 × 3 × 3 block around each point: the closest reachable bin
-    (distance rounded to 1e-3 bins), ties broken by the larger stored index."""
     rng = np.random.default_rng(11)
     lo = workspace.origin - 2 * workspace.bin_size
     hi = workspace.origin + (np.array(workspace.shape) + 1) * workspace.bin_size
     points = rng.uniform(lo, hi, size=(400, 3))
-    joints, ok = workspace.seeds(points)
-    centres = workspace.bin_centers()
-    assert 20 < ok.sum() < len(points)
-    for p, q, has in zip(points, joints, ok, strict=True):
-        near = np.rint((p - workspace.origin) / workspace.bin_size).astype(int)
-        best: tuple[float, float] | None = None
-        expected = None
-        for off in np.ndindex(3, 3, 3):
-            b = near + np.array(off) - 1
-            if np.any(b < 0) or np.any(b >= workspace.shape) or workspace.index[tuple(b)] <= 0:
-                continue
-            key = (
-                round(float(np.linalg.norm(centres[tuple(b)] - p)) / workspace.bin_size, 3),
-                -float(workspace.index[tuple(b)]),
-            )
-            if best is None or key < best:
-                best, expected = key, workspace.joints[tuple(b)]
-        assert has == (expected is not None)
-        if expected is not None:
-            np.testing.assert_array_equal(q, expected)
+    assert 20 < _check_seeds(workspace, points) < len(points)
+
+
+def _handmade(seed: int = 4) -> WorkspaceModel:
+    """A 5 × 4 × 6 model of made-up values: reachable bins on every face and corner (which a
+    built model never has), equal indices to tie, one unreachable bin in three."""
+    rng = np.random.default_rng(seed)
+    shape = (5, 4, 6)
+    index = rng.choice([0.0, 0.5, 1.0, 2.0], size=shape, p=[0.34, 0.22, 0.22, 0.22])
+    index[0, 0, 0] = index[-1, -1, -1] = 2.0
+    joints = rng.uniform(-1, 1, (*shape, 4))
+    joints[index == 0] = np.nan
+    return WorkspaceModel("handmade", np.array([0.1, -0.2, 0.05]), 0.01, index, joints)
+
+
+def test_seeds_of_a_handmade_model_at_its_faces_and_outside() -> None:
+    """The same scan on a model with reachable bins at its faces: points inside, on the faces
+    and up to two bins outside (where part of the block is off the grid), and one point each
+    exactly at a bin centre and halfway between two."""
+    model = _handmade()
+    rng = np.random.default_rng(12)
+    lo = model.origin - 2 * model.bin_size
+    hi = model.origin + (np.array(model.shape) + 1) * model.bin_size
+    points = rng.uniform(lo, hi, size=(600, 3))
+    exact = model.origin + model.bin_size * np.array([[0, 0, 0], [4, 3, 5], [2.5, 1, 3]])
+    assert 100 < _check_seeds(model, np.vstack([points, exact])) < len(points)
+    # seed() of one point is seeds()' answer for it.
+    for p in exact:
+        one = model.seed(p)
+        joints, ok = model.seeds(p[None])
+        if ok[0]:
+            assert one is not None
+            np.testing.assert_array_equal(one, joints[0])
+        else:
+            assert one is None
+
+
+def test_index_and_gradient_lookups_keep_the_points_shape() -> None:
+    """``index_at`` of points ``(..., 3)`` is ``(...)``, ``gradient_at`` ``(..., 3)``, each
+    point's value its own: the index at a bin centre is the bin's, between two centres the
+    mean (trilinear), and 0 outside the grid."""
+    model = _handmade()
+    c = model.bin_centers()
+    grid = np.stack([c[1, 1, 1], c[2, 1, 1], c[3, 2, 4], c[3, 2, 4] + [0, 0, 0.005]])
+    values = model.index_at(grid)
+    assert values.shape == (4,)
+    expected = [model.index[1, 1, 1], model.index[2, 1, 1], model.index[3, 2, 4]]
+    np.testing.assert_allclose(values[:3], expected, atol=1e-12)
+    mean = 0.5 * (model.index[3, 2, 4] + model.index[3, 2, 5])
+    assert values[3] == pytest.approx(mean, abs=1e-12)
+    assert float(model.index_at(model.origin - 0.05)) == 0.0
+    block = grid.reshape(2, 2, 3)
+    np.testing.assert_array_equal(model.index_at(block), values.reshape(2, 2))
+    gradients = model.gradient_at(grid)
+    assert gradients.shape == (4, 3)
+    np.testing.assert_array_equal(model.gradient_at(block), gradients.reshape(2, 2, 3))
+    for p, g in zip(grid, gradients, strict=True):
+        np.testing.assert_array_equal(model.gradient_at(p), g)
+    # The gradient field is the central difference of the index over the bins.
+    i, j, k = 2, 1, 3
+    central = (model.index[i + 1, j, k] - model.index[i - 1, j, k]) / (2 * model.bin_size)
+    assert model.gradient_at(c[i, j, k])[0] == pytest.approx(central, abs=1e-9)
+
+
+def test_a_model_shows_its_grid_not_its_caches() -> None:
+    model = _handmade()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        model.bin_size = 0.02  # type: ignore[misc]
+    text = repr(model)
+    assert "RegularGridInterpolator" not in text
+    assert "_kernel_arguments" not in text
+    with pytest.raises(TypeError):
+        WorkspaceModel(  # type: ignore[call-arg]
+            "k", model.origin, 0.01, model.index, model.joints, _kernel_arguments={}
+        )
+    assert model != _handmade()  # compared by identity: the arrays are not compared
+
+
+def test_a_point_beyond_the_fingers_reach_is_not_reached(
+    workspace: WorkspaceModel, finger: FingerModel
+) -> None:
+    """2 mm beyond the outstretched fingertip the neighbouring bins still seed a solution, but
+    its refinement stops about 2 mm short: not reached at the 1 µm default (nor through
+    ``solve_arrays``' own default). A point inside is refined to a tenth of the tolerance."""
+    reach = finger.abduction_offset + float(finger.links.sum())
+    tip = np.array([reach + 0.002, 0.0, 0.0])
+    sol = workspace.solve(finger, tip)
+    assert not sol.reachable
+    assert sol.residual == pytest.approx(0.002, abs=2e-4)
+    reachable, joints, index, residual = workspace.solve_arrays(finger, tip[None])
+    assert not reachable[0]
+    assert index[0] == 0.0
+    assert residual[0] == pytest.approx(0.002, abs=2e-4)
+    inside = finger.fk(np.radians([4, 33, 47, 41]))
+    reachable, joints, index, residual = workspace.solve_arrays(finger, inside[None])
+    assert reachable[0]
+    assert residual[0] < 1e-7  # refined to a tenth of the tolerance
+    assert index[0] == pytest.approx(float(finger.weighted_index(joints[0])), rel=1e-12)
 
 
 @pytest.mark.parametrize("flexion_deg", [(80.0, 80.0, 60.0), (85.0, 85.0, 85.0)])
