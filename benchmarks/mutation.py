@@ -154,6 +154,12 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("task", "task_errors", "mat = np.moveaxis(w, 2, 1).reshape(b, 6, - 2)"),
             ("workspace", "_best_on_branch", "flat = index.reshape(r.size, - 2)"),
             (
+                "arm",
+                "_margins_compiled",
+                "rot = np.asarray(rotations, dtype=float).reshape(- 2, 3, 3)",
+            ),
+            ("arm", "_margins_compiled", "org = np.asarray(origins, dtype=float).reshape(- 2, 3)"),
+            (
                 "workspace",
                 "index_at",
                 "return np.asarray(self._interp(p.reshape(- 2, 3))[:, 0].reshape(p.shape[:-1]))",

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,19 @@ def test_known_pose_at_zero() -> None:
     t = ARM.fk(np.zeros(6))
     np.testing.assert_allclose(t[:3, 3], [0.4521, -0.15005, 0.4318 + 0.6718], atol=1e-9)
     np.testing.assert_allclose(t[:3, :3], np.eye(3), atol=1e-12)
+
+
+def test_the_joint_limits_are_corkes() -> None:
+    """The module's documented limits, degrees: q1 ±160, q2 −45…225, q3 −225…45, q4 −110…170,
+    q5 ±100, q6 ±266 — and a model is immutable, compared by identity."""
+    np.testing.assert_array_equal(
+        np.round(np.degrees(ARM.qlim), 9),
+        [[-160, 160], [-45, 225], [-225, 45], [-110, 170], [-100, 100], [-266, 266]],
+    )
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ARM.d = np.zeros(6)  # type: ignore[misc]
+    assert Puma560() != Puma560()
+    assert len({ARM, Puma560()}) == 2
 
 
 def test_known_pose_arm_up() -> None:
