@@ -61,6 +61,11 @@ def test_all_solutions_reach_the_pose() -> None:
     assert len({tuple(np.round(s, 6)) for s in good}) == len(good)
 
 
+def test_the_ready_posture_is_the_documented_one() -> None:
+    """docs/conventions.md: the default IK reference is (0, 45°, −45°, 0, 45°, 0)."""
+    np.testing.assert_allclose(np.degrees(ARM.q_ready), [0, 45, -45, 0, 45, 0], atol=1e-12)
+
+
 def test_default_reference_is_within_limits() -> None:
     assert ARM.within_limits(ARM.q_ready)
     t = ARM.fk(ARM.q_ready)
@@ -97,6 +102,19 @@ def test_unreachable_raises_clear_error(position: tuple[float, float, float]) ->
     t[:3, 3] = position
     with pytest.raises(UnreachableError, match="reach"):
         ARM.ik(t)
+
+
+def test_the_unreachable_error_names_the_position_in_metres() -> None:
+    t = np.eye(4)
+    t[:3, 3] = (3.123456, -0.000049, 0.5)
+    with pytest.raises(UnreachableError) as caught:
+        ARM.ik(t)
+    assert str(caught.value) == (
+        "pose is outside the PUMA 560's reach or joint limits (position [3.1235, -0.0, 0.5] m)"
+    )
+    for bad in (np.eye(3), np.eye(4)[:3]):
+        with pytest.raises(UnreachableError, match="finite 4x4"):
+            ARM.ik(bad)
 
 
 def test_non_finite_target_is_unreachable() -> None:
