@@ -143,6 +143,7 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("wrench_set", "task_scale", "if reqs.shape[0] <= 0:"),
             ("wrench_set", "task_scale", "if n <= 0:"),
             ("wrench_set", "_kkt_step", "if support.size <= 0:"),
+            ("workspace", "_best_solutions", "if sel.size <= 0:"),
         ),
     ),
     (
@@ -531,12 +532,86 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "_best_solutions",
                 "ok = (theta0 >= finger.joint_min[0]) * (theta0 <= finger.joint_max[0])",
             ),
+            ("workspace", "seeds", "valid = np.all((idx >= 0) // (idx < shape), axis=-1)"),
+            ("workspace", "seeds", "valid = np.all((idx >= 0) * (idx < shape), axis=-1)"),
+            ("workspace", "solve_arrays", "reachable = ok // (residual <= tol) & (index > 0)"),
+            ("workspace", "solve_arrays", "reachable = ok & (residual <= tol) // (index > 0)"),
+            ("workspace", "solve_arrays", "reachable = ok * (residual <= tol) & (index > 0)"),
+            ("workspace", "solve_arrays", "reachable = ok & (residual <= tol) * (index > 0)"),
             (
                 "workspace",
                 "_planar_candidates",
                 "ok = feasible[..., None] & np.all((flex >= lo) * (flex <= hi), axis=-1)",
             ),
         ),
+    ),
+    (
+        (
+            "build_workspace only skips bins beyond the chain's stretch from the first flexion"
+            " axis on both abduction branches: radial ≥ 0, so the second branch's distance"
+            " hypot(radial + a0, z) is never below the first's hypot(|radial − a0|, z) and the"
+            " min is the first; a change to the second leaves the min or lowers it, and a"
+            " threshold compared with != admits every bin but one at exactly stretch + bin —"
+            " more bins searched, each beyond the stretch found unreachable, the same model"
+        ),
+        (
+            *(
+                ("workspace", "build_workspace", f"np.hypot({term}, centres[:, {axis}]),")
+                for term, axis in (
+                    ("radial + finger.abduction_offset", 1),
+                    ("radial / finger.abduction_offset", 2),
+                    ("radial // finger.abduction_offset", 2),
+                    ("radial % finger.abduction_offset", 2),
+                    ("radial * finger.abduction_offset", 2),
+                    ("radial ** finger.abduction_offset", 2),
+                    ("radial - finger.abduction_offset", 2),
+                )
+            ),
+            (
+                "workspace",
+                "build_workspace",
+                "todo = np.flatnonzero(near != float(finger.links.sum()) + bin_size)",
+            ),
+            (
+                "workspace",
+                "build_workspace",
+                "todo = np.flatnonzero(near < float(finger.links.sum()) + bin_size)",
+            ),
+        ),
+    ),
+    (
+        (
+            "the seed's key is the rounded distance (steps of 1e-3 bins) times 1e4 less the"
+            " index over _max_index, a tie-break within [0, 1]: any _max_index at or above the"
+            " largest index keeps it there (an empty model has no valid bin, every key inf),"
+            " and any factor above 1e3 keeps distinct rounded distances more than 1 apart"
+        ),
+        (
+            ("workspace", "_max_index", "return max(float(self.index.max()), 1.0)"),
+            ("workspace", "_max_index", "return max(float(self.index.max()), -1.0)"),
+            (
+                "workspace",
+                "seeds",
+                "key = np.round(dist / self.bin_size, 3) * 10001.0 - values / self._max_index",
+            ),
+            (
+                "workspace",
+                "seeds",
+                "key = np.round(dist / self.bin_size, 3) * 9999.0 - values / self._max_index",
+            ),
+        ),
+    ),
+    (
+        (
+            "a clipped index only reads the value of a bin already marked invalid (off the"
+            " grid): -1 reads the last bin instead of the first, and its key is set to inf"
+            " either way"
+        ),
+        (("workspace", "seeds", "idx = np.clip(idx, -1, shape - 1)"),),
+    ),
+    (
+        "the floor of a floor division is the floor of the division",
+        (("workspace", "_grid_bounds", "lo = np.floor(pts.min(axis=0) // bin_size) - 1"),),
     ),
     (
         "seeds() and solve_many() of one point answer one row: its index -1 is 0",

@@ -370,6 +370,19 @@ def test_seeds_of_a_handmade_model_at_its_faces_and_outside() -> None:
             assert one is None
 
 
+def test_an_exact_tie_goes_to_the_first_bin_of_the_block_scan() -> None:
+    """Two neighbours at the same distance with the same index: the seed is the first of them
+    in the block's row-major scan (DESIGN.md §3.9: a fixed order, never round-off)."""
+    model = _handmade()
+    model.index[2, 1, 3] = model.index[3, 1, 3] = 1.0
+    model.joints[2, 1, 3], model.joints[3, 1, 3] = 0.1, 0.2
+    model.index[2:4, 0:3, 2:5][model.index[2:4, 0:3, 2:5] == 0] = 0.5
+    halfway = model.origin + model.bin_size * np.array([2.5, 1.0, 3.0])
+    joints, ok = model.seeds(halfway[None])
+    assert ok[0]
+    np.testing.assert_array_equal(joints[0], np.full(4, 0.1))
+
+
 def test_index_and_gradient_lookups_keep_the_points_shape() -> None:
     """``index_at`` of points ``(..., 3)`` is ``(...)``, ``gradient_at`` ``(..., 3)``, each
     point's value its own: the index at a bin centre is the bin's, between two centres the
@@ -422,6 +435,7 @@ def test_a_point_beyond_the_fingers_reach_is_not_reached(
     sol = workspace.solve(finger, tip)
     assert not sol.reachable
     assert sol.residual == pytest.approx(0.002, abs=2e-4)
+    assert not workspace.solve_many(finger, tip[None])[0].reachable
     reachable, joints, index, residual = workspace.solve_arrays(finger, tip[None])
     assert not reachable[0]
     assert index[0] == 0.0
@@ -431,6 +445,14 @@ def test_a_point_beyond_the_fingers_reach_is_not_reached(
     assert reachable[0]
     assert residual[0] < 1e-7  # refined to a tenth of the tolerance
     assert index[0] == pytest.approx(float(finger.weighted_index(joints[0])), rel=1e-12)
+    # Points in a batch are answered as one at a time.
+    batch = np.stack([inside, tip, inside + 0.002])
+    many = workspace.solve_many(finger, batch)
+    assert [s.reachable for s in many] == [True, False, True]
+    for p, s in zip(batch, many, strict=True):
+        one = workspace.solve(finger, p)
+        assert one.reachable == s.reachable
+        np.testing.assert_allclose(one.joints, s.joints, atol=1e-12)
 
 
 @pytest.mark.parametrize("flexion_deg", [(80.0, 80.0, 60.0), (85.0, 85.0, 85.0)])
