@@ -93,11 +93,13 @@ class Puma560:
         cb = float(np.clip(r36[2, 2], -1.0, 1.0))
         sb = math.hypot(r36[0, 2], r36[1, 2])
         if sb < 1e-9:
-            # Wrist singularity: only q4 ± q6 is determined; keep q4 at its reference.
+            # Wrist singularity: only q4 ± q6 is determined; keep q4 at its reference. At
+            # q5 = 0, R36 = Rz(q4 + q6); at q5 = −π, R36 = Rz(q4) diag(−1, 1, −1) Rz(q6), whose
+            # first column is at the angle q4 − q6 + π.
             total = math.atan2(r36[1, 0], r36[0, 0])
             q4 = q4_ref
             q5 = 0.0 if cb > 0 else -math.pi
-            q6 = total - q4 if cb > 0 else q4 - total
+            q6 = total - q4 if cb > 0 else q4 - total + math.pi
             return [(q4, q5, q6)]
         out = []
         for sign in (1.0, -1.0):

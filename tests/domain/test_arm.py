@@ -56,6 +56,7 @@ def test_all_solutions_reach_the_pose() -> None:
     q = np.radians([20, 30, -40, 15, 50, -30])
     t = ARM.fk(q)
     sols = ARM.ik_all(t, q)
+    assert all(ARM.within_limits(s, tol=0.0) for s in sols)  # the default margin is 0
     good = [s for s in sols if np.allclose(ARM.fk(s), t, atol=1e-8)]
     assert len(good) >= 2  # Corke's q2, q3, q4 limits keep two of the eight branches here
     assert len({tuple(np.round(s, 6)) for s in good}) == len(good)
@@ -80,6 +81,25 @@ def test_wrist_singularity_is_solved() -> None:
     sol = ARM.ik(t, q)
     np.testing.assert_allclose(sol, q, atol=1e-8)
     np.testing.assert_allclose(ARM.fk(sol), t, atol=1e-8)
+
+
+def test_the_flipped_singular_wrist_keeps_q4_and_q6_makes_up_the_difference() -> None:
+    """q5 = −180° (outside the PUMA's ±100°, so an arm with a wider wrist): R36 = Rz(q4) Ry(π)
+    Rz(q6) fixes only q4 − q6; q4 stays at its reference, q5 is −π and q6 makes up the
+    difference, the pose found again."""
+    limits = np.array(ARM.qlim)
+    limits[4] = np.radians([-190.0, 190.0])
+    wide = Puma560(qlim=limits)
+    q = np.radians([10.0, 20.0, -30.0, 40.0, -180.0, 25.0])
+    t = wide.fk(q)
+    for q4_ref_deg in (40.0, -15.0, 70.0):
+        ref = q.copy()
+        ref[3] = np.radians(q4_ref_deg)
+        sol = wide.ik(t, ref)
+        np.testing.assert_allclose(wide.fk(sol), t, atol=1e-8)
+        assert sol[3] == pytest.approx(ref[3], abs=1e-9)
+        assert sol[4] == pytest.approx(-np.pi, abs=1e-9)
+        assert sol[3] - sol[5] == pytest.approx(np.radians(15.0), abs=1e-9)  # q4 − q6, as posed
 
 
 @pytest.mark.parametrize("q4_ref_deg", [-60.0, -20.0, 0.0, 75.0])
@@ -112,7 +132,7 @@ def test_the_unreachable_error_names_the_position_in_metres() -> None:
     assert str(caught.value) == (
         "pose is outside the PUMA 560's reach or joint limits (position [3.1235, -0.0, 0.5] m)"
     )
-    for bad in (np.eye(3), np.eye(4)[:3]):
+    for bad in (np.eye(3), np.eye(4)[:3], np.eye(5)):
         with pytest.raises(UnreachableError, match="finite 4x4"):
             ARM.ik(bad)
 
@@ -128,6 +148,16 @@ def test_known_pose_from_the_issue_is_solved() -> None:
     """A pose the IK once refused (q2 beyond 110°, inside Corke's −45…225°)."""
     q = np.radians([-58.1, 139.7, -27.0, -43.9, 59.4, 75.5])
     np.testing.assert_allclose(ARM.ik(ARM.fk(q), q), q, atol=1e-8)
+
+
+def test_a_wrist_centre_inside_the_shoulder_offset_has_no_solution() -> None:
+    """The wrist centre nearer the first axis than the shoulder offset d3 (0.15 m): no arm
+    posture puts it there, and ik_all says so rather than returning postures that miss."""
+    for rho in (0.0, 0.05, 0.149):
+        t = np.eye(4)
+        t[:3, 3] = (rho, 0.0, 0.9)
+        assert ARM.ik_all(t) == []
+        assert ARM.ik_all(t, margin=-10.0) == []
 
 
 @pytest.mark.parametrize("beyond", [1.001, 1.05, 1.3])
@@ -231,6 +261,8 @@ def test_within_limits_at_its_ends() -> None:
     lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
     assert ARM.within_limits(lo)
     assert ARM.within_limits(hi)
+    assert ARM.within_limits(lo, tol=0.0)
+    assert ARM.within_limits(hi, tol=0.0)
     assert ARM.within_limits(hi + 0.5e-9)
     assert not ARM.within_limits(hi + 2e-9)
     assert not ARM.within_limits(lo - 2e-9)
