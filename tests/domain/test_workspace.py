@@ -56,32 +56,36 @@ def test_stored_solution_is_the_best_on_the_self_motion(
         assert workspace.index[i, j, k] >= best * 0.995
 
 
-def _dense_best(finger: FingerModel, p: np.ndarray, n: int = 20001) -> float:
-    """The best weighted index at fingertip position ``p`` over a dense scan of the self-motion:
-    the distal link's absolute angle at ``n`` values over a turn, both abduction branches and
-    both elbows, each posture solved in closed form here and kept only when the finger's own fk
-    puts the tip at ``p`` within its limits."""
+def _dense_scan(finger: FingerModel, points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each point ``(N, 3)``: the best weighted index over ``n`` samples of the distal
+    link's angle on each abduction branch and elbow (postures solved in closed form here, kept
+    where the finger's own fk puts the tip at the point within its limits), and the largest
+    number of feasible samples on any one branch (the width of its self-motion, in samples)."""
     l1, l2, l3 = (float(x) for x in finger.links)
-    phi3 = np.linspace(-np.pi, np.pi, n)
-    best = 0.0
+    phi3 = np.linspace(-np.pi, np.pi, n, endpoint=False)[None, :]
+    best = np.zeros(len(points))
+    width = np.zeros(len(points), dtype=int)
     for side in (1.0, -1.0):
-        rho = side * np.hypot(p[0], p[1]) - finger.abduction_offset
-        wx, wy = rho - l3 * np.cos(phi3), p[2] - l3 * np.sin(phi3)
+        rho = (side * np.hypot(points[:, 0], points[:, 1]) - finger.abduction_offset)[:, None]
+        wx, wy = rho - l3 * np.cos(phi3), points[:, 2:3] - l3 * np.sin(phi3)
         c2 = (wx**2 + wy**2 - l1**2 - l2**2) / (2 * l1 * l2)
-        inside = np.abs(c2) <= 1.0
+        q0 = np.arctan2(side * points[:, 1], side * points[:, 0])[:, None]
         for elbow in (1.0, -1.0):
-            q2 = elbow * np.arccos(c2[inside])
-            q1 = np.arctan2(wy[inside], wx[inside]) - np.arctan2(
-                l2 * np.sin(q2), l1 + l2 * np.cos(q2)
-            )
-            q0 = np.full(q1.shape, np.arctan2(side * p[1], side * p[0]))
-            q = np.stack([q0, q1, q2, phi3[inside] - q1 - q2], axis=-1)
+            q2 = elbow * np.arccos(np.clip(c2, -1.0, 1.0))
+            q1 = np.arctan2(wy, wx) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+            q = np.stack([np.broadcast_to(q0, c2.shape), q1, q2, phi3 - q1 - q2], axis=-1)
             q = (q + np.pi) % (2 * np.pi) - np.pi
-            q = q[np.all((q >= finger.joint_min) & (q <= finger.joint_max), axis=1)]
-            q = q[np.linalg.norm(finger.fk(q) - p, axis=1) < 1e-9]
-            if len(q):
-                best = max(best, float(finger.weighted_index(q).max()))
-    return best
+            ok = (np.abs(c2) <= 1.0) & np.all(
+                (q >= finger.joint_min) & (q <= finger.joint_max), axis=-1
+            )
+            rows, cols = np.nonzero(ok)
+            there = np.linalg.norm(finger.fk(q[rows, cols]) - points[rows], axis=-1) < 1e-9
+            rows, cols = rows[there], cols[there]
+            value = np.zeros(ok.shape)
+            value[rows, cols] = finger.weighted_index(q[rows, cols])
+            best = np.maximum(best, value.max(axis=1))
+            width = np.maximum(width, np.bincount(rows, minlength=len(points)))
+    return best, width
 
 
 def test_stored_solution_is_never_beaten_by_a_dense_scan_of_the_self_motion(
@@ -91,11 +95,10 @@ def test_stored_solution_is_never_beaten_by_a_dense_scan_of_the_self_motion(
     posture than the stored one (the model samples 180 and refines between the best two)."""
     rng = np.random.default_rng(2)
     reach = np.argwhere(workspace.index > 0)
-    centres = workspace.bin_centers()
-    for i, j, k in reach[rng.choice(len(reach), 40, replace=False)]:
-        reference = _dense_best(finger, centres[i, j, k])
-        assert reference > 0
-        assert workspace.index[i, j, k] >= reference * (1 - 1e-9)
+    bins = tuple(reach[rng.choice(len(reach), 40, replace=False)].T)
+    reference, _ = _dense_scan(finger, workspace.bin_centers()[bins], 20001)
+    assert bool(np.all(reference > 0))
+    assert bool(np.all(workspace.index[bins] >= reference * (1 - 1e-9)))
 
 
 def test_unreachable_far_point(workspace: WorkspaceModel, finger: FingerModel) -> None:
@@ -223,38 +226,6 @@ _SMALL = FingerModel(
     np.radians([30.0, 90.0, 100.0, 90.0]),
     np.radians([0.0, 35.0, 50.0, 45.0]),
 )
-
-
-def _dense_scan(finger: FingerModel, points: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """For each point ``(N, 3)``: the best weighted index over ``n`` samples of the distal
-    link's angle on each abduction branch and elbow (postures solved in closed form here, kept
-    where the finger's own fk puts the tip at the point within its limits), and the largest
-    number of feasible samples on any one branch (the width of its self-motion, in samples)."""
-    l1, l2, l3 = (float(x) for x in finger.links)
-    phi3 = np.linspace(-np.pi, np.pi, n, endpoint=False)[None, :]
-    best = np.zeros(len(points))
-    width = np.zeros(len(points), dtype=int)
-    for side in (1.0, -1.0):
-        rho = (side * np.hypot(points[:, 0], points[:, 1]) - finger.abduction_offset)[:, None]
-        wx, wy = rho - l3 * np.cos(phi3), points[:, 2:3] - l3 * np.sin(phi3)
-        c2 = (wx**2 + wy**2 - l1**2 - l2**2) / (2 * l1 * l2)
-        q0 = np.arctan2(side * points[:, 1], side * points[:, 0])[:, None]
-        for elbow in (1.0, -1.0):
-            q2 = elbow * np.arccos(np.clip(c2, -1.0, 1.0))
-            q1 = np.arctan2(wy, wx) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
-            q = np.stack([np.broadcast_to(q0, c2.shape), q1, q2, phi3 - q1 - q2], axis=-1)
-            q = (q + np.pi) % (2 * np.pi) - np.pi
-            ok = (np.abs(c2) <= 1.0) & np.all(
-                (q >= finger.joint_min) & (q <= finger.joint_max), axis=-1
-            )
-            rows, cols = np.nonzero(ok)
-            there = np.linalg.norm(finger.fk(q[rows, cols]) - points[rows], axis=-1) < 1e-9
-            rows, cols = rows[there], cols[there]
-            value = np.zeros(ok.shape)
-            value[rows, cols] = finger.weighted_index(q[rows, cols])
-            best = np.maximum(best, value.max(axis=1))
-            width = np.maximum(width, np.bincount(rows, minlength=len(points)))
-    return best, width
 
 
 def test_every_bin_of_a_small_finger_against_a_dense_scan() -> None:
