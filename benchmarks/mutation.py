@@ -614,6 +614,44 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         (("workspace", "_grid_bounds", "lo = np.floor(pts.min(axis=0) // bin_size) - 1"),),
     ),
     (
+        (
+            "R36 is a rotation: r36[2, 2] is within ±1 up to round-off, and cb enters only a sign"
+            " test and atan2(sb, cb), which depends on the ratio alone — a clip bound of ±2"
+            " instead of ±1 changes an angle by round-off at most"
+        ),
+        (
+            ("arm", "_wrist_solutions", "cb = float(np.clip(r36[2, 2], - 2.0, 1.0))"),
+            ("arm", "_wrist_solutions", "cb = float(np.clip(r36[2, 2], -1.0, 2.0))"),
+        ),
+    ),
+    (
+        (
+            "in the singular branch sb < 1e-9 and R36 is a rotation, so |cb| is 1 to round-off"
+            " and never 0: cb >= 0 is cb > 0; and Ry(π) is Ry(−π), so q5 = +π, and q6 shifted"
+            " by 2π (− π for + π), are the same posture, which the 2π wrap to the reference"
+            " makes the same joints"
+        ),
+        (
+            ("arm", "_wrist_solutions", "q5 = 0.0 if cb >= 0 else -math.pi"),
+            ("arm", "_wrist_solutions", "q5 = 0.0 if cb > 0 else math.pi"),
+            ("arm", "_wrist_solutions", "q5 = 0.0 if cb > 0 else +math.pi"),
+            ("arm", "_wrist_solutions", "q6 = total - q4 if cb >= 0 else q4 - total + math.pi"),
+            ("arm", "_wrist_solutions", "q6 = total - q4 if cb > 0 else q4 - total - math.pi"),
+        ),
+    ),
+    (
+        (
+            "the second shoulder angle φ − π − off is φ + π − off less a turn, which the 2π wrap"
+            " to the reference takes away; and both shoulder angles give u = ±ρ cos(off), the"
+            " same u², the same cos ψ: when one is out of the elbow's reach so is the other, and"
+            " a break there skips only a solution that does not exist"
+        ),
+        (
+            ("arm", "ik_all", "for q1 in (phi + off, phi - math.pi - off):"),
+            ("arm", "ik_all", "break"),
+        ),
+    ),
+    (
         "seeds() and solve_many() of one point answer one row: its index -1 is 0",
         (
             ("workspace", "seed", "return joints[ -1] if ok[0] else None"),

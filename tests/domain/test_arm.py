@@ -90,16 +90,18 @@ def test_the_flipped_singular_wrist_keeps_q4_and_q6_makes_up_the_difference() ->
     limits = np.array(ARM.qlim)
     limits[4] = np.radians([-190.0, 190.0])
     wide = Puma560(qlim=limits)
-    q = np.radians([10.0, 20.0, -30.0, 40.0, -180.0, 25.0])
-    t = wide.fk(q)
-    for q4_ref_deg in (40.0, -15.0, 70.0):
-        ref = q.copy()
-        ref[3] = np.radians(q4_ref_deg)
-        sol = wide.ik(t, ref)
-        np.testing.assert_allclose(wide.fk(sol), t, atol=1e-8)
-        assert sol[3] == pytest.approx(ref[3], abs=1e-9)
-        assert sol[4] == pytest.approx(-np.pi, abs=1e-9)
-        assert sol[3] - sol[5] == pytest.approx(np.radians(15.0), abs=1e-9)  # q4 − q6, as posed
+    for q6_deg in (25.0, 70.0):  # q4 − q6 of either sign
+        q = np.radians([10.0, 20.0, -30.0, 40.0, -180.0, q6_deg])
+        t = wide.fk(q)
+        for q4_ref_deg in (40.0, -15.0, 70.0):
+            ref = q.copy()
+            ref[3] = np.radians(q4_ref_deg)
+            sol = wide.ik(t, ref)
+            np.testing.assert_allclose(wide.fk(sol), t, atol=1e-8)
+            assert sol[3] == pytest.approx(ref[3], abs=1e-9)
+            assert sol[4] == pytest.approx(-np.pi, abs=1e-9)
+            # q4 − q6 as posed, to a turn
+            assert np.cos(sol[3] - sol[5] - (q[3] - q[5])) == pytest.approx(1.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("q4_ref_deg", [-60.0, -20.0, 0.0, 75.0])
