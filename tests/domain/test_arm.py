@@ -391,3 +391,16 @@ def test_ik_is_complete_inside_the_limits() -> None:
         with kernels.using(False):
             reference = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])
         np.testing.assert_allclose(margins, reference, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("d3", [0.0, -0.15005])
+def test_an_arm_without_or_with_a_mirrored_shoulder_offset_is_solved(d3: float) -> None:
+    """The IK holds for other DH parameters than the PUMA's: no shoulder offset (d3 = 0), and
+    one on the other side (d3 < 0) — 100 random postures inside the limits found again."""
+    arm = Puma560(d=np.array([0.6718, 0.0, d3, 0.4318, 0.0, 0.0]))
+    rng = np.random.default_rng(9)
+    lo, hi = arm.qlim[:, 0], arm.qlim[:, 1]
+    for q in rng.uniform(lo + 0.05, hi - 0.05, (100, 6)):
+        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])  # off the wrist's singularity
+        sol = arm.ik(arm.fk(q), q)
+        np.testing.assert_allclose(sol, q, atol=1e-7)
