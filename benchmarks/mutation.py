@@ -160,6 +160,8 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "rot = np.asarray(rotations, dtype=float).reshape(- 2, 3, 3)",
             ),
             ("arm", "_margins_compiled", "org = np.asarray(origins, dtype=float).reshape(- 2, 3)"),
+            ("arm", "reach_margins", "rot = np.asarray(rotations, dtype=float).reshape(- 2, 3, 3)"),
+            ("arm", "reach_margins", "org = np.asarray(origins, dtype=float).reshape(- 2, 3)"),
             (
                 "workspace",
                 "index_at",
@@ -296,6 +298,7 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         (
             ("displacement", "", "del @kernels.fast_path(_follow_compiled)"),
             ("wrench_set", "", "del @kernels.fast_path(_closest_compiled)"),
+            ("arm", "", "del @kernels.fast_path(_margins_compiled)"),
         ),
     ),
     (
