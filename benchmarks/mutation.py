@@ -121,14 +121,16 @@ MODULES: dict[str, tuple[str, ...]] = {
     "_compiled": ("tests/domain/test_kernels.py",),
 }
 
-JIT_PARTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+JIT_PARTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]] | None] = {
+    "_compiled": None,
     "arm": (
         ("_margins_compiled", "reach_margins_loop", "_wrist_rotation", "_joint_margin"),
         ("tests/domain/test_arm.py",),
     ),
 }
-"""For a module some of whose functions the kernels compile: those functions (with any
-decorator naming one), and the tests that run them with the JIT off."""
+"""For a module the kernels compile from: the functions they compile (with any decorator naming
+one) and the tests that run them with the JIT off; None for the kernels' own module, every line
+of it, tested by its own tests."""
 
 # Survivors that mean the same program: each argument, with the mutants it covers as (module,
 # function, the line as the mutant has it, "del <line>" for one it removes); a line of None
@@ -1062,16 +1064,15 @@ _PYTEST = f"{BIN / 'python'} -m pytest {' '.join(_PYTEST_ARGS)}"
 
 
 def _env(module: str = "", jit_off: bool = False) -> dict[str, str]:
-    """The tests' environment for a mutant of ``module``: numba's JIT off for ``_compiled`` and
-    for a :data:`JIT_PARTS` function (``jit_off``), the numpy path for the rest of a module
-    with such functions."""
+    """The tests' environment for a mutant of ``module``: numba's JIT off for a line of
+    :data:`JIT_PARTS` (``jit_off``), the numpy path for the rest of a module in it."""
     # Bounds checks in the compiled kernels: a mutant that writes past a scratch array raises
     # instead of corrupting memory silently.
     env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation", "NUMBA_BOUNDSCHECK": "1"}
     env.pop("PYTEST_XDIST_WORKER", None)
     env.pop("NUMBA_DISABLE_JIT", None)
     env.pop("MANSOC_KERNELS", None)
-    if module == "_compiled" or jit_off:
+    if jit_off:
         env["NUMBA_DISABLE_JIT"] = "1"
     elif module in JIT_PARTS:
         env["MANSOC_KERNELS"] = "numpy"
@@ -1080,8 +1081,10 @@ def _env(module: str = "", jit_off: bool = False) -> dict[str, str]:
 
 def jit_lines(module: str, source: str) -> frozenset[int]:
     """The lines of ``module``'s :data:`JIT_PARTS` functions in ``source``, and of any
-    decorator that names one of them."""
-    names = set(JIT_PARTS.get(module, ((), ()))[0])
+    decorator that names one of them (every line of the kernels' own module)."""
+    if module in JIT_PARTS and JIT_PARTS[module] is None:
+        return frozenset(range(1, source.count("\n") + 2))
+    names = set((JIT_PARTS.get(module) or ((), ()))[0])
     lines: set[int] = set()
     for node in ast.walk(ast.parse(source)):
         if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
@@ -1255,19 +1258,22 @@ class _ForkServer:
     dependencies once (``benchmarks/mutation_forkserver.py``): the same run as a fresh
     ``python -m pytest`` in the mutant's directory and environment, a second or more sooner."""
 
-    def __init__(self) -> None:
+    def __init__(
+        self, cwd: Path = ROOT, env: dict[str, str] | None = None, timeout: float = TIMEOUT_S
+    ) -> None:
+        self._timeout = timeout
         self._proc = subprocess.Popen(
             [str(BIN / "python"), "-m", "benchmarks.mutation_forkserver"],
-            cwd=ROOT, env=_env(), stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+            cwd=cwd, env=_env() if env is None else env, stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, text=True,
         )  # fmt: skip
 
     def failed(self, tests: Sequence[str], cwd: Path, env: dict[str, str]) -> bool:
-        """Whether pytest fails on ``tests`` in ``cwd`` (or outlives :data:`TIMEOUT_S`): a
-        kill."""
+        """Whether pytest fails on ``tests`` in ``cwd`` (or outlives the timeout): a kill."""
         assert self._proc.stdin is not None
         assert self._proc.stdout is not None
         request = {"cwd": str(cwd), "env": env, "args": [*_PYTEST_ARGS, *tests],
-                   "timeout": TIMEOUT_S}  # fmt: skip
+                   "timeout": self._timeout}  # fmt: skip
         self._proc.stdin.write(json.dumps(request) + "\n")
         self._proc.stdin.flush()
         reply = self._proc.stdout.readline()
@@ -1275,10 +1281,11 @@ class _ForkServer:
             raise RuntimeError("the mutation fork server stopped")
         return bool(json.loads(reply)["failed"])
 
-    def close(self) -> None:
+    def close(self) -> int:
+        """End the server; its exit code."""
         if self._proc.stdin is not None:
             self._proc.stdin.close()
-        self._proc.wait()
+        return self._proc.wait()
 
 
 def _test(
@@ -1334,24 +1341,28 @@ def run_mutants(
     sources = {module: (root / f"mansoc/domain/{module}.py").read_text() for module in files}
     jit = {module: jit_lines(module, sources[module]) for module in files}
     jit_off = {m: m.line in jit[m.module] for m in chosen}
-    jit_files = {
-        module: tuple(f for f in JIT_PARTS[module][1] if f in files[module]) or tuple(files[module])
+    # Each module's tests for its mutants with the JIT on (False) and off (True).
+    runs = {
+        module: {
+            False: tuple(files[module]),
+            True: tuple(f for f in (JIT_PARTS.get(module) or ((), ()))[1] if f in files[module])
+            or tuple(files[module]),
+        }
         for module in files
-        if jit[module]
     }
-    selected = {m: jit_files[m.module] if jit_off[m] else tuple(files[m.module]) for m in chosen}
+    selected = {m: runs[m.module][jit_off[m]] for m in chosen}
     if select:
         with tempfile.TemporaryDirectory(prefix="mansoc-mutation-coverage-") as tmp:
             _copy(Path(tmp), origin)
             for module in files:
                 spans = statement_spans(sources[module])
-                cov = line_coverage(module, Path(tmp), files[module])
-                if module in jit_files:
-                    part = line_coverage(module, Path(tmp), jit_files[module], jit_off=True)
+                covs = {
+                    off: line_coverage(module, Path(tmp), runs[module][off], jit_off=off)
+                    for off in sorted({jit_off[m] for m in chosen if m.module == module})
+                }
                 for m in chosen:
                     if m.module == module:
-                        use = part if jit_off[m] else cov
-                        selected[m] = use.tests_for(spans.get(m.line))
+                        selected[m] = covs[jit_off[m]].tests_for(spans.get(m.line))
     jobs: queue.Queue[Mutant] = queue.Queue()
     for m in chosen:
         jobs.put(m)

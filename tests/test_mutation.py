@@ -199,6 +199,9 @@ def test_the_kernels_scalar_code_is_tested_with_the_jit_off() -> None:
     for outside in ("def fk(", "first = lo + np.mod(q - lo, turn)", "def margins("):
         assert line_of(outside) not in jit, outside
     assert mutation.jit_lines("task", source) == frozenset()
+    kernels_source = (mutation.ROOT / "mansoc/domain/_compiled.py").read_text()
+    every = range(1, len(kernels_source.splitlines()) + 1)
+    assert set(every) <= mutation.jit_lines("_compiled", kernels_source)
     os_env = {"NUMBA_DISABLE_JIT": "1", "MANSOC_KERNELS": "numpy"}
     with pytest.MonkeyPatch.context() as mp:
         for k, v in os_env.items():
@@ -206,7 +209,7 @@ def test_the_kernels_scalar_code_is_tested_with_the_jit_off() -> None:
         plain = mutation._env("task")
         part = mutation._env("arm", jit_off=True)
         rest = mutation._env("arm")
-        kernels = mutation._env("_compiled")
+        kernels = mutation._env("_compiled", jit_off=True)
     assert "NUMBA_DISABLE_JIT" not in plain
     assert "MANSOC_KERNELS" not in plain
     assert part["NUMBA_DISABLE_JIT"] == "1"
@@ -238,10 +241,7 @@ def test_the_fork_server_runs_pytest_as_a_fresh_process_would(tmp_path: Path) ->
     """The server, run for real on a small suite: a pass and a failure told apart, the
     request's environment and directory in force (its own copy of a module imported, not
     another on the path), a hanging run killed at its timeout, and the server still serving."""
-    import json
     import os
-    import subprocess
-    import sys
     import time
 
     copy, elsewhere = tmp_path / "copy", tmp_path / "server"
@@ -259,35 +259,21 @@ def test_the_fork_server_runs_pytest_as_a_fresh_process_would(tmp_path: Path) ->
         "def test_hangs():\n"
         "    time.sleep(60)\n"
     )
-    server = subprocess.Popen(
-        [sys.executable, "-m", "benchmarks.mutation_forkserver"],
-        cwd=elsewhere,
-        env={**os.environ, "PYTHONPATH": str(mutation.ROOT)},
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
+    env = {"PATH": "/usr/bin:/bin", "PROBE": "1"}
+    server = mutation._ForkServer(
+        cwd=elsewhere, env={**os.environ, "PYTHONPATH": str(mutation.ROOT)}, timeout=2.0
     )
-    assert server.stdin is not None
-    assert server.stdout is not None
 
-    def failed(test: str, env: dict[str, str], timeout: float = 60.0) -> bool:
-        request = {"cwd": str(copy), "env": env, "args": ["-q", "-p", "no:cacheprovider",
-                   f"tests/test_probe.py::{test}"], "timeout": timeout}  # fmt: skip
-        assert server.stdin is not None
-        assert server.stdout is not None
-        server.stdin.write(json.dumps(request) + "\n")
-        server.stdin.flush()
-        return bool(json.loads(server.stdout.readline())["failed"])
+    def failed(test: str, env: dict[str, str]) -> bool:
+        return server.failed([f"tests/test_probe.py::{test}"], copy, env)
 
     try:
-        env = {"PATH": "/usr/bin:/bin", "PROBE": "1"}
         assert not failed("test_env", env)
         assert failed("test_env", {"PATH": "/usr/bin:/bin", "PROBE": "0"})
         assert failed("test_fails", env)
         t0 = time.monotonic()
-        assert failed("test_hangs", env, timeout=2.0)
+        assert failed("test_hangs", env)  # killed at the 2 s timeout
         assert time.monotonic() - t0 < 30.0
         assert not failed("test_env", env)  # still serving
     finally:
-        server.stdin.close()
-        assert server.wait(timeout=30) == 0
+        assert server.close() == 0

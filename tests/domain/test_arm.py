@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from mansoc.domain import kernels
 from mansoc.domain.arm import ArmBound, Puma560
 from mansoc.domain.geometry import Transform
 from mansoc.errors import UnreachableError
@@ -208,8 +209,6 @@ def test_reach_margins_are_the_best_branchs_wrapped_margin(compiled: bool) -> No
     """Against the brute force of :func:`_reference_margin`, on both paths: poses from postures
     inside and up to 40° outside the limits, two out of reach and one on the base's axis
     (closer to it than the shoulder offset d3): ``-inf`` for the last three."""
-    from mansoc.domain import kernels
-
     poses = list(_poses(np.random.default_rng(11), 150, widen_deg=40.0))
     for position in ((1.5, 0.0, 0.6718), (0.0, 0.3, 2.0), (0.05, 0.0, 0.9)):
         far = np.eye(4)
@@ -229,8 +228,6 @@ def test_reach_margins_are_the_best_branchs_wrapped_margin(compiled: bool) -> No
 def test_the_compiled_reach_margins_are_the_numpy_definition() -> None:
     """The scalar loop and the vectorised definition, pose for pose, on postures near every
     limit (each joint within 3° of one end, q6 spanning more than a turn)."""
-    from mansoc.domain import kernels
-
     rng = np.random.default_rng(5)
     lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
     qs = rng.uniform(lo, hi, (300, 6))
@@ -294,18 +291,20 @@ def test_solve_keeps_the_margin_or_finds_nothing() -> None:
     assert ARM.solve(t, margin=best + 1e-6) is None
 
 
+_START = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
+"""The hand frame the bounds of these tests put at the arm's ready posture."""
+
+
 def _bound(margin_deg: float = 2.0) -> ArmBound:
     hand_on_flange = Transform.from_xyz_rpy((0.01, -0.02, 0.12), (0.3, -0.2, 0.5))
-    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
-    return ArmBound.at_ready(ARM, start, hand_on_flange, np.radians(margin_deg))
+    return ArmBound.at_ready(ARM, _START, hand_on_flange, np.radians(margin_deg))
 
 
 def test_the_bound_puts_the_ready_flange_at_the_start_frame() -> None:
     """``at_ready``: the flange pose of the start frame is fk(q_ready), and the flange pose of
     any hand frame is ``T_W_O · T_O_H · T_6_H⁻¹`` written out in matrices."""
     bound = _bound()
-    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
-    np.testing.assert_allclose(bound.flange_pose(start).matrix, ARM.fk(ARM.q_ready), atol=1e-12)
+    np.testing.assert_allclose(bound.flange_pose(_START).matrix, ARM.fk(ARM.q_ready), atol=1e-12)
     hand = Transform.from_xyz_rpy((-0.03, 0.01, 0.08), (0.0, -0.3, 0.2))
     expected = (
         bound.object_in_world.matrix @ hand.matrix @ np.linalg.inv(bound.hand_on_flange.matrix)
@@ -338,18 +337,16 @@ def test_the_bounds_margins_are_the_arms_at_the_flange_poses() -> None:
         assert bound.reaches(f) == (m >= bound.margin)
     np.testing.assert_array_equal(bound.reachable(rot, org), margins >= bound.margin)
     # The threshold is the margin itself: a bound asking exactly a frame's margin reaches it.
-    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
-    own = bound.margin_of(start)
+    own = bound.margin_of(_START)
     assert own >= np.radians(55.0) - 1e-12  # the ready posture's own margin
-    exact = ArmBound(ARM, bound.object_in_world, bound.hand_on_flange, own)
-    assert exact.reaches(start)
-    assert not ArmBound(ARM, bound.object_in_world, bound.hand_on_flange, own + 1e-9).reaches(start)
+    exact = dataclasses.replace(bound, margin=own)
+    assert exact.reaches(_START)
+    assert not dataclasses.replace(bound, margin=own + 1e-9).reaches(_START)
 
 
 def test_the_bounds_joints_keep_its_margin() -> None:
     bound = _bound(margin_deg=10.0)
-    start = Transform.from_xyz_rpy((0.02, 0.05, -0.1), (0.1, 0.4, -0.7))
-    q = bound.joints(start, ARM.q_ready)
+    q = bound.joints(_START, ARM.q_ready)
     assert q is not None
     np.testing.assert_allclose(q, ARM.q_ready, atol=1e-9)
     hand = Transform.from_xyz_rpy((0.0, 0.02, -0.05), (0.05, 0.2, -0.5))  # its margin: 26.9°
@@ -357,9 +354,7 @@ def test_the_bounds_joints_keep_its_margin() -> None:
     assert q is not None
     assert ARM.joint_margin(q) >= bound.margin - 1e-9
     np.testing.assert_allclose(ARM.fk(q), bound.flange_pose(hand).matrix, atol=1e-8)
-    greedy = ArmBound(
-        ARM, bound.object_in_world, bound.hand_on_flange, bound.margin_of(hand) + 1e-6
-    )
+    greedy = dataclasses.replace(bound, margin=bound.margin_of(hand) + 1e-6)
     assert greedy.joints(hand) is None
     assert bound.joints(Transform.from_xyz_rpy((3.0, 0.0, 0.0))) is None
 
@@ -385,8 +380,6 @@ def test_ik_is_complete_inside_the_limits() -> None:
     own = np.array([ARM.joint_margin(q) for q in qs])
     assert np.all(margins >= own - 1e-9)
     # The vectorised numpy definition and the compiled scalar loop give the same margins.
-    from mansoc.domain import kernels
-
     if kernels.enabled():
         with kernels.using(False):
             reference = ARM.reach_margins(poses[:, :3, :3], poses[:, :3, 3])

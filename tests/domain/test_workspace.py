@@ -228,14 +228,19 @@ _SMALL = FingerModel(
 )
 
 
-def test_every_bin_of_a_small_finger_against_a_dense_scan() -> None:
-    """Every bin of a small finger's model (6 mm bins) against a 1° scan of its self-motion: a
+@pytest.fixture(scope="module")
+def small_model() -> WorkspaceModel:
+    """The model of :data:`_SMALL` at 6 mm bins."""
+    return build_workspace(_SMALL, 0.006)
+
+
+def test_every_bin_of_a_small_finger_against_a_dense_scan(small_model: WorkspaceModel) -> None:
+    """Every bin of a small finger's small_model (6 mm bins) against a 1° scan of its self-motion: a
     bin whose self-motion is 4° wide or more is reachable in the model, and no stored index is
-    beaten by the scan. (The model samples every 2° and refines around the best sample: a bin
+    beaten by the scan. (The small_model samples every 2° and refines around the best sample: a bin
     reachable only through a narrower interval can be missed; docs/conventions.md.)"""
-    model = build_workspace(_SMALL, 0.006)
-    centres = model.bin_centers().reshape(-1, 3)
-    stored = model.index.ravel()
+    centres = small_model.bin_centers().reshape(-1, 3)
+    stored = small_model.index.ravel()
     reference, width = _dense_scan(_SMALL, centres, 360)
     wide = (width >= 4) & (reference > 1e-12)
     assert wide.sum() > 500
@@ -246,18 +251,21 @@ def test_every_bin_of_a_small_finger_against_a_dense_scan() -> None:
     assert missed.sum() <= 0.05 * found.sum()
 
 
-def test_the_grid_keeps_one_to_two_bins_around_every_posture() -> None:
+def test_the_grid_keeps_one_to_two_bins_around_every_posture(small_model: WorkspaceModel) -> None:
     """The grid covers the reachable set with a margin: over 200,000 random postures the
     fingertip keeps between half a bin and two bins from each face of the grid's centres."""
-    model = build_workspace(_SMALL, 0.006)
     rng = np.random.default_rng(1)
     tips = _SMALL.fk(rng.uniform(_SMALL.joint_min, _SMALL.joint_max, (200_000, 4)))
-    pos = (tips - model.origin) / model.bin_size
-    below, above = pos.min(axis=0), (np.array(model.shape) - 1) - pos.max(axis=0)
+    pos = (tips - small_model.origin) / small_model.bin_size
+    below, above = pos.min(axis=0), (np.array(small_model.shape) - 1) - pos.max(axis=0)
     assert bool(np.all((below > 0.5) & (below < 2.0))), below
     assert bool(np.all((above > 0.5) & (above < 2.0))), above
-    assert model.shape == (model.index.shape[0], model.index.shape[1], model.index.shape[2])
-    assert len(set(model.shape)) == 3  # three different extents: no axis copied from another
+    assert small_model.shape == (
+        small_model.index.shape[0],
+        small_model.index.shape[1],
+        small_model.index.shape[2],
+    )
+    assert len(set(small_model.shape)) == 3  # three different extents: no axis copied from another
 
 
 @pytest.mark.parametrize("bin_size", [0.0, -0.005, float("nan"), float("inf")])
