@@ -20,7 +20,9 @@ The score is killed / (killed + survived).
 Each outcome is appended as it comes to ``benchmarks/mutation/<module>.jsonl`` under the digest
 of the module's source: a whole run takes hours, and ``make mutation`` resumes where the last
 one stopped; a change to the module starts it afresh, and ``--survivors`` tests the survivors
-again after tests were added. ``benchmarks/MUTATION.md`` is written from those files.
+again after tests were added. The mutants run in a seeded random order, so that a module run in
+part (``_compiled`` has thousands) has tested a uniform sample, reported with Wilson's interval.
+``benchmarks/MUTATION.md`` is written from those files.
 
 Code that numba compiles is tested as Python: Coverage.py cannot see compiled code, and a
 mutant would make numba compile every kernel its tests call again (its disk cache watches the
@@ -49,6 +51,7 @@ import difflib
 import functools
 import hashlib
 import json
+import math
 import os
 import queue
 import random
@@ -313,6 +316,11 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "cone_violation",
                 "return float(cone_violations(as_vector(force)[None], as_vector(normal)[None],"
                 " friction)[ -1])",
+            ),
+            (
+                "arm",
+                "ik_all",
+                "r03 = self._rotation03(np.array([q1]), np.array([q2]), np.array([q3]))[ -1]",
             ),
         ),
     ),
@@ -654,6 +662,46 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         (
             ("arm", "ik_all", "for q1 in (phi + off, phi - math.pi - off):"),
             ("arm", "ik_all", "break"),
+        ),
+    ),
+    (
+        (
+            "a tolerance's own edge: < and <= (> and >=) differ only when the value is exactly"
+            " the bound, a slack for round-off where either side is a right answer (sb = 1e-9:"
+            " either wrist formula reaches the pose to 1e-9; ρ = |d3| − 1e-12 or |cos ψ| ="
+            " 1 + 1e-12: the clipped solution misses by less than the 1e-6 of solve's check)"
+        ),
+        (
+            ("arm", "_wrist_solutions", "if sb <= 1e-9:"),
+            ("arm", "ik_all", "if rho <= abs(d3) - 1e-12:"),
+            ("arm", "ik_all", "if abs(cpsi) >= 1 + 1e-12:"),
+        ),
+    ),
+    (
+        "ρ = hypot(px, py) is never negative: ρ != 0 is ρ > 0",
+        (("arm", "ik_all", "if rho != 0:"),),
+    ),
+    (
+        (
+            "the wrist reads R36's first three columns only (entries [0..2, 0..2]): a fourth"
+            " column, the target's position carried along, is never looked at"
+        ),
+        (("arm", "ik_all", "r36 = r03.T @ tt[:3, : 4]"),),
+    ),
+    (
+        (
+            "every solution ik_all returns reaches the pose to round-off, or within its 1e-12"
+            " slacks to well under 1e-6 (test_all_solutions_reach_the_pose, the IK's"
+            " completeness and boundary tests): solve's check never rejects one, with atol 1e-6"
+            " as with 1 + 1e-6 (with −1 + 1e-6 it rejects all, and is caught)"
+        ),
+        (
+            (
+                "arm",
+                "solve",
+                "sols = [q for q in self.ik_all(tt, ref, margin) if np.allclose(self.fk(q), tt,"
+                " atol= 1.000001)]",
+            ),
         ),
     ),
     (
@@ -1404,6 +1452,25 @@ def sample(all_mutants: Sequence[Mutant], n: int | None, seed: int = 20) -> list
     return sorted(random.Random(seed).sample(list(all_mutants), n), key=all_mutants.index)
 
 
+def shuffled(todo: Sequence[Mutant], seed: str) -> list[Mutant]:
+    """``todo`` in a seeded random order: a run stopped part-way has tested a uniform sample of
+    the module's mutants, not its first functions."""
+    order = list(todo)
+    random.Random(seed).shuffle(order)
+    return order
+
+
+def interval(killed: int, survived: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson's 95 % interval for the score of a module from a uniform sample of its mutants."""
+    n = killed + survived
+    if n == 0:
+        return 0.0, 1.0
+    p = killed / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def score(outcomes: Sequence[Outcome]) -> tuple[int, int, int, float]:
     """Killed, survived, equivalent, and the score killed / (killed + survived)."""
     killed = sum(o.outcome == "killed" for o in outcomes)
@@ -1486,6 +1553,8 @@ def report(store: Path = RESULTS) -> str:
         " `EQUIVALENT` (benchmarks/mutation.py). *Uncovered*: survivors no test executes.",
         "- Results are kept in benchmarks/mutation/ per module and resumed; a change to the"
         " module's source starts it afresh.",
+        "- A run tests its mutants in a seeded random order, so a module run *in part* has"
+        " tested a uniform sample of them; its score is followed by Wilson's 95 % interval.",
         "",
         "| module | mutants | tested | killed | survived (uncovered) | equivalent | score | run |",
         "|---|---|---|---|---|---|---|---|",
@@ -1501,10 +1570,15 @@ def report(store: Path = RESULTS) -> str:
         k, s, e, sc = score(outcomes)
         uncovered = sum(o.outcome == "survived" and o.tests == 0 for o in outcomes)
         when = max(o.when for o in outcomes)
-        state = "whole" if len(outcomes) >= total else "in part"
+        whole = len(outcomes) >= total
+        state = "whole" if whole else "in part"
+        shown = f"{100 * sc:.1f} %"
+        if not whole:
+            lo, hi = interval(k, s)
+            shown += f" ({100 * lo:.1f}–{100 * hi:.1f})"
         lines.append(
             f"| {module} | {total} | {len(outcomes)} | {k} | {s} ({uncovered}) | {e} |"
-            f" {100 * sc:.1f} % | {state}, {when} |"
+            f" {shown} | {state}, {when} |"
         )
         for o in sorted(outcomes, key=lambda o: (o.mutant.line, o.mutant.key)):
             m = o.mutant
@@ -1564,10 +1638,10 @@ def _main(args: argparse.Namespace, snapshot: Path) -> int:
             print(f"{module}: its source changed during the run; not recorded", flush=True)
             continue
         stored = _open_store(module, len(everything), RESULTS, args.fresh, snapshot)
-        todo = [
+        todo = shuffled([
             m for m in everything
             if m.key not in stored or (args.survivors and stored[m.key].outcome == "survived")
-        ]  # fmt: skip
+        ], module)  # fmt: skip
         print(f"{module}: {len(todo)} of {len(everything)} mutants to test", flush=True)
 
         def said(o: Outcome) -> None:

@@ -110,6 +110,19 @@ def test_tests_for_a_line_fastest_first_and_all_of_them_at_import() -> None:
     assert cov.tests_for(None) == ("d", "c", "b", "a")
 
 
+def test_a_run_in_part_is_a_uniform_sample_with_wilsons_interval() -> None:
+    todo = [mutation.Mutant("arm", "core/NumberReplacer", i, i, "f") for i in range(200)]
+    order = mutation.shuffled(todo, "arm")
+    assert order == mutation.shuffled(todo, "arm")  # the same order on every resume
+    assert sorted(order, key=todo.index) == todo
+    assert order != todo
+    assert mutation.shuffled(todo, "finger") != order
+    # Wilson's interval: 90 of 100 killed is 82.6–94.5 %; nothing tested says nothing.
+    assert mutation.interval(90, 10) == pytest.approx((0.82563, 0.94477), abs=1e-5)
+    assert mutation.interval(10, 0) == pytest.approx((0.72246, 1.0), abs=1e-5)
+    assert mutation.interval(0, 0) == (0.0, 1.0)
+
+
 def test_equivalent_survivors_are_classified_from_the_table() -> None:
     (key, why), *_ = mutation.EQUIVALENT.items()
     module, function, mutated = key

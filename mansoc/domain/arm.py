@@ -124,8 +124,13 @@ class Puma560:
         rho = math.hypot(px, py)
         if rho < abs(d3) - 1e-12:
             return []
-        phi = math.atan2(py, px)
-        off = math.asin(float(np.clip(d3 / rho, -1.0, 1.0))) if rho > 0 else 0.0
+        if rho > 0:
+            phi = math.atan2(py, px)
+            off = math.asin(float(np.clip(d3 / rho, -1.0, 1.0)))
+        else:
+            # Shoulder singularity (no offset, the wrist on the base axis): q1 is free; keep it
+            # at its reference, as the singular wrist keeps q4.
+            phi, off = float(ref[0]), 0.0
         l3 = math.hypot(a3, d4)
         beta = math.atan2(d4, a3)
         sols: list[FloatArray] = []
@@ -138,33 +143,28 @@ class Puma560:
                 psi = elbow * math.acos(float(np.clip(cpsi, -1.0, 1.0)))
                 q3 = psi - beta
                 q2 = math.atan2(pz, u) - math.atan2(l3 * math.sin(psi), a2 + l3 * math.cos(psi))
-                q123 = np.array([q1, q2, q3, 0, 0, 0])
-                t03 = np.eye(4)
-                for i in range(3):
-                    t03 = t03 @ _dh(
-                        float(q123[i]), float(self.d[i]), float(self.a[i]), float(self.alpha[i])
-                    )
-                r36 = t03[:3, :3].T @ tt[:3, :3]
+                r03 = self._rotation03(np.array([q1]), np.array([q2]), np.array([q3]))[0]
+                r36 = r03.T @ tt[:3, :3]
                 for q4, q5, q6 in self._wrist_solutions(r36, float(ref[3])):
                     q = self._nearest_branch(np.array([q1, q2, q3, q4, q5, q6]), ref, margin)
                     if q is not None:
                         sols.append(q)
         return sols
 
-    def _nearest_branch(
-        self, q: FloatArray, ref: FloatArray, margin: float = 0.0
-    ) -> FloatArray | None:
-        """Each joint shifted by multiples of 2π to lie within limits less ``margin``, nearest
-        ``ref``."""
+    def _nearest_branch(self, q: FloatArray, ref: FloatArray, margin: float) -> FloatArray | None:
+        """Each joint shifted by the multiple of 2π that puts it within limits less ``margin``
+        (1e-9 rad of slack) nearest ``ref``; None when no shift fits a joint."""
+        turn = 2 * math.pi
         out = np.empty(6)
         for i in range(6):
-            lo, hi = self.qlim[i, 0] + margin, self.qlim[i, 1] - margin
-            base = q[i] + 2 * math.pi * round((ref[i] - q[i]) / (2 * math.pi))
-            options = [base + k * 2 * math.pi for k in (-2, -1, 0, 1, 2)]
-            valid = [x for x in options if lo - 1e-9 <= x <= hi + 1e-9]
-            if not valid:
+            lo, hi = self.qlim[i, 0] + margin - 1e-9, self.qlim[i, 1] - margin + 1e-9
+            fits = range(math.ceil((lo - q[i]) / turn), math.floor((hi - q[i]) / turn) + 1)
+            if not fits:
                 return None
-            out[i] = min(valid, key=lambda x: abs(x - ref[i]))
+            # |q + k·2π − ref| is convex in k: the nearest shift that fits is the nearest
+            # shift clipped into those that fit.
+            k = min(max(round((ref[i] - q[i]) / turn), fits.start), fits.stop - 1)
+            out[i] = q[i] + k * turn
         return out
 
     def joint_margin(self, q: ArrayLike) -> float:
@@ -187,12 +187,11 @@ class Puma560:
     def ik(self, t: ArrayLike, q_ref: ArrayLike | None = None) -> FloatArray:
         """The joint solution within limits nearest ``q_ref`` (default: the ready posture)."""
         q = self.solve(t, q_ref)
-        if q is None:
-            tt = np.asarray(t, dtype=float)
-            p = tt[:3, 3] if tt.shape == (4, 4) else None
+        if q is None:  # (a target that is no finite 4x4 transform raised in ik_all)
+            p = np.asarray(t, dtype=float)[:3, 3]
             raise UnreachableError(
                 "pose is outside the PUMA 560's reach or joint limits"
-                + (f" (position {np.round(p, 4).tolist()} m)" if p is not None else "")
+                f" (position {np.round(p, 4).tolist()} m)"
             )
         return q
 

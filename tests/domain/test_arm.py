@@ -397,3 +397,119 @@ def test_an_arm_without_or_with_a_mirrored_shoulder_offset_is_solved(d3: float) 
         q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])  # off the wrist's singularity
         sol = arm.ik(arm.fk(q), q)
         np.testing.assert_allclose(sol, q, atol=1e-7)
+
+
+def test_solve_wraps_each_joint_to_the_fitting_turn_nearest_any_reference() -> None:
+    """Against a brute force over every turn: for random postures and references anywhere
+    (inside the limits, or up to three turns outside them), each joint of the solution is the
+    2π shift of its value that fits the limits nearest the reference, and the solution is no
+    farther from the reference than the posture the pose came from."""
+    rng = np.random.default_rng(11)
+    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    turns = 2 * np.pi * np.arange(-8, 9)
+    for n in range(300):
+        q = rng.uniform(lo, hi)
+        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        spread = 0.0 if n < 100 else 3 * 2 * np.pi
+        ref = rng.uniform(lo - spread, hi + spread)
+        sol = ARM.solve(ARM.fk(q), ref)
+        assert sol is not None
+        assert ARM.within_limits(sol)
+        np.testing.assert_allclose(ARM.fk(sol), ARM.fk(q), atol=1e-8)
+        assert np.sum((sol - ref) ** 2) <= np.sum((q - ref) ** 2) + 1e-9
+        for j in range(6):
+            shifts = sol[j] + turns
+            fits = shifts[(shifts >= lo[j] - 1e-9) & (shifts <= hi[j] + 1e-9)]
+            assert abs(sol[j] - ref[j]) <= np.min(np.abs(fits - ref[j])) + 1e-12
+
+
+def test_postures_on_their_limits_are_found_again() -> None:
+    """Joints exactly at a limit (q5 at ±100°, where the flipped wrist cannot stand in, and the
+    others at either end): ik_all finds the posture itself, to round-off."""
+    rng = np.random.default_rng(12)
+    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    for n in range(24):
+        q = rng.uniform(lo + 0.1, hi - 0.1)
+        q[3] = np.radians(rng.uniform(0.0, 60.0))  # its flip q4 ± 180° is out of range
+        q[4] = hi[4] if n % 2 else lo[4]
+        j = (0, 1, 2, 5)[n % 4]
+        q[j] = hi[j] if n % 3 else lo[j]
+        sols = ARM.ik_all(ARM.fk(q), q)
+        assert any(np.allclose(s, q, atol=1e-7) for s in sols), np.degrees(q)
+
+
+def test_the_shoulder_singularity_keeps_q1_at_its_reference() -> None:
+    """No shoulder offset and the wrist centre on the base axis: q1 is free; the shoulder's two
+    branches take it at its reference and half a turn from it, every solution reaches the pose,
+    and the nearest keeps q1 at the reference."""
+    arm = Puma560(d=np.array([0.6718, 0.0, 0.0, 0.4318, 0.0, 0.0]))
+    t = arm.fk(arm.q_ready)
+    t[:3, 3] = (0.0, 0.0, 0.6718 + 0.5)
+    for q1_ref_deg in (-50.0, 0.0, 35.0, 120.0):
+        ref = arm.q_ready.copy()
+        ref[0] = np.radians(q1_ref_deg)
+        sols = arm.ik_all(t, ref)
+        assert sols
+        for s in sols:
+            assert np.cos(2 * (s[0] - ref[0])) == pytest.approx(1.0, abs=1e-12)
+            np.testing.assert_allclose(arm.fk(s), t, atol=1e-8)
+        nearest = arm.solve(t, ref)
+        assert nearest is not None
+        assert nearest[0] == pytest.approx(ref[0], abs=1e-12)
+
+
+@pytest.mark.parametrize("d3", [0.15005, -0.15005])
+@pytest.mark.parametrize("inside", [0.0, 5e-13])
+def test_a_wrist_centre_on_the_shoulder_offsets_cylinder_is_solved(
+    d3: float, inside: float
+) -> None:
+    """The wrist centre at the distance |d3| from the base axis (or within the 1e-12 m slack
+    inside it): the shoulder's two branches meet, and the pose is solved."""
+    arm = Puma560(d=np.array([0.6718, 0.0, d3, 0.4318, 0.0, 0.0]))
+    t = arm.fk(arm.q_ready)
+    t[:3, 3] = (abs(d3) - inside, 0.0, 0.6718 + 0.7)
+    sol = arm.solve(t)
+    assert sol is not None
+    np.testing.assert_allclose(arm.fk(sol), t, atol=1e-8)
+
+
+@pytest.mark.parametrize("psi_deg", [0.0, 180.0])
+def test_the_straight_and_the_folded_elbow_are_solved(psi_deg: float) -> None:
+    """The elbow at the ends of its range, stretched straight and folded back (q3 limits
+    widened so that both fit, and an upper arm of 0.6 m so that the folded wrist centre is off
+    the shoulder): where round-off puts the elbow's cosine just past ±1 the pose is still
+    solved."""
+    limits = np.array(ARM.qlim)
+    limits[2] = np.radians([-270.0, 270.0])
+    arm = Puma560(a=np.array([0.0, 0.6, 0.0203, 0.0, 0.0, 0.0]), qlim=limits)
+    beta = np.arctan2(float(arm.d[3]), float(arm.a[2]))
+    rng = np.random.default_rng(13)
+    lo, hi = arm.qlim[:, 0], arm.qlim[:, 1]
+    for q in rng.uniform(lo + 0.1, hi - 0.1, (60, 6)):
+        q[2] = np.radians(psi_deg) - beta
+        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        t = arm.fk(q)
+        sol = arm.solve(t, q)
+        assert sol is not None, np.degrees(q)
+        np.testing.assert_allclose(arm.fk(sol), t, atol=1e-7)
+
+
+@pytest.mark.parametrize("total_deg", [-150.0, -30.0, 40.0, 160.0])
+def test_a_singular_wrist_off_by_round_off_is_solved_on_its_branch(total_deg: float) -> None:
+    """R36 as round-off leaves it at the wrist's singularity, its (2, 2) entry one ulp inside
+    ±1: q5 is 0 or −π as the sign says, q4 keeps its reference, and Rz(q4) Ry(−q5) Rz(q6) is
+    R36 again (q6 makes up the sum or the difference, of either sign)."""
+    from scipy.spatial.transform import Rotation
+
+    total = np.radians(total_deg)
+    c, s = np.cos(total), np.sin(total)
+    q4_ref = np.radians(25.0)
+    for flipped in (False, True):
+        z = -1.0 if flipped else 1.0
+        r36 = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.diag([z, 1.0, z])
+        r36[2, 2] = np.nextafter(z, 0.0)
+        ((q4, q5, q6),) = ARM._wrist_solutions(r36, q4_ref)
+        assert q4 == q4_ref
+        assert q5 == (-np.pi if flipped else 0.0)
+        rebuilt = Rotation.from_euler("ZYZ", [q4, -q5, q6]).as_matrix()
+        np.testing.assert_allclose(rebuilt, r36, atol=1e-12)
