@@ -149,6 +149,7 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("wrench_set", "task_scale", "if n <= 0:"),
             ("wrench_set", "_kkt_step", "if support.size <= 0:"),
             ("workspace", "_best_solutions", "if sel.size <= 0:"),
+            ("_compiled", "task_evaluation_well_set", "if sv.shape[0] <= 0 or not sv[0] > 0:"),
         ),
     ),
     (
@@ -676,6 +677,120 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("arm", "ik_all", "if rho <= abs(d3) - 1e-12:"),
             ("arm", "ik_all", "if abs(cpsi) >= 1 + 1e-12:"),
         ),
+    ),
+    (
+        (
+            "singular values, and the raised-cosine weight cubed times a square root, are never"
+            " negative: != 0 is > 0"
+        ),
+        (
+            ("_compiled", "task_evaluation_well_set", "if sv.shape[0] == 0 or not sv[0] != 0:"),
+            ("_compiled", "_rank", "if not sv[0] != 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[0] == 0 or not sv[0] != 0:"),
+            ("_compiled", "reach_rows", "if not (res <= tol and value != 0):"),
+        ),
+    ),
+    (
+        (
+            "each caller of _cholesky falls back, when it refuses a pivot, to a decomposition"
+            " that computes the same (np.linalg.solve in _spd_solve; in _radii the eigen-"
+            " decomposition, the same radii wherever no eigenvalue is under its 1e-16 floor),"
+            " and hands it only matrices positive definite beyond round-off (J Jᵀ + 1e-10 I;"
+            " J Jᵀ with λ_min ≥ 4 det / tr² > 1e-12 tr²/4): a pivot refused changes the path,"
+            " not the answer, and a negative one never comes (!= 0 is > 0)"
+        ),
+        tuple(
+            ("_compiled", "_cholesky", f"if not d{i} {op} 0:")
+            for i in range(3)
+            for op in ("<=", "!=")
+        ),
+    ),
+    (
+        (
+            "_radii's guard only chooses between the Cholesky of J Jᵀ and the floored eigen-"
+            " decomposition, which agree wherever λ_min ≥ 1e-16; a mutated trace or test sends"
+            " a matrix to the other one, where the Cholesky refuses any it cannot factor and"
+            " changes only radii below 1e-8 (λ_min < 1e-16) by less than 1e-8"
+        ),
+        (
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] // jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] % jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] ** jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] - jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] - jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] % jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] ** jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] // jj[1, 1] + jj[2, 2]"),
+            *(
+                (
+                    "_compiled",
+                    "_radii",
+                    f"if {guard} and _cholesky(jj, low):",
+                )
+                for guard in (
+                    "tr > 0 and 4.0 * _det3(jj) // (tr * tr) > 1e-12",
+                    "tr > 0 and 4.0 * _det3(jj) % (tr * tr) > 1e-12",
+                    "tr > 0 and 4.0 + _det3(jj) / (tr * tr) > 1e-12",
+                    "tr > 0 and 4.0 * _det3(jj) / (tr + tr) > 1e-12",
+                    "tr <= 0 and 4.0 * _det3(jj) / (tr * tr) > 1e-12",
+                    "tr >= 0 and 4.0 * _det3(jj) / (tr * tr) > 1e-12",
+                    "tr != 0 and 4.0 * _det3(jj) / (tr * tr) > 1e-12",
+                )
+            ),
+        ),
+    ),
+    (
+        (
+            "when no bin near the point is reachable the caller reads only bi (bi < 0: no seed);"
+            " bj's and bk's starting values are never read"
+        ),
+        (
+            ("_compiled", "_seed_bin", "best, bi, bj, bk = np.inf, -1, +1, -1"),
+            ("_compiled", "_seed_bin", "best, bi, bj, bk = np.inf, -1, -1, +1"),
+            ("_compiled", "_seed_bin", "best, bi, bj, bk = np.inf, -1,  1, -1"),
+            ("_compiled", "_seed_bin", "best, bi, bj, bk = np.inf, -1, -1,  1"),
+        ),
+    ),
+    (
+        "with no requirement the gradient's sums over requirements are empty: it is the zeros"
+        " it starts as, returned early or not",
+        (("_compiled", "error_gradient", "if k == 0 or nreq < 0 or free.shape[0] == 0:"),),
+    ),
+    (
+        (
+            "the paper's gradient: along a basis vector b whose capability is at least |T·b| the"
+            " magnitude is |T·b|, so the residual has no part along b (resid·b = T·b − sgn·|T·b|"
+            " = 0) and the magnitude's derivative, whichever branch computes it, is multiplied"
+            " by 0: taking the capability's branch also at cap ≥ |T·b| changes nothing"
+        ),
+        (
+            ("_compiled", "error_gradient", "if cap[t, b] != abs(proj[t, b]):"),
+            ("_compiled", "error_gradient", "if cap[t, b] <= abs(proj[t, b]):"),
+        ),
+    ),
+    (
+        (
+            "a scratch array one longer than its use: every read and write indexes its first"
+            " entries (_newton's 3-vectors in _tip_jac, _forward and _spd_solve, whose LU"
+            " fallback never runs on J Jᵀ + 1e-10 I; m_ through _product_into(u, m_, db), whose"
+            " sums run over u's six columns; shifted through _index's four joints)"
+        ),
+        (
+            ("_compiled", "_newton_scratch", "np.empty( 4),"),
+            ("_compiled", "_basis_derivative", "m_ = np.empty(( 7, r))"),
+            ("_compiled", "follow_contacts", "shifted = np.empty( 5)"),
+        ),
+    ),
+    (
+        "free is one-dimensional: its shape[-1] is its shape[0]",
+        (("_compiled", "distance_gradient", "for f in range(free.shape[ -1]):"),),
+    ),
+    (
+        (
+            "the closest point's weights are a convex combination, never negative: a weight"
+            " skipped at <= 0 is one skipped at == 0"
+        ),
+        (("_compiled", "distance_gradient", "if lam <= 0.0:"),),
     ),
     (
         "ρ = hypot(px, py) is never negative: ρ != 0 is ρ > 0",

@@ -197,7 +197,7 @@ def distance_gradient(
 ) -> FloatArray:
     """The distance error's gradient ``(k, 2)`` in the free contacts' ``(u, v)``
     (``wrench_set.distance_gradient`` of ``closest_points``); with ``spread``, the gradient of
-    the tie-break ``Σ_T |T − Π_C(T)|``."""
+    the tie-break ``Σ_T max(|T − Π_C(T)| − MET, 0)``."""
     out = _kernels().distance_gradient(
         arg(wrenches), arg(du), arg(dv), arg(free, np.intp), arg(requirements), bool(spread)
     )
@@ -228,8 +228,8 @@ def surface_distance_evaluation(
 def surface_distance_error(
     model: SiteModel, u: FloatArray, v: FloatArray, requirements: FloatArray
 ) -> tuple[float, float]:
-    """The distance error of sites ``(u, v)`` and its tie-break ``Σ_T |T − Π_C(T)|`` (a
-    line-search candidate's)."""
+    """The distance error of sites ``(u, v)`` and its tie-break
+    ``Σ_T max(|T − Π_C(T)| − MET, 0)`` (a line-search candidate's)."""
     error, spread = _kernels().surface_distance_error(*model.arguments(u, v), arg(requirements))
     return float(error), float(spread)
 

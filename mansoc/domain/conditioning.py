@@ -104,7 +104,8 @@ def error_gradient(
     """``∂error/∂(u_i, v_i)`` ``(k, 2)`` through the derivative wrench model (0 for fixed).
 
     The distance error's is the envelope theorem's (:func:`wrench_set.distance_gradient`); with
-    ``spread``, its tie-break's ``Σ_T |T − Π_C(T)|``. The paper's is :func:`_paper_gradient`.
+    ``spread``, its tie-break's ``Σ_T max(|T − Π_C(T)| − MET, 0)``. The paper's is
+    :func:`_paper_gradient`.
     Agrees with central differences of the defined error (:func:`error_gradient_fd`) away from
     the kinks of the max/min terms.
     """

@@ -112,7 +112,14 @@ def reach_group(
     from base frames ``(N, 3, 3)``, ``(N, 3)`` given in the points' frame, with the links'
     clearance to ``surface``."""
     targets = into_frames(rot, shift, points)
-    reachable, joints, index, residual = workspace.solve_arrays(model, targets)
+    # A non-finite target reaches nothing (as the kernel skips it), and has no bin to look up.
+    reachable = np.zeros(len(targets), dtype=bool)
+    joints = np.full((len(targets), 4), np.nan)
+    index, residual = np.zeros(len(targets)), np.full(len(targets), np.inf)
+    finite = np.flatnonzero(np.isfinite(targets).all(axis=1))
+    (reachable[finite], joints[finite], index[finite], residual[finite]) = workspace.solve_arrays(
+        model, targets[finite]
+    )
     pts = np.zeros((len(reachable), 5, 3))
     hits = np.flatnonzero(reachable)
     if hits.size:

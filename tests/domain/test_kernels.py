@@ -82,6 +82,29 @@ def test_reach_rows_equal_the_numpy_definition(hand: Hand, seed: int, surface: S
     np.testing.assert_allclose(fast.points[ok], ref.points[ok], rtol=0, atol=1e-7)
 
 
+def test_reach_rows_past_unseeded_and_non_finite_rows_equal_the_numpy_definition(
+    hand: Hand,
+) -> None:
+    """Rows whose point is NaN or far from every finger's workspace (no seed bin) among
+    ordinary ones: they reach nothing and keep no residual, and the rows after them are
+    solved as numpy solves them."""
+    names, rot, shift, points = _rows(hand, 60, 5)
+    points[7] = np.nan
+    points[20] = (1.0, 1.0, 1.0)  # a metre away: no bin near it
+    points[33, 2] = np.inf
+    with kernels.using(True):
+        fast = hand.reach_rows(names, rot, shift, points, Cylinder(0.0508))
+    with kernels.using(False):
+        ref = hand.reach_rows(names, rot, shift, points, Cylinder(0.0508))
+    assert not ref.reachable[[7, 20, 33]].any()
+    np.testing.assert_array_equal(ref.residual[[7, 20, 33]], np.inf)
+    np.testing.assert_array_equal(fast.residual[[7, 20, 33]], np.inf)
+    assert ref.reachable[34:].any()
+    np.testing.assert_array_equal(fast.reachable, ref.reachable)
+    np.testing.assert_array_equal(np.isfinite(fast.residual), np.isfinite(ref.residual))
+    np.testing.assert_allclose(fast.index, ref.index, rtol=1e-6, atol=0)
+
+
 def test_reach_rows_at_a_singular_posture_have_no_nan(hand: Hand) -> None:
     """A point at the stretched finger's full reach: J loses rank; nothing is NaN and the
     posture does not count as reaching with an index of round-off."""
@@ -396,3 +419,58 @@ def test_the_kernels_weighted_index_is_the_definition(finger: FingerModel, seed:
             th, links, a0, jmin, jmax, jnom, np.empty(3), np.empty((3, 4)), np.empty((3, 3))
         )
         assert got == pytest.approx(reference, rel=1e-6, abs=1e-12)
+
+
+@pytest.mark.parametrize("scale", [0.02, 1.0, 30.0])
+@pytest.mark.parametrize(("seed", "n"), [(0, 5), (1, 5), (2, 2), (3, 2), (4, 3), (5, 1)])
+def test_the_paper_errors_gradient_in_each_regime_is_the_numpy_definition(
+    scale: float, seed: int, n: int
+) -> None:
+    """The paper's error gradient, kernel against numpy, on grasps of one, two, three and five
+    contacts (rank 5 or less, with round-off singular values to drop, or 6) whose requirements
+    are small, comparable and large against what the contacts can apply (each requirement's
+    magnitude along a basis vector is then its capability, some of each or its own
+    projection): every branch of the subgradient, and the turning basis, in use."""
+    from mansoc.domain.conditioning import error_gradient
+
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-np.pi, np.pi, n)
+    v = rng.uniform(-0.04, 0.04, n)
+    cs = GraspObject.with_friction(Cylinder(0.0508), 0.4).contacts(u, v)
+    sv = np.linalg.svd(cs.matrix, compute_uv=False)
+    kept = sv[sv > RANK_TOLERANCE * sv[0]]
+    assert np.all(np.abs(np.diff(kept)) > 1e-6 * sv[0])  # a well-set basis
+    task = Task(scale * rng.uniform(0, 1, 6), scale * rng.uniform(-1, 1, 6), error="paper")
+    free = [i % 3 != 1 for i in range(n)]
+    fast = error_gradient(cs, task, free)
+    with kernels.using(False):
+        ref = error_gradient(cs, task, free)
+    assert np.abs(ref).max() > 0
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9 * max(1.0, float(np.abs(ref).max())))
+
+
+@pytest.mark.parametrize("scale", [1.0, 3.0])
+@pytest.mark.parametrize(("seed", "n"), [(0, 2), (1, 3), (2, 4), (3, 6), (4, 6)])
+def test_the_distance_errors_tie_break_and_its_gradient_are_the_numpy_definition(
+    scale: float, seed: int, n: int
+) -> None:
+    """A line-search candidate's scores (the distance error and its tie-break Σ_T max(|T − Π_C(T)|
+    − MET, 0)) and the tie-break's gradient, kernel against numpy, on grasps that leave some
+    requirements out of reach and meet others."""
+    from mansoc.domain.conditioning import _candidate_scores, error_gradient
+
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-np.pi, np.pi, n)
+    v = rng.uniform(-0.04, 0.04, n)
+    cs = GraspObject.with_friction(Cylinder(0.0508), 0.5).contacts(u, v)
+    task = Task(scale * rng.uniform(0, 1, 6), scale * rng.uniform(-1, 1, 6))
+    free = [i % 2 == 0 for i in range(n)]
+    fast = _candidate_scores(cs, task)
+    grad = error_gradient(cs, task, free, spread=True)
+    with kernels.using(False):
+        ref = _candidate_scores(cs, task)
+        ref_grad = error_gradient(cs, task, free, spread=True)
+    assert ref[1] > 0
+    np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=1e-12)
+    assert np.abs(ref_grad).max() > 0
+    np.testing.assert_allclose(grad, ref_grad, rtol=0, atol=1e-7 * float(np.abs(ref_grad).max()))
