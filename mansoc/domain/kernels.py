@@ -57,12 +57,16 @@ def _bindings() -> ModuleType:
     return _bindings
 
 
+def _wanted() -> bool:
+    """Whether the environment allows the kernels (``MANSOC_KERNELS`` is not ``numpy``)."""
+    return os.environ.get(_ENV, "compiled").strip().lower() != "numpy"
+
+
 def enabled() -> bool:
     """Whether the compiled kernels are in use (numba importable, not switched off)."""
     global _choice
     if _choice is None:
-        wanted = os.environ.get(_ENV, "compiled").strip().lower() != "numpy"
-        _choice = wanted and _bindings().load() is not None
+        _choice = _wanted() and _bindings().load() is not None
     return _choice
 
 
@@ -108,10 +112,12 @@ def fast_path(
 
 @contextmanager
 def using(compiled: bool) -> Iterator[None]:
-    """Force the compiled (if available) or the numpy path inside the block (tests, benchmarks)."""
+    """Force the compiled (if available) or the numpy path inside the block (tests, benchmarks).
+
+    ``MANSOC_KERNELS=numpy`` makes them unavailable: a process so started never loads them."""
     global _choice
     before = _choice
-    _choice = compiled and _bindings().load() is not None
+    _choice = compiled and _wanted() and _bindings().load() is not None
     try:
         yield
     finally:
