@@ -1232,6 +1232,7 @@ def _env(module: str = "", jit_off: bool = False) -> dict[str, str]:
     # Bounds checks in the compiled kernels: a mutant that writes past a scratch array raises
     # instead of corrupting memory silently.
     env = {**os.environ, "HYPOTHESIS_PROFILE": "mutation", "NUMBA_BOUNDSCHECK": "1"}
+    env["MANSOC_TEST_ORDER"] = "given"  # fastest first, not the suite's slow tests first
     env.pop("PYTEST_XDIST_WORKER", None)
     env.pop("NUMBA_DISABLE_JIT", None)
     env.pop("MANSOC_KERNELS", None)

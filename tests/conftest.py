@@ -97,5 +97,9 @@ def slow_fig10(tmp_path: Path, hardware: str) -> Path:
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """The slow tests first (a stable sort: otherwise in file order), so that with the
     suite's two workers (``make test``: pytest-xdist, one file per worker at a time) the
-    longest files start at once and the short ones fill in behind them."""
+    longest files start at once and the short ones fill in behind them. Not where the caller
+    gave the order (``MANSOC_TEST_ORDER=given``: ``make mutation`` runs a mutant's tests
+    fastest first, to stop at the first that fails)."""
+    if os.environ.get("MANSOC_TEST_ORDER") == "given":
+        return
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -230,6 +230,31 @@ def test_the_kernels_scalar_code_is_tested_with_the_jit_off() -> None:
     assert rest["MANSOC_KERNELS"] == "numpy"
     assert "NUMBA_DISABLE_JIT" not in rest
     assert kernels["NUMBA_DISABLE_JIT"] == "1"
+    assert all(e["MANSOC_TEST_ORDER"] == "given" for e in (plain, part, rest, kernels))
+
+
+def test_a_mutants_tests_run_in_the_order_given() -> None:
+    """The suite puts its slow tests first; under the driver's environment the order given
+    (fastest first) stands, so a mutant stops at its fastest failing test."""
+    from tests import conftest
+
+    class Item:
+        def __init__(self, name: str, slow: bool) -> None:
+            self.name, self.slow = name, slow
+
+        def get_closest_marker(self, name: str) -> object | None:
+            return object() if name == "slow" and self.slow else None
+
+    given = [Item("fast", False), Item("slow", True), Item("quick", False)]
+    items = list(given)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.delenv("MANSOC_TEST_ORDER", raising=False)
+        conftest.pytest_collection_modifyitems(items)  # type: ignore[arg-type]
+        assert [i.name for i in items] == ["slow", "fast", "quick"]
+        items = list(given)
+        mp.setenv("MANSOC_TEST_ORDER", mutation._env("task")["MANSOC_TEST_ORDER"])
+        conftest.pytest_collection_modifyitems(items)  # type: ignore[arg-type]
+        assert [i.name for i in items] == ["fast", "slow", "quick"]
 
 
 def test_coverage_sees_the_reach_loop_only_with_the_jit_off(tmp_path: Path) -> None:
