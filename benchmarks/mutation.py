@@ -636,6 +636,11 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         (
             ("arm", "_wrist_solutions", "cb = float(np.clip(r36[2, 2], - 2.0, 1.0))"),
             ("arm", "_wrist_solutions", "cb = float(np.clip(r36[2, 2], -1.0, 2.0))"),
+            ("arm", "reach_margins", "cb = np.clip(r36[..., 2, 2], - 2.0, 1.0)"),
+            ("arm", "reach_margins", "cb = np.clip(r36[..., 2, 2], -1.0, 2.0)"),
+            ("arm", "reach_margins_loop", "cb = min( 2.0, max(-1.0, r36[2, 2]))"),
+            ("arm", "reach_margins_loop", "cb = min(1.0, max( -2.0, r36[2, 2]))"),
+            ("arm", "reach_margins_loop", "cb = min(1.0, max(- 2.0, r36[2, 2]))"),
         ),
     ),
     (
@@ -663,6 +668,12 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         (
             ("arm", "ik_all", "for q1 in (phi + off, phi - math.pi - off):"),
             ("arm", "ik_all", "break"),
+            (
+                "arm",
+                "reach_margins_loop",
+                "q[0] = phi + off if branch < 4 else phi - math.pi - off",
+            ),
+            ("arm", "reach_margins_loop", "break"),
         ),
     ),
     (
@@ -676,6 +687,59 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("arm", "_wrist_solutions", "if sb <= 1e-9:"),
             ("arm", "ik_all", "if rho <= abs(d3) - 1e-12:"),
             ("arm", "ik_all", "if abs(cpsi) >= 1 + 1e-12:"),
+            ("arm", "reach_margins_loop", "if rho > abs(d3) - 1e-12:"),
+            ("arm", "reach_margins_loop", "if abs(cpsi) >= 1 + 1e-12:"),
+            (
+                "arm",
+                "reach_margins",
+                "ok = (np.abs(cpsi) < 1 + 1e-12) & (rho >= abs(d3) - 1e-12)[:, None]",
+            ),
+            (
+                "arm",
+                "reach_margins",
+                "ok = (np.abs(cpsi) <= 1 + 1e-12) & (rho > abs(d3) - 1e-12)[:, None]",
+            ),
+        ),
+    ),
+    (
+        (
+            "on booleans a // b is a & b (1 // 1 = 1, 0 // 1 = 0, and numpy's x // 0 = 0, with"
+            " a warning), and np.where reads either as the same condition"
+        ),
+        (
+            (
+                "arm",
+                "reach_margins",
+                "ok = (np.abs(cpsi) <= 1 + 1e-12) // (rho >= abs(d3) - 1e-12)[:, None]",
+            ),
+        ),
+    ),
+    (
+        (
+            "the scalar reach loop's branch numbers: branch % 2 is 0 or 1, so <= 0 is == 0;"
+            " and a ninth branch (8) is the fifth again (the second shoulder, elbow +, sign +),"
+            " which cannot raise the maximum"
+        ),
+        (
+            ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 <= 0 else -1.0"),
+            ("arm", "reach_margins_loop", "elbow = 1.0 if (branch // 2) % 2 <= 0 else -1.0"),
+            ("arm", "reach_margins_loop", "for branch in range( 9):"),
+        ),
+    ),
+    (
+        (
+            "the scalar reach loop's scratch one row longer: every read and write indexes the"
+            " first six joints or the 3 × 3 block"
+        ),
+        tuple(
+            ("arm", "reach_margins_loop", line)
+            for line in (
+                "q = np.zeros( 7)",
+                "r36 = np.zeros(( 4, 3))",
+                "r03 = np.zeros(( 4, 3))",
+                "step = np.zeros(( 4, 3))",
+                "tmp = np.zeros(( 4, 3))",
+            )
         ),
     ),
     (

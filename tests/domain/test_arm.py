@@ -178,15 +178,15 @@ def test_a_wrist_centre_beyond_the_elbows_stretch_has_no_solution(beyond: float)
     assert all(np.allclose(ARM.fk(q)[:3, 3], inside[:3, 3], atol=1e-8) for q in ARM.ik_all(inside))
 
 
-def _reference_margin(t: np.ndarray) -> float:
+def _reference_margin(t: np.ndarray, arm: Puma560 = ARM) -> float:
     """The reach margin of pose ``t`` by brute force: every branch :meth:`Puma560.ik_all` finds
     with the limits ignored, each joint tried at seven 2π shifts for its best place in its range
     (a joint no shift fits scores its smallest gap, negative)."""
-    lo, hi = ARM.qlim[:, 0], ARM.qlim[:, 1]
+    lo, hi = arm.qlim[:, 0], arm.qlim[:, 1]
     best = -np.inf
     shifts = 2 * np.pi * np.arange(-3, 4)
-    for sol in ARM.ik_all(t, margin=-100.0):
-        if not np.allclose(ARM.fk(sol), t, atol=1e-8):
+    for sol in arm.ik_all(t, margin=-100.0):
+        if not np.allclose(arm.fk(sol), t, atol=1e-8):
             continue
         x = sol[:, None] + shifts[None, :]
         per_joint = np.max(np.minimum(x - lo[:, None], hi[:, None] - x), axis=1)
@@ -513,3 +513,78 @@ def test_a_singular_wrist_off_by_round_off_is_solved_on_its_branch(total_deg: fl
         assert q5 == (-np.pi if flipped else 0.0)
         rebuilt = Rotation.from_euler("ZYZ", [q4, -q5, q6]).as_matrix()
         np.testing.assert_allclose(rebuilt, r36, atol=1e-12)
+
+
+def _edge_poses() -> list[tuple[Puma560, np.ndarray]]:
+    """Poses at the edges of the IK's cases, each with its arm: the wrist centre on the
+    shoulder offset's cylinder (or 5e-13 m inside it) for either sign of d3, random postures
+    of the mirrored arm, the elbow stretched straight and folded back (an upper arm of 0.6 m,
+    q3 widened), and wrist centres a little beyond the stretch."""
+    out: list[tuple[Puma560, np.ndarray]] = []
+    rng = np.random.default_rng(14)
+    for d3 in (0.15005, -0.15005):
+        arm = Puma560(d=np.array([0.6718, 0.0, d3, 0.4318, 0.0, 0.0]))
+        for inside in (0.0, 5e-13):
+            t = arm.fk(arm.q_ready)
+            t[:3, 3] = (abs(d3) - inside, 0.0, 0.6718 + 0.7)
+            out.append((arm, t))
+    mirrored = Puma560(d=np.array([0.6718, 0.0, -0.15005, 0.4318, 0.0, 0.0]))
+    for q in rng.uniform(mirrored.qlim[:, 0], mirrored.qlim[:, 1], (20, 6)):
+        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        out.append((mirrored, mirrored.fk(q)))
+    limits = np.array(ARM.qlim)
+    limits[2] = np.radians([-270.0, 270.0])
+    long = Puma560(a=np.array([0.0, 0.6, 0.0203, 0.0, 0.0, 0.0]), qlim=limits)
+    beta = np.arctan2(float(long.d[3]), float(long.a[2]))
+    for psi in (0.0, np.pi):
+        for q in rng.uniform(long.qlim[:, 0] + 0.1, long.qlim[:, 1] - 0.1, (20, 6)):
+            q[2] = psi - beta
+            q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+            out.append((long, long.fk(q)))
+    for beyond in (1.001, 1.3):
+        t = ARM.fk(
+            np.radians([20.0, 30.0, -float(np.degrees(np.arctan2(0.4318, 0.0203))), 0, 30, 0])
+        )
+        centre = t[:3, 3] - np.array([0.0, 0.0, 0.6718])
+        t[:3, 3] = centre * beyond + np.array([0.0, 0.0, 0.6718])
+        out.append((ARM, t))
+    return out
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_reach_margins_at_the_edges_of_reach_are_the_brute_forces(compiled: bool) -> None:
+    """:meth:`Puma560.reach_margins` on both paths at the poses of :func:`_edge_poses`:
+    each the brute force's margin (``-inf`` beyond the stretch)."""
+    cases = _edge_poses()
+    for arm, t in cases:
+        with kernels.using(compiled):
+            margin = float(arm.reach_margins(t[None, :3, :3], t[None, :3, 3])[0])
+        reference = _reference_margin(t, arm)
+        if np.isneginf(reference):
+            assert np.isneginf(margin)
+        else:
+            assert margin == pytest.approx(reference, abs=1e-9)
+    assert sum(np.isneginf(_reference_margin(t, arm)) for arm, t in cases) == 2
+
+
+def test_a_joint_on_its_limit_keeps_a_margin_of_zero() -> None:
+    """Both margin definitions, numpy's wrapped margin and the scalar loop's, at each limit
+    exactly, a little inside and a little outside, against the best of seven 2π shifts (0 at a
+    limit, negative outside; q6's range spans more than a turn, so a shift can do better)."""
+    from mansoc.domain.arm import _joint_margin
+
+    shifts = 2 * np.pi * np.arange(-3, 4)
+    for j in range(6):
+        lo, hi = ARM.qlim[j]
+        q = np.array([lo, hi, lo + 0.01, hi - 0.01, hi + 0.01])
+        x = q[:, None] + shifts[None, :]
+        expected = np.max(np.minimum(x - lo, hi - x), axis=1)
+        if j != 5:
+            np.testing.assert_allclose(expected, [0.0, 0.0, 0.01, 0.01, -0.01], atol=1e-12)
+        np.testing.assert_allclose(ARM._wrapped_margin(j, q), expected, atol=1e-12)
+        for value, want in zip(q, expected, strict=True):
+            joints = ARM.q_ready.copy()
+            joints[j] = value
+            limits = np.array(ARM.qlim)
+            limits[np.arange(6) != j] = [[-10.0, 10.0]]  # only joint j near a limit
+            assert _joint_margin(joints, limits, 2 * np.pi) == pytest.approx(want, abs=1e-12)
