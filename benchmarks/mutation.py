@@ -305,6 +305,7 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("displacement", "", "del @kernels.fast_path(_follow_compiled)"),
             ("wrench_set", "", "del @kernels.fast_path(_closest_compiled)"),
             ("arm", "", "del @kernels.fast_path(_margins_compiled)"),
+            ("arm", "Puma560", "del @kernels.fast_path(_margins_compiled)"),
         ),
     ),
     (
@@ -735,11 +736,30 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("arm", "reach_margins_loop", line)
             for line in (
                 "q = np.zeros( 7)",
-                "r36 = np.zeros(( 4, 3))",
-                "r03 = np.zeros(( 4, 3))",
-                "step = np.zeros(( 4, 3))",
-                "tmp = np.zeros(( 4, 3))",
+                *(
+                    f"{name} = np.zeros(({shape}))"
+                    for name in ("r36", "r03", "step", "tmp")
+                    for shape in (" 4, 3", "3, 4")
+                ),
             )
+        ),
+    ),
+    (
+        (
+            "_wrist_rotation's step[2, 0] is 0 from np.zeros and written only as 0: writing that"
+            " 0 to step[2, -1] (step[2, 2]) instead, which ca overwrites next, changes nothing"
+        ),
+        (("arm", "_wrist_rotation", "step[2, -1], step[2, 1], step[2, 2] = 0.0, sa, ca"),),
+    ),
+    (
+        "_rotation03's joint angles are one-dimensional: shape[-1] is shape[0]",
+        (
+            (
+                "arm",
+                "_rotation03",
+                "out = np.broadcast_to(np.eye(3), (q1.shape[ -1], 3, 3)).copy()",
+            ),
+            ("arm", "_rotation03", "step = np.zeros((q.shape[ -1], 3, 3))"),
         ),
     ),
     (

@@ -541,6 +541,21 @@ def _edge_poses() -> list[tuple[Puma560, np.ndarray]]:
             q[2] = psi - beta
             q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
             out.append((long, long.fk(q)))
+    axial = Puma560(d=np.array([0.6718, 0.0, 0.0, 0.4318, 0.0, 0.0]))
+    t = axial.fk(axial.q_ready)
+    t[:3, 3] = (0.0, 0.0, 0.6718 + 0.5)  # the shoulder singularity: ρ = d3 = 0
+    out.append((axial, t))
+    limits = np.array([[-5.0, 5.0]] * 5 + [[-1.0, 1.0]])  # q6 binds on every branch
+    narrow = Puma560(qlim=limits)
+    for q in rng.uniform(-np.pi, np.pi, (20, 6)):
+        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        out.append((narrow, narrow.fk(q)))
+    limits = np.array(ARM.qlim)
+    limits[4] = np.radians([-100.0, 60.0])  # a wrist whose flip is not its mirror
+    lopsided = Puma560(qlim=limits)
+    for q in rng.uniform(lopsided.qlim[:, 0], lopsided.qlim[:, 1], (20, 6)):
+        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        out.append((lopsided, lopsided.fk(q)))
     for beyond in (1.001, 1.3):
         t = ARM.fk(
             np.radians([20.0, 30.0, -float(np.degrees(np.arctan2(0.4318, 0.0203))), 0, 30, 0])
@@ -588,3 +603,18 @@ def test_a_joint_on_its_limit_keeps_a_margin_of_zero() -> None:
             limits = np.array(ARM.qlim)
             limits[np.arange(6) != j] = [[-10.0, 10.0]]  # only joint j near a limit
             assert _joint_margin(joints, limits, 2 * np.pi) == pytest.approx(want, abs=1e-12)
+    # A range below −2π (q6 from −380° to 300°): the second shift is the first plus a turn.
+    limits = np.array(ARM.qlim)
+    limits[5] = np.radians([-380.0, 300.0])
+    wide = Puma560(qlim=limits)
+    lo, hi = wide.qlim[5]
+    q = np.random.default_rng(15).uniform(-3 * np.pi, 3 * np.pi, 200)
+    x = q[:, None] + shifts[None, :]
+    expected = np.max(np.minimum(x - lo, hi - x), axis=1)
+    np.testing.assert_allclose(wide._wrapped_margin(5, q), expected, atol=1e-12)
+    only = np.array(wide.qlim)
+    only[:5] = [[-10.0, 10.0]]
+    for value, want in zip(q, expected, strict=True):
+        joints = wide.q_ready.copy()
+        joints[5] = value
+        assert _joint_margin(joints, only, 2 * np.pi) == pytest.approx(want, abs=1e-12)
