@@ -866,6 +866,14 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         ),
     ),
     (
+        (
+            "σ_max ≤ 0 only for W = 0 (no contact can push), where the kernel hands the error to"
+            " the numpy definition (NaN); going on instead, it computes that same Σ_T |T|² (rank"
+            " 0: nothing is met)"
+        ),
+        (("_compiled", "task_evaluation_well_set", "if sv.shape[0] == 0 or not sv[0] > -1:"),),
+    ),
+    (
         "free is one-dimensional: its shape[-1] is its shape[0]",
         (("_compiled", "distance_gradient", "for f in range(free.shape[ -1]):"),),
     ),
