@@ -169,6 +169,13 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("arm", "reach_margins", "rot = np.asarray(rotations, dtype=float).reshape(- 2, 3, 3)"),
             ("arm", "reach_margins", "org = np.asarray(origins, dtype=float).reshape(- 2, 3)"),
             (
+                "arm",
+                "reach_margins",
+                "r03 = self._rotation03(q1.ravel(), q2.ravel(), q3.ravel()).reshape(- 2, 4, 3, 3)",
+            ),
+            ("arm", "margins", "rot = np.asarray(rotations, dtype=float).reshape(- 2, 3, 3)"),
+            ("arm", "margins", "org = np.asarray(origins, dtype=float).reshape(- 2, 3)"),
+            (
                 "workspace",
                 "index_at",
                 "return np.asarray(self._interp(p.reshape(- 2, 3))[:, 0].reshape(p.shape[:-1]))",
@@ -323,6 +330,12 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "arm",
                 "ik_all",
                 "r03 = self._rotation03(np.array([q1]), np.array([q2]), np.array([q3]))[ -1]",
+            ),
+            (
+                "arm",
+                "reaches",
+                "return bool(self.reachable(hand_frame.rotation[None],"
+                " hand_frame.translation[None])[ -1])",
             ),
         ),
     ),
@@ -675,6 +688,18 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "q[0] = phi + off if branch < 4 else phi - math.pi - off",
             ),
             ("arm", "reach_margins_loop", "break"),
+            (
+                "arm",
+                "reach_margins",
+                "q1 = np.stack([phi + off, phi + off, phi - math.pi - off, phi + math.pi - off],"
+                " axis=1)",
+            ),
+            (
+                "arm",
+                "reach_margins",
+                "q1 = np.stack([phi + off, phi + off, phi + math.pi - off, phi - math.pi - off],"
+                " axis=1)",
+            ),
         ),
     ),
     (
@@ -704,14 +729,20 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         (
-            "on booleans a // b is a & b (1 // 1 = 1, 0 // 1 = 0, and numpy's x // 0 = 0, with"
-            " a warning), and np.where reads either as the same condition"
+            "on booleans a // b and a * b are a & b (1 // 1 = 1, 0 // 1 = 0, numpy's x // 0 = 0,"
+            " with a warning; a * b is the product of 0s and 1s), and np.where reads each as the"
+            " same condition"
         ),
         (
             (
                 "arm",
                 "reach_margins",
                 "ok = (np.abs(cpsi) <= 1 + 1e-12) // (rho >= abs(d3) - 1e-12)[:, None]",
+            ),
+            (
+                "arm",
+                "reach_margins",
+                "ok = (np.abs(cpsi) <= 1 + 1e-12) * (rho >= abs(d3) - 1e-12)[:, None]",
             ),
         ),
     ),
@@ -725,6 +756,59 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 <= 0 else -1.0"),
             ("arm", "reach_margins_loop", "elbow = 1.0 if (branch // 2) % 2 <= 0 else -1.0"),
             ("arm", "reach_margins_loop", "for branch in range( 9):"),
+        ),
+    ),
+    (
+        (
+            "the scalar reach loop's eight branches are every (shoulder, elbow, wrist sign)"
+            " combination; a test turned round gives the same eight in another order, and the"
+            " maximum over them does not depend on the order"
+        ),
+        (
+            (
+                "arm",
+                "reach_margins_loop",
+                "q[0] = phi + off if not branch < 4 else phi + math.pi - off",
+            ),
+            (
+                "arm",
+                "reach_margins_loop",
+                "q[0] = phi + off if branch >= 4 else phi + math.pi - off",
+            ),
+            ("arm", "reach_margins_loop", "elbow = 1.0 if (branch // 2) % 2 == 1 else -1.0"),
+            ("arm", "reach_margins_loop", "elbow = 1.0 if (branch // 2) % 2 != 0 else -1.0"),
+            ("arm", "reach_margins_loop", "elbow = 1.0 if (branch // 2) % 2 > 0 else -1.0"),
+            ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 > 0 else -1.0"),
+            ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 != 0 else -1.0"),
+            ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 == 1 else -1.0"),
+        ),
+    ),
+    (
+        (
+            "the wrapped margin where a shift is out of range: where first > hi, best is"
+            " replaced by the gap outside in the result, whatever it held (−inf or +inf); where"
+            " second > hi (or second = hi, margin 0), its negative or zero margin cannot raise"
+            " best, which is ≥ 0 wherever first fits"
+        ),
+        (
+            (
+                "arm",
+                "_wrapped_margin",
+                "best = np.where(first <= hi, np.minimum(first - lo, hi - first), np.inf)",
+            ),
+            (
+                "arm",
+                "_wrapped_margin",
+                "best = np.where(second != hi, np.maximum(best, np.minimum(second - lo, hi -"
+                " second)), best)",
+            ),
+            (
+                "arm",
+                "_wrapped_margin",
+                "best = np.where(second < hi, np.maximum(best, np.minimum(second - lo, hi -"
+                " second)), best)",
+            ),
+            ("arm", "_joint_margin", "if second < hi:"),
         ),
     ),
     (
@@ -874,6 +958,18 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         (("_compiled", "task_evaluation_well_set", "if sv.shape[0] == 0 or not sv[0] > -1:"),),
     ),
     (
+        (
+            "no Puma560 or ArmBound is ever compared or hashed (their fields hold numpy arrays:"
+            " eq=False keeps identity semantics), so the methods eq=True generates are never"
+            " called"
+        ),
+        (
+            ("arm", "", "@dataclass(frozen=True, eq=True)"),
+            ("arm", "Puma560", "@dataclass(frozen=True, eq=True)"),
+            ("arm", "ArmBound", "@dataclass(frozen=True, eq=True)"),
+        ),
+    ),
+    (
         "free is one-dimensional: its shape[-1] is its shape[0]",
         (("_compiled", "distance_gradient", "for f in range(free.shape[ -1]):"),),
     ),
@@ -886,7 +982,15 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         "ρ = hypot(px, py) is never negative: ρ != 0 is ρ > 0",
-        (("arm", "ik_all", "if rho != 0:"),),
+        (
+            ("arm", "ik_all", "if rho != 0:"),
+            ("arm", "reach_margins_loop", "ratio = d3 / rho if rho != 0 else 0.0"),
+            (
+                "arm",
+                "reach_margins",
+                "off = np.arcsin(np.clip(d3 / np.where(rho != 0, rho, np.inf), -1.0, 1.0))",
+            ),
+        ),
     ),
     (
         (

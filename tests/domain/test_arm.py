@@ -603,18 +603,21 @@ def test_a_joint_on_its_limit_keeps_a_margin_of_zero() -> None:
             limits = np.array(ARM.qlim)
             limits[np.arange(6) != j] = [[-10.0, 10.0]]  # only joint j near a limit
             assert _joint_margin(joints, limits, 2 * np.pi) == pytest.approx(want, abs=1e-12)
-    # A range below −2π (q6 from −380° to 300°): the second shift is the first plus a turn.
-    limits = np.array(ARM.qlim)
-    limits[5] = np.radians([-380.0, 300.0])
-    wide = Puma560(qlim=limits)
-    lo, hi = wide.qlim[5]
-    q = np.random.default_rng(15).uniform(-3 * np.pi, 3 * np.pi, 200)
-    x = q[:, None] + shifts[None, :]
-    expected = np.max(np.minimum(x - lo, hi - x), axis=1)
-    np.testing.assert_allclose(wide._wrapped_margin(5, q), expected, atol=1e-12)
-    only = np.array(wide.qlim)
-    only[:5] = [[-10.0, 10.0]]
-    for value, want in zip(q, expected, strict=True):
-        joints = wide.q_ready.copy()
-        joints[5] = value
-        assert _joint_margin(joints, only, 2 * np.pi) == pytest.approx(want, abs=1e-12)
+    # Ranges that start below −2π (q6 from −380° to 300°, more than a turn: the second shift is
+    # the first plus a turn; and from −400° to −300°, less than one: the gap outside it).
+    rng = np.random.default_rng(15)
+    for range_deg in ((-380.0, 300.0), (-400.0, -300.0)):
+        limits = np.array(ARM.qlim)
+        limits[5] = np.radians(range_deg)
+        odd = Puma560(qlim=limits)
+        lo, hi = odd.qlim[5]
+        q = rng.uniform(-3 * np.pi, 3 * np.pi, 200)
+        x = q[:, None] + shifts[None, :]
+        expected = np.max(np.minimum(x - lo, hi - x), axis=1)
+        np.testing.assert_allclose(odd._wrapped_margin(5, q), expected, atol=1e-12)
+        only = np.array(odd.qlim)
+        only[:5] = [[-10.0, 10.0]]
+        for value, want in zip(q, expected, strict=True):
+            joints = odd.q_ready.copy()
+            joints[5] = value
+            assert _joint_margin(joints, only, 2 * np.pi) == pytest.approx(want, abs=1e-12)
