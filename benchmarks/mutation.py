@@ -786,7 +786,8 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     (
         (
             "the wrapped margin where a shift is out of range: where first > hi, best is"
-            " replaced by the gap outside in the result, whatever it held (−inf or +inf); where"
+            " replaced by the gap outside in the result, whatever it held (−inf or +inf), and at"
+            " first = hi both give 0 (the scalar loop's first >= hi); where"
             " second > hi (or second = hi, margin 0), its negative or zero margin cannot raise"
             " best, which is ≥ 0 wherever first fits"
         ),
@@ -809,6 +810,7 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 " second)), best)",
             ),
             ("arm", "_joint_margin", "if second < hi:"),
+            ("arm", "_joint_margin", "if first >= hi:"),
         ),
     ),
     (
@@ -831,9 +833,14 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     (
         (
             "_wrist_rotation's step[2, 0] is 0 from np.zeros and written only as 0: writing that"
-            " 0 to step[2, -1] (step[2, 2]) instead, which ca overwrites next, changes nothing"
+            " 0 to step[2, 1] or step[2, 2] (-1) instead, which sa or ca overwrites in the same"
+            " assignment, changes nothing"
         ),
-        (("arm", "_wrist_rotation", "step[2, -1], step[2, 1], step[2, 2] = 0.0, sa, ca"),),
+        (
+            ("arm", "_wrist_rotation", "step[2, -1], step[2, 1], step[2, 2] = 0.0, sa, ca"),
+            ("arm", "_wrist_rotation", "step[2, 1], step[2, 1], step[2, 2] = 0.0, sa, ca"),
+            ("arm", "_wrist_rotation", "step[2, 2], step[2, 1], step[2, 2] = 0.0, sa, ca"),
+        ),
     ),
     (
         "_rotation03's joint angles are one-dimensional: shape[-1] is shape[0]",
