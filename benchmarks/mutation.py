@@ -337,6 +337,12 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 "return bool(self.reachable(hand_frame.rotation[None],"
                 " hand_frame.translation[None])[ -1])",
             ),
+            (
+                "arm",
+                "margin_of",
+                "return float(self.margins(hand_frame.rotation[None],"
+                " hand_frame.translation[None])[ -1])",
+            ),
         ),
     ),
     (
@@ -639,7 +645,14 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         "the floor of a floor division is the floor of the division",
-        (("workspace", "_grid_bounds", "lo = np.floor(pts.min(axis=0) // bin_size) - 1"),),
+        (
+            ("workspace", "_grid_bounds", "lo = np.floor(pts.min(axis=0) // bin_size) - 1"),
+            (
+                "arm",
+                "_nearest_branch",
+                "fits = range(math.ceil((lo - q[i]) / turn), math.floor((hi - q[i]) // turn) + 1)",
+            ),
+        ),
     ),
     (
         (
@@ -781,6 +794,15 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 > 0 else -1.0"),
             ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 != 0 else -1.0"),
             ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 == 1 else -1.0"),
+            ("arm", "reach_margins_loop", "sign = 1.0 if not branch % 2 == 0 else -1.0"),
+            (
+                "arm",
+                "reach_margins_loop",
+                "elbow = 1.0 if not (branch // 2) % 2 == 0 else -1.0",
+            ),
+            # (branch // 2) % 3 == 0 for branch // 2 in {0, 3}: elbow + on branches 0, 1, 6, 7,
+            # still both elbows on each shoulder
+            ("arm", "reach_margins_loop", "elbow = 1.0 if (branch // 2) % 3 == 0 else -1.0"),
         ),
     ),
     (
@@ -810,6 +832,16 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
                 " second)), best)",
             ),
             ("arm", "_joint_margin", "if second < hi:"),
+            ("arm", "_joint_margin", "if second != hi:"),
+            ("arm", "_wrapped_margin", "return np.asarray(np.where(first < hi, best, outside))"),
+            *(
+                (
+                    "arm",
+                    "_wrapped_margin",
+                    f"best = np.where(first <= hi, np.minimum(first - lo, hi - first), {v})",
+                )
+                for v in ("+np.inf", "not np.inf")
+            ),
             ("arm", "_joint_margin", "if first >= hi:"),
         ),
     ),
@@ -966,11 +998,12 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         (
-            "no Puma560 or ArmBound is ever compared or hashed (their fields hold numpy arrays:"
-            " eq=False keeps identity semantics), so the methods eq=True generates are never"
-            " called"
+            "no Puma560 or ArmBound is ever compared, hashed or assigned to (their fields hold"
+            " numpy arrays: eq=False keeps identity semantics), so the methods eq=True generates"
+            " are never called, and frozen forbids only what never happens"
         ),
         (
+            ("arm", "", "@dataclass(frozen=False, eq=False)"),
             ("arm", "", "@dataclass(frozen=True, eq=True)"),
             ("arm", "Puma560", "@dataclass(frozen=True, eq=True)"),
             ("arm", "ArmBound", "@dataclass(frozen=True, eq=True)"),

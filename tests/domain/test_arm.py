@@ -545,7 +545,7 @@ def _edge_poses() -> list[tuple[Puma560, np.ndarray]]:
     t = axial.fk(axial.q_ready)
     t[:3, 3] = (0.0, 0.0, 0.6718 + 0.5)  # the shoulder singularity: ρ = d3 = 0
     out.append((axial, t))
-    limits = np.array([[-5.0, 5.0]] * 5 + [[-1.0, 1.0]])  # q6 binds on every branch
+    limits = np.array([[-5.0, 5.0]] * 5 + [[-1.2, 0.8]])  # q6 binds on every branch, lopsided
     narrow = Puma560(qlim=limits)
     for q in rng.uniform(-np.pi, np.pi, (20, 6)):
         q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
