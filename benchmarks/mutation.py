@@ -761,23 +761,16 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         (
-            "the scalar reach loop's branch numbers: branch % 2 is 0 or 1, so <= 0 is == 0;"
-            " and a ninth branch (8) is the fifth again (the second shoulder, elbow +, sign +),"
-            " which cannot raise the maximum"
+            "the scalar reach loop's eight branches are every (shoulder, elbow, wrist sign)"
+            " combination; a test turned round gives the same eight in another order, and the"
+            " maximum over them does not depend on the order; branch % 2 is 0 or 1, so <= 0 is"
+            " == 0; and a ninth branch (8) is the fifth again (the second shoulder, elbow +,"
+            " sign +), which cannot raise the maximum"
         ),
         (
             ("arm", "reach_margins_loop", "sign = 1.0 if branch % 2 <= 0 else -1.0"),
             ("arm", "reach_margins_loop", "elbow = 1.0 if (branch // 2) % 2 <= 0 else -1.0"),
             ("arm", "reach_margins_loop", "for branch in range( 9):"),
-        ),
-    ),
-    (
-        (
-            "the scalar reach loop's eight branches are every (shoulder, elbow, wrist sign)"
-            " combination; a test turned round gives the same eight in another order, and the"
-            " maximum over them does not depend on the order"
-        ),
-        (
             (
                 "arm",
                 "reach_margins_loop",
@@ -847,23 +840,6 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     ),
     (
         (
-            "the scalar reach loop's scratch one row longer: every read and write indexes the"
-            " first six joints or the 3 × 3 block"
-        ),
-        tuple(
-            ("arm", "reach_margins_loop", line)
-            for line in (
-                "q = np.zeros( 7)",
-                *(
-                    f"{name} = np.zeros(({shape}))"
-                    for name in ("r36", "r03", "step", "tmp")
-                    for shape in (" 4, 3", "3, 4")
-                ),
-            )
-        ),
-    ),
-    (
-        (
             "_wrist_rotation's step[2, 0] is 0 from np.zeros and written only as 0: writing that"
             " 0 to step[2, 1] or step[2, 2] (-1) instead, which sa or ca overwrites in the same"
             " assignment, changes nothing"
@@ -875,22 +851,18 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         ),
     ),
     (
-        "_rotation03's joint angles are one-dimensional: shape[-1] is shape[0]",
         (
+            "singular values, the raised-cosine weight cubed times a square root and ρ ="
+            " hypot(px, py) are never negative: != 0 is > 0"
+        ),
+        (
+            ("arm", "ik_all", "if rho != 0:"),
+            ("arm", "reach_margins_loop", "ratio = d3 / rho if rho != 0 else 0.0"),
             (
                 "arm",
-                "_rotation03",
-                "out = np.broadcast_to(np.eye(3), (q1.shape[ -1], 3, 3)).copy()",
+                "reach_margins",
+                "off = np.arcsin(np.clip(d3 / np.where(rho != 0, rho, np.inf), -1.0, 1.0))",
             ),
-            ("arm", "_rotation03", "step = np.zeros((q.shape[ -1], 3, 3))"),
-        ),
-    ),
-    (
-        (
-            "singular values, and the raised-cosine weight cubed times a square root, are never"
-            " negative: != 0 is > 0"
-        ),
-        (
             ("_compiled", "task_evaluation_well_set", "if sv.shape[0] == 0 or not sv[0] != 0:"),
             ("_compiled", "_rank", "if not sv[0] != 0:"),
             ("_compiled", "error_gradient", "if sv.shape[0] == 0 or not sv[0] != 0:"),
@@ -980,12 +952,19 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             "a scratch array one longer than its use: every read and write indexes its first"
             " entries (_newton's 3-vectors in _tip_jac, _forward and _spd_solve, whose LU"
             " fallback never runs on J Jᵀ + 1e-10 I; m_ through _product_into(u, m_, db), whose"
-            " sums run over u's six columns; shifted through _index's four joints)"
+            " sums run over u's six columns; shifted through _index's four joints; the scalar"
+            " reach loop's q through six joints, its matrices through their 3 × 3 block)"
         ),
         (
             ("_compiled", "_newton_scratch", "np.empty( 4),"),
             ("_compiled", "_basis_derivative", "m_ = np.empty(( 7, r))"),
             ("_compiled", "follow_contacts", "shifted = np.empty( 5)"),
+            ("arm", "reach_margins_loop", "q = np.zeros( 7)"),
+            *(
+                ("arm", "reach_margins_loop", f"{name} = np.zeros(({shape}))")
+                for name in ("r36", "r03", "step", "tmp")
+                for shape in (" 4, 3", "3, 4")
+            ),
         ),
     ),
     (
@@ -1010,8 +989,19 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         ),
     ),
     (
-        "free is one-dimensional: its shape[-1] is its shape[0]",
-        (("_compiled", "distance_gradient", "for f in range(free.shape[ -1]):"),),
+        (
+            "a one-dimensional array's shape[-1] is its shape[0] (_rotation03's joint angles,"
+            " distance_gradient's free contacts)"
+        ),
+        (
+            (
+                "arm",
+                "_rotation03",
+                "out = np.broadcast_to(np.eye(3), (q1.shape[ -1], 3, 3)).copy()",
+            ),
+            ("arm", "_rotation03", "step = np.zeros((q.shape[ -1], 3, 3))"),
+            ("_compiled", "distance_gradient", "for f in range(free.shape[ -1]):"),
+        ),
     ),
     (
         (
@@ -1019,18 +1009,6 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             " skipped at <= 0 is one skipped at == 0"
         ),
         (("_compiled", "distance_gradient", "if lam <= 0.0:"),),
-    ),
-    (
-        "ρ = hypot(px, py) is never negative: ρ != 0 is ρ > 0",
-        (
-            ("arm", "ik_all", "if rho != 0:"),
-            ("arm", "reach_margins_loop", "ratio = d3 / rho if rho != 0 else 0.0"),
-            (
-                "arm",
-                "reach_margins",
-                "off = np.arcsin(np.clip(d3 / np.where(rho != 0, rho, np.inf), -1.0, 1.0))",
-            ),
-        ),
     ),
     (
         (

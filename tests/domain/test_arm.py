@@ -13,6 +13,32 @@ from mansoc.errors import UnreachableError
 ARM = Puma560()
 
 
+def _variant(
+    d3: float | None = None, a2: float | None = None, **ranges_deg: tuple[float, float]
+) -> Puma560:
+    """The PUMA with another shoulder offset ``d3``, upper arm ``a2`` (m) or joint ranges
+    (``q3=(-270, 270)``: degrees)."""
+    d, a, qlim = ARM.d.copy(), ARM.a.copy(), ARM.qlim.copy()
+    if d3 is not None:
+        d[2] = d3
+    if a2 is not None:
+        a[1] = a2
+    for name, span in ranges_deg.items():
+        qlim[int(name[1:]) - 1] = np.radians(span)
+    return Puma560(d=d, a=a, qlim=qlim)
+
+
+_LONG = _variant(a2=0.6, q3=(-270.0, 270.0))
+"""An upper arm of 0.6 m, so that the folded wrist centre is off the shoulder, and q3 widened
+so that the elbow both stretches straight and folds back."""
+
+
+def _off_the_wrist_singularity(qs: np.ndarray) -> np.ndarray:
+    """Postures ``(..., 6)`` with |q5| at least 0.05 rad (in place)."""
+    qs[..., 4] = np.copysign(np.maximum(np.abs(qs[..., 4]), 0.05), qs[..., 4])
+    return qs
+
+
 def test_known_pose_at_zero() -> None:
     # Corke's fkine(qz) is (0.4521, -0.1500, 0.4318) without the 0.6718 m base height.
     t = ARM.fk(np.zeros(6))
@@ -88,9 +114,7 @@ def test_the_flipped_singular_wrist_keeps_q4_and_q6_makes_up_the_difference() ->
     """q5 = −180° (outside the PUMA's ±100°, so an arm with a wider wrist): R36 = Rz(q4) Ry(π)
     Rz(q6) fixes only q4 − q6; q4 stays at its reference, q5 is −π and q6 makes up the
     difference, the pose found again."""
-    limits = np.array(ARM.qlim)
-    limits[4] = np.radians([-190.0, 190.0])
-    wide = Puma560(qlim=limits)
+    wide = _variant(q5=(-190.0, 190.0))
     for q6_deg in (25.0, 70.0):  # q4 − q6 of either sign
         q = np.radians([10.0, 20.0, -30.0, 40.0, -180.0, q6_deg])
         t = wide.fk(q)
@@ -390,11 +414,11 @@ def test_ik_is_complete_inside_the_limits() -> None:
 def test_an_arm_without_or_with_a_mirrored_shoulder_offset_is_solved(d3: float) -> None:
     """The IK holds for other DH parameters than the PUMA's: no shoulder offset (d3 = 0), and
     one on the other side (d3 < 0) — 100 random postures inside the limits found again."""
-    arm = Puma560(d=np.array([0.6718, 0.0, d3, 0.4318, 0.0, 0.0]))
+    arm = _variant(d3=d3)
     rng = np.random.default_rng(9)
     lo, hi = arm.qlim[:, 0], arm.qlim[:, 1]
     for q in rng.uniform(lo + 0.05, hi - 0.05, (100, 6)):
-        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])  # off the wrist's singularity
+        _off_the_wrist_singularity(q)
         sol = arm.ik(arm.fk(q), q)
         np.testing.assert_allclose(sol, q, atol=1e-7)
 
@@ -409,7 +433,7 @@ def test_solve_wraps_each_joint_to_the_fitting_turn_nearest_any_reference() -> N
     turns = 2 * np.pi * np.arange(-8, 9)
     for n in range(300):
         q = rng.uniform(lo, hi)
-        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        _off_the_wrist_singularity(q)
         spread = 0.0 if n < 100 else 3 * 2 * np.pi
         ref = rng.uniform(lo - spread, hi + spread)
         sol = ARM.solve(ARM.fk(q), ref)
@@ -442,7 +466,7 @@ def test_the_shoulder_singularity_keeps_q1_at_its_reference() -> None:
     """No shoulder offset and the wrist centre on the base axis: q1 is free; the shoulder's two
     branches take it at its reference and half a turn from it, every solution reaches the pose,
     and the nearest keeps q1 at the reference."""
-    arm = Puma560(d=np.array([0.6718, 0.0, 0.0, 0.4318, 0.0, 0.0]))
+    arm = _variant(d3=0.0)
     t = arm.fk(arm.q_ready)
     t[:3, 3] = (0.0, 0.0, 0.6718 + 0.5)
     for q1_ref_deg in (-50.0, 0.0, 35.0, 120.0):
@@ -465,7 +489,7 @@ def test_a_wrist_centre_on_the_shoulder_offsets_cylinder_is_solved(
 ) -> None:
     """The wrist centre at the distance |d3| from the base axis (or within the 1e-12 m slack
     inside it): the shoulder's two branches meet, and the pose is solved."""
-    arm = Puma560(d=np.array([0.6718, 0.0, d3, 0.4318, 0.0, 0.0]))
+    arm = _variant(d3=d3)
     t = arm.fk(arm.q_ready)
     t[:3, 3] = (abs(d3) - inside, 0.0, 0.6718 + 0.7)
     sol = arm.solve(t)
@@ -479,15 +503,13 @@ def test_the_straight_and_the_folded_elbow_are_solved(psi_deg: float) -> None:
     widened so that both fit, and an upper arm of 0.6 m so that the folded wrist centre is off
     the shoulder): where round-off puts the elbow's cosine just past ±1 the pose is still
     solved."""
-    limits = np.array(ARM.qlim)
-    limits[2] = np.radians([-270.0, 270.0])
-    arm = Puma560(a=np.array([0.0, 0.6, 0.0203, 0.0, 0.0, 0.0]), qlim=limits)
+    arm = _LONG
     beta = np.arctan2(float(arm.d[3]), float(arm.a[2]))
     rng = np.random.default_rng(13)
     lo, hi = arm.qlim[:, 0], arm.qlim[:, 1]
     for q in rng.uniform(lo + 0.1, hi - 0.1, (60, 6)):
         q[2] = np.radians(psi_deg) - beta
-        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        _off_the_wrist_singularity(q)
         t = arm.fk(q)
         sol = arm.solve(t, q)
         assert sol is not None, np.degrees(q)
@@ -523,38 +545,34 @@ def _edge_poses() -> list[tuple[Puma560, np.ndarray]]:
     out: list[tuple[Puma560, np.ndarray]] = []
     rng = np.random.default_rng(14)
     for d3 in (0.15005, -0.15005):
-        arm = Puma560(d=np.array([0.6718, 0.0, d3, 0.4318, 0.0, 0.0]))
+        arm = _variant(d3=d3)
         for inside in (0.0, 5e-13):
             t = arm.fk(arm.q_ready)
             t[:3, 3] = (abs(d3) - inside, 0.0, 0.6718 + 0.7)
             out.append((arm, t))
-    mirrored = Puma560(d=np.array([0.6718, 0.0, -0.15005, 0.4318, 0.0, 0.0]))
+    mirrored = _variant(d3=-0.15005)
     for q in rng.uniform(mirrored.qlim[:, 0], mirrored.qlim[:, 1], (20, 6)):
-        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        _off_the_wrist_singularity(q)
         out.append((mirrored, mirrored.fk(q)))
-    limits = np.array(ARM.qlim)
-    limits[2] = np.radians([-270.0, 270.0])
-    long = Puma560(a=np.array([0.0, 0.6, 0.0203, 0.0, 0.0, 0.0]), qlim=limits)
+    long = _LONG
     beta = np.arctan2(float(long.d[3]), float(long.a[2]))
     for psi in (0.0, np.pi):
         for q in rng.uniform(long.qlim[:, 0] + 0.1, long.qlim[:, 1] - 0.1, (20, 6)):
             q[2] = psi - beta
-            q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+            _off_the_wrist_singularity(q)
             out.append((long, long.fk(q)))
-    axial = Puma560(d=np.array([0.6718, 0.0, 0.0, 0.4318, 0.0, 0.0]))
+    axial = _variant(d3=0.0)
     t = axial.fk(axial.q_ready)
     t[:3, 3] = (0.0, 0.0, 0.6718 + 0.5)  # the shoulder singularity: ρ = d3 = 0
     out.append((axial, t))
     limits = np.array([[-5.0, 5.0]] * 5 + [[-1.2, 0.8]])  # q6 binds on every branch, lopsided
     narrow = Puma560(qlim=limits)
     for q in rng.uniform(-np.pi, np.pi, (20, 6)):
-        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        _off_the_wrist_singularity(q)
         out.append((narrow, narrow.fk(q)))
-    limits = np.array(ARM.qlim)
-    limits[4] = np.radians([-100.0, 60.0])  # a wrist whose flip is not its mirror
-    lopsided = Puma560(qlim=limits)
+    lopsided = _variant(q5=(-100.0, 60.0))  # a wrist whose flip is not its mirror
     for q in rng.uniform(lopsided.qlim[:, 0], lopsided.qlim[:, 1], (20, 6)):
-        q[4] = np.copysign(max(abs(q[4]), 0.05), q[4])
+        _off_the_wrist_singularity(q)
         out.append((lopsided, lopsided.fk(q)))
     for beyond in (1.001, 1.3):
         t = ARM.fk(
@@ -607,9 +625,7 @@ def test_a_joint_on_its_limit_keeps_a_margin_of_zero() -> None:
     # the first plus a turn; and from −400° to −300°, less than one: the gap outside it).
     rng = np.random.default_rng(15)
     for range_deg in ((-380.0, 300.0), (-400.0, -300.0)):
-        limits = np.array(ARM.qlim)
-        limits[5] = np.radians(range_deg)
-        odd = Puma560(qlim=limits)
+        odd = _variant(q6=range_deg)
         lo, hi = odd.qlim[5]
         q = rng.uniform(-3 * np.pi, 3 * np.pi, 200)
         x = q[:, None] + shifts[None, :]
