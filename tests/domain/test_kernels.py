@@ -19,7 +19,7 @@ from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.hand import Hand, HandModel
 from mansoc.domain.objects import Cylinder, Sphere, Surface
-from mansoc.domain.task import Task, task_errors
+from mansoc.domain.task import Task, evaluate_task, task_errors
 from mansoc.domain.workspace import WorkspaceModel
 
 pytestmark = pytest.mark.skipif(not kernels.enabled(), reason="numba unavailable")
@@ -114,6 +114,7 @@ def test_reach_rows_at_a_singular_posture_have_no_nan(hand: Hand) -> None:
     out = hand.reach_rows(["index"], np.eye(3)[None], np.zeros((1, 3)), point[None])
     assert not np.isnan(out.index).any()
     assert out.index[0] == pytest.approx(0.0, abs=1e-9)
+    assert not out.reachable[0]
 
 
 def test_compliance_kernel_equals_the_numpy_definition(hand: Hand) -> None:
@@ -333,6 +334,9 @@ def test_site_wrenches_equal_the_numpy_definition(
     sites = kernel_args.site_model(obj)
     assert sites is not None
     w, dwu, dwv = _bindings.surface_wrench_systems(sites, cs.u, cs.v, derivatives=True)
+    alone, none_u, none_v = _bindings.surface_wrench_systems(sites, cs.u, cs.v)
+    np.testing.assert_array_equal(alone, w)
+    assert none_u.shape[0] == none_v.shape[0] == 0
     ref_u, ref_v = cs.wrench_derivatives
     for fast, ref in ((w, cs.wrenches), (dwu, ref_u), (dwv, ref_v)):
         np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-14)
@@ -450,7 +454,7 @@ def test_the_paper_errors_gradient_in_each_regime_is_the_numpy_definition(
 
 
 @pytest.mark.parametrize("scale", [1.0, 3.0])
-@pytest.mark.parametrize(("seed", "n"), [(0, 2), (1, 3), (2, 4), (3, 6), (4, 6)])
+@pytest.mark.parametrize(("seed", "n"), [(5, 1), (0, 2), (1, 3), (2, 4), (3, 6), (4, 6)])
 def test_the_distance_errors_tie_break_and_its_gradient_are_the_numpy_definition(
     scale: float, seed: int, n: int
 ) -> None:
@@ -474,3 +478,202 @@ def test_the_distance_errors_tie_break_and_its_gradient_are_the_numpy_definition
     np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=1e-12)
     assert np.abs(ref_grad).max() > 0
     np.testing.assert_allclose(grad, ref_grad, rtol=0, atol=1e-7 * float(np.abs(ref_grad).max()))
+
+
+# The kernels' private pieces, each against its definition on inputs chosen to sit on either
+# side of its thresholds: the public comparisons above pass through them on grasps whose
+# spectra rarely come near a threshold, and a path that only chooses between two computations
+# of one value is checked here by the path it takes.
+
+
+def _orthogonal(n: int, rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(n, n)))
+    return np.asarray(q * np.sign(np.diag(r)))
+
+
+def _system(sv: list[float], n: int = 8, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A wrench matrix ``W`` ``(6, n)`` with the singular values ``sv`` and its left singular
+    vectors."""
+    rng = np.random.default_rng(seed)
+    u, v = _orthogonal(6, rng), _orthogonal(n, rng)
+    r = len(sv)
+    return u[:, :r] @ np.diag(sv) @ v[:r], u
+
+
+def _wrenches(w_mat: np.ndarray, m: int = 4) -> np.ndarray:
+    """``W`` ``(6, k·m)`` as contact wrenches ``(k, 6, m)``."""
+    return np.ascontiguousarray(w_mat.reshape(6, -1, m).transpose(1, 0, 2))
+
+
+@given(st.lists(st.floats(-2.0, 2.0), min_size=9, max_size=9), st.floats(0.01, 1.0))
+def test_cholesky_factors_a_positive_definite_matrix(entries: list[float], shift: float) -> None:
+    a = np.reshape(entries, (3, 3)) @ np.reshape(entries, (3, 3)).T + shift * np.eye(3)
+    low = np.zeros((3, 3))
+    assert _compiled._cholesky(a, low)
+    np.testing.assert_allclose(low, np.linalg.cholesky(a), rtol=0, atol=1e-9 * np.abs(a).max())
+
+
+@pytest.mark.parametrize(
+    ("a", "ok"),
+    [
+        (np.diag([0.25, 0.5, 0.75]), True),  # pivots under 1 are pivots
+        (np.diag([0.0, 1.0, 1.0]), False),
+        (np.diag([-1.0, 1.0, 1.0]), False),
+        (np.array([[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), False),  # d1 = -3
+        (np.array([[1.0, 0.0, 2.0], [0.0, 1.0, 0.0], [2.0, 0.0, 1.0]]), False),  # d2 = -3
+    ],
+)
+def test_cholesky_refuses_only_a_pivot_that_is_not_positive(a: np.ndarray, ok: bool) -> None:
+    low = np.zeros((3, 3))
+    assert _compiled._cholesky(a, low) is ok
+    if ok:
+        np.testing.assert_allclose(low, np.sqrt(a), rtol=0, atol=1e-15)
+
+
+@given(
+    st.integers(0, 2**31),
+    st.sampled_from([3, 2, 1]),  # J's rank: full, or singular (the floored eigenvalues)
+)
+def test_radii_are_the_velocity_ellipsoids(seed: int, rank: int) -> None:
+    """``1 / √(f̂ᵀ A⁻¹ f̂)``, ``A = R J Jᵀ Rᵀ``, from a solve where ``A`` is well conditioned
+    and from its eigenvalues floored at 1e-16 where it is not."""
+    rng = np.random.default_rng(seed)
+    jac = rng.uniform(-0.1, 0.1, (3, rank)) @ rng.uniform(-1.0, 1.0, (rank, 4))
+    rot = _orthogonal(3, rng)
+    unit = rng.normal(size=(5, 3))
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    radius = np.empty(5)
+    _compiled._radii(jac @ jac.T, rot, unit, radius)
+    a = rot @ jac @ jac.T @ rot.T
+    lam, vec = np.linalg.eigh(a)
+    if lam[0] > 1e-6 * lam[-1]:
+        ref = 1.0 / np.sqrt(np.einsum("ci,ci->c", unit, np.linalg.solve(a, unit.T).T))
+    else:
+        ref = 1.0 / np.sqrt(((unit @ vec) ** 2 / np.maximum(lam, 1e-16)).sum(axis=1))
+    np.testing.assert_allclose(radius, ref, rtol=1e-6)
+
+
+def test_gram_singular_values_are_the_svds_where_well_set() -> None:
+    w_mat, u = _system([3.0, 2.5, 2.0, 1.5, 1.2, 1.0])
+    ok, got_u, got_sv = _compiled._gram_singular(w_mat)
+    assert ok
+    np.testing.assert_allclose(got_sv, [3.0, 2.5, 2.0, 1.5, 1.2, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(np.abs(np.sum(got_u * u, axis=0)), 1.0, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    ("lam", "ok"),
+    [
+        ([1.0, 1.44, 2.25, 4.0, 4.0, 9.0], False),  # two singular values coincide
+        ([1.0, 1.5, 2.0, 2.0 + 5e-6, 4.0, 9.0], False),  # apart by less than 1e-6 λ_max
+        ([0.05, 1.0, 2.0, 3.0, 4.0, 9.0], False),  # σ_min / σ_max under 0.1
+        ([0.2, 1.0, 2.0, 3.0, 4.0, 9.0], True),
+    ],
+)
+def test_gram_path_takes_only_a_well_set_system(lam: list[float], ok: bool) -> None:
+    w_mat, _ = _system(list(np.sqrt(lam[::-1])))
+    got, _, sv = _compiled._gram_singular(w_mat)
+    assert got is ok
+    if ok:
+        np.testing.assert_allclose(sv**2, lam[::-1], rtol=1e-12)
+
+
+def test_gram_path_needs_six_columns() -> None:
+    assert not _compiled._gram_singular(_system([3.0, 2.0, 1.5, 1.0, 0.5], n=5)[0])[0]
+
+
+_PAPER = Task(robustness=np.ones(6), load=np.array([0.2, -1.0, 0.3, 0.0, 0.05, 0.0]), error="paper")
+
+
+@pytest.mark.parametrize(
+    ("sv", "m", "rank"),
+    [
+        ([100.0, 1.0, 0.5, 0.2, 0.1, 5e-8], 4, 5),  # 5e-8 is under 1e-9 σ_max: dropped
+        ([2.0, 1.0, 0.5, 0.2, 0.1, 5e-8], 4, 6),  # ... and over it here
+        ([], 1, 1),  # one column
+    ],
+)
+def test_the_evaluation_outside_the_gram_path_is_the_definition(
+    sv: list[float], m: int, rank: int
+) -> None:
+    if m == 1:
+        w_mat = np.random.default_rng(3).normal(size=(6, 1))
+    else:
+        w_mat, _ = _system(sv, seed=3)
+    w = _wrenches(w_mat, m)
+    error, got_rank, norms = _compiled.task_evaluation_well_set(
+        w, _PAPER.requirements(), RANK_TOLERANCE
+    )
+    ref = evaluate_task(w, _PAPER)
+    assert got_rank == ref.rank == rank
+    assert error == pytest.approx(ref.error, rel=1e-9)
+    np.testing.assert_allclose(norms, ref.residual_norms2, rtol=1e-9, atol=1e-12)
+    assert _compiled._rank(w_mat, RANK_TOLERANCE) == rank
+
+
+@pytest.mark.parametrize(
+    "sv",
+    [
+        [10.0, 1.0 + 5e-6, 1.0, 0.5, 0.2, 1e-3],  # apart by under 1e-6 σ_max, not 1e-6 σ_1
+        [10.0, 2.0, 1.0, 1.0 + 1e-9, 0.2, 0.0],  # ... nor 1e-6 σ_min
+    ],
+)
+def test_the_evaluation_defers_where_kept_singular_values_nearly_coincide(sv: list[float]) -> None:
+    w_mat, _ = _system(sv)
+    error, _, _ = _compiled.task_evaluation_well_set(
+        _wrenches(w_mat), _PAPER.requirements(), RANK_TOLERANCE
+    )
+    assert np.isnan(error)
+
+
+def test_the_evaluation_of_no_wrench_defers() -> None:
+    """W = 0 has no basis: the numpy definition answers (the error Σ_T |T|², rank 0)."""
+    w = np.zeros((2, 6, 4))
+    assert np.isnan(_compiled.task_evaluation_well_set(w, _PAPER.requirements(), 1e-9)[0])
+    assert _compiled._rank(np.zeros((6, 8)), RANK_TOLERANCE) == 0
+    assert _compiled._rank(np.zeros((6, 0)), RANK_TOLERANCE) == 0
+
+
+def test_the_kept_basis_is_the_wrench_basis() -> None:
+    sv = np.array([100.0, 1.0, 0.5, 0.2, 0.1, 5e-8])
+    u = _orthogonal(6, np.random.default_rng(7))
+    lam, basis, lam_kept = _compiled._kept_basis(u, sv, RANK_TOLERANCE)
+    np.testing.assert_array_equal(lam, sv**2)
+    np.testing.assert_array_equal(basis, u[:, :5])
+    np.testing.assert_array_equal(lam_kept, sv[:5] ** 2)
+
+
+def test_the_kernels_joint_limit_weight_is_the_fingers(finger: FingerModel) -> None:
+    """Across the ranges and past them (strain s up to ~3), where the weight is 0 for s > 1."""
+    rng = np.random.default_rng(11)
+    lo, hi, nominal = finger.joint_min, finger.joint_max, finger.joint_nominal
+    thetas = nominal + rng.uniform(-1.0, 1.0, (400, 4)) * (hi - lo)
+    strain = np.sum(((thetas - nominal) / (hi - lo)) ** 2, axis=1)
+    assert np.any(strain < 1.0)
+    assert np.any((strain > 1.0) & (strain < 2.0))
+    got = [_compiled._weight(th, lo, hi, nominal) for th in thetas]
+    np.testing.assert_allclose(got, finger.joint_limit_weight(thetas), rtol=0, atol=1e-15)
+
+
+def _seed(reachable: dict[tuple[int, ...], float], p: tuple[float, ...]) -> tuple[int, ...]:
+    grid = np.zeros((3, 3, 3))
+    for ijk, v in reachable.items():
+        grid[ijk] = v
+    return tuple(_compiled._seed_bin(np.array(p), np.zeros(3), 1.0, grid, 1.0))
+
+
+def test_the_seed_bin_is_the_nearest_reachable_of_the_27_around_the_point() -> None:
+    # No bin past the grid's faces is looked at (a negative index would wrap round to the far
+    # face in numpy), and the face bins are.
+    for axis in range(3):
+        far, here = [1, 1, 1], [1.0, 1.0, 1.0]
+        far[axis], here[axis] = 2, 0.0
+        assert _seed({tuple(far): 0.5}, tuple(here)) == (-1, -1, -1)
+        near = [1, 1, 1]
+        near[axis] = 0
+        assert _seed({tuple(near): 0.5}, tuple(here)) == tuple(near)
+    # The nearest wins; between equally near ones, the larger index.
+    assert _seed({(0, 1, 1): 0.9, (1, 1, 1): 0.1, (2, 1, 1): 0.7}, (1.0, 1.0, 1.0)) == (1, 1, 1)
+    assert _seed({(0, 1, 1): 0.2, (2, 1, 1): 0.7}, (1.0, 1.0, 1.0)) == (2, 1, 1)
+    assert _seed({(0, 1, 1): 0.7, (2, 1, 1): 0.2}, (1.0, 1.0, 1.0)) == (0, 1, 1)
+    assert _seed({}, (1.0, 1.0, 1.0)) == (-1, -1, -1)
