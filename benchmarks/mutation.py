@@ -77,6 +77,7 @@ __all__ = [
     "Mutant",
     "Outcome",
     "classify",
+    "compiles",
     "line_coverage",
     "load",
     "mutants",
@@ -1452,9 +1453,21 @@ def _env(module: str = "", jit_off: bool = False) -> dict[str, str]:
     env.pop("MANSOC_KERNELS", None)
     if jit_off:
         env["NUMBA_DISABLE_JIT"] = "1"
-    elif module in JIT_PARTS:
+    elif JIT_PARTS.get(module, ()) is not None and module in JIT_PARTS:
         env["MANSOC_KERNELS"] = "numpy"
     return env
+
+
+def compiles(mutant: Mutant) -> bool:
+    """Whether ``mutant`` removes a decorator of the kernels' own module: with the JIT off it
+    is the same program (``_jit`` is the identity), so it runs with the JIT on, where a
+    compiled kernel calling the undecorated helper fails to compile — against every test of
+    the module, the failure coming before any line runs that coverage could attribute."""
+    return (
+        mutant.operator == "core/RemoveDecorator"
+        and mutant.module in JIT_PARTS
+        and JIT_PARTS[mutant.module] is None
+    )
 
 
 def jit_lines(module: str, source: str) -> frozenset[int]:
@@ -1718,7 +1731,7 @@ def run_mutants(
     files = {m.module: (tests or {}).get(m.module, MODULES[m.module]) for m in chosen}
     sources = {module: (root / f"mansoc/domain/{module}.py").read_text() for module in files}
     jit = {module: jit_lines(module, sources[module]) for module in files}
-    jit_off = {m: m.line in jit[m.module] for m in chosen}
+    jit_off = {m: m.line in jit[m.module] and not compiles(m) for m in chosen}
     # Each module's tests for its mutants with the JIT on (False) and off (True).
     runs = {
         module: {
@@ -1734,13 +1747,13 @@ def run_mutants(
             _copy(Path(tmp), origin)
             for module in files:
                 spans = statement_spans(sources[module])
+                mine = [m for m in chosen if m.module == module and not compiles(m)]
                 covs = {
                     off: line_coverage(module, Path(tmp), runs[module][off], jit_off=off)
-                    for off in sorted({jit_off[m] for m in chosen if m.module == module})
+                    for off in sorted({jit_off[m] for m in mine})
                 }
-                for m in chosen:
-                    if m.module == module:
-                        selected[m] = covs[jit_off[m]].tests_for(spans.get(m.line))
+                for m in mine:
+                    selected[m] = covs[jit_off[m]].tests_for(spans.get(m.line))
     jobs: queue.Queue[Mutant] = queue.Queue()
     for m in chosen:
         jobs.put(m)

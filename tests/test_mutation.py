@@ -192,8 +192,9 @@ def test_a_shared_fixtures_lines_go_to_every_test_that_uses_it(tmp_path: Path) -
 def test_the_kernels_scalar_code_is_tested_with_the_jit_off() -> None:
     """The arm's reach loop is compiled by the kernels: its lines (and the fast-path decorator
     naming its binding) are tested with numba's JIT off, the rest of the arm on the numpy path;
-    ``_compiled`` always with the JIT off; another module as the caller's environment had it
-    but for those two switches."""
+    ``_compiled`` with the JIT off but for a decorator removed (with the JIT on and the
+    kernels in use, where the removal shows); another module as the caller's environment had
+    it but for those two switches."""
     source = (mutation.ROOT / "mansoc/domain/arm.py").read_text()
     lines = source.splitlines()
     jit = mutation.jit_lines("arm", source)
@@ -223,6 +224,7 @@ def test_the_kernels_scalar_code_is_tested_with_the_jit_off() -> None:
         part = mutation._env("arm", jit_off=True)
         rest = mutation._env("arm")
         kernels = mutation._env("_compiled", jit_off=True)
+        compiled = mutation._env("_compiled")
     assert "NUMBA_DISABLE_JIT" not in plain
     assert "MANSOC_KERNELS" not in plain
     assert part["NUMBA_DISABLE_JIT"] == "1"
@@ -230,7 +232,13 @@ def test_the_kernels_scalar_code_is_tested_with_the_jit_off() -> None:
     assert rest["MANSOC_KERNELS"] == "numpy"
     assert "NUMBA_DISABLE_JIT" not in rest
     assert kernels["NUMBA_DISABLE_JIT"] == "1"
+    assert "NUMBA_DISABLE_JIT" not in compiled
+    assert "MANSOC_KERNELS" not in compiled
     assert all(e["MANSOC_TEST_ORDER"] == "given" for e in (plain, part, rest, kernels))
+    removed = mutation.Mutant("_compiled", "core/RemoveDecorator", 0, 59, "")
+    assert mutation.compiles(removed)
+    assert not mutation.compiles(mutation.Mutant("_compiled", "core/NumberReplacer", 0, 59, ""))
+    assert not mutation.compiles(mutation.Mutant("arm", "core/RemoveDecorator", 0, 59, ""))
 
 
 def test_a_mutants_tests_run_in_the_order_given() -> None:
