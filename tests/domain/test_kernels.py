@@ -598,6 +598,7 @@ def test_the_evaluation_outside_the_gram_path_is_the_definition(
 ) -> None:
     if m == 1:
         w_mat = np.random.default_rng(3).normal(size=(6, 1))
+        w_mat *= 0.8 / np.linalg.norm(w_mat)  # σ_max under 1: the scale is no threshold
     else:
         w_mat, _ = _system(sv, seed=3)
     w = _wrenches(w_mat, m)
