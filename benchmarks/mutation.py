@@ -901,6 +901,101 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] % jj[2, 2]"),
             ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] ** jj[2, 2]"),
             ("_compiled", "_radii", "tr = jj[0, 0] // jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[ 1, 0] + jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[ -1, 0] + jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 1] + jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, -1] + jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[ 2, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[ 0, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 2] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 0] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] + jj[ 1, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] + jj[2, 1]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] / jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] / jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] * jj[1, 1] + jj[2, 2]"),
+            ("_compiled", "_radii", "tr = jj[0, 0] + jj[1, 1] * jj[2, 2]"),
+            (
+                "_compiled",
+                "_radii",
+                "if not tr > 0 and 4.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 1 and 4.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > -1 and 4.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 5.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 3.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) / (tr * tr) > 1.000000000001"
+                " and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) * (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) - (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) / (tr / tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) / (tr // tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 % _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) / (tr ** tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr == 0 and 4.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) / (tr * tr) == 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr > 0 and 4.0 * _det3(jj) / (tr * tr) >= 1e-12 and _cholesky(jj, low):",
+            ),
+            (
+                "_compiled",
+                "_radii",
+                "if tr < 0 and 4.0 * _det3(jj) / (tr * tr) > 1e-12 and _cholesky(jj, low):",
+            ),
             *(
                 (
                     "_compiled",
@@ -946,6 +1041,12 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
         (
             ("_compiled", "error_gradient", "if cap[t, b] != abs(proj[t, b]):"),
             ("_compiled", "error_gradient", "if cap[t, b] <= abs(proj[t, b]):"),
+            ("_compiled", "error_gradient", "acc = 1.0"),
+            ("_compiled", "error_gradient", "acc = -1.0"),
+            ("_compiled", "error_gradient", "for i in range( 5):"),
+            ("_compiled", "error_gradient", "for i in []:"),
+            ("_compiled", "error_gradient", "acc += requirements[t, i] + db[i, b]"),
+            ("_compiled", "error_gradient", "acc += requirements[t, i] - db[i, b]"),
         ),
     ),
     (
@@ -1007,9 +1108,13 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
     (
         (
             "the closest point's weights are a convex combination, never negative: a weight"
-            " skipped at <= 0 is one skipped at == 0"
+            " skipped at <= 0 is one skipped at == 0, and one never skipped (< 0, == -1) adds 0·s"
         ),
-        (("_compiled", "distance_gradient", "if lam <= 0.0:"),),
+        (
+            ("_compiled", "distance_gradient", "if lam <= 0.0:"),
+            ("_compiled", "distance_gradient", "if lam == -1.0:"),
+            ("_compiled", "distance_gradient", "if lam < 0.0:"),
+        ),
     ),
     (
         (
@@ -1322,6 +1427,452 @@ _ARGUED: tuple[tuple[str, tuple[tuple[str, str, str | None], ...]], ...] = (
             " computes (one that breaks a call fails the import: a kill)"
         ),
         (("_compiled", "warm", None),),
+    ),
+    (
+        ("numba's on-disk cache decides when a kernel is compiled, never what it computes"),
+        (("_compiled", "", '_jit = numba.njit(cache=False, error_model="numpy")'),),
+    ),
+    (
+        (
+            "a kernel that only the bindings call, from Python (no compiled kernel calls it),"
+            " runs as Python without its decorator, calling the same compiled helpers in the same"
+            " order on the same doubles: the same results, later (tested with the JIT on, where a"
+            " helper's removal fails to compile)"
+        ),
+        (("_compiled", "", "del @_jit"),),
+    ),
+    (
+        (
+            "_cholesky is handed only matrices positive definite beyond round-off (J Jᵀ + 1e-10"
+            " I; J Jᵀ with λ_min > 1e-12 tr²/4): no pivot is ever ≤ 0, so a test widened to let"
+            " one through (>= 0, > -1) is never met; _spd_solve's test inverted sends each matrix"
+            " to np.linalg.solve, the same solution to round-off, which Newton's steps absorb"
+            " within the tolerance they stop at"
+        ),
+        (
+            ("_compiled", "_cholesky", "if not d0 > -1:"),
+            ("_compiled", "_cholesky", "if not d0 >= 0:"),
+            ("_compiled", "_cholesky", "if not d1 >= 0:"),
+            ("_compiled", "_cholesky", "if not d1 > -1:"),
+            ("_compiled", "_cholesky", "if not d2 > -1:"),
+            ("_compiled", "_cholesky", "if not d2 >= 0:"),
+            ("_compiled", "_spd_solve", "if not not _cholesky(a, low):"),
+            ("_compiled", "_spd_solve", "if  _cholesky(a, low):"),
+        ),
+    ),
+    (
+        (
+            "a scratch array larger than its use (one more row, column or entry): every read and"
+            " write indexes within the size it had (the Newton steps' 3-vectors and 3 × 3 and 3 ×"
+            " 4 blocks, the radii's, the index climb's, the site frames' twelve rows of three, the"
+            " six-entry wrenches and residuals, the capabilities' six-entry subgradients); the LU"
+            " fallback that would read a whole (3, 4) J Jᵀ never runs (its pivots are positive);"
+            " _task_error's norms hold the first requirement's |E(T)|², which it discards"
+        ),
+        (
+            ("_compiled", "_newton_scratch", "np.empty((3, 5)),"),
+            ("_compiled", "_newton_scratch", "np.empty(( 4, 4)),"),
+            ("_compiled", "_newton_scratch", "np.empty((3, 4)),"),
+            ("_compiled", "_newton_scratch", "np.empty(( 4, 3)),"),
+            ("_compiled", "_newton_scratch", "np.zeros((3, 4)),"),
+            ("_compiled", "_newton_scratch", "np.zeros(( 4, 3)),"),
+            ("_compiled", "reach_rows", "local = np.empty((5, 4))"),
+            ("_compiled", "reach_rows", "local = np.empty(( 6, 3))"),
+            ("_compiled", "compliance_errors", "tip = np.empty( 4)"),
+            ("_compiled", "compliance_errors", "jac = np.empty(( 4, 4))"),
+            ("_compiled", "compliance_errors", "jac = np.empty((3, 5))"),
+            ("_compiled", "_radii", "low = np.zeros(( 4, 3))"),
+            ("_compiled", "_radii", "low = np.zeros((3, 4))"),
+            ("_compiled", "_radii", "g = np.empty( 4)"),
+            ("_compiled", "_radii", "z = np.empty( 4)"),
+            (
+                "_compiled",
+                "_task_error",
+                "return _error_in_basis(u, sv, w_mat, k, m, requirements,"
+                " rank_tolerance, np.empty( 1))",
+            ),
+            ("_compiled", "_error_in_basis", "res = np.empty( 7)"),
+            ("_compiled", "error_gradient", "resid = np.empty((nreq, 7))"),
+            ("_compiled", "_kept_basis", "keep = np.zeros( 7, dtype=np.bool_)"),
+            ("_compiled", "_capabilities", "subgrad = np.zeros((nreq, r, 7))"),
+            ("_compiled", "_basis_derivative", "dg = np.empty(( 7, 6))"),
+            ("_compiled", "follow_contacts", "rates = np.empty( 5)"),
+            ("_compiled", "follow_contacts", "grad = np.empty( 5)"),
+            ("_compiled", "follow_contacts", "s_tip = np.empty( 4)"),
+            ("_compiled", "follow_contacts", "s_jac = np.empty(( 4, 4))"),
+            ("_compiled", "follow_contacts", "s_jac = np.empty((3, 5))"),
+            ("_compiled", "follow_contacts", "s_a = np.empty((3, 4))"),
+            ("_compiled", "follow_contacts", "s_a = np.empty(( 4, 3))"),
+            ("_compiled", "surface_wrench_systems", "fr = np.zeros((12, 4))"),
+            ("_compiled", "surface_wrench_systems", "fr = np.zeros(( 13, 3))"),
+            ("_compiled", "surface_wrench_systems", "arm = np.empty( 4)"),
+            ("_compiled", "surface_wrench_systems", "f = np.empty( 4)"),
+            ("_compiled", "surface_wrench_systems", "fd = np.empty( 4)"),
+            ("_compiled", "surface_wrench_systems", "tq = np.empty( 4)"),
+            ("_compiled", "surface_sites", "fr = np.zeros(( 13, 3))"),
+            ("_compiled", "surface_sites", "fr = np.zeros((12, 4))"),
+            ("_compiled", "_distance_error", "point = np.zeros( 7)"),
+            ("_compiled", "distance_gradient", "point = np.zeros( 7)"),
+            ("_compiled", "distance_gradient", "res = np.zeros( 7)"),
+        ),
+    ),
+    (
+        (
+            "a one-dimensional array's shape[-1] is its shape[0] (singular values, free contacts,"
+            " sites, residuals); full_matrices=True adds left singular vectors past the singular"
+            " values, read only up to their count, and leaves the values as they are"
+        ),
+        (
+            ("_compiled", "task_evaluation_well_set", "if sv.shape[ -1] == 0 or not sv[0] > 0:"),
+            ("_compiled", "task_evaluation_well_set", "for b in range(sv.shape[ -1] - 1):"),
+            ("_compiled", "task_evaluation_well_set", "for b in range(sv.shape[ -1]):"),
+            ("_compiled", "_error_in_basis", "r = sv.shape[ -1]"),
+            ("_compiled", "_error_in_basis", "if norms.shape[ -1] > t:"),
+            ("_compiled", "error_gradient", "if k == 0 or nreq == 0 or free.shape[ -1] == 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[ -1] == 0 or not sv[0] > 0:"),
+            ("_compiled", "error_gradient", "for f in range(free.shape[ -1]):"),
+            ("_compiled", "_kept_basis", "for b in range(sv.shape[ -1]):"),
+            ("_compiled", "surface_wrench_systems", "k = u.shape[ -1]"),
+            ("_compiled", "surface_sites", "k = u.shape[ -1]"),
+            ("_compiled", "_rank", "for b in range(sv.shape[ -1]):"),
+            ("_compiled", "distance_evaluation", "for t in range(d2.shape[ -1]):"),
+            ("_compiled", "_left_singular", "u, sv, _ = np.linalg.svd(w_mat, full_matrices=True)"),
+            (
+                "_compiled",
+                "task_evaluation_well_set",
+                "u, sv, _ = np.linalg.svd(w_mat, full_matrices=True)",
+            ),
+            ("_compiled", "_rank", "sv = np.linalg.svd(w_mat, full_matrices=True)[1]"),
+        ),
+    ),
+    (
+        (
+            "the paper's gradient and the rank return early on what the general code gives as"
+            " well: with no contact the SVD's singular values are empty and the next guard returns"
+            " zeros; with no requirement or no free contact the sums are empty (zeros); with W = 0"
+            " (σ_max = 0) no singular value is above the rank tolerance, no basis vector is kept"
+            " and the gradient is zeros, the rank 0; counts are never negative (<= 0 is == 0; < 0"
+            " and == -1 never hold), singular values neither (>= 0 and > -1 always hold)"
+        ),
+        (
+            ("_compiled", "error_gradient", "if k == 0 or nreq == 0 or free.shape[0] < 0:"),
+            ("_compiled", "error_gradient", "if k == 0 or nreq == 0 and free.shape[0] == 0:"),
+            ("_compiled", "error_gradient", "if k == -1 or nreq == 0 or free.shape[0] == 0:"),
+            ("_compiled", "error_gradient", "if k <= 0 or nreq == 0 or free.shape[0] == 0:"),
+            ("_compiled", "error_gradient", "if k == 0 or nreq <= 0 or free.shape[0] == 0:"),
+            ("_compiled", "error_gradient", "if k == 0 or nreq == -1 or free.shape[0] == 0:"),
+            ("_compiled", "error_gradient", "if k == 0 or nreq == 0 or free.shape[0] <= 0:"),
+            ("_compiled", "error_gradient", "if k < 0 or nreq == 0 or free.shape[0] == 0:"),
+            ("_compiled", "error_gradient", "if k == 0 or nreq == 0 or free.shape[0] == -1:"),
+            ("_compiled", "error_gradient", "if k == 0 and nreq == 0 or free.shape[0] == 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[0] == 0 and not sv[0] > 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[0] == -1 or not sv[0] > 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[0] == 0 or not sv[0] >= 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[0] <= 0 or not sv[0] > 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[0] < 0 or not sv[0] > 0:"),
+            ("_compiled", "error_gradient", "if sv.shape[0] == 0 or not sv[0] > -1:"),
+            ("_compiled", "_rank", "if w_mat.shape[1] <= 0:"),
+            ("_compiled", "_rank", "if not sv[0] >= 0:"),
+            ("_compiled", "_rank", "if not sv[0] > -1:"),
+            (
+                "_compiled",
+                "_error_in_basis",
+                "keep[b] = sv[b] > rank_tolerance * sv[0] and sv[0] >= 0",
+            ),
+            (
+                "_compiled",
+                "_error_in_basis",
+                "keep[b] = sv[b] > rank_tolerance * sv[0] and sv[0] != 0",
+            ),
+            (
+                "_compiled",
+                "_error_in_basis",
+                "keep[b] = sv[b] > rank_tolerance * sv[0] and sv[0] > -1",
+            ),
+        ),
+    ),
+    (
+        (
+            "a deferred evaluation (a NaN error) is answered by the numpy definition: the binding"
+            " returns DECLINED and never reads the rank beside the NaN"
+        ),
+        (
+            ("_compiled", "task_evaluation_well_set", "return np.nan, -1, norms"),
+            ("_compiled", "task_evaluation_well_set", "return np.nan, 1, norms"),
+        ),
+    ),
+    (
+        (
+            "a strict comparison made non-strict, or the reverse, against a computed threshold (a"
+            " singular value against 1e-9 σ_max, a gap against 1e-6 σ_max or λ_max, λ_min against"
+            " 1e-2 λ_max, Newton's residual against its tolerance, a gradient norm against the"
+            " 1e-12 flat floor, d² against MET²) differs only where both sides are the same"
+            " double, which none of these quantities is made to be"
+        ),
+        (
+            (
+                "_compiled",
+                "task_evaluation_well_set",
+                "if sv[b + 1] > rank_tolerance * sv[0] and sv[b] - sv[b + 1] < 1e-6 * sv[0]:",
+            ),
+            (
+                "_compiled",
+                "task_evaluation_well_set",
+                "if sv[b + 1] >= rank_tolerance * sv[0] and sv[b] - sv[b + 1] <= 1e-6 * sv[0]:",
+            ),
+            ("_compiled", "task_evaluation_well_set", "if sv[b] >= rank_tolerance * sv[0]:"),
+            (
+                "_compiled",
+                "_error_in_basis",
+                "keep[b] = sv[b] >= rank_tolerance * sv[0] and sv[0] > 0",
+            ),
+            ("_compiled", "_kept_basis", "keep[b] = sv[b] >= rank_tolerance * sv[0]"),
+            ("_compiled", "_rank", "if sv[b] >= rank_tolerance * sv[0]:"),
+            (
+                "_compiled",
+                "_gram_singular",
+                "separated = separated and lam[b + 1] - lam[b] >= 1e-6 * lam[5]",
+            ),
+            ("_compiled", "_gram_singular", "if not (lam[0] >= 1e-2 * lam[5] and separated):"),
+            (
+                "_compiled",
+                "_newton",
+                "if math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) <= tol:",
+            ),
+            ("_compiled", "follow_contacts", "if norm >= flat:"),
+            (
+                "_compiled",
+                "distance_gradient",
+                "coef = -1.0 / math.sqrt(d2) if d2 >= MET * MET else 0.0",
+            ),
+            ("_compiled", "reach_rows", "if not (res < tol and value > 0):"),
+        ),
+    ),
+    (
+        (
+            "loop indices and kinds take only the values their loops and callers give: q and dq"
+            " are 0 or 1 (<= 0 is == 0), j runs 0..4 past the branches before it (j <= 1 after j"
+            " == 0 is j == 1), kind is 0 or 1; a triangular loop run one row further (range(7)"
+            " over range(i, 6), range(4) over range(i, 3)) adds an empty range; a third pass over"
+            " the site derivatives repeats the v pass, assigning the same values"
+        ),
+        (
+            ("_compiled", "error_gradient", "d = dwu[c] if q <= 0 else dwv[c]"),
+            ("_compiled", "distance_gradient", "dw = dwu if q <= 0 else dwv"),
+            ("_compiled", "surface_wrench_systems", "pd = p_u if dq <= 0 else p_v"),
+            ("_compiled", "surface_wrench_systems", "if dq <= 0:"),
+            ("_compiled", "surface_wrench_systems", "dst = out_u if dq <= 0 else out_v"),
+            ("_compiled", "_columns", "if j <= 0:"),
+            ("_compiled", "_columns", "elif j <= 1:"),
+            ("_compiled", "_columns", "elif j <= 2:"),
+            ("_compiled", "_columns", "elif j <= 3:"),
+            ("_compiled", "_site_frame", "if kind <= 0:"),
+            ("_compiled", "surface_wrench_systems", "for dq in range( 3):"),
+            ("_compiled", "_basis_derivative", "for i in range( 7):"),
+            ("_compiled", "_gram_singular", "for i in range( 7):"),
+            ("_compiled", "_jjt", "for i in range( 4):"),
+        ),
+    ),
+    (
+        (
+            "a capability counts a contact only where its best column's projection is positive: a"
+            " running maximum started at 0 rather than −∞, or with another first index, changes"
+            " only a best that is not positive (the first column always beats −∞); where T·b = 0"
+            " the sign is 0 and each term the capability enters (the magnitude min(cap, 0) = 0,"
+            " the derivative terms) is multiplied by it, whatever x, best or the columns added"
+            " there; elsewhere a best of exactly 0 is a projection of exactly 0"
+        ),
+        (
+            ("_compiled", "_error_in_basis", "hi, lo = not np.inf, np.inf"),
+            ("_compiled", "_capabilities", "top = not np.inf"),
+            ("_compiled", "_capabilities", "arg = 1"),
+            ("_compiled", "_capabilities", "arg = -1"),
+            ("_compiled", "_capabilities", "x = s_tb * along[b, c, col] if s_tb != 0 else -1.0"),
+            ("_compiled", "_capabilities", "x = s_tb * along[b, c, col] if s_tb != 0 else 1.0"),
+            ("_compiled", "error_gradient", "if best[t, b, c] >= 0:"),
+            ("_compiled", "_capabilities", "if top >= 0:"),
+        ),
+    ),
+    (
+        (
+            "the kept basis vectors are a prefix (singular values descend and are kept above one"
+            " threshold): leaving the loop at the first one not kept skips the same ones; along =="
+            " 0 was skipped just before, so >= 0 is > 0 there"
+        ),
+        (
+            ("_compiled", "_error_in_basis", "break"),
+            ("_compiled", "_error_in_basis", "sign = 1.0 if along >= 0 else -1.0"),
+            (
+                "_compiled",
+                "_error_in_basis",
+                "mag = min(cap_pos[b] if along >= 0 else cap_neg[b], abs(along))",
+            ),
+        ),
+    ),
+    (
+        (
+            "the candidate evaluations discard the derivative wrenches (w, _, _): computed or"
+            " not, they are never read"
+        ),
+        (
+            (
+                "_compiled",
+                "surface_task_evaluation",
+                "w, _, _ = surface_wrench_systems(kind, radius, u, v,"
+                " friction, columns, rho, center, True)",
+            ),
+            (
+                "_compiled",
+                "surface_distance_evaluation",
+                "w, _, _ = surface_wrench_systems(kind, radius, u, v,"
+                " friction, columns, rho, center, True)",
+            ),
+            (
+                "_compiled",
+                "surface_distance_error",
+                "w, _, _ = surface_wrench_systems(kind, radius, u, v,"
+                " friction, columns, rho, center, True)",
+            ),
+        ),
+    ),
+    (
+        (
+            "the null-space climb uses the index gradient only through its direction g / |g| (and"
+            " |g| against the 1e-12 flat floor): the central difference divided by another"
+            " positive constant (h, 3h, 2 mod h) gives the same climb"
+        ),
+        (
+            ("_compiled", "follow_contacts", "grad[q] = (plus - minus) / ( 1 * h)"),
+            ("_compiled", "follow_contacts", "grad[q] = (plus - minus) / (2 % h)"),
+            ("_compiled", "follow_contacts", "grad[q] = (plus - minus) / ( 3 * h)"),
+        ),
+    ),
+    (
+        (
+            "with fewer than six columns W Wᵀ is singular and fails the conditioning test anyway"
+            " (n < 5 lets five through to it); declining six columns (or seven) sends those"
+            " systems to the SVD, which gives their basis and error to round-off as the Gram path"
+            " does (the path's bound: at most 5 times the SVD's round-off)"
+        ),
+        (
+            ("_compiled", "_gram_singular", "if n < 5:"),
+            ("_compiled", "_gram_singular", "if n == 6:"),
+            ("_compiled", "_gram_singular", "if n <= 6:"),
+            ("_compiled", "_gram_singular", "if n < 7:"),
+        ),
+    ),
+    (
+        (
+            "the seed is the nearest reachable bin by a key round(d / bin, 3)·1e4 − v / v_max"
+            " whose distance steps are 10 apart against an index term in (0, 1]: the neighbours"
+            " visited in reverse along an axis are the same 27, a tie going by visit order only"
+            " when two keys are the same double; the distance scaled by 1e4 ± 1, or the index term"
+            " shifted, scaled or raised to a positive power by v_max (index values W³ √det J Jᵀ"
+            " are under 1, v_max too), orders the keys the same; index values are never negative"
+            " (not v != 0 is not v > 0)"
+        ),
+        (
+            ("_compiled", "_seed_bin", "i, j, m = c0 - di, c1 + dj, c2 + dk"),
+            ("_compiled", "_seed_bin", "i, j, m = c0 + di, c1 - dj, c2 + dk"),
+            ("_compiled", "_seed_bin", "i, j, m = c0 + di, c1 + dj, c2 - dk"),
+            ("_compiled", "_seed_bin", "if not v != 0:"),
+            ("_compiled", "_seed_bin", "if key <= best:"),
+            ("_compiled", "_seed_bin", "key = np.round(d / bin_size, 3) * 10001.0 - v / max_index"),
+            ("_compiled", "_seed_bin", "key = np.round(d / bin_size, 3) * 9999.0 - v / max_index"),
+            ("_compiled", "_seed_bin", "key = np.round(d / bin_size, 3) * 1e4 - v ** max_index"),
+            ("_compiled", "_seed_bin", "key = np.round(d / bin_size, 3) * 1e4 - v + max_index"),
+            ("_compiled", "_seed_bin", "key = np.round(d / bin_size, 3) * 1e4 - v - max_index"),
+            ("_compiled", "_seed_bin", "key = np.round(d / bin_size, 3) * 1e4 - v * max_index"),
+        ),
+    ),
+    (
+        (
+            "a non-finite coordinate of a point or frame shift reaches all three coordinates of"
+            " Rᵀ(p − t) through the sums (∞·0 is NaN, ∞ plus a finite number ∞): any one"
+            " coordinate's test, or any and/or of the three, decides alike (frames are rotations,"
+            " finite)"
+        ),
+        (
+            (
+                "_compiled",
+                "reach_rows",
+                "if not (np.isfinite(p[0]) and np.isfinite(p[1]) and np.isfinite(p[ 1])):",
+            ),
+            (
+                "_compiled",
+                "reach_rows",
+                "if not (np.isfinite(p[0]) and np.isfinite(p[1]) or np.isfinite(p[2])):",
+            ),
+            (
+                "_compiled",
+                "reach_rows",
+                "if not (np.isfinite(p[ -1]) and np.isfinite(p[1]) and np.isfinite(p[2])):",
+            ),
+            (
+                "_compiled",
+                "reach_rows",
+                "if not (np.isfinite(p[ 1]) and np.isfinite(p[1]) and np.isfinite(p[2])):",
+            ),
+            (
+                "_compiled",
+                "reach_rows",
+                "if not (np.isfinite(p[0]) or np.isfinite(p[1]) and np.isfinite(p[2])):",
+            ),
+            (
+                "_compiled",
+                "reach_rows",
+                "if not (np.isfinite(p[0]) and np.isfinite(p[ 2]) and np.isfinite(p[2])):",
+            ),
+            (
+                "_compiled",
+                "reach_rows",
+                "if not (np.isfinite(p[0]) and np.isfinite(p[ 0]) and np.isfinite(p[2])):",
+            ),
+        ),
+    ),
+    (
+        ("at s = 1 the raised cosine (cos π + 1)/2 is 0, the value beyond"),
+        (
+            (
+                "_compiled",
+                "_weight",
+                "return (math.cos(math.pi * s) + 1.0) / 2.0 if s < 1.0 else 0.0",
+            ),
+        ),
+    ),
+    (
+        (
+            "the clearance's kinds are 0 (cylinder) and 1 (sphere): >= 1 is == 1; a half length"
+            " is never NaN (!= inf is < inf), and for an infinite one the finite formula gives d"
+            " itself: the axial term is −∞, outside = max(d, 0), and max(d, 0) + min(d, 0) = d"
+        ),
+        (
+            ("_compiled", "_link_clearance", "if surface_kind >= 1:"),
+            ("_compiled", "_link_clearance", "if half_length != np.inf:"),
+            ("_compiled", "_link_clearance", "if half_length <= np.inf:"),
+        ),
+    ),
+    (
+        (
+            "once within the tolerance each remaining step is skipped (continue) and the error"
+            " stays as it is: the posture that breaking out leaves"
+        ),
+        (("_compiled", "_newton", "continue"),),
+    ),
+    (
+        (
+            "a[:, c·m − col] runs over every column once (mod k·m: k·m consecutive indices): a"
+            " column permutation, which leaves W Wᵀ, hence the SVD's left vectors and values that"
+            " alone are read, as they are"
+        ),
+        (("_compiled", "error_gradient", "a[i, c * m - col] = w[c, i, col]"),),
+    ),
+    (
+        (
+            "_product_into's two calls multiply a square a (dg, u: 6 × 6), whose shape[0] is its"
+            " shape[1]"
+        ),
+        (("_compiled", "_product_into", "for k in range(a.shape[ 0]):"),),
     ),
 )
 EQUIVALENT: dict[tuple[str, str, str | None], str] = {

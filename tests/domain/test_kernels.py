@@ -678,3 +678,21 @@ def test_the_seed_bin_is_the_nearest_reachable_of_the_27_around_the_point() -> N
     assert _seed({(0, 1, 1): 0.2, (2, 1, 1): 0.7}, (1.0, 1.0, 1.0)) == (2, 1, 1)
     assert _seed({(0, 1, 1): 0.7, (2, 1, 1): 0.2}, (1.0, 1.0, 1.0)) == (0, 1, 1)
     assert _seed({}, (1.0, 1.0, 1.0)) == (-1, -1, -1)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_paper_errors_gradient_of_a_load_alone_is_the_numpy_definition(seed: int) -> None:
+    """One requirement (a load, no robustness): the kernel's early return is for none."""
+    from mansoc.domain.conditioning import error_gradient
+
+    rng = np.random.default_rng(seed)
+    cs = GraspObject.with_friction(Cylinder(0.0508), 0.4).contacts(
+        rng.uniform(-np.pi, np.pi, 3), rng.uniform(-0.04, 0.04, 3)
+    )
+    task = Task(np.zeros(6), rng.uniform(-2, 2, 6), error="paper")
+    assert task.requirements().shape[0] == 1
+    fast = error_gradient(cs, task, [True, False, True])
+    with kernels.using(False):
+        ref = error_gradient(cs, task, [True, False, True])
+    assert np.abs(ref).max() > 0
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9 * max(1.0, float(np.abs(ref).max())))
