@@ -280,12 +280,24 @@ def test_a_basin_map_needs_one_free_contact_on_an_analytic_surface(
 
 
 @pytest.fixture
-def ray_cluster(tmp_path: Path) -> Iterator[str]:
-    """A local Ray cluster of two CPUs, started as a user would (``ray start --head``)."""
+def ray_cluster(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
+    """A local Ray cluster of two CPUs, started as a user would (``ray start --head``), with
+    token authentication where Ray has it (by default for local clusters since 2.6x): a token
+    of the test's own, which the head and every client (the mansoc processes) read from
+    ``RAY_AUTH_TOKEN_PATH``."""
     ray = str(Path(sys.executable).parent / "ray")
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
+    home = tmp_path / "ray-home"  # get-auth-token writes ~/.ray/auth_token
+    home.mkdir()
+    subprocess.run(
+        [ray, "get-auth-token", "--generate"],
+        capture_output=True, env={**os.environ, "HOME": str(home)}, timeout=60, check=False,
+    )  # fmt: skip
+    token = home / ".ray" / "auth_token"
+    if token.exists():  # an older Ray has no token authentication
+        monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(token))
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     started = subprocess.run(
         [ray, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mansoc.domain.conditioning import migrate, task_report
@@ -63,6 +63,7 @@ def test_the_mesh_cylinders_frame_is_the_analytic_one() -> None:
 
 @settings(max_examples=60, deadline=None)
 @given(st.floats(0.0, 2 * math.pi), st.floats(-0.14, 0.14))
+@example(0.0, 0.03125)  # at a vertex
 def test_contact_points_are_lifted_onto_the_circle_beside_their_normals(u: float, z: float) -> None:
     """On the side of the 256-gon a contact's point is within a nanometre of the circle — the
     flat face is up to 3.8 µm inside it — and in the meridian plane of its normal, so the
@@ -73,7 +74,8 @@ def test_contact_points_are_lifted_onto_the_circle_beside_their_normals(u: float
     assert abs(f.p[0] * f.n[1] - f.p[1] * f.n[0]) < 1e-15
     assert f.p[2] == pytest.approx(z, abs=1e-12)
     flat = CYLINDER.point(at)
-    assert 0.0 <= math.hypot(f.p[0], f.p[1]) - math.hypot(flat[0], flat[1]) <= 3.9e-6
+    # 0 at a vertex, where the mesh's own vertex may sit a round-off outside the circle.
+    assert -1e-15 <= math.hypot(f.p[0], f.p[1]) - math.hypot(flat[0], flat[1]) <= 3.9e-6
 
 
 def test_a_flat_face_is_not_lifted() -> None:
