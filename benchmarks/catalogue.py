@@ -7,6 +7,7 @@ pool's figures include starting its workers, Ray's connecting to the running clu
 from __future__ import annotations
 
 import os
+import shutil
 import socket
 import statistics
 import subprocess
@@ -16,6 +17,7 @@ import time
 from pathlib import Path
 
 from benchmarks.common import Figure
+from mansoc.experiment.cluster import local_token
 
 RUNS = 3
 
@@ -37,6 +39,11 @@ def catalogue_throughput(root: Path) -> list[Figure]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
+    home = tempfile.mkdtemp(prefix="mansoc-ray-")
+    token = local_token(Path(home))
+    saved = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    if token is not None:  # the head and this process's client read it
+        os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     subprocess.run(
         [ray, "start", "--head", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
@@ -50,6 +57,11 @@ def catalogue_throughput(root: Path) -> list[Figure]:
             on_ray.append(_wall(root, workers=2, ray_address=f"127.0.0.1:{port}"))
     finally:
         subprocess.run([ray, "stop", "--force"], capture_output=True, env=env, timeout=60)
+        if saved is None:
+            os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = saved
+        shutil.rmtree(home, ignore_errors=True)
     m1, m2, mr = (statistics.median(x) for x in (one, two, on_ray))
     return [
         Figure("catalogue", "fig10 level 1 × 4 rolls, 1 worker", f"{rows / m1:.1f} rows/s"),

@@ -25,6 +25,7 @@ from mansoc import experiment
 from mansoc.domain.catalogue import approach_sphere, roll_angles
 from mansoc.errors import ConfigError
 from mansoc.experiment.catalogue import Sweep, condition_approach
+from mansoc.experiment.cluster import local_token
 from mansoc.io.table import SCHEMA, CatalogueTable
 from tests.conftest import CONFIGS
 from tests.test_cli import mansoc, refused
@@ -289,14 +290,8 @@ def ray_cluster(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[str
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    home = tmp_path / "ray-home"  # get-auth-token writes ~/.ray/auth_token
-    home.mkdir()
-    subprocess.run(
-        [ray, "get-auth-token", "--generate"],
-        capture_output=True, env={**os.environ, "HOME": str(home)}, timeout=60, check=False,
-    )  # fmt: skip
-    token = home / ".ray" / "auth_token"
-    if token.exists():  # an older Ray has no token authentication
+    token = local_token(tmp_path / "ray-home")
+    if token is not None:
         monkeypatch.setenv("RAY_AUTH_TOKEN_PATH", str(token))
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     started = subprocess.run(

@@ -17,7 +17,10 @@ from __future__ import annotations
 
 import logging
 import os
+import subprocess
+import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from mansoc.errors import ConfigError
@@ -25,12 +28,27 @@ from mansoc.experiment.catalogue import RETRIES, Sweep, failed_rows, rows_of
 from mansoc.experiment.loading import Experiment, load
 from mansoc.io.table import CatalogueTable
 
-__all__ = ["ray_chunks"]
+__all__ = ["local_token", "ray_chunks"]
 
 _ENV = ("MANSOC_CACHE_DIR", "MANSOC_KERNELS")
 
 # The experiment a Ray worker process loaded, by the sweep it belongs to.
 _LOADED: dict[Sweep, Experiment] = {}
+
+
+def local_token(home: Path) -> Path | None:
+    """A new Ray authentication token in ``home/.ray/auth_token`` (``ray get-auth-token
+    --generate`` with ``HOME`` there), for a local cluster of one's own — the tests' and the
+    benchmarks' — whose head and clients then read it from ``RAY_AUTH_TOKEN_PATH``; None with
+    a Ray that has no token authentication (before 2.5x)."""
+    home.mkdir(parents=True, exist_ok=True)
+    ray = str(Path(sys.executable).parent / "ray")
+    subprocess.run(
+        [ray, "get-auth-token", "--generate"],
+        capture_output=True, env={**os.environ, "HOME": str(home)}, timeout=60, check=False,
+    )  # fmt: skip
+    token = home / ".ray" / "auth_token"
+    return token if token.exists() else None
 
 
 def _chunk(spec: Sweep, indices: Sequence[int]) -> list[dict[str, Any]]:
