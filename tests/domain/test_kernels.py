@@ -318,16 +318,22 @@ def test_candidate_task_error_defers_where_singular_values_coincide() -> None:
     st.sampled_from([0.0, 0.3, 0.8]),
     st.booleans(),
     st.booleans(),
+    st.lists(st.floats(-0.02, 0.02), min_size=3, max_size=3),
 )
 def test_site_wrenches_equal_the_numpy_definition(
-    u: list[float], v: list[float], mu: float, sphere: bool, frictionless: bool
+    u: list[float],
+    v: list[float],
+    mu: float,
+    sphere: bool,
+    frictionless: bool,
+    center: list[float],
 ) -> None:
     """Wrenches and derivative wrenches from the sites alone, as the frames and the contact
-    model give them, on both surfaces and both contact models."""
+    model give them, on both surfaces and both contact models, about any torque centre."""
     from mansoc.domain.contact import Frictionless
 
     surface = Sphere(0.05) if sphere else Cylinder(0.0508)
-    obj = GraspObject.with_friction(surface, mu)
+    obj = dataclasses.replace(GraspObject.with_friction(surface, mu), center=np.array(center))
     if frictionless:
         obj = dataclasses.replace(obj, contact_model=Frictionless())
     cs = obj.contacts(u, v[: len(u)])
@@ -696,3 +702,35 @@ def test_the_paper_errors_gradient_of_a_load_alone_is_the_numpy_definition(seed:
         ref = error_gradient(cs, task, [True, False, True])
     assert np.abs(ref).max() > 0
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9 * max(1.0, float(np.abs(ref).max())))
+
+
+@pytest.mark.parametrize(
+    "surface",
+    [Cylinder(0.0508, length=0.05), Sphere(0.0508), None],
+    ids=["finite", "sphere", "none"],
+)
+def test_the_kernels_link_clearance_is_the_numpy_definition(
+    hand: Hand, surface: Surface | None
+) -> None:
+    """The clearance itself, not only its sign: each reaching row's least signed distance of the
+    links to the surface (outside a finite cylinder, past its caps, included); inf for every row
+    without a surface."""
+    from mansoc.domain.reach import reach_group
+
+    spec = hand.model.finger("index")
+    _, rot, shift, points = _rows(hand, 300, 6)
+    rot, shift = np.einsum("nij,jk->nik", rot, spec.mount.rotation), shift  # any base frames
+    out = {}
+    for fast in (True, False):
+        with kernels.using(fast):
+            out[fast] = reach_group(
+                rot, shift, points, hand.workspaces["index"], spec.model, surface
+            )
+    ok = out[False].reachable
+    np.testing.assert_array_equal(out[True].reachable, ok)
+    assert ok.sum() > 10
+    if surface is None:
+        assert np.all(out[True].clearance == np.inf)
+        return
+    assert np.any(out[False].clearance[ok] > 0)
+    np.testing.assert_allclose(out[True].clearance[ok], out[False].clearance[ok], rtol=0, atol=1e-7)
