@@ -17,7 +17,7 @@ from the syntax tree (:func:`static_equivalence`: an annotation, the keyword-onl
 positional-only), and survivors named one by one under their arguments (:data:`EQUIVALENT`).
 The score is killed / (killed + survived).
 
-Each outcome is appended as it comes to ``benchmarks/mutation/<module>.jsonl`` under the digest
+Each outcome is appended as it comes to ``benchmarks/mutation/<module>.jsonl.gz`` under the digest
 of the module's source: a whole run takes hours, and ``make mutation`` resumes where the last
 one stopped; a change to the module starts it afresh, and ``--survivors`` tests the survivors
 again after tests were added. The mutants run in a seeded random order, so that a module run in
@@ -49,6 +49,7 @@ import dataclasses
 import datetime
 import difflib
 import functools
+import gzip
 import hashlib
 import json
 import math
@@ -2395,13 +2396,29 @@ def _record(o: Outcome) -> dict[str, object]:
     }
 
 
+def _store_file(module: str, store: Path) -> Path:
+    return store / f"{module}.jsonl.gz"
+
+
+def _stored_lines(path: Path) -> list[str]:
+    """A store's complete lines: a run killed while writing leaves its last record cut short
+    (a gzip member or a line unfinished), which is dropped."""
+    lines: list[str] = []
+    try:
+        with gzip.open(path, "rt") as f:
+            lines.extend(f)
+    except EOFError:
+        pass
+    return [line for line in lines if line.endswith("\n")]
+
+
 def load(module: str, store: Path = RESULTS) -> tuple[int, dict[str, Outcome]]:
     """The stored outcomes of ``module`` for its present source (keyed by :attr:`Mutant.key`)
     and how many mutants it has; nothing when the source has changed since."""
-    path = store / f"{module}.jsonl"
+    path = _store_file(module, store)
     if not path.exists():
         return 0, {}
-    lines = path.read_text().splitlines()
+    lines = _stored_lines(path)
     header = json.loads(lines[0])
     if header.get("source") != _digest(module):
         return 0, {}
@@ -2420,17 +2437,23 @@ def _open_store(
     module: str, total: int, store: Path, fresh: bool, root: Path
 ) -> dict[str, Outcome]:
     """The outcomes stored for ``module``'s source; a new store (none) when there are none, the
-    source changed, or ``fresh``."""
+    source changed, or ``fresh``. A store kept is first rewritten as one gzip stream: each
+    outcome is appended as a stream of its own, which compresses poorly."""
     store.mkdir(parents=True, exist_ok=True)
+    path = _store_file(module, store)
     stored = {} if fresh else load(module, store)[1]
-    if not stored:
-        header = {"source": _digest(module, root), "mutants": total}
-        (store / f"{module}.jsonl").write_text(json.dumps(header) + "\n")
+    lines = (
+        _stored_lines(path)
+        if stored
+        else [json.dumps({"source": _digest(module, root), "mutants": total}) + "\n"]
+    )
+    with gzip.open(path, "wt") as f:
+        f.writelines(lines)
     return stored
 
 
 def _append(o: Outcome, store: Path) -> None:
-    with (store / f"{o.mutant.module}.jsonl").open("a") as f:
+    with gzip.open(_store_file(o.mutant.module, store), "at") as f:
         f.write(json.dumps(_record(o)) + "\n")
 
 

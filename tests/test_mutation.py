@@ -323,3 +323,20 @@ def test_the_fork_server_runs_pytest_as_a_fresh_process_would(tmp_path: Path) ->
         assert not failed("test_env", env)  # still serving
     finally:
         assert server.close() == 0
+
+
+def test_the_store_keeps_every_outcome_written_whole(tmp_path: Path) -> None:
+    """Outcomes appended to a gzip store come back; one cut short by a kill is dropped, and a
+    store reopened is rewritten as one stream with the same records."""
+    assert mutation._open_store("task", 3, tmp_path, fresh=True, root=mutation.ROOT) == {}
+    for k in range(2):
+        m = mutation.Mutant("task", "core/NumberReplacer", k, 10 + k, "f")
+        mutation._append(mutation.Outcome(m, "killed", "-a\n+b", 0.5, 2, "", "then"), tmp_path)
+    path = tmp_path / "task.jsonl.gz"
+    total, stored = mutation.load("task", tmp_path)
+    assert (total, sorted(stored)) == (3, ["core/NumberReplacer#0", "core/NumberReplacer#1"])
+    path.write_bytes(path.read_bytes()[:-40])  # into the last record's compressed line
+    assert sorted(mutation.load("task", tmp_path)[1]) == ["core/NumberReplacer#0"]
+    kept = mutation._open_store("task", 3, tmp_path, fresh=False, root=mutation.ROOT)
+    assert sorted(kept) == ["core/NumberReplacer#0"]
+    assert sorted(mutation.load("task", tmp_path)[1]) == ["core/NumberReplacer#0"]
