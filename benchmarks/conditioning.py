@@ -111,6 +111,7 @@ def _object_time_to(
             m.free,
             max_step=m.object_step,
             accept=reaches if reach else None,
+            descent=m.object_descent,
         )
         if not step.improved:
             break

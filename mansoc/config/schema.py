@@ -219,7 +219,16 @@ class ConditioningConfig(Strict):
     max_iterations: PositiveInt = Field(500, le=1_000_000)
     tolerance: NonNegativeFloat = Field(1e-9, le=1e6)
     object_step: PositiveFloat = Field(
-        0.004, le=0.1, description="largest site travel per step (m)"
+        0.004,
+        le=0.1,
+        description="largest site travel of the first step (m); the Gauss-Newton descent's "
+        "bound doubles while steps take it whole (to at most 8x), the steepest descent's stays",
+    )
+    object_descent: Literal["gauss_newton", "steepest"] = Field(
+        "gauss_newton",
+        description="the Object Prerogative's descent of the distance error: Gauss-Newton on "
+        "the residuals in a growing trust region, or fixed-bound steepest descent (the paper's "
+        "error is always descended by steepest descent)",
     )
     hand_step: PositiveFloat = Field(
         0.002, le=0.1, description="virtual displacement of the hand (m)"

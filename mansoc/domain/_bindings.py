@@ -25,13 +25,17 @@ __all__ = [
     "compliance_errors",
     "distance_evaluation",
     "distance_gradient",
+    "distance_jacobian",
     "error_gradient",
     "follow_contacts",
+    "gauss_newton_solve",
     "load",
     "reach_margins",
     "reach_rows",
     "surface_distance_error",
     "surface_distance_evaluation",
+    "surface_distance_jacobian",
+    "surface_gauss_newton",
     "surface_sites",
     "surface_task_evaluation",
     "surface_wrench_systems",
@@ -202,6 +206,66 @@ def distance_gradient(
         arg(wrenches), arg(du), arg(dv), arg(free, np.intp), arg(requirements), bool(spread)
     )
     return np.asarray(out, dtype=float)
+
+
+def distance_jacobian(
+    wrenches: FloatArray,
+    du: FloatArray,
+    dv: FloatArray,
+    free: NDArray[np.intp],
+    requirements: FloatArray,
+    face_tolerance: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The residuals' face-held derivatives ``(R, 6, k, 2)``, the residuals ``(R, 6)`` and the
+    squared distances ``(R,)`` (``wrench_set.distance_jacobian`` of ``closest_points``)."""
+    jac, res, d2 = _kernels().distance_jacobian(
+        arg(wrenches), arg(du), arg(dv), arg(free, np.intp), arg(requirements),
+        float(face_tolerance),
+    )  # fmt: skip
+    return np.asarray(jac), np.asarray(res), np.asarray(d2)
+
+
+def surface_distance_jacobian(
+    model: SiteModel,
+    u: FloatArray,
+    v: FloatArray,
+    free: NDArray[np.intp],
+    requirements: FloatArray,
+    face_tolerance: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`distance_jacobian` of the sites' wrench systems."""
+    jac, res, d2 = _kernels().surface_distance_jacobian(
+        *model.arguments(u, v), arg(free, np.intp), arg(requirements), float(face_tolerance)
+    )
+    return np.asarray(jac), np.asarray(res), np.asarray(d2)
+
+
+def gauss_newton_solve(
+    jac: FloatArray, res: FloatArray, d2: FloatArray, metric: FloatArray, cutoff: float
+) -> tuple[FloatArray, FloatArray]:
+    """The Gauss–Newton step and the error's gradient, per metre ``(k, 2)`` each."""
+    step, grad = _kernels().gauss_newton_solve(
+        arg(jac), arg(res), arg(d2), arg(metric), float(cutoff)
+    )
+    return np.asarray(step), np.asarray(grad)
+
+
+def surface_gauss_newton(
+    model: SiteModel,
+    u: FloatArray,
+    v: FloatArray,
+    free: NDArray[np.intp],
+    requirements: FloatArray,
+    face_tolerance: float,
+    metric: FloatArray,
+    cutoff: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The sites' Gauss–Newton step, gradient (per metre, ``(k, 2)``) and squared distances."""
+    step, grad, d2 = _kernels().surface_gauss_newton(
+        *model.arguments(u, v), arg(free, np.intp), arg(requirements), float(face_tolerance),
+        arg(metric), float(cutoff),
+    )  # fmt: skip
+    return np.asarray(step), np.asarray(grad), np.asarray(d2)
 
 
 def distance_evaluation(

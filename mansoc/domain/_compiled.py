@@ -1072,6 +1072,179 @@ def distance_gradient(w, dwu, dwv, free, requirements, spread):  # type: ignore[
     return grad
 
 
+@_jit
+def _face_basis(w_mat, k, m, weights, scale, face_tolerance, basis):  # type: ignore[no-untyped-def]
+    """An orthonormal basis ``(6, n)`` of ``wrench_set.face_directions`` in ``basis`` by
+    Gram–Schmidt, orthogonalised twice; a direction left shorter than ``face_tolerance ·
+    scale`` adds none. Returns ``n``."""
+    size = 0
+    vec = np.zeros(6)
+    for j in range(k):
+        total = 0.0
+        first = -1
+        for col in range(m):
+            lam = weights[j * m + col]
+            total += lam
+            if lam > 0.0 and first < 0:
+                first = col
+        if first < 0:
+            continue
+        full = total >= 1.0 - face_tolerance
+        for col in range(m):
+            if not weights[j * m + col] > 0.0 or (full and col == first):
+                continue
+            for i in range(6):
+                vec[i] = w_mat[i, j * m + col]
+                if full:
+                    vec[i] -= w_mat[i, j * m + first]
+            for _ in range(2):
+                for b in range(size):
+                    dot = 0.0
+                    for i in range(6):
+                        dot += basis[i, b] * vec[i]
+                    for i in range(6):
+                        vec[i] -= dot * basis[i, b]
+            norm = 0.0
+            for i in range(6):
+                norm += vec[i] * vec[i]
+            norm = math.sqrt(norm)
+            if norm > face_tolerance * scale and size < 6:
+                for i in range(6):
+                    basis[i, size] = vec[i] / norm
+                size += 1
+    return size
+
+
+@_jit
+def distance_jacobian(w, dwu, dwv, free, requirements, face_tolerance):  # type: ignore[no-untyped-def]
+    """``wrench_set.distance_jacobian`` of the closest points of wrenches ``(k, 6, m)``: the
+    residuals' face-held derivatives ``(R, 6, k, 2)`` for the free contacts, the residuals
+    ``(R, 6)`` and the squared distances ``(R,)``."""
+    k, _, m = w.shape
+    n_req = requirements.shape[0]
+    w_mat = _flat(w)
+    scale = 0.0
+    for c in range(k * m):
+        norm = 0.0
+        for i in range(6):
+            norm += w_mat[i, c] * w_mat[i, c]
+        scale = max(scale, math.sqrt(norm))
+    jac = np.zeros((n_req, 6, k, 2))
+    res = np.zeros((n_req, 6))
+    d2 = np.zeros(n_req)
+    weights = np.zeros(k * m)
+    point = np.zeros(6)
+    basis = np.zeros((6, 6))
+    mv = np.zeros(6)
+    for t in range(n_req):
+        d2[t] = _closest_point(w_mat, k, m, requirements[t], weights, point)
+        for i in range(6):
+            res[t, i] = requirements[t, i] - point[i]
+        if not d2[t] > 0.0:
+            continue
+        size = _face_basis(w_mat, k, m, weights, scale, face_tolerance, basis)
+        for f in range(free.shape[0]):
+            c = free[f]
+            for q in range(2):
+                dw = dwu if q == 0 else dwv
+                for i in range(6):
+                    acc = 0.0
+                    for col in range(m):
+                        acc += weights[c * m + col] * dw[c, i, col]
+                    mv[i] = acc
+                for b in range(size):
+                    dot = 0.0
+                    for i in range(6):
+                        dot += basis[i, b] * mv[i]
+                    for i in range(6):
+                        mv[i] -= dot * basis[i, b]
+                for i in range(6):
+                    jac[t, i, c, q] = -mv[i]
+    return jac, res, d2
+
+
+@_jit
+def surface_distance_jacobian(  # type: ignore[no-untyped-def]
+    kind, radius, u, v, friction, columns, rho, center, free, requirements, face_tolerance
+):
+    """:func:`distance_jacobian` of :func:`surface_wrench_systems`' wrenches."""
+    w, dwu, dwv = surface_wrench_systems(kind, radius, u, v, friction, columns, rho, center, True)
+    return distance_jacobian(w, dwu, dwv, free, requirements, face_tolerance)
+
+
+@_jit
+def gauss_newton_solve(jac, res, d2, metric, cutoff):  # type: ignore[no-untyped-def]
+    """``conditioning.gauss_newton_solve``: the Gauss–Newton step ``(k, 2)`` per metre of
+    travel from the normal equations' pseudo-inverse (eigenvalues at most ``cutoff`` times the
+    largest dropped) and the error's gradient per metre ``(k, 2)``."""
+    n_req, _, k, _ = jac.shape
+    n = 2 * k
+    a = np.zeros((6 * n_req, n))
+    b = np.zeros(6 * n_req)
+    rows = 0
+    for t in range(n_req):
+        if not d2[t] > 0.0:
+            continue
+        for i in range(6):
+            for c in range(k):
+                for q in range(2):
+                    a[rows, 2 * c + q] = jac[t, i, c, q] / metric[c, q]
+            b[rows] = -res[t, i]
+            rows += 1
+    step = np.zeros((k, 2))
+    grad = np.zeros((k, 2))
+    if rows == 0:
+        return step, grad
+    h = np.zeros((n, n))
+    g = np.zeros(n)
+    for r in range(rows):
+        for x in range(n):
+            g[x] += a[r, x] * b[r]
+            for y in range(n):
+                h[x, y] += a[r, x] * a[r, y]
+    vals, vecs = np.linalg.eigh(h)
+    top = vals[n - 1]
+    sol = np.zeros(n)
+    for e in range(n):
+        if not (top > 0.0 and vals[e] > cutoff * top):
+            continue
+        proj = 0.0
+        for x in range(n):
+            proj += vecs[x, e] * g[x]
+        for x in range(n):
+            sol[x] += vecs[x, e] * proj / vals[e]
+    for c in range(k):
+        for q in range(2):
+            step[c, q] = sol[2 * c + q]
+            grad[c, q] = -2.0 * g[2 * c + q]
+    return step, grad
+
+
+@_jit
+def surface_gauss_newton(  # type: ignore[no-untyped-def]
+    kind,
+    radius,
+    u,
+    v,
+    friction,
+    columns,
+    rho,
+    center,
+    free,
+    requirements,
+    face_tolerance,
+    metric,
+    cutoff,
+):
+    """:func:`gauss_newton_solve` of :func:`surface_distance_jacobian`: the step, the gradient
+    and the squared distances."""
+    jac, res, d2 = surface_distance_jacobian(
+        kind, radius, u, v, friction, columns, rho, center, free, requirements, face_tolerance
+    )
+    step, grad = gauss_newton_solve(jac, res, d2, metric, cutoff)
+    return step, grad, d2
+
+
 def warm() -> None:
     """Compile (or load from the disk cache) every kernel: each called once on small inputs."""
     k = sys.modules[__name__]
@@ -1093,6 +1266,7 @@ def warm() -> None:
     k.error_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
     k.task_error_well_set(np.ones((1, 6, 2)), np.eye(6), 1e-9)
     k.distance_gradient(w, w, w, np.zeros(1, np.intp), np.eye(6), True)
+    k.distance_jacobian(w, w, w, np.zeros(1, np.intp), np.eye(6), 1e-9)
     k.closest_points(np.ones((6, 2)), 1, 2, np.eye(6))
     dh = np.ones(6)
     k.reach_margins(eye, np.ones((1, 3)), dh, dh, dh, np.ones((6, 2)), np.zeros(1))
@@ -1100,6 +1274,15 @@ def warm() -> None:
     site = np.zeros(1)
     k.surface_distance_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
     k.surface_distance_error(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6))
+    free = np.zeros(1, np.intp)
+    k.surface_distance_jacobian(
+        0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), free, np.eye(6), 1e-9
+    )
+    k.surface_gauss_newton(
+        0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), free, np.eye(6), 1e-9,
+        np.ones((1, 2)), 1e-12,
+    )  # fmt: skip
+    k.gauss_newton_solve(np.ones((6, 6, 1, 2)), np.ones((6, 6)), np.ones(6), np.ones((1, 2)), 1e-12)
     k.surface_task_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
     k.surface_wrench_systems(1, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), True)
     k.surface_sites(0, 0.05, site, site)

@@ -33,6 +33,7 @@ path from the sites alone (:func:`mansoc.domain.kernels.fast_path` decides which
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -41,21 +42,31 @@ from numpy.typing import NDArray
 
 from mansoc.domain import _bindings, kernel_args, kernels
 from mansoc.domain.contact import RANK_TOLERANCE, wrench_matrix
-from mansoc.domain.decisions import improves
+from mansoc.domain.decisions import improves, tolerance
 from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.nearest import MET
 from mansoc.domain.task import Task, column_max, evaluate_task
-from mansoc.domain.wrench_set import closest_points, distance_gradient
+from mansoc.domain.wrench_set import (
+    FACE_TOLERANCE,
+    closest_points,
+    distance_gradient,
+    distance_jacobian,
+)
 
 __all__ = [
+    "DESCENTS",
     "DISPLACEMENT_LABELS",
+    "TRUST_LIMIT",
     "Migration",
     "TaskReport",
     "contact_points",
     "cross",
     "displacement_arrays",
+    "distance_residuals",
     "error_gradient",
     "error_gradient_fd",
+    "gauss_newton_solve",
     "hand_displacements",
     "migrate",
     "task_report",
@@ -299,12 +310,15 @@ SITE_GRID = 2.0**-30
 """Migrated sites lie on this grid (rad and m, about 1e-9): see :func:`_snap`."""
 
 
+_PER_GRID = 2.0**30
+
+
 def _snap(x: FloatArray) -> FloatArray:
     """``x`` rounded to :data:`SITE_GRID`. A fixed-length steepest-descent step can amplify a
     perturbation several times per iteration (fig10 at the edge of reach: ×2 to ×8 over its
     first fifteen steps), so the last-bit differences between kernel paths or BLAS builds grew
     into 1e-11 m of site and 2e-9 of error; rounded each step, they vanish before they grow."""
-    return np.asarray(np.round(x / SITE_GRID) * SITE_GRID, dtype=float)
+    return np.asarray(np.rint(x * _PER_GRID) * SITE_GRID, dtype=float)  # 2^30: exact
 
 
 def _better(new: tuple[float, float], old: tuple[float, float]) -> bool:
@@ -315,6 +329,107 @@ def _better(new: tuple[float, float], old: tuple[float, float]) -> bool:
     return not improves(old[0], new[0]) and improves(new[1], old[1])
 
 
+DESCENTS = ("gauss_newton", "steepest")
+"""The Object Prerogative's descents (``conditioning.object_descent``; module doc)."""
+
+
+def _residuals_compiled(
+    cs: ContactSystem, task: Task, free: Sequence[bool]
+) -> tuple[FloatArray, FloatArray, FloatArray] | kernels.Declined:
+    reqs = task.requirements()
+    idx = np.array([i for i, f in enumerate(free) if f], dtype=np.intp)
+    sites = kernel_args.site_model(cs.obj)
+    if sites is not None:  # from the sites, without frames
+        return _bindings.surface_distance_jacobian(sites, cs.u, cs.v, idx, reqs, FACE_TOLERANCE)
+    dwu, dwv = cs.wrench_derivatives
+    return _bindings.distance_jacobian(cs.wrenches, dwu, dwv, idx, reqs, FACE_TOLERANCE)
+
+
+@kernels.fast_path(_residuals_compiled)
+def distance_residuals(
+    cs: ContactSystem, task: Task, free: Sequence[bool]
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The distance error's residuals ``T − Π_C(T)`` ``(R, 6)``, their face-held derivatives in
+    the free contacts' ``(u, v)`` ``(R, 6, k, 2)`` (:func:`wrench_set.distance_jacobian`) and
+    the squared distances ``(R,)``: ``(jacobian, residuals, distances2)``."""
+    w = cs.wrenches
+    near = closest_points(w, task.requirements())
+    dwu, dwv = cs.wrench_derivatives
+    return distance_jacobian(near, w, dwu, dwv, free), near.residuals, near.distances2
+
+
+GN_CUTOFF = 1e-12
+"""Eigenvalues of the Gauss–Newton normal matrix at most this times the largest are dropped
+(singular values below 1e-6 of the largest: the pseudo-inverse's minimum-norm step)."""
+
+
+def _solve_compiled(
+    jac: FloatArray, res: FloatArray, d2: FloatArray, metric: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    return _bindings.gauss_newton_solve(jac, res, d2, metric, GN_CUTOFF)
+
+
+@kernels.fast_path(_solve_compiled)
+def gauss_newton_solve(
+    jac: FloatArray, res: FloatArray, d2: FloatArray, metric: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The Gauss–Newton step ``(k, 2)`` in metres of surface travel — the minimum-norm least-
+    squares solution of ``r_T + J_T Δs = 0`` over the requirements outside ``C``, ``J_T`` the
+    residuals' face-held derivatives per metre (:func:`distance_residuals`), from the normal
+    equations' pseudo-inverse (:data:`GN_CUTOFF`) — and the error's gradient per metre,
+    ``2 Σ_T J_Tᵀ r_T`` (the envelope theorem's: ``r_T`` is normal to the face)."""
+    k = metric.shape[0]
+    live = d2 > 0.0
+    if not live.any():
+        return np.zeros((k, 2)), np.zeros((k, 2))
+    a = (jac[live] / metric[None, None]).reshape(-1, 2 * k)
+    b = -res[live].reshape(-1)
+    g = b @ a
+    vals, vecs = np.linalg.eigh(a.T @ a)
+    keep = vals > GN_CUTOFF * vals[-1] if vals[-1] > 0 else np.zeros(vals.shape, dtype=bool)
+    sol = vecs[:, keep] @ ((vecs[:, keep].T @ g) / vals[keep])
+    return sol.reshape(k, 2), (-2.0 * g).reshape(k, 2)
+
+
+def _gn_compiled(
+    cs: ContactSystem, task: Task, free: Sequence[bool], metric: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray] | kernels.Declined:
+    sites = kernel_args.site_model(cs.obj)
+    if sites is None:
+        return kernels.DECLINED
+    idx = np.array([i for i, f in enumerate(free) if f], dtype=np.intp)
+    return _bindings.surface_gauss_newton(
+        sites, cs.u, cs.v, idx, task.requirements(), FACE_TOLERANCE, metric, GN_CUTOFF
+    )
+
+
+@kernels.fast_path(_gn_compiled)
+def _gauss_newton(
+    cs: ContactSystem, task: Task, free: Sequence[bool], metric: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`gauss_newton_solve` of :func:`distance_residuals`: the step, the gradient and the
+    squared distances (one compiled call from the sites where the kernels know the object)."""
+    jac, res, d2 = distance_residuals(cs, task, free)
+    step, grad = gauss_newton_solve(jac, res, d2, metric)
+    return step, grad, d2
+
+
+def _scores_of(d2: FloatArray) -> tuple[float, float]:
+    """The error and tie-break of squared distances (as :class:`wrench_set.Closest`'s, summed
+    in requirement order: the same bits as :func:`_candidate_scores`)."""
+    error = 0.0
+    spread = 0.0
+    for d in d2:
+        error += float(d)
+        spread += max(math.sqrt(float(d)) - MET, 0.0)
+    return error, spread
+
+
+TRUST_LIMIT = 32.0
+"""A Gauss–Newton step moves no site more than this many ``max_step`` (``object_step``): the
+derivative wrench model is first-order, and on a mesh its faces are small."""
+
+
 def migrate(
     cs: ContactSystem,
     task: Task,
@@ -323,12 +438,52 @@ def migrate(
     max_step: float,
     min_step: float | None = None,
     accept: Callable[[ContactSystem], bool] | None = None,
+    descent: str = "gauss_newton",
 ) -> Migration:
-    """One reach-limited steepest-descent migration of the free contacts (see module doc)."""
-    current = _candidate_scores(cs, task)
+    """One reach-limited migration of the free contacts (see module doc): steepest descent
+    moves no site more than ``max_step``, Gauss–Newton no more than :data:`TRUST_LIMIT` times
+    it."""
     metric = _arc_metric(cs)
-    gnorm = 0.0
     limited = False
+
+    def moved(delta_arc: FloatArray) -> ContactSystem:
+        delta = delta_arc / metric  # back to (du, dv)
+        u, v = cs.obj.surface.clamp(_snap(cs.u + delta[:, 0]), _snap(cs.v + delta[:, 1]))
+        return cs.moved(u, v)
+
+    gnorm = 0.0
+    if not (task.distance and descent == "gauss_newton"):
+        current = _candidate_scores(cs, task)
+    else:
+        gn, g_arc, d2 = _gauss_newton(cs, task, free, metric)
+        current = _scores_of(d2)
+        gnorm = float(np.linalg.norm(g_arc, axis=1).max()) if g_arc.size else 0.0
+        length = float(np.linalg.norm(gn, axis=1).max()) if gn.size else 0.0
+        limit = TRUST_LIMIT * max_step
+        if length > _FLAT * cs.obj.surface.characteristic_radius:
+            direction = gn / length
+            step = min(length, limit)
+            floor = step / 64
+            first = step < limit  # the whole Gauss–Newton step: it may be lengthened
+            while step >= floor:
+                candidate = moved(step * direction)
+                scores = _candidate_scores(candidate, task)
+                if improves(scores[0], current[0]):
+                    if accept is None or accept(candidate):
+                        # Taken whole: the step may have been too short (the model's curvature
+                        # is the residuals' alone), so longer ones are tried while they lower it.
+                        while first and scores[0] > 0 and 2 * step <= limit + tolerance(limit):
+                            longer = moved(2 * step * direction)
+                            more = _candidate_scores(longer, task)
+                            if not improves(more[0], scores[0]) or not (
+                                accept is None or accept(longer)
+                            ):
+                                break
+                            candidate, scores, step = longer, more, 2 * step
+                        return Migration(candidate, scores[0], True, step, gnorm, limited)
+                    limited = True
+                step /= 2
+                first = False
     # Down the error's gradient; where that finds no improvement — a plateau of the distance
     # error, or its edge, where the error's slope is round-off — down the tie-break's.
     for spread in (False, True) if task.distance else (False,):
@@ -344,9 +499,7 @@ def migrate(
         floor = max_step / 64 if min_step is None else min_step
         step = max_step
         while step >= floor:
-            delta = step * direction / metric  # back to (du, dv)
-            u, v = cs.obj.surface.clamp(_snap(cs.u + delta[:, 0]), _snap(cs.v + delta[:, 1]))
-            candidate = cs.moved(u, v)
+            candidate = moved(step * direction)
             scores = _candidate_scores(candidate, task)
             # Down the error's own slope only a lower error counts: a step it overshoots,
             # with the error tied and the tie-break a hair lower, would zigzag at the floor.
@@ -369,6 +522,7 @@ def cross(
     *,
     max_step: float,
     accept: Callable[[ContactSystem], bool] | None = None,
+    descent: str = "gauss_newton",
 ) -> Migration:
     """Where :func:`migrate` has stalled, carry a free contact across a sharp feature (a
     mesh's crease, which its gradient does not see across): each free contact's
@@ -390,7 +544,7 @@ def cross(
                     return Migration(at, scores[0], True, moved, 0.0, limited)
                 if steps == CROSSING_DESCENT:
                     break
-                step = migrate(at, task, free, max_step=max_step, accept=accept)
+                step = migrate(at, task, free, max_step=max_step, accept=accept, descent=descent)
                 if not step.improved:
                     break
                 at, scores = step.contacts, _candidate_scores(step.contacts, task)

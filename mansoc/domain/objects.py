@@ -103,6 +103,12 @@ def _require_positive(what: str, value: float) -> None:
         raise ModelError(f"{what} must be a positive finite number")
 
 
+def _clip(v: FloatArray, lo: float, hi: float) -> FloatArray:
+    """``np.clip`` of ``v`` to ``[lo, hi]`` (the same values; a third of its cost on the few
+    sites a line-search candidate has)."""
+    return np.asarray(np.minimum(np.maximum(v, lo), hi), dtype=float)
+
+
 def _wrap(u: FloatArray) -> FloatArray:
     return np.asarray((u + math.pi) % (2 * math.pi) - math.pi, dtype=float)
 
@@ -166,7 +172,7 @@ class Cylinder:
 
     def clamp(self, u: ArrayLike, v: ArrayLike) -> tuple[FloatArray, FloatArray]:
         lo, hi = self.v_range()
-        return _wrap(np.asarray(u, dtype=float)), np.clip(np.asarray(v, dtype=float), lo, hi)
+        return _wrap(np.asarray(u, dtype=float)), _clip(np.asarray(v, dtype=float), lo, hi)
 
     def signed_distance(self, points: ArrayLike) -> FloatArray:
         p = np.asarray(points, dtype=float)
@@ -242,7 +248,7 @@ class Sphere:
         return (-math.pi / 2, math.pi / 2)
 
     def clamp(self, u: ArrayLike, v: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        return _wrap(np.asarray(u, dtype=float)), np.clip(
+        return _wrap(np.asarray(u, dtype=float)), _clip(
             np.asarray(v, dtype=float), -math.pi / 2, math.pi / 2
         )
 

@@ -16,6 +16,8 @@ same on every machine.
   the tests hold the fast path to it within 1e-10;
 - :func:`distance_gradient` — the error's gradient in the contacts' ``(u, v)`` by the envelope
   theorem, ``∂/∂q |T − W λ*|² = −2 (T − W λ*) · (∂W/∂q) λ*``;
+- :func:`distance_jacobian` — the residuals' first-order change ``∂(T − Π_C(T))/∂q`` with the
+  closest point's face held (what the Object Prerogative's Gauss–Newton step linearises);
 - :func:`task_scale` — the task scale ``k*``, the largest ``k`` with ``k T ∈ C`` for every
   requirement at once (one LP, HiGHS through scipy).
 """
@@ -39,6 +41,7 @@ __all__ = [
     "closest_points",
     "closest_points_qp",
     "distance_gradient",
+    "distance_jacobian",
     "task_scale",
 ]
 
@@ -354,6 +357,52 @@ def distance_gradient(
         out[:, q] = -2.0 * np.einsum("ti,tji->j", res, moved)
     out[~free_mask] = 0.0
     return out
+
+
+FACE_TOLERANCE = 1e-9
+"""A face direction shorter than this times the longest column is no direction (round-off)."""
+
+
+def face_directions(closest: Closest, wrenches: ArrayLike) -> FloatArray:
+    """Directions ``(R, 6, k·m)`` spanning, for each requirement, the face of ``C`` its closest
+    point lies on: a contact below its unit normal force can scale each of its weighted
+    columns; one at it can trade weight between them (their differences). Each is orthogonal
+    to the residual (the closest point's optimality conditions); unused columns are 0."""
+    w = np.asarray(wrenches, dtype=float)
+    lam = closest.weights  # (R, k, m)
+    act = lam > 0.0
+    full = lam.sum(axis=-1) >= 1.0 - FACE_TOLERANCE  # (R, k)
+    first = np.argmax(act, axis=-1)  # (R, k): each contact's first weighted column
+    cols = np.broadcast_to(np.swapaxes(w, 1, 2)[None], (*lam.shape, 6))  # (R, k, m, 6)
+    base = np.take_along_axis(cols, first[..., None, None], axis=2)  # (R, k, 1, 6)
+    dirs = np.where(full[..., None, None], cols - base, cols)
+    dirs = np.where(act[..., None], dirs, 0.0)
+    return np.ascontiguousarray(np.moveaxis(dirs.reshape(lam.shape[0], -1, 6), -1, 1))
+
+
+def distance_jacobian(
+    closest: Closest, wrenches: ArrayLike, du: ArrayLike, dv: ArrayLike, free: ArrayLike
+) -> FloatArray:
+    """The residuals' first-order change ``∂(T − Π_C(T))/∂(u_j, v_j)`` ``(R, 6, k, 2)`` (0 for
+    fixed contacts and for requirements inside ``C``): moving contact ``j`` moves the closest
+    point by ``(∂W_j/∂q) λ*_Tj``, less what sliding along its face absorbs — that motion
+    projected onto the face's normal space (:func:`face_directions`)."""
+    w = np.asarray(wrenches, dtype=float)
+    lam = closest.weights  # (R, k, m)
+    n_req, k, _ = lam.shape
+    moved = np.stack(
+        [np.einsum("tjc,jic->tij", lam, np.asarray(d, dtype=float)) for d in (du, dv)], axis=-1
+    )  # (R, 6, k, 2)
+    moved[:, :, ~np.asarray(free, dtype=bool)] = 0.0
+    dirs = face_directions(closest, w)
+    scale = float(np.max(np.linalg.norm(w, axis=1), initial=0.0))
+    basis, sv, _ = np.linalg.svd(dirs, full_matrices=False)  # (R, 6, 6)
+    keep = sv > FACE_TOLERANCE * scale
+    basis = basis * keep[:, None, :]
+    flat = moved.reshape(n_req, 6, 2 * k)
+    normal = flat - basis @ (np.swapaxes(basis, 1, 2) @ flat)
+    normal[closest.distances2 <= 0.0] = 0.0
+    return np.asarray(-normal.reshape(n_req, 6, k, 2), dtype=float)
 
 
 def task_scale(wrenches: ArrayLike, requirements: ArrayLike) -> float:

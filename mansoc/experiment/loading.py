@@ -129,6 +129,7 @@ def load(path: Path | str, *, progress: bool = True) -> Experiment:
         min_hand_step=cond.min_hand_step,
         hand_pattern_moves=cond.hand_pattern_moves,
         arm=arm,
+        object_descent=cond.object_descent,
     )
     return Experiment(path=p, config=cfg, models=models, warnings=notes)
 

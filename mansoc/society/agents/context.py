@@ -68,6 +68,7 @@ class ConditioningModels:
     hand_pattern_moves: bool
     # The arm that carries the hand: a hand frame it cannot reach is no candidate.
     arm: ArmBound | None = None
+    object_descent: str = "gauss_newton"
 
     @property
     def free(self) -> tuple[bool, ...]:
