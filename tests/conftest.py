@@ -63,9 +63,11 @@ def workspace(finger, cache_dir):  # type: ignore[no-untyped-def]
     return model
 
 
-# Small steps: fig10's conditioning takes ~3000 iterations, 2–3 s here (15 s before the
-# compiled kernels), where the shipped steps take 60 and milliseconds.
+# Small steps, and the fixed-step steepest descent: fig10's conditioning takes ~3000
+# iterations, 2–3 s here (15 s before the compiled kernels), where the shipped settings take
+# 16 and milliseconds.
 SLOW_CONDITIONING = {
+    "object_descent": "steepest",
     "object_step": 0.00005,
     "hand_step": 0.00002,
     "min_hand_step": 1e-8,
@@ -87,6 +89,9 @@ def slow_fig10(tmp_path: Path, hardware: str) -> Path:
         "mass": 0.5,
         "gravity": [0.0, 0.0, -9.81],
         "min_grip": 1.0,
+        # fig10's grasp does not meet the task exactly (error ~0.01): an envelope that asks
+        # 1e-6 would end the hold at its first step.
+        "envelope": {"max_error": 0.05},
     }
     cfg["hardware"] = hardware
     path = tmp_path / "long.yaml"

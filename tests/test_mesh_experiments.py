@@ -65,7 +65,7 @@ def test_a_mesh_experiment_runs_to_the_antipodal_grasp(tmp_path: Path) -> None:
     assert moving["position"] == pytest.approx([-0.0508, 0.0, 0.0], abs=2e-4)  # antipodal
     log = read_run(r.mcap)
     contacts = [m.data["value"]["contacts"] for m in log.topic("/bb/contacts")]
-    assert len(contacts) > 10  # the migration, step by step
+    assert len(contacts) == s["iterations"] + 1  # the start, then the migration step by step
     assert all(c["face"] is not None and c["bary"] is not None for cs in contacts for c in cs)
     with r.mcap.open("rb") as fh:  # the scene as Foxglove decodes it
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])

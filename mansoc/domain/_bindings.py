@@ -215,14 +215,15 @@ def distance_jacobian(
     free: NDArray[np.intp],
     requirements: FloatArray,
     face_tolerance: float,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The residuals' face-held derivatives ``(R, 6, k, 2)``, the residuals ``(R, 6)`` and the
-    squared distances ``(R,)`` (``wrench_set.distance_jacobian`` of ``closest_points``)."""
-    jac, res, d2 = _kernels().distance_jacobian(
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The residuals' face-held derivatives ``(R, 6, k, 2)``, the residuals ``(R, 6)``, the
+    squared distances ``(R,)`` (``wrench_set.distance_jacobian`` of ``closest_points``) and
+    the error's gradient ``(k, 2)``."""
+    jac, res, d2, grad = _kernels().distance_jacobian(
         arg(wrenches), arg(du), arg(dv), arg(free, np.intp), arg(requirements),
         float(face_tolerance),
     )  # fmt: skip
-    return np.asarray(jac), np.asarray(res), np.asarray(d2)
+    return np.asarray(jac), np.asarray(res), np.asarray(d2), np.asarray(grad)
 
 
 def surface_distance_jacobian(
@@ -232,22 +233,20 @@ def surface_distance_jacobian(
     free: NDArray[np.intp],
     requirements: FloatArray,
     face_tolerance: float,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """:func:`distance_jacobian` of the sites' wrench systems."""
-    jac, res, d2 = _kernels().surface_distance_jacobian(
+    jac, res, d2, grad = _kernels().surface_distance_jacobian(
         *model.arguments(u, v), arg(free, np.intp), arg(requirements), float(face_tolerance)
     )
-    return np.asarray(jac), np.asarray(res), np.asarray(d2)
+    return np.asarray(jac), np.asarray(res), np.asarray(d2), np.asarray(grad)
 
 
 def gauss_newton_solve(
     jac: FloatArray, res: FloatArray, d2: FloatArray, metric: FloatArray, cutoff: float
-) -> tuple[FloatArray, FloatArray]:
-    """The Gauss–Newton step and the error's gradient, per metre ``(k, 2)`` each."""
-    step, grad = _kernels().gauss_newton_solve(
-        arg(jac), arg(res), arg(d2), arg(metric), float(cutoff)
-    )
-    return np.asarray(step), np.asarray(grad)
+) -> FloatArray:
+    """The Gauss–Newton step per metre ``(k, 2)``."""
+    step = _kernels().gauss_newton_solve(arg(jac), arg(res), arg(d2), arg(metric), float(cutoff))
+    return np.asarray(step)
 
 
 def surface_gauss_newton(
@@ -260,7 +259,8 @@ def surface_gauss_newton(
     metric: FloatArray,
     cutoff: float,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The sites' Gauss–Newton step, gradient (per metre, ``(k, 2)``) and squared distances."""
+    """The sites' Gauss–Newton step (per metre), gradient (per site coordinate), both
+    ``(k, 2)``, and squared distances."""
     step, grad, d2 = _kernels().surface_gauss_newton(
         *model.arguments(u, v), arg(free, np.intp), arg(requirements), float(face_tolerance),
         arg(metric), float(cutoff),

@@ -1073,29 +1073,37 @@ def distance_gradient(w, dwu, dwv, free, requirements, spread):  # type: ignore[
 
 
 @_jit
-def _face_basis(w_mat, k, m, weights, scale, face_tolerance, basis):  # type: ignore[no-untyped-def]
-    """An orthonormal basis ``(6, n)`` of ``wrench_set.face_directions`` in ``basis`` by
-    Gram–Schmidt, orthogonalised twice; a direction left shorter than ``face_tolerance ·
-    scale`` adds none. Returns ``n``."""
+def _face_basis(w_mat, k, m, res, scale, face_tolerance, basis):  # type: ignore[no-untyped-def]
+    """An orthonormal basis ``(6, n)`` of ``wrench_set.face_directions`` for residual ``res``
+    in ``basis``, by Gram–Schmidt orthogonalised twice; a direction left shorter than
+    ``face_tolerance · scale`` adds none. Returns ``n``."""
+    rnorm = 0.0
+    for i in range(6):
+        rnorm += res[i] * res[i]
+    tol = face_tolerance * math.sqrt(rnorm) * scale
     size = 0
     vec = np.zeros(6)
+    support = np.zeros(m)
     for j in range(k):
-        total = 0.0
+        top = 0.0
+        for col in range(m):
+            s = 0.0
+            for i in range(6):
+                s += res[i] * w_mat[i, j * m + col]
+            support[col] = s
+            top = max(top, s)
+        holds_zero = top <= tol
         first = -1
         for col in range(m):
-            lam = weights[j * m + col]
-            total += lam
-            if lam > 0.0 and first < 0:
-                first = col
-        if first < 0:
-            continue
-        full = total >= 1.0 - face_tolerance
-        for col in range(m):
-            if not weights[j * m + col] > 0.0 or (full and col == first):
+            if not support[col] >= top - tol:
                 continue
+            if first < 0:
+                first = col
+                if not holds_zero:
+                    continue
             for i in range(6):
                 vec[i] = w_mat[i, j * m + col]
-                if full:
+                if not holds_zero:
                     vec[i] -= w_mat[i, j * m + first]
             for _ in range(2):
                 for b in range(size):
@@ -1119,7 +1127,8 @@ def _face_basis(w_mat, k, m, weights, scale, face_tolerance, basis):  # type: ig
 def distance_jacobian(w, dwu, dwv, free, requirements, face_tolerance):  # type: ignore[no-untyped-def]
     """``wrench_set.distance_jacobian`` of the closest points of wrenches ``(k, 6, m)``: the
     residuals' face-held derivatives ``(R, 6, k, 2)`` for the free contacts, the residuals
-    ``(R, 6)`` and the squared distances ``(R,)``."""
+    ``(R, 6)``, the squared distances ``(R,)`` and the error's gradient ``(k, 2)``
+    (:func:`distance_gradient`'s, summed in another order)."""
     k, _, m = w.shape
     n_req = requirements.shape[0]
     w_mat = _flat(w)
@@ -1132,6 +1141,7 @@ def distance_jacobian(w, dwu, dwv, free, requirements, face_tolerance):  # type:
     jac = np.zeros((n_req, 6, k, 2))
     res = np.zeros((n_req, 6))
     d2 = np.zeros(n_req)
+    grad = np.zeros((k, 2))
     weights = np.zeros(k * m)
     point = np.zeros(6)
     basis = np.zeros((6, 6))
@@ -1142,16 +1152,19 @@ def distance_jacobian(w, dwu, dwv, free, requirements, face_tolerance):  # type:
             res[t, i] = requirements[t, i] - point[i]
         if not d2[t] > 0.0:
             continue
-        size = _face_basis(w_mat, k, m, weights, scale, face_tolerance, basis)
+        size = _face_basis(w_mat, k, m, res[t], scale, face_tolerance, basis)
         for f in range(free.shape[0]):
             c = free[f]
             for q in range(2):
                 dw = dwu if q == 0 else dwv
+                along = 0.0
                 for i in range(6):
                     acc = 0.0
                     for col in range(m):
                         acc += weights[c * m + col] * dw[c, i, col]
                     mv[i] = acc
+                    along += res[t, i] * acc
+                grad[c, q] += -2.0 * along
                 for b in range(size):
                     dot = 0.0
                     for i in range(6):
@@ -1160,7 +1173,7 @@ def distance_jacobian(w, dwu, dwv, free, requirements, face_tolerance):  # type:
                         mv[i] -= dot * basis[i, b]
                 for i in range(6):
                     jac[t, i, c, q] = -mv[i]
-    return jac, res, d2
+    return jac, res, d2, grad
 
 
 @_jit
@@ -1175,13 +1188,14 @@ def surface_distance_jacobian(  # type: ignore[no-untyped-def]
 @_jit
 def gauss_newton_solve(jac, res, d2, metric, cutoff):  # type: ignore[no-untyped-def]
     """``conditioning.gauss_newton_solve``: the Gauss–Newton step ``(k, 2)`` per metre of
-    travel from the normal equations' pseudo-inverse (eigenvalues at most ``cutoff`` times the
-    largest dropped) and the error's gradient per metre ``(k, 2)``."""
+    travel from the unmet requirements' normal equations' pseudo-inverse (eigenvalues at most
+    ``cutoff`` times the largest dropped)."""
     n_req, _, k, _ = jac.shape
     n = 2 * k
     a = np.zeros((6 * n_req, n))
     b = np.zeros(6 * n_req)
     rows = 0
+    live = np.zeros(6 * n_req, dtype=np.bool_)
     for t in range(n_req):
         if not d2[t] > 0.0:
             continue
@@ -1190,34 +1204,47 @@ def gauss_newton_solve(jac, res, d2, metric, cutoff):  # type: ignore[no-untyped
                 for q in range(2):
                     a[rows, 2 * c + q] = jac[t, i, c, q] / metric[c, q]
             b[rows] = -res[t, i]
+            live[rows] = d2[t] > MET * MET
             rows += 1
     step = np.zeros((k, 2))
-    grad = np.zeros((k, 2))
-    if rows == 0:
-        return step, grad
     h = np.zeros((n, n))
-    g = np.zeros(n)
+    g = np.zeros(n)  # the unmet requirements' Jᵀ(−r)
     for r in range(rows):
+        if not live[r]:
+            continue
         for x in range(n):
             g[x] += a[r, x] * b[r]
             for y in range(n):
                 h[x, y] += a[r, x] * a[r, y]
-    vals, vecs = np.linalg.eigh(h)
-    top = vals[n - 1]
+    # A fixed contact's coordinates (columns of zeros) are none of the solve's.
+    used = np.zeros(n, dtype=np.intp)
+    size = 0
+    for x in range(n):
+        for r in range(rows):
+            if a[r, x] != 0.0:
+                used[size] = x
+                size += 1
+                break
     sol = np.zeros(n)
-    for e in range(n):
-        if not (top > 0.0 and vals[e] > cutoff * top):
-            continue
-        proj = 0.0
-        for x in range(n):
-            proj += vecs[x, e] * g[x]
-        for x in range(n):
-            sol[x] += vecs[x, e] * proj / vals[e]
+    if size > 0:
+        hu = np.empty((size, size))
+        for x in range(size):
+            for y in range(size):
+                hu[x, y] = h[used[x], used[y]]
+        vals, vecs = np.linalg.eigh(hu)
+        top = vals[size - 1]
+        for e in range(size):
+            if not (top > 0.0 and vals[e] > cutoff * top):
+                continue
+            proj = 0.0
+            for x in range(size):
+                proj += vecs[x, e] * g[used[x]]
+            for x in range(size):
+                sol[used[x]] += vecs[x, e] * proj / vals[e]
     for c in range(k):
         for q in range(2):
             step[c, q] = sol[2 * c + q]
-            grad[c, q] = -2.0 * g[2 * c + q]
-    return step, grad
+    return step
 
 
 @_jit
@@ -1236,13 +1263,12 @@ def surface_gauss_newton(  # type: ignore[no-untyped-def]
     metric,
     cutoff,
 ):
-    """:func:`gauss_newton_solve` of :func:`surface_distance_jacobian`: the step, the gradient
-    and the squared distances."""
-    jac, res, d2 = surface_distance_jacobian(
+    """:func:`gauss_newton_solve` of :func:`surface_distance_jacobian`: the step (per metre),
+    the gradient (per site coordinate) and the squared distances."""
+    jac, res, d2, grad = surface_distance_jacobian(
         kind, radius, u, v, friction, columns, rho, center, free, requirements, face_tolerance
     )
-    step, grad = gauss_newton_solve(jac, res, d2, metric, cutoff)
-    return step, grad, d2
+    return gauss_newton_solve(jac, res, d2, metric, cutoff), grad, d2
 
 
 def warm() -> None:

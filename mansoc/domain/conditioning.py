@@ -335,7 +335,7 @@ DESCENTS = ("gauss_newton", "steepest")
 
 def _residuals_compiled(
     cs: ContactSystem, task: Task, free: Sequence[bool]
-) -> tuple[FloatArray, FloatArray, FloatArray] | kernels.Declined:
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | kernels.Declined:
     reqs = task.requirements()
     idx = np.array([i for i, f in enumerate(free) if f], dtype=np.intp)
     sites = kernel_args.site_model(cs.obj)
@@ -348,14 +348,16 @@ def _residuals_compiled(
 @kernels.fast_path(_residuals_compiled)
 def distance_residuals(
     cs: ContactSystem, task: Task, free: Sequence[bool]
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The distance error's residuals ``T − Π_C(T)`` ``(R, 6)``, their face-held derivatives in
-    the free contacts' ``(u, v)`` ``(R, 6, k, 2)`` (:func:`wrench_set.distance_jacobian`) and
-    the squared distances ``(R,)``: ``(jacobian, residuals, distances2)``."""
+    the free contacts' ``(u, v)`` ``(R, 6, k, 2)`` (:func:`wrench_set.distance_jacobian`), the
+    squared distances ``(R,)`` and the error's gradient ``(k, 2)``
+    (:func:`wrench_set.distance_gradient`): ``(jacobian, residuals, distances2, gradient)``."""
     w = cs.wrenches
     near = closest_points(w, task.requirements())
     dwu, dwv = cs.wrench_derivatives
-    return distance_jacobian(near, w, dwu, dwv, free), near.residuals, near.distances2
+    jac = distance_jacobian(near, w, dwu, dwv, free)
+    return jac, near.residuals, near.distances2, distance_gradient(near, dwu, dwv, free)
 
 
 GN_CUTOFF = 1e-12
@@ -365,30 +367,31 @@ GN_CUTOFF = 1e-12
 
 def _solve_compiled(
     jac: FloatArray, res: FloatArray, d2: FloatArray, metric: FloatArray
-) -> tuple[FloatArray, FloatArray]:
+) -> FloatArray:
     return _bindings.gauss_newton_solve(jac, res, d2, metric, GN_CUTOFF)
 
 
 @kernels.fast_path(_solve_compiled)
 def gauss_newton_solve(
     jac: FloatArray, res: FloatArray, d2: FloatArray, metric: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """The Gauss–Newton step ``(k, 2)`` in metres of surface travel — the minimum-norm least-
-    squares solution of ``r_T + J_T Δs = 0`` over the requirements outside ``C``, ``J_T`` the
-    residuals' face-held derivatives per metre (:func:`distance_residuals`), from the normal
-    equations' pseudo-inverse (:data:`GN_CUTOFF`) — and the error's gradient per metre,
-    ``2 Σ_T J_Tᵀ r_T`` (the envelope theorem's: ``r_T`` is normal to the face)."""
+) -> FloatArray:
+    """The Gauss–Newton step ``(k, 2)`` in metres of surface travel: the minimum-norm least
+    squares solution of ``r_T + J_T Δs = 0`` over the requirements not met (farther than
+    ``MET`` from ``C``), ``J_T`` the residuals' face-held derivatives per metre
+    (:func:`distance_residuals`), from the normal equations' pseudo-inverse
+    (:data:`GN_CUTOFF`). A fixed contact's coordinates (columns of zeros) take no part."""
     k = metric.shape[0]
-    live = d2 > 0.0
-    if not live.any():
-        return np.zeros((k, 2)), np.zeros((k, 2))
-    a = (jac[live] / metric[None, None]).reshape(-1, 2 * k)
-    b = -res[live].reshape(-1)
-    g = b @ a
+    a = (jac / metric[None, None]).reshape(-1, 2 * k)
+    b = -res.reshape(-1)
+    live = np.repeat(d2 > MET * MET, 6)
+    used = np.any(a != 0.0, axis=0)
+    a, b = a[live][:, used], b[live]
     vals, vecs = np.linalg.eigh(a.T @ a)
-    keep = vals > GN_CUTOFF * vals[-1] if vals[-1] > 0 else np.zeros(vals.shape, dtype=bool)
-    sol = vecs[:, keep] @ ((vecs[:, keep].T @ g) / vals[keep])
-    return sol.reshape(k, 2), (-2.0 * g).reshape(k, 2)
+    sol = np.zeros(2 * k)
+    if vals.size and vals[-1] > 0:
+        keep = vals > GN_CUTOFF * vals[-1]
+        sol[used] = vecs[:, keep] @ ((vecs[:, keep].T @ (b @ a)) / vals[keep])
+    return sol.reshape(k, 2)
 
 
 def _gn_compiled(
@@ -407,11 +410,11 @@ def _gn_compiled(
 def _gauss_newton(
     cs: ContactSystem, task: Task, free: Sequence[bool], metric: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """:func:`gauss_newton_solve` of :func:`distance_residuals`: the step, the gradient and the
-    squared distances (one compiled call from the sites where the kernels know the object)."""
-    jac, res, d2 = distance_residuals(cs, task, free)
-    step, grad = gauss_newton_solve(jac, res, d2, metric)
-    return step, grad, d2
+    """:func:`gauss_newton_solve` of :func:`distance_residuals`: the step per metre, the
+    error's gradient per site coordinate and the squared distances (one compiled call from the
+    sites where the kernels know the object)."""
+    jac, res, d2, grad = distance_residuals(cs, task, free)
+    return gauss_newton_solve(jac, res, d2, metric), grad, d2
 
 
 def _scores_of(d2: FloatArray) -> tuple[float, float]:
@@ -455,7 +458,8 @@ def migrate(
     if not (task.distance and descent == "gauss_newton"):
         current = _candidate_scores(cs, task)
     else:
-        gn, g_arc, d2 = _gauss_newton(cs, task, free, metric)
+        gn, grad, d2 = _gauss_newton(cs, task, free, metric)
+        g_arc = grad / metric
         current = _scores_of(d2)
         gnorm = float(np.linalg.norm(g_arc, axis=1).max()) if g_arc.size else 0.0
         length = float(np.linalg.norm(gn, axis=1).max()) if gn.size else 0.0

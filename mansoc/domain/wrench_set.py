@@ -360,33 +360,46 @@ def distance_gradient(
 
 
 FACE_TOLERANCE = 1e-9
-"""A face direction shorter than this times the longest column is no direction (round-off)."""
+"""Columns whose support values are within this times ``|r|`` and the longest column are tied
+(:func:`face_directions`); a face direction shorter than this times the longest column is none."""
 
 
 def face_directions(closest: Closest, wrenches: ArrayLike) -> FloatArray:
-    """Directions ``(R, 6, k·m)`` spanning, for each requirement, the face of ``C`` its closest
-    point lies on: a contact below its unit normal force can scale each of its weighted
-    columns; one at it can trade weight between them (their differences). Each is orthogonal
-    to the residual (the closest point's optimality conditions); unused columns are 0."""
+    """Directions ``(R, 6, k·m)`` spanning, for each requirement, the face of ``C`` exposed by
+    its residual ``r`` (the face its closest point lies on): ``C``'s face in direction ``r`` is
+    the sum of each contact's — the columns ``c`` with the largest ``r · w_c``, and ``0`` if
+    that is at most 0. A contact whose face holds ``0`` can scale each of those columns; one
+    whose face does not can trade weight between them (their differences). Ties are within
+    :data:`FACE_TOLERANCE` of ``|r|`` times the longest column, so that a symmetric grasp's
+    exact ties are found whatever the round-off; unused columns are 0."""
     w = np.asarray(wrenches, dtype=float)
-    lam = closest.weights  # (R, k, m)
-    act = lam > 0.0
-    full = lam.sum(axis=-1) >= 1.0 - FACE_TOLERANCE  # (R, k)
-    first = np.argmax(act, axis=-1)  # (R, k): each contact's first weighted column
-    cols = np.broadcast_to(np.swapaxes(w, 1, 2)[None], (*lam.shape, 6))  # (R, k, m, 6)
+    res = closest.residuals  # (R, 6)
+    n_req = res.shape[0]
+    k, _, m = w.shape
+    scale = float(np.max(np.linalg.norm(w, axis=1), initial=0.0))
+    tol = FACE_TOLERANCE * np.linalg.norm(res, axis=1) * scale  # (R,)
+    support = np.einsum("ti,jic->tjc", res, w)  # (R, k, m)
+    top = np.maximum(support.max(axis=-1, initial=-np.inf), 0.0)  # (R, k)
+    tied = support >= (top - tol[:, None])[..., None]
+    holds_zero = top <= tol[:, None]  # (R, k)
+    first = np.argmax(tied, axis=-1)  # (R, k): each contact's first tied column
+    cols = np.broadcast_to(np.swapaxes(w, 1, 2)[None], (n_req, k, m, 6))  # (R, k, m, 6)
     base = np.take_along_axis(cols, first[..., None, None], axis=2)  # (R, k, 1, 6)
-    dirs = np.where(full[..., None, None], cols - base, cols)
-    dirs = np.where(act[..., None], dirs, 0.0)
-    return np.ascontiguousarray(np.moveaxis(dirs.reshape(lam.shape[0], -1, 6), -1, 1))
+    dirs = np.where(holds_zero[..., None, None], cols, cols - base)
+    dirs = np.where(tied[..., None], dirs, 0.0)
+    return np.ascontiguousarray(np.moveaxis(dirs.reshape(n_req, -1, 6), -1, 1))
 
 
 def distance_jacobian(
     closest: Closest, wrenches: ArrayLike, du: ArrayLike, dv: ArrayLike, free: ArrayLike
 ) -> FloatArray:
     """The residuals' first-order change ``∂(T − Π_C(T))/∂(u_j, v_j)`` ``(R, 6, k, 2)`` (0 for
-    fixed contacts and for requirements inside ``C``): moving contact ``j`` moves the closest
+    fixed contacts and for requirements inside ``C``; within ``MET`` of it the residual's
+    direction, hence its face, is round-off): moving contact ``j`` moves the closest
     point by ``(∂W_j/∂q) λ*_Tj``, less what sliding along its face absorbs — that motion
-    projected onto the face's normal space (:func:`face_directions`)."""
+    projected onto the face's normal space (:func:`face_directions`). (The residual's motion
+    along the face, of the order of ``|r|``, is second order in the error: left out, as
+    Gauss–Newton leaves out the residuals' curvature.)"""
     w = np.asarray(wrenches, dtype=float)
     lam = closest.weights  # (R, k, m)
     n_req, k, _ = lam.shape

@@ -1,5 +1,5 @@
-"""The Object Prerogative's gradient under the paper's formula: analytic, checked against
-central differences (the distance error's: tests/domain/test_wrench_set.py)."""
+"""The Object Prerogative: the paper's error's gradient, analytic, checked against central
+differences (the distance error's: tests/domain/test_wrench_set.py), and the descents."""
 
 from __future__ import annotations
 
@@ -11,9 +11,17 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from mansoc.domain.conditioning import error_gradient, error_gradient_fd, hand_displacements
+from mansoc.domain import conditioning, kernels
+from mansoc.domain.conditioning import (
+    error_gradient,
+    error_gradient_fd,
+    hand_displacements,
+    migrate,
+    task_report,
+)
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
+from mansoc.domain.nearest import MET
 from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.task import Task, evaluate_task
 
@@ -159,3 +167,118 @@ def test_compliance_scales_each_fingered_contact_by_its_velocity_ellipsoid() -> 
     expected = task_errors(np.stack([cs.wrenches, scaled]), task)
     np.testing.assert_allclose(errors, expected, rtol=1e-12)
     assert errors[0] == pytest.approx(cs.evaluate(task).error, abs=1e-12)
+
+
+# The Object Prerogative's descents (mansoc.domain.conditioning.migrate).
+
+FIG10_SITES = (np.radians([90.0, 90.0, 90.0, -90.0]), np.array([0.03, 0.0, -0.03, 0.0]))
+CYLINDER = GraspObject.with_friction(Cylinder(0.0508), 0.5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    u=angles,
+    data=st.data(),
+    friction=st.floats(0.0, 1.2),
+    sphere=st.booleans(),
+    robustness=st.lists(st.floats(0, 2), min_size=6, max_size=6),
+    load=st.lists(st.floats(-2, 2), min_size=6, max_size=6),
+)
+def test_the_gauss_newton_step_descends_and_its_kernel_is_the_definition(
+    u: list[float],
+    data: st.DataObject,
+    friction: float,
+    sphere: bool,
+    robustness: list[float],
+    load: list[float],
+) -> None:
+    """The step is the unmet requirements' minimum-norm least-squares solution (so a descent
+    direction: ``g · Δs ≤ 0``); its gradient is the envelope theorem's over every requirement;
+    the compiled step from the sites is the numpy definition's."""
+    k = len(u)
+    surface = Sphere(0.05) if sphere else Cylinder(0.0508)
+    span = 1.2 if sphere else 0.05
+    v = data.draw(st.lists(st.floats(-span, span), min_size=k, max_size=k))
+    cs = GraspObject.with_friction(surface, friction).contacts(np.array(u), np.array(v))
+    task = Task(np.array(robustness), np.array(load))
+    assume(task.requirements().shape[0] > 0)
+    free = data.draw(st.lists(st.booleans(), min_size=k, max_size=k))
+    metric = conditioning._arc_metric(cs)
+    with kernels.using(False):
+        step, grad, d2 = conditioning._gauss_newton(cs, task, free, metric)
+        envelope = error_gradient(cs, task, free)
+    with kernels.using(True):
+        fast_step, fast_grad, fast_d2 = conditioning._gauss_newton(cs, task, free, metric)
+    np.testing.assert_array_equal(fast_d2, d2)
+    scale = max(1.0, float(np.abs(grad).max()))
+    np.testing.assert_allclose(grad, envelope, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(fast_grad, grad, rtol=0, atol=1e-9 * scale)
+    assert np.all(step[~np.array(free)] == 0.0)
+    along = grad / metric  # per metre of travel, as the step
+    size = max(1.0, float(np.abs(along).max())) * max(1e-3, float(np.abs(step).max()))
+    assert float(np.sum(along * step)) <= 1e-9 * size
+    # The pseudo-inverse's cut makes the step discontinuous where an eigenvalue sits at it:
+    # compare where the normal matrix is well away from the cut.
+    jac, _res, dist, _grad = conditioning.distance_residuals(cs, task, free)
+    live = np.repeat(dist > MET**2, 6)
+    a = (jac / metric[None, None]).reshape(-1, 2 * k)[live]
+    vals = np.linalg.eigvalsh(a.T @ a) if a.size else np.zeros(0)
+    top = float(vals[-1]) if vals.size else 0.0
+    assume(top > 0 and np.all(np.abs(vals - conditioning.GN_CUTOFF * top) > 1e-3 * vals + 1e-30))
+    assume(np.all((vals <= conditioning.GN_CUTOFF * top) | (vals > 1e-6 * top)))
+    size = max(1e-3, float(np.abs(step).max()))
+    np.testing.assert_allclose(fast_step, step, rtol=0, atol=1e-6 * size)
+
+
+def test_gauss_newton_solves_fig10s_object_problem_where_steepest_descent_crawls() -> None:
+    """Fig. 10's four contacts, free, no reach: the residuals are nearly linear in the two
+    fingers' heights, so Gauss–Newton meets the task (error 0 to round-off) within two steps,
+    each at most TRUST_LIMIT object steps long; steepest descent, its steps at most the object
+    step, is still above 0.1 after five."""
+    cs = CYLINDER.contacts(*FIG10_SITES)
+    task = Task.uniform(1.0)
+    free = [True] * 4
+    start = task_report(cs, task).error
+    assert start == pytest.approx(0.914, abs=1e-3)
+    at, steps = cs, 0
+    while task_report(at, task).error > 1e-12:
+        step = migrate(at, task, free, max_step=0.004)
+        assert step.improved
+        assert 0 < step.step <= conditioning.TRUST_LIMIT * 0.004 * (1 + 1e-9)
+        at, steps = step.contacts, steps + 1
+        assert steps <= 2
+    slow = cs
+    for _ in range(5):
+        step = migrate(slow, task, free, max_step=0.004, descent="steepest")
+        assert step.improved
+        assert step.step <= 0.004
+        slow = step.contacts
+    assert task_report(slow, task).error > 0.1
+
+
+def test_the_papers_error_is_descended_by_steepest_descent_whatever_the_option() -> None:
+    cs = CYLINDER.contacts(np.radians([0.0, 150.0]), np.zeros(2))
+    task = Task.uniform(1.0, error="paper")
+    a = migrate(cs, task, [False, True], max_step=0.004)
+    b = migrate(cs, task, [False, True], max_step=0.004, descent="steepest")
+    assert a.improved
+    assert a.step == b.step <= 0.004
+    np.testing.assert_array_equal(a.contacts.u, b.contacts.u)
+
+
+def test_a_refused_gauss_newton_step_is_shortened_and_reported_limited() -> None:
+    """The accept check (a finger's reach) refuses any site moved more than 5 mm: the step is
+    halved until it is accepted, and the migration says it was limited."""
+    cs = CYLINDER.contacts(*FIG10_SITES)
+    task = Task.uniform(1.0)
+    start_p = np.asarray(cs.frame.p)
+
+    def near(candidate: object) -> bool:
+        moved = np.asarray(candidate.frame.p) - start_p  # type: ignore[attr-defined]
+        return bool(np.linalg.norm(moved, axis=1).max() <= 0.005)
+
+    step = migrate(cs, task, [True] * 4, max_step=0.004, accept=near)
+    assert step.improved
+    assert step.limited
+    assert step.step <= 0.005
+    assert step.error < task_report(cs, task).error

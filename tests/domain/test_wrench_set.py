@@ -564,3 +564,111 @@ def test_the_spread_gradient_by_hand() -> None:
             warnings.simplefilter("error")
             spread = distance_gradient(near, du, dv, [True], spread=True)
         np.testing.assert_array_equal(spread, [[0.0, 0.0]])
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), sphere=st.booleans())
+def test_the_face_held_jacobian_gives_the_gradient_and_the_residuals_normal_change(
+    data: st.DataObject, sphere: bool
+) -> None:
+    """``distance_jacobian``: each face direction is orthogonal to its residual (the closest
+    point's optimality), ``2 Σ_T J_Tᵀ r_T`` is the envelope gradient, fixed contacts and met
+    requirements have none, and the residuals' central differences, projected onto the face's
+    normal space, are ``J`` where the weights are unique, away from kinks."""
+    cs, task = _random_system(data, sphere)
+    reqs = task.requirements()
+    assume(reqs.shape[0] > 0)
+    k = len(cs)
+    free = np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k)))
+    w = cs.wrenches
+    du, dv = cs.wrench_derivatives
+    with kernels.using(False):
+        near = closest_points(w, reqs)
+    jac = wrench_set.distance_jacobian(near, w, du, dv, free)
+    assert jac.shape == (reqs.shape[0], 6, k, 2)
+    assert np.all(jac[:, :, ~free] == 0.0)
+    assert np.all(jac[near.distances2 <= 0.0] == 0.0)
+    dirs = wrench_set.face_directions(near, w)
+    scale = max(1.0, float(np.abs(w).max()))
+    # Optimality: a residual is orthogonal to every direction along its face (met ones are
+    # round-off, their directions noise).
+    met = near.distances2 <= MET**2
+    np.testing.assert_allclose(
+        np.einsum("ti,tin->tn", near.residuals, dirs)[~met], 0.0, atol=1e-9 * scale**2
+    )
+    gradient = 2.0 * np.einsum("tiab,ti->ab", jac, near.residuals)
+    np.testing.assert_allclose(
+        gradient, distance_gradient(near, du, dv, free), atol=1e-9 * scale**2
+    )
+    h = 1e-7
+    columns = np.moveaxis(w, 1, 0).reshape(6, -1)
+    for t in np.flatnonzero(near.distances2 > MET**2):
+        # Where the closest point's weights are not unique (dependent weighted columns:
+        # coincident contacts, say) the weights shift between them as a contact moves; J holds
+        # one representation, the true change is the least over them. Compare where unique.
+        used = columns[:, near.weights[t].reshape(-1) > 0]
+        if used.shape[1] and np.linalg.matrix_rank(used, tol=1e-6) < used.shape[1]:
+            continue
+        basis, sv, _ = np.linalg.svd(dirs[t], full_matrices=False)
+        basis = basis[:, sv > wrench_set.FACE_TOLERANCE * scale]
+        normal = np.eye(6) - basis @ basis.T
+        for i in np.flatnonzero(free):
+            for q, dw in enumerate((du, dv)):
+                plus, minus = w.copy(), w.copy()
+                plus[i] += h * dw[i]
+                minus[i] -= h * dw[i]
+                ahead = closest_points(plus, reqs[t : t + 1]).residuals[0]
+                behind = closest_points(minus, reqs[t : t + 1]).residuals[0]
+                here = near.residuals[t]
+                forward, backward = (ahead - here) / h, (here - behind) / h
+                size = max(1.0, float(np.abs(forward).max()), float(np.abs(backward).max()))
+                if np.abs(forward - backward).max() > 1e-4 * size:
+                    continue  # a kink: the face changes within h
+                np.testing.assert_allclose(
+                    normal @ (forward + backward) / 2, jac[t, :, i, q], atol=1e-4 * size
+                )
+
+
+@settings(max_examples=40, deadline=None)
+@given(data=st.data(), sphere=st.booleans())
+def test_the_compiled_jacobian_is_the_definition(data: st.DataObject, sphere: bool) -> None:
+    from mansoc.domain import _bindings
+
+    cs, task = _random_system(data, sphere)
+    reqs = task.requirements()
+    assume(reqs.shape[0] > 0)
+    k = len(cs)
+    free = np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k)))
+    w = cs.wrenches
+    du, dv = cs.wrench_derivatives
+    with kernels.using(False):
+        near = closest_points(w, reqs)
+    jac = wrench_set.distance_jacobian(near, w, du, dv, free)
+    cjac, res, d2, grad = _bindings.distance_jacobian(
+        w, du, dv, np.flatnonzero(free).astype(np.intp), reqs, wrench_set.FACE_TOLERANCE
+    )
+    np.testing.assert_array_equal(d2, near.distances2)
+    np.testing.assert_array_equal(res, near.residuals)
+    scale = max(1.0, float(np.abs(w).max()), float(np.abs(du).max()), float(np.abs(dv).max()))
+    np.testing.assert_allclose(cjac, jac, rtol=0, atol=1e-9 * scale)
+    envelope = distance_gradient(near, du, dv, free)
+    np.testing.assert_allclose(grad, envelope, rtol=0, atol=1e-9 * scale**2)
+
+
+def test_a_contact_at_its_unit_force_slides_over_its_pyramids_base() -> None:
+    """One contact under a large push along its normal: the closest point is the unit normal
+    force, on the face of ``C`` that is the pyramid's base — two directions (the tangential
+    forces with their torques) whatever columns the weights happen to use, never the normal
+    (more force would leave ``C``). Moving the contact round the cylinder then changes the
+    residual only in the normal space of that face: the friction force follows."""
+    cs = _system([0.0])
+    n = np.asarray(cs.frame.n)[0]
+    req = np.concatenate([3.0 * n, np.zeros(3)])[None]
+    near = closest_points(cs.wrenches, req)
+    assert near.weights.sum() == pytest.approx(1.0)
+    dirs = wrench_set.face_directions(near, cs.wrenches)[0]
+    sv = np.linalg.svd(dirs, compute_uv=False)
+    assert int(np.sum(sv > 1e-9 * sv[0])) == 2
+    np.testing.assert_allclose(near.residuals[0] @ dirs, 0.0, atol=1e-12)
+    jac = wrench_set.distance_jacobian(near, cs.wrenches, *cs.wrench_derivatives, [True])
+    np.testing.assert_allclose(jac[0, :, 0, 0] @ dirs, 0.0, atol=1e-12)
