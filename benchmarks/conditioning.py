@@ -286,11 +286,22 @@ def conditioning_speed(root: Path, repeats: int = 15) -> list[Figure]:
                     )
                 )
                 continue
-            for label, ours in (
-                ("Object Prerogative, no reach check", free),
-                ("Object Prerogative alone", alone),
-            ):
-                out.append(_versus(label, times, ours, method, name, obj_target))
+            out.append(
+                _versus("Object Prerogative, no reach check", times, free, method, name, obj_target)
+            )
+            # Reach-checked, the hand held, the descent solves a constrained problem scipy's
+            # is not (fig10's fingers do not reach the unconstrained optimum): reported.
+            out.append(
+                _versus(
+                    "Object Prerogative alone, reach checked",
+                    times,
+                    alone,
+                    method,
+                    name,
+                    obj_target,
+                    judged=False,
+                )
+            )
             out.append(
                 _versus(
                     f"whole Conditioning agent (to its final {target:.2g})",

@@ -221,8 +221,8 @@ class ConditioningConfig(Strict):
     object_step: PositiveFloat = Field(
         0.004,
         le=0.1,
-        description="largest site travel of the first step (m); the Gauss-Newton descent's "
-        "bound doubles while steps take it whole (to at most 8x), the steepest descent's stays",
+        description="largest site travel per steepest-descent step (m); a Gauss-Newton step "
+        "travels at most 32 times it",
     )
     object_descent: Literal["gauss_newton", "steepest"] = Field(
         "gauss_newton",

@@ -5,8 +5,19 @@ a first-order model of how each contact's wrench columns change as its site move
 surface (the paper's Figure 2(b)). The task error is differentiated through that model,
 analytically (:func:`error_gradient`, in time linear in the number of contacts; the central
 differences of the defined error at ``W ± h ∂W/∂q``, :func:`error_gradient_fd`, check it),
-which gives the error gradient expressed in the derivative wrenches. The migration
-is the steepest-descent step in surface arc length (so ``u`` and ``v`` are commensurate), scaled
+which gives the error gradient expressed in the derivative wrenches.
+
+Under the distance error the migration first takes a **Gauss–Newton** step (``descent=
+"gauss_newton"``, the default): the distance error is a sum of squared residuals
+``r_T = T − Π_C(T)``, and moving a contact moves each closest point by ``(∂W/∂q) λ*`` less what
+sliding over the face ``r_T`` exposes absorbs (:func:`wrench_set.distance_jacobian`); the step
+is the minimum-norm least-squares solution of ``r_T + J_T Δs = 0`` (:func:`gauss_newton_solve`).
+It is tried whole (no site more than :data:`TRUST_LIMIT` ``max_step``), halved until the
+defined error goes down and ``accept`` passes, and a whole step that lowers the error is
+lengthened ×2 while that lowers it further — the model knows only the residuals' own
+curvature. Where it finds nothing, or with ``descent="steepest"`` (and always for the paper's
+error, which has no residuals), the
+steepest-descent step in surface arc length (so ``u`` and ``v`` are commensurate), scaled
 so that no site travels more than ``max_step`` metres, and then accepted only if the **defined**
 error at the new sites (recomputed exactly, not linearised) is lower and the caller's
 ``accept`` check passes (the finger can reach). A backtracking search halves the step. The
