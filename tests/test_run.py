@@ -44,8 +44,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, RunResult]:
 # under what it does on every machine (tests/test_portability.py).
 OUTCOMES: dict[str, tuple[str, float]] = {
     "antipodal": ("converged", 0.0),  # rank 5: no move of the pair improves it (2.0 stays)
-    "edge_of_reach": ("converged", 0.97),  # 0.914 -> 0.0185
-    "fig10_four_fingers": ("converged", 0.98),  # 0.914 -> 0.0121
+    "edge_of_reach": ("converged", 0.97),  # 0.914 -> 0.0181
+    "fig10_four_fingers": ("converged", 0.98),  # 0.914 -> 0.0097
     "fig4_single_contact": ("converged", 0.04),  # 10.17 -> 9.667: one contact, to +y
     "fig5_two_sites": ("converged", 0.75),  # 8.55 -> 2.0
     "fig6_index_isotropic": ("converged", 0.0),  # the finger conditions; the error is at 9.667
@@ -54,13 +54,13 @@ OUTCOMES: dict[str, tuple[str, float]] = {
     "fig9_two_fingers_3d": ("converged", 0.69),  # 6.66 -> 2.0
     "hold": ("completed", 0.999),  # 0.0771 -> 2e-10
     "mesh_bottle": ("converged", 0.9),  # 1.40 -> 0.130
-    "mesh_box": ("converged", 0.9),  # 1.14 -> 0.0922
+    "mesh_box": ("converged", 0.9),  # 1.14 -> 0.0488
     "mesh_box_pair": ("converged", 0.7),  # 7.10 -> 2.0
     "mesh_cylinder": ("converged", 0.75),  # 8.55 -> 2.0
-    "mesh_cylinder_hand": ("converged", 0.98),  # 0.914 -> 0.0121
-    "mesh_mug": ("converged", 0.99),  # 5.56 -> 0.0155
+    "mesh_cylinder_hand": ("converged", 0.98),  # 0.914 -> 0.0097
+    "mesh_mug": ("converged", 0.99),  # 5.56 -> 0.0051
     "mesh_mug_hold": ("completed", 0.999),  # 0.058 -> 0
-    "mesh_tool": ("converged", 0.98),  # 6.49 -> 0.0879
+    "mesh_tool": ("converged", 0.98),  # 6.49 -> 0.0238
     "rotate": ("completed", 0.0),  # starts where the task holds (error 3e-32)
     "triple_120": ("converged", 0.005),  # 0.1359 -> 0.1352
 }

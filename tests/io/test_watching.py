@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from mansoc import experiment
 from mansoc.io.bridge import RunPublisher
 from mansoc.io.bus import BusConfig, Keys, free_port, open_session
 from mansoc.io.monitor import MonitorState
@@ -144,8 +145,11 @@ def test_a_monitor_that_joins_late_shows_where_the_run_is(cache_dir: Path, tmp_p
     _, run_err = run.communicate(timeout=30)
     assert run.returncode == 130, run_err
     assert run_id in out
-    # hold conditions in 60 iterations, then holds: the actuation's step and attention.
-    assert re.search(r"iteration 60  actuation step [1-9]\d*", out), out
+    # hold conditions, then holds: the conditioning's last iteration (the same in this
+    # process: every machine's), the actuation's step and attention.
+    conditioned, _ = experiment.condition(experiment.load(CONFIGS / "hold.yaml", progress=False))
+    shown = rf"iteration {conditioned.iterations}  actuation step [1-9]\d*"
+    assert re.search(shown, out), out
     assert "attention: actuation" in out
     assert re.search(r"│ actuation\s+│ working\s+│ ●", out), out
 
