@@ -1101,10 +1101,16 @@ def _face_basis(w_mat, k, m, res, scale, face_tolerance, basis):  # type: ignore
                 first = col
                 if not holds_zero:
                     continue
+            dot = 0.0
+            length = 0.0
             for i in range(6):
                 vec[i] = w_mat[i, j * m + col]
                 if not holds_zero:
                     vec[i] -= w_mat[i, j * m + first]
+                dot += res[i] * vec[i]
+                length += vec[i] * vec[i]
+            if abs(dot) > face_tolerance * math.sqrt(rnorm) * math.sqrt(length):
+                continue  # not orthogonal to the residual as a direction
             for _ in range(2):
                 for b in range(size):
                     dot = 0.0
@@ -1113,10 +1119,15 @@ def _face_basis(w_mat, k, m, res, scale, face_tolerance, basis):  # type: ignore
                     for i in range(6):
                         vec[i] -= dot * basis[i, b]
             norm = 0.0
+            dot = 0.0
             for i in range(6):
                 norm += vec[i] * vec[i]
+                dot += res[i] * vec[i]
             norm = math.sqrt(norm)
-            if norm > face_tolerance * scale and size < 6:
+            # What is left of a nearly dependent direction is round-off: orthogonal to the
+            # residual it must still be, as a direction.
+            square = abs(dot) <= face_tolerance * math.sqrt(rnorm) * norm
+            if norm > face_tolerance * scale and square and size < 6:
                 for i in range(6):
                     basis[i, size] = vec[i] / norm
                 size += 1

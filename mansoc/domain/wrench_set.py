@@ -371,7 +371,8 @@ def face_directions(closest: Closest, wrenches: ArrayLike) -> FloatArray:
     that is at most 0. A contact whose face holds ``0`` can scale each of those columns; one
     whose face does not can trade weight between them (their differences). Ties are within
     :data:`FACE_TOLERANCE` of ``|r|`` times the longest column, so that a symmetric grasp's
-    exact ties are found whatever the round-off; unused columns are 0."""
+    exact ties are found whatever the round-off, and a direction counts only if ``r`` is
+    orthogonal to it within that tolerance relative to both lengths; unused columns are 0."""
     w = np.asarray(wrenches, dtype=float)
     res = closest.residuals  # (R, 6)
     n_req = res.shape[0]
@@ -386,7 +387,13 @@ def face_directions(closest: Closest, wrenches: ArrayLike) -> FloatArray:
     cols = np.broadcast_to(np.swapaxes(w, 1, 2)[None], (n_req, k, m, 6))  # (R, k, m, 6)
     base = np.take_along_axis(cols, first[..., None, None], axis=2)  # (R, k, 1, 6)
     dirs = np.where(holds_zero[..., None, None], cols, cols - base)
-    dirs = np.where(tied[..., None], dirs, 0.0)
+    # A tie within the absolute tolerance is a direction of the face only if the residual is
+    # orthogonal to it as a direction too (nearly parallel columns, μ → 0, differ by less).
+    rnorm = np.linalg.norm(res, axis=1)[:, None, None]
+    square = np.abs(np.einsum("ti,tjci->tjc", res, dirs)) <= (
+        FACE_TOLERANCE * rnorm * np.linalg.norm(dirs, axis=-1)
+    )
+    dirs = np.where((tied & square)[..., None], dirs, 0.0)
     return np.ascontiguousarray(np.moveaxis(dirs.reshape(n_req, -1, 6), -1, 1))
 
 
@@ -410,7 +417,11 @@ def distance_jacobian(
     dirs = face_directions(closest, w)
     scale = float(np.max(np.linalg.norm(w, axis=1), initial=0.0))
     basis, sv, _ = np.linalg.svd(dirs, full_matrices=False)  # (R, 6, 6)
-    keep = sv > FACE_TOLERANCE * scale
+    # A basis vector of a nearly dependent set is round-off: orthogonal to the residual it
+    # must still be, as a direction.
+    along = np.abs(np.einsum("ti,tib->tb", closest.residuals, basis))
+    rnorm = np.linalg.norm(closest.residuals, axis=1)[:, None]
+    keep = (sv > FACE_TOLERANCE * scale) & (along <= FACE_TOLERANCE * rnorm)
     basis = basis * keep[:, None, :]
     flat = moved.reshape(n_req, 6, 2 * k)
     normal = flat - basis @ (np.swapaxes(basis, 1, 2) @ flat)

@@ -20,12 +20,20 @@ from mansoc.domain.conditioning import (
     task_report,
 )
 from mansoc.domain.geometry import Transform
-from mansoc.domain.grasp import GraspObject
+from mansoc.domain.grasp import ContactSystem, GraspObject
 from mansoc.domain.nearest import MET
 from mansoc.domain.objects import Cylinder, Sphere
 from mansoc.domain.task import Task, evaluate_task
 
 angles = st.lists(st.floats(-math.pi, math.pi), min_size=2, max_size=6)
+
+
+def _grasp(u: list[float], data: st.DataObject, friction: float, sphere: bool) -> ContactSystem:
+    """Contacts at angles ``u`` on a sphere or the cylinder, their ``v`` drawn."""
+    surface = Sphere(0.05) if sphere else Cylinder(0.0508)
+    span = 1.2 if sphere else 0.05
+    v = data.draw(st.lists(st.floats(-span, span), min_size=len(u), max_size=len(u)))
+    return GraspObject.with_friction(surface, friction).contacts(np.array(u), np.array(v))
 
 
 @settings(max_examples=150, deadline=None)
@@ -46,10 +54,7 @@ def test_analytic_gradient_matches_central_differences(
     load: list[float],
 ) -> None:
     k = len(u)
-    surface = Sphere(0.05) if sphere else Cylinder(0.0508)
-    span = 1.2 if sphere else 0.05
-    v = data.draw(st.lists(st.floats(-span, span), min_size=k, max_size=k))
-    cs = GraspObject.with_friction(surface, friction).contacts(np.array(u), np.array(v))
+    cs = _grasp(u, data, friction, sphere)
     task = Task(np.array(robustness), np.array(load), "paper")
     # Where the rank can change under a small move (antipodal pairs, a sphere's forces all
     # through its centre) the error is not differentiable: the analytic gradient keeps the rank,
@@ -196,10 +201,7 @@ def test_the_gauss_newton_step_descends_and_its_kernel_is_the_definition(
     direction: ``g · Δs ≤ 0``); its gradient is the envelope theorem's over every requirement;
     the compiled step from the sites is the numpy definition's."""
     k = len(u)
-    surface = Sphere(0.05) if sphere else Cylinder(0.0508)
-    span = 1.2 if sphere else 0.05
-    v = data.draw(st.lists(st.floats(-span, span), min_size=k, max_size=k))
-    cs = GraspObject.with_friction(surface, friction).contacts(np.array(u), np.array(v))
+    cs = _grasp(u, data, friction, sphere)
     task = Task(np.array(robustness), np.array(load))
     assume(task.requirements().shape[0] > 0)
     free = data.draw(st.lists(st.booleans(), min_size=k, max_size=k))

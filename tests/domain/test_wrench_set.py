@@ -566,6 +566,27 @@ def test_the_spread_gradient_by_hand() -> None:
         np.testing.assert_array_equal(spread, [[0.0, 0.0]])
 
 
+def _jacobian_case(
+    data: st.DataObject, sphere: bool
+) -> tuple[ContactSystem, np.ndarray, np.ndarray, Closest, np.ndarray]:
+    """A random grasp with requirements, free contacts drawn, its closest points (numpy path)
+    and their face-held Jacobian."""
+    cs, task = _random_system(data, sphere)
+    reqs = task.requirements()
+    assume(reqs.shape[0] > 0)
+    k = len(cs)
+    free = np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k)))
+    with kernels.using(False):
+        near = closest_points(cs.wrenches, reqs)
+    return (
+        cs,
+        reqs,
+        free,
+        near,
+        wrench_set.distance_jacobian(near, cs.wrenches, *cs.wrench_derivatives, free),
+    )
+
+
 @settings(max_examples=60, deadline=None)
 @given(data=st.data(), sphere=st.booleans())
 def test_the_face_held_jacobian_gives_the_gradient_and_the_residuals_normal_change(
@@ -575,30 +596,34 @@ def test_the_face_held_jacobian_gives_the_gradient_and_the_residuals_normal_chan
     point's optimality), ``2 Σ_T J_Tᵀ r_T`` is the envelope gradient, fixed contacts and met
     requirements have none, and the residuals' central differences, projected onto the face's
     normal space, are ``J`` where the weights are unique, away from kinks."""
-    cs, task = _random_system(data, sphere)
-    reqs = task.requirements()
-    assume(reqs.shape[0] > 0)
+    cs, reqs, free, near, jac = _jacobian_case(data, sphere)
+    # Contacts nearer than a fingertip make W's columns parallel to ~1e-5: their faces are
+    # round-off (as for the QP definition, _apart).
+    assume(_apart(cs))
     k = len(cs)
-    free = np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k)))
     w = cs.wrenches
     du, dv = cs.wrench_derivatives
-    with kernels.using(False):
-        near = closest_points(w, reqs)
-    jac = wrench_set.distance_jacobian(near, w, du, dv, free)
     assert jac.shape == (reqs.shape[0], 6, k, 2)
     assert np.all(jac[:, :, ~free] == 0.0)
     assert np.all(jac[near.distances2 <= 0.0] == 0.0)
     dirs = wrench_set.face_directions(near, w)
     scale = max(1.0, float(np.abs(w).max()))
-    # Optimality: a residual is orthogonal to every direction along its face (met ones are
-    # round-off, their directions noise).
+    # Optimality: a residual is orthogonal to every direction along its face, to within the
+    # ties' tolerance (met ones are round-off, their directions noise).
     met = near.distances2 <= MET**2
-    np.testing.assert_allclose(
-        np.einsum("ti,tin->tn", near.residuals, dirs)[~met], 0.0, atol=1e-9 * scale**2
-    )
+    longest = float(np.max(np.linalg.norm(w, axis=1)))  # the ties' scale: the longest column
+    tied = wrench_set.FACE_TOLERANCE * np.linalg.norm(near.residuals, axis=1) * longest
+    along = np.abs(np.einsum("ti,tin->tn", near.residuals, dirs))
+    assert np.all(along[~met] <= (tied[:, None] + 1e-12 * scale**2)[~met])
+    # 2 Σ Jᵀr is the envelope gradient to within what the ties' tolerance leaves of r along
+    # the face (1e-9 of |r| per direction, times the derivative wrenches).
     gradient = 2.0 * np.einsum("tiab,ti->ab", jac, near.residuals)
+    motion = max(1.0, float(np.abs(du).max()), float(np.abs(dv).max()))
+    reach = float(np.abs(near.residuals).max(initial=0.0))
     np.testing.assert_allclose(
-        gradient, distance_gradient(near, du, dv, free), atol=1e-9 * scale**2
+        gradient,
+        distance_gradient(near, du, dv, free),
+        atol=1e-9 * scale**2 + 1e-7 * motion * reach * scale,
     )
     h = 1e-7
     columns = np.moveaxis(w, 1, 0).reshape(6, -1)
@@ -634,16 +659,9 @@ def test_the_face_held_jacobian_gives_the_gradient_and_the_residuals_normal_chan
 def test_the_compiled_jacobian_is_the_definition(data: st.DataObject, sphere: bool) -> None:
     from mansoc.domain import _bindings
 
-    cs, task = _random_system(data, sphere)
-    reqs = task.requirements()
-    assume(reqs.shape[0] > 0)
-    k = len(cs)
-    free = np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k)))
+    cs, reqs, free, near, jac = _jacobian_case(data, sphere)
     w = cs.wrenches
     du, dv = cs.wrench_derivatives
-    with kernels.using(False):
-        near = closest_points(w, reqs)
-    jac = wrench_set.distance_jacobian(near, w, du, dv, free)
     cjac, res, d2, grad = _bindings.distance_jacobian(
         w, du, dv, np.flatnonzero(free).astype(np.intp), reqs, wrench_set.FACE_TOLERANCE
     )

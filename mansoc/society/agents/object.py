@@ -97,22 +97,11 @@ class ObjectPrerogative(Agent[int, MigrationResult]):
 
         await self.scheduler.checkpoint("conditioning")
         m = self.models
-        step = migrate(
-            self.cs,
-            m.task,
-            m.free,
-            max_step=m.object_step,
-            accept=accept,
-            descent=m.object_descent,
-        )
+        problem = (self.cs, m.task, m.free)
+        step = migrate(*problem, max_step=m.object_step, accept=accept, descent=m.object_descent)
         if not step.improved:  # a sharp feature may hide a lower error beyond it
             crossing = cross(
-                self.cs,
-                m.task,
-                m.free,
-                max_step=m.object_step,
-                accept=accept,
-                descent=m.object_descent,
+                *problem, max_step=m.object_step, accept=accept, descent=m.object_descent
             )
             if crossing.improved:
                 step = crossing
