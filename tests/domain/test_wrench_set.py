@@ -668,7 +668,10 @@ def test_the_compiled_jacobian_is_the_definition(data: st.DataObject, sphere: bo
     np.testing.assert_array_equal(d2, near.distances2)
     np.testing.assert_array_equal(res, near.residuals)
     scale = max(1.0, float(np.abs(w).max()), float(np.abs(du).max()), float(np.abs(dv).max()))
-    np.testing.assert_allclose(cjac, jac, rtol=0, atol=1e-9 * scale)
+    # A met requirement's (within MET of C) residual direction, hence its face, is round-off:
+    # its rows are no part of the Gauss-Newton solve, and the two bases may read it apart.
+    live = near.distances2 > MET**2
+    np.testing.assert_allclose(cjac[live], jac[live], rtol=0, atol=1e-9 * scale)
     envelope = distance_gradient(near, du, dv, free)
     np.testing.assert_allclose(grad, envelope, rtol=0, atol=1e-9 * scale**2)
 
