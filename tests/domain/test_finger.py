@@ -292,9 +292,12 @@ def test_refine_many_is_refine_row_by_row(finger: FingerModel) -> None:
         for row in range(len(targets)):
             one = finger.refine(targets[row], seeds[row], **kwargs)  # type: ignore[arg-type]
             # Round-off apart (the batch solves its 3 × 3 systems in another order): ~1e-8 rad
-            # along the self-motion, where the posture does not move the tip.
+            # along the self-motion, where the posture does not move the tip. A row that does
+            # not converge takes every step, each amplifying that round-off: under
+            # OPENBLAS_CORETYPE=Sandybridge the unreachable row's tips were 6e-9 m apart.
             np.testing.assert_allclose(joints_[row], one.joints, rtol=0, atol=1e-6)
-            np.testing.assert_allclose(finger.fk(joints_[row]), finger.fk(one.joints), atol=1e-9)
+            near = 1e-9 if one.converged else 1e-7
+            np.testing.assert_allclose(finger.fk(joints_[row]), finger.fk(one.joints), atol=near)
             assert residuals[row] == pytest.approx(one.residual, rel=1e-6, abs=1e-9)
     # The defaults are 8 steps to 1e-7: an unreachable row stops after exactly 8.
     far, _ = finger.refine_many(targets[2:3], seeds[2:3])
