@@ -79,7 +79,10 @@ def test_rates_are_the_damped_least_squares_inverse(finger: FingerModel) -> None
         u, s, vt = np.linalg.svd(j, full_matrices=False)
         assume(s[-1] > 1e-3)
         reference = vt.T @ ((s / (s**2 + 1e-10)) * (u.T @ v))
-        np.testing.assert_allclose(finger_rates(finger, th, v), reference, rtol=1e-9, atol=1e-15)
+        # A rate that is 0 by symmetry is round-off in the SVD's reference (2.7e-15 of rates
+        # 0.05 in a fresh-clone make test): absolute tolerance on the rates' scale.
+        floor = 1e-12 * float(np.abs(reference).max()) + 1e-15
+        np.testing.assert_allclose(finger_rates(finger, th, v), reference, rtol=1e-9, atol=floor)
 
     check()
 
