@@ -44,7 +44,6 @@ path from the sites alone (:func:`mansoc.domain.kernels.fast_path` decides which
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -63,10 +62,10 @@ from mansoc.domain.wrench_set import (
     closest_points,
     distance_gradient,
     distance_jacobian,
+    scores_of,
 )
 
 __all__ = [
-    "DESCENTS",
     "DISPLACEMENT_LABELS",
     "TRUST_LIMIT",
     "Migration",
@@ -340,10 +339,6 @@ def _better(new: tuple[float, float], old: tuple[float, float]) -> bool:
     return not improves(old[0], new[0]) and improves(new[1], old[1])
 
 
-DESCENTS = ("gauss_newton", "steepest")
-"""The Object Prerogative's descents (``conditioning.object_descent``; module doc)."""
-
-
 def _residuals_compiled(
     cs: ContactSystem, task: Task, free: Sequence[bool]
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | kernels.Declined:
@@ -428,17 +423,6 @@ def _gauss_newton(
     return gauss_newton_solve(jac, res, d2, metric), grad, d2
 
 
-def _scores_of(d2: FloatArray) -> tuple[float, float]:
-    """The error and tie-break of squared distances (as :class:`wrench_set.Closest`'s, summed
-    in requirement order: the same bits as :func:`_candidate_scores`)."""
-    error = 0.0
-    spread = 0.0
-    for d in d2:
-        error += float(d)
-        spread += max(math.sqrt(float(d)) - MET, 0.0)
-    return error, spread
-
-
 TRUST_LIMIT = 32.0
 """A Gauss–Newton step moves no site more than this many ``max_step`` (``object_step``): the
 derivative wrench model is first-order, and on a mesh its faces are small."""
@@ -471,7 +455,7 @@ def migrate(
     else:
         gn, grad, d2 = _gauss_newton(cs, task, free, metric)
         g_arc = grad / metric
-        current = _scores_of(d2)
+        current = scores_of(d2)  # the same bits as _candidate_scores
         gnorm = float(np.linalg.norm(g_arc, axis=1).max()) if g_arc.size else 0.0
         length = float(np.linalg.norm(gn, axis=1).max()) if gn.size else 0.0
         limit = TRUST_LIMIT * max_step

@@ -42,6 +42,7 @@ __all__ = [
     "closest_points_qp",
     "distance_gradient",
     "distance_jacobian",
+    "scores_of",
     "task_scale",
 ]
 
@@ -62,25 +63,31 @@ class Closest:
     @property
     def error(self) -> float:
         """The distance error ``Σ_T |T − Π_C(T)|²`` (summed in requirement order)."""
-        total = 0.0
-        for d in self.distances2:
-            total += float(d)
-        return total
+        return scores_of(self.distances2)[0]
 
     @property
     def spread(self) -> float:
         """The tie-break ``Σ_T max(|T − Π_C(T)| − MET, 0)``: among grasps with the same error,
         the one whose requirements are each nearer; a requirement within ``MET`` of the set
         counts as met (docs/conventions.md)."""
-        total = 0.0
-        for d in self.distances2:
-            total += max(math.sqrt(float(d)) - MET, 0.0)
-        return total
+        return scores_of(self.distances2)[1]
 
     @property
     def residuals(self) -> FloatArray:
         """``T − Π_C(T)`` per requirement ``(R, 6)``."""
         return np.asarray(self.requirements - self.points, dtype=float)
+
+
+def scores_of(distances2: ArrayLike) -> tuple[float, float]:
+    """The distance error ``Σ_T |T − Π_C(T)|²`` and its tie-break ``Σ_T max(|T − Π_C(T)| −
+    MET, 0)`` of squared distances, summed in requirement order (so every path that has the
+    distances gives the same bits)."""
+    error = 0.0
+    spread = 0.0
+    for d in np.asarray(distances2, dtype=float):
+        error += float(d)
+        spread += max(math.sqrt(float(d)) - MET, 0.0)
+    return error, spread
 
 
 def _columns(wrenches: ArrayLike) -> tuple[FloatArray, int, int]:
