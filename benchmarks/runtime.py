@@ -18,6 +18,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -242,12 +243,15 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
     ]
 
 
-def _hold_periods(root: Path, steps: int, **hardware: str) -> list[float]:
+def _hold_run(
+    root: Path, steps: int, rate_hz: float | None = None, **hardware: str
+) -> tuple[list[float], dict[str, Any]]:
     """``hold`` for ``steps`` control steps, run as a run does (``hardware``: the config's
-    ``hardware`` and ``simulation``; none by default): the periods between ``/bb/actuation``
-    entries, from the MCAP file."""
+    ``hardware`` and ``simulation``; none by default; ``rate_hz``: the loop paced so): the
+    periods between ``/bb/actuation`` entries, from the MCAP file, and the summary."""
     cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
     cfg["actuation"]["steps"] = steps
+    cfg["actuation"]["rate_hz"] = rate_hz
     cfg.update(hardware)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hold.yaml"
@@ -258,7 +262,12 @@ def _hold_periods(root: Path, steps: int, **hardware: str) -> list[float]:
         stamps = [
             m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
         ]
-    return [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
+    return [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)], result.summary
+
+
+def _hold_periods(root: Path, steps: int, **hardware: str) -> list[float]:
+    """:func:`_hold_run`'s periods, the loop unpaced."""
+    return _hold_run(root, steps, **hardware)[0]
 
 
 def actuation_in_society(root: Path, steps: int = 1000) -> list[Figure]:
@@ -282,9 +291,15 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
     """hold's loop against the MuJoCo hand proxy (embedded, real processes): the society as
     above, its grips and sites sent to the simulated hand every fifth step (``track_every``)
     while the hand's 500 Hz sensed state streams in and is journalled — the period between
-    ``/bb/actuation`` entries, against the 1 kHz budget."""
+    ``/bb/actuation`` entries, against the 1 kHz budget; then the same hold as a control loop
+    at 1 kHz (``actuation.rate_hz``): the mean rate it kept, as a share of its clock's."""
     periods = _hold_periods(root, steps, hardware="embedded", simulation="mujoco")
     rate = 1 / statistics.median(periods)
+    paced, summary = _hold_run(
+        root, steps, rate_hz=1000.0, hardware="embedded", simulation="mujoco"
+    )
+    kept = (len(paced) / sum(paced)) / 1000.0  # the mean rate, as a share of the clock's
+    clock = summary["actuation"]["clock"]
     return [
         Figure(
             "actuation",
@@ -294,5 +309,14 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
             f"{rate:.0f} steps/s",
             "≥ 1000 steps/s",
             rate >= 1000.0,
-        )
+        ),
+        Figure(
+            "actuation",
+            f"the same loop paced at 1 kHz (actuation.rate_hz), {steps} steps: its mean rate",
+            f"{1e3 * kept:.0f} steps/s, p99 period {1e3 * p99(paced):.3g} ms",
+            "the clock's 1000 steps/s",
+            f"{kept:.3f}; {clock['late_steps']} late, {clock['restarts']} restarts",
+            "≥ 0.99",
+            kept >= 0.99,
+        ),
     ]

@@ -389,6 +389,14 @@ class ActuationConfig(Strict):
         description="hold: for this long (s, from the first control step) instead of `steps` —"
         " in the hand's own time where it reports it (a simulated hand's clock), else the wall's",
     )
+    rate_hz: PositiveFloat | None = Field(
+        None,
+        ge=1.0,
+        le=10000.0,
+        description="the control loop's rate: each step starts on its tick of a clock at this"
+        " rate (a step late by more than a few periods restarts the clock; null: each step as"
+        " soon as the one before it is done)",
+    )
     max_regrasps: PositiveInt = Field(20, le=1000)
     envelope: EnvelopeConfig = EnvelopeConfig()
     lift_trial: LiftTrialConfig = LiftTrialConfig()

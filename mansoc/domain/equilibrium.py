@@ -229,8 +229,8 @@ def cone_ratio(force: Sequence[float], normal: Sequence[float], friction: float)
     every contact of every hand state, 500 Hz, where numpy's per-call cost would be most of the
     work): 1 on the cone's edge, above 1 outside it, ``inf`` for a force that does not push or
     a frictionless contact."""
-    fx, fy, fz = (float(x) for x in force)
-    nx, ny, nz = (float(x) for x in normal)
+    fx, fy, fz = map(float, force)
+    nx, ny, nz = map(float, normal)
     fn = fx * nx + fy * ny + fz * nz
     bound = friction * fn
     if not bound > 1e-12:

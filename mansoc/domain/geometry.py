@@ -9,6 +9,7 @@ Names follow the ``T_a_b`` convention throughout mansoc (pose of b in a).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,11 +18,13 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 __all__ = [
+    "Rows",
     "Transform",
     "as_vector",
     "axis_rotation",
     "cross",
     "quaternion_matrix",
+    "quaternion_rows",
     "skew",
     "turn_about_z",
 ]
@@ -57,24 +60,31 @@ def turn_about_z(rotation: ArrayLike) -> float:
     return math.atan2(float(r[1, 0]), float(r[0, 0]))
 
 
+Rows = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+def quaternion_rows(xyzw: Sequence[float]) -> Rows:
+    """:func:`quaternion_matrix` as three rows of plain floats (for a hand state's few
+    products, where numpy's per-call cost is most of the work)."""
+    if len(xyzw) != 4:
+        raise ValueError(f"a quaternion has 4 numbers, got {len(xyzw)}")
+    x, y, z, w = map(float, xyzw)
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (norm > 0.0 and math.isfinite(norm)):
+        raise ValueError("a quaternion must be finite and non-zero")
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+        (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)),
+    )
+
+
 def quaternion_matrix(xyzw: ArrayLike) -> FloatArray:
     """The rotation matrix of a quaternion ``(x, y, z, w)``, normalised first (a zero or
     non-finite one is a ValueError) — what scipy's ``Rotation.from_quat(q).as_matrix()``
     gives, in closed form: the sensed object pose is read at the hand's 500 Hz."""
-    q = np.asarray(xyzw, dtype=float).reshape(-1)
-    if q.shape != (4,):
-        raise ValueError(f"a quaternion has 4 numbers, got {q.size}")
-    norm = math.sqrt(float(q @ q))
-    if not (norm > 0.0 and math.isfinite(norm)):
-        raise ValueError("a quaternion must be finite and non-zero")
-    x, y, z, w = (float(c) / norm for c in q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    return np.array(quaternion_rows(np.asarray(xyzw, dtype=float).reshape(-1).tolist()))
 
 
 def axis_rotation(axis: int, angle: float) -> FloatArray:

@@ -196,6 +196,7 @@ def _actuation(exp: Experiment, run: RunRecord) -> dict[str, Any] | None:
         "angle_deg": angle,
         "steps": steps,
         "preemptions": run.phases.preemptions,
+        "clock": None if agent is None or agent.clock is None else agent.clock.summary(),
         "replacements": [r.to_json() for r in run.phases.replacements],
         "final": final,
     }

@@ -42,6 +42,7 @@ from mansoc.society.agents.regrasp import LiftTrial, RegraspAgent
 from mansoc.society.agents.sensing import Sensing
 from mansoc.society.agents.tracking import fingertip_goals
 from mansoc.society.blackboard import Blackboard, Entry
+from mansoc.society.clock import ControlClock
 from mansoc.society.envelope import Envelope, EnvelopeWatch
 from mansoc.society.scheduler import Scheduler, supervise
 from mansoc.society.state import CONTACTS, EQUILIBRIUM, FINGERS, HAND_FRAME, KEYS, TASK, TaskState
@@ -188,6 +189,7 @@ def _add_actuation(
         equilibrium=equilibrium,
         status_sink=sink,
         hold_s=cfg.duration_s,
+        clock=None if cfg.rate_hz is None else ControlClock(cfg.rate_hz),
     )
     society.regrasp = RegraspAgent(
         board,

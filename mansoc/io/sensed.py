@@ -19,14 +19,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from mansoc.domain.equilibrium import cone_ratio
-from mansoc.domain.geometry import quaternion_matrix, turn_about_z
+from mansoc.domain.geometry import Rows, quaternion_rows
 
 __all__ = ["DROP_M", "SensedObject"]
 
 DROP_M = 0.05  # m of height lost: the object is dropped
+
+Vec = tuple[float, float, float]
 
 
 @dataclass
@@ -41,33 +41,42 @@ class SensedObject:
     turn: float = 0.0  # rad, unwrapped
     max_cone_ratio: float = 0.0
     dropped: bool = False
-    _start: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    _start: tuple[Vec, Rows] | None = field(default=None, repr=False)
     _last_angle: float = field(default=0.0, repr=False)
-    _palm: np.ndarray | None = field(default=None, repr=False)  # its rotation at the release
+    _palm: Rows | None = field(default=None, repr=False)  # its rotation at the release
 
     def update(self, state: dict[str, Any]) -> None:
-        """One hand state sample."""
+        """One hand state sample (in plain floats: 500 a second, a few 3-vectors each)."""
         pose = state.get("object_pose")
         if not state.get("released") or pose is None:
             return
-        p = np.asarray(pose["position"], dtype=float)
-        r = quaternion_matrix(pose["quaternion_xyzw"])
+        p = _vec(pose["position"])
+        r = quaternion_rows(pose["quaternion_xyzw"])
         palm = state.get("palm_pose")
         if palm is not None:  # in the hand: what the arm does to both is no drift
+            rp = quaternion_rows(palm["quaternion_xyzw"])
             if self._palm is None:
-                self._palm = quaternion_matrix(palm["quaternion_xyzw"])
-            rp = quaternion_matrix(palm["quaternion_xyzw"])
-            p = self._palm @ (rp.T @ (p - np.asarray(palm["position"], dtype=float)))
-            r = self._palm @ rp.T @ r
+                self._palm = rp
+            palm0 = self._palm
+            p = _apply(palm0, _apply_t(rp, _sub(p, _vec(palm["position"]))))
+            columns = [_apply(palm0, _apply_t(rp, c)) for c in _columns(r, 1 if self._start else 3)]
+            x_axis = columns[0]
+            if self._start is None:  # the whole rotation once; after it, its x axis is enough
+                r = _from_columns(columns)
+        else:
+            x_axis = _columns(r, 1)[0]
         if self._start is None:
             self._start = (p, r)
         p0, r0 = self._start
         self.samples += 1
-        self.drift = max(self.drift, float(np.linalg.norm(p - p0)))
-        down = np.asarray(self.gravity, dtype=float)
-        down = down / (np.linalg.norm(down) or 1.0)
-        self.height_loss = max(self.height_loss, float((p - p0) @ down))
-        angle = turn_about_z(r0.T @ r)  # about the object's own axis, as the planner counts it
+        d = _sub(p, p0)
+        self.drift = max(self.drift, math.sqrt(_dot(d, d)))
+        g = _vec(self.gravity)
+        scale = math.sqrt(_dot(g, g)) or 1.0
+        self.height_loss = max(self.height_loss, _dot(d, g) / scale)
+        # about the object's own axis, as the planner counts it: turn_about_z(r0ᵀ r)
+        seen = _apply_t(r0, x_axis)
+        angle = math.atan2(seen[1], seen[0])
         step = math.remainder(angle - self._last_angle, 2 * math.pi)
         self.turn += step
         self._last_angle = angle
@@ -92,3 +101,43 @@ class SensedObject:
             "dropped": self.dropped,
             "max_cone_ratio": self.max_cone_ratio,
         }
+
+
+def _vec(values: Any) -> Vec:
+    x, y, z = map(float, values)
+    return (x, y, z)
+
+
+def _sub(a: Vec, b: Vec) -> Vec:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _dot(a: Vec, b: Vec) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _apply(r: Rows, v: Vec) -> Vec:
+    """``r v``."""
+    return (_dot(r[0], v), _dot(r[1], v), _dot(r[2], v))
+
+
+def _apply_t(r: Rows, v: Vec) -> Vec:
+    """``rᵀ v``."""
+    return (
+        r[0][0] * v[0] + r[1][0] * v[1] + r[2][0] * v[2],
+        r[0][1] * v[0] + r[1][1] * v[1] + r[2][1] * v[2],
+        r[0][2] * v[0] + r[1][2] * v[1] + r[2][2] * v[2],
+    )
+
+
+def _columns(r: Rows, n: int) -> list[Vec]:
+    """The first ``n`` columns of ``r``."""
+    return [(r[0][j], r[1][j], r[2][j]) for j in range(n)]
+
+
+def _from_columns(c: list[Vec]) -> Rows:
+    return (
+        (c[0][0], c[1][0], c[2][0]),
+        (c[0][1], c[1][1], c[2][1]),
+        (c[0][2], c[1][2], c[2][2]),
+    )

@@ -37,6 +37,7 @@ from mansoc.domain.grasp import ContactSystem
 from mansoc.society.agent import Agent, AgentBase, AgentState, StatusSink
 from mansoc.society.agents.context import ConditioningMemo, ConditioningModels
 from mansoc.society.blackboard import Blackboard
+from mansoc.society.clock import ControlClock
 from mansoc.society.scheduler import Preempted, Scheduler
 from mansoc.society.state import (
     ACTUATION,
@@ -342,8 +343,10 @@ class ActuationAgent(AgentBase):
         equilibrium: EquilibriumPrerogative,
         status_sink: StatusSink | None = None,
         hold_s: float | None = None,
+        clock: ControlClock | None = None,
     ) -> None:
         super().__init__(board, scheduler, resources=("hand", "arm"), status_sink=status_sink)
+        self.clock = clock  # a control loop at a fixed rate (None: as fast as it goes)
         self.motion = motion
         self.target = angle_deg if motion == "rotate" else 0.0
         self.step_deg = math.copysign(step_deg, self.target) if self.target else 0.0
@@ -411,7 +414,11 @@ class ActuationAgent(AgentBase):
                     await self.equilibrium.ask(self.steps)
                     await self.track(True)
                     self._gripping = True
+                if self.clock is not None:
+                    self.clock.restart()  # the loop was away (or is starting): no catching up
                 while not self._done():
+                    if self.clock is not None:
+                        await self.clock.tick()
                     await self.scheduler.step(self.name)
                     self.steps += 1
                     remaining = self.target - self.angle_deg

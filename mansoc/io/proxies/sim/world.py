@@ -64,6 +64,7 @@ POSTURE_EVERY = 4  # control steps between updates of the null-space term
 CONVERGED = 0.0005  # m
 TOUCH = 0.05  # N: the least normal force that counts as a touch
 SEATED = 0.3  # N: a guarded move ends once its fingertip presses this hard
+_AXES = np.arange(3)  # a contact force's normal and two tangential components
 PAD = 0.4  # the distal phalange's last 40 %: a touch there is a fingertip contact
 PALM_SPEED, PALM_ACCEL = 0.1, 0.5  # m/s, m/s²: the arm carrying the object (gently)
 PALM_TURN, PALM_TURN_ACCEL = 1.0, 10.0  # rad/s, rad/s²
@@ -171,7 +172,7 @@ class SimWorld:
         self._thread: threading.Thread | None = None
         self._object = self.model.body("object").id
         # The object's geoms: one for a shape, a mesh's convex parts (mjcf.py).
-        self._object_geoms = np.flatnonzero(self.model.geom_bodyid == self._object)
+        self._is_object = self.model.geom_bodyid == self._object  # by geom id
         self.fingers: dict[str, _Finger] = {}
         for spec in hand.fingers:
             n = spec.name
@@ -416,8 +417,9 @@ class SimWorld:
                     assert t.approach is not None
                     f.x_cmd = f.x_cmd + APPROACH_SPEED * dt * t.approach
                     f.crept += APPROACH_SPEED * dt
-        f.error = float(np.linalg.norm(f.x_cmd - x))
-        force = t.stiffness @ (f.x_cmd - x) - CART_DAMPING * (jac @ self.data.qvel[f.dofs])
+        gap = f.x_cmd - x
+        f.error = math.sqrt(float(gap @ gap))  # np.linalg.norm's own sum, without its overhead
+        force = t.stiffness @ gap - CART_DAMPING * (jac @ self.data.qvel[f.dofs])
         if touch is not None and touch[0] == "tip":
             f.gripping = True
         posture = self._posture(f, t, jac)
@@ -486,44 +488,41 @@ class SimWorld:
             return self._contacts[1]
         d = self.data
         out: list[_Touch] = []
-        con = d.contact
         n = int(d.ncon)
         if n:
+            con = d.contact
             g1, g2 = con.geom1[:n], con.geom2[:n]
-            mine1, mine2 = np.isin(g1, self._object_geoms), np.isin(g2, self._object_geoms)
-            on_object = np.flatnonzero(mine1 | mine2)
-            frames, points = con.frame[:n], con.pos[:n]
-            adr, dim = con.efc_address[:n], con.dim[:n]
-            for i in on_object.tolist():
-                into = bool(mine2[i])  # the normal runs geom1 → geom2
-                owner = self._owner.get(int(g1[i]) if into else int(g2[i]))
-                if owner is None:
-                    continue
+            into = self._is_object[g2]  # the normal runs geom1 → geom2
+            rows = np.flatnonzero(self._is_object[g1] | into)
+            if rows.size:
+                into = into[rows]
+                other = np.where(into, g1[rows], g2[rows])
                 # The contact frame's force (normal, tangents): elliptic cones keep it as is
                 # in the constraint forces (what mj_contactForce returns for them).
-                local = np.zeros(3)
-                if adr[i] >= 0:
-                    k = min(3, int(dim[i]))
-                    local[:k] = d.efc_force[adr[i] : adr[i] + k]
-                frame = frames[i].reshape(3, 3)  # rows: normal, tangents
-                sign = 1.0 if into else -1.0  # on the object, into it
-                point = points[i].copy()
-                f, link = owner
-                tip = (
-                    link == 3
-                    and float(np.linalg.norm(point - d.site_xpos[f.site])) <= PAD * f.distal + 0.004
+                adr, dim = con.efc_address[rows], con.dim[rows]
+                take = (adr >= 0)[:, None] & (_AXES[None, :] < np.minimum(dim, 3)[:, None])
+                at = np.where(take, adr[:, None] + _AXES[None, :], 0)
+                local = np.where(take, d.efc_force[at], 0.0)
+                frames = con.frame[rows].reshape(-1, 3, 3)  # rows: normal, tangents
+                sign = np.where(into, 1.0, -1.0)[:, None]  # on the object, into it
+                normals = sign * frames[:, 0]
+                forces = sign * (
+                    frames[:, 0] * local[:, :1]
+                    + frames[:, 1] * local[:, 1:2]
+                    + frames[:, 2] * local[:, 2:]
                 )
-                out.append(
-                    _Touch(
-                        f.name,
-                        link,
-                        tip,
-                        point,
-                        sign * frame[0],
-                        sign * (frame.T @ local),
-                        float(local[0]),
+                points = con.pos[rows]
+                for k, g in enumerate(other.tolist()):
+                    owner = self._owner.get(g)
+                    if owner is None:
+                        continue
+                    f, link = owner
+                    point = points[k]
+                    gap = point - d.site_xpos[f.site]
+                    tip = link == 3 and math.sqrt(float(gap @ gap)) <= PAD * f.distal + 0.004
+                    out.append(
+                        _Touch(f.name, link, tip, point, normals[k], forces[k], float(local[k, 0]))
                     )
-                )
         self._contacts = (self.steps, out)
         return out
 

@@ -1,0 +1,119 @@
+"""The control loop's clock: absolute ticks, a late step followed at once, a stall restarting the
+clock instead of a burst; and a paced hold that takes its ticks' time, end to end."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mansoc import experiment
+from mansoc.io.replay import read_run
+from mansoc.society.clock import RESTART_PERIODS, ControlClock
+from tests.conftest import CONFIGS
+
+
+class _Time:
+    """A clock that moves only when the loop sleeps or a step "works"."""
+
+    def __init__(self) -> None:
+        self.now = 10.0
+        self.slept: list[float] = []
+
+    def clock(self) -> float:
+        return self.now
+
+    async def sleep(self, seconds: float) -> None:
+        self.slept.append(seconds)
+        self.now += seconds
+
+
+def _clock(rate_hz: float = 1000.0) -> tuple[ControlClock, _Time]:
+    t = _Time()
+    return ControlClock(rate_hz, clock=t.clock, sleep=t.sleep), t
+
+
+def test_steps_start_on_their_ticks() -> None:
+    clock, t = _clock(1000.0)
+    starts = []
+    for _ in range(5):
+        asyncio.run(clock.tick())
+        starts.append(t.now)
+        t.now += 0.0004  # each step works 0.4 ms
+    assert starts == pytest.approx([10.0 + 0.001 * k for k in range(5)], abs=1e-12)
+    assert t.slept == pytest.approx([0.0006] * 4, abs=1e-12)
+    assert (clock.steps, clock.late, clock.restarts) == (5, 0, 0)
+
+
+def test_a_late_step_is_followed_at_once_and_the_mean_rate_kept() -> None:
+    clock, t = _clock(1000.0)
+    asyncio.run(clock.tick())
+    t.now += 0.0025  # a slow step: 2.5 periods
+    asyncio.run(clock.tick())  # tick 1 (10.001) passed: at once
+    assert t.slept == []
+    assert clock.late == 1
+    assert clock.max_late_s == pytest.approx(0.0015, abs=1e-12)
+    asyncio.run(clock.tick())  # tick 2 (10.002) passed too
+    asyncio.run(clock.tick())  # tick 3 (10.003) is 0.5 ms away
+    assert t.slept == pytest.approx([0.0005], abs=1e-12)
+    assert t.now == pytest.approx(10.003, abs=1e-12)
+    assert clock.restarts == 0
+
+
+def test_a_stall_restarts_the_clock_instead_of_a_burst() -> None:
+    clock, t = _clock(100.0)
+    asyncio.run(clock.tick())
+    t.now += (RESTART_PERIODS + 2) * 0.01  # a stall of seven periods
+    asyncio.run(clock.tick())
+    assert clock.restarts == 1
+    stalled = t.now
+    asyncio.run(clock.tick())  # one period after the restart, not at once
+    assert t.now == pytest.approx(stalled + 0.01, abs=1e-12)
+
+
+def test_restart_starts_at_once_without_counting_a_late_step() -> None:
+    clock, t = _clock(100.0)
+    asyncio.run(clock.tick())
+    t.now += 3.0  # away for a regrasp
+    clock.restart()
+    asyncio.run(clock.tick())
+    assert t.slept == []
+    assert (clock.late, clock.restarts, clock.max_late_s) == (0, 0, 0.0)
+    assert clock.summary() == {
+        "rate_hz": 100.0,
+        "steps": 2,
+        "late_steps": 0,
+        "restarts": 0,
+        "max_late_ms": 0.0,
+    }
+
+
+def test_a_rate_must_be_positive() -> None:
+    with pytest.raises(ValueError, match="positive"):
+        ControlClock(0.0)
+
+
+@pytest.mark.usefixtures("workspace")
+def test_a_paced_hold_takes_its_ticks_time(tmp_path: Path) -> None:
+    """hold at 200 Hz for 20 steps, no hardware: its steps are at least a period apart on
+    average (a sleep is never shorter than asked); the summary says what the clock kept."""
+    cfg = yaml.safe_load((CONFIGS / "hold.yaml").read_text())
+    cfg["actuation"].update(steps=20, rate_hz=200.0)
+    path = tmp_path / "hold.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    exp = experiment.load(path, progress=False)
+    r = experiment.run(exp, tmp_path / "run", experiment.RunOptions(hardware="none", figure=False))
+    assert r.summary["status"] == "completed"
+    kept = r.summary["actuation"]["clock"]
+    assert kept["rate_hz"] == 200.0
+    assert kept["steps"] == 20
+    stamps = [m.log_time_ns for m in read_run(r.mcap).topic("/bb/actuation")]
+    assert len(stamps) == 20
+    # Step k starts no sooner than its tick, k periods after the first step's: 19 periods
+    # from the first entry to the last, less what the first step took before its write (one
+    # period allowed for it). Unpaced, the 20 steps take a few milliseconds.
+    assert (stamps[-1] - stamps[0]) / 1e9 >= 18 / 200.0
+    assert min(b - a for a, b in itertools.pairwise(stamps)) >= 0
