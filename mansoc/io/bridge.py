@@ -17,6 +17,12 @@ latest payloads are kept encoded, under a lock. The puts themselves are made by 
 publisher's own, in the order written: a put costs its caller the fan-out to every subscribed
 session (some 25 µs with twenty monitors, with the GIL released), which the control loop need
 not wait for. :meth:`RunPublisher.close` sends what is queued before it undeclares.
+
+A key nobody subscribes to is not put at all: each key's publisher keeps its matching status
+(zenoh's matching listener), and a write to an unmatched key only becomes its latest. Zenoh
+routes a put only to the subscribers it has heard of, so a monitor loses nothing by this that
+it would have got; and a 1 kHz loop's five writes a step cost the sender thread and the GIL
+nothing while no one watches.
 """
 
 from __future__ import annotations
@@ -44,14 +50,15 @@ class RunPublisher:
         self.published = 0
         self._latest: dict[str, bytes] = {}
         self._publishers: dict[str, zenoh.Publisher] = {}
+        self._matching: dict[str, bool] = {}  # key → whether a subscriber matches it
+        self._listeners: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
         self._outbox: queue.SimpleQueue[tuple[zenoh.Publisher, bytes] | None] = queue.SimpleQueue()
         self._sender = threading.Thread(target=self._send, name="run-publisher", daemon=True)
         self._sender.start()
         # A key every run publishes (its summary), declared up front: whether anyone listens.
-        self._probe = session.declare_publisher(keys.summary(run_id), encoding=JSON)
-        self._publishers[keys.summary(run_id)] = self._probe
+        self._probe = self._declare(keys.summary(run_id))
         self._queryable = session.declare_queryable(keys.run(run_id, "**"), self._answer)
         self._token = session.liveliness().declare_token(keys.run_alive(run_id))
 
@@ -80,10 +87,23 @@ class RunPublisher:
             self._latest[key] = data
             pub = self._publishers.get(key)
             if pub is None:
-                pub = self.session.declare_publisher(key, encoding=JSON)
-                self._publishers[key] = pub
-            self._outbox.put((pub, data))
+                pub = self._declare(key)
+            if self._matching[key]:
+                self._outbox.put((pub, data))
         self.published += 1
+
+    def _declare(self, key: str) -> zenoh.Publisher:
+        """``key``'s publisher, its matching status kept from now on (under the lock)."""
+        pub = self.session.declare_publisher(key, encoding=JSON)
+        self._publishers[key] = pub
+        matching = self._matching
+
+        def changed(status: zenoh.MatchingStatus, key: str = key) -> None:
+            matching[key] = bool(status.matching)
+
+        self._listeners.append(pub.declare_matching_listener(changed))
+        matching[key] = _matches(pub)
+        return pub
 
     def _send(self) -> None:
         while (item := self._outbox.get()) is not None:
@@ -93,11 +113,7 @@ class RunPublisher:
 
     def subscribed(self) -> bool:
         """Whether any subscriber matches the run's keys (its summary's key stands for all)."""
-        with contextlib.suppress(zenoh.ZError):
-            # A MatchingStatus at run time, whatever the stubs say (they type it bool).
-            status: Any = self._probe.matching_status
-            return bool(getattr(status, "matching", status))
-        return False
+        return _matches(self._probe)
 
     def wait_for_subscriber(self, timeout: float) -> bool:
         """Wait up to ``timeout`` seconds for a subscriber; whether one came."""
@@ -127,7 +143,16 @@ class RunPublisher:
             self._publishers.clear()
         self._outbox.put(None)  # what was written before is sent first
         self._sender.join(timeout=5)
-        entities: list[Any] = [self._token, self._queryable, *publishers]
+        entities: list[Any] = [self._token, self._queryable, *self._listeners, *publishers]
         for entity in entities:
             with contextlib.suppress(Exception):
                 entity.undeclare()
+
+
+def _matches(pub: zenoh.Publisher) -> bool:
+    """Whether a subscriber matches ``pub``'s key now."""
+    with contextlib.suppress(zenoh.ZError):
+        # A MatchingStatus at run time, whatever the stubs say (they type it bool).
+        status: Any = pub.matching_status
+        return bool(getattr(status, "matching", status))
+    return False

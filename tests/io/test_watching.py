@@ -79,6 +79,41 @@ def test_the_latest_state_is_answered_to_queries(listener: tuple[zenoh.Session, 
     assert publisher.published == 3
 
 
+def test_a_key_nobody_watches_is_not_put_until_someone_does(
+    listener: tuple[zenoh.Session, str],
+) -> None:
+    """Writes to keys no subscriber matches only become their latest (nothing is queued for
+    the sender); once a subscriber matches, every write reaches it, the latest still answered."""
+    session, ep = listener
+    publisher = RunPublisher(session, Keys(), "r2")
+    client = open_session(BusConfig(connect=(ep,)))
+    got: list[int] = []
+    try:
+        for i in range(50):
+            publisher("/bb/actuation", {"value": {"step": i}})
+        assert publisher._outbox.qsize() == 0  # nobody matched: nothing to send
+        assert publisher.published == 50
+        sub = client.declare_subscriber(
+            "mansoc/run/r2/bb/actuation",
+            lambda s: got.append(json.loads(s.payload.to_bytes())["value"]["step"]),
+        )
+        deadline = time.monotonic() + 10
+        while not publisher._matching["mansoc/run/r2/bb/actuation"]:
+            assert time.monotonic() < deadline, "the subscriber was never matched"
+            time.sleep(0.01)
+        for i in range(50, 60):
+            publisher("/bb/actuation", {"value": {"step": i}})
+        while len(got) < 10 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert got == list(range(50, 60))
+        latest = [r.ok for r in client.get("mansoc/run/r2/bb/actuation", timeout=2.0) if r.ok]
+        assert [json.loads(s.payload.to_bytes())["value"]["step"] for s in latest] == [59]
+        sub.undeclare()
+    finally:
+        client.close()
+        publisher.close()
+
+
 def test_a_queried_state_never_overrides_a_live_one() -> None:
     state = MonitorState()
     key = "mansoc/run/r/bb/contacts"
