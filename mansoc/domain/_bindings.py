@@ -30,6 +30,7 @@ __all__ = [
     "follow_contacts",
     "gauss_newton_solve",
     "load",
+    "mesh_frames",
     "reach_margins",
     "reach_rows",
     "surface_distance_error",
@@ -40,6 +41,7 @@ __all__ = [
     "surface_task_evaluation",
     "surface_wrench_systems",
     "task_error",
+    "walk_faces",
     "warm",
 ]
 
@@ -390,6 +392,44 @@ def follow_contacts(
         float(tol),
     )
     return joints, residual
+
+
+def mesh_frames(
+    vertices: FloatArray,
+    faces: NDArray[np.intp],
+    corner_normals: FloatArray,
+    face_of: NDArray[np.intp],
+    bary: FloatArray,
+    polar: float,
+    alpha: float,
+) -> FloatArray | None:
+    """``mesh.frames_at`` (no fillets): the ``SurfaceFrame`` fields ``(12, k, 3)``; None where
+    a face's corner normals cancel."""
+    out = np.empty((12, len(face_of), 3))
+    ok = _kernels().mesh_frames(
+        arg(vertices), arg(faces, np.int64), arg(corner_normals), arg(face_of, np.int64),
+        arg(bary), float(polar), float(alpha), out,
+    )  # fmt: skip
+    return out if ok else None
+
+
+def walk_faces(
+    tables: Any,
+    neighbours: NDArray[np.intp],
+    face: int,
+    d: tuple[float, float, float],
+    b: tuple[float, float, float],
+    remaining: float,
+    beyond: float,
+) -> tuple[int, tuple[float, float, float], bool, bool]:
+    """``mesh.walk_faces`` on the walk tables (``mesh._WalkTables``)."""
+    d_arr, b_arr = np.array(d, dtype=float), np.array(b, dtype=float)
+    end, ended, crossed = _kernels().walk_faces(
+        arg(tables.e1), arg(tables.e2), arg(tables.gram_inv), arg(tables.edge_unit),
+        arg(tables.edge_out), arg(tables.slots, np.int64), arg(tables.crease, np.bool_),
+        arg(neighbours, np.int64), int(face), d_arr, b_arr, float(remaining), float(beyond),
+    )  # fmt: skip
+    return int(end), (float(b_arr[0]), float(b_arr[1]), float(b_arr[2])), bool(ended), bool(crossed)
 
 
 def warm() -> float:

@@ -1282,6 +1282,216 @@ def surface_gauss_newton(  # type: ignore[no-untyped-def]
     return gauss_newton_solve(jac, res, d2, metric, cutoff), grad, d2
 
 
+@_jit
+def walk_faces(  # type: ignore[no-untyped-def]
+    e1, e2, gram_inv, edge_unit, edge_out, slots, crease, neighbours, face, d, b, remaining, beyond
+):
+    """``mesh.walk_faces``: the same operations in the same order, on the walk tables'
+    arrays; ``d`` and ``b`` are worked in place. (face, ended, crossed)."""
+    crossed = False
+    entered = -1
+    rate = np.empty(3)
+    into = np.empty(3)
+    for _ in range(4 * neighbours.shape[0] + 8):
+        r1 = d[0] * e1[face, 0] + d[1] * e1[face, 1] + d[2] * e1[face, 2]
+        r2 = d[0] * e2[face, 0] + d[1] * e2[face, 1] + d[2] * e2[face, 2]
+        s_ = gram_inv[face, 0, 0] * r1 + gram_inv[face, 0, 1] * r2
+        t_ = gram_inv[face, 1, 0] * r1 + gram_inv[face, 1, 1] * r2
+        rate[0], rate[1], rate[2] = -s_ - t_, s_, t_
+        s_exit, edge = math.inf, -1
+        for i in range(3):
+            if rate[i] < 0 and (i + 1) % 3 != entered:
+                s_i = -b[i] / rate[i]
+                if s_i < s_exit:
+                    s_exit, edge = s_i, (i + 1) % 3
+        if s_exit >= remaining:
+            for i in range(3):
+                b[i] = b[i] + remaining * rate[i]
+            return face, True, crossed
+        for i in range(3):
+            b[i] = b[i] + s_exit * rate[i]
+        remaining -= max(s_exit, 0.0)
+        nxt = neighbours[face, edge]
+        if nxt < 0:
+            return face, True, crossed
+        if beyond >= 0.0 and not crossed and crease[face, edge]:
+            crossed = True
+            remaining = min(remaining, beyond)
+        slot_a, slot_b = slots[face, edge, 0], slots[face, edge, 1]
+        k_next = -1
+        for k in range(3):
+            if (k == slot_a and (k + 1) % 3 == slot_b) or (k == slot_b and (k + 1) % 3 == slot_a):
+                k_next = k
+                break
+        along = (
+            d[0] * edge_unit[face, edge, 0]
+            + d[1] * edge_unit[face, edge, 1]
+            + d[2] * edge_unit[face, edge, 2]
+        )
+        across = (
+            d[0] * edge_out[face, edge, 0]
+            + d[1] * edge_out[face, edge, 1]
+            + d[2] * edge_out[face, edge, 2]
+        )
+        for j in range(3):
+            into[j] = along * edge_unit[face, edge, j] - across * edge_out[nxt, k_next, j]
+        size = math.sqrt(into[0] * into[0] + into[1] * into[1] + into[2] * into[2])
+        for j in range(3):
+            d[j] = into[j] / size
+        wa, wb = b[edge], b[(edge + 1) % 3]
+        total = wa + wb
+        b[0], b[1], b[2] = 0.0, 0.0, 0.0
+        b[slot_a], b[slot_b] = wa / total, wb / total
+        face, entered = nxt, k_next
+    return face, False, crossed
+
+
+@_jit
+def _dot3(a, b):  # type: ignore[no-untyped-def]
+    return (a[0] * b[0] + a[1] * b[1]) + a[2] * b[2]
+
+
+@_jit
+def _cross3(a, b, out):  # type: ignore[no-untyped-def]
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@_jit
+def _combine3(c, rows, out):  # type: ignore[no-untyped-def]
+    """``Σ_i c_i rows_i``, summed as numpy sums an axis of three: ``(c0 r0 + c1 r1) + c2 r2``."""
+    for j in range(3):
+        out[j] = (c[0] * rows[0, j] + c[1] * rows[1, j]) + c[2] * rows[2, j]
+
+
+@_jit
+def _mesh_bary_rate(d, e1, e2, g11, g12, g22, det, out):  # type: ignore[no-untyped-def]
+    r1, r2 = _dot3(d, e1), _dot3(d, e2)
+    s_ = (g22 * r1 - g12 * r2) / det
+    t_ = (g11 * r2 - g12 * r1) / det
+    out[0], out[1], out[2] = -s_ - t_, s_, t_
+
+
+@_jit
+def _mesh_dn(b_d, corners, outward, length, r, out):  # type: ignore[no-untyped-def]
+    _combine3(b_d, corners, r)
+    k = _dot3(r, outward)
+    for j in range(3):
+        out[j] = -(r[j] - k * outward[j]) / length
+
+
+@_jit
+def _mesh_dt(n_d, n, ref, t2, m_len, t1_d, t2_d, a, b):  # type: ignore[no-untyped-def]
+    kd, kn = _dot3(ref, n_d), _dot3(ref, n)
+    for j in range(3):
+        a[j] = -kd * n[j] - kn * n_d[j]  # m_d
+    k = _dot3(a, t2)
+    for j in range(3):
+        t2_d[j] = (a[j] - k * t2[j]) / m_len
+    _cross3(n_d, t2, a)
+    _cross3(n, t2_d, b)
+    for j in range(3):
+        t1_d[j] = a[j] + b[j]
+
+
+@_jit
+def _mesh_lift_rate(d, b_d, n_d, b, w, corners, disp, n, h, alpha, c, wd, disp_d, out):  # type: ignore[no-untyped-def]
+    for i in range(3):
+        wd[i] = _dot3(d, corners[i])
+    for i in range(3):
+        c[i] = b_d[i] * w[i] + b[i] * wd[i]
+    _combine3(c, corners, disp_d)
+    for j in range(3):
+        disp_d[j] = -alpha * disp_d[j]
+    h_d = _dot3(disp_d, n) + _dot3(disp, n_d)
+    for j in range(3):
+        out[j] = (d[j] + h_d * n[j]) + h * n_d[j]
+
+
+@_jit
+def mesh_frames(vertices, faces, corner_normals, face_of, bary, polar, alpha, out):  # type: ignore[no-untyped-def]
+    """``mesh.frames_at`` of a mesh without fillets: each point's frame into ``out``
+    ``(12, k, 3)`` (the ``SurfaceFrame`` fields in order), the same operations in the same
+    order; False where a face's corner normals cancel."""
+    tri = np.empty((3, 3))
+    v = np.empty((9, 3))  # scratch rows
+    for i in range(face_of.shape[0]):
+        f = face_of[i]
+        for r in range(3):
+            for j in range(3):
+                tri[r, j] = vertices[faces[f, r], j]
+        corners = corner_normals[f]
+        b = bary[i]
+        p, n, t1, t2 = out[0, i], out[1, i], out[2, i], out[3, i]
+        big_n = v[0]
+        _combine3(b, corners, big_n)
+        length = math.sqrt(_dot3(big_n, big_n))
+        if not length > 0:
+            return False
+        outward = v[1]
+        for j in range(3):
+            outward[j] = big_n[j] / length
+            n[j] = -outward[j]
+        ref = v[2]
+        ref[0], ref[1], ref[2] = 0.0, 0.0, 1.0
+        if abs(n[2]) > polar:
+            ref[0], ref[2] = 1.0, 0.0
+        k = _dot3(ref, n)
+        m = v[3]
+        for j in range(3):
+            m[j] = ref[j] - k * n[j]
+        m_len = math.sqrt(_dot3(m, m))
+        for j in range(3):
+            t2[j] = m[j] / m_len
+        _cross3(n, t2, t1)
+        e1, e2, fn = v[4], v[5], v[6]
+        for j in range(3):
+            e1[j] = tri[1, j] - tri[0, j]
+            e2[j] = tri[2, j] - tri[0, j]
+        _cross3(e1, e2, fn)
+        size = math.sqrt(_dot3(fn, fn))
+        for j in range(3):
+            fn[j] = fn[j] / size
+        g11, g12, g22 = _dot3(e1, e1), _dot3(e1, e2), _dot3(e2, e2)
+        det = g11 * g22 - g12 * g12
+        # the in-plane motions along t1 and t2, their barycentric and normal rates
+        p_u, p_v = np.empty(3), np.empty(3)
+        ku, kv = _dot3(t1, fn), _dot3(t2, fn)
+        for j in range(3):
+            p_u[j] = t1[j] - ku * fn[j]
+            p_v[j] = t2[j] - kv * fn[j]
+        b_u, b_v = np.empty(3), np.empty(3)
+        _mesh_bary_rate(p_u, e1, e2, g11, g12, g22, det, b_u)
+        _mesh_bary_rate(p_v, e1, e2, g11, g12, g22, det, b_v)
+        n_u, n_v = out[6, i], out[7, i]
+        _mesh_dn(b_u, corners, outward, length, v[7], n_u)
+        _mesh_dn(b_v, corners, outward, length, v[7], n_v)
+        _mesh_dt(n_u, n, ref, t2, m_len, out[8, i], out[10, i], v[7], v[8])
+        _mesh_dt(n_v, n, ref, t2, m_len, out[9, i], out[11, i], v[7], v[8])
+        # Phong's lift along n (mesh._lifted)
+        _combine3(b, tri, p)
+        w = np.empty(3)
+        for r in range(3):
+            w[r] = ((p[0] - tri[r, 0]) * corners[r, 0] + (p[1] - tri[r, 1]) * corners[r, 1]) + (
+                p[2] - tri[r, 2]
+            ) * corners[r, 2]
+        c = np.empty(3)
+        for r in range(3):
+            c[r] = b[r] * w[r]
+        disp = np.empty(3)
+        _combine3(c, corners, disp)
+        for j in range(3):
+            disp[j] = -alpha * disp[j]
+        h = _dot3(disp, n)
+        wd, disp_d = np.empty(3), np.empty(3)
+        _mesh_lift_rate(p_u, b_u, n_u, b, w, corners, disp, n, h, alpha, c, wd, disp_d, out[4, i])
+        _mesh_lift_rate(p_v, b_v, n_v, b, w, corners, disp, n, h, alpha, c, wd, disp_d, out[5, i])
+        for j in range(3):
+            p[j] = p[j] + h * n[j]
+    return True
+
+
 def warm() -> None:
     """Compile (or load from the disk cache) every kernel: each called once on small inputs."""
     k = sys.modules[__name__]
@@ -1323,6 +1533,16 @@ def warm() -> None:
     k.surface_task_evaluation(0, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), np.eye(6), 1e-9)
     k.surface_wrench_systems(1, 0.05, site, site, 0.5, 5, 0.05, np.zeros(3), True)
     k.surface_sites(0, 0.05, site, site)
+    k.mesh_frames(
+        np.eye(3), np.array([[0, 1, 2]], np.int64), np.ones((1, 3, 3)), np.zeros(1, np.int64),
+        np.full((1, 3), 1 / 3), 0.9, 0.5, np.empty((12, 1, 3)),
+    )  # fmt: skip
+    e = np.eye(3)[None]
+    k.walk_faces(
+        e[:, 0], e[:, 1], np.eye(2)[None], np.tile(e, (1, 1, 1)), np.tile(e, (1, 1, 1)),
+        np.zeros((1, 3, 2), np.int64), np.zeros((1, 3), np.bool_), np.full((1, 3), -1, np.int64),
+        0, np.array([1.0, 0.0, 0.0]), np.full(3, 1 / 3), 1.0, -1.0,
+    )  # fmt: skip
     k.follow_contacts(
         posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
         0.01, 1e-6, 1e-12, 12, 1e-8,

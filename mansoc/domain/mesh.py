@@ -55,6 +55,7 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain import _bindings, kernels
 from mansoc.domain.contact import PointContactWithFriction
 from mansoc.domain.geometry import cross
 from mansoc.domain.grasp import ContactSystem, GraspObject
@@ -536,6 +537,25 @@ def frames_at(surface: MeshSurface, points: list[MeshPoint]) -> SurfaceFrame:
         )
     faces = np.array([at.face for at in points], dtype=np.int64)
     b = np.array([at.bary for at in points], dtype=float)  # (k, 3)
+    return frames_of_rows(surface, faces, b)
+
+
+def _frames_compiled(
+    surface: MeshSurface, faces: IntArray, b: FloatArray
+) -> SurfaceFrame | kernels.Declined:
+    fields = _bindings.mesh_frames(
+        surface.vertices, surface.faces, surface.corner_normals, faces, b, _POLAR, PHONG_ALPHA
+    )
+    if fields is None:
+        raise ModelError("a face's corner normals cancel (a degenerate mesh)")
+    return SurfaceFrame(*fields)
+
+
+@kernels.fast_path(_frames_compiled)
+def frames_of_rows(surface: MeshSurface, faces: IntArray, b: FloatArray) -> SurfaceFrame:
+    """:func:`frames_at` of the points at ``faces`` ``(k,)`` and barycentric ``b`` ``(k, 3)``
+    of a mesh without fillets, all at once; compiled as ``_compiled.mesh_frames`` (the same
+    operations in the same order)."""
     tri = surface.vertices[surface.faces[faces]]  # (k, 3, 3)
     corners = surface.corner_normals[faces]
     big_n = (b[:, :, None] * corners).sum(axis=1)
@@ -645,21 +665,62 @@ def _walk(
     surface: MeshSurface, at: MeshPoint, du: float, dv: float, beyond: float | None
 ) -> tuple[MeshPoint, bool]:
     """:func:`walk`; with ``beyond``, cut short that far past the first crease crossed (and
-    whether one was). Face by face in plain floats, from :func:`_walk_tables`: a walk may
-    cross hundreds of small faces, and numpy's per-call cost on 3-vectors would dominate."""
+    whether one was): the step's direction in the face, then :func:`walk_faces`."""
     t1, t2 = _tangents_at(surface, at)
-    face = at.face
-    d3 = _in_face(surface.triangle(face), du * t1 + dv * t2)
+    d3 = _in_face(surface.triangle(at.face), du * t1 + dv * t2)
     remaining = math.hypot(du, dv)
     norm = float(np.linalg.norm(d3))
     if remaining == 0.0 or norm == 0.0:
         return at, False
-    tables = surface.walk_tables
-    d = [float(x) / norm for x in d3]
-    b = [float(x) for x in at.bary]
+    face, b, ended, crossed = walk_faces(
+        surface.walk_tables,
+        surface.neighbours,
+        at.face,
+        (float(d3[0]) / norm, float(d3[1]) / norm, float(d3[2]) / norm),
+        at.bary,
+        remaining,
+        -1.0 if beyond is None else beyond,
+    )
+    if not ended:
+        raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
+    return _point(face, np.asarray(b)), crossed
+
+
+def _walk_compiled(
+    tables: _WalkTables,
+    neighbours: IntArray,
+    face: int,
+    d_start: tuple[float, float, float],
+    b_start: tuple[float, float, float],
+    remaining: float,
+    beyond: float,
+) -> tuple[int, tuple[float, float, float], bool, bool] | kernels.Declined:
+    return _bindings.walk_faces(tables, neighbours, face, d_start, b_start, remaining, beyond)
+
+
+@kernels.fast_path(_walk_compiled)
+def walk_faces(
+    tables: _WalkTables,
+    neighbours: IntArray,
+    face: int,
+    d_start: tuple[float, float, float],
+    b_start: tuple[float, float, float],
+    remaining: float,
+    beyond: float,
+) -> tuple[int, tuple[float, float, float], bool, bool]:
+    """A walk's face-by-face part: from barycentric ``b_start`` in ``face``, ``remaining``
+    metres along the unit direction ``d_start`` (in the face's plane), each edge crossed by
+    unfolding the direction into the next face; with ``beyond`` ≥ 0, cut short that far past
+    the first crease. The face and barycentric point it ends at (unnormalised), whether it
+    ended (a walk that crosses more faces than a mesh can hold did not), and whether it crossed
+    a crease. In plain floats from :func:`_walk_tables` (a walk may cross hundreds of small
+    faces, and numpy's per-call cost on 3-vectors would dominate); compiled as
+    ``_compiled.walk_faces``."""
+    d = list(d_start)
+    b = list(b_start)
     crossed = False
     entered = -1  # the edge (of the current face) the walk came in by
-    for _ in range(4 * len(surface.faces) + 8):
+    for _ in range(4 * len(neighbours) + 8):
         e1, e2 = tables.e1[face].tolist(), tables.e2[face].tolist()
         (i11, i12), (i21, i22) = tables.gram_inv[face].tolist()
         r1 = d[0] * e1[0] + d[1] * e1[1] + d[2] * e1[2]
@@ -675,13 +736,13 @@ def _walk(
                 if s_i < s_exit:
                     s_exit, edge = s_i, (i + 1) % 3
         if s_exit >= remaining:
-            return _point(face, np.add(b, np.multiply(remaining, rate))), crossed
+            return face, _moved(b, remaining, rate), True, crossed
         b = [b[i] + s_exit * rate[i] for i in range(3)]
         remaining -= max(s_exit, 0.0)
-        nxt = int(surface.neighbours[face, edge])
+        nxt = int(neighbours[face, edge])
         if nxt < 0:  # a boundary: the walk stops on it
-            return _point(face, np.asarray(b)), crossed
-        if beyond is not None and not crossed and bool(tables.crease[face, edge]):
+            return face, (b[0], b[1], b[2]), True, crossed
+        if beyond >= 0.0 and not crossed and bool(tables.crease[face, edge]):
             crossed = True
             remaining = min(remaining, beyond)
         # Unfold the direction about the shared edge: its component along the edge kept, the
@@ -702,7 +763,14 @@ def _walk(
         b = [0.0, 0.0, 0.0]
         b[slot_a], b[slot_b] = wa / total, wb / total
         face, entered = nxt, k_next
-    raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
+    return face, (b[0], b[1], b[2]), False, crossed
+
+
+def _moved(
+    b: list[float], s: float, rate: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """``b + s · rate``, as numpy's ``np.add(b, np.multiply(s, rate))`` has it."""
+    return (b[0] + s * rate[0], b[1] + s * rate[1], b[2] + s * rate[2])
 
 
 def _point(face: int, b: FloatArray) -> MeshPoint:

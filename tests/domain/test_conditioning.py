@@ -201,6 +201,10 @@ def test_the_gauss_newton_step_descends_and_its_kernel_is_the_definition(
     direction: ``g · Δs ≤ 0``); its gradient is the envelope theorem's over every requirement;
     the compiled step from the sites is the numpy definition's."""
     k = len(u)
+    # A cone a hair wide (μ ≲ 1e-6) has edges parallel to within the faces' tie tolerance:
+    # which face a residual exposes is round-off there, in either implementation (hypothesis
+    # found μ = 1e-9, a step of 5e7 m read apart by 17 %).
+    assume(friction == 0.0 or friction > 1e-6)
     cs = _grasp(u, data, friction, sphere)
     task = Task(np.array(robustness), np.array(load))
     assume(task.requirements().shape[0] > 0)

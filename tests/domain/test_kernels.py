@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+import trimesh
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from mansoc.domain import _bindings, _compiled, kernel_args, kernels
@@ -18,7 +20,8 @@ from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.hand import Hand, HandModel
-from mansoc.domain.objects import Cylinder, Sphere, Surface
+from mansoc.domain.mesh import MeshSurface, frames_of_rows, walk_faces
+from mansoc.domain.objects import Cylinder, Sphere, Surface, SurfaceFrame
 from mansoc.domain.task import Task, evaluate_task, task_errors
 from mansoc.domain.workspace import WorkspaceModel
 
@@ -734,3 +737,57 @@ def test_the_kernels_link_clearance_is_the_numpy_definition(
         return
     assert np.any(out[False].clearance[ok] > 0)
     np.testing.assert_allclose(out[True].clearance[ok], out[False].clearance[ok], rtol=0, atol=1e-7)
+
+
+def _noisy_sphere(level: int, noise: float, seed: int) -> MeshSurface:
+    ico = trimesh.creation.icosphere(level, radius=0.05)
+    rng = np.random.default_rng(seed)
+    v = ico.vertices * (1 + noise * rng.standard_normal((len(ico.vertices), 1)))
+    return MeshSurface.from_arrays(v, ico.faces)
+
+
+BOX = MeshSurface.from_arrays(
+    *(lambda m: (m.vertices, m.faces))(trimesh.creation.box((0.06, 0.04, 0.1)))
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(1, 3),
+    st.floats(0.0, 0.03),
+    st.integers(0, 2**16),
+    st.floats(-0.2, 0.2),
+    st.floats(-0.2, 0.2),
+    st.sampled_from([-1.0, 0.0, 0.004]),
+    st.booleans(),
+)
+def test_the_compiled_walk_is_the_definition(
+    level: int, noise: float, seed: int, du: float, dv: float, beyond: float, box: bool
+) -> None:
+    """Face by face, bit for bit: the same faces, the same barycentric point, the same crease
+    crossed (a box's creases, a noisy sphere's none), walks that go round several times."""
+    s = BOX if box else _noisy_sphere(level, noise, seed)
+    rng = np.random.default_rng(seed)
+    face = int(rng.integers(len(s.faces)))
+    b = tuple(float(x) for x in rng.dirichlet([1.0, 1.0, 1.0]))
+    norm = math.hypot(du, dv)
+    assume(norm > 1e-9)
+    t1, t2 = s.walk_tables.edge_unit[face, 0], s.walk_tables.edge_out[face, 0]
+    d = (du * t1 + dv * t2) / norm
+    args = (s.walk_tables, s.neighbours, face, (d[0], d[1], d[2]), b, norm, beyond)
+    assert walk_faces(*args) == walk_faces.definition(*args)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 3), st.floats(0.0, 0.03), st.integers(0, 2**16), st.booleans())
+def test_the_compiled_mesh_frames_are_the_definition(
+    level: int, noise: float, seed: int, box: bool
+) -> None:
+    """Every field of the frames (point, normal, tangents and their derivatives), bit for bit."""
+    s = BOX if box else _noisy_sphere(level, noise, seed)
+    rng = np.random.default_rng(seed)
+    faces = rng.integers(len(s.faces), size=6)
+    b = rng.dirichlet([1.0, 1.0, 1.0], size=6)
+    got, want = frames_of_rows(s, faces, b), frames_of_rows.definition(s, faces, b)
+    for name in SurfaceFrame.__dataclass_fields__:
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
