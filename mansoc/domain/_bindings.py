@@ -42,6 +42,7 @@ __all__ = [
     "surface_wrench_systems",
     "task_error",
     "walk_faces",
+    "walk_from",
     "warm",
 ]
 
@@ -430,6 +431,30 @@ def walk_faces(
         arg(neighbours, np.int64), int(face), d_arr, b_arr, float(remaining), float(beyond),
     )  # fmt: skip
     return int(end), (float(b_arr[0]), float(b_arr[1]), float(b_arr[2])), bool(ended), bool(crossed)
+
+
+def walk_from(
+    surface: Any,
+    face: int,
+    b: tuple[float, float, float],
+    du: float,
+    dv: float,
+    beyond: float,
+    polar: float,
+) -> tuple[bool, int, tuple[float, float, float], bool, bool]:
+    """``mesh.walk_from`` on a fillet-free ``mesh.MeshSurface``."""
+    t = surface.walk_tables
+    b_arr = np.array(b, dtype=float)
+    moved, end, ended, crossed = _kernels().walk_from(
+        arg(surface.vertices), arg(surface.faces, np.int64), arg(surface.corner_normals),
+        arg(t.e1), arg(t.e2), arg(t.gram_inv), arg(t.edge_unit), arg(t.edge_out),
+        arg(t.slots, np.int64), arg(t.crease, np.bool_), arg(surface.neighbours, np.int64),
+        int(face), b_arr, float(du), float(dv), float(beyond), float(polar),
+    )  # fmt: skip
+    if not moved:
+        return False, int(face), b, True, False
+    out = (float(b_arr[0]), float(b_arr[1]), float(b_arr[2]))
+    return True, int(end), out, bool(ended), bool(crossed)
 
 
 def warm() -> float:

@@ -1492,6 +1492,88 @@ def mesh_frames(vertices, faces, corner_normals, face_of, bary, polar, alpha, ou
     return True
 
 
+@_jit
+def walk_from(  # type: ignore[no-untyped-def]
+    vertices,
+    faces,
+    corner_normals,
+    e1,
+    e2,
+    gram_inv,
+    edge_unit,
+    edge_out,
+    slots,
+    crease,
+    neighbours,
+    face,
+    b,
+    du,
+    dv,
+    beyond,
+    polar,
+):
+    """``mesh.walk_from``: the step's direction in the face, then :func:`walk_faces`; ``b``
+    is worked in place. (moved, face, ended, crossed)."""
+    c = corner_normals[face]
+    big = np.empty(3)
+    _combine3(b, c, big)
+    length = math.sqrt(_dot3(big, big))
+    n = np.empty(3)
+    for j in range(3):
+        n[j] = -big[j] / length
+    ref = np.zeros(3)
+    if abs(n[2]) > polar:
+        ref[0] = 1.0
+    else:
+        ref[2] = 1.0
+    k = _dot3(ref, n)
+    t2 = np.empty(3)
+    for j in range(3):
+        t2[j] = ref[j] - k * n[j]
+    m_len = math.sqrt(_dot3(t2, t2))
+    for j in range(3):
+        t2[j] = t2[j] / m_len
+    t1 = np.empty(3)
+    _cross3(n, t2, t1)
+    step = np.empty(3)
+    for j in range(3):
+        step[j] = du * t1[j] + dv * t2[j]
+    a, bb, fn = np.empty(3), np.empty(3), np.empty(3)
+    for j in range(3):
+        a[j] = vertices[faces[face, 1], j] - vertices[faces[face, 0], j]
+        bb[j] = vertices[faces[face, 2], j] - vertices[faces[face, 0], j]
+    _cross3(a, bb, fn)
+    size = math.sqrt(_dot3(fn, fn))
+    for j in range(3):
+        fn[j] = fn[j] / size
+    k = _dot3(step, fn)
+    d = np.empty(3)
+    for j in range(3):
+        d[j] = step[j] - k * fn[j]
+    remaining = math.sqrt(du * du + dv * dv)
+    norm = math.sqrt(_dot3(d, d))
+    if remaining == 0.0 or norm == 0.0:
+        return False, face, True, False
+    for j in range(3):
+        d[j] = d[j] / norm
+    end, ended, crossed = walk_faces(
+        e1,
+        e2,
+        gram_inv,
+        edge_unit,
+        edge_out,
+        slots,
+        crease,
+        neighbours,
+        face,
+        d,
+        b,
+        remaining,
+        beyond,
+    )
+    return True, end, ended, crossed
+
+
 def warm() -> None:
     """Compile (or load from the disk cache) every kernel: each called once on small inputs."""
     k = sys.modules[__name__]
@@ -1538,6 +1620,12 @@ def warm() -> None:
         np.full((1, 3), 1 / 3), 0.9, 0.5, np.empty((12, 1, 3)),
     )  # fmt: skip
     e = np.eye(3)[None]
+    k.walk_from(
+        np.eye(3), np.array([[0, 1, 2]], np.int64), np.ones((1, 3, 3)), e[:, 0], e[:, 1],
+        np.eye(2)[None], np.tile(e, (1, 1, 1)), np.tile(e, (1, 1, 1)),
+        np.zeros((1, 3, 2), np.int64), np.zeros((1, 3), np.bool_), np.full((1, 3), -1, np.int64),
+        0, np.full(3, 1 / 3), 0.01, 0.0, -1.0, 0.9,
+    )  # fmt: skip
     k.walk_faces(
         e[:, 0], e[:, 1], np.eye(2)[None], np.tile(e, (1, 1, 1)), np.tile(e, (1, 1, 1)),
         np.zeros((1, 3, 2), np.int64), np.zeros((1, 3), np.bool_), np.full((1, 3), -1, np.int64),

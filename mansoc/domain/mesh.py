@@ -666,6 +666,15 @@ def _walk(
 ) -> tuple[MeshPoint, bool]:
     """:func:`walk`; with ``beyond``, cut short that far past the first crease crossed (and
     whether one was): the step's direction in the face, then :func:`walk_faces`."""
+    if surface.fillet == 0:
+        moved, face, b, ended, crossed = walk_from(
+            surface, at.face, at.bary, du, dv, -1.0 if beyond is None else beyond
+        )
+        if not moved:
+            return at, False
+        if not ended:
+            raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
+        return _point(face, np.asarray(b)), crossed
     t1, t2 = _tangents_at(surface, at)
     d3 = _in_face(surface.triangle(at.face), du * t1 + dv * t2)
     remaining = math.hypot(du, dv)
@@ -684,6 +693,72 @@ def _walk(
     if not ended:
         raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
     return _point(face, np.asarray(b)), crossed
+
+
+def _walk_from_compiled(
+    surface: MeshSurface,
+    face: int,
+    bary: tuple[float, float, float],
+    du: float,
+    dv: float,
+    beyond: float,
+) -> tuple[bool, int, tuple[float, float, float], bool, bool] | kernels.Declined:
+    return _bindings.walk_from(surface, face, bary, du, dv, beyond, _POLAR)
+
+
+@kernels.fast_path(_walk_from_compiled)
+def walk_from(
+    surface: MeshSurface,
+    face: int,
+    bary: tuple[float, float, float],
+    du: float,
+    dv: float,
+    beyond: float,
+) -> tuple[bool, int, tuple[float, float, float], bool, bool]:
+    """A walk on a mesh without fillets, from its start: the step ``du t1 + dv t2`` in the
+    local frame at ``(face, bary)`` projected onto the face (the frame's normal the corner
+    normals interpolated, as :func:`frames_of_rows` has it, in plain floats summed in order:
+    no BLAS call decides a last bit), then :func:`walk_faces`. Whether it moved at all (a
+    null step does not), then :func:`walk_faces`' answer; compiled as ``_compiled.walk_from``."""
+    v, c = surface.vertices, surface.corner_normals[face].tolist()
+    tri = [v[i].tolist() for i in surface.faces[face].tolist()]
+    b0, b1, b2 = bary
+    big = [(b0 * c[0][j] + b1 * c[1][j]) + b2 * c[2][j] for j in range(3)]
+    length = math.sqrt(_sum3([x * x for x in big]))
+    n = [-x / length for x in big]
+    ref = (1.0, 0.0, 0.0) if abs(n[2]) > _POLAR else (0.0, 0.0, 1.0)
+    k = _sum3([ref[j] * n[j] for j in range(3)])
+    m = [ref[j] - k * n[j] for j in range(3)]
+    m_len = math.sqrt(_sum3([x * x for x in m]))
+    t2 = [x / m_len for x in m]
+    t1 = _cross3(n, t2)
+    step = [du * t1[j] + dv * t2[j] for j in range(3)]
+    fn = _cross3(
+        [tri[1][j] - tri[0][j] for j in range(3)], [tri[2][j] - tri[0][j] for j in range(3)]
+    )
+    size = math.sqrt(_sum3([x * x for x in fn]))
+    fn = [x / size for x in fn]
+    k = _sum3([step[j] * fn[j] for j in range(3)])
+    d3 = [step[j] - k * fn[j] for j in range(3)]
+    remaining = math.sqrt(
+        du * du + dv * dv
+    )  # not hypot: numba's and CPython's differ in a last bit
+    norm = math.sqrt(_sum3([x * x for x in d3]))
+    if remaining == 0.0 or norm == 0.0:
+        return False, face, bary, True, False
+    d = (d3[0] / norm, d3[1] / norm, d3[2] / norm)
+    end, b, ended, crossed = walk_faces(
+        surface.walk_tables, surface.neighbours, face, d, bary, remaining, beyond
+    )
+    return True, end, b, ended, crossed
+
+
+def _sum3(x: list[float]) -> float:
+    return (x[0] + x[1]) + x[2]
+
+
+def _cross3(a: list[float], b: list[float]) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 def _walk_compiled(

@@ -20,7 +20,7 @@ from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
 from mansoc.domain.hand import Hand, HandModel
-from mansoc.domain.mesh import MeshSurface, frames_of_rows, walk_faces
+from mansoc.domain.mesh import MeshSurface, frames_of_rows, walk_faces, walk_from
 from mansoc.domain.objects import Cylinder, Sphere, Surface, SurfaceFrame
 from mansoc.domain.task import Task, evaluate_task, task_errors
 from mansoc.domain.workspace import WorkspaceModel
@@ -791,3 +791,27 @@ def test_the_compiled_mesh_frames_are_the_definition(
     got, want = frames_of_rows(s, faces, b), frames_of_rows.definition(s, faces, b)
     for name in SurfaceFrame.__dataclass_fields__:
         assert np.array_equal(getattr(got, name), getattr(want, name)), name
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(1, 3),
+    st.floats(0.0, 0.03),
+    st.integers(0, 2**16),
+    st.floats(-0.2, 0.2),
+    st.floats(-0.2, 0.2),
+    st.sampled_from([-1.0, 0.004]),
+    st.booleans(),
+)
+def test_the_compiled_walk_from_a_point_is_the_definition(
+    level: int, noise: float, seed: int, du: float, dv: float, beyond: float, box: bool
+) -> None:
+    """The step's direction in the local frame, projected onto the face, then the walk: the
+    same end, bit for bit (a null step included: it does not move)."""
+    s = BOX if box else _noisy_sphere(level, noise, seed)
+    rng = np.random.default_rng(seed)
+    face = int(rng.integers(len(s.faces)))
+    b = tuple(float(x) for x in rng.dirichlet([1.0, 1.0, 1.0]))
+    args = (s, face, b, du, dv, beyond)
+    assert walk_from(*args) == walk_from.definition(*args)
+    assert walk_from(s, face, b, 0.0, 0.0, beyond) == (False, face, b, True, False)
