@@ -44,6 +44,7 @@ __all__ = [
     "walk_faces",
     "walk_from",
     "warm",
+    "wrenches_of_forces",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -455,6 +456,14 @@ def walk_from(
         return False, int(face), b, True, False
     out = (float(b_arr[0]), float(b_arr[1]), float(b_arr[2]))
     return True, int(end), out, bool(ended), bool(crossed)
+
+
+def wrenches_of_forces(
+    forces: FloatArray, points: FloatArray, torque_scale: float, center: FloatArray
+) -> FloatArray:
+    """``contact.wrenches_of_forces`` of ``(k, m, 3)`` forces: ``(k, 6, m)``."""
+    out = _kernels().wrenches_of_forces(arg(forces), arg(points), float(torque_scale), arg(center))
+    return np.asarray(out)
 
 
 def warm() -> float:

@@ -1574,6 +1574,23 @@ def walk_from(  # type: ignore[no-untyped-def]
     return True, end, ended, crossed
 
 
+@_jit
+def wrenches_of_forces(forces, points, torque_scale, center):  # type: ignore[no-untyped-def]
+    """``contact.wrenches_of_forces`` of ``(k, m, 3)`` forces at ``(k, 3)`` points: the force
+    rows, then ``(p − c) × f / ρ``, element by element as ``geometry.cross`` has it."""
+    k, m = forces.shape[0], forces.shape[1]
+    out = np.empty((k, 6, m))
+    for i in range(k):
+        a0, a1, a2 = points[i, 0] - center[0], points[i, 1] - center[1], points[i, 2] - center[2]
+        for c in range(m):
+            f0, f1, f2 = forces[i, c, 0], forces[i, c, 1], forces[i, c, 2]
+            out[i, 0, c], out[i, 1, c], out[i, 2, c] = f0, f1, f2
+            out[i, 3, c] = (a1 * f2 - a2 * f1) / torque_scale
+            out[i, 4, c] = (a2 * f0 - a0 * f2) / torque_scale
+            out[i, 5, c] = (a0 * f1 - a1 * f0) / torque_scale
+    return out
+
+
 def warm() -> None:
     """Compile (or load from the disk cache) every kernel: each called once on small inputs."""
     k = sys.modules[__name__]
@@ -1619,6 +1636,7 @@ def warm() -> None:
         np.eye(3), np.array([[0, 1, 2]], np.int64), np.ones((1, 3, 3)), np.zeros(1, np.int64),
         np.full((1, 3), 1 / 3), 0.9, 0.5, np.empty((12, 1, 3)),
     )  # fmt: skip
+    k.wrenches_of_forces(np.ones((1, 5, 3)), np.ones((1, 3)), 0.05, np.zeros(3))
     e = np.eye(3)[None]
     k.walk_from(
         np.eye(3), np.array([[0, 1, 2]], np.int64), np.ones((1, 3, 3)), e[:, 0], e[:, 1],

@@ -311,8 +311,7 @@ def _candidate_scores(cs: ContactSystem, task: Task) -> tuple[float, float]:
     kernels know the object, so a rejected candidate never builds its frames."""
     reqs = task.requirements()
     if task.distance and reqs.shape[0] and len(cs):
-        near = closest_points(cs.wrenches, reqs)
-        return near.error, near.spread
+        return scores_of(closest_points(cs.wrenches, reqs).distances2)
     return task_report(cs, task).error, 0.0
 
 

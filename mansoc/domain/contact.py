@@ -22,6 +22,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mansoc.domain import _bindings, kernels
 from mansoc.domain.geometry import cross
 from mansoc.domain.objects import SurfaceFrame
 
@@ -141,12 +142,23 @@ class Frictionless:
         return frame.n_u[..., None, :], frame.n_v[..., None, :]
 
 
+def _wrenches_compiled(
+    forces: FloatArray, points: FloatArray, torque_scale: float, center: ArrayLike = (0, 0, 0)
+) -> FloatArray | kernels.Declined:
+    f, p = np.asarray(forces), np.asarray(points)
+    if f.ndim != 3 or p.shape != (f.shape[0], 3) or f.shape[2] != 3:
+        return kernels.DECLINED  # the kernel takes k contacts' (k, m, 3) forces
+    return _bindings.wrenches_of_forces(f, p, float(torque_scale), np.asarray(center, dtype=float))
+
+
+@kernels.fast_path(_wrenches_compiled)
 def wrenches_of_forces(
     forces: FloatArray, points: FloatArray, torque_scale: float, center: ArrayLike = (0, 0, 0)
 ) -> FloatArray:
     """Wrenches ``[f ; (p − c) × f / ρ]`` of forces ``(..., m, 3)`` at points ``(..., 3)``.
 
-    Returns ``(..., 6, m)``: one wrench column per force.
+    Returns ``(..., 6, m)``: one wrench column per force. Compiled for ``(k, m, 3)`` forces as
+    ``_compiled.wrenches_of_forces`` (the same operations: bit for bit).
     """
     arm = np.asarray(points, dtype=float) - np.asarray(center, dtype=float)
     return _stack_wrenches(forces, cross(arm[..., None, :], forces) / torque_scale)

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from mansoc.domain import _bindings, _compiled, kernel_args, kernels
 from mansoc.domain.compliance import capacity_arrays, compliance_errors
 from mansoc.domain.conditioning import displacement_arrays, hand_displacements
-from mansoc.domain.contact import RANK_TOLERANCE
+from mansoc.domain.contact import RANK_TOLERANCE, wrenches_of_forces
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform
 from mansoc.domain.grasp import GraspObject
@@ -815,3 +815,21 @@ def test_the_compiled_walk_from_a_point_is_the_definition(
     args = (s, face, b, du, dv, beyond)
     assert walk_from(*args) == walk_from.definition(*args)
     assert walk_from(s, face, b, 0.0, 0.0, beyond) == (False, face, b, True, False)
+
+
+@given(
+    st.integers(1, 6),
+    st.integers(1, 9),
+    st.integers(0, 2**16),
+    st.floats(1e-3, 1.0),
+)
+def test_the_compiled_wrenches_of_forces_are_the_definition(
+    k: int, m: int, seed: int, torque_scale: float
+) -> None:
+    """``[f ; (p − c) × f / ρ]``, bit for bit; shapes the kernel does not take are declined."""
+    rng = np.random.default_rng(seed)
+    forces, points, center = rng.normal(size=(k, m, 3)), rng.normal(size=(k, 3)), rng.normal(size=3)
+    got = wrenches_of_forces(forces, points, torque_scale, center)
+    assert np.array_equal(got, wrenches_of_forces.definition(forces, points, torque_scale, center))
+    one = wrenches_of_forces(forces[0], points[0], torque_scale, center)  # (m, 3) at a point
+    assert np.array_equal(one, got[0])
