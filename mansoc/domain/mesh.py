@@ -952,8 +952,9 @@ class MeshContactSystem(ContactSystem):
 
     def moved(self, u: ArrayLike, v: ArrayLike) -> MeshContactSystem:
         """The system with each contact walked by its step ``(u_i, v_i)`` (m, local frame)."""
-        du = np.broadcast_to(np.asarray(u, dtype=float), self.u.shape)
-        dv = np.broadcast_to(np.asarray(v, dtype=float), self.v.shape)
+        du, dv = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
+        if du.shape != self.u.shape or dv.shape != self.v.shape:  # a scalar for every contact
+            du, dv = np.broadcast_to(du, self.u.shape), np.broadcast_to(dv, self.v.shape)
         points = tuple(
             at if a == 0.0 and b == 0.0 else walk(self.mesh, at, float(a), float(b))
             for at, a, b in zip(self.points, du.tolist(), dv.tolist(), strict=True)

@@ -84,9 +84,9 @@ def scores_of(distances2: ArrayLike) -> tuple[float, float]:
     distances gives the same bits)."""
     error = 0.0
     spread = 0.0
-    for d in np.asarray(distances2, dtype=float):
-        error += float(d)
-        spread += max(math.sqrt(float(d)) - MET, 0.0)
+    for d in np.asarray(distances2, dtype=float).tolist():  # Python floats: no numpy scalars
+        error += d
+        spread += max(math.sqrt(d) - MET, 0.0)
     return error, spread
 
 
@@ -95,7 +95,7 @@ def _columns(wrenches: ArrayLike) -> tuple[FloatArray, int, int]:
     if w.ndim != 3 or w.shape[1] != 6:
         raise ValueError(f"contact wrenches must be (k, 6, m), not {w.shape}")
     k, _, m = w.shape
-    return np.ascontiguousarray(np.moveaxis(w, 1, 0).reshape(6, k * m)), k, m
+    return np.ascontiguousarray(w.transpose(1, 0, 2).reshape(6, k * m)), k, m
 
 
 def _closest_compiled(wrenches: ArrayLike, requirements: ArrayLike) -> Closest:
