@@ -415,6 +415,15 @@ def mesh_frames(
     return out if ok else None
 
 
+def _walk_tables(tables: Any, neighbours: NDArray[np.intp]) -> tuple[Any, ...]:
+    """A mesh's walk tables (``mesh._WalkTables``) and neighbours as the kernels take them."""
+    return (
+        arg(tables.e1), arg(tables.e2), arg(tables.gram_inv), arg(tables.edge_unit),
+        arg(tables.edge_out), arg(tables.slots, np.int64), arg(tables.crease, np.bool_),
+        arg(neighbours, np.int64),
+    )  # fmt: skip
+
+
 def walk_faces(
     tables: Any,
     neighbours: NDArray[np.intp],
@@ -427,10 +436,8 @@ def walk_faces(
     """``mesh.walk_faces`` on the walk tables (``mesh._WalkTables``)."""
     d_arr, b_arr = np.array(d, dtype=float), np.array(b, dtype=float)
     end, ended, crossed = _kernels().walk_faces(
-        arg(tables.e1), arg(tables.e2), arg(tables.gram_inv), arg(tables.edge_unit),
-        arg(tables.edge_out), arg(tables.slots, np.int64), arg(tables.crease, np.bool_),
-        arg(neighbours, np.int64), int(face), d_arr, b_arr, float(remaining), float(beyond),
-    )  # fmt: skip
+        _walk_tables(tables, neighbours), int(face), d_arr, b_arr, float(remaining), float(beyond)
+    )
     return int(end), (float(b_arr[0]), float(b_arr[1]), float(b_arr[2])), bool(ended), bool(crossed)
 
 
@@ -444,13 +451,11 @@ def walk_from(
     polar: float,
 ) -> tuple[bool, int, tuple[float, float, float], bool, bool]:
     """``mesh.walk_from`` on a fillet-free ``mesh.MeshSurface``."""
-    t = surface.walk_tables
     b_arr = np.array(b, dtype=float)
     moved, end, ended, crossed = _kernels().walk_from(
         arg(surface.vertices), arg(surface.faces, np.int64), arg(surface.corner_normals),
-        arg(t.e1), arg(t.e2), arg(t.gram_inv), arg(t.edge_unit), arg(t.edge_out),
-        arg(t.slots, np.int64), arg(t.crease, np.bool_), arg(surface.neighbours, np.int64),
-        int(face), b_arr, float(du), float(dv), float(beyond), float(polar),
+        _walk_tables(surface.walk_tables, surface.neighbours), int(face), b_arr, float(du),
+        float(dv), float(beyond), float(polar),
     )  # fmt: skip
     if not moved:
         return False, int(face), b, True, False

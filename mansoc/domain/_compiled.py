@@ -1283,11 +1283,10 @@ def surface_gauss_newton(  # type: ignore[no-untyped-def]
 
 
 @_jit
-def walk_faces(  # type: ignore[no-untyped-def]
-    e1, e2, gram_inv, edge_unit, edge_out, slots, crease, neighbours, face, d, b, remaining, beyond
-):
+def walk_faces(tables, face, d, b, remaining, beyond):  # type: ignore[no-untyped-def]
     """``mesh.walk_faces``: the same operations in the same order, on the walk tables'
     arrays; ``d`` and ``b`` are worked in place. (face, ended, crossed)."""
+    e1, e2, gram_inv, edge_unit, edge_out, slots, crease, neighbours = tables
     crossed = False
     entered = -1
     rate = np.empty(3)
@@ -1493,25 +1492,7 @@ def mesh_frames(vertices, faces, corner_normals, face_of, bary, polar, alpha, ou
 
 
 @_jit
-def walk_from(  # type: ignore[no-untyped-def]
-    vertices,
-    faces,
-    corner_normals,
-    e1,
-    e2,
-    gram_inv,
-    edge_unit,
-    edge_out,
-    slots,
-    crease,
-    neighbours,
-    face,
-    b,
-    du,
-    dv,
-    beyond,
-    polar,
-):
+def walk_from(vertices, faces, corner_normals, tables, face, b, du, dv, beyond, polar):  # type: ignore[no-untyped-def]
     """``mesh.walk_from``: the step's direction in the face, then :func:`walk_faces`; ``b``
     is worked in place. (moved, face, ended, crossed)."""
     c = corner_normals[face]
@@ -1556,21 +1537,7 @@ def walk_from(  # type: ignore[no-untyped-def]
         return False, face, True, False
     for j in range(3):
         d[j] = d[j] / norm
-    end, ended, crossed = walk_faces(
-        e1,
-        e2,
-        gram_inv,
-        edge_unit,
-        edge_out,
-        slots,
-        crease,
-        neighbours,
-        face,
-        d,
-        b,
-        remaining,
-        beyond,
-    )
+    end, ended, crossed = walk_faces(tables, face, d, b, remaining, beyond)
     return True, end, ended, crossed
 
 
@@ -1638,17 +1605,14 @@ def warm() -> None:
     )  # fmt: skip
     k.wrenches_of_forces(np.ones((1, 5, 3)), np.ones((1, 3)), 0.05, np.zeros(3))
     e = np.eye(3)[None]
-    k.walk_from(
-        np.eye(3), np.array([[0, 1, 2]], np.int64), np.ones((1, 3, 3)), e[:, 0], e[:, 1],
-        np.eye(2)[None], np.tile(e, (1, 1, 1)), np.tile(e, (1, 1, 1)),
-        np.zeros((1, 3, 2), np.int64), np.zeros((1, 3), np.bool_), np.full((1, 3), -1, np.int64),
-        0, np.full(3, 1 / 3), 0.01, 0.0, -1.0, 0.9,
-    )  # fmt: skip
-    k.walk_faces(
+    tables = (
         e[:, 0], e[:, 1], np.eye(2)[None], np.tile(e, (1, 1, 1)), np.tile(e, (1, 1, 1)),
         np.zeros((1, 3, 2), np.int64), np.zeros((1, 3), np.bool_), np.full((1, 3), -1, np.int64),
-        0, np.array([1.0, 0.0, 0.0]), np.full(3, 1 / 3), 1.0, -1.0,
     )  # fmt: skip
+    corner = np.ones((1, 3, 3))
+    triangle = (np.eye(3), np.array([[0, 1, 2]], np.int64), corner)
+    k.walk_from(*triangle, tables, 0, np.full(3, 1 / 3), 0.01, 0.0, -1.0, 0.9)
+    k.walk_faces(tables, 0, np.array([1.0, 0.0, 0.0]), np.full(3, 1 / 3), 1.0, -1.0)
     k.follow_contacts(
         posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
         0.01, 1e-6, 1e-12, 12, 1e-8,
