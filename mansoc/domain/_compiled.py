@@ -1409,6 +1409,42 @@ def _mesh_lift_rate(d, b_d, n_d, b, w, corners, disp, n, h, alpha, c, wd, disp_d
 
 
 @_jit
+def _local_frame(  # type: ignore[no-untyped-def]
+    vertices, faces, corner_normals, f, b, polar, tri, outward, n, ref, t1, t2, e1, e2, fn
+):
+    """The local frame at barycentric ``b`` of face ``f`` (``mesh.frames_of_rows``' first
+    part): its triangle, the interpolated outward normal and the inward ``n``, the tangents'
+    reference axis, ``t1``, ``t2``, the face's edges and unit normal, into the arrays given;
+    the normal's length before normalising and ``t2``'s (``m``'s) length."""
+    for r in range(3):
+        for j in range(3):
+            tri[r, j] = vertices[faces[f, r], j]
+    _combine3(b, corner_normals[f], outward)
+    length = math.sqrt(_dot3(outward, outward))
+    for j in range(3):
+        outward[j] = outward[j] / length
+        n[j] = -outward[j]
+    ref[0], ref[1], ref[2] = 0.0, 0.0, 1.0
+    if abs(n[2]) > polar:
+        ref[0], ref[2] = 1.0, 0.0
+    k = _dot3(ref, n)
+    for j in range(3):
+        t2[j] = ref[j] - k * n[j]
+    m_len = math.sqrt(_dot3(t2, t2))
+    for j in range(3):
+        t2[j] = t2[j] / m_len
+    _cross3(n, t2, t1)
+    for j in range(3):
+        e1[j] = tri[1, j] - tri[0, j]
+        e2[j] = tri[2, j] - tri[0, j]
+    _cross3(e1, e2, fn)
+    size = math.sqrt(_dot3(fn, fn))
+    for j in range(3):
+        fn[j] = fn[j] / size
+    return length, m_len
+
+
+@_jit
 def mesh_frames(vertices, faces, corner_normals, face_of, bary, polar, alpha, out):  # type: ignore[no-untyped-def]
     """``mesh.frames_at`` of a mesh without fillets: each point's frame into ``out``
     ``(12, k, 3)`` (the ``SurfaceFrame`` fields in order), the same operations in the same
@@ -1417,41 +1453,15 @@ def mesh_frames(vertices, faces, corner_normals, face_of, bary, polar, alpha, ou
     v = np.empty((9, 3))  # scratch rows
     for i in range(face_of.shape[0]):
         f = face_of[i]
-        for r in range(3):
-            for j in range(3):
-                tri[r, j] = vertices[faces[f, r], j]
         corners = corner_normals[f]
         b = bary[i]
         p, n, t1, t2 = out[0, i], out[1, i], out[2, i], out[3, i]
-        big_n = v[0]
-        _combine3(b, corners, big_n)
-        length = math.sqrt(_dot3(big_n, big_n))
+        outward, ref, e1, e2, fn = v[1], v[2], v[4], v[5], v[6]
+        length, m_len = _local_frame(
+            vertices, faces, corner_normals, f, b, polar, tri, outward, n, ref, t1, t2, e1, e2, fn
+        )
         if not length > 0:
             return False
-        outward = v[1]
-        for j in range(3):
-            outward[j] = big_n[j] / length
-            n[j] = -outward[j]
-        ref = v[2]
-        ref[0], ref[1], ref[2] = 0.0, 0.0, 1.0
-        if abs(n[2]) > polar:
-            ref[0], ref[2] = 1.0, 0.0
-        k = _dot3(ref, n)
-        m = v[3]
-        for j in range(3):
-            m[j] = ref[j] - k * n[j]
-        m_len = math.sqrt(_dot3(m, m))
-        for j in range(3):
-            t2[j] = m[j] / m_len
-        _cross3(n, t2, t1)
-        e1, e2, fn = v[4], v[5], v[6]
-        for j in range(3):
-            e1[j] = tri[1, j] - tri[0, j]
-            e2[j] = tri[2, j] - tri[0, j]
-        _cross3(e1, e2, fn)
-        size = math.sqrt(_dot3(fn, fn))
-        for j in range(3):
-            fn[j] = fn[j] / size
         g11, g12, g22 = _dot3(e1, e1), _dot3(e1, e2), _dot3(e2, e2)
         det = g11 * g22 - g12 * g12
         # the in-plane motions along t1 and t2, their barycentric and normal rates
@@ -1495,38 +1505,14 @@ def mesh_frames(vertices, faces, corner_normals, face_of, bary, polar, alpha, ou
 def walk_from(vertices, faces, corner_normals, tables, face, b, du, dv, beyond, polar):  # type: ignore[no-untyped-def]
     """``mesh.walk_from``: the step's direction in the face, then :func:`walk_faces`; ``b``
     is worked in place. (moved, face, ended, crossed)."""
-    c = corner_normals[face]
-    big = np.empty(3)
-    _combine3(b, c, big)
-    length = math.sqrt(_dot3(big, big))
-    n = np.empty(3)
-    for j in range(3):
-        n[j] = -big[j] / length
-    ref = np.zeros(3)
-    if abs(n[2]) > polar:
-        ref[0] = 1.0
-    else:
-        ref[2] = 1.0
-    k = _dot3(ref, n)
-    t2 = np.empty(3)
-    for j in range(3):
-        t2[j] = ref[j] - k * n[j]
-    m_len = math.sqrt(_dot3(t2, t2))
-    for j in range(3):
-        t2[j] = t2[j] / m_len
-    t1 = np.empty(3)
-    _cross3(n, t2, t1)
+    v = np.empty((8, 3))  # scratch rows
+    tri, n, t1, t2, fn = np.empty((3, 3)), v[0], v[1], v[2], v[3]
+    _local_frame(
+        vertices, faces, corner_normals, face, b, polar, tri, v[4], n, v[5], t1, t2, v[6], v[7], fn
+    )
     step = np.empty(3)
     for j in range(3):
         step[j] = du * t1[j] + dv * t2[j]
-    a, bb, fn = np.empty(3), np.empty(3), np.empty(3)
-    for j in range(3):
-        a[j] = vertices[faces[face, 1], j] - vertices[faces[face, 0], j]
-        bb[j] = vertices[faces[face, 2], j] - vertices[faces[face, 0], j]
-    _cross3(a, bb, fn)
-    size = math.sqrt(_dot3(fn, fn))
-    for j in range(3):
-        fn[j] = fn[j] / size
     k = _dot3(step, fn)
     d = np.empty(3)
     for j in range(3):

@@ -665,34 +665,37 @@ def _walk(
     surface: MeshSurface, at: MeshPoint, du: float, dv: float, beyond: float | None
 ) -> tuple[MeshPoint, bool]:
     """:func:`walk`; with ``beyond``, cut short that far past the first crease crossed (and
-    whether one was): the step's direction in the face, then :func:`walk_faces`."""
+    whether one was): the step's direction in the face, then :func:`walk_faces` — from the
+    interpolated normal (:func:`walk_from`), or from the blended one on a filleted mesh."""
+    past = -1.0 if beyond is None else beyond
     if surface.fillet == 0:
-        moved, face, b, ended, crossed = walk_from(
-            surface, at.face, at.bary, du, dv, -1.0 if beyond is None else beyond
-        )
-        if not moved:
-            return at, False
-        if not ended:
-            raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
-        return _point(face, np.asarray(b)), crossed
+        moved, face, b, ended, crossed = walk_from(surface, at.face, at.bary, du, dv, past)
+    else:
+        moved, face, b, ended, crossed = _walk_blended(surface, at, du, dv, past)
+    if not moved:
+        return at, False
+    if not ended:
+        raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
+    return _point(face, np.asarray(b)), crossed
+
+
+def _walk_blended(
+    surface: MeshSurface, at: MeshPoint, du: float, dv: float, beyond: float
+) -> tuple[bool, int, tuple[float, float, float], bool, bool]:
+    """:func:`walk_from` on a filleted mesh: the local frame's normal blended across creases."""
     t1, t2 = _tangents_at(surface, at)
     d3 = _in_face(surface.triangle(at.face), du * t1 + dv * t2)
     remaining = math.hypot(du, dv)
     norm = float(np.linalg.norm(d3))
     if remaining == 0.0 or norm == 0.0:
-        return at, False
-    face, b, ended, crossed = walk_faces(
-        surface.walk_tables,
-        surface.neighbours,
-        at.face,
-        (float(d3[0]) / norm, float(d3[1]) / norm, float(d3[2]) / norm),
-        at.bary,
-        remaining,
-        -1.0 if beyond is None else beyond,
+        return False, at.face, at.bary, True, False
+    d = (float(d3[0]) / norm, float(d3[1]) / norm, float(d3[2]) / norm)
+    return (
+        True,
+        *walk_faces(
+            surface.walk_tables, surface.neighbours, at.face, d, at.bary, remaining, beyond
+        ),
     )
-    if not ended:
-        raise ModelError("a walk on the mesh did not end (a degenerate mesh)")
-    return _point(face, np.asarray(b)), crossed
 
 
 def _walk_from_compiled(
@@ -740,17 +743,16 @@ def walk_from(
     fn = [x / size for x in fn]
     k = _sum3([step[j] * fn[j] for j in range(3)])
     d3 = [step[j] - k * fn[j] for j in range(3)]
-    remaining = math.sqrt(
-        du * du + dv * dv
-    )  # not hypot: numba's and CPython's differ in a last bit
+    # Not hypot: numba's and CPython's differ in a last bit.
+    remaining = math.sqrt(du * du + dv * dv)
     norm = math.sqrt(_sum3([x * x for x in d3]))
     if remaining == 0.0 or norm == 0.0:
         return False, face, bary, True, False
     d = (d3[0] / norm, d3[1] / norm, d3[2] / norm)
-    end, b, ended, crossed = walk_faces(
-        surface.walk_tables, surface.neighbours, face, d, bary, remaining, beyond
+    return (
+        True,
+        *walk_faces(surface.walk_tables, surface.neighbours, face, d, bary, remaining, beyond),
     )
-    return True, end, b, ended, crossed
 
 
 def _sum3(x: list[float]) -> float:

@@ -47,7 +47,8 @@ class RunPublisher:
         self.session = session
         self.keys = keys
         self.run_id = run_id
-        self.published = 0
+        self.published = 0  # writes taken
+        self.sent = 0  # puts made (a key nobody subscribes to is not put)
         self._latest: dict[str, bytes] = {}
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._matching: dict[str, bool] = {}  # key → whether a subscriber matches it
@@ -110,6 +111,7 @@ class RunPublisher:
             pub, data = item
             with contextlib.suppress(zenoh.ZError):
                 pub.put(data)
+            self.sent += 1
 
     def subscribed(self) -> bool:
         """Whether any subscriber matches the run's keys (its summary's key stands for all)."""

@@ -59,12 +59,7 @@ class SensedObject:
                 self._palm = rp
             palm0 = self._palm
             p = _apply(palm0, _apply_t(rp, _sub(p, _vec(palm["position"]))))
-            columns = [_apply(palm0, _apply_t(rp, c)) for c in _columns(r, 1 if self._start else 3)]
-            x_axis = columns[0]
-            if self._start is None:  # the whole rotation once; after it, its x axis is enough
-                r = _from_columns(columns)
-        else:
-            x_axis = _columns(r, 1)[0]
+            r = _from_columns([_apply(palm0, _apply_t(rp, c)) for c in _columns(r)])
         if self._start is None:
             self._start = (p, r)
         p0, r0 = self._start
@@ -75,7 +70,7 @@ class SensedObject:
         scale = math.sqrt(_dot(g, g)) or 1.0
         self.height_loss = max(self.height_loss, _dot(d, g) / scale)
         # about the object's own axis, as the planner counts it: turn_about_z(r0ᵀ r)
-        seen = _apply_t(r0, x_axis)
+        seen = _apply_t(r0, _columns(r)[0])
         angle = math.atan2(seen[1], seen[0])
         step = math.remainder(angle - self._last_angle, 2 * math.pi)
         self.turn += step
@@ -130,9 +125,8 @@ def _apply_t(r: Rows, v: Vec) -> Vec:
     )
 
 
-def _columns(r: Rows, n: int) -> list[Vec]:
-    """The first ``n`` columns of ``r``."""
-    return [(r[0][j], r[1][j], r[2][j]) for j in range(n)]
+def _columns(r: Rows) -> list[Vec]:
+    return [(r[0][j], r[1][j], r[2][j]) for j in range(3)]
 
 
 def _from_columns(c: list[Vec]) -> Rows:

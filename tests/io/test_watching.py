@@ -82,8 +82,8 @@ def test_the_latest_state_is_answered_to_queries(listener: tuple[zenoh.Session, 
 def test_a_key_nobody_watches_is_not_put_until_someone_does(
     listener: tuple[zenoh.Session, str],
 ) -> None:
-    """Writes to keys no subscriber matches only become their latest (nothing is queued for
-    the sender); once a subscriber matches, every write reaches it, the latest still answered."""
+    """Writes to keys no subscriber matches only become their latest (nothing is put); once a
+    subscriber matches, every write reaches it, and the latest is still answered."""
     session, ep = listener
     publisher = RunPublisher(session, Keys(), "r2")
     client = open_session(BusConfig(connect=(ep,)))
@@ -91,7 +91,6 @@ def test_a_key_nobody_watches_is_not_put_until_someone_does(
     try:
         for i in range(50):
             publisher("/bb/actuation", {"value": {"step": i}})
-        assert publisher._outbox.qsize() == 0  # nobody matched: nothing to send
         assert publisher.published == 50
         sub = client.declare_subscriber(
             "mansoc/run/r2/bb/actuation",
@@ -111,7 +110,9 @@ def test_a_key_nobody_watches_is_not_put_until_someone_does(
         sub.undeclare()
     finally:
         client.close()
-        publisher.close()
+        publisher.close()  # what was queued is sent first
+    assert publisher.published == 60
+    assert publisher.sent == 10  # the ten written while matched, none of the fifty before
 
 
 def test_a_queried_state_never_overrides_a_live_one() -> None:
