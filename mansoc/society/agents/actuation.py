@@ -16,6 +16,7 @@ The object turning by ``φ`` about its z axis is, in the object frame, the hand 
 
 from __future__ import annotations
 
+import asyncio
 import math
 import time
 from collections.abc import Awaitable, Callable, Sequence
@@ -365,7 +366,10 @@ class ActuationAgent(AgentBase):
         # turn it is planned to make: the planner never runs ahead of the object).
         self.track: Callable[[bool], Awaitable[None]] | None = None
         self.track_every = 5
+        self.regrip_s = 0.3  # s the fingers settle under the grips after a replacement
+        self.top_ups, self.turn_margin_deg, self._topped = 20, 0.1, 0
         self._gripping = False
+        self._regrip = False  # a replacement was made: the whole grasp grips again first
         # With a hand that reports what it senses: the plan is rebased on it.
         self.sensing: Sensing | None = None
 
@@ -385,6 +389,43 @@ class ActuationAgent(AgentBase):
             return now - self._held_since[1] >= self.hold_s
         return self.steps >= self.hold_steps
 
+    def _top_up(self) -> bool:
+        """A rotation with a hand that senses the object is done when the object has turned:
+        the planned turn done, the object — its fingertips compliant — may lag it by a few
+        hundredths of a degree; the angle is then set back by the shortfall, so the loop goes
+        on by it (at most :attr:`top_ups` times) until the sensed turn is past the target by
+        :attr:`turn_margin_deg` (the object settles by ~0.05° as the fixture lets it go, which
+        a turn counted from the release does not see). Whether it set the angle back."""
+        if self.motion != "rotate" or self.sensing is None or self._topped >= self.top_ups:
+            return False
+        sensed = self.sensing.sensed_turn(self.angle_deg)
+        if sensed is None:
+            return False
+        sign = math.copysign(1.0, self.target)
+        shortfall = abs(self.target) + self.turn_margin_deg - sign * sensed
+        if shortfall <= 0.0:
+            return False
+        self._topped += 1
+        self.angle_deg = self.target - sign * shortfall
+        return True
+
+    async def _regripped(self) -> None:
+        """After a replacement: the whole grasp grips again, as planned, where the plan was
+        rebased when the finger landed; the fingers settle under the new grips for
+        :attr:`regrip_s`, and the plan is rebased again on where they settled. A finger placed
+        pressing at 0.3 N rolls on its pad as its grip comes up (a millimetre or two on the
+        simulated hand): rebased before that, its set-point would stay where it landed and
+        its spring would push against its own grip from then on."""
+        assert self.track is not None
+        await self.equilibrium.ask(self.steps)
+        await self.track(True)
+        if self.sensing is not None and self.regrip_s > 0:
+            await asyncio.sleep(self.regrip_s)
+            self.sensing.rebase(self.angle_deg)
+            turn = self.sensing.take_turn()
+            if turn is not None:
+                self.angle_deg = turn
+
     def _command(self, joints: dict[str, list[float]]) -> None:
         self.bb.write(
             ACTUATION,
@@ -398,7 +439,7 @@ class ActuationAgent(AgentBase):
         )
 
     async def run(self) -> ActuationOutcome:
-        while not self._done():
+        while not (self._done() and not self._top_up()):
             await self.scheduler.attention(self.name)
             self.set_state(AgentState.WORKING)
             if self.sensing is not None:
@@ -414,6 +455,9 @@ class ActuationAgent(AgentBase):
                     await self.equilibrium.ask(self.steps)
                     await self.track(True)
                     self._gripping = True
+                elif self.track is not None and self._regrip:
+                    await self._regripped()
+                self._regrip = False
                 if self.clock is not None:
                     self.clock.restart()  # the loop was away (or is starting): no catching up
                 while not self._done():
@@ -437,10 +481,15 @@ class ActuationAgent(AgentBase):
                         await self.track(self._done() or self.motion != "hold")
             except Preempted:
                 self.preemptions += 1
+                self._regrip = True
                 self.set_state(AgentState.PREEMPTED)
                 continue
-        # Preempted by the last step: the replacement under way finishes before the end.
+        # Preempted by the last step: the replacement under way finishes before the end, and
+        # the whole grasp grips again.
         await self.scheduler.attention(self.name)
+        if self.track is not None and self._regrip:
+            await self._regripped()
+            self._regrip = False
         self.set_state(AgentState.DONE)
         what = (
             f"rotated the object by {self.angle_deg:.1f}°"

@@ -96,6 +96,16 @@ class Sensing:
         t = None if sensed is None else sensed.data.get("sim_time")
         return None if t is None else float(t)
 
+    def sensed_turn(self, angle_deg: float) -> float | None:
+        """The object's turn about its own axis as the hand senses it now (degrees, unwrapped
+        about ``angle_deg``, the planned one); None without an object pose."""
+        sensed = self._view.read(HW_HAND)
+        pose = None if sensed is None else sensed.data.get("object_pose")
+        if pose is None:
+            return None
+        world_object = Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
+        return _unwrapped_turn(world_object, angle_deg)
+
     def take_turn(self) -> float | None:
         """The sensed turn of the last rebase, once (None: nothing new was sensed)."""
         turn, self.turn_deg = self.turn_deg, None
@@ -118,8 +128,7 @@ class Sensing:
         if pose is not None:
             world_object = Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
             frame = world_object.inverse() @ (_palm(data) or self.world_hand)
-            turn = math.degrees(turn_about_z(world_object.rotation))
-            self.turn_deg = angle_deg + math.remainder(turn - angle_deg, 360.0)
+            self.turn_deg = _unwrapped_turn(world_object, angle_deg)
         contacts = self._view.need(CONTACTS)
         fingers: FingersState = self._view.need(FINGERS)
         cs = self.memo.contacts_from(m, contacts)
@@ -168,3 +177,9 @@ def _palm(data: dict[str, Any]) -> Transform | None:
     if pose is None:
         return None
     return Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
+
+
+def _unwrapped_turn(world_object: Transform, angle_deg: float) -> float:
+    """The object's turn about its axis (degrees), the one nearest ``angle_deg``."""
+    turn = math.degrees(turn_about_z(world_object.rotation))
+    return angle_deg + math.remainder(turn - angle_deg, 360.0)
