@@ -31,8 +31,9 @@ FIGURES = [
 ]
 SCENARIOS = ["hold", "rotate"]  # docs/scenarios.md
 # The same scenarios executed on the embedded hand proxies (docs/scenarios.md): name, config,
-# the hand proxy, and hold's duration on it (s). The MuJoCo rotation does not complete every
-# time: it is run until it does (at most ATTEMPTS times) and the manifest says how many it took.
+# the hand proxy, and hold's duration on it (s). A run on a proxy is real time on a shared
+# machine, so one that fails is run again (at most ATTEMPTS times) and the manifest says how many
+# it took.
 PROXY_SCENARIOS = [
     ("hold_kinematic", "hold", "kinematic", 5.0),
     ("hold_mujoco", "hold", "mujoco", 10.0),
