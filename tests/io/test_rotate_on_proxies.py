@@ -63,7 +63,8 @@ def test_rotate_completes_on_the_kinematic_hand_proxy(cache_dir: Path, tmp_path:
         if not (c["op"] == "grasp" and c.get("guarded") and len(c["fingers"]) == 1):
             continue
         regrip = commands[k + 1]
-        assert regrip["op"] == "grasp" and not regrip.get("guarded")
+        assert regrip["op"] == "grasp"
+        assert not regrip.get("guarded")
         assert {f["name"] for f in regrip["fingers"]} == {"index", "middle", "ring", "thumb"}
         assert all("force" in f for f in regrip["fingers"])
         assert cmd_messages[k + 2].log_time_ns - reply_times[k + 1] >= 0.25e9
