@@ -8,7 +8,9 @@ Displacement Prerogative works out the finger joints that follow the contacts �
 forces for the load (gravity, which turns in the object frame as the object turns) and the
 joint torques ``τ = Jᵀ f``. Actuation is indulged until the envelope watch interrupts it; it
 stops at its next await, sends nothing more, and resumes when Conditioning hands the attention
-back.
+back. With a hand, it resumes by having the whole grasp grip again where the hand sensed it and
+rebasing the plan once the fingers have settled under the grips; with a hand that senses the
+object, a rotation ends when the object has made the turn as sensed, not only as planned.
 
 The object turning by ``φ`` about its z axis is, in the object frame, the hand frame turning by
 ``−φ`` about it: ``T_O_H(φ) = Rz(−φ) T_O_H(0)``; the contacts stay where they are on the object.
@@ -369,7 +371,7 @@ class ActuationAgent(AgentBase):
         self.regrip_s = 0.3  # s the fingers settle under the grips after a replacement
         self.top_ups, self.turn_margin_deg, self._topped = 20, 0.1, 0
         self._gripping = False
-        self._regrip = False  # a replacement was made: the whole grasp grips again first
+        self._regrip = False  # the attention was away (a replacement): grip again first
         # With a hand that reports what it senses: the plan is rebased on it.
         self.sensing: Sensing | None = None
 
