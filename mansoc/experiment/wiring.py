@@ -75,6 +75,7 @@ class Society:
         self.actuation.track_every = exp.config.execution.track_every
         sensing = Sensing(self.board, exp.models, self.memo)
         self.actuation.sensing = self.regrasp.sensing = sensing
+        self.regrasp.whole_grips = self.actuation.equilibrium.grips
         self.actuation.displacement.nominal = sensing.nominal
         act = exp.config.actuation
         trial = None if act is None else act.lift_trial

@@ -8,9 +8,8 @@ Displacement Prerogative works out the finger joints that follow the contacts �
 forces for the load (gravity, which turns in the object frame as the object turns) and the
 joint torques ``τ = Jᵀ f``. Actuation is indulged until the envelope watch interrupts it; it
 stops at its next await, sends nothing more, and resumes when Conditioning hands the attention
-back. With a hand, it resumes by having the whole grasp grip again where the hand sensed it and
-rebasing the plan once the fingers have settled under the grips; with a hand that senses the
-object, a rotation ends when the object has made the turn as sensed, not only as planned.
+back. With a hand that senses the object, a rotation ends when the object has made the turn as
+sensed, not only as planned.
 
 The object turning by ``φ`` about its z axis is, in the object frame, the hand frame turning by
 ``−φ`` about it: ``T_O_H(φ) = Rz(−φ) T_O_H(0)``; the contacts stay where they are on the object.
@@ -18,7 +17,6 @@ The object turning by ``φ`` about its z axis is, in the object frame, the hand 
 
 from __future__ import annotations
 
-import asyncio
 import math
 import time
 from collections.abc import Awaitable, Callable, Sequence
@@ -278,15 +276,29 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
             self._forces = (eq, names, contact_forces(names, eq, cs.frame.n, mu))
         return list(self._forces[2])
 
-    async def handle(self, request: int) -> EquilibriumState:
-        m = self.models
+    def _solve(self) -> tuple[ContactsState, ContactSystem, np.ndarray, EquilibriumResult]:
+        """The grip LP for the board's contacts and the load at the actuation's angle."""
         contacts: ContactsState = self.bb.need(CONTACTS)
         act: ActuationState | None = self.bb.read(ACTUATION)
         angle = math.radians(act.angle_deg) if act is not None else 0.0
         cs, grip = self.grip_for(contacts)
         weight = self.mass * gravity_at(self.g0, angle)
-        external = scaled_wrench(weight, np.zeros(3), m.obj.torque_scale)
-        eq = grip.solve(external)
+        external = scaled_wrench(weight, np.zeros(3), self.models.obj.torque_scale)
+        return contacts, cs, external, grip.solve(external)
+
+    def grips(self) -> dict[str, list[float]]:
+        """The grip force of each contact (object frame) for the board's contacts and load,
+        written nowhere (empty when no grip holds the load): what the whole grasp is sent when
+        a replaced finger is down."""
+        contacts, cs, _, eq = self._solve()
+        if not eq.feasible:
+            return {}
+        mu = self.models.obj.contact_model.friction
+        return {c.name: c.force for c in self._contact_forces(contacts, eq, cs, mu)}
+
+    async def handle(self, request: int) -> EquilibriumState:
+        m = self.models
+        contacts, cs, external, eq = self._solve()
         mu = m.obj.contact_model.friction
         torques: dict[str, list[float]] = {}
         if eq.feasible and m.hand is not None:
@@ -368,10 +380,8 @@ class ActuationAgent(AgentBase):
         # turn it is planned to make: the planner never runs ahead of the object).
         self.track: Callable[[bool], Awaitable[None]] | None = None
         self.track_every = 5
-        self.regrip_s = 0.3  # s the fingers settle under the grips after a replacement
         self.top_ups, self.turn_margin_deg, self._topped = 20, 0.1, 0
         self._gripping = False
-        self._regrip = False  # the attention was away (a replacement): grip again first
         # With a hand that reports what it senses: the plan is rebased on it.
         self.sensing: Sensing | None = None
 
@@ -411,23 +421,6 @@ class ActuationAgent(AgentBase):
         self.angle_deg = self.target - sign * shortfall
         return True
 
-    async def _regripped(self) -> None:
-        """After a replacement: the whole grasp grips again, as planned, where the plan was
-        rebased when the finger landed; the fingers settle under the new grips for
-        :attr:`regrip_s`, and the plan is rebased again on where they settled. A finger placed
-        pressing at 0.3 N rolls on its pad as its grip comes up (a millimetre or two on the
-        simulated hand): rebased before that, its set-point would stay where it landed and
-        its spring would push against its own grip from then on."""
-        assert self.track is not None
-        await self.equilibrium.ask(self.steps)
-        await self.track(True)
-        if self.sensing is not None and self.regrip_s > 0:
-            await asyncio.sleep(self.regrip_s)
-            self.sensing.rebase(self.angle_deg)
-            turn = self.sensing.take_turn()
-            if turn is not None:
-                self.angle_deg = turn
-
     def _command(self, joints: dict[str, list[float]]) -> None:
         self.bb.write(
             ACTUATION,
@@ -457,9 +450,6 @@ class ActuationAgent(AgentBase):
                     await self.equilibrium.ask(self.steps)
                     await self.track(True)
                     self._gripping = True
-                elif self.track is not None and self._regrip:
-                    await self._regripped()
-                self._regrip = False
                 if self.clock is not None:
                     self.clock.restart()  # the loop was away (or is starting): no catching up
                 while not self._done():
@@ -483,15 +473,10 @@ class ActuationAgent(AgentBase):
                         await self.track(self._done() or self.motion != "hold")
             except Preempted:
                 self.preemptions += 1
-                self._regrip = True
                 self.set_state(AgentState.PREEMPTED)
                 continue
-        # Preempted by the last step: the replacement under way finishes before the end, and
-        # the whole grasp grips again.
+        # Preempted by the last step: the replacement under way finishes before the end.
         await self.scheduler.attention(self.name)
-        if self.track is not None and self._regrip:
-            await self._regripped()
-            self._regrip = False
         self.set_state(AgentState.DONE)
         what = (
             f"rotated the object by {self.angle_deg:.1f}°"

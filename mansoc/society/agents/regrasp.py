@@ -14,7 +14,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -169,6 +169,10 @@ class RegraspAgent(AgentBase):
         self.trial: LiftTrial | None = None  # with a hand that senses the object: try first
         self.log: Callable[[str], None] | None = None  # told of a trial that failed
         self.sensing: Sensing | None = None  # with hardware: the plan goes on from what it sensed
+        # With hardware: the whole grasp's grips for the board's contacts (the Equilibrium
+        # Prerogative's), sent once a replaced finger is down; then the fingers settle.
+        self.whole_grips: Callable[[], Mapping[str, Sequence[float]]] | None = None
+        self.regrip_s = 0.3  # s
         self._armed = asyncio.Event()
 
     def arm(self) -> None:
@@ -365,6 +369,7 @@ class RegraspAgent(AgentBase):
         self._still_held(finger)
         if self.sensing is not None:  # the plan goes on from where the finger did land
             self.sensing.rebase(angle)
+            await self._regrip(angle)
         placed = self.bb.need(CONTACTS).contacts[i]
         u_new, v_new = placed.u, placed.v
         index_after = next(f.index for f in self.bb.need(FINGERS).fingers if f.name == finger)
@@ -500,6 +505,24 @@ class RegraspAgent(AgentBase):
             raise RegraspImpossible(
                 f"the object slipped while {finger} was being replaced ({self.watch.slipping})"
             )
+
+    async def _regrip(self, angle: float) -> None:
+        """A replaced finger is down: the whole grasp grips again as planned at the sites the
+        plan was rebased on, the fingers settle under the grips for :attr:`regrip_s`, and the
+        plan is rebased again on where they settled — before the turn goes on or another
+        finger lets go. A finger placed pressing at 0.3 N often lands on its pad and rolls on
+        it as its grip comes up (a millimetre or two on the simulated hand): rebased only when
+        it landed, its set-point would stay where it landed and its spring would push against
+        its own grip from then on."""
+        if self.port is None or self.sensing is None or self.whole_grips is None:
+            return
+        hand = self.models.hand
+        assert hand is not None
+        fingers: FingersState = self.bb.need(FINGERS)
+        frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
+        await self.port.track(fingertip_goals(hand.model, fingers, frame, self.whole_grips()))
+        await asyncio.sleep(self.regrip_s)
+        self.sensing.rebase(angle)
 
     def _holding(
         self,
