@@ -26,8 +26,11 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy mansoc
 
+# A real-time simulation shares the two cores with nothing else (marker "alone": a gait whose
+# timing a parallel test's load would change); everything else runs on TEST_WORKERS workers.
 unit: $(STAMP)
-	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15
+	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 -m "not alone"
+	$(BIN)/pytest -q -m alone --durations=5
 
 test: lint typecheck unit
 

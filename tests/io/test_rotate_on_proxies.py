@@ -75,6 +75,7 @@ def test_rotate_completes_on_the_kinematic_hand_proxy(cache_dir: Path, tmp_path:
 
 
 @pytest.mark.slow
+@pytest.mark.alone  # real time on two cores: a parallel test's load changes the gait's timing
 def test_rotate_completes_on_the_mujoco_hand_proxy(cache_dir: Path, tmp_path: Path) -> None:
     """The object really turns: measured from the simulated object pose the hand streamed (the
     MCAP's /hw/hand/state), independently of the run's own account."""
