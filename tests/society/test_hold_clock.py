@@ -8,10 +8,7 @@ from typing import Any
 
 import pytest
 
-from mansoc import experiment
-from mansoc.experiment.wiring import build_society
-from mansoc.society.scheduler import Scheduler
-from tests.conftest import CONFIGS
+from tests.society.societies import actuation_agent
 
 pytestmark = pytest.mark.usefixtures("workspace")
 
@@ -25,12 +22,7 @@ class _HandClock:
 
 
 def _hold(seconds: float) -> Any:
-    exp = experiment.load(CONFIGS / "hold.yaml", progress=False)
-    society = build_society(exp, Scheduler())
-    for _, coroutine in society.helpers:  # not run: only the agent's clock is asked
-        coroutine.close()
-    act = society.actuation
-    assert act is not None
+    act = actuation_agent("hold")
     act.hold_s = seconds
     return act
 

@@ -9,10 +9,7 @@ from typing import Any
 
 import pytest
 
-from mansoc import experiment
-from mansoc.experiment.wiring import build_society
-from mansoc.society.scheduler import Scheduler
-from tests.conftest import CONFIGS
+from tests.society.societies import actuation_agent
 
 pytestmark = pytest.mark.usefixtures("workspace")
 
@@ -28,12 +25,7 @@ class _SensedTurn:
 
 
 def _rotation(target: float = 180.0) -> Any:
-    exp = experiment.load(CONFIGS / "rotate.yaml", progress=False)
-    society = build_society(exp, Scheduler())
-    for _, coroutine in society.helpers:  # not run: only the agent's bookkeeping is asked
-        coroutine.close()
-    act = society.actuation
-    assert act is not None
+    act = actuation_agent("rotate")
     act.target = target
     act.angle_deg = target  # the planned turn is done
     return act
