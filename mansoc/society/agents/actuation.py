@@ -289,7 +289,7 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
     def grips(self) -> dict[str, list[float]]:
         """The grip force of each contact (object frame) for the board's contacts and load,
         written nowhere (empty when no grip holds the load): what the whole grasp is sent when
-        a replaced finger is down."""
+        a replaced finger is down or a tried one is put back."""
         contacts, cs, _, eq = self._solve()
         if not eq.feasible:
             return {}
@@ -380,7 +380,10 @@ class ActuationAgent(AgentBase):
         # turn it is planned to make: the planner never runs ahead of the object).
         self.track: Callable[[bool], Awaitable[None]] | None = None
         self.track_every = 5
-        self.top_ups, self.turn_margin_deg, self._topped = 20, 0.1, 0
+        # With a hand that senses the object: a rotation goes on by what the object lacks of
+        # the target (and this margin, °), at most ``top_ups`` more times.
+        self.top_ups, self.turn_margin_deg = 20, 0.1
+        self._topped = 0
         self._gripping = False
         # With a hand that reports what it senses: the plan is rebased on it.
         self.sensing: Sensing | None = None
@@ -434,7 +437,7 @@ class ActuationAgent(AgentBase):
         )
 
     async def run(self) -> ActuationOutcome:
-        while not (self._done() and not self._top_up()):
+        while not self._done() or self._top_up():
             await self.scheduler.attention(self.name)
             self.set_state(AgentState.WORKING)
             if self.sensing is not None:

@@ -46,7 +46,6 @@ from mansoc.society.scheduler import Scheduler
 from mansoc.society.state import (
     ACTUATION,
     CONTACTS,
-    EQUILIBRIUM,
     FINGERS,
     HAND_FRAME,
     REGRASP,
@@ -133,7 +132,7 @@ class RegraspAgent(AgentBase):
 
     name = "regrasp"
     priority = 3
-    reads = frozenset({"contacts", "hand_frame", "fingers", "actuation", "equilibrium"})
+    reads = frozenset({"contacts", "hand_frame", "fingers", "actuation"})
     writes = frozenset({"contacts", "fingers", "regrasp"})
     attention = ("conditioning",)
 
@@ -170,7 +169,8 @@ class RegraspAgent(AgentBase):
         self.log: Callable[[str], None] | None = None  # told of a trial that failed
         self.sensing: Sensing | None = None  # with hardware: the plan goes on from what it sensed
         # With hardware: the whole grasp's grips for the board's contacts (the Equilibrium
-        # Prerogative's), sent once a replaced finger is down; then the fingers settle.
+        # Prerogative's), sent once a replaced finger is down (then the fingers settle) or a
+        # tried one is put back.
         self.whole_grips: Callable[[], Mapping[str, Sequence[float]]] | None = None
         self.regrip_s = 0.3  # s
         self._armed = asyncio.Event()
@@ -475,13 +475,8 @@ class RegraspAgent(AgentBase):
             finally:
                 await backing
         # Back, as far in again as the object went (at most twice the trial's slip), with the
-        # whole grasp's grip (the last equilibrium of all its contacts).
-        equilibrium = self.bb.read(EQUILIBRIUM)
-        whole = (
-            {c.name: c.force for c in equilibrium.contacts}
-            if equilibrium is not None and equilibrium.feasible
-            else grips
-        )
+        # whole grasp's grip (the held subset's where none holds the load).
+        whole = (self.whole_grips() if self.whole_grips is not None else {}) or grips
         deeper = frame.inverse().apply_vector(inward) * min(moved, 2 * trial.max_slip)
         await port.track(
             [

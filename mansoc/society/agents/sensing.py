@@ -86,7 +86,7 @@ class Sensing:
         if pose is None:
             return None
         where = np.asarray(pose["position"], dtype=float)
-        palm = _palm(sensed.data)
+        palm = _pose(sensed.data, "palm_pose")
         return where if palm is None else palm.inverse().apply(where)
 
     def hand_time(self) -> float | None:
@@ -100,11 +100,8 @@ class Sensing:
         """The object's turn about its own axis as the hand senses it now (degrees, unwrapped
         about ``angle_deg``, the planned one); None without an object pose."""
         sensed = self._view.read(HW_HAND)
-        pose = None if sensed is None else sensed.data.get("object_pose")
-        if pose is None:
-            return None
-        world_object = Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
-        return _unwrapped_turn(world_object, angle_deg)
+        world_object = None if sensed is None else _pose(sensed.data, "object_pose")
+        return None if world_object is None else _unwrapped_turn(world_object, angle_deg)
 
     def take_turn(self) -> float | None:
         """The sensed turn of the last rebase, once (None: nothing new was sensed)."""
@@ -123,11 +120,10 @@ class Sensing:
         planned = self.memo.frame_of(self._view.need(HAND_FRAME))
         if self.world_hand is None:
             self.world_hand = Transform.about_axis(2, math.radians(angle_deg)) @ planned
-        pose = data.get("object_pose")
+        world_object = _pose(data, "object_pose")
         frame = planned
-        if pose is not None:
-            world_object = Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
-            frame = world_object.inverse() @ (_palm(data) or self.world_hand)
+        if world_object is not None:
+            frame = world_object.inverse() @ (_pose(data, "palm_pose") or self.world_hand)
             self.turn_deg = _unwrapped_turn(world_object, angle_deg)
         contacts = self._view.need(CONTACTS)
         fingers: FingersState = self._view.need(FINGERS)
@@ -171,9 +167,10 @@ class Sensing:
         return True
 
 
-def _palm(data: dict[str, Any]) -> Transform | None:
-    """The palm's pose in the world as the hand reports it (None: not reported)."""
-    pose = data.get("palm_pose")
+def _pose(data: dict[str, Any], key: str) -> Transform | None:
+    """A pose the hand reports in the world (``object_pose``, ``palm_pose``); None: not
+    reported."""
+    pose = data.get(key)
     if pose is None:
         return None
     return Transform.from_quaternion(pose["quaternion_xyzw"], pose["position"])
