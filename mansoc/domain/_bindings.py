@@ -29,6 +29,8 @@ __all__ = [
     "error_gradient",
     "follow_contacts",
     "gauss_newton_solve",
+    "hand_step",
+    "joint_torques",
     "load",
     "mesh_frames",
     "reach_margins",
@@ -394,6 +396,57 @@ def follow_contacts(
         float(tol),
     )
     return joints, residual
+
+
+def hand_step(
+    frame_rot: FloatArray,
+    frame_shift: FloatArray,
+    slots: SlotArrays,
+    tips: FloatArray,
+    thetas: FloatArray,
+    *,
+    null_gain: float,
+    h: float,
+    flat: float,
+    steps: int,
+    tol: float,
+    limit_tol: float,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """One control step of ``S`` fingers (``slots``) of a hand at frame ``(R, t)`` toward
+    object-frame fingertips ``(S, 3)`` from postures ``(S, 4)``: joints ``(S, 4)``, residuals,
+    within (1/0), weights, indices ``(S,)`` and joint points ``(S, 5, 3)``."""
+    out = _kernels().hand_step(
+        arg(frame_rot),
+        arg(frame_shift),
+        slots.mount_rotation,
+        slots.mount_translation,
+        arg(tips),
+        arg(thetas),
+        slots.links,
+        slots.abduction_offset,
+        slots.joint_min,
+        slots.joint_max,
+        slots.joint_nominal,
+        float(null_gain),
+        float(h),
+        float(flat),
+        int(steps),
+        float(tol),
+        float(limit_tol),
+    )
+    return out  # type: ignore[no-any-return]
+
+
+def joint_torques(
+    frame_rot: FloatArray, slots: SlotArrays, thetas: FloatArray, forces: FloatArray
+) -> FloatArray:
+    """``τ = Jᵀ f`` ``(S, 4)`` of ``S`` fingers (``slots``) of a hand whose frame has rotation
+    ``frame_rot``, at postures ``(S, 4)``, for fingertip forces ``(S, 3)`` (object frame)."""
+    out = _kernels().joint_torques(
+        arg(frame_rot), slots.mount_rotation, arg(thetas), arg(forces), slots.links,
+        slots.abduction_offset,
+    )  # fmt: skip
+    return np.asarray(out, dtype=float)
 
 
 def mesh_frames(

@@ -746,6 +746,61 @@ def _index(th, links, a0, jmin, jmax, jnom, tip, jac, a):  # type: ignore[no-unt
 
 
 @_jit
+def _follow_scratch():  # type: ignore[no-untyped-def]
+    """Scratch for :func:`_follow_row`: :func:`_newton_scratch`'s, the rates, the gradient and
+    a shifted posture (4,), and a tip (3,), Jacobian (3, 4) and J Jᵀ (3, 3) at it."""
+    tip, jac, a, e, y, z, low = _newton_scratch()
+    return (
+        (tip, jac, a, e, y, z, low),
+        (np.empty(4), np.empty(4), np.empty(4), np.empty(3), np.empty((3, 4)), np.empty((3, 3))),
+    )
+
+
+@_jit
+def _follow_row(th, goal, links, a0, jmin, jmax, jnom, null_gain, h, flat, steps, tol, scratch):  # type: ignore[no-untyped-def]
+    """One row of :func:`follow_contacts`, in place on ``th``; returns its residual and leaves
+    the scratch's tip, Jacobian at the final posture."""
+    (tip, jac, a, e, y, z, low), (rates, grad, shifted, s_tip, s_jac, s_a) = scratch
+    _tip_jac(th, links, a0, tip, jac)
+    for i in range(3):
+        e[i] = goal[i] - tip[i]
+    _jjt(jac, a)
+    for i in range(3):
+        a[i, i] += 1e-10
+    _spd_solve(a, e, y, low, z)
+    for q in range(4):
+        rates[q] = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
+    if null_gain != 0.0:
+        norm = 0.0
+        for q in range(4):
+            for r in range(4):
+                shifted[r] = th[r]
+            shifted[q] = th[q] + h
+            plus = _index(shifted, links, a0, jmin, jmax, jnom, s_tip, s_jac, s_a)
+            shifted[q] = th[q] - h
+            minus = _index(shifted, links, a0, jmin, jmax, jnom, s_tip, s_jac, s_a)
+            grad[q] = (plus - minus) / (2 * h)
+            norm += grad[q] * grad[q]
+        norm = math.sqrt(norm)
+        if norm > flat:
+            for q in range(4):
+                grad[q] = null_gain * grad[q] / norm
+            for i in range(3):  # J climb
+                e[i] = (
+                    jac[i, 0] * grad[0]
+                    + jac[i, 1] * grad[1]
+                    + jac[i, 2] * grad[2]
+                    + jac[i, 3] * grad[3]
+                )
+            _spd_solve(a, e, y, low, z)  # (I − J⁺J) climb = climb − J⁺ (J climb)
+            for q in range(4):
+                rates[q] += grad[q] - (jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2])
+    for q in range(4):
+        th[q] = min(max(th[q] + rates[q], jmin[q]), jmax[q])
+    return _newton(th, goal, links, a0, jmin, jmax, steps, tol, tip, jac, a, e, y, z, low)
+
+
+@_jit
 def follow_contacts(  # type: ignore[no-untyped-def]
     thetas, goals, links, a0, jmin, jmax, jnom, null_gain, h, flat, steps, tol
 ):
@@ -757,57 +812,132 @@ def follow_contacts(  # type: ignore[no-untyped-def]
     n = thetas.shape[0]
     out = np.empty((n, 4))
     residual = np.empty(n)
-    tip, jac, a, e, y, z, low = _newton_scratch()
-    rates = np.empty(4)
-    grad = np.empty(4)
-    shifted = np.empty(4)
-    s_tip = np.empty(3)
-    s_jac = np.empty((3, 4))
-    s_a = np.empty((3, 3))
+    scratch = _follow_scratch()
     for k in range(n):
         th = out[k]
         for q in range(4):
             th[q] = thetas[k, q]
-        _tip_jac(th, links, a0, tip, jac)
-        for i in range(3):
-            e[i] = goals[k, i] - tip[i]
-        _jjt(jac, a)
-        for i in range(3):
-            a[i, i] += 1e-10
-        _spd_solve(a, e, y, low, z)
-        for q in range(4):
-            rates[q] = jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2]
-        if null_gain != 0.0:
-            norm = 0.0
-            for q in range(4):
-                for r in range(4):
-                    shifted[r] = th[r]
-                shifted[q] = th[q] + h
-                plus = _index(shifted, links, a0, jmin, jmax, jnom, s_tip, s_jac, s_a)
-                shifted[q] = th[q] - h
-                minus = _index(shifted, links, a0, jmin, jmax, jnom, s_tip, s_jac, s_a)
-                grad[q] = (plus - minus) / (2 * h)
-                norm += grad[q] * grad[q]
-            norm = math.sqrt(norm)
-            if norm > flat:
-                for q in range(4):
-                    grad[q] = null_gain * grad[q] / norm
-                for i in range(3):  # J climb
-                    e[i] = (
-                        jac[i, 0] * grad[0]
-                        + jac[i, 1] * grad[1]
-                        + jac[i, 2] * grad[2]
-                        + jac[i, 3] * grad[3]
-                    )
-                _spd_solve(a, e, y, low, z)  # (I − J⁺J) climb = climb − J⁺ (J climb)
-                for q in range(4):
-                    rates[q] += grad[q] - (jac[0, q] * y[0] + jac[1, q] * y[1] + jac[2, q] * y[2])
-        for q in range(4):
-            th[q] = min(max(th[q] + rates[q], jmin[q]), jmax[q])
-        residual[k] = _newton(
-            th, goals[k], links, a0, jmin, jmax, steps, tol, tip, jac, a, e, y, z, low
+        residual[k] = _follow_row(
+            th, goals[k], links, a0, jmin, jmax, jnom, null_gain, h, flat, steps, tol, scratch
         )
     return out, residual
+
+
+@_jit
+def hand_step(  # type: ignore[no-untyped-def]
+    r_h,
+    t_h,
+    mount_rot,
+    mount_shift,
+    tips,
+    thetas,
+    links,
+    a0,
+    jmin,
+    jmax,
+    jnom,
+    null_gain,
+    h,
+    flat,
+    steps,
+    tol,
+    limit_tol,
+):
+    """``displacement.hand_step`` finger by finger (each of its own kinematics): the tip
+    ``tips[k]`` (object frame) into the finger's base frame ``T_O_H @ mount``, one
+    :func:`follow_contacts` row onto it, then at the new posture whether it is within its
+    ranges (by ``limit_tol``), its joint-limit weight ``W``, its weighted index ``W³ √det(J
+    Jᵀ)`` and its five joint points in the object frame. Joints ``(S, 4)``, residuals,
+    within (1.0/0.0), weights, indices ``(S,)`` and points ``(S, 5, 3)``."""
+    n = thetas.shape[0]
+    joints = np.empty((n, 4))
+    residual = np.empty(n)
+    within = np.empty(n)
+    weight = np.empty(n)
+    index = np.empty(n)
+    points = np.empty((n, 5, 3))
+    rot = np.empty((3, 3))
+    shift = np.empty(3)
+    goal = np.empty(3)
+    local = np.empty((5, 3))
+    scratch = _follow_scratch()
+    tip, jac, a = scratch[0][0], scratch[0][1], scratch[0][2]
+    for k in range(n):
+        for i in range(3):
+            for j in range(3):
+                rot[i, j] = (
+                    r_h[i, 0] * mount_rot[k, 0, j]
+                    + r_h[i, 1] * mount_rot[k, 1, j]
+                    + r_h[i, 2] * mount_rot[k, 2, j]
+                )
+            shift[i] = (
+                r_h[i, 0] * mount_shift[k, 0]
+                + r_h[i, 1] * mount_shift[k, 1]
+                + r_h[i, 2] * mount_shift[k, 2]
+                + t_h[i]
+            )
+        for j in range(3):  # rotᵀ (tip − shift)
+            goal[j] = (
+                rot[0, j] * (tips[k, 0] - shift[0])
+                + rot[1, j] * (tips[k, 1] - shift[1])
+                + rot[2, j] * (tips[k, 2] - shift[2])
+            )
+        th = joints[k]
+        for q in range(4):
+            th[q] = thetas[k, q]
+        residual[k] = _follow_row(
+            th,
+            goal,
+            links[k],
+            a0[k],
+            jmin[k],
+            jmax[k],
+            jnom[k],
+            null_gain,
+            h,
+            flat,
+            steps,
+            tol,
+            scratch,
+        )
+        inside = True
+        for q in range(4):
+            if th[q] < jmin[k, q] - limit_tol or th[q] > jmax[k, q] + limit_tol:
+                inside = False
+        within[k] = 1.0 if inside else 0.0
+        _tip_jac(th, links[k], a0[k], tip, jac)
+        _jjt(jac, a)
+        w = _weight(th, jmin[k], jmax[k], jnom[k])
+        weight[k] = w
+        index[k] = w * w * w * math.sqrt(max(_det3(a), 0.0))
+        _joint_points_into(th, links[k], a0[k], rot, shift, local, points[k])
+    return joints, residual, within, weight, index, points
+
+
+@_jit
+def joint_torques(r_h, mount_rot, thetas, forces, links, a0):  # type: ignore[no-untyped-def]
+    """``Hand.joint_torques`` finger by finger: ``τ = J(θ)ᵀ Rᵀ f`` with ``R = R_h @ mount``
+    the finger base's rotation and ``f`` its force (object frame). ``(S, 4)``."""
+    n = thetas.shape[0]
+    out = np.empty((n, 4))
+    tip = np.empty(3)
+    jac = np.empty((3, 4))
+    in_base = np.empty(3)
+    for k in range(n):
+        for j in range(3):
+            total = 0.0
+            for i in range(3):
+                rot = (
+                    r_h[i, 0] * mount_rot[k, 0, j]
+                    + r_h[i, 1] * mount_rot[k, 1, j]
+                    + r_h[i, 2] * mount_rot[k, 2, j]
+                )
+                total += rot * forces[k, i]
+            in_base[j] = total
+        _tip_jac(thetas[k], links[k], a0[k], tip, jac)
+        for q in range(4):
+            out[k, q] = jac[0, q] * in_base[0] + jac[1, q] * in_base[1] + jac[2, q] * in_base[2]
+    return out
 
 
 @_jit
@@ -1603,3 +1733,16 @@ def warm() -> None:
         posture[None].copy(), np.full((1, 3), 0.05), np.full(3, 0.04), 0.01, *limits,
         0.01, 1e-6, 1e-12, 12, 1e-8,
     )  # fmt: skip
+    k.hand_step(
+        np.eye(3), np.zeros(3), eye, np.zeros((1, 3)), np.full((1, 3), 0.05), posture[None].copy(),
+        np.full((1, 3), 0.04), np.full(1, 0.01), limits[0][None], limits[1][None],
+        limits[2][None], 0.01, 1e-6, 1e-12, 12, 1e-8, 1e-9,
+    )  # fmt: skip
+    k.joint_torques(
+        np.eye(3),
+        eye,
+        posture[None].copy(),
+        np.ones((1, 3)),
+        np.full((1, 3), 0.04),
+        np.full(1, 0.01),
+    )

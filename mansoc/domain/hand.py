@@ -16,7 +16,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mansoc.domain import kernel_args
+from mansoc.domain import _bindings, kernel_args, kernels
 from mansoc.domain.finger import FingerModel
 from mansoc.domain.geometry import Transform, as_vector
 from mansoc.domain.objects import Surface
@@ -30,6 +30,7 @@ __all__ = [
     "HandBody",
     "HandModel",
     "Reaches",
+    "joint_torques",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -362,6 +363,7 @@ class Hand:
             specs = [self.model.finger(name) for name in names]
             return kernel_args.SlotArrays(
                 np.array([spec.mount.rotation for spec in specs]),
+                np.array([spec.mount.translation for spec in specs]),
                 np.array([spec.model.links for spec in specs]),
                 np.array([spec.model.abduction_offset for spec in specs]),
                 np.array([spec.model.joint_min for spec in specs]),
@@ -378,6 +380,36 @@ class Hand:
         """Object-frame points ``(n, 3)``, each in its finger's base frame."""
         rot, shift = self.finger_bases(names, hand_frame)
         return into_frames(rot, shift, np.asarray(points_o, dtype=float))
+
+
+def _joint_torques_compiled(
+    hand: Hand, names: Sequence[str], frame: Transform, joints: ArrayLike, forces: ArrayLike
+) -> FloatArray | kernels.Declined:
+    if not names:
+        return kernels.DECLINED
+    return _bindings.joint_torques(
+        frame.rotation,
+        hand.slot_arrays(names),
+        np.asarray(joints, dtype=float).reshape(-1, 4),
+        np.asarray(forces, dtype=float).reshape(-1, 3),
+    )
+
+
+@kernels.fast_path(_joint_torques_compiled)
+def joint_torques(
+    hand: Hand, names: Sequence[str], frame: Transform, joints: ArrayLike, forces: ArrayLike
+) -> FloatArray:
+    """The joint torques ``τ = Jᵀ f`` ``(n, 4)`` of fingers ``names`` at postures ``joints``
+    ``(n, 4)`` pressing with fingertip forces ``forces`` ``(n, 3)`` (object frame; each taken
+    into its finger's base frame, ``T_O_H @ mount``), one Jacobian batch per kinematics."""
+    th = np.asarray(joints, dtype=float).reshape(-1, 4)
+    rots, _ = hand.finger_bases(names, frame)
+    in_base = np.einsum("nji,nj->ni", rots, np.asarray(forces, dtype=float).reshape(-1, 3))
+    out = np.empty((len(names), 4))
+    for rows in hand.kinematic_groups(names):
+        jac = hand.model.finger(names[rows[0]]).model.jacobian(th[rows])
+        out[rows] = np.einsum("nji,nj->ni", jac, in_base[rows])
+    return out
 
 
 _T = TypeVar("_T")

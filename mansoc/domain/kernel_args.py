@@ -48,10 +48,11 @@ def arg(a: Any, dtype: type[np.generic] = np.float64) -> Any:
 @dataclass(frozen=True, eq=False)
 class SlotArrays:
     """The mounts and kinematics of ``S`` fingers as the kernels take them: rotations
-    ``(S, 3, 3)``, links ``(S, 3)``, abduction offsets, joint ranges and nominal postures
-    ``(S, 4)``, reaches ``(S,)``."""
+    ``(S, 3, 3)`` and origins ``(S, 3)``, links ``(S, 3)``, abduction offsets, joint ranges
+    and nominal postures ``(S, 4)``, reaches ``(S,)``."""
 
     mount_rotation: FloatArray
+    mount_translation: FloatArray
     links: FloatArray
     abduction_offset: FloatArray
     joint_min: FloatArray

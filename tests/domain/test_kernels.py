@@ -176,6 +176,75 @@ def test_task_error_of_known_systems() -> None:
     assert -1e-12 <= _task_error(triple.wrenches, task) <= 0.0358983849 + 1e-9
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31), st.sampled_from([0.0, 0.02]))
+def test_the_hand_step_equals_the_numpy_definition(hand: Hand, seed: int, gain: float) -> None:
+    """The whole hand's control step at a frame about fig6's: fingertips up to 2 mm from where
+    the fingers are, postures across the ranges (one at its limits, one straight): the same
+    joints, residuals, limits, weights, indices and joint points as the numpy definition."""
+    from mansoc.domain.displacement import hand_step
+
+    rng = np.random.default_rng(seed)
+    names = ["index", "middle", "ring", "thumb"] * 2
+    frame = Transform.from_xyz_rpy((-0.085, -0.135, 0.0), (90, 0, 90), degrees=True).displaced(
+        np.concatenate([rng.normal(0, 0.01, 3), rng.normal(0, 0.1, 3)])
+    )
+    lo = np.array([hand.model.finger(n).model.joint_min for n in names])
+    hi = np.array([hand.model.finger(n).model.joint_max for n in names])
+    thetas = rng.uniform(lo, hi)
+    thetas[0] = lo[0]  # at the limits
+    thetas[1] = np.clip(np.zeros(4), lo[1], hi[1])  # straight: near a singularity
+    tips = hand.finger_points_many(names, frame, thetas)[:, -1]
+    tips = tips + rng.normal(0, 0.001, tips.shape)
+    fast = hand_step(hand, names, frame, tips, thetas, gain)
+    with kernels.using(False):
+        ref = hand_step(hand, names, frame, tips, thetas, gain)
+    assert np.isfinite(fast.joints).all()
+    assert np.isfinite(fast.indices).all()
+    np.testing.assert_allclose(fast.joints, ref.joints, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(fast.residuals, ref.residuals, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(fast.within, ref.within)
+    # The joints agree to 1e-7 rad (the Newton tolerance, reached by other round-off), and so
+    # do what is taken of them, by their slopes.
+    np.testing.assert_allclose(fast.weights, ref.weights, rtol=0, atol=1e-6)
+    # W³ √det(J Jᵀ) against W³ Π σ_i: at the straight finger both are round-off (√ of a
+    # determinant's ~1e-23 is ~1e-12), against indices of 1e-5..1e-3 elsewhere.
+    np.testing.assert_allclose(fast.indices, ref.indices, rtol=1e-5, atol=1e-10)
+    np.testing.assert_allclose(fast.points, ref.points, rtol=0, atol=1e-7)
+    reached = ref.residuals < 1e-8
+    assert reached.sum() >= 4  # most fingers reach their targets, or this says little
+    np.testing.assert_array_equal(fast.residuals < 1e-8, reached)
+
+
+@given(st.integers(0, 2**31))
+def test_the_joint_torques_equal_the_numpy_definition(hand: Hand, seed: int) -> None:
+    """``τ = Jᵀ f`` of the four fingers at postures across their ranges (one straight), forces
+    of a few newtons in the object frame, at a frame about fig6's."""
+    from mansoc.domain.hand import joint_torques
+
+    rng = np.random.default_rng(seed)
+    names = ["index", "middle", "ring", "thumb"]
+    frame = Transform.from_xyz_rpy((-0.085, -0.135, 0.0), (90, 0, 90), degrees=True).displaced(
+        rng.normal(0, 0.1, 6)
+    )
+    lo = np.array([hand.model.finger(n).model.joint_min for n in names])
+    hi = np.array([hand.model.finger(n).model.joint_max for n in names])
+    joints = rng.uniform(lo, hi)
+    joints[1] = np.clip(np.zeros(4), lo[1], hi[1])
+    forces = rng.normal(0, 3.0, (4, 3))
+    fast = joint_torques(hand, names, frame, joints, forces)
+    with kernels.using(False):
+        ref = joint_torques(hand, names, frame, joints, forces)
+    assert fast.shape == (4, 4)
+    np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-14)
+    # The power balance: τ·θ̇ = f·v for any joint rate (v = J θ̇, the base frame's).
+    rates = rng.normal(0, 1, 4)
+    rots, _ = hand.finger_bases(names, frame)
+    for n, name in enumerate(names):
+        v = rots[n] @ (hand.model.finger(name).model.jacobian(joints[n]) @ rates)
+        assert fast[n] @ rates == pytest.approx(forces[n] @ v, rel=1e-9, abs=1e-12)
+
+
 @given(
     st.lists(st.floats(-np.pi, np.pi), min_size=1, max_size=5),
     st.floats(0.0, 1.0),

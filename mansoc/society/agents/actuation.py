@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mansoc.domain.displacement import follow_contacts
+from mansoc.domain.displacement import hand_step
 from mansoc.domain.equilibrium import (
     EquilibriumResult,
     GripProgram,
@@ -35,6 +35,7 @@ from mansoc.domain.equilibrium import (
 )
 from mansoc.domain.geometry import Transform, axis_rotation
 from mansoc.domain.grasp import ContactSystem
+from mansoc.domain.hand import joint_torques
 from mansoc.society.agent import Agent, AgentBase, AgentState, StatusSink
 from mansoc.society.agents.context import ConditioningMemo, ConditioningModels
 from mansoc.society.blackboard import Blackboard
@@ -171,60 +172,52 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
         contacts: ContactsState = self.bb.need(CONTACTS)
         fingers: FingersState = self.bb.need(FINGERS)
         frame = self.memo.frame_of(self.bb.need(HAND_FRAME))
-        new_frame = Transform.about_axis(2, -dphi) @ frame
+        new_frame = Transform.about_axis(2, -dphi) @ frame if dphi else frame
         if self.nominal is not None:
             new_frame = self._recentred(new_frame)
-        joints = {f.name: np.array(f.joints) for f in fingers.fingers if f.joints is not None}
-        tips = {f.name: np.array(f.tip) for f in fingers.fingers if f.tip is not None}
-        moving = [c for c in contacts.contacts if c.finger in joints and c.finger in tips]
-        solved: dict[int, tuple[np.ndarray, bool, float, float]] = {}
-        # Fingers of the same kinematics take their step in one batch.
-        for members in hand.kinematic_groups([c.finger or "" for c in moving]):
-            names = [moving[n].finger or "" for n in members]
-            # The contacts stay where they are on the object, so each fingertip stays where it
-            # is in the object frame: on the virtual object where conditioning placed it, or
-            # where the hand sensed it.
-            targets = hand.to_fingers(names, new_frame, [tips[name] for name in names])
-            thetas = [joints[name] for name in names]
-            model = hand.model.finger(names[0]).model
-            rows, residuals = follow_contacts(model, thetas, targets, self.null_gain)
-            good = (residuals < 1e-6) & model.within_limits(rows).astype(bool)
-            weight = model.joint_limit_weight(rows)
-            indices_n = weight**3 * model.manipulability(rows)  # weighted_index, W once
-            for i, n in enumerate(members):
-                ok = bool(good[i])
-                solved[n] = (rows[i], ok, float(indices_n[i]) if ok else 0.0, float(weight[i]))
+        known = {f.name: f for f in fingers.fingers if f.joints is not None and f.tip is not None}
+        moving = [
+            (c.finger, c.name)
+            for c in contacts.contacts
+            if c.finger is not None and c.finger in known
+        ]
+        names = [name for name, _ in moving]
+        # The contacts stay where they are on the object, so each fingertip stays where it is
+        # in the object frame: on the virtual object where conditioning placed it, or where the
+        # hand sensed it. One pass for the whole hand (kernels: one compiled call).
+        taken = hand_step(
+            hand,
+            names,
+            new_frame,
+            np.array([known[name].tip for name in names], dtype=float).reshape(-1, 3),
+            np.array([known[name].joints for name in names], dtype=float).reshape(-1, 4),
+            self.null_gain,
+        )
+        good = ((taken.residuals < 1e-6) & taken.within).tolist()
+        indices_n, weights_n = taken.indices.tolist(), taken.weights.tolist()
+        joints_n, points_n = taken.joints.tolist(), taken.points.tolist()
         out: list[FingerState] = []
         indices: dict[str, float] = {}
-        reachable = True
-        drawn = hand.finger_points_many(
-            [c.finger or "" for c in moving],
-            new_frame,
-            np.array([solved[n][0] for n in range(len(moving))]).reshape(-1, 4),
-        )
-        for n, c in enumerate(moving):
-            assert c.finger is not None
-            theta, ok, index, weight_n = solved[n]
-            self.weights[c.finger] = weight_n
-            reachable = reachable and ok
-            indices[c.finger] = index
-            pts = drawn[n]
+        for n, (name, contact) in enumerate(moving):
+            ok = bool(good[n])
+            self.weights[name] = weights_n[n]
+            indices[name] = index = indices_n[n] if ok else 0.0
             out.append(
                 FingerState(
-                    name=c.finger,
-                    contact=c.name,
+                    name=name,
+                    contact=contact,
                     reachable=ok,
-                    joints=[float(x) for x in theta],
+                    joints=joints_n[n],
                     index=index,
-                    tip=[float(x) for x in pts[-1]],
-                    points=pts.tolist(),
+                    tip=points_n[n][-1],
+                    points=points_n[n],
                 )
             )
         written = self._frame_state(new_frame, step)
         self.memo.frame_written(written, new_frame)
         self.bb.write(HAND_FRAME, written)
         self.bb.write(FINGERS, FingersState(iteration=step, fingers=out))
-        return DisplacementResult(reachable, indices, dict(self.weights))
+        return DisplacementResult(all(good), indices, dict(self.weights))
 
 
 class EquilibriumPrerogative(Agent[int, EquilibriumState]):
@@ -307,15 +300,14 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
             joints = {f.name: f.joints for f in fingers.fingers if f.joints is not None}
             held = [(i, c.finger) for i, c in enumerate(contacts.contacts) if c.finger in joints]
             names = [name for _, name in held]
-            rots, _ = m.hand.finger_bases(names, frame)
-            # τ = Jᵀ f, f in each finger's base frame; one Jacobian batch per kinematics.
-            in_base = np.einsum("nji,nj->ni", rots, eq.forces[[i for i, _ in held]])
-            for members in m.hand.kinematic_groups(names):
-                model = m.hand.model.finger(names[members[0]]).model
-                jac = model.jacobian(np.array([joints[names[k]] for k in members]))
-                tau = np.einsum("nji,nj->ni", jac, in_base[members])
-                for k, row in zip(members, tau.tolist(), strict=True):
-                    torques[names[k]] = row
+            tau = joint_torques(
+                m.hand,
+                names,
+                frame,
+                np.array([joints[name] for name in names], dtype=float).reshape(-1, 4),
+                eq.forces[[i for i, _ in held]].reshape(-1, 3),
+            )
+            torques = dict(zip(names, tau.tolist(), strict=True))
         state = EquilibriumState(
             step=request,
             feasible=eq.feasible,
