@@ -1,16 +1,22 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
+from mansoc.domain import kernels
 from mansoc.domain.displacement import (
     finger_rates,
     follow_contact,
     follow_contacts,
+    hand_step,
     index_gradient,
 )
 from mansoc.domain.finger import FingerModel
+from mansoc.domain.geometry import Transform
+from mansoc.domain.hand import Hand, HandModel
+from mansoc.domain.workspace import WorkspaceModel
 
 from .test_finger import joints
 
@@ -150,3 +156,32 @@ def test_one_finger_follows_or_says_it_cannot(finger: FingerModel) -> None:
     far = follow_contact(finger, th, beyond)
     assert not far.converged
     assert far.residual > 0.01
+
+
+def test_a_hand_step_onto_where_the_fingers_are_reports_them_as_they_are(
+    utah_mit: HandModel, workspace: WorkspaceModel
+) -> None:
+    """Every fingertip asked to stay where it is (no climb): the joints stay, the residuals are
+    nil, and what is reported is each finger's own — its limits, its weight, ``W³ Π σ_i``
+    and its joint points — in both paths; a tip moved out of reach is reported unreached."""
+    hand = Hand(utah_mit, {name: workspace for name in utah_mit.finger_names})
+    names = list(utah_mit.finger_names)
+    frame = Transform.from_xyz_rpy((-0.085, -0.135, 0.0), (90, 0, 90), degrees=True)
+    thetas = np.array([INNER[n % len(INNER)] for n in range(len(names))])
+    points = hand.finger_points_many(names, frame, thetas)
+    for compiled in (True, False):
+        with kernels.using(compiled):
+            step = hand_step(hand, names, frame, points[:, -1], thetas)
+            far = points[:, -1].copy()
+            far[0] += np.array([0.0, 0.0, 0.5])  # half a metre away: no posture reaches it
+            unreached = hand_step(hand, names, frame, far, thetas)
+        np.testing.assert_allclose(step.joints, thetas, rtol=0, atol=1e-9)
+        assert np.all(step.residuals < 1e-9)
+        assert step.within.all()
+        for n, name in enumerate(names):
+            model = utah_mit.finger(name).model
+            assert step.weights[n] == pytest.approx(float(model.joint_limit_weight(thetas[n])))
+            assert step.indices[n] == pytest.approx(float(model.weighted_index(thetas[n])))
+        np.testing.assert_allclose(step.points, points, rtol=0, atol=1e-9)
+        assert unreached.residuals[0] > 0.1
+        assert np.all(unreached.residuals[1:] < 1e-9)
