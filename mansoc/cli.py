@@ -324,6 +324,10 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
     listen, connect = _endpoints(args)
     if not listen and not connect:
         raise ConfigError("a proxy needs --connect (the runtime's endpoint) or --listen")
+    if args.nice is not None:
+        if not 0 <= args.nice <= 19:
+            raise ConfigError("--nice must be from 0 to 19")
+        os.nice(args.nice)  # before any thread starts: every thread of the proxy inherits it
     config = _secure_config(args, role_of_device(args.device), listen, connect)
     parent = args.parent_pid
     if parent is None and args.exit_with_parent:
@@ -631,6 +635,13 @@ def _add_proxy(sub: Any) -> None:
         help="with --sim mujoco: the friction the physics uses, whatever the object's μ",
     )
     _time_scale_argument(p, "simulated motion K times faster than real time (kinematic only)")
+    p.add_argument(
+        "--nice",
+        type=int,
+        metavar="N",
+        help="run at niceness N, 0 to 19 (a run's embedded proxies: 10, so its control loop"
+        " gets the cores first)",
+    )
     p.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the parent process dies"
     )
