@@ -244,7 +244,7 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
 
 
 def _hold_run(
-    root: Path, steps: int, rate_hz: float | None = None, **hardware: str
+    root: Path, steps: int, rate_hz: float | None = None, proxy_nice: int = 0, **hardware: str
 ) -> tuple[list[float], dict[str, Any]]:
     """``hold`` for ``steps`` control steps, run as a run does (``hardware``: the config's
     ``hardware`` and ``simulation``; none by default; ``rate_hz``: the loop paced so): the
@@ -257,7 +257,8 @@ def _hold_run(
         path = Path(tmp) / "hold.yaml"
         path.write_text(yaml.safe_dump(cfg))
         exp = experiment.load(path, progress=False)
-        result = experiment.run(exp, Path(tmp) / "run", experiment.RunOptions(figure=False))
+        options = experiment.RunOptions(figure=False, proxy_nice=proxy_nice)
+        result = experiment.run(exp, Path(tmp) / "run", options)
         assert result.summary["status"] == "completed", result.summary.get("reason")
         stamps = [
             m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
@@ -292,14 +293,29 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
     above, its grips and sites sent to the simulated hand every fifth step (``track_every``)
     while the hand's 500 Hz sensed state streams in and is journalled — the period between
     ``/bb/actuation`` entries, against the 1 kHz budget; then the same hold as a control loop
-    at 1 kHz (``actuation.rate_hz``): the mean rate it kept, as a share of its clock's."""
+    at 1 kHz (``actuation.rate_hz``): the mean rate it kept, as a share of its clock's, with
+    the proxies at the run's priority (the default) and below it (``--proxy-nice 10``)."""
     periods = _hold_periods(root, steps, hardware="embedded", simulation="mujoco")
     rate = 1 / statistics.median(periods)
-    paced, summary = _hold_run(
-        root, steps, rate_hz=1000.0, hardware="embedded", simulation="mujoco"
-    )
-    kept = (len(paced) / sum(paced)) / 1000.0  # the mean rate, as a share of the clock's
-    clock = summary["actuation"]["clock"]
+    kept_rows = []
+    for nice in (0, 10):
+        paced, summary = _hold_run(
+            root, steps, rate_hz=1000.0, proxy_nice=nice, hardware="embedded", simulation="mujoco"
+        )
+        kept = (len(paced) / sum(paced)) / 1000.0  # the mean rate, as a share of the clock's
+        clock = summary["actuation"]["clock"]
+        kept_rows.append(
+            Figure(
+                "actuation",
+                f"the same loop paced at 1 kHz (actuation.rate_hz), {steps} steps: its mean rate"
+                + (f"; the proxies at nice {nice} (--proxy-nice)" if nice else ""),
+                f"{1e3 * kept:.0f} steps/s, p99 period {1e3 * p99(paced):.3g} ms",
+                "the clock's 1000 steps/s",
+                f"{kept:.3f}; {clock['late_steps']} late, {clock['restarts']} restarts",
+                "≥ 0.99",
+                kept >= 0.99,
+            )
+        )
     return [
         Figure(
             "actuation",
@@ -310,13 +326,5 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
             "≥ 1000 steps/s",
             rate >= 1000.0,
         ),
-        Figure(
-            "actuation",
-            f"the same loop paced at 1 kHz (actuation.rate_hz), {steps} steps: its mean rate",
-            f"{1e3 * kept:.0f} steps/s, p99 period {1e3 * p99(paced):.3g} ms",
-            "the clock's 1000 steps/s",
-            f"{kept:.3f}; {clock['late_steps']} late, {clock['restarts']} restarts",
-            "≥ 0.99",
-            kept >= 0.99,
-        ),
+        *kept_rows,
     ]

@@ -222,6 +222,7 @@ def _run_live(
             time_scale=_time_scale(args.time_scale),
             secure=args.secure,
             identity=args.identity,
+            proxy_nice=_nice(args.proxy_nice, "--proxy-nice"),
         )
         return run(exp, out, options)
 
@@ -318,6 +319,15 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _nice(value: int | None, option: str) -> int:
+    """A niceness option's value (0 when not given); ConfigError outside 0..19."""
+    if value is None:
+        return 0
+    if not 0 <= value <= 19:
+        raise ConfigError(f"{option} must be from 0 to 19")
+    return value
+
+
 def _cmd_proxy(args: argparse.Namespace) -> int:
     from mansoc.io.keys import role_of_device
 
@@ -325,9 +335,7 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
     if not listen and not connect:
         raise ConfigError("a proxy needs --connect (the runtime's endpoint) or --listen")
     if args.nice is not None:
-        if not 0 <= args.nice <= 19:
-            raise ConfigError("--nice must be from 0 to 19")
-        os.nice(args.nice)  # before any thread starts: every thread of the proxy inherits it
+        os.nice(_nice(args.nice, "--nice"))  # before any thread starts: its threads inherit it
     config = _secure_config(args, role_of_device(args.device), listen, connect)
     parent = args.parent_pid
     if parent is None and args.exit_with_parent:
@@ -564,6 +572,13 @@ def _add_planning(sub: Any) -> None:
         help="the embedded hand proxy: kinematic or mujoco physics (overrides the config)",
     )
     _time_scale_argument(p, "the embedded kinematic proxies move K times faster than real time")
+    p.add_argument(
+        "--proxy-nice",
+        type=int,
+        metavar="N",
+        help="the embedded proxies at niceness N, 0 to 19, below the run's control loop"
+        " (default 0: docs/performance.md)",
+    )
     _bus_options(p)
     p.add_argument("--run-id", help="the run's id on the bus (default <name>-<time>)")
     _live_arguments(p)
@@ -639,8 +654,8 @@ def _add_proxy(sub: Any) -> None:
         "--nice",
         type=int,
         metavar="N",
-        help="run at niceness N, 0 to 19 (a run's embedded proxies: 10, so its control loop"
-        " gets the cores first)",
+        help="run at niceness N, 0 to 19 (below a runtime on the same cores: its control loop"
+        " gets them first)",
     )
     p.add_argument(
         "--exit-with-parent", action="store_true", help="stop when the parent process dies"

@@ -83,6 +83,7 @@ class RunOptions:
     time_scale: float = 1.0  # the embedded kinematic proxies' simulated seconds per second
     secure: Path | None = None  # a keys directory: mutual TLS and access control (None: config's)
     identity: str | None = None  # with secure: the runtime identity's name (None: the default)
+    proxy_nice: int = 0  # the embedded proxies' niceness (mansoc proxy --nice)
 
 
 def default_out_dir(config_path: Path) -> Path:
@@ -200,15 +201,16 @@ async def _await_viewer(
 
 
 def _proxy_args(exp: Experiment, options: RunOptions) -> dict[str, tuple[str, ...]]:
-    """The embedded proxies' options: the hand's simulation and its friction, and the
-    kinematic proxies' time scale."""
+    """The embedded proxies' options: the hand's simulation and its friction, the kinematic
+    proxies' time scale, and the niceness of both."""
     sim = options.simulation or exp.config.simulation
-    scale: tuple[str, ...] = ()
+    nice: tuple[str, ...] = ("--nice", str(options.proxy_nice)) if options.proxy_nice else ()
+    scale: tuple[str, ...] = nice
     if options.time_scale != 1.0:
-        scale = ("--time-scale", repr(options.time_scale))
+        scale += ("--time-scale", repr(options.time_scale))
     if sim != "mujoco":
         return {"arm": scale, "hand": scale}
-    hand: tuple[str, ...] = ("--sim", "mujoco")
+    hand = (*nice, "--sim", "mujoco")
     if exp.config.sim_friction is not None:
         hand += ("--sim-friction", repr(exp.config.sim_friction))
     return {"arm": scale, "hand": hand}

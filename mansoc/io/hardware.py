@@ -34,7 +34,6 @@ from mansoc.io.proxies.lease import run_attachment
 
 __all__ = [
     "DEVICES",
-    "PROXY_NICE",
     "CommandQueue",
     "HardwareAborted",
     "HardwareLink",
@@ -43,7 +42,6 @@ __all__ = [
 ]
 
 DEVICES = ("arm", "hand")
-PROXY_NICE = 10  # the niceness of a run's embedded proxies (spawn_proxies)
 
 
 class HardwareAborted(MansocError):
@@ -58,16 +56,10 @@ def spawn_proxies(
     *,
     args: Mapping[str, Sequence[str]] | None = None,
     secure: Path | None = None,
-    nice: int = PROXY_NICE,
 ) -> list[subprocess.Popen[bytes]]:
     """Start one proxy process per device, connected to ``endpoint``, each with its own
     options from ``args`` (e.g. the hand's ``--sim mujoco``); with ``secure`` (a keys
-    directory), each as its role's identity; each at niceness ``nice``.
-
-    The proxies stand in for hardware that has processors of its own; sharing the run's, they
-    run below its priority so that its control loop is not preempted by them (measured in
-    docs/performance.md: with a simulated hand at the same priority the 1 kHz loop waited
-    twice as long for a core). Where nothing else wants the cores the niceness changes nothing.
+    directory), each as its role's identity.
 
     Each proxy's output goes to ``log_dir/proxy-<device>.log`` (a pipe nobody reads could fill
     up and stall the proxy).
@@ -92,8 +84,6 @@ def spawn_proxies(
                         prefix,
                         "--parent-pid",
                         str(os.getpid()),
-                        "--nice",
-                        str(nice),
                         *extra,
                     ],
                     stdin=subprocess.DEVNULL,

@@ -19,7 +19,6 @@ import zenoh
 from mcap.reader import make_reader
 
 from mansoc.io.bus import BusConfig, free_port, open_session, request_json
-from mansoc.io.hardware import PROXY_NICE
 from mansoc.io.replay import read_run, story
 from tests.conftest import CONFIGS, slow_fig10
 from tests.io.processes import mansoc, proxies_of, stop
@@ -429,6 +428,8 @@ def test_embedded_proxies_do_not_outlive_a_killed_runtime(cache_dir: Path, tmp_p
         "--no-figure",
         "--listen",
         f"tcp/127.0.0.1:{port}",
+        "--proxy-nice",
+        "10",
         cache=cache_dir,
     )
     deadline = time.monotonic() + 30
@@ -436,12 +437,12 @@ def test_embedded_proxies_do_not_outlive_a_killed_runtime(cache_dir: Path, tmp_p
         assert time.monotonic() < deadline, "the proxies never started"
         time.sleep(0.1)
     time.sleep(1.0)
-    # Below the run's priority, every thread of them (docs/performance.md).
+    # --proxy-nice: below the run's priority, every thread of them (docs/performance.md).
     for pid in proxies_of(port):
         threads = os.listdir(f"/proc/{pid}/task")
         assert len(threads) > 1
         for tid in threads:
-            assert os.getpriority(os.PRIO_PROCESS, int(tid)) == PROXY_NICE
+            assert os.getpriority(os.PRIO_PROCESS, int(tid)) == 10
     assert os.getpriority(os.PRIO_PROCESS, run.pid) == os.getpriority(os.PRIO_PROCESS, 0)
     run.kill()
     run.communicate(timeout=10)
@@ -472,7 +473,7 @@ def test_a_proxy_whose_runtime_died_while_it_started_stops_at_once(cache_dir: Pa
     stop(mine)
 
 
-def test_a_proxy_niceness_out_of_range_is_refused(cache_dir: Path) -> None:
+def test_a_niceness_out_of_range_is_refused(cache_dir: Path, tmp_path: Path) -> None:
     proxy = mansoc(
         "proxy", "arm", "--connect", f"tcp/127.0.0.1:{free_port()}", "--nice", "25",
         cache=cache_dir,
@@ -481,6 +482,15 @@ def test_a_proxy_niceness_out_of_range_is_refused(cache_dir: Path) -> None:
     assert proxy.returncode == 2
     assert stderr.strip().splitlines() == [stderr.strip()]
     assert "--nice must be from 0 to 19" in stderr
+    run = mansoc(
+        "run", str(CONFIGS / "hold.yaml"), "--out", str(tmp_path / "run"), "--hardware",
+        "embedded", "--proxy-nice", "-1", cache=cache_dir,
+    )  # fmt: skip
+    _, stderr = run.communicate(timeout=60)
+    assert run.returncode == 2
+    assert stderr.strip().splitlines() == [stderr.strip()]
+    assert "--proxy-nice must be from 0 to 19" in stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_actuation_commands_follow_on_the_hand_proxy(cache_dir: Path, tmp_path: Path) -> None:
