@@ -334,8 +334,7 @@ def _cmd_proxy(args: argparse.Namespace) -> int:
     listen, connect = _endpoints(args)
     if not listen and not connect:
         raise ConfigError("a proxy needs --connect (the runtime's endpoint) or --listen")
-    if args.nice is not None:
-        os.nice(_nice(args.nice, "--nice"))  # before any thread starts: its threads inherit it
+    os.nice(_nice(args.nice, "--nice"))  # before any thread starts: its threads inherit it
     config = _secure_config(args, role_of_device(args.device), listen, connect)
     parent = args.parent_pid
     if parent is None and args.exit_with_parent:

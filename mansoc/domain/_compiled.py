@@ -863,13 +863,8 @@ def hand_step(  # type: ignore[no-untyped-def]
     scratch = _follow_scratch()
     tip, jac, a = scratch[0][0], scratch[0][1], scratch[0][2]
     for k in range(n):
+        _product_into(r_h, mount_rot[k], rot)
         for i in range(3):
-            for j in range(3):
-                rot[i, j] = (
-                    r_h[i, 0] * mount_rot[k, 0, j]
-                    + r_h[i, 1] * mount_rot[k, 1, j]
-                    + r_h[i, 2] * mount_rot[k, 2, j]
-                )
             shift[i] = (
                 r_h[i, 0] * mount_shift[k, 0]
                 + r_h[i, 1] * mount_shift[k, 1]
@@ -905,11 +900,8 @@ def hand_step(  # type: ignore[no-untyped-def]
             if th[q] < jmin[k, q] - limit_tol or th[q] > jmax[k, q] + limit_tol:
                 inside = False
         within[k] = 1.0 if inside else 0.0
-        _tip_jac(th, links[k], a0[k], tip, jac)
-        _jjt(jac, a)
-        w = _weight(th, jmin[k], jmax[k], jnom[k])
-        weight[k] = w
-        index[k] = w * w * w * math.sqrt(max(_det3(a), 0.0))
+        weight[k] = _weight(th, jmin[k], jmax[k], jnom[k])
+        index[k] = _index(th, links[k], a0[k], jmin[k], jmax[k], jnom[k], tip, jac, a)
         _joint_points_into(th, links[k], a0[k], rot, shift, local, points[k])
     return joints, residual, within, weight, index, points
 
@@ -923,17 +915,13 @@ def joint_torques(r_h, mount_rot, thetas, forces, links, a0):  # type: ignore[no
     tip = np.empty(3)
     jac = np.empty((3, 4))
     in_base = np.empty(3)
+    rot = np.empty((3, 3))
     for k in range(n):
-        for j in range(3):
-            total = 0.0
-            for i in range(3):
-                rot = (
-                    r_h[i, 0] * mount_rot[k, 0, j]
-                    + r_h[i, 1] * mount_rot[k, 1, j]
-                    + r_h[i, 2] * mount_rot[k, 2, j]
-                )
-                total += rot * forces[k, i]
-            in_base[j] = total
+        _product_into(r_h, mount_rot[k], rot)
+        for j in range(3):  # Rᵀ f
+            in_base[j] = (
+                rot[0, j] * forces[k, 0] + rot[1, j] * forces[k, 1] + rot[2, j] * forces[k, 2]
+            )
         _tip_jac(thetas[k], links[k], a0[k], tip, jac)
         for q in range(4):
             out[k, q] = jac[0, q] * in_base[0] + jac[1, q] * in_base[1] + jac[2, q] * in_base[2]

@@ -201,9 +201,7 @@ def hand_step(
     indices = np.empty(len(names))
     for rows in hand.kinematic_groups(names):
         model = hand.model.finger(names[rows[0]]).model
-        joints[rows], residuals[rows] = follow_contacts.definition(  # type: ignore[attr-defined]
-            model, th[rows], targets[rows], null_gain
-        )
+        joints[rows], residuals[rows] = follow_contacts(model, th[rows], targets[rows], null_gain)
         within[rows] = model.within_limits(joints[rows], _LIMIT_TOL).astype(bool)
         weights[rows] = model.joint_limit_weight(joints[rows])
         indices[rows] = weights[rows] ** 3 * model.manipulability(joints[rows])

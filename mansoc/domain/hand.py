@@ -362,8 +362,7 @@ class Hand:
         def build() -> kernel_args.SlotArrays:
             specs = [self.model.finger(name) for name in names]
             return kernel_args.SlotArrays(
-                np.array([spec.mount.rotation for spec in specs]),
-                np.array([spec.mount.translation for spec in specs]),
+                *self._mounts(names),
                 np.array([spec.model.links for spec in specs]),
                 np.array([spec.model.abduction_offset for spec in specs]),
                 np.array([spec.model.joint_min for spec in specs]),

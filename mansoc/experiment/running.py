@@ -205,15 +205,15 @@ def _proxy_args(exp: Experiment, options: RunOptions) -> dict[str, tuple[str, ..
     proxies' time scale, and the niceness of both."""
     sim = options.simulation or exp.config.simulation
     nice: tuple[str, ...] = ("--nice", str(options.proxy_nice)) if options.proxy_nice else ()
-    scale: tuple[str, ...] = nice
+    kinematic = nice
     if options.time_scale != 1.0:
-        scale += ("--time-scale", repr(options.time_scale))
+        kinematic += ("--time-scale", repr(options.time_scale))
     if sim != "mujoco":
-        return {"arm": scale, "hand": scale}
+        return {"arm": kinematic, "hand": kinematic}
     hand = (*nice, "--sim", "mujoco")
     if exp.config.sim_friction is not None:
         hand += ("--sim-friction", repr(exp.config.sim_friction))
-    return {"arm": scale, "hand": hand}
+    return {"arm": kinematic, "hand": hand}
 
 
 # The commands a run's session forwards to its proxies from any other session, per device and

@@ -189,8 +189,8 @@ class DisplacementPrerogative(Agent[tuple[int, float], DisplacementResult]):
             hand,
             names,
             new_frame,
-            np.array([known[name].tip for name in names], dtype=float).reshape(-1, 3),
-            np.array([known[name].joints for name in names], dtype=float).reshape(-1, 4),
+            np.array([known[name].tip for name in names], dtype=float),
+            np.array([known[name].joints for name in names], dtype=float),
             self.null_gain,
         )
         good = ((taken.residuals < 1e-6) & taken.within).tolist()
@@ -304,8 +304,8 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
                 m.hand,
                 names,
                 frame,
-                np.array([joints[name] for name in names], dtype=float).reshape(-1, 4),
-                eq.forces[[i for i, _ in held]].reshape(-1, 3),
+                [joints[name] for name in names],
+                eq.forces[[i for i, _ in held]],
             )
             torques = dict(zip(names, tau.tolist(), strict=True))
         state = EquilibriumState(
