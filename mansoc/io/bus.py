@@ -196,14 +196,22 @@ def request_json(
     attachment: bytes | None = None,
 ) -> dict[str, Any]:
     """A blocking query: send ``payload`` to queryable ``key``, return its (first) JSON reply.
-    ``attachment``: the query's metadata (a command's run, :mod:`mansoc.io.proxies.lease`)."""
+    ``attachment``: the query's metadata (a command's run, :mod:`mansoc.io.proxies.lease`).
+    Every failure is a :class:`BusError` naming the key: an error reply, a reply that is not a
+    JSON object, none at all."""
     start = time.monotonic()
-    replies = session.get(
-        key, payload=encode(payload), encoding=JSON, timeout=timeout, attachment=attachment
-    )
+    try:
+        replies = session.get(
+            key, payload=encode(payload), encoding=JSON, timeout=timeout, attachment=attachment
+        )
+    except zenoh.ZError as exc:
+        raise BusError(f"{key}: not sent ({exc})") from None
     for reply in replies:
         if reply.ok is not None:
-            data = decode(reply.ok.payload)
+            try:
+                data = decode(reply.ok.payload)
+            except ValueError:
+                raise BusError(f"{key}: reply is not JSON") from None
             if not isinstance(data, dict):
                 raise BusError(f"{key}: reply is not a JSON object")
             return data

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import threading
+import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -122,3 +125,72 @@ async def test_an_unanswered_command_of_a_live_device_is_an_error_reply(
     assert "within" not in reply["error"]
     assert 0.5 <= waited < 4.0  # the grace, not the 5 s timeout
     assert [m.topic for m in read_run(bus_and_device[2]).messages][-1] == "/hw/hand/reply"
+
+
+async def test_a_request_settles_on_its_reply_and_reports_bad_ones(
+    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
+) -> None:
+    """The asynchronous query: the reply's object; an error reply, a reply that is not
+    JSON and one that is not an object are BusErrors naming the key; and the loop never
+    blocks meanwhile (a ticker keeps running through a slow answer)."""
+    bus, device, _ = bus_and_device
+    answers = {
+        "ok": encode({"ok": True, "n": 1}),
+        "array": encode([1, 2]),
+        "garbage": b"{not json",
+    }
+
+    def on_query(query: zenoh.Query) -> None:
+        what = str(query.key_expr).rsplit("/", 1)[-1]
+        if what == "slow":
+
+            def later() -> None:
+                query.reply(query.key_expr, encode({"ok": 1}))
+                query.drop()
+
+            threading.Timer(0.3, later).start()
+            return
+        if what == "err":
+            query.reply_err(encode({"error": "refused here"}))
+        else:
+            query.reply(query.key_expr, answers[what])
+
+    qbl = device.declare_queryable("mansoc/test/*", on_query)
+    try:
+        for _ in range(100):  # the sessions need a moment to exchange their declarations
+            with contextlib.suppress(BusError):
+                assert await bus.request("mansoc/test/ok", {}, timeout=0.2) == {"ok": True, "n": 1}
+                break
+            await asyncio.sleep(0.05)
+        else:
+            raise AssertionError("the device never answered")
+        with pytest.raises(BusError, match=r"^mansoc/test/err: .*refused here"):
+            await bus.request("mansoc/test/err", {}, timeout=2.0)
+        with pytest.raises(BusError, match=r"^mansoc/test/array: reply is not a JSON object$"):
+            await bus.request("mansoc/test/array", {}, timeout=2.0)
+        with pytest.raises(BusError, match=r"^mansoc/test/garbage: reply is not JSON$"):
+            await bus.request("mansoc/test/garbage", {}, timeout=2.0)
+        ticks = 0
+
+        async def ticker() -> None:
+            nonlocal ticks
+            while True:
+                await asyncio.sleep(0.01)
+                ticks += 1
+
+        task = asyncio.create_task(ticker())
+        assert await bus.request("mansoc/test/slow", {}, timeout=2.0) == {"ok": 1}
+        task.cancel()
+        assert ticks >= 10  # 0.3 s of a 10 ms ticker: the loop ran while the query waited
+    finally:
+        qbl.undeclare()
+
+
+async def test_a_query_nobody_answers_ends_at_once_unanswered(
+    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
+) -> None:
+    bus, _, _ = bus_and_device
+    t0 = time.monotonic()
+    with pytest.raises(BusError, match=r"^mansoc/nobody: no reply \(the query ended after"):
+        await bus.request("mansoc/nobody", {}, timeout=5.0)
+    assert time.monotonic() - t0 < 2.5

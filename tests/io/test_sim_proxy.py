@@ -122,6 +122,7 @@ def test_the_mug_holds_in_physics(cache_dir: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.alone  # 50 ms of the wall clock: a parallel test's load slows the simulation
 def test_a_slip_trips_the_envelope_and_the_run_stops_safely(
     cache_dir: Path, tmp_path: Path
 ) -> None:
