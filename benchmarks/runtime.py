@@ -311,7 +311,8 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
                 + (f"; the proxies at nice {nice} (--proxy-nice)" if nice else ""),
                 f"{1e3 * kept:.0f} steps/s, p99 period {1e3 * p99(paced):.3g} ms",
                 "the clock's 1000 steps/s",
-                f"{kept:.3f}; {clock['late_steps']} late, {clock['restarts']} restarts",
+                f"{kept:.3f}; {clock['late_steps']} late, {clock['restarts']} restarts;"
+                f" the loop thread's CPU {clock['loop_cpu_ms']:.3g} ms a period",
                 "≥ 0.99",
                 kept >= 0.99,
             )

@@ -13,7 +13,11 @@ burst.
 The event loop's sleeps are as fine as its selector's timeout (epoll's: a millisecond, rounded
 up), so at 1 kHz a step can start up to about a period after its tick; a step that starts more
 than a whole period after its tick is counted ``late``. What the clock kept is in the summary's
-``actuation.clock``.
+``actuation.clock``, with the event loop thread's CPU time per period (``loop_cpu_ms``: all
+the thread ran from one step's start to the next, the step and every callback between, from
+``time.thread_time``, which a wait for a core does not count): whether this machine can give
+the loop its rate at all. A period the loop was away for (:meth:`ControlClock.restart`) is
+not counted.
 """
 
 from __future__ import annotations
@@ -36,11 +40,15 @@ class ControlClock:
     rate_hz: float
     clock: Callable[[], float] = time.monotonic
     sleep: Callable[[float], Awaitable[Any]] = asyncio.sleep
+    cpu: Callable[[], float] = time.thread_time  # the loop thread's CPU time
     steps: int = 0
     late: int = 0  # steps started more than a period after their tick
     restarts: int = 0  # stalls after which the clock started again (a first start is none)
     max_late_s: float = 0.0
+    cpu_s: float = 0.0  # the loop thread's CPU time over the periods counted
+    cpu_periods: int = 0
     _next: float | None = field(default=None, repr=False)
+    _cpu_at: float | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not self.rate_hz > 0:
@@ -53,6 +61,7 @@ class ControlClock:
     def restart(self) -> None:
         """The next step starts the clock again (the loop was away: a regrasp, a preemption)."""
         self._next = None
+        self._cpu_at = None
 
     async def tick(self) -> None:
         """Until this step's tick (at once if it has passed)."""
@@ -65,6 +74,11 @@ class ControlClock:
             await self.sleep(wait)
             now = self.clock()
         behind = now - self._next
+        cpu = self.cpu()
+        if self._cpu_at is not None:
+            self.cpu_s += cpu - self._cpu_at
+            self.cpu_periods += 1
+        self._cpu_at = cpu
         self.steps += 1
         if behind > period:
             self.late += 1
@@ -82,4 +96,5 @@ class ControlClock:
             "late_steps": self.late,
             "restarts": self.restarts,
             "max_late_ms": 1e3 * self.max_late_s,
+            "loop_cpu_ms": 1e3 * self.cpu_s / self.cpu_periods if self.cpu_periods else None,
         }

@@ -21,7 +21,12 @@ class _Time:
 
     def __init__(self) -> None:
         self.now = 10.0
+        self.cpu = 1.0  # the loop thread's CPU time: moves only when a step "works"
         self.slept: list[float] = []
+
+    def work(self, seconds: float, cpu: float | None = None) -> None:
+        self.now += seconds
+        self.cpu += seconds if cpu is None else cpu
 
     def clock(self) -> float:
         return self.now
@@ -33,7 +38,7 @@ class _Time:
 
 def _clock(rate_hz: float = 1000.0) -> tuple[ControlClock, _Time]:
     t = _Time()
-    return ControlClock(rate_hz, clock=t.clock, sleep=t.sleep), t
+    return ControlClock(rate_hz, clock=t.clock, sleep=t.sleep, cpu=lambda: t.cpu), t
 
 
 def test_steps_start_on_their_ticks() -> None:
@@ -88,7 +93,24 @@ def test_restart_starts_at_once_without_counting_a_late_step() -> None:
         "late_steps": 0,
         "restarts": 0,
         "max_late_ms": 0.0,
+        "loop_cpu_ms": None,  # the one period there was, the loop was away for
     }
+
+
+def test_the_loop_cpu_is_per_period_and_leaves_out_the_time_away() -> None:
+    """0.4 ms of CPU a step, one step preempted (1.5 ms of the wall, 0.4 of CPU), then a
+    regrasp away (2 s of CPU, not counted): 0.4 ms a period."""
+    clock, t = _clock(1000.0)
+    for k in range(6):
+        asyncio.run(clock.tick())
+        t.work(0.0015 if k == 2 else 0.0004, cpu=0.0004)
+    t.work(3.0, cpu=2.0)
+    clock.restart()
+    for _ in range(3):
+        asyncio.run(clock.tick())
+        t.work(0.0004)
+    assert clock.cpu_periods == 5 + 2
+    assert clock.summary()["loop_cpu_ms"] == pytest.approx(0.4, abs=1e-9)
 
 
 def test_a_rate_must_be_positive() -> None:
@@ -110,6 +132,7 @@ def test_a_paced_hold_takes_its_ticks_time(tmp_path: Path) -> None:
     kept = r.summary["actuation"]["clock"]
     assert kept["rate_hz"] == 200.0
     assert kept["steps"] == 20
+    assert 0.0 < kept["loop_cpu_ms"] < 1e3 / 200.0  # a hold's step is well inside 5 ms
     stamps = [m.log_time_ns for m in read_run(r.mcap).topic("/bb/actuation")]
     assert len(stamps) == 20
     # Step k starts no sooner than its tick, k periods after the first step's: 19 periods
