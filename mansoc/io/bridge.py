@@ -35,7 +35,7 @@ from typing import Any
 
 import zenoh
 
-from mansoc.io.bus import JSON, Keys, encode
+from mansoc.io.bus import JSON, Keys, direct, encode
 
 __all__ = ["RunPublisher"]
 
@@ -60,7 +60,7 @@ class RunPublisher:
         self._sender.start()
         # A key every run publishes (its summary), declared up front: whether anyone listens.
         self._probe = self._declare(keys.summary(run_id))
-        self._queryable = session.declare_queryable(keys.run(run_id, "**"), self._answer)
+        self._queryable = session.declare_queryable(keys.run(run_id, "**"), direct(self._answer))
         self._token = session.liveliness().declare_token(keys.run_alive(run_id))
 
     def key(self, topic: str) -> str:
@@ -102,7 +102,7 @@ class RunPublisher:
         def changed(status: zenoh.MatchingStatus, key: str = key) -> None:
             matching[key] = bool(status.matching)
 
-        self._listeners.append(pub.declare_matching_listener(changed))
+        self._listeners.append(pub.declare_matching_listener(direct(changed)))
         matching[key] = _matches(pub)
         return pub
 

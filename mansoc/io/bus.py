@@ -3,7 +3,8 @@
 Sessions are peers on loopback by default: they listen on ``tcp/127.0.0.1:<port>`` with
 multicast and gossip scouting off, so nothing leaves the machine unless ``--listen`` or
 ``--connect`` names other endpoints (or a zenoh router). zenoh calls handlers on its own
-threads; :class:`AsyncBus` hands every sample to the event loop with
+threads (the one that received the data: :func:`direct`, no Python thread per callback);
+:class:`AsyncBus` hands every sample and reply to the event loop with
 ``loop.call_soon_threadsafe`` and closes what it declared, and the session, explicitly.
 
 Key expressions (docs/bus.md), under a configurable prefix (default ``mansoc``):
@@ -46,6 +47,7 @@ __all__ = [
     "Keys",
     "decode",
     "decode_strict",
+    "direct",
     "encode",
     "encode_finite",
     "free_port",
@@ -188,6 +190,21 @@ def decode(sample_payload: zenoh.ZBytes) -> Any:
     return decode_strict(sample_payload.to_bytes())
 
 
+def direct(
+    callback: Callable[[Any], None], drop: Callable[[], None] | None = None
+) -> zenoh.handlers.Callback[Any]:
+    """``callback`` (and ``drop``, when the subscription or query ends) as a zenoh handler run
+    on the zenoh thread that received the data.
+
+    zenoh-python's default runs each Python callback on a Python thread of its own, fed by a
+    channel: a run had 27 of them, each taking the GIL for every sample it passes on. The
+    control loop at real-time priority then waits for the GIL on whichever of them the
+    simulation has preempted (measured: docs/performance.md). Every callback here only
+    decodes, queues or hands over with ``call_soon_threadsafe``, so it runs where the data
+    arrives."""
+    return zenoh.handlers.Callback(callback, drop, indirect=False)
+
+
 def request_json(
     session: zenoh.Session,
     key: str,
@@ -207,20 +224,35 @@ def request_json(
     except zenoh.ZError as exc:
         raise BusError(f"{key}: not sent ({exc})") from None
     for reply in replies:
-        if reply.ok is not None:
-            try:
-                data = decode(reply.ok.payload)
-            except ValueError:
-                raise BusError(f"{key}: reply is not JSON") from None
-            if not isinstance(data, dict):
-                raise BusError(f"{key}: reply is not a JSON object")
-            return data
-        if reply.err is not None:
-            raise BusError(f"{key}: {reply.err.payload.to_string()}")
-    elapsed = time.monotonic() - start
+        outcome = _outcome(key, reply)
+        if isinstance(outcome, BusError):
+            raise outcome
+        if outcome is not None:
+            return outcome
+    raise _unanswered(key, time.monotonic() - start, timeout)
+
+
+def _outcome(key: str, reply: zenoh.Reply) -> dict[str, Any] | BusError | None:
+    """A reply as its JSON object or as the error it is (None: neither an answer nor an
+    error)."""
+    if reply.ok is not None:
+        try:
+            data = decode(reply.ok.payload)
+        except ValueError:
+            return BusError(f"{key}: reply is not JSON")
+        if not isinstance(data, dict):
+            return BusError(f"{key}: reply is not a JSON object")
+        return data
+    if reply.err is not None:
+        return BusError(f"{key}: {reply.err.payload.to_string()}")
+    return None
+
+
+def _unanswered(key: str, elapsed: float, timeout: float) -> BusError:
+    """The error of a query that ended after ``elapsed`` s without an answer."""
     if elapsed < 0.9 * timeout:  # the query ended early: no queryable left to answer it
-        raise BusError(f"{key}: no reply (the query ended after {elapsed:.2f} s unanswered)")
-    raise BusError(f"{key}: no reply within {timeout} s")
+        return BusError(f"{key}: no reply (the query ended after {elapsed:.2f} s unanswered)")
+    return BusError(f"{key}: no reply within {timeout} s")
 
 
 Callback = Callable[[str, Any], None]
@@ -262,7 +294,7 @@ class AsyncBus:
             with contextlib.suppress(RuntimeError):  # the loop closed under us
                 loop.call_soon_threadsafe(callback, str(sample.key_expr), data, raw)
 
-        self._declared.append(self.session.declare_subscriber(key_expr, handler))
+        self._declared.append(self.session.declare_subscriber(key_expr, direct(handler)))
 
     def watch_liveliness(self, key_expr: str, callback: Callable[[str, bool], None]) -> None:
         """``callback(key, alive)`` on the loop when a token appears (with history) or vanishes."""
@@ -274,7 +306,7 @@ class AsyncBus:
                 loop.call_soon_threadsafe(callback, str(sample.key_expr), alive)
 
         self._declared.append(
-            self.session.liveliness().declare_subscriber(key_expr, handler, history=True)
+            self.session.liveliness().declare_subscriber(key_expr, direct(handler), history=True)
         )
 
     def query(self, key_expr: str, callback: Callback, timeout: float = 2.0) -> None:
@@ -295,7 +327,7 @@ class AsyncBus:
 
         self.session.get(
             key_expr,
-            handler,
+            direct(handler),
             target=zenoh.QueryTarget.ALL,
             consolidation=zenoh.ConsolidationMode.NONE,
             timeout=timeout,
@@ -304,10 +336,44 @@ class AsyncBus:
     async def request(
         self, key: str, payload: Any, timeout: float = 10.0, attachment: bytes | None = None
     ) -> dict[str, Any]:
-        """A query answered asynchronously (the blocking wait runs in a worker thread)."""
-        return await asyncio.to_thread(
-            request_json, self.session, key, payload, timeout, attachment
-        )
+        """:func:`request_json` without a thread blocked on it: the reply, or the query's end
+        unanswered, settles a future on the loop (the same errors)."""
+        loop = asyncio.get_running_loop()
+        answer: asyncio.Future[dict[str, Any]] = loop.create_future()
+        start = time.monotonic()
+
+        def settle(outcome: dict[str, Any] | BusError) -> None:  # on the loop
+            if answer.done():
+                return
+            if isinstance(outcome, BusError):
+                answer.set_exception(outcome)
+            else:
+                answer.set_result(outcome)
+
+        def hand_over(outcome: dict[str, Any] | BusError) -> None:
+            with contextlib.suppress(RuntimeError):  # the loop closed under us
+                loop.call_soon_threadsafe(settle, outcome)
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            outcome = _outcome(key, reply)
+            if outcome is not None:
+                hand_over(outcome)
+
+        def on_end() -> None:  # after the last reply, in order: a reply settles first
+            hand_over(_unanswered(key, time.monotonic() - start, timeout))
+
+        try:
+            self.session.get(
+                key,
+                direct(on_reply, on_end),
+                payload=encode(payload),
+                encoding=JSON,
+                timeout=timeout,
+                attachment=attachment,
+            )
+        except zenoh.ZError as exc:
+            raise BusError(f"{key}: not sent ({exc})") from None
+        return await answer
 
     def close(self) -> None:
         with self._lock:

@@ -194,3 +194,43 @@ async def test_a_query_nobody_answers_ends_at_once_unanswered(
     with pytest.raises(BusError, match=r"^mansoc/nobody: no reply \(the query ended after"):
         await bus.request("mansoc/nobody", {}, timeout=5.0)
     assert time.monotonic() - t0 < 2.5
+
+
+async def test_subscriptions_start_no_python_thread_of_their_own(
+    bus_and_device: tuple[AsyncBus, zenoh.Session, Path],
+) -> None:
+    """The callbacks run on zenoh's threads (bus.direct): declaring subscriptions, watching
+    liveliness, receiving samples and awaiting replies add no Python thread."""
+    bus, device, _ = bus_and_device
+    got: list[tuple[str, Any]] = []
+    arrived = asyncio.Event()
+
+    def on_sample(key: str, payload: Any) -> None:
+        got.append((key, payload))
+        arrived.set()
+
+    def on_query(query: zenoh.Query) -> None:
+        query.reply(query.key_expr, encode({"ok": True}))
+
+    qbl = device.declare_queryable("mansoc/direct/cmd", on_query)
+    before = threading.active_count()
+    try:
+        for k in range(5):
+            bus.subscribe(f"mansoc/direct/{k}", on_sample)
+        bus.watch_liveliness("mansoc/direct/alive", lambda key, alive: None)
+        for _ in range(100):
+            device.put("mansoc/direct/3", encode({"k": 3}))
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(arrived.wait(), 0.05)
+                break
+        assert got[:1] == [("mansoc/direct/3", {"k": 3})]
+        for _ in range(100):  # the queryable's declaration needs a moment to arrive
+            with contextlib.suppress(BusError):
+                assert await bus.request("mansoc/direct/cmd", {}, timeout=0.5) == {"ok": True}
+                break
+            await asyncio.sleep(0.02)
+        else:
+            raise AssertionError("the queryable never answered")
+        assert threading.active_count() == before
+    finally:
+        qbl.undeclare()

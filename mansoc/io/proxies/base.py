@@ -34,7 +34,7 @@ from typing import Any
 
 import zenoh
 
-from mansoc.io.bus import JSON, BusConfig, BusError, Keys, encode, open_session
+from mansoc.io.bus import JSON, BusConfig, BusError, Keys, direct, encode, open_session
 from mansoc.io.proxies.commands import CommandError
 from mansoc.io.proxies.lease import Lease, run_of
 
@@ -201,8 +201,8 @@ class Proxy(ABC):
                 self.lease.release(str(sample.key_expr).split("/")[-2], "gone")
 
         return [
-            session.declare_subscriber(heartbeat, on_heartbeat),
-            session.liveliness().declare_subscriber(alive, on_alive),
+            session.declare_subscriber(heartbeat, direct(on_heartbeat)),
+            session.liveliness().declare_subscriber(alive, direct(on_alive)),
         ]
 
     def _log_lease(self) -> None:
@@ -279,7 +279,9 @@ class Proxy(ABC):
                 self._stop.wait(0.5)
                 continue
             self._side = session
-            self._listening = [session.declare_subscriber(k, cb) for k, cb in subscriptions.items()]
+            self._listening = [
+                session.declare_subscriber(k, direct(cb)) for k, cb in subscriptions.items()
+            ]
             return
 
     def serve(self, *, parent_pid: int | None = None) -> int:
@@ -307,10 +309,12 @@ class Proxy(ABC):
                 target=self._worker, name=f"{self.device}-worker", daemon=True
             )
             worker.start()
-            queryable = session.declare_queryable(self.keys.hw(self.device, "cmd"), self._on_query)
+            queryable = session.declare_queryable(
+                self.keys.hw(self.device, "cmd"), direct(self._on_query)
+            )
             if listener is None:
                 self._listening = [
-                    session.declare_subscriber(k, cb) for k, cb in subscriptions.items()
+                    session.declare_subscriber(k, direct(cb)) for k, cb in subscriptions.items()
                 ]
             watching = self._lease_watch(session)
             token = session.liveliness().declare_token(self.keys.hw(self.device, "alive"))
