@@ -244,14 +244,21 @@ def actuation_cycle(root: Path, n: int = 300) -> list[Figure]:
 
 
 def _hold_run(
-    root: Path, steps: int, rate_hz: float | None = None, proxy_nice: int = 0, **hardware: str
+    root: Path,
+    steps: int,
+    rate_hz: float | None = None,
+    proxy_nice: int = 0,
+    realtime_priority: int | None = None,
+    **hardware: str,
 ) -> tuple[list[float], dict[str, Any]]:
     """``hold`` for ``steps`` control steps, run as a run does (``hardware``: the config's
-    ``hardware`` and ``simulation``; none by default; ``rate_hz``: the loop paced so): the
-    periods between ``/bb/actuation`` entries, from the MCAP file, and the summary."""
+    ``hardware`` and ``simulation``; none by default; ``rate_hz``: the loop paced so, at
+    ``realtime_priority`` if given): the periods between ``/bb/actuation`` entries, from the
+    MCAP file, and the summary."""
     cfg = yaml.safe_load((root / "configs" / "hold.yaml").read_text())
     cfg["actuation"]["steps"] = steps
     cfg["actuation"]["rate_hz"] = rate_hz
+    cfg["actuation"]["realtime_priority"] = realtime_priority
     cfg.update(hardware)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "hold.yaml"
@@ -264,6 +271,15 @@ def _hold_run(
             m.log_time_ns for m in read_run(Path(tmp) / "run" / "run.mcap").topic("/bb/actuation")
         ]
     return [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)], result.summary
+
+
+def _priority_said(asked: int | None, clock: dict[str, Any]) -> str:
+    """What a paced row says of the loop's real-time priority."""
+    if asked is None:
+        return ""
+    if clock["realtime_priority"] is None:
+        return f"; real-time priority {asked} asked, refused here"
+    return f"; the loop at real-time priority {asked} (actuation.realtime_priority)"
 
 
 def _hold_periods(root: Path, steps: int, **hardware: str) -> list[float]:
@@ -294,13 +310,20 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
     while the hand's 500 Hz sensed state streams in and is journalled — the period between
     ``/bb/actuation`` entries, against the 1 kHz budget; then the same hold as a control loop
     at 1 kHz (``actuation.rate_hz``): the mean rate it kept, as a share of its clock's, with
-    the proxies at the run's priority (the default) and below it (``--proxy-nice 10``)."""
+    the proxies at the run's priority (the default), below it (``--proxy-nice 10``), and with
+    the loop at real-time priority (``actuation.realtime_priority: 10``, where permitted)."""
     periods = _hold_periods(root, steps, hardware="embedded", simulation="mujoco")
     rate = 1 / statistics.median(periods)
     kept_rows = []
-    for nice in (0, 10):
+    for nice, priority in ((0, None), (10, None), (0, 10)):
         paced, summary = _hold_run(
-            root, steps, rate_hz=1000.0, proxy_nice=nice, hardware="embedded", simulation="mujoco"
+            root,
+            steps,
+            rate_hz=1000.0,
+            proxy_nice=nice,
+            realtime_priority=priority,
+            hardware="embedded",
+            simulation="mujoco",
         )
         kept = (len(paced) / sum(paced)) / 1000.0  # the mean rate, as a share of the clock's
         clock = summary["actuation"]["clock"]
@@ -308,7 +331,8 @@ def actuation_on_mujoco(root: Path, steps: int = 2000) -> list[Figure]:
             Figure(
                 "actuation",
                 f"the same loop paced at 1 kHz (actuation.rate_hz), {steps} steps: its mean rate"
-                + (f"; the proxies at nice {nice} (--proxy-nice)" if nice else ""),
+                + (f"; the proxies at nice {nice} (--proxy-nice)" if nice else "")
+                + _priority_said(priority, clock),
                 f"{1e3 * kept:.0f} steps/s, p99 period {1e3 * p99(paced):.3g} ms",
                 "the clock's 1000 steps/s",
                 f"{kept:.3f}; {clock['late_steps']} late, {clock['restarts']} restarts;"

@@ -116,6 +116,16 @@ BAD = {
         "non-zero angle_deg",
     ),
     "stiffness too high": (GOOD + "execution: {stiffness: 1.0e6}\n", "execution.stiffness"),
+    "real-time priority unpaced": (
+        GOOD + "hand: {frame: {position: [0, 0, 0]}}\nactuation: {realtime_priority: 10}\n",
+        "realtime_priority needs rate_hz",
+    ),
+    "real-time priority out of range": (
+        GOOD
+        + "hand: {frame: {position: [0, 0, 0]}}\n"
+        + "actuation: {rate_hz: 1000, realtime_priority: 100}\n",
+        "actuation.realtime_priority",
+    ),
     "unknown motion": (
         GOOD + "hand: {frame: {position: [0, 0, 0]}}\nactuation: {motion: spin}\n",
         "actuation.motion",

@@ -397,9 +397,23 @@ class ActuationConfig(Strict):
         " rate (a step late by more than a few periods restarts the clock; null: each step as"
         " soon as the one before it is done)",
     )
+    realtime_priority: int | None = Field(
+        None,
+        ge=1,
+        le=99,
+        description="the paced loop's thread at this SCHED_FIFO priority while it paces (needs"
+        " rate_hz; where the machine refuses it, the loop paces at the ordinary priority and"
+        " logs why; null: the ordinary priority)",
+    )
     max_regrasps: PositiveInt = Field(20, le=1000)
     envelope: EnvelopeConfig = EnvelopeConfig()
     lift_trial: LiftTrialConfig = LiftTrialConfig()
+
+    @model_validator(mode="after")
+    def _paced_for_realtime(self) -> ActuationConfig:
+        if self.realtime_priority is not None and self.rate_hz is None:
+            raise ValueError("realtime_priority needs rate_hz: only a paced loop has one")
+        return self
 
     @property
     def holding_grip(self) -> float:

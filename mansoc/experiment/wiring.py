@@ -190,7 +190,9 @@ def _add_actuation(
         equilibrium=equilibrium,
         status_sink=sink,
         hold_s=cfg.duration_s,
-        clock=None if cfg.rate_hz is None else ControlClock(cfg.rate_hz),
+        clock=None
+        if cfg.rate_hz is None
+        else ControlClock(cfg.rate_hz, realtime_priority=cfg.realtime_priority),
     )
     society.regrasp = RegraspAgent(
         board,
@@ -209,6 +211,7 @@ def _add_actuation(
     )
     if log is not None:
         society.regrasp.log = lambda text: log("warning", "regrasp", text)
+        society.actuation.log = lambda text: log("warning", "actuation", text)
     society.helpers += [
         ("displacement", displacement.serve()),
         ("equilibrium", equilibrium.serve()),

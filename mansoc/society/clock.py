@@ -18,13 +18,28 @@ the thread ran from one step's start to the next, the step and every callback be
 ``time.thread_time``, which a wait for a core does not count): whether this machine can give
 the loop its rate at all. A period the loop was away for (:meth:`ControlClock.restart`) is
 not counted.
+
+A machine that runs other busy threads beside the loop — a real-time simulation of the hand
+on two cores — preempts it for milliseconds at a time, and no cut in the step's cost keeps it
+on its ticks then. As a robot's controller does, the loop can then run at real-time priority
+(``actuation.realtime_priority``): :meth:`ControlClock.paced` puts the event loop's thread under
+``SCHED_FIFO`` at that priority while it paces, and the process's other threads one below it —
+zenoh's, which bring the hand's state and the replies, and hold the GIL while they hand them
+over: one preempted there would stall the loop as surely as the loop preempted. When the loop
+stops pacing (done, or preempted for a regrasp) every thread is put back as it was, and one
+started meanwhile at the ordinary priority. It needs the permission to (Linux, and root,
+``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO``); refused, the loop paces at the ordinary priority
+and says so. The proxies are other processes and keep theirs.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
+import threading
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +56,8 @@ class ControlClock:
     clock: Callable[[], float] = time.monotonic
     sleep: Callable[[float], Awaitable[Any]] = asyncio.sleep
     cpu: Callable[[], float] = time.thread_time  # the loop thread's CPU time
+    realtime_priority: int | None = None  # SCHED_FIFO priority while pacing (None: ordinary)
+    refused: str | None = None  # why the real-time priority was refused, once it was
     steps: int = 0
     late: int = 0  # steps started more than a period after their tick
     restarts: int = 0  # stalls after which the clock started again (a first start is none)
@@ -57,6 +74,38 @@ class ControlClock:
     @property
     def period(self) -> float:
         return 1.0 / self.rate_hz
+
+    @contextlib.contextmanager
+    def paced(self) -> Iterator[None]:
+        """While the loop paces: its thread at :attr:`realtime_priority` and the process's
+        other threads one below (module doc), if asked for and permitted (else
+        :attr:`refused` says why); after it, every thread as it was, and one started
+        meanwhile at the ordinary priority."""
+        if self.realtime_priority is None or self.refused is not None:
+            yield
+            return
+        try:
+            before = {tid: (os.sched_getscheduler(tid), os.sched_getparam(tid)) for tid in _tasks()}
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
+        except (OSError, AttributeError) as exc:  # not permitted (or not Linux): as it is
+            why = exc.strerror if isinstance(exc, OSError) else "not on this platform"
+            self.refused = f"{why} (needs Linux and root, CAP_SYS_NICE or an RLIMIT_RTPRIO)"
+            yield
+            return
+        me = threading.get_native_id()
+        below = os.sched_param(max(1, self.realtime_priority - 1))
+        for tid in before:
+            if tid != me:
+                with contextlib.suppress(OSError):  # ended meanwhile
+                    os.sched_setscheduler(tid, os.SCHED_FIFO, below)
+        try:
+            yield
+        finally:
+            ordinary = (os.SCHED_OTHER, os.sched_param(0))
+            for tid in _tasks():
+                policy, param = before.get(tid, ordinary)
+                with contextlib.suppress(OSError):
+                    os.sched_setscheduler(tid, policy, param)
 
     def restart(self) -> None:
         """The next step starts the clock again (the loop was away: a regrasp, a preemption)."""
@@ -97,4 +146,10 @@ class ControlClock:
             "restarts": self.restarts,
             "max_late_ms": 1e3 * self.max_late_s,
             "loop_cpu_ms": 1e3 * self.cpu_s / self.cpu_periods if self.cpu_periods else None,
+            "realtime_priority": None if self.refused is not None else self.realtime_priority,
         }
+
+
+def _tasks() -> list[int]:
+    """The process's threads (their ids, as the scheduler knows them)."""
+    return [int(tid) for tid in os.listdir("/proc/self/task")]

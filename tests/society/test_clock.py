@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import asyncio
 import itertools
+import os
+import threading
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -94,7 +97,101 @@ def test_restart_starts_at_once_without_counting_a_late_step() -> None:
         "restarts": 0,
         "max_late_ms": 0.0,
         "loop_cpu_ms": None,  # the one period there was, the loop was away for
+        "realtime_priority": None,
     }
+
+
+def _policy() -> tuple[int, int]:
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+
+
+class _Idle:
+    """A thread of the process that waits, and tells its scheduling policy when asked."""
+
+    def __init__(self) -> None:
+        self.go = threading.Event()
+        self.tid = 0
+        started = threading.Event()
+
+        def run() -> None:
+            self.tid = threading.get_native_id()
+            started.set()
+            self.go.wait(10)
+
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+        started.wait(10)
+
+    def policy(self) -> tuple[int, int]:
+        return os.sched_getscheduler(self.tid), os.sched_getparam(self.tid).sched_priority
+
+    def stop(self) -> None:
+        self.go.set()
+        self.thread.join(10)
+
+
+def test_pacing_at_realtime_priority_is_given_back() -> None:
+    """While pacing, the thread is under SCHED_FIFO at the priority asked and the process's
+    other threads one below — where the machine permits it; where not, the refusal is said —
+    and after it, every thread as it was (an exception too), and one started meanwhile at the
+    ordinary priority."""
+    before = _policy()
+    helper = _Idle()
+    helper_before = helper.policy()
+    clock = ControlClock(1000.0, realtime_priority=7)
+    seen: list[tuple[int, int]] = []
+    late: list[_Idle] = []
+
+    def step() -> None:
+        with clock.paced():
+            seen.extend([_policy(), helper.policy()])
+            late.append(_Idle())  # started while pacing: inherits the loop's priority
+            raise RuntimeError("a step failed")
+
+    try:
+        with pytest.raises(RuntimeError, match="a step failed"):
+            step()
+        assert _policy() == before
+        assert helper.policy() == helper_before
+        assert late[0].policy() == (os.SCHED_OTHER, 0)
+    finally:
+        helper.stop()
+        for thread in late:
+            thread.stop()
+    if clock.refused is None:
+        assert seen == [(os.SCHED_FIFO, 7), (os.SCHED_FIFO, 6)]
+        assert clock.summary()["realtime_priority"] == 7
+    else:
+        assert seen == [before, helper_before]
+        assert clock.summary()["realtime_priority"] is None
+
+
+def test_a_refused_priority_is_said_once_and_paces_at_the_ordinary_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A machine that does not permit real-time priority (EPERM): the loop paces as it is,
+    the refusal is kept (and not asked again), and the summary reports no priority."""
+    calls: list[Any] = []
+
+    def refuse(*args: Any) -> None:
+        calls.append(args)
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    clock = ControlClock(1000.0, realtime_priority=10)
+    for _ in range(3):
+        with clock.paced():
+            pass
+    assert len(calls) == 1
+    assert clock.refused is not None
+    assert clock.refused.startswith("Operation not permitted (needs Linux and root, CAP_SYS_NICE")
+    assert clock.summary()["realtime_priority"] is None
+
+
+def test_no_priority_asked_changes_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(os, "sched_setscheduler", lambda *a: pytest.fail("asked for a priority"))
+    with ControlClock(1000.0).paced():
+        pass
 
 
 def test_the_loop_cpu_is_per_period_and_leaves_out_the_time_away() -> None:
@@ -116,6 +213,30 @@ def test_the_loop_cpu_is_per_period_and_leaves_out_the_time_away() -> None:
 def test_a_rate_must_be_positive() -> None:
     with pytest.raises(ValueError, match="positive"):
         ControlClock(0.0)
+
+
+@pytest.mark.usefixtures("workspace")
+def test_a_hold_paced_at_realtime_priority_gives_it_back(tmp_path: Path) -> None:
+    """hold at 200 Hz for 20 steps with ``realtime_priority``: the run completes, its summary
+    says the priority it paced at (or, refused, its log says why), and the thread that ran it
+    is at its own priority again afterwards."""
+    cfg = yaml.safe_load((CONFIGS / "hold.yaml").read_text())
+    cfg["actuation"].update(steps=20, rate_hz=200.0, realtime_priority=5)
+    path = tmp_path / "hold.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    before = _policy()
+    exp = experiment.load(path, progress=False)
+    r = experiment.run(exp, tmp_path / "run", experiment.RunOptions(hardware="none", figure=False))
+    assert _policy() == before
+    assert r.summary["status"] == "completed"
+    kept = r.summary["actuation"]["clock"]
+    said = [m.data["message"] for m in read_run(r.mcap).topic("/log")]
+    refusals = [m for m in said if m.startswith("real-time priority refused")]
+    if kept["realtime_priority"] is None:
+        assert len(refusals) == 1
+    else:
+        assert kept["realtime_priority"] == 5
+        assert refusals == []
 
 
 @pytest.mark.usefixtures("workspace")

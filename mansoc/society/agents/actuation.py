@@ -17,9 +17,10 @@ The object turning by ``φ`` about its z axis is, in the object frame, the hand 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -321,6 +322,16 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         return state
 
 
+@contextlib.contextmanager
+def _told(clock: ControlClock, log: Callable[[str], None] | None) -> Iterator[None]:
+    """``clock.paced()``, with ``log`` told the first time the real-time priority is refused."""
+    refused = clock.refused
+    with clock.paced():
+        if clock.refused is not None and refused is None and log is not None:
+            log(f"real-time priority refused: {clock.refused}; the loop paces at the ordinary one")
+        yield
+
+
 @dataclass(frozen=True)
 class ActuationOutcome:
     status: str
@@ -379,6 +390,7 @@ class ActuationAgent(AgentBase):
         self._gripping = False
         # With a hand that reports what it senses: the plan is rebased on it.
         self.sensing: Sensing | None = None
+        self.log: Callable[[str], None] | None = None  # told of a real-time priority refused
 
     def _now(self) -> tuple[str, float]:
         """The hand's time where it tells it (a simulated hand's clock), else the wall's."""
@@ -416,6 +428,12 @@ class ActuationAgent(AgentBase):
         self.angle_deg = self.target - sign * shortfall
         return True
 
+    def _pacing(self) -> contextlib.AbstractContextManager[None]:
+        """The paced loop's priority (:meth:`ControlClock.paced`); said once if refused."""
+        if self.clock is None:
+            return contextlib.nullcontext()
+        return _told(self.clock, self.log)
+
     def _command(self, joints: dict[str, list[float]]) -> None:
         self.bb.write(
             ACTUATION,
@@ -447,25 +465,26 @@ class ActuationAgent(AgentBase):
                     self._gripping = True
                 if self.clock is not None:
                     self.clock.restart()  # the loop was away (or is starting): no catching up
-                while not self._done():
-                    if self.clock is not None:
-                        await self.clock.tick()
-                    await self.scheduler.step(self.name)
-                    self.steps += 1
-                    remaining = self.target - self.angle_deg
-                    dphi = self.step_deg if abs(self.step_deg) <= abs(remaining) else remaining
-                    self.angle_deg += dphi
-                    fingers: FingersState = self.bb.need(FINGERS)
-                    self._command({f.name: f.joints for f in fingers.fingers if f.joints})
-                    await self.displacement.ask((self.steps, math.radians(dphi)))
-                    # The grip for this step's state is worked out even if the step has just
-                    # left the envelope: every state the object passes through has its forces.
-                    await self.equilibrium.ask(self.steps)
-                    await self.scheduler.checkpoint(self.name)
-                    if self.track is not None and (
-                        self.steps % self.track_every == 0 or self._done()
-                    ):
-                        await self.track(self._done() or self.motion != "hold")
+                with self._pacing():
+                    while not self._done():
+                        if self.clock is not None:
+                            await self.clock.tick()
+                        await self.scheduler.step(self.name)
+                        self.steps += 1
+                        remaining = self.target - self.angle_deg
+                        dphi = self.step_deg if abs(self.step_deg) <= abs(remaining) else remaining
+                        self.angle_deg += dphi
+                        fingers: FingersState = self.bb.need(FINGERS)
+                        self._command({f.name: f.joints for f in fingers.fingers if f.joints})
+                        await self.displacement.ask((self.steps, math.radians(dphi)))
+                        # The grip for this step's state is worked out even if the step has just
+                        # left the envelope: every state the object passes through has its forces.
+                        await self.equilibrium.ask(self.steps)
+                        await self.scheduler.checkpoint(self.name)
+                        if self.track is not None and (
+                            self.steps % self.track_every == 0 or self._done()
+                        ):
+                            await self.track(self._done() or self.motion != "hold")
             except Preempted:
                 self.preemptions += 1
                 self.set_state(AgentState.PREEMPTED)
