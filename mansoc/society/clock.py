@@ -85,7 +85,7 @@ class ControlClock:
             yield
             return
         try:
-            before = {tid: (os.sched_getscheduler(tid), os.sched_getparam(tid)) for tid in _tasks()}
+            before = _policies()
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
         except (OSError, AttributeError) as exc:  # not permitted (or not Linux): as it is
             why = exc.strerror if isinstance(exc, OSError) else "not on this platform"
@@ -153,3 +153,13 @@ class ControlClock:
 def _tasks() -> list[int]:
     """The process's threads (their ids, as the scheduler knows them)."""
     return [int(tid) for tid in os.listdir("/proc/self/task")]
+
+
+def _policies() -> dict[int, tuple[int, os.sched_param]]:
+    """Each thread's scheduling policy and parameters (a thread that ends meanwhile is left
+    out)."""
+    out = {}
+    for tid in _tasks():
+        with contextlib.suppress(ProcessLookupError):
+            out[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid))
+    return out
