@@ -217,12 +217,7 @@ def request_json(
     Every failure is a :class:`BusError` naming the key: an error reply, a reply that is not a
     JSON object, none at all."""
     start = time.monotonic()
-    try:
-        replies = session.get(
-            key, payload=encode(payload), encoding=JSON, timeout=timeout, attachment=attachment
-        )
-    except zenoh.ZError as exc:
-        raise BusError(f"{key}: not sent ({exc})") from None
+    replies = _ask(session, key, payload, timeout, attachment)
     for reply in replies:
         outcome = _outcome(key, reply)
         if isinstance(outcome, BusError):
@@ -230,6 +225,29 @@ def request_json(
         if outcome is not None:
             return outcome
     raise _unanswered(key, time.monotonic() - start, timeout)
+
+
+def _ask(
+    session: zenoh.Session,
+    key: str,
+    payload: Any,
+    timeout: float,
+    attachment: bytes | None,
+    handler: zenoh.handlers.Callback[Any] | None = None,
+) -> Any:
+    """The command query itself (its replies to ``handler``, else a channel returned); a
+    query zenoh cannot send is a :class:`BusError`."""
+    try:
+        return session.get(
+            key,
+            handler,
+            payload=encode(payload),
+            encoding=JSON,
+            timeout=timeout,
+            attachment=attachment,
+        )
+    except zenoh.ZError as exc:
+        raise BusError(f"{key}: not sent ({exc})") from None
 
 
 def _outcome(key: str, reply: zenoh.Reply) -> dict[str, Any] | BusError | None:
@@ -362,17 +380,7 @@ class AsyncBus:
         def on_end() -> None:  # after the last reply, in order: a reply settles first
             hand_over(_unanswered(key, time.monotonic() - start, timeout))
 
-        try:
-            self.session.get(
-                key,
-                direct(on_reply, on_end),
-                payload=encode(payload),
-                encoding=JSON,
-                timeout=timeout,
-                attachment=attachment,
-            )
-        except zenoh.ZError as exc:
-            raise BusError(f"{key}: not sent ({exc})") from None
+        _ask(self.session, key, payload, timeout, attachment, direct(on_reply, on_end))
         return await answer
 
     def close(self) -> None:

@@ -76,11 +76,12 @@ class ControlClock:
         return 1.0 / self.rate_hz
 
     @contextlib.contextmanager
-    def paced(self) -> Iterator[None]:
+    def paced(self, say: Callable[[str], None] | None = None) -> Iterator[None]:
         """While the loop paces: its thread at :attr:`realtime_priority` and the process's
         other threads one below (module doc), if asked for and permitted (else
-        :attr:`refused` says why); after it, every thread as it was, and one started
-        meanwhile at the ordinary priority."""
+        :attr:`refused` says why, and ``say`` is told, the first time: it is not asked
+        again); after it, every thread as it was, and one started meanwhile at the ordinary
+        priority."""
         if self.realtime_priority is None or self.refused is not None:
             yield
             return
@@ -90,6 +91,8 @@ class ControlClock:
         except (OSError, AttributeError) as exc:  # not permitted (or not Linux): as it is
             why = exc.strerror if isinstance(exc, OSError) else "not on this platform"
             self.refused = f"{why} (needs Linux and root, CAP_SYS_NICE or an RLIMIT_RTPRIO)"
+            if say is not None:
+                say(f"real-time priority refused: {self.refused}; paced at the ordinary priority")
             yield
             return
         me = threading.get_native_id()

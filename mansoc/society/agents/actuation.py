@@ -20,7 +20,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Awaitable, Callable, Iterator, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -322,16 +322,6 @@ class EquilibriumPrerogative(Agent[int, EquilibriumState]):
         return state
 
 
-@contextlib.contextmanager
-def _told(clock: ControlClock, log: Callable[[str], None] | None) -> Iterator[None]:
-    """``clock.paced()``, with ``log`` told the first time the real-time priority is refused."""
-    refused = clock.refused
-    with clock.paced():
-        if clock.refused is not None and refused is None and log is not None:
-            log(f"real-time priority refused: {clock.refused}; the loop paces at the ordinary one")
-        yield
-
-
 @dataclass(frozen=True)
 class ActuationOutcome:
     status: str
@@ -428,12 +418,6 @@ class ActuationAgent(AgentBase):
         self.angle_deg = self.target - sign * shortfall
         return True
 
-    def _pacing(self) -> contextlib.AbstractContextManager[None]:
-        """The paced loop's priority (:meth:`ControlClock.paced`); said once if refused."""
-        if self.clock is None:
-            return contextlib.nullcontext()
-        return _told(self.clock, self.log)
-
     def _command(self, joints: dict[str, list[float]]) -> None:
         self.bb.write(
             ACTUATION,
@@ -465,7 +449,10 @@ class ActuationAgent(AgentBase):
                     self._gripping = True
                 if self.clock is not None:
                     self.clock.restart()  # the loop was away (or is starting): no catching up
-                with self._pacing():
+                paced = (
+                    contextlib.nullcontext() if self.clock is None else self.clock.paced(self.log)
+                )
+                with paced:
                     while not self._done():
                         if self.clock is not None:
                             await self.clock.tick()
